@@ -1,0 +1,32 @@
+"""Validation helpers for the public boundary: coerce to float64 and raise a named error."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from iakt_cli.errors import ShapeError
+
+
+def check_trajectory(
+    Y: ArrayLike, name: str, n_dims: int | None = None, min_len: int = 2
+) -> NDArray[np.float64]:
+    """Return ``Y`` as a finite float64 array of shape ``(n, n_dims)`` with ``n >= min_len``.
+
+    Raises :class:`ShapeError` naming ``name`` and the offending shape or value.
+    """
+    try:
+        A = np.asarray(Y, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ShapeError(f"{name} is not numeric: {exc}") from None
+    expected = f"(n, {n_dims})" if n_dims is not None else "(n, d)"
+    if A.ndim == 1:
+        A = A[:, None]
+    if A.ndim != 2 or (n_dims is not None and A.shape[1] != n_dims):
+        raise ShapeError(f"{name} has shape {A.shape}, expected {expected}")
+    if A.shape[0] < min_len:
+        raise ShapeError(f"{name} has shape {A.shape}, expected at least {min_len} samples")
+    if not np.all(np.isfinite(A)):
+        bad = int(np.argwhere(~np.isfinite(A))[0, 0])
+        raise ShapeError(f"{name} has a non-finite value (NaN or inf) at sample {bad}")
+    return A

@@ -1,0 +1,45 @@
+"""One exception hierarchy. The CLI turns every :class:`IaktError` into a one-line message.
+
+``UsageError`` (and its subclasses) exit with code 2; a :class:`SimulationFault` exits with 1.
+"""
+
+from __future__ import annotations
+
+
+class IaktError(Exception):
+    """Base class of every error this package raises on purpose."""
+
+    exit_code = 1
+
+
+class UsageError(IaktError):
+    """Bad input from the user: option values, files, shapes. Exit code 2."""
+
+    exit_code = 2
+
+
+class InvalidChoiceError(UsageError):
+    """A value outside a fixed set; the message lists the valid choices."""
+
+    def __init__(self, what: str, value: object, choices: list[str] | tuple[str, ...]) -> None:
+        super().__init__(f"unknown {what} {value!r}; valid choices: {', '.join(choices)}")
+
+
+class ConfigError(UsageError):
+    """A config field with a bad value; the message names the field."""
+
+
+class InputFileError(UsageError):
+    """An input file that is missing, unreadable, truncated or malformed; names the file."""
+
+
+class ShapeError(UsageError):
+    """An array with the wrong shape or non-finite values; names the array and its shape."""
+
+
+class ModelFileError(UsageError):
+    """A corrupted, incomplete or unknown-version model file."""
+
+
+class SimulationFault(IaktError):
+    """The simulation became invalid (NaN, unstable contact). Names demo and time."""
