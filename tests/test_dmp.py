@@ -1,0 +1,126 @@
+"""DMP learning and integration against analytic truths."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iakt_cli.dmp import DMP, DMPParams, DMPRunner, fit_dmp, rollout, step_matrices
+from iakt_cli.errors import ShapeError
+
+DT = 0.001
+
+
+def synthetic(T=4.0, dt=DT):
+    t = np.arange(0.0, T + dt / 2, dt)
+    s = t / T
+    mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+    pos = np.stack([0.1 + 0.2 * mj + 0.03 * np.sin(2 * np.pi * s) * s * (1 - s) * 4,
+                    -0.05 + 0.1 * mj**2, 0.02 * np.sin(np.pi * mj)], axis=1)
+    fz = (8.0 * np.sin(np.pi * s) ** 2)[:, None]  # [N]
+    return t, np.hstack([pos, fz])
+
+
+def test_reproduces_smooth_demo_within_1mm_and_0p1N():
+    _, Y = synthetic()
+    dmp = fit_dmp([Y], DT, DMPParams(n_weights=200))
+    _, Yr, _ = rollout(dmp)
+    rmse = np.sqrt(np.mean((Yr - Y) ** 2, axis=0))
+    assert np.all(rmse[:3] < 1e-3), rmse
+    assert rmse[3] < 0.1, rmse
+
+
+def test_unforced_system_matches_analytic_critically_damped_solution():
+    """No forcing: y(t) = g + (y0 - g)(1 + w t) exp(-w t), w = alpha_z / (2 tau)."""
+    for a, dt in ((2000.0, 0.001), (2000.0, 0.002), (25.0, 0.002)):
+        tau = 1.0
+        Phi, Gam = step_matrices(a, a / 4, tau, dt)
+        y0, g = 0.3, -0.2
+        s = np.array([y0, 0.0])
+        w = a / (2 * tau)
+        for k in range(1, 400):
+            s = Phi @ s + Gam * (a * a / 4 * g)
+            t = k * dt
+            exact = g + (y0 - g) * (1 + w * t) * np.exp(-w * t)
+            assert abs(s[0] - exact) < 1e-9
+    # semi-implicit Euler at alpha_z = 2000, tau = 1 s, 2 ms diverges: the reason for the exact step
+    a, dt, tau = 2000.0, 0.002, 1.0
+    y, z = 0.3, 0.0
+    g = -0.2
+    for _ in range(200):
+        z += dt * (a * (a / 4 * (g - y) - z)) / tau
+        y += dt * z / tau
+    assert not np.isfinite(y) or abs(y) > 1e6
+
+
+def test_goal_change_scales_spatially():
+    _, Y = synthetic()
+    dmp = fit_dmp([Y[:, :3]], DT, DMPParams(n_weights=200))
+    k = 1.7
+    y0n = np.array([0.5, 0.4, -0.1])
+    gn = y0n + k * (dmp.goal - dmp.y0)
+    _, Yn, _ = rollout(dmp, goal=gn, y0=y0n)
+    _, Yo, _ = rollout(dmp)
+    expected = y0n + k * (Yo - dmp.y0)
+    # dimension 2 starts where it ends: its span is 0, it is translated only
+    np.testing.assert_allclose(Yn[:, :2], expected[:, :2], atol=1e-9)
+
+
+def test_tau_scales_time():
+    _, Y = synthetic()
+    dmp = fit_dmp([Y[:, :3]], DT, DMPParams(n_weights=200))
+    _, Y1, _ = rollout(dmp)
+    _, Y2, _ = rollout(dmp, tau=2 * dmp.tau)
+    # Y2(t) = Y1(t / 2): compare every second sample
+    np.testing.assert_allclose(Y2[::2][: len(Y1)], Y1, atol=2e-5)
+
+
+def test_held_perturbation_stops_phase_and_release_resumes_to_goal():
+    _, Y = synthetic(T=2.0)
+    dmp = fit_dmp([Y[:, :3]], DT, DMPParams(n_weights=100))
+    run = DMPRunner(dmp, DT)
+    for _ in range(500):
+        run.step(0.0)
+    x_hold, y_hold = run.x, run.y.copy()
+    for _ in range(1000):  # 1 s held: C_c = alpha_x x stops the phase
+        run.step(dmp.params.alpha_x * run.x)
+    assert run.x == pytest.approx(x_hold, abs=1e-12)
+    np.testing.assert_allclose(run.y, y_hold, atol=1e-12)
+    for _ in range(6000):  # released: resumes and converges to the goal
+        run.step(0.0)
+    np.testing.assert_allclose(run.y, dmp.goal, atol=1e-3)
+
+
+def test_online_runner_matches_open_loop_rollout():
+    _, Y = synthetic(T=2.0)
+    dmp = fit_dmp([Y], DT, DMPParams(n_weights=100))
+    _, Yr, _ = rollout(dmp)
+    run = DMPRunner(dmp, DT)
+    online = np.array([run.step() for _ in range(len(Yr) - 1)])
+    np.testing.assert_allclose(online, Yr[1:], atol=1e-9)
+
+
+def test_several_demos_average():
+    _, Y = synthetic()
+    dmp = fit_dmp([Y[:, :3] + 0.01, Y[:, :3] - 0.01], DT, DMPParams(n_weights=200))
+    _, Yr, _ = rollout(dmp)
+    assert np.sqrt(np.mean((Yr - Y[:, :3]) ** 2)) < 1e-3
+
+
+def test_bad_inputs():
+    _, Y = synthetic()
+    with pytest.raises(ShapeError, match="fewer than"):
+        fit_dmp([Y[:50]], DT, DMPParams(n_weights=100))
+    with pytest.raises(ShapeError, match="demo 2"):
+        fit_dmp([Y, Y[:, :2]], DT, DMPParams(n_weights=100))
+    closed = np.vstack([Y[:, :3], Y[::-1, :3]])
+    with pytest.raises(ShapeError, match="goal"):
+        fit_dmp([closed], DT, DMPParams(n_weights=100, scaling="goal"))
+
+
+def test_dmp_is_frozen():
+    _, Y = synthetic()
+    dmp = fit_dmp([Y], DT, DMPParams(n_weights=50))
+    assert isinstance(dmp, DMP)
+    with pytest.raises(AttributeError):
+        dmp.tau = 3.0  # type: ignore[misc]
