@@ -1,0 +1,207 @@
+"""Cartesian impedance control with Virtual Tool Dynamics (paper A eq. 1, paper B eq. 6).
+
+    tau = J^T ( k_c (x_des - x) - D(d_c) xdot + F_fwd ) + f_dyn(q, qd)
+
+The numeric core is pure functions (:func:`impedance_wrench`, :func:`damping`,
+:func:`saturate_wrench`, :func:`vtd_feedforward`); :class:`CartesianImpedance` holds the mode's
+state (locked orientation, contact flag, desired pose) and delegates to them.
+
+Damping ``D(d_c)``: KUKA's normalized damping is a damping ratio per Cartesian axis,
+``D_i = 2 d_c sqrt(k_i Lambda_ii)`` with ``Lambda`` the operational-space inertia at the TCP.
+With ``k_i = 0`` (gravity compensation) the axis is undamped apart from joint friction.
+
+VTD: ``F_fwd = alpha F_ext``. In free space the closed loop is ``Lambda xdd = F_h + alpha F_ext``;
+when the hand pushes below the sensor ``F_ext = F_h`` and the tool accelerates ``(1 + alpha)``
+times faster than without VTD (the felt inertia is divided by ``1 + alpha``). Paper A's eq. 4
+writes ``M / alpha`` because its eq. 2 leaves the physical push out of the robot's equation of
+motion; we keep it in, as the physics does.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import InvalidChoiceError
+from iakt_cli.robot.kinematics import operational_inertia, orientation_error, site_jacobian
+
+MODES = ("gravity", "vtd", "impedance")
+
+# Defaults, each from the papers (METHODS.md).
+ALPHA_VTD = 2.5  # paper A, IV-A
+Z_CONTACT_STIFFNESS = 2000.0  # [N/m] paper A, IV-A and V
+ROT_STIFFNESS_LOCK = 300.0  # [Nm/rad] tool orientation lock: paper B's longitudinal value
+D_C = 0.7  # paper B
+F_MAX, T_MAX = 200.0, 15.0  # [N], [Nm] paper B's configured limits
+# Contact detection: the tip is "in contact" within this height above the known paper plane
+# (set when the TCP is placed on the paper at the start), released with hysteresis (est.).
+CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
+# The force feedforward path is band-limited: a first-order low-pass on F_ext before VTD.
+# The real path has the sensor's DAQ filter and the joint torque loop in it (est. 50 Hz; the
+# LWR's torque control bandwidth is of that order, Albu-Schaeffer et al. 2007). Without it the
+# sampled loop F_ext[k] = -alpha F_ext[k-1] against a sticking contact has the pole -alpha and is
+# unstable for alpha = 2.5; with a filter of pole b the pole becomes b - (1 - b) alpha
+# (0.06 at 50 Hz and 1 kHz). See tests/test_controller.py.
+VTD_FILTER_HZ = 50.0
+
+
+def damping(k: NDArray[np.float64], lam_diag: NDArray[np.float64], d_c: float) -> NDArray[np.float64]:
+    """``D_i = 2 d_c sqrt(k_i Lambda_ii)``: ``(6,)`` [Ns/m, Nms/rad]."""
+    return 2.0 * d_c * np.sqrt(np.maximum(k, 0.0) * np.maximum(lam_diag, 0.0))
+
+
+def impedance_wrench(e: NDArray[np.float64], v: NDArray[np.float64], k: NDArray[np.float64],
+                     D: NDArray[np.float64], f_fwd: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``k e - D v + f_fwd``: all ``(6,)``; ``e`` pose error [m, rad], ``v`` twist [m/s, rad/s]."""
+    return k * e - D * v + f_fwd
+
+
+def saturate_wrench(F: NDArray[np.float64], f_max: float, t_max: float) -> NDArray[np.float64]:
+    """Scale force and torque parts down to at most ``f_max`` [N] and ``t_max`` [Nm] (norms)."""
+    out = F.copy()
+    nf = np.linalg.norm(F[:3])
+    nt = np.linalg.norm(F[3:])
+    if nf > f_max:
+        out[:3] *= f_max / nf
+    if nt > t_max:
+        out[3:] *= t_max / nt
+    return out
+
+
+def vtd_feedforward(F_ext_tcp: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
+    """``F_fwd = alpha F_ext`` ``(6,)`` (wrench at the TCP, world frame)."""
+    return alpha * F_ext_tcp
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller parameters. ``stiffness`` is the commanded ``k_c`` ``(6,)`` for ``impedance``
+    mode; ``gravity``/``vtd`` use zero translational stiffness and the rotation lock."""
+
+    mode: str = "gravity"
+    alpha: float = ALPHA_VTD
+    stiffness: tuple[float, ...] = (0.0, 0.0, 0.0, ROT_STIFFNESS_LOCK, ROT_STIFFNESS_LOCK,
+                                     ROT_STIFFNESS_LOCK)
+    d_c: float = D_C
+    z_contact_stiffness: float = Z_CONTACT_STIFFNESS
+    f_max: float = F_MAX
+    t_max: float = T_MAX
+    lambda_every: int = 10  # operational inertia refreshed every N control steps
+    vtd_filter_hz: float = VTD_FILTER_HZ
+    control_period: float = 0.001  # [s] used by the feedforward filter
+
+    def __post_init__(self) -> None:
+        if self.mode not in MODES:
+            raise InvalidChoiceError("mode", self.mode, MODES)
+
+
+@dataclass
+class ControlState:
+    """What the controller did this step (logged on /controller/state)."""
+
+    stiffness: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    damping: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    f_fwd: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    contact: bool = False
+
+
+class CartesianImpedance:
+    """Holds the mode's state and computes joint torques ``tau (7,)`` [Nm] each control step.
+
+    Call :meth:`compute` between ``mj_step1`` and ``mj_step2`` so that the Jacobian and bias
+    forces are those of the current step.
+    """
+
+    def __init__(self, model: mujoco.MjModel, cfg: ControllerConfig, tcp_site: int,
+                 paper_z: float | None, tip_radius: float, compensate: NDArray[np.float64] | None = None,
+                 hand_body: int = -1, hand_mass: float = 0.0) -> None:
+        self.m = model
+        self.cfg = cfg
+        self.site = tcp_site
+        self.surface_z = None if paper_z is None else paper_z + tip_radius
+        self.J = np.zeros((6, model.nv))
+        self.Jh = np.zeros((3, model.nv))
+        self.lam_diag = np.zeros(6)
+        self._n = 0
+        self.x_des = np.zeros(3)
+        self.R_des = np.eye(3)
+        self.f_des = np.zeros(6)  # commanded force (hybrid control, paper B)
+        self.k_override: NDArray[np.float64] | None = None
+        self.state = ControlState()
+        self.hand_body = hand_body
+        self.hand_mass = hand_mass
+        self.F_filt = np.zeros(6)
+        self._beta = float(np.exp(-2 * np.pi * cfg.vtd_filter_hz * cfg.control_period))
+        self._lo = -np.asarray(model.actuator_ctrlrange[:, 1])
+        self._hi = np.asarray(model.actuator_ctrlrange[:, 1])
+
+    def initialize(self, data: mujoco.MjData) -> None:
+        """Lock the current pose as the desired pose (start of a demonstration)."""
+        self.x_des = data.site_xpos[self.site].copy()
+        self.R_des = data.site_xmat[self.site].reshape(3, 3).copy()
+        self._n = 0
+        self.F_filt[:] = 0.0
+
+    def robot_bias(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        """``f_dyn``: gravity, Coriolis and centrifugal torques of the robot and tool only.
+
+        MuJoCo's ``qfrc_bias`` also holds the hand's weight, which the human carries; its share
+        ``J_h^T m_h g`` is taken out so the robot does not compensate the human's arm.
+        """
+        if self.hand_body < 0 or self.hand_mass <= 0.0:
+            return data.qfrc_bias.copy()
+        mujoco.mj_jacBodyCom(self.m, data, self.Jh, None, self.hand_body)
+        return data.qfrc_bias + self.Jh.T @ (self.hand_mass * self.m.opt.gravity)
+
+    def stiffness_now(self) -> NDArray[np.float64]:
+        k = np.asarray(self.cfg.stiffness, dtype=np.float64).copy()
+        if self.k_override is not None:
+            k = self.k_override.copy()
+        return k
+
+    def update_contact(self, z: float) -> bool:
+        if self.surface_z is None:
+            return False
+        h = z - self.surface_z
+        if self.state.contact:
+            self.state.contact = h < CONTACT_OFF
+        else:
+            self.state.contact = h < CONTACT_ON
+        return self.state.contact
+
+    def compute(self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Joint torques ``(7,)`` [Nm] for the current state; ``F_ext_tcp`` (6,) from the F/T."""
+        m, cfg = self.m, self.cfg
+        site_jacobian(m, data, self.site, self.J)
+        if self._n % cfg.lambda_every == 0:
+            self.lam_diag = np.diag(operational_inertia(m, data, self.J)).copy()
+        self._n += 1
+        x = data.site_xpos[self.site]
+        R = data.site_xmat[self.site].reshape(3, 3)
+        v = self.J @ data.qvel
+        k = self.stiffness_now()
+        x_des = self.x_des.copy()
+        contact = self.update_contact(float(x[2]))
+        f_fwd = self.f_des.copy()
+        if cfg.mode in ("gravity", "vtd"):
+            k[:3] = 0.0
+            x_des = x.copy()
+            if cfg.mode == "vtd":
+                b = self._beta
+                self.F_filt = b * self.F_filt + (1.0 - b) * F_ext_tcp
+                f_fwd = f_fwd + vtd_feedforward(self.F_filt, cfg.alpha)
+                if contact and self.surface_z is not None:
+                    # paper A: stiff along the tool axis while the tip touches the paper
+                    k[2] = cfg.z_contact_stiffness
+                    x_des[2] = self.surface_z
+        D = damping(k, self.lam_diag, cfg.d_c)
+        e = np.concatenate([x_des - x, orientation_error(self.R_des, R)])
+        F = saturate_wrench(impedance_wrench(e, v, k, D, f_fwd), cfg.f_max, cfg.t_max)
+        tau = self.J.T @ F + self.robot_bias(data)
+        self.state.stiffness = k
+        self.state.damping = D
+        self.state.f_fwd = f_fwd
+        return np.clip(tau, self._lo, self._hi)

@@ -1,0 +1,1 @@
+"""The simulated demonstrator: plans, profiles (expert / novice population) and the hand."""

@@ -1,0 +1,122 @@
+"""The simulated hand: a spring-damper towards an intended plan, riding on the tool.
+
+Force applied at the grasp point each control step (world frame) [N]::
+
+    F_h = K (p_plan + c - p) + B (v_plan - v) + m_hat a_plan + n       (x, y)
+    F_h,z = K (z_surface - F_press / K - z) - B v_z + n_z              (keeps the marker down)
+
+- ``K, B``: hand endpoint stiffness and damping (``B = 0.05 s K``).
+- ``m_hat a_plan``: feedforward from the demonstrator's internal model of the felt inertia;
+  ``m_hat`` is adapted after every repetition from what the hand felt (least-squares ratio of
+  applied force to the tool acceleration it sensed, low-passed at the noise bandwidth), so the
+  internal model improves.
+- In z the hand is the same spring-damper, aimed ``F_press / K`` below the paper surface: the
+  marker is pressed with ``F_press`` when it touches, and pulled back if it lifts.
+- ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; the lateral
+  deviation from the intended polyline beyond a dead-band is integrated with
+  ``correction_gain`` into an offset of the target.
+- ``n``: signal-dependent motor noise, SD ``cv |F| + floor``, band-limited (first-order, 5 Hz).
+- The hand's own weight is carried by the human (an upward force ``-m_h g`` on the hand body);
+  its inertia rides with the tool.
+
+Nothing here knows the outcome: what is drawn is what this force and the robot produce.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.human.plans import Plan, square_plan
+from iakt_cli.human.profiles import HumanParams
+
+NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
+
+
+class SimulatedHand:
+    """State of one demonstrator across repetitions; ``force`` is called every control step."""
+
+    def __init__(self, params: HumanParams, rng: np.random.Generator, apparent_mass: float,
+                 control_dt: float) -> None:
+        self.p = params
+        self.rng = rng
+        self.dt = control_dt
+        self.m_hat = params.model_fraction0 * apparent_mass
+        self.repetition = 0
+        self.plan: Plan | None = None
+        self.z_surface = 0.0  # [m] height of the tip centre when it touches the paper
+        self._rho = float(np.exp(-2 * np.pi * NOISE_BANDWIDTH * control_dt))
+        self.reset_state()
+
+    def reset_state(self) -> None:
+        n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
+        self._seen: deque[NDArray[np.float64]] = deque(maxlen=n_delay)
+        self.c = np.zeros(3)
+        self._noise = np.zeros(3)
+        self._acc = np.zeros(3)  # sensed (low-passed) tool acceleration
+        self._fa = 0.0  # sum F.a along the path
+        self._aa = 0.0  # sum a.a
+        self.work = 0.0  # mechanical work done by the hand on the tool [J]
+        self.work_positive = 0.0
+
+    def new_square(self, template: NDArray[np.float64], z: float) -> Plan:
+        """Plan this repetition's square: noisy corner targets, variable stroke durations."""
+        p = self.p
+        corners = template.copy()
+        corners[:, 2] = z
+        corners[:, :2] += self.rng.normal(0.0, p.planning_sd, size=(4, 2))
+        corners[0] = template[0]  # the start point is where the robot placed the tip
+        corners[0, 2] = z
+        self.z_surface = z
+        T = p.side_duration * (1.0 + p.duration_cv * self.rng.standard_normal(4))
+        T = np.clip(T, 0.4 * p.side_duration, 3.0 * p.side_duration)
+        self.plan = square_plan(corners, T, p.dwell)
+        self.reset_state()
+        return self.plan
+
+    def use_plan(self, plan: Plan, z_surface: float) -> None:
+        self.plan = plan
+        self.z_surface = z_surface
+        self.reset_state()
+
+    def force(self, t: float, tip: NDArray[np.float64], tip_vel: NDArray[np.float64],
+              tip_acc: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Hand force ``(3,)`` [N] on the grasp point at time ``t`` (without weight support)."""
+        assert self.plan is not None
+        p = self.p
+        pd, vd, ad = self.plan.sample(t)
+        # delayed visual correction of the lateral deviation from the intended path
+        self._seen.append(tip.copy())
+        seen = self._seen[0]
+        near = self.plan.nearest_on_path(seen)
+        e = seen - near
+        e[2] = 0.0
+        ne = float(np.hypot(e[0], e[1]))
+        if ne > p.deadband:
+            self.c -= self.dt * p.correction_gain * e * (1.0 - p.deadband / ne)
+        K = p.stiffness
+        B = p.damping_ratio_s * K
+        F = np.zeros(3)
+        F[:2] = K * (pd[:2] + self.c[:2] - tip[:2]) + B * (vd[:2] - tip_vel[:2]) + self.m_hat * ad[:2]
+        F[2] = K * (self.z_surface - tip[2]) - p.press_force - B * tip_vel[2]
+        sd = p.noise_cv * np.abs(F) + p.noise_floor
+        self._noise = self._rho * self._noise + np.sqrt(1 - self._rho**2) * self.rng.standard_normal(3)
+        F = F + sd * self._noise
+        # experience for the internal model: force against acceleration along the plan
+        self._acc = self._rho * self._acc + (1.0 - self._rho) * tip_acc
+        self._fa += float(F[:2] @ self._acc[:2])
+        self._aa += float(self._acc[:2] @ self._acc[:2])
+        pw = float(F @ tip_vel) * self.dt
+        self.work += pw
+        self.work_positive += max(pw, 0.0)
+        return F
+
+    def end_repetition(self) -> float:
+        """Adapt the internal model from what this repetition felt; returns the felt mass."""
+        felt = self._fa / self._aa if self._aa > 1e-12 else self.m_hat
+        felt = max(felt, 0.0)
+        self.m_hat += self.p.learning_rate * (felt - self.m_hat)
+        self.repetition += 1
+        return felt

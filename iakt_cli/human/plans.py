@@ -1,0 +1,117 @@
+"""Movement plans of the simulated demonstrator: the square, or a recorded path.
+
+A plan is a time-parameterized tool-tip path ``p(t) (3,)`` [m] with velocity and acceleration.
+The square: clockwise from the upper-right point back to it, one minimum-jerk stroke per side
+(Flash & Hogan 1985: ``x = x0 + D (10 s^3 - 15 s^4 + 6 s^5)``) with short dwells at the corners.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import InputFileError
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Piecewise plan. ``knots (K, 3)`` [m] visited in order; ``t_knots (K,)`` [s] arrival times;
+    ``dwell`` [s] spent at each knot before leaving; a recorded path uses dense knots with
+    ``kind='spline'``."""
+
+    knots: NDArray[np.float64]
+    t_start: NDArray[np.float64]  # (K-1,) start time of each stroke
+    t_end: NDArray[np.float64]  # (K-1,) end time of each stroke
+    kind: str = "minjerk"
+
+    @property
+    def duration(self) -> float:
+        return float(self.t_end[-1])
+
+    def sample(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``."""
+        if self.kind == "linear":
+            return self._sample_linear(t)
+        k = int(np.searchsorted(self.t_end, t, side="left"))
+        if k >= len(self.t_end):
+            return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
+        t0, t1 = self.t_start[k], self.t_end[k]
+        a, b = self.knots[k], self.knots[k + 1]
+        if t <= t0:
+            return a.copy(), np.zeros(3), np.zeros(3)
+        T = t1 - t0
+        s = (t - t0) / T
+        pos = 10 * s**3 - 15 * s**4 + 6 * s**5
+        vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
+        acc = (60 * s - 180 * s**2 + 120 * s**3) / T**2
+        D = b - a
+        return a + D * pos, D * vel, D * acc
+
+    def _sample_linear(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        ts = self.t_start
+        if t <= ts[0]:
+            return self.knots[0].copy(), np.zeros(3), np.zeros(3)
+        if t >= ts[-1]:
+            return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
+        k = int(np.searchsorted(ts, t, side="right")) - 1
+        w = (t - ts[k]) / (ts[k + 1] - ts[k])
+        v = (self.knots[k + 1] - self.knots[k]) / (ts[k + 1] - ts[k])
+        return self.knots[k] + w * (self.knots[k + 1] - self.knots[k]), v, np.zeros(3)
+
+    def nearest_on_path(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Nearest point of the planned polyline to ``p`` (xy), used by visual correction."""
+        A, B = self.knots[:-1], self.knots[1:]
+        AB = B - A
+        L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-18)
+        s = np.clip(np.einsum("ij,ij->i", p - A, AB) / L2, 0.0, 1.0)
+        Q = A + s[:, None] * AB
+        return Q[np.argmin(np.linalg.norm(Q - p, axis=1))]
+
+
+def square_plan(corners: NDArray[np.float64], side_durations: NDArray[np.float64],
+                dwell: float, t0: float = 0.0) -> Plan:
+    """Clockwise square through ``corners (4, 3)`` and back to the first, one stroke per side."""
+    knots = np.vstack([corners, corners[:1]])
+    starts, ends = [], []
+    t = t0
+    for T in side_durations:
+        t += dwell
+        starts.append(t)
+        t += float(T)
+        ends.append(t)
+    return Plan(knots, np.array(starts), np.array(ends), "minjerk")
+
+
+def read_path_csv(path: Path) -> NDArray[np.float64]:
+    """A recorded path ``t,x,y,z`` [s, m] as ``(n, 4)``; raises :class:`InputFileError`."""
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(path)
+    except FileNotFoundError:
+        raise InputFileError(f"{path}: no such file") from None
+    except Exception as exc:  # pandas raises several parser errors
+        raise InputFileError(f"{path}: cannot read as CSV ({exc.__class__.__name__})") from None
+    missing = [c for c in ("t", "x", "y", "z") if c not in df.columns]
+    if missing:
+        raise InputFileError(f"{path}: missing column(s) {', '.join(missing)}; expected t,x,y,z")
+    try:
+        A = df[["t", "x", "y", "z"]].to_numpy(dtype=np.float64)
+    except ValueError:
+        raise InputFileError(f"{path}: non-numeric values in t,x,y,z") from None
+    if len(A) < 2:
+        raise InputFileError(f"{path}: needs at least 2 rows, has {len(A)}")
+    if not np.all(np.isfinite(A)):
+        raise InputFileError(f"{path}: NaN or inf in t,x,y,z")
+    if np.any(np.diff(A[:, 0]) <= 0):
+        raise InputFileError(f"{path}: time column t must increase strictly")
+    return A
+
+
+def recorded_plan(A: NDArray[np.float64]) -> Plan:
+    """Plan that follows a recorded path (linear interpolation of the samples, time from 0)."""
+    t = A[:, 0] - A[0, 0]
+    return Plan(A[:, 1:4].copy(), t, t[1:], "linear")

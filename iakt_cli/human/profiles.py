@@ -1,0 +1,108 @@
+"""Demonstrator parameters, each from the literature collected in PHYSICAL.md.
+
+An ``expert`` is one fixed parameter set; a ``novice`` is drawn from a population with
+``numpy.random.default_rng([seed, participant])``, so participant K is the same person for the
+same seed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from iakt_cli.errors import InvalidChoiceError, UsageError
+
+DEMONSTRATORS = ("expert", "novice")
+
+
+@dataclass(frozen=True)
+class HumanParams:
+    """One demonstrator. Units: N/m, N s/m, kg, s, m, N."""
+
+    # Hand endpoint stiffness in posture 200-800 N/m (Mussa-Ivaldi, Hogan, Bizzi 1985).
+    stiffness: float
+    # Damping B ~= 0.05 s x K (Selen, Franklin, Wolpert 2009).
+    damping_ratio_s: float
+    # Effective hand/forearm mass 1-2 kg (Selen et al. 2009).
+    hand_mass: float
+    # Nominal time per 10 cm side of a 4 mm-wide line: 1-2.5 s (steering law, Accot & Zhai 1997).
+    side_duration: float
+    # Duration variability between repetitions: CV ~5 % expert, 10-20 % novice (est.).
+    duration_cv: float
+    # Dwell at each corner before the next stroke (est.; the 2/3 power law slows at corners).
+    dwell: float
+    # Aimed-at targets off by ~1-3 mm per trial (planning noise, est.).
+    planning_sd: float
+    # Motor noise: SD of force = cv |F| + floor (Harris & Wolpert 1998; Jones et al. 2002).
+    noise_cv: float
+    noise_floor: float
+    # Visual feedback delay: ~117 ms for direction corrections, 130-200 ms along the path
+    # (Saunders & Knill 2005).
+    visual_delay: float
+    # Visual correction gain [1/s] (est.: a correction completes in ~2-3 visual delays);
+    # Knill et al. 2011: the gain about doubles for narrow tolerances.
+    correction_gain: float
+    # Perception dead-band of the lateral error [m] (est.).
+    deadband: float
+    # Downward force keeping the marker on the paper [N] (est.).
+    press_force: float
+    # Internal model of the felt tool inertia: initial estimate as a fraction of the robot's
+    # apparent mass, and the fraction of the remaining error corrected per repetition
+    # (internal-model adaptation: Shadmehr & Mussa-Ivaldi 1994; Thoroughman & Shadmehr 2000).
+    model_fraction0: float
+    learning_rate: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+EXPERT = HumanParams(
+    stiffness=400.0,
+    damping_ratio_s=0.05,
+    hand_mass=1.5,
+    side_duration=1.5,
+    duration_cv=0.05,
+    dwell=0.25,
+    planning_sd=0.001,
+    noise_cv=0.03,
+    noise_floor=0.3,
+    visual_delay=0.12,
+    correction_gain=4.0,
+    deadband=0.0005,
+    press_force=2.0,
+    model_fraction0=0.8,
+    learning_rate=0.5,
+)
+
+
+def novice(seed: int, participant: int) -> HumanParams:
+    """Participant ``participant`` of the novice population, drawn deterministically."""
+    if participant < 1:
+        raise UsageError(f"participant must be >= 1, got {participant}")
+    rng = np.random.default_rng([int(seed), int(participant)])
+    return HumanParams(
+        stiffness=float(rng.uniform(200.0, 800.0)),
+        damping_ratio_s=0.05,
+        hand_mass=float(rng.uniform(1.0, 2.0)),
+        side_duration=float(rng.uniform(1.0, 2.5)),
+        duration_cv=float(rng.uniform(0.10, 0.20)),
+        dwell=float(rng.uniform(0.15, 0.4)),
+        planning_sd=float(rng.uniform(0.001, 0.003)),
+        noise_cv=float(rng.uniform(0.02, 0.06)),
+        noise_floor=float(rng.uniform(0.2, 0.5)),
+        visual_delay=float(rng.uniform(0.13, 0.20)),
+        correction_gain=float(rng.uniform(2.0, 4.0)),
+        deadband=float(rng.uniform(0.0005, 0.0015)),
+        press_force=float(rng.uniform(1.5, 4.0)),
+        model_fraction0=float(rng.uniform(0.2, 0.6)),
+        learning_rate=float(rng.uniform(0.2, 0.5)),
+    )
+
+
+def demonstrator(kind: str, seed: int, participant: int | None) -> HumanParams:
+    if kind == "expert":
+        return EXPERT
+    if kind == "novice":
+        return novice(seed, 1 if participant is None else participant)
+    raise InvalidChoiceError("demonstrator", kind, DEMONSTRATORS)

@@ -1,0 +1,389 @@
+"""MCAP logs (the topic contract) and CSV recordings: writing, reading, crash-safe finishing.
+
+Topic contract (JSON messages with jsonschema schemas; log time = simulation time in ns):
+
+==================== ========================= ===============================================
+topic                schema                    content
+==================== ========================= ===============================================
+/tcp/pose            foxglove.PoseInFrame      measured tool-tip pose, frame ``world`` [m]
+/tcp/desired         foxglove.PoseInFrame      the controller's x_des
+/ft/wrench           iakt.Wrench               F_ext on the tool, world frame [N, Nm]
+/human/wrench        iakt.Wrench               what the simulated hand applies, world frame
+/joint_states        iakt.JointState           name[], position[], velocity[], effort[]
+/controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
+/dmp/state           iakt.DMPState             phase, desired[], C_c (replay only)
+/tf                  foxglove.FrameTransforms  links and tool (decimated, 50 Hz)
+==================== ========================= ===============================================
+
+Metadata record ``iakt``: version, command line, mode, task, seed, demo index, template (JSON),
+demonstrator parameters and full config (JSON). A record ``iakt.status`` says whether the run
+finished (``complete``) or why it stopped (``reason``, ``t``).
+
+Files are written as ``NAME.mcap.part`` and renamed to ``NAME.mcap`` when complete, or to
+``NAME.incomplete.mcap`` (still a valid, finished MCAP file) when the run failed or was
+interrupted — no half-written file looks complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import InputFileError
+
+_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
+_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
+_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
+_ARR = {"type": "array", "items": {"type": "number"}}
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": {
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME, "frame_id": {"type": "string"},
+            "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}},
+        },
+    },
+    "iakt.Wrench": {
+        "type": "object",
+        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
+                       "force": _VEC3, "torque": _VEC3},
+    },
+    "iakt.JointState": {
+        "type": "object",
+        "properties": {"timestamp": _TIME, "name": {"type": "array", "items": {"type": "string"}},
+                       "position": _ARR, "velocity": _ARR, "effort": _ARR},
+    },
+    "iakt.ControllerState": {
+        "type": "object",
+        "properties": {"timestamp": _TIME, "mode": {"type": "string"}, "stiffness": _ARR,
+                       "damping": _ARR, "f_fwd": _ARR, "contact": {"type": "boolean"}},
+    },
+    "iakt.DMPState": {
+        "type": "object",
+        "properties": {"timestamp": _TIME, "phase": {"type": "number"}, "desired": _ARR,
+                       "dims": {"type": "array", "items": {"type": "string"}},
+                       "C_c": {"type": "number"}},
+    },
+    "foxglove.FrameTransforms": {
+        "type": "object",
+        "properties": {"transforms": {"type": "array", "items": {
+            "type": "object",
+            "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
+                           "child_frame_id": {"type": "string"}, "translation": _VEC3,
+                           "rotation": _QUAT}}}},
+    },
+}
+
+TOPICS: dict[str, str] = {
+    "/tcp/pose": "foxglove.PoseInFrame",
+    "/tcp/desired": "foxglove.PoseInFrame",
+    "/ft/wrench": "iakt.Wrench",
+    "/human/wrench": "iakt.Wrench",
+    "/joint_states": "iakt.JointState",
+    "/controller/state": "iakt.ControllerState",
+    "/dmp/state": "iakt.DMPState",
+    "/tf": "foxglove.FrameTransforms",
+}
+
+_POSE = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
+         '{"x":%.9g,"y":%.9g,"z":%.9g},"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}')
+_WRENCH = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","force":{"x":%.6g,"y":%.6g,'
+           '"z":%.6g},"torque":{"x":%.6g,"y":%.6g,"z":%.6g}}')
+
+
+def _fmt_arr(a: NDArray[np.float64]) -> str:
+    return "[" + ",".join("%.9g" % v for v in a) + "]"
+
+
+class McapLog:
+    """Writes one run's log. Use as a context manager or call :meth:`close` in a ``finally``."""
+
+    def __init__(self, path: Path, metadata: dict[str, Any], topics: list[str] | None = None) -> None:
+        from mcap.writer import Writer
+
+        self.final_path = Path(path)
+        self.part_path = self.final_path.with_name(self.final_path.name + ".part")
+        self.final_path.parent.mkdir(parents=True, exist_ok=True)
+        self._fh: IO[bytes] = open(self.part_path, "wb")
+        # small chunks: an abrupt kill loses at most ~0.25 MB of the newest data
+        self.w = Writer(self._fh, chunk_size=256 * 1024)
+        self.w.start(profile="", library="iakt")
+        self._ch: dict[str, int] = {}
+        schema_ids: dict[str, int] = {}
+        for topic in topics or list(TOPICS):
+            sname = TOPICS[topic]
+            if sname not in schema_ids:
+                schema_ids[sname] = self.w.register_schema(
+                    name=sname, encoding="jsonschema", data=json.dumps(SCHEMAS[sname]).encode())
+            self._ch[topic] = self.w.register_channel(topic=topic, message_encoding="json",
+                                                      schema_id=schema_ids[sname])
+        self.w.add_metadata("iakt", {k: v if isinstance(v, str) else json.dumps(v)
+                                     for k, v in metadata.items()})
+        self._seq = 0
+        self.closed = False
+
+    def _add(self, topic: str, t_ns: int, payload: str) -> None:
+        self._seq += 1
+        self.w.add_message(self._ch[topic], t_ns, payload.encode(), t_ns, self._seq)
+
+    def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add(topic, t_ns, _POSE % (s, n, x[0], x[1], x[2], quat_wxyz[1], quat_wxyz[2],
+                                        quat_wxyz[3], quat_wxyz[0]))
+
+    def wrench(self, topic: str, t_ns: int, F: NDArray[np.float64]) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add(topic, t_ns, _WRENCH % (s, n, F[0], F[1], F[2], F[3], F[4], F[5]))
+
+    def joints(self, t_ns: int, names: str, q: NDArray[np.float64], qd: NDArray[np.float64],
+               tau: NDArray[np.float64]) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add("/joint_states", t_ns,
+                  '{"timestamp":{"sec":%d,"nsec":%d},"name":%s,"position":%s,"velocity":%s,'
+                  '"effort":%s}' % (s, n, names, _fmt_arr(q), _fmt_arr(qd), _fmt_arr(tau)))
+
+    def controller(self, t_ns: int, mode: str, k: NDArray[np.float64], D: NDArray[np.float64],
+                   f_fwd: NDArray[np.float64], contact: bool) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add("/controller/state", t_ns,
+                  '{"timestamp":{"sec":%d,"nsec":%d},"mode":"%s","stiffness":%s,"damping":%s,'
+                  '"f_fwd":%s,"contact":%s}' % (s, n, mode, _fmt_arr(k), _fmt_arr(D),
+                                                _fmt_arr(f_fwd), "true" if contact else "false"))
+
+    def dmp(self, t_ns: int, phase: float, desired: NDArray[np.float64], dims: str, C_c: float) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add("/dmp/state", t_ns,
+                  '{"timestamp":{"sec":%d,"nsec":%d},"phase":%.9g,"desired":%s,"dims":%s,'
+                  '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c))
+
+    def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        items = [
+            '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"%s","child_frame_id":"%s",'
+            '"translation":{"x":%.7g,"y":%.7g,"z":%.7g},"rotation":{"x":%.7g,"y":%.7g,"z":%.7g,'
+            '"w":%.7g}}' % (s, n, par, ch, p[0], p[1], p[2], q[1], q[2], q[3], q[0])
+            for par, ch, p, q in frames
+        ]
+        self._add("/tf", t_ns, '{"transforms":[' + ",".join(items) + "]}")
+
+    def close(self, complete: bool, reason: str = "", t: float | None = None) -> Path:
+        """Finish the file (always a valid MCAP) and move it to its final name."""
+        if self.closed:
+            return self.final_path
+        self.w.add_metadata("iakt.status", {"complete": json.dumps(complete), "reason": reason,
+                                            "t": "" if t is None else f"{t:.6f}"})
+        self.w.finish()
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+        self._fh.close()
+        self.closed = True
+        target = self.final_path if complete else self.final_path.with_name(
+            self.final_path.name.removesuffix(".mcap") + ".incomplete.mcap")
+        os.replace(self.part_path, target)
+        self.final_path = target
+        return target
+
+
+def write_json_atomic(path: Path, obj: Any) -> None:
+    """Write JSON via a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(obj, indent=2, default=_json_default))
+    os.replace(tmp, path)
+
+
+def _json_default(o: Any) -> Any:
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(type(o))
+
+
+# ------------------------------------------------------------------------------------------
+# Reading: a demonstration as columns, from MCAP (the contract) or CSV (t,x,y,z,...)
+# ------------------------------------------------------------------------------------------
+
+POSE_COLS = ("x", "y", "z")
+QUAT_COLS = ("qw", "qx", "qy", "qz")
+FORCE_COLS = ("fx", "fy", "fz")
+TORQUE_COLS = ("tx", "ty", "tz")
+
+
+@dataclass
+class Demo:
+    """A recorded demonstration: time ``t (n,)`` [s] and named columns ``values (n, c)``.
+
+    Columns ``x, y, z`` [m] are always present; ``qw..qz``, ``fx..fz`` [N], ``tx..tz`` [Nm],
+    ``contact`` (0/1) and any other columns are optional and carried along.
+    """
+
+    path: str
+    t: NDArray[np.float64]
+    columns: list[str]
+    values: NDArray[np.float64]
+    metadata: dict[str, Any] = field(default_factory=dict)
+    source: str = "csv"
+
+    def col(self, name: str) -> NDArray[np.float64]:
+        return self.values[:, self.columns.index(name)]
+
+    def cols(self, names: tuple[str, ...]) -> NDArray[np.float64] | None:
+        if not all(n in self.columns for n in names):
+            return None
+        return self.values[:, [self.columns.index(n) for n in names]]
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        P = self.cols(POSE_COLS)
+        assert P is not None
+        return P
+
+    def quat_slice(self) -> tuple[int, int] | None:
+        if all(n in self.columns for n in QUAT_COLS):
+            i = self.columns.index("qw")
+            if self.columns[i:i + 4] == list(QUAT_COLS):
+                return (i, i + 4)
+        return None
+
+
+def read_demo(path: str | Path) -> Demo:
+    """Read an MCAP log (topic contract) or a CSV recording; :class:`InputFileError` on failure."""
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(f"{p}: no such file")
+    if p.suffix.lower() == ".mcap":
+        return _read_mcap(p)
+    if p.suffix.lower() == ".csv":
+        return _read_csv(p)
+    raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .csv")
+
+
+def _read_csv(p: Path) -> Demo:
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(p)
+    except Exception as exc:
+        raise InputFileError(f"{p}: cannot read as CSV ({exc.__class__.__name__})") from None
+    missing = [c for c in ("t", *POSE_COLS) if c not in df.columns]
+    if missing:
+        raise InputFileError(f"{p}: missing column(s) {', '.join(missing)}; expected t,x,y,z,...")
+    try:
+        V = df.to_numpy(dtype=np.float64)
+    except ValueError:
+        raise InputFileError(f"{p}: non-numeric values") from None
+    if not np.all(np.isfinite(V)):
+        r = int(np.argwhere(~np.isfinite(V))[0, 0])
+        raise InputFileError(f"{p}: NaN or inf in row {r + 2}")
+    if len(V) < 2:
+        raise InputFileError(f"{p}: needs at least 2 samples, has {len(V)}")
+    cols = [str(c) for c in df.columns]
+    ti = cols.index("t")
+    t = V[:, ti]
+    if np.any(np.diff(t) <= 0):
+        raise InputFileError(f"{p}: time column t must increase strictly")
+    keep = [i for i in range(len(cols)) if i != ti]
+    return Demo(str(p), t, [cols[i] for i in keep], V[:, keep], {}, "csv")
+
+
+def write_csv(path: Path, demo: Demo) -> None:
+    """Write ``t`` plus every column at full double precision (round-trips exactly)."""
+    import pandas as pd
+
+    df = pd.DataFrame(demo.values, columns=demo.columns)
+    df.insert(0, "t", demo.t)
+    tmp = Path(str(path) + ".part")
+    df.to_csv(tmp, index=False, float_format="%.17g")
+    os.replace(tmp, path)
+
+
+def _read_mcap(p: Path) -> Demo:
+    from mcap.reader import make_reader
+
+    pose: list[list[float]] = []
+    wrench: list[list[float]] = []
+    contact: list[tuple[int, float]] = []
+    meta: dict[str, Any] = {}
+    try:
+        with open(p, "rb") as fh:
+            reader = make_reader(fh)
+            for rec in reader.iter_metadata():
+                if rec.name in ("iakt", "iakt.status"):
+                    meta.update({f"{'' if rec.name == 'iakt' else 'status.'}{k}": v
+                                 for k, v in rec.metadata.items()})
+            fh.seek(0)
+            reader = make_reader(fh)
+            for _s, ch, msg in reader.iter_messages(topics=["/tcp/pose", "/ft/wrench",
+                                                            "/controller/state"]):
+                d = json.loads(msg.data)
+                if ch.topic == "/tcp/pose":
+                    po, o = d["pose"]["position"], d["pose"]["orientation"]
+                    pose.append([msg.log_time, po["x"], po["y"], po["z"], o["w"], o["x"], o["y"], o["z"]])
+                elif ch.topic == "/ft/wrench":
+                    f, tq = d["force"], d["torque"]
+                    wrench.append([msg.log_time, f["x"], f["y"], f["z"], tq["x"], tq["y"], tq["z"]])
+                else:
+                    contact.append((msg.log_time, 1.0 if d.get("contact") else 0.0))
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{p}: unreadable or truncated MCAP ({exc.__class__.__name__}: {exc})") from None
+    if len(pose) < 2:
+        raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
+    P = np.array(pose)
+    t_ns = P[:, 0]
+    cols = list(POSE_COLS + QUAT_COLS)
+    blocks = [P[:, 1:8]]
+    if wrench:
+        Wr = np.array(wrench)
+        idx = np.clip(np.searchsorted(Wr[:, 0], t_ns), 0, len(Wr) - 1)
+        blocks.append(Wr[idx, 1:7])
+        cols += list(FORCE_COLS + TORQUE_COLS)
+    if contact:
+        C = np.array(contact)
+        idx = np.clip(np.searchsorted(C[:, 0], t_ns), 0, len(C) - 1)
+        blocks.append(C[idx, 1:2])
+        cols.append("contact")
+    for k in ("template", "config", "demonstrator", "seed", "demo_index"):
+        if k in meta:
+            try:
+                meta[k] = json.loads(meta[k])
+            except (TypeError, json.JSONDecodeError):
+                pass
+    return Demo(str(p), (t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta, "mcap")
+
+
+def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
+    """Write a demonstration (e.g. an aligned one) back as MCAP with the contract's topics."""
+    topics = ["/tcp/pose"]
+    F = demo.cols(FORCE_COLS)
+    if F is not None:
+        topics.append("/ft/wrench")
+    has_c = "contact" in demo.columns
+    if has_c:
+        topics.append("/controller/state")
+    log = McapLog(path, metadata, topics)
+    try:
+        Q = demo.cols(QUAT_COLS)
+        T = demo.cols(TORQUE_COLS)
+        z6 = np.zeros(6)
+        for i, t in enumerate(demo.t):
+            tn = int(round(t * 1e9))
+            log.pose("/tcp/pose", tn, demo.positions[i], Q[i] if Q is not None else np.array([1.0, 0, 0, 0]))
+            if F is not None:
+                log.wrench("/ft/wrench", tn, np.r_[F[i], T[i] if T is not None else np.zeros(3)])
+            if has_c:
+                log.controller(tn, "recorded", z6, z6, z6, bool(demo.col("contact")[i] > 0.5))
+    except BaseException:
+        log.close(False, "interrupted while writing")
+        raise
+    log.close(True)

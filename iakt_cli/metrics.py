@@ -1,0 +1,34 @@
+"""The papers' metrics as pure functions (paper A: template distance; paper B: RMSE)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+def polyline_distance(P: NDArray[np.float64], corners: NDArray[np.float64],
+                      closed: bool = True, planar: bool = True) -> NDArray[np.float64]:
+    """Distance [m] of each point ``P (n, 3)`` to the polyline through ``corners (k, 3)``.
+
+    ``closed`` joins the last corner to the first (the square); ``planar`` measures in x-y only
+    (the drawing plane), ignoring the tip's height.
+    """
+    C = corners if not closed else np.vstack([corners, corners[:1]])
+    if planar:
+        P = P[:, :2]
+        C = C[:, :2]
+    A, B = C[:-1], C[1:]
+    AB = B - A
+    L2 = np.einsum("ij,ij->i", AB, AB)
+    s = np.clip(np.einsum("nij,ij->ni", P[:, None, :] - A[None], AB) / L2[None], 0.0, 1.0)
+    Q = A[None] + s[..., None] * AB[None]
+    return np.linalg.norm(P[:, None, :] - Q, axis=2).min(axis=1)
+
+
+def template_distance(P: NDArray[np.float64], corners: NDArray[np.float64]) -> dict[str, float]:
+    """Mean, SD and max distance [mm] of a path ``P (n, 3)`` [m] from the closed template."""
+    d = polyline_distance(P, corners) * 1e3
+    if d.size == 0:
+        return {"mean": float("nan"), "sd": float("nan"), "max": float("nan"), "n": 0}
+    return {"mean": float(d.mean()), "sd": float(d.std(ddof=1)) if d.size > 1 else 0.0,
+            "max": float(d.max()), "n": int(d.size)}

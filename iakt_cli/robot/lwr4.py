@@ -1,0 +1,188 @@
+"""KUKA LWR4+ as MJCF, from published values (``../shared/reference/PHYSICAL.md``).
+
+Every number below names its source. "(est.)" marks an estimate without a primary source.
+
+Kinematics — joint offsets along z at q = 0 and axes (public URDFs: CentroEPiaggio/kuka-lwr
+``kuka_lwr.urdf.xacro``; ISIR-SYROCO/kukaKDL ``kukakdl_const.hpp``, after Jubien et al. 2014):
+base -> J2 0.3105 m (0.11 + 0.2005), J2 -> J4 0.40 m, J4 -> J6 0.39 m, J6 -> flange 0.078 m,
+axes z, -y, z, +y, z, -y, z; height at q = 0: 1.1785 m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# --- kinematics -----------------------------------------------------------------------------
+# z offset of each joint from the previous one at q = 0 [m]. J1 sits 0.11 m above the base,
+# J3 and J5 half-way along the 0.40 m and 0.39 m segments (URDFs above), J7 coincides with J6.
+JOINT_OFFSETS_Z = (0.11, 0.2005, 0.20, 0.20, 0.20, 0.19, 0.0)
+JOINT_AXES = ((0, 0, 1), (0, -1, 0), (0, 0, 1), (0, 1, 0), (0, 0, 1), (0, -1, 0), (0, 0, 1))
+FLANGE_Z = 0.078  # J6/J7 -> flange [m]
+
+# --- limits (KUKA LWR4+ specification, PHYSICAL.md) ----------------------------------------
+POS_LIMIT_DEG = (170, 120, 170, 120, 170, 120, 170)
+VEL_LIMIT_DEG = (110, 110, 128, 128, 204, 184, 184)
+TORQUE_LIMIT = (176.0, 176.0, 100.0, 100.0, 100.0, 38.0, 38.0)  # [Nm]
+
+# --- masses and centres of mass (CAD values, kuka-isir/rtt_lwr ``lwr.urdf.xacro``) ----------
+LINK_MASS = (2.303, 2.303, 2.303, 2.303, 1.601, 1.493, 0.109)  # [kg], links 1..7
+LINK_COM = (
+    (0.0, 0.023, 0.118),
+    (0.0, -0.033, 0.074),
+    (0.0, -0.023, 0.118),
+    (0.0, 0.033, 0.074),
+    (0.0, 0.021, 0.086),
+    (0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.070),  # flange disc (est.: the 0.109 kg plate sits just below the flange face)
+)
+BASE_MASS = 1.21
+# Link radius for primitive geometry and inertia: the LWR4+ links are about 0.12 m across
+# (est. from the datasheet drawing). Inertias are those of solid cylinders of the link's mass,
+# radius and length (the URDF's inertias are partly implausible, PHYSICAL.md).
+LINK_RADIUS = (0.060, 0.060, 0.060, 0.060, 0.055, 0.050, 0.040)
+LINK_LENGTH = (0.2005, 0.20, 0.20, 0.20, 0.19, 0.078, 0.02)
+
+# --- residual joint friction in gravity-compensation mode ------------------------------------
+# Identified motor-side friction (Jubien, Gautier, Janot, IFAC 2014): Coulomb 11.9, 11.5, 8.98,
+# 8.35, 8.31, 4.72, 6.04 Nm; viscous 14.4, 15.3, 6.55, 11, 4.29, 2.26, 1.6 Nm s/rad. The joint
+# torque loop hides most of it; the residual a user feels is about 0.5-2 Nm per joint (est.).
+# We take 10 % of each identified value, floored at 0.5 Nm for the Coulomb part, which puts all
+# seven inside that residual range.
+_COULOMB_ID = (11.9, 11.5, 8.98, 8.35, 8.31, 4.72, 6.04)
+_VISCOUS_ID = (14.4, 15.3, 6.55, 11.0, 4.29, 2.26, 1.6)
+RESIDUAL_FRACTION = 0.10
+FRICTIONLOSS = tuple(max(0.5, RESIDUAL_FRACTION * c) for c in _COULOMB_ID)  # [Nm]
+DAMPING = tuple(RESIDUAL_FRACTION * v for v in _VISCOUS_ID)  # [Nm s/rad]
+# Reflected rotor inertia as seen through the torque loop (est.): harmonic-drive LWR joints with
+# gear ratio ~160; the torque controller scales the felt motor inertia down (Albu-Schaeffer et
+# al. 2007). These values put the apparent tool mass in the 2-7 kg range quoted in PHYSICAL.md
+# (checked by tests/test_robot.py::test_apparent_mass_in_published_range).
+ARMATURE = (0.06, 0.06, 0.03, 0.03, 0.01, 0.005, 0.005)  # [kg m^2] (est.)
+
+# --- F/T sensor (ATI Mini45, PHYSICAL.md) ---------------------------------------------------
+FT_RADIUS = 0.0225  # 45 mm diameter
+FT_HEIGHT = 0.0157
+FT_MASS = 0.09  # (est.)
+FT_RANGE_FORCE = (290.0, 290.0, 580.0)  # [N]
+FT_RANGE_TORQUE = (10.0, 10.0, 10.0)  # [Nm]
+FT_ACCURACY = 0.01  # 0.75-1.25 % of range (paper B); 1 % used for noise SD (est.)
+
+
+@dataclass(frozen=True)
+class ToolSpec:
+    """A rigid tool mounted below the F/T sensor; everything in the tool's frame (z along the
+    flange axis, origin at the sensor's measuring face) [m, kg]."""
+
+    name: str
+    body_xml: str  # geoms (and sites) of the tool body
+    mass: float
+    com: tuple[float, float, float]
+    tcp: tuple[float, float, float]  # tool centre point (marker tip centre, plane edge)
+    grasp_tool: tuple[float, float, float]  # where a hand grips the tool
+
+
+def cylinder_inertia(m: float, r: float, L: float) -> tuple[float, float, float]:
+    """Solid cylinder about its COM, axis z: ``(Ixx, Iyy, Izz)`` [kg m^2]."""
+    ixx = m * (3 * r * r + L * L) / 12.0
+    return (ixx, ixx, 0.5 * m * r * r)
+
+
+def marker_tool() -> ToolSpec:
+    """Aluminium adapter + whiteboard marker with a 4 mm tip (paper A).
+
+    Adapter: 50 mm x 30 mm aluminium cylinder, partly hollow, 0.10 kg (est.); marker: 18 mm x
+    120 mm, 0.015 kg (est.); tip: sphere of 2 mm radius (4 mm tip diameter, paper A).
+    """
+    L_ad, r_ad, m_ad = 0.030, 0.025, 0.10
+    L_mk, r_mk, m_mk = 0.120, 0.009, 0.015
+    tip_r = 0.002
+    z_tip = L_ad + L_mk + tip_r * 0.0
+    mass = m_ad + m_mk
+    com_z = (m_ad * L_ad / 2 + m_mk * (L_ad + L_mk / 2)) / mass
+    xml = f"""
+      <geom name="adapter" type="cylinder" pos="0 0 {L_ad / 2}" size="{r_ad} {L_ad / 2}"
+            mass="{m_ad}" rgba="0.75 0.75 0.78 1" contype="0" conaffinity="0"/>
+      <geom name="marker" type="cylinder" pos="0 0 {L_ad + L_mk / 2}" size="{r_mk} {L_mk / 2}"
+            mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
+      <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{tip_r}" mass="0.0001"
+            rgba="0.05 0.05 0.6 1" contype="1" conaffinity="0" condim="3" friction="0.3 0.005 0.0001"
+            solref="0.005 1" solimp="0.95 0.99 0.001"/>
+      <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
+    return ToolSpec("marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip),
+                    (0.0, 0.0, L_ad + 0.06))
+
+
+def _link_xml(i: int, inner: str) -> str:
+    m = LINK_MASS[i]
+    r, L = LINK_RADIUS[i], LINK_LENGTH[i]
+    ixx, iyy, izz = cylinder_inertia(m, r, L)
+    com = LINK_COM[i]
+    lo, hi = -POS_LIMIT_DEG[i], POS_LIMIT_DEG[i]
+    ax = " ".join(str(a) for a in JOINT_AXES[i])
+    pos = JOINT_OFFSETS_Z[i]
+    shade = "1 0.45 0.05 1" if i % 2 == 0 else "0.85 0.85 0.85 1"
+    return f"""
+    <body name="link{i + 1}" pos="0 0 {pos}">
+      <inertial pos="{com[0]} {com[1]} {com[2]}" mass="{m}" diaginertia="{ixx:.6g} {iyy:.6g} {izz:.6g}"/>
+      <joint name="j{i + 1}" axis="{ax}" range="{lo} {hi}" damping="{DAMPING[i]:.4g}"
+             frictionloss="{FRICTIONLOSS[i]:.4g}" armature="{ARMATURE[i]}"/>
+      <geom type="capsule" fromto="0 0 0 0 0 {L}" size="{r * 0.9}" rgba="{shade}"
+            contype="0" conaffinity="0" mass="0"/>{inner}
+    </body>"""
+
+
+def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
+    """The arm from the base up: links, flange, F/T sensor, tool and (optionally) the hand body.
+
+    ``grasp``: ``"tool"`` (hand below the sensor, on the tool) or ``"wrist"`` (on link 7, above
+    the sensor). The hand is a welded point mass ``hand_mass`` [kg]: the effective mass of hand and
+    forearm that rides with the tool (Selen et al. 2009: 1-2 kg).
+    """
+    hand = (
+        f'<body name="hand" pos="{{pos}}"><inertial pos="0 0 0" mass="{hand_mass}" '
+        f'diaginertia="1e-4 1e-4 1e-4"/><site name="grasp" size="0.01" rgba="0.9 0.7 0.6 0.6"/></body>'
+    )
+    gx, gy, gz = tool.grasp_tool
+    tool_hand = hand.format(pos=f"{gx} {gy} {gz}") if grasp == "tool" else ""
+    wrist_hand = hand.format(pos=f"0 0 {0.02}") if grasp == "wrist" else ""
+    ft_inertia = cylinder_inertia(FT_MASS, FT_RADIUS, FT_HEIGHT)
+    tool_xml = f"""
+      <site name="flange" pos="0 0 {FLANGE_Z}" size="0.005"/>
+      <geom name="ft_body" type="cylinder" pos="0 0 {FLANGE_Z + FT_HEIGHT / 2}"
+            size="{FT_RADIUS} {FT_HEIGHT / 2}" mass="{FT_MASS}" rgba="0.6 0.6 0.65 1"
+            contype="0" conaffinity="0"/>
+      {wrist_hand}
+      <body name="tool" pos="0 0 {FLANGE_Z + FT_HEIGHT}">
+        <site name="ft" size="0.004" rgba="0 1 0 1"/>{tool.body_xml}
+        {tool_hand}
+      </body>"""
+    _ = ft_inertia
+    inner = tool_xml
+    for i in reversed(range(7)):
+        inner = _link_xml(i, inner)
+    return f"""
+  <body name="base" pos="0 0 0">
+    <geom type="cylinder" pos="0 0 0.055" size="0.07 0.055" mass="{BASE_MASS}" rgba="0.3 0.3 0.3 1"
+          contype="0" conaffinity="0"/>{inner}
+  </body>"""
+
+
+def actuators_xml() -> str:
+    """Torque motors on every joint, clamped at the joint torque limits."""
+    rows = [
+        f'<motor name="m{i + 1}" joint="j{i + 1}" gear="1" ctrllimited="true" '
+        f'ctrlrange="{-t} {t}"/>'
+        for i, t in enumerate(TORQUE_LIMIT)
+    ]
+    return "\n    ".join(rows)
+
+
+def sensors_xml() -> str:
+    return '<force name="ft_force" site="ft"/>\n    <torque name="ft_torque" site="ft"/>'
+
+
+def joint_limits() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position [rad], velocity [rad/s] and torque [Nm] limits, each ``(7,)``."""
+    return (np.deg2rad(POS_LIMIT_DEG), np.deg2rad(VEL_LIMIT_DEG), np.asarray(TORQUE_LIMIT))

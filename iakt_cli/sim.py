@@ -1,0 +1,84 @@
+"""The simulation loop: the runner owns time and calls lifecycle hooks (as dm_control's composer).
+
+Per control tick: ``mj_step1`` (positions, velocities, Jacobians, bias forces of *this* step),
+every hook's ``before_step`` (controllers and the hand set ``ctrl`` and ``xfrc_applied``),
+``mj_step2`` (integration, sensors), then the remaining physics sub-steps of the control period
+with the command held (zero-order hold), then every hook's ``after_step`` (logging).
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from iakt_cli.errors import ConfigError, SimulationFault
+
+MAX_JOINT_SPEED = 50.0  # [rad/s] beyond any LWR4+ joint's limit by 10x: the simulation blew up
+
+
+class Hook:
+    """Base class: override any of the three lifecycle methods."""
+
+    def initialize(self, sim: Simulation) -> None:  # noqa: B027 - optional hook
+        pass
+
+    def before_step(self, sim: Simulation) -> None:  # noqa: B027
+        pass
+
+    def after_step(self, sim: Simulation) -> None:  # noqa: B027
+        pass
+
+
+class Simulation:
+    """Holds model and data; ``run`` advances them by a duration in control ticks."""
+
+    def __init__(self, model: mujoco.MjModel, control_period: float, hooks: list[Hook]) -> None:
+        dt = float(model.opt.timestep)
+        ratio = control_period / dt
+        if control_period <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
+            raise ConfigError(
+                f"control period {control_period * 1e3:g} ms is not a whole multiple of the "
+                f"physics step {dt * 1e3:g} ms"
+            )
+        self.model = model
+        self.data = mujoco.MjData(model)
+        self.control_period = control_period
+        self.n_sub = int(round(ratio))
+        self.hooks = hooks
+        self.tick = 0
+
+    @property
+    def t(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def t_ns(self) -> int:
+        return int(round(self.data.time * 1e9))
+
+    def reset(self, qpos: np.ndarray) -> None:
+        mujoco.mj_resetData(self.model, self.data)
+        self.data.qpos[:] = qpos
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+        self.tick = 0
+
+    def run(self, duration: float, on_tick: object = None) -> None:
+        """Advance ``duration`` [s]. ``on_tick(sim)`` (optional) is called after every tick."""
+        m, d = self.model, self.data
+        for h in self.hooks:
+            h.initialize(self)
+        n_ticks = int(round(duration / self.control_period))
+        for _ in range(n_ticks):
+            mujoco.mj_step1(m, d)
+            for h in self.hooks:
+                h.before_step(self)
+            mujoco.mj_step2(m, d)
+            for _ in range(self.n_sub - 1):
+                mujoco.mj_step(m, d)
+            self.tick += 1
+            if not (np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED):
+                raise SimulationFault(f"simulation became unstable (NaN or runaway joint speed) at t = {d.time:.3f} s")
+            for h in self.hooks:
+                h.after_step(self)
+            if on_tick is not None:
+                on_tick(self)  # type: ignore[operator]
