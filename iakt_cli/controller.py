@@ -6,9 +6,14 @@ The numeric core is pure functions (:func:`impedance_wrench`, :func:`damping`,
 :func:`saturate_wrench`, :func:`vtd_feedforward`); :class:`CartesianImpedance` holds the mode's
 state (locked orientation, contact flag, desired pose) and delegates to them.
 
-Damping ``D(d_c)``: KUKA's normalized damping is a damping ratio per Cartesian axis,
-``D_i = 2 d_c sqrt(k_i Lambda_ii)`` with ``Lambda`` the operational-space inertia at the TCP.
-With ``k_i = 0`` (gravity compensation) the axis is undamped apart from joint friction.
+Damping ``D(d_c)``: KUKA's normalized damping is a damping ratio. The LWR's Cartesian impedance
+controller designs the damping matrix by factorization (Albu-Schaeffer et al. 2003):
+``D = Lambda^(1/2) d_c K^(1/2) + K^(1/2) d_c Lambda^(1/2)`` with ``Lambda`` the full 6x6
+operational-space inertia at the TCP; for diagonal ``Lambda`` it is ``2 d_c sqrt(k_i Lambda_ii)``
+per axis. A per-axis design from ``diag(Lambda)`` alone over-damps the light, coupled directions:
+at 4000 N/m the joint-space damping ``M^-1 J^T D J`` then reaches ~3000 1/s, beyond what a 1 ms
+explicit control step can apply stably. With ``k_i = 0`` (gravity compensation) the axis has no
+damping of its own apart from joint friction.
 
 VTD: ``F_fwd = alpha F_ext``. In free space the closed loop is ``Lambda xdd = F_h + alpha F_ext``;
 when the hand pushes below the sensor ``F_ext = F_h`` and the tool accelerates ``(1 + alpha)``
@@ -48,15 +53,27 @@ CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
 VTD_FILTER_HZ = 50.0
 
 
-def damping(k: NDArray[np.float64], lam_diag: NDArray[np.float64], d_c: float) -> NDArray[np.float64]:
-    """``D_i = 2 d_c sqrt(k_i Lambda_ii)``: ``(6,)`` [Ns/m, Nms/rad]."""
-    return 2.0 * d_c * np.sqrt(np.maximum(k, 0.0) * np.maximum(lam_diag, 0.0))
+def sqrtm_spd(A: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Symmetric square root of a symmetric positive (semi-)definite matrix."""
+    w, V = np.linalg.eigh(0.5 * (A + A.T))
+    return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
+
+
+def damping(k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float) -> NDArray[np.float64]:
+    """Factorization design ``D = L^(1/2) d_c K^(1/2) + K^(1/2) d_c L^(1/2)``: ``(6, 6)``.
+
+    ``k``: ``(6,)`` stiffness; ``lam_sqrt``: ``(6, 6)`` symmetric square root of ``Lambda``.
+    """
+    ks = np.sqrt(np.maximum(k, 0.0))
+    A = lam_sqrt * ks[None, :]  # L^(1/2) K^(1/2)
+    return d_c * (A + A.T)
 
 
 def impedance_wrench(e: NDArray[np.float64], v: NDArray[np.float64], k: NDArray[np.float64],
                      D: NDArray[np.float64], f_fwd: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``k e - D v + f_fwd``: all ``(6,)``; ``e`` pose error [m, rad], ``v`` twist [m/s, rad/s]."""
-    return k * e - D * v + f_fwd
+    """``k e - D v + f_fwd``: ``(6,)``; ``e`` pose error [m, rad], ``v`` twist [m/s, rad/s],
+    ``D`` ``(6, 6)``."""
+    return k * e - D @ v + f_fwd
 
 
 def saturate_wrench(F: NDArray[np.float64], f_max: float, t_max: float) -> NDArray[np.float64]:
@@ -103,7 +120,7 @@ class ControlState:
     """What the controller did this step (logged on /controller/state)."""
 
     stiffness: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
-    damping: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
+    damping: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))  # diag(D)
     f_fwd: NDArray[np.float64] = field(default_factory=lambda: np.zeros(6))
     contact: bool = False
 
@@ -124,7 +141,7 @@ class CartesianImpedance:
         self.surface_z = None if paper_z is None else paper_z + tip_radius
         self.J = np.zeros((6, model.nv))
         self.Jh = np.zeros((3, model.nv))
-        self.lam_diag = np.zeros(6)
+        self.lam_sqrt = np.zeros((6, 6))
         self._n = 0
         self.x_des = np.zeros(3)
         self.R_des = np.eye(3)
@@ -177,7 +194,7 @@ class CartesianImpedance:
         m, cfg = self.m, self.cfg
         site_jacobian(m, data, self.site, self.J)
         if self._n % cfg.lambda_every == 0:
-            self.lam_diag = np.diag(operational_inertia(m, data, self.J)).copy()
+            self.lam_sqrt = sqrtm_spd(operational_inertia(m, data, self.J))
         self._n += 1
         x = data.site_xpos[self.site]
         R = data.site_xmat[self.site].reshape(3, 3)
@@ -197,11 +214,11 @@ class CartesianImpedance:
                     # paper A: stiff along the tool axis while the tip touches the paper
                     k[2] = cfg.z_contact_stiffness
                     x_des[2] = self.surface_z
-        D = damping(k, self.lam_diag, cfg.d_c)
+        D = damping(k, self.lam_sqrt, cfg.d_c)
         e = np.concatenate([x_des - x, orientation_error(self.R_des, R)])
         F = saturate_wrench(impedance_wrench(e, v, k, D, f_fwd), cfg.f_max, cfg.t_max)
         tau = self.J.T @ F + self.robot_bias(data)
         self.state.stiffness = k
-        self.state.damping = D
+        self.state.damping = np.diag(D).copy()
         self.state.f_fwd = f_fwd
         return np.clip(tau, self._lo, self._hi)

@@ -89,11 +89,21 @@ def cylinder_inertia(m: float, r: float, L: float) -> tuple[float, float, float]
     return (ixx, ixx, 0.5 * m * r * r)
 
 
+TIP_STIFFNESS = 10000.0  # [N/m] felt marker tip on paper (est., see marker_tool)
+TIP_DAMPING = 450.0  # [N s/m] (est.)
+
+
 def marker_tool() -> ToolSpec:
     """Aluminium adapter + whiteboard marker with a 4 mm tip (paper A).
 
     Adapter: 50 mm x 30 mm aluminium cylinder, partly hollow, 0.10 kg (est.); marker: 18 mm x
     120 mm, 0.015 kg (est.); tip: sphere of 2 mm radius (4 mm tip diameter, paper A).
+
+    Contact softness: a felt marker tip on paper over a table is compliant; we take a tip
+    stiffness of 10 N/mm (est.: ~0.2 mm compression under a 2 N writing force) with damping
+    450 N s/m (critical for ~5 kg of apparent mass, est.), given to MuJoCo directly as
+    ``solref = (-stiffness, -damping)``. A rigid-contact default (5 ms time constant) would make
+    the contact ~200 N/mm stiff at this mass and turn every touch into an impact.
     """
     L_ad, r_ad, m_ad = 0.030, 0.025, 0.10
     L_mk, r_mk, m_mk = 0.120, 0.009, 0.015
@@ -108,7 +118,7 @@ def marker_tool() -> ToolSpec:
             mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
       <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{tip_r}" mass="0.0001"
             rgba="0.05 0.05 0.6 1" contype="1" conaffinity="0" condim="3" friction="0.3 0.005 0.0001"
-            solref="0.005 1" solimp="0.95 0.99 0.001"/>
+            solref="{-TIP_STIFFNESS} {-TIP_DAMPING}" solimp="0.95 0.99 0.001"/>
       <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
     return ToolSpec("marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip),
                     (0.0, 0.0, L_ad + 0.06))

@@ -11,7 +11,15 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from iakt_cli.robot.lwr4 import ToolSpec, actuators_xml, arm_xml, marker_tool, sensors_xml
+from iakt_cli.robot.lwr4 import (
+    TIP_DAMPING,
+    TIP_STIFFNESS,
+    ToolSpec,
+    actuators_xml,
+    arm_xml,
+    marker_tool,
+    sensors_xml,
+)
 
 TIMESTEP = 0.001  # [s] physics step (MuJoCo notes, PHYSICAL.md)
 PAPER_THICKNESS = 0.0002  # [m] 80 g/m^2 office paper is ~0.1 mm; 0.2 mm keeps the geom resolvable
@@ -70,7 +78,7 @@ def square_scene_xml(tool: ToolSpec, hand_mass: float, grasp: str, template: np.
           contype="0" conaffinity="1"/>
     <geom name="paper" type="box" pos="{cx} {cy} {PAPER_THICKNESS / 2}"
           size="0.1485 0.105 {PAPER_THICKNESS / 2}" rgba="1 1 1 1" contype="0" conaffinity="1"
-          friction="{TIP_PAPER_FRICTION} 0.005 0.0001" solref="0.005 1"/>
+          friction="{TIP_PAPER_FRICTION} 0.005 0.0001" solref="{-TIP_STIFFNESS} {-TIP_DAMPING}"/>
     {dots}
     {arm_xml(tool, hand_mass, grasp)}
   </worldbody>

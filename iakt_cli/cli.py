@@ -1,0 +1,184 @@
+"""The ``iakt`` command line: thin typer commands that build a config and call one function.
+
+rich is used here only (progress bars, tables). Every :class:`IaktError` becomes one line on
+stderr and its exit code (2 for usage errors); set ``IAKT_DEBUG=1`` to see tracebacks.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from iakt_cli.errors import IaktError
+
+app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
+                  help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.")
+out_console = Console()
+err_console = Console(stderr=True)
+
+
+def _fmt(v: Any, nd: int = 2) -> str:
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+@app.command()
+def teach(
+    mode: Annotated[str, typer.Option(help="gravity | vtd")] = "vtd",
+    demos: Annotated[int, typer.Option(help="number of demonstrations (>= 1)")] = 1,
+    demonstrator: Annotated[str, typer.Option(help="expert | novice")] = "expert",
+    participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
+    grasp: Annotated[str, typer.Option(help="tool (below the F/T sensor) | wrist (above it)")] = "tool",
+    path: Annotated[Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")] = None,
+    seed: Annotated[int, typer.Option(help="random seed (>= 0)")] = 0,
+    rate: Annotated[float | None, typer.Option(help="control rate [Hz], a divisor of 1000")] = None,
+    config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
+    out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
+) -> None:
+    """Run demonstrations of the simulated human through the simulated robot."""
+    from iakt_cli.config import load_teach_config
+    from iakt_cli.experiments.teach import DemoStats, run_teach
+
+    cfg = load_teach_config(config, {
+        "mode": mode, "demos": demos, "seed": seed, "path": None if path is None else str(path),
+        "human.demonstrator": demonstrator, "human.participant": participant, "human.grasp": grasp,
+        "sim.control_rate": rate,
+    })
+    table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
+    for c in ("demo", "duration [s]", "mean dist [mm]", "max dist [mm]", "peak F_h [N]",
+              "mean F_h [N]", "work [J]"):
+        table.add_column(c, justify="right")
+    with Progress(TextColumn("{task.description}"), BarColumn(), TimeRemainingColumn(),
+                  console=err_console, transient=True) as prog:
+        task = prog.add_task("demo 1", total=1.0)
+
+        def on_progress(i: int, t: float, total: float) -> None:
+            if int(t * 1000) % 100 == 0:
+                prog.update(task, description=f"demo {i}/{cfg.demos}",
+                            completed=((i - 1) + min(t / total, 1.0)) / cfg.demos)
+
+        def on_demo(st: DemoStats) -> None:
+            table.add_row(str(st.index), _fmt(st.duration), _fmt(st.template_mean_mm),
+                          _fmt(st.template_max_mm), _fmt(st.human_force_peak),
+                          _fmt(st.human_force_mean), _fmt(st.human_work_positive))
+
+        run_teach(cfg, out, sys.argv, on_progress, on_demo)
+    out_console.print(table)
+    out_console.print(f"logs and summary.json in {out}")
+
+
+@app.command()
+def align(
+    demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap (topic contract) or .csv")],
+    out: Annotated[Path, typer.Option(help="output directory for the aligned demonstrations")],
+    reference: Annotated[str, typer.Option(help="'last' or the 1-based index of the reference")] = "last",
+    window: Annotated[float | None, typer.Option(help="Sakoe-Chiba band as a fraction of the longer series")] = None,
+    no_crosswarp: Annotated[bool, typer.Option("--no-crosswarp", help="single pass onto the reference")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable report on stdout")] = False,
+) -> None:
+    """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
+    from iakt_cli.experiments.align import align_files
+
+    report = align_files(demos, out, reference, window, not no_crosswarp)
+    if as_json:
+        print(json.dumps(report, indent=2))
+        return
+    t = Table(title="iakt align")
+    for c in ("demo", "samples", "DTW before", "L1 after", "path length"):
+        t.add_column(c, justify="right")
+    for row in report["demos"]:
+        t.add_row(row["path"], str(row["samples"]), _fmt(row.get("dtw_distance", "—"), 4),
+                  _fmt(row.get("distance_after", "—"), 4), str(row.get("path_length", "reference")))
+    out_console.print(t)
+    out_console.print(f"mean pairwise L1 distance between aligned demos: "
+                      f"{report['mean_pairwise_distance']:.6g} (per sample, m)")
+
+
+@app.command()
+def learn(
+    demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap or .csv")],
+    out: Annotated[Path, typer.Option(help="model file to write (.json)")],
+    last: Annotated[int, typer.Option(help="learn from the last K demonstrations (paper A: 3)")] = 3,
+    no_align: Annotated[bool, typer.Option("--no-align", help="learn from unaligned trajectories")] = False,
+    n_weights: Annotated[int, typer.Option(help="basis functions per dimension")] = 500,
+    alpha_z: Annotated[float, typer.Option(help="transformation gain alpha_z")] = 2000.0,
+    alpha_x: Annotated[float, typer.Option(help="canonical system gain alpha_x")] = 1.1,
+    scaling: Annotated[str, typer.Option(help="amplitude (paper B) | goal (paper A)")] = "amplitude",
+    dims: Annotated[str, typer.Option(help="comma list of dimensions among x,y,z,qw,qx,qy,qz,fz; 'auto' = all present")] = "auto",
+) -> None:
+    """Learn a DMP from demonstrations by locally weighted regression."""
+    from iakt_cli.experiments.learn import learn_files
+
+    info = learn_files(demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims)
+    out_console.print(f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
+                      f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}")
+
+
+@app.command()
+def replay(
+    model: Annotated[Path, typer.Argument(help="model file written by iakt learn")],
+    out: Annotated[Path, typer.Option(help="REPLAY.mcap (simulated) or, with --open-loop, FILE.csv|FILE.mcap")],
+    stiffness: Annotated[float, typer.Option(help="translational stiffness k_c [N/m]")] = 4000.0,
+    fixed_orientation: Annotated[bool, typer.Option("--fixed-orientation", help="hold the start orientation, maximally stiff")] = False,
+    rate: Annotated[float, typer.Option(help="control rate [Hz], a divisor of 1000")] = 1000.0,
+    task: Annotated[str, typer.Option(help="square | planing")] = "square",
+    open_loop: Annotated[bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")] = False,
+    seed: Annotated[int, typer.Option(help="random seed (sensor noise)")] = 0,
+) -> None:
+    """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
+    from iakt_cli.experiments import replay as rp
+
+    if open_loop:
+        info = rp.open_loop(model, out)
+        out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
+        return
+    info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed)
+    t = Table(title="iakt replay")
+    for k in ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm"):
+        t.add_column(k, justify="right")
+    t.add_row(*(_fmt(info[k]) for k in ("duration", "tracking_rmse_mm", "tracking_max_mm",
+                                       "template_mean_mm", "template_max_mm")))
+    out_console.print(t)
+    out_console.print(f"log: {info['out']}")
+
+
+def main() -> None:
+    """Console entry point with the one-line error policy."""
+    try:
+        rv = app(standalone_mode=False)
+        if isinstance(rv, int) and rv != 0:
+            sys.exit(rv)
+    except IaktError as exc:
+        err_console.print(f"error: {exc}", highlight=False, markup=False, soft_wrap=True)
+        sys.exit(exc.exit_code)
+    except KeyboardInterrupt:
+        err_console.print("error: interrupted; logs written so far are kept", markup=False)
+        sys.exit(130)
+    except SystemExit:
+        raise
+    except Exception as exc:  # click usage errors and unexpected failures
+        import click
+
+        if isinstance(exc, click.exceptions.ClickException):
+            err_console.print(f"error: {exc.format_message()}", markup=False, soft_wrap=True)
+            sys.exit(exc.exit_code)
+        if isinstance(exc, click.exceptions.Abort):
+            sys.exit(130)
+        if os.environ.get("IAKT_DEBUG"):
+            raise
+        err_console.print(f"error: internal error ({exc.__class__.__name__}: {exc}); "
+                          "rerun with IAKT_DEBUG=1 for a traceback", markup=False, soft_wrap=True)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,80 @@
+"""``iakt learn``: a DMP from the last K (aligned) demonstrations."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iakt_cli.dmp import DMPParams, fit_dmp
+from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
+from iakt_cli.experiments.align import align_demos, load_demos
+from iakt_cli.logs import Demo
+from iakt_cli.model_file import save_model
+
+ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
+
+
+def uniform(d: Demo) -> tuple[float, np.ndarray]:
+    """Sampling step and values on a uniform time grid (linear resampling if needed)."""
+    dts = np.diff(d.t)
+    dt = float(np.median(dts))
+    if np.allclose(dts, dt, rtol=1e-3, atol=1e-9):
+        return dt, d.values
+    tg = np.arange(d.t[0], d.t[-1] + 0.5 * dt, dt)
+    return dt, np.column_stack([np.interp(tg, d.t, d.values[:, j]) for j in range(d.values.shape[1])])
+
+
+def continuous_quaternions(Q: np.ndarray) -> np.ndarray:
+    """Flip signs so consecutive quaternions lie in the same hemisphere; renormalize."""
+    Q = Q / np.linalg.norm(Q, axis=1, keepdims=True)
+    dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])
+    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
+    return Q * signs[:, None]
+
+
+def select_dims(demo: Demo, dims: str) -> list[str]:
+    if dims == "auto":
+        return [c for c in ALL_DIMS if c in demo.columns]
+    want = [s.strip() for s in dims.split(",") if s.strip()]
+    for w in want:
+        if w not in ALL_DIMS:
+            raise InvalidChoiceError("dimension", w, ALL_DIMS)
+        if w not in demo.columns:
+            raise UsageError(f"{demo.path}: has no column {w!r} for dimension {w}")
+    return want
+
+
+def learn_files(paths: list[Path], out: Path, last: int, aligned: bool, n_weights: int,
+                alpha_z: float, alpha_x: float, scaling: str, dims: str) -> dict[str, Any]:
+    if last < 1:
+        raise UsageError(f"--last must be >= 1, got {last}")
+    if n_weights < 2:
+        raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
+    if not (alpha_z > 0 and alpha_x > 0):
+        raise UsageError("--alpha-z and --alpha-x must be positive")
+    demos = load_demos(paths)[-last:]
+    if aligned and len(demos) >= 2:
+        demos, _ = align_demos(demos, len(demos) - 1, None, True)
+    names = select_dims(demos[0], dims)
+    arrays = []
+    dt = None
+    for d in demos:
+        step, V = uniform(d)
+        dt = step if dt is None else dt
+        cols = [d.columns.index(n) for n in names]
+        Y = V[:, cols].copy()
+        if "qw" in names:
+            i = names.index("qw")
+            Y[:, i:i + 4] = continuous_quaternions(Y[:, i:i + 4])
+        arrays.append(Y)
+    assert dt is not None
+    try:
+        dmp = fit_dmp(arrays, dt, DMPParams(n_weights=n_weights, alpha_z=alpha_z, alpha_x=alpha_x,
+                                           scaling=scaling), tuple(names))
+    except ShapeError as exc:
+        raise UsageError(str(exc)) from None
+    template = demos[-1].metadata.get("template")
+    save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, {"template": template})
+    return {"dims": names, "n_demos": len(demos), "tau": dmp.tau}
