@@ -19,6 +19,11 @@ from rich.table import Table
 
 from iakt_cli.errors import IaktError
 
+try:  # typer >= 0.20 vendors click
+    from typer._click.exceptions import ClickException as _ClickException
+except ImportError:  # pragma: no cover - older typer on click
+    from click.exceptions import ClickException as _ClickException
+
 app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
                   help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.")
 out_console = Console()
@@ -46,13 +51,14 @@ def teach(
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
     from iakt_cli.config import load_teach_config
-    from iakt_cli.experiments.teach import DemoStats, run_teach
+    from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
 
     cfg = load_teach_config(config, {
         "mode": mode, "demos": demos, "seed": seed, "path": None if path is None else str(path),
         "human.demonstrator": demonstrator, "human.participant": participant, "human.grasp": grasp,
         "sim.control_rate": rate,
     })
+    session = prepare_teach(cfg)
     table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
     for c in ("demo", "duration [s]", "mean dist [mm]", "max dist [mm]", "peak F_h [N]",
               "mean F_h [N]", "work [J]"):
@@ -71,7 +77,7 @@ def teach(
                           _fmt(st.template_max_mm), _fmt(st.human_force_peak),
                           _fmt(st.human_force_mean), _fmt(st.human_work_positive))
 
-        run_teach(cfg, out, sys.argv, on_progress, on_demo)
+        run_teach(cfg, out, sys.argv, on_progress, on_demo, session)
     out_console.print(table)
     out_console.print(f"logs and summary.json in {out}")
 
@@ -151,33 +157,32 @@ def replay(
     out_console.print(f"log: {info['out']}")
 
 
-def main() -> None:
-    """Console entry point with the one-line error policy."""
-    try:
-        rv = app(standalone_mode=False)
-        if isinstance(rv, int) and rv != 0:
-            sys.exit(rv)
-    except IaktError as exc:
-        err_console.print(f"error: {exc}", highlight=False, markup=False, soft_wrap=True)
-        sys.exit(exc.exit_code)
-    except KeyboardInterrupt:
-        err_console.print("error: interrupted; logs written so far are kept", markup=False)
-        sys.exit(130)
-    except SystemExit:
-        raise
-    except Exception as exc:  # click usage errors and unexpected failures
-        import click
+def _fail(message: str, code: int) -> None:
+    """One line on stderr, then exit with ``code``."""
+    print("error: " + " ".join(message.split()), file=sys.stderr)
+    sys.exit(code)
 
-        if isinstance(exc, click.exceptions.ClickException):
-            err_console.print(f"error: {exc.format_message()}", markup=False, soft_wrap=True)
-            sys.exit(exc.exit_code)
-        if isinstance(exc, click.exceptions.Abort):
-            sys.exit(130)
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point with the one-line error policy (exit 2 for usage errors)."""
+    try:
+        rv = app(args=argv, standalone_mode=False)
+    except IaktError as exc:
+        _fail(str(exc), exc.exit_code)
+    except KeyboardInterrupt:
+        _fail("interrupted; the logs written so far are kept", 130)
+    except typer.Abort:
+        _fail("aborted", 130)
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except _ClickException as exc:
+        _fail(exc.format_message(), exc.exit_code)
+    except Exception as exc:  # a bug: still one line unless IAKT_DEBUG asks for the traceback
         if os.environ.get("IAKT_DEBUG"):
             raise
-        err_console.print(f"error: internal error ({exc.__class__.__name__}: {exc}); "
-                          "rerun with IAKT_DEBUG=1 for a traceback", markup=False, soft_wrap=True)
-        sys.exit(1)
+        _fail(f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a "
+              "traceback", 1)
+    sys.exit(rv if isinstance(rv, int) else 0)
 
 
 if __name__ == "__main__":

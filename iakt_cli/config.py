@@ -10,7 +10,7 @@ from typing import Any
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
 
-MODES = ("gravity", "vtd", "iakt")
+MODES = ("gravity", "vtd")
 GRASPS = ("tool", "wrist")
 DEMONSTRATORS = ("expert", "novice")
 

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,22 +54,25 @@ CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
 VTD_FILTER_HZ = 50.0
 
 
+@numba.njit(cache=True)
 def sqrtm_spd(A: NDArray[np.float64]) -> NDArray[np.float64]:
     """Symmetric square root of a symmetric positive (semi-)definite matrix."""
     w, V = np.linalg.eigh(0.5 * (A + A.T))
     return (V * np.sqrt(np.maximum(w, 0.0))) @ V.T
 
 
+@numba.njit(cache=True)
 def damping(k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float) -> NDArray[np.float64]:
     """Factorization design ``D = L^(1/2) d_c K^(1/2) + K^(1/2) d_c L^(1/2)``: ``(6, 6)``.
 
     ``k``: ``(6,)`` stiffness; ``lam_sqrt``: ``(6, 6)`` symmetric square root of ``Lambda``.
     """
     ks = np.sqrt(np.maximum(k, 0.0))
-    A = lam_sqrt * ks[None, :]  # L^(1/2) K^(1/2)
+    A = lam_sqrt * ks.reshape(1, -1)  # L^(1/2) K^(1/2)
     return d_c * (A + A.T)
 
 
+@numba.njit(cache=True)
 def impedance_wrench(e: NDArray[np.float64], v: NDArray[np.float64], k: NDArray[np.float64],
                      D: NDArray[np.float64], f_fwd: NDArray[np.float64]) -> NDArray[np.float64]:
     """``k e - D v + f_fwd``: ``(6,)``; ``e`` pose error [m, rad], ``v`` twist [m/s, rad/s],
@@ -76,11 +80,12 @@ def impedance_wrench(e: NDArray[np.float64], v: NDArray[np.float64], k: NDArray[
     return k * e - D @ v + f_fwd
 
 
+@numba.njit(cache=True)
 def saturate_wrench(F: NDArray[np.float64], f_max: float, t_max: float) -> NDArray[np.float64]:
     """Scale force and torque parts down to at most ``f_max`` [N] and ``t_max`` [Nm] (norms)."""
     out = F.copy()
-    nf = np.linalg.norm(F[:3])
-    nt = np.linalg.norm(F[3:])
+    nf = np.sqrt(np.sum(F[:3] ** 2))
+    nt = np.sqrt(np.sum(F[3:] ** 2))
     if nf > f_max:
         out[:3] *= f_max / nf
     if nt > t_max:
@@ -91,6 +96,23 @@ def saturate_wrench(F: NDArray[np.float64], f_max: float, t_max: float) -> NDArr
 def vtd_feedforward(F_ext_tcp: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
     """``F_fwd = alpha F_ext`` ``(6,)`` (wrench at the TCP, world frame)."""
     return alpha * F_ext_tcp
+
+
+@numba.njit(cache=True)
+def control_torques(J: NDArray[np.float64], qvel: NDArray[np.float64], x: NDArray[np.float64],
+                    R: NDArray[np.float64], x_des: NDArray[np.float64], R_des: NDArray[np.float64],
+                    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float,
+                    f_fwd: NDArray[np.float64], f_max: float, t_max: float,
+                    bias: NDArray[np.float64], hi: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``tau = clip(J^T sat(k e - D v + f_fwd) + bias)`` ``(nv,)`` and ``diag(D)`` ``(6,)``."""
+    D = damping(k, lam_sqrt, d_c)
+    e = np.empty(6)
+    e[:3] = x_des - x
+    e[3:] = orientation_error(R_des, R)
+    v = J @ qvel
+    F = saturate_wrench(impedance_wrench(e, v, k, D, f_fwd), f_max, t_max)
+    tau = np.minimum(np.maximum(J.T @ F + bias, -hi), hi)
+    return tau, np.diag(D).copy()
 
 
 @dataclass(frozen=True)
@@ -152,13 +174,12 @@ class CartesianImpedance:
         self.hand_mass = hand_mass
         self.F_filt = np.zeros(6)
         self._beta = float(np.exp(-2 * np.pi * cfg.vtd_filter_hz * cfg.control_period))
-        self._lo = -np.asarray(model.actuator_ctrlrange[:, 1])
-        self._hi = np.asarray(model.actuator_ctrlrange[:, 1])
+        self._hi = np.ascontiguousarray(model.actuator_ctrlrange[:, 1], dtype=np.float64)
 
     def initialize(self, data: mujoco.MjData) -> None:
         """Lock the current pose as the desired pose (start of a demonstration)."""
         self.x_des = data.site_xpos[self.site].copy()
-        self.R_des = data.site_xmat[self.site].reshape(3, 3).copy()
+        self.R_des = np.ascontiguousarray(data.site_xmat[self.site].reshape(3, 3))
         self._n = 0
         self.F_filt[:] = 0.0
 
@@ -198,7 +219,6 @@ class CartesianImpedance:
         self._n += 1
         x = data.site_xpos[self.site]
         R = data.site_xmat[self.site].reshape(3, 3)
-        v = self.J @ data.qvel
         k = self.stiffness_now()
         x_des = self.x_des.copy()
         contact = self.update_contact(float(x[2]))
@@ -214,11 +234,9 @@ class CartesianImpedance:
                     # paper A: stiff along the tool axis while the tip touches the paper
                     k[2] = cfg.z_contact_stiffness
                     x_des[2] = self.surface_z
-        D = damping(k, self.lam_sqrt, cfg.d_c)
-        e = np.concatenate([x_des - x, orientation_error(self.R_des, R)])
-        F = saturate_wrench(impedance_wrench(e, v, k, D, f_fwd), cfg.f_max, cfg.t_max)
-        tau = self.J.T @ F + self.robot_bias(data)
+        tau, Dd = control_torques(self.J, data.qvel, x, R, x_des, self.R_des, k, self.lam_sqrt,
+                                  cfg.d_c, f_fwd, cfg.f_max, cfg.t_max, self.robot_bias(data), self._hi)
         self.state.stiffness = k
-        self.state.damping = np.diag(D).copy()
+        self.state.damping = Dd
         self.state.f_fwd = f_fwd
-        return np.clip(tau, self._lo, self._hi)
+        return tau

@@ -36,6 +36,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import InputFileError
+from iakt_cli.mcap_writer import FastMcapWriter
 
 _VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
 _QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
@@ -98,23 +99,27 @@ _WRENCH = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","force":{"x":%.
            '"z":%.6g},"torque":{"x":%.6g,"y":%.6g,"z":%.6g}}')
 
 
+_ARR_FMT: dict[int, str] = {}
+
+
 def _fmt_arr(a: NDArray[np.float64]) -> str:
-    return "[" + ",".join("%.9g" % v for v in a) + "]"
+    n = len(a)
+    f = _ARR_FMT.get(n)
+    if f is None:
+        f = _ARR_FMT[n] = "[" + ",".join(["%.9g"] * n) + "]"
+    return f % tuple(a.tolist())
 
 
 class McapLog:
     """Writes one run's log. Use as a context manager or call :meth:`close` in a ``finally``."""
 
     def __init__(self, path: Path, metadata: dict[str, Any], topics: list[str] | None = None) -> None:
-        from mcap.writer import Writer
-
         self.final_path = Path(path)
         self.part_path = self.final_path.with_name(self.final_path.name + ".part")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: IO[bytes] = open(self.part_path, "wb")
         # small chunks: an abrupt kill loses at most ~0.25 MB of the newest data
-        self.w = Writer(self._fh, chunk_size=256 * 1024)
-        self.w.start(profile="", library="iakt")
+        self.w = FastMcapWriter(self._fh, chunk_size=256 * 1024)
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
         for topic in topics or list(TOPICS):

@@ -29,6 +29,7 @@ from iakt_cli.human.profiles import HumanParams, demonstrator
 from iakt_cli.logs import McapLog, write_json_atomic
 from iakt_cli.metrics import template_distance
 from iakt_cli.robot.ft import FTSensor
+from iakt_cli.robot.scene import SQUARE_CENTRE
 from iakt_cli.sim import Simulation
 
 PAPER_HALF = (0.1485, 0.105)  # [m] A4 sheet half sizes (scene.py)
@@ -66,15 +67,19 @@ def stats_from(rec: Recorder, template: np.ndarray, hand: SimulatedHand, felt: f
                      float(Fn.mean()), hand.work, hand.work_positive, felt)
 
 
-def validate_path(cell: Workcell, A: np.ndarray, source: str) -> None:
-    """A recorded path must lie on the paper sheet and be reachable with the tool down."""
-    sc = cell.scene
-    cx, cy = sc.template[:, 0].mean(), sc.template[:, 1].mean()
+def _check_on_paper(A: np.ndarray, source: str) -> None:
+    cx, cy = SQUARE_CENTRE
     off = np.abs(A[:, 1:3] - [cx, cy]) > PAPER_HALF
     if off.any():
         i = int(np.argwhere(off)[0, 0])
         raise UsageError(f"{source}: point {i + 1} {A[i, 1:4].round(4).tolist()} is outside the "
                          "workspace (off the paper sheet)")
+
+
+def validate_path(cell: Workcell, A: np.ndarray, source: str) -> None:
+    """A recorded path must lie on the paper sheet and be reachable with the tool down."""
+    sc = cell.scene
+    _check_on_paper(A, source)
     dz = np.abs(A[:, 3] - (sc.paper_z + sc.tip_radius))
     if dz.max() > PATH_Z_TOL:
         i = int(np.argmax(dz))
@@ -137,19 +142,37 @@ def run_demo(cell: Workcell, hand: SimulatedHand, ctrl_cfg: ControllerConfig, pl
     return st, path
 
 
-def run_teach(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
-              progress: Callable[[int, float, float], None] | None = None,
-              on_demo: Callable[[DemoStats], None] | None = None) -> dict[str, Any]:
-    """Run ``cfg.demos`` demonstrations; writes ``demo_NN.mcap`` and ``summary.json``."""
-    argv = list(sys.argv) if argv is None else argv
-    if cfg.mode == "iakt":
-        raise UsageError("mode 'iakt' is not available yet; valid modes: gravity, vtd")
+@dataclass
+class TeachSession:
+    """Everything a teach run needs, validated before anything is simulated or written."""
+
+    cfg: TeachConfig
+    human: HumanParams
+    cell: Workcell
+    rec_path: np.ndarray | None
+
+
+def prepare_teach(cfg: TeachConfig) -> TeachSession:
+    """Validate the inputs (demonstrator, path file, workspace) and build the workcell."""
     human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
     rec_path = read_path_csv(Path(cfg.path)) if cfg.path is not None else None
     start_xy = rec_path[0, 1:3] if rec_path is not None else None
+    if rec_path is not None:
+        _check_on_paper(rec_path, str(cfg.path))
     cell = make_workcell(human.hand_mass, cfg.human.grasp, start_xy)
     if rec_path is not None:
         validate_path(cell, rec_path, str(cfg.path))
+    return TeachSession(cfg, human, cell, rec_path)
+
+
+def run_teach(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
+              progress: Callable[[int, float, float], None] | None = None,
+              on_demo: Callable[[DemoStats], None] | None = None,
+              session: TeachSession | None = None) -> dict[str, Any]:
+    """Run ``cfg.demos`` demonstrations; writes ``demo_NN.mcap`` and ``summary.json``."""
+    argv = list(sys.argv) if argv is None else argv
+    ses = prepare_teach(cfg) if session is None else session
+    human, cell, rec_path = ses.human, ses.cell, ses.rec_path
     rng = np.random.default_rng(cfg.seed)
     hand = SimulatedHand(human, rng, cell.apparent_mass, 1.0 / cfg.sim.control_rate)
     ctrl_cfg = ControllerConfig(mode=cfg.mode, control_period=1.0 / cfg.sim.control_rate)

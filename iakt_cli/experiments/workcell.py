@@ -131,6 +131,8 @@ class LogHook(Hook):
         m = cell.scene.model
         self.tf_ids = [m.body(b).id for b in TF_BODIES]
         self.extra: Any = None  # optional callable(sim, log) for additional topics
+        self._hw = np.zeros(6)
+        self.tool_body = m.body("tool").id
 
     def initialize(self, sim: Simulation) -> None:
         self.tf_every = max(1, int(round(1.0 / (self.tf_rate * sim.control_period))))
@@ -151,11 +153,13 @@ class LogHook(Hook):
         if log is None:
             return
         tn = sim.t_ns
-        log.pose("/tcp/pose", tn, x, mat2quat(d.site_xmat[tcp].reshape(3, 3)))
+        q_tool = d.xquat[self.tool_body]  # the TCP site carries the tool body's orientation
+        log.pose("/tcp/pose", tn, x, q_tool)
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
         log.pose("/tcp/desired", tn, xd, mat2quat(ctrl.R_des))
         log.wrench("/ft/wrench", tn, self.robot.F_ext)
-        log.wrench("/human/wrench", tn, np.r_[hand_F, 0.0, 0.0, 0.0])
+        self._hw[:3] = hand_F
+        log.wrench("/human/wrench", tn, self._hw)
         log.joints(tn, JOINT_NAMES, d.qpos, d.qvel, self.robot.tau)
         log.controller(tn, self.mode, st.stiffness, st.damping, st.f_fwd, st.contact)
         if self.extra is not None:

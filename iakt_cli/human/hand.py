@@ -24,15 +24,43 @@ Nothing here knows the outcome: what is drawn is what this force and the robot p
 
 from __future__ import annotations
 
-from collections import deque
+import math
 
+import numba
 import numpy as np
-from numpy.typing import NDArray
 
-from iakt_cli.human.plans import Plan, square_plan
+from iakt_cli.human.plans import Plan, nearest_on_polyline, square_plan
 from iakt_cli.human.profiles import HumanParams
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
+
+
+@numba.njit(cache=True)
+def _hand_kernel(pd: np.ndarray, vd: np.ndarray, ad: np.ndarray, c: np.ndarray, tip: np.ndarray,
+                 tip_vel: np.ndarray, tip_acc: np.ndarray, K: float, B: float, m_hat: float,
+                 z_surface: float, press: float, cv: float, floor: float, rho: float,
+                 noise: np.ndarray, acc: np.ndarray, xi: np.ndarray,
+                 dt: float) -> tuple[np.ndarray, float, float, float]:  # pragma: no cover
+    """The force law of the module docstring. Updates ``noise`` and ``acc`` in place; returns
+    the force ``(3,)``, the work increment and the internal-model sums ``F.a``, ``a.a``."""
+    F = np.empty(3)
+    for i in range(2):
+        F[i] = K * (pd[i] + c[i] - tip[i]) + B * (vd[i] - tip_vel[i]) + m_hat * ad[i]
+    F[2] = K * (z_surface - tip[2]) - press - B * tip_vel[2]
+    s = np.sqrt(1.0 - rho * rho)
+    fa = 0.0
+    aa = 0.0
+    pw = 0.0
+    for i in range(3):
+        sd = cv * abs(F[i]) + floor
+        noise[i] = rho * noise[i] + s * xi[i]
+        F[i] += sd * noise[i]
+        acc[i] = rho * acc[i] + (1.0 - rho) * tip_acc[i]
+        pw += F[i] * tip_vel[i] * dt
+    for i in range(2):
+        fa += F[i] * acc[i]
+        aa += acc[i] * acc[i]
+    return F, pw, fa, aa
 
 
 class SimulatedHand:
@@ -51,8 +79,9 @@ class SimulatedHand:
         self.reset_state()
 
     def reset_state(self) -> None:
-        n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
-        self._seen: deque[NDArray[np.float64]] = deque(maxlen=n_delay)
+        self._n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
+        self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw
+        self._k = 0
         self.c = np.zeros(3)
         self._noise = np.zeros(3)
         self._acc = np.zeros(3)  # sensed (low-passed) tool acceleration
@@ -61,7 +90,7 @@ class SimulatedHand:
         self.work = 0.0  # mechanical work done by the hand on the tool [J]
         self.work_positive = 0.0
 
-    def new_square(self, template: NDArray[np.float64], z: float) -> Plan:
+    def new_square(self, template: np.ndarray, z: float) -> Plan:
         """Plan this repetition's square: noisy corner targets, variable stroke durations."""
         p = self.p
         corners = template.copy()
@@ -81,34 +110,29 @@ class SimulatedHand:
         self.z_surface = z_surface
         self.reset_state()
 
-    def force(self, t: float, tip: NDArray[np.float64], tip_vel: NDArray[np.float64],
-              tip_acc: NDArray[np.float64]) -> NDArray[np.float64]:
+    def force(self, t: float, tip: np.ndarray, tip_vel: np.ndarray, tip_acc: np.ndarray) -> np.ndarray:
         """Hand force ``(3,)`` [N] on the grasp point at time ``t`` (without weight support)."""
         assert self.plan is not None
         p = self.p
         pd, vd, ad = self.plan.sample(t)
         # delayed visual correction of the lateral deviation from the intended path
-        self._seen.append(tip.copy())
-        seen = self._seen[0]
-        near = self.plan.nearest_on_path(seen)
-        e = seen - near
-        e[2] = 0.0
-        ne = float(np.hypot(e[0], e[1]))
+        i = self._k % self._n_delay
+        seen = self._seen[i].copy() if self._k >= self._n_delay else tip
+        self._seen[i] = tip
+        self._k += 1
+        near = nearest_on_polyline(self.plan.knots, seen)
+        ex, ey = seen[0] - near[0], seen[1] - near[1]
+        ne = math.hypot(ex, ey)
         if ne > p.deadband:
-            self.c -= self.dt * p.correction_gain * e * (1.0 - p.deadband / ne)
-        K = p.stiffness
-        B = p.damping_ratio_s * K
-        F = np.zeros(3)
-        F[:2] = K * (pd[:2] + self.c[:2] - tip[:2]) + B * (vd[:2] - tip_vel[:2]) + self.m_hat * ad[:2]
-        F[2] = K * (self.z_surface - tip[2]) - p.press_force - B * tip_vel[2]
-        sd = p.noise_cv * np.abs(F) + p.noise_floor
-        self._noise = self._rho * self._noise + np.sqrt(1 - self._rho**2) * self.rng.standard_normal(3)
-        F = F + sd * self._noise
-        # experience for the internal model: force against acceleration along the plan
-        self._acc = self._rho * self._acc + (1.0 - self._rho) * tip_acc
-        self._fa += float(F[:2] @ self._acc[:2])
-        self._aa += float(self._acc[:2] @ self._acc[:2])
-        pw = float(F @ tip_vel) * self.dt
+            g = self.dt * p.correction_gain * (1.0 - p.deadband / ne)
+            self.c[0] -= g * ex
+            self.c[1] -= g * ey
+        F, pw, fa, aa = _hand_kernel(
+            pd, vd, ad, self.c, tip, tip_vel, tip_acc, p.stiffness, p.damping_ratio_s * p.stiffness,
+            self.m_hat, self.z_surface, p.press_force, p.noise_cv, p.noise_floor, self._rho,
+            self._noise, self._acc, self.rng.standard_normal(3), self.dt)
+        self._fa += fa
+        self._aa += aa
         self.work += pw
         self.work_positive += max(pw, 0.0)
         return F

@@ -10,6 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -62,13 +63,26 @@ class Plan:
         return self.knots[k] + w * (self.knots[k + 1] - self.knots[k]), v, np.zeros(3)
 
     def nearest_on_path(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Nearest point of the planned polyline to ``p`` (xy), used by visual correction."""
-        A, B = self.knots[:-1], self.knots[1:]
-        AB = B - A
-        L2 = np.maximum(np.einsum("ij,ij->i", AB, AB), 1e-18)
-        s = np.clip(np.einsum("ij,ij->i", p - A, AB) / L2, 0.0, 1.0)
-        Q = A + s[:, None] * AB
-        return Q[np.argmin(np.linalg.norm(Q - p, axis=1))]
+        """Nearest point of the planned polyline to ``p`` (3-D), used by visual correction."""
+        return nearest_on_polyline(self.knots, p)
+
+
+@numba.njit(cache=True)
+def nearest_on_polyline(knots: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Nearest point ``(3,)`` to ``p`` on the polyline through ``knots (K, 3)``."""
+    best = np.empty(3)
+    bd = np.inf
+    for k in range(knots.shape[0] - 1):
+        a = knots[k]
+        ab = knots[k + 1] - a
+        L2 = ab @ ab
+        s = 0.0 if L2 < 1e-18 else min(1.0, max(0.0, ((p - a) @ ab) / L2))
+        q = a + s * ab
+        d = (q - p) @ (q - p)
+        if d < bd:
+            bd = d
+            best[:] = q
+    return best
 
 
 def square_plan(corners: NDArray[np.float64], side_durations: NDArray[np.float64],

@@ -10,6 +10,7 @@ own inertial force, which the real sensor measures too.
 from __future__ import annotations
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -20,6 +21,29 @@ from iakt_cli.robot.lwr4 import ToolSpec
 # error, not white noise. White noise SD used:
 FT_NOISE_FORCE = 0.06  # [N] (est.)
 FT_NOISE_TORQUE = 0.003  # [Nm] (est.)
+
+
+@numba.njit(cache=True)
+def wrench_from_reading(R: NDArray[np.float64], f_site: NDArray[np.float64],
+                        t_site: NDArray[np.float64], m_tool: float, g: NDArray[np.float64],
+                        com_local: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``F_ext (6,)`` world frame from the site-frame reading: ``-R f - m g``,
+    ``-R t - (R c) x m g`` (torque about the sensor origin)."""
+    W = m_tool * g
+    r = R @ com_local
+    F = np.empty(6)
+    F[:3] = -(R @ f_site) - W
+    F[3:] = -(R @ t_site) - np.cross(r, W)
+    return F
+
+
+@numba.njit(cache=True)
+def shift_wrench(F: NDArray[np.float64], p_from: NDArray[np.float64],
+                 p_to: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The same wrench with its torque taken about ``p_to`` instead of ``p_from`` (world)."""
+    out = F.copy()
+    out[3:] = F[3:] + np.cross(p_from - p_to, F[:3])
+    return out
 
 
 class FTSensor:
@@ -36,26 +60,16 @@ class FTSensor:
         self.com_local = np.asarray(tool.com, dtype=np.float64)
         self.rng = rng
         self.noise = noise and rng is not None
+        self._sd = np.array([FT_NOISE_FORCE] * 3 + [FT_NOISE_TORQUE] * 3)
 
     def read(self, data: mujoco.MjData) -> NDArray[np.float64]:
-        R = data.site_xmat[self.site].reshape(3, 3)
-        f = R @ data.sensordata[self.adr_f:self.adr_f + 3]
-        t = R @ data.sensordata[self.adr_t:self.adr_t + 3]
-        W = self.m_tool * self.g
-        r = R @ self.com_local
-        F = np.empty(6)
-        F[:3] = -f - W
-        F[3:] = -t - np.cross(r, W)
+        sd = data.sensordata
+        F = wrench_from_reading(data.site_xmat[self.site].reshape(3, 3),
+                                sd[self.adr_f:self.adr_f + 3], sd[self.adr_t:self.adr_t + 3],
+                                self.m_tool, self.g, self.com_local)
         if self.noise:
             assert self.rng is not None
-            F[:3] += self.rng.normal(0.0, FT_NOISE_FORCE, 3)
-            F[3:] += self.rng.normal(0.0, FT_NOISE_TORQUE, 3)
+            F += self._sd * self.rng.standard_normal(6)
         return F
 
-    @staticmethod
-    def to_point(F: NDArray[np.float64], p_sensor: NDArray[np.float64],
-                 p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """The same wrench with its torque taken about point ``p`` (world) instead of the sensor."""
-        out = F.copy()
-        out[3:] = F[3:] + np.cross(p_sensor - p, F[:3])
-        return out
+    to_point = staticmethod(shift_wrench)

@@ -1,0 +1,180 @@
+"""A small streaming MCAP writer (format spec v0: chunked, zstd, indexed, with a summary).
+
+Written for the simulation loop: adding a message costs one ``struct.pack`` and two appends,
+where the reference Python writer builds record objects per message. Files read back with the
+official ``mcap`` reader (seeking and streaming), see tests/test_logs.py.
+
+Records used (opcode): Header 0x01, Footer 0x02, Schema 0x03, Channel 0x04, Message 0x05,
+Chunk 0x06, MessageIndex 0x07, ChunkIndex 0x08, Statistics 0x0B, Metadata 0x0C,
+MetadataIndex 0x0D, SummaryOffset 0x0E, DataEnd 0x0F. CRC fields are 0 ("not computed").
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import IO
+
+MAGIC = b"\x89MCAP0\r\n"
+_REC = struct.Struct("<BQ")
+_MSG = struct.Struct("<BQHIQQ")  # opcode, length, channel, sequence, log_time, publish_time
+_U16, _U32, _U64 = struct.Struct("<H"), struct.Struct("<I"), struct.Struct("<Q")
+
+
+def _s(text: str) -> bytes:
+    b = text.encode()
+    return _U32.pack(len(b)) + b
+
+
+def _b32(data: bytes) -> bytes:
+    return _U32.pack(len(data)) + data
+
+
+def _map_ss(d: dict[str, str]) -> bytes:
+    body = b"".join(_s(k) + _s(v) for k, v in d.items())
+    return _U32.pack(len(body)) + body
+
+
+def _record(op: int, body: bytes) -> bytes:
+    return _REC.pack(op, len(body)) + body
+
+
+class FastMcapWriter:
+    """Chunked MCAP writer. ``chunk_size`` [bytes] of uncompressed records per chunk."""
+
+    def __init__(self, stream: IO[bytes], chunk_size: int = 256 * 1024, library: str = "iakt",
+                 compress: bool = True) -> None:
+        self.f = stream
+        self.chunk_size = chunk_size
+        self._zstd = None
+        if compress:
+            import zstandard
+
+            self._zstd = zstandard.ZstdCompressor(level=3)
+        self.f.write(MAGIC)
+        self._pos = len(MAGIC)
+        self._write(_record(0x01, _s("") + _s(library)))
+        self.schemas: list[bytes] = []
+        self.channels: list[bytes] = []
+        self._chunk = bytearray()
+        self._index: dict[int, list[int]] = {}
+        self._t0 = -1
+        self._t1 = 0
+        self._chunk_indexes: list[bytes] = []
+        self._meta_indexes: list[bytes] = []
+        self._counts: dict[int, int] = {}
+        self._n = 0
+        self._tmin = -1
+        self._tmax = 0
+        self._n_meta = 0
+        self._n_chunks = 0
+
+    def _write(self, data: bytes) -> None:
+        self.f.write(data)
+        self._pos += len(data)
+
+    def register_schema(self, name: str, encoding: str, data: bytes) -> int:
+        sid = len(self.schemas) + 1
+        rec = _record(0x03, _U16.pack(sid) + _s(name) + _s(encoding) + _b32(data))
+        self.schemas.append(rec)
+        self._write(rec)
+        return sid
+
+    def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
+        cid = len(self.channels)
+        rec = _record(0x04, _U16.pack(cid) + _U16.pack(schema_id) + _s(topic) + _s(message_encoding)
+                      + _map_ss({}))
+        self.channels.append(rec)
+        self._counts[cid] = 0
+        self._write(rec)
+        return cid
+
+    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
+                    sequence: int = 0) -> None:
+        c = self._chunk
+        idx = self._index.get(channel_id)
+        if idx is None:
+            idx = self._index[channel_id] = []
+        idx.append(log_time)
+        idx.append(len(c))
+        c += _MSG.pack(0x05, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, publish_time)
+        c += data
+        if self._t0 < 0 or log_time < self._t0:
+            self._t0 = log_time
+        if log_time > self._t1:
+            self._t1 = log_time
+        self._counts[channel_id] += 1
+        self._n += 1
+        if len(c) >= self.chunk_size:
+            self.flush_chunk()
+
+    def flush_chunk(self) -> None:
+        """Write the current chunk and its message indexes (makes them durable on disk)."""
+        if not self._chunk:
+            return
+        raw = bytes(self._chunk)
+        comp, name = (self._zstd.compress(raw), "zstd") if self._zstd is not None else (raw, "")
+        chunk_start = self._pos
+        body = (_U64.pack(self._t0) + _U64.pack(self._t1) + _U64.pack(len(raw)) + _U32.pack(0)
+                + _s(name) + _U64.pack(len(comp)) + comp)
+        self._write(_record(0x06, body))
+        chunk_len = self._pos - chunk_start
+        idx_start = self._pos
+        offsets = []
+        for cid, vals in self._index.items():
+            off = self._pos
+            pairs = struct.pack(f"<{len(vals)}Q", *vals)
+            self._write(_record(0x07, _U16.pack(cid) + _b32(pairs)))
+            offsets.append(_U16.pack(cid) + _U64.pack(off))
+        idx_len = self._pos - idx_start
+        off_map = b"".join(offsets)
+        self._chunk_indexes.append(_record(0x08, (
+            _U64.pack(self._t0) + _U64.pack(self._t1) + _U64.pack(chunk_start) + _U64.pack(chunk_len)
+            + _U32.pack(len(off_map)) + off_map + _U64.pack(idx_len) + _s(name)
+            + _U64.pack(len(comp)) + _U64.pack(len(raw)))))
+        if self._tmin < 0 or self._t0 < self._tmin:
+            self._tmin = self._t0
+        self._tmax = max(self._tmax, self._t1)
+        self._n_chunks += 1
+        self._chunk = bytearray()
+        self._index = {}
+        self._t0, self._t1 = -1, 0
+        self.f.flush()
+
+    def add_metadata(self, name: str, data: dict[str, str]) -> None:
+        self.flush_chunk()
+        off = self._pos
+        rec = _record(0x0C, _s(name) + _map_ss(data))
+        self._write(rec)
+        self._meta_indexes.append(_record(0x0D, _U64.pack(off) + _U64.pack(len(rec)) + _s(name)))
+        self._n_meta += 1
+
+    def finish(self) -> None:
+        self.flush_chunk()
+        self._write(_record(0x0F, _U32.pack(0)))
+        summary_start = self._pos
+        groups: list[tuple[int, int, int]] = []
+
+        def group(op: int, recs: list[bytes]) -> None:
+            if not recs:
+                return
+            start = self._pos
+            for r in recs:
+                self._write(r)
+            groups.append((op, start, self._pos - start))
+
+        group(0x03, self.schemas)
+        group(0x04, self.channels)
+        cmap = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in self._counts.items())
+        stats = _record(0x0B, (
+            _U64.pack(self._n) + _U16.pack(len(self.schemas)) + _U32.pack(len(self.channels))
+            + _U32.pack(0) + _U32.pack(self._n_meta) + _U32.pack(self._n_chunks)
+            + _U64.pack(max(self._tmin, 0)) + _U64.pack(self._tmax) + _U32.pack(len(cmap)) + cmap))
+        group(0x0B, [stats])
+        group(0x08, self._chunk_indexes)
+        group(0x0D, self._meta_indexes)
+        offset_start = self._pos
+        for op, start, length in groups:
+            self._write(_record(0x0E, struct.pack("<BQQ", op, start, length)))
+        self._write(_record(0x02, _U64.pack(summary_start) + _U64.pack(offset_start) + _U32.pack(0)))
+        self.f.write(MAGIC)
+        self.f.flush()
