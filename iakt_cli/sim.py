@@ -62,8 +62,10 @@ class Simulation:
         mujoco.mj_forward(self.model, self.data)
         self.tick = 0
 
-    def run(self, duration: float, on_tick: object = None) -> None:
-        """Advance ``duration`` [s]. ``on_tick(sim)`` (optional) is called after every tick."""
+    def run(self, duration: float, on_tick: object = None, until: object = None) -> None:
+        """Advance ``duration`` [s], or less if ``until(sim)`` becomes true after a tick.
+
+        ``on_tick(sim)`` (optional) is called after every tick."""
         m, d = self.model, self.data
         for h in self.hooks:
             h.initialize(self)
@@ -82,3 +84,5 @@ class Simulation:
                 h.after_step(self)
             if on_tick is not None:
                 on_tick(self)  # type: ignore[operator]
+            if until is not None and until(self):  # type: ignore[operator]
+                break

@@ -156,8 +156,17 @@ def replay(model_path: Path, out: Path, stiffness: float = 4000.0, fixed_orienta
     lh2 = _TrackHook(robot, track)
     sim = Simulation(cell.scene.model, dt, [dh, robot, lh, lh2])
     sim.reset(q0)
+    # run until the DMP's own clock has covered tau (a held phase delays the end), plus the
+    # settle time; at most 3 tau in all
+    done_at: list[float] = []
+
+    def finished(s: Simulation) -> bool:
+        if not done_at and dh.runner.t_phase >= dmp.tau:
+            done_at.append(s.t)
+        return bool(done_at) and s.t >= done_at[0] + settle
+
     try:
-        sim.run(dmp.tau + settle)
+        sim.run(3.0 * dmp.tau + settle, until=finished)
     except BaseException as exc:
         log.close(False, f"{exc.__class__.__name__}: {exc}", sim.t)
         raise

@@ -1,0 +1,141 @@
+"""The command line: one-line errors with exit 2 on bad input; recorded CSV data end to end."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from iakt_cli.logs import read_demo
+
+
+def write_demo_csv(path: Path, n: int, warp: float, seed: int, extra: bool = True) -> Path:
+    """A recorded demonstration: a square-like loop with a force column, time-warped."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 0.002
+    s = np.linspace(0.0, 1.0, n) ** warp
+    x = 0.55 + 0.05 * np.cos(2 * np.pi * s)
+    y = 0.05 * np.sin(2 * np.pi * s)
+    z = np.full(n, 0.0022)
+    fz = 2.0 + 0.5 * np.sin(4 * np.pi * s) + 0.01 * rng.normal(size=n)
+    cols = {"t": t, "x": x, "y": y, "z": z, "qw": np.zeros(n), "qx": np.zeros(n),
+            "qy": np.ones(n), "qz": np.zeros(n), "fx": np.zeros(n), "fy": np.zeros(n), "fz": fz}
+    if extra:
+        cols["operator_note"] = np.arange(n, dtype=float)
+    import pandas as pd
+
+    pd.DataFrame(cols).to_csv(path, index=False, float_format="%.17g")
+    return path
+
+
+def one_line_error(code: int, err: str, expect: str) -> None:
+    assert code == 2, err
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err and expect in lines[0], err
+
+
+@pytest.mark.parametrize(
+    "args,expect",
+    [
+        (["teach", "--mode", "fly"], "valid choices: gravity, vtd"),
+        (["teach", "--demos", "0"], "demos must be >= 1"),
+        (["teach", "--demos", "two"], "--demos"),
+        (["teach", "--demonstrator", "robot"], "valid choices: expert, novice"),
+        (["teach", "--grasp", "elbow"], "valid choices: tool, wrist"),
+        (["teach", "--path", "/nonexistent/path.csv"], "no such file"),
+        (["teach", "--rate", "300"], "not a whole multiple"),
+        (["nonsense"], "No such command"),
+    ],
+)
+def test_teach_bad_input(cli, args, expect, tmp_path):
+    code, _, err = cli(*args, "--out", str(tmp_path / "o")) if args[0] == "teach" else cli(*args)
+    one_line_error(code, err, expect)
+
+
+def test_teach_bad_path_files(cli, tmp_path):
+    (tmp_path / "cols.csv").write_text("t,x,y\n0,0.6,0\n1,0.6,0.01\n")
+    one_line_error(*cli("teach", "--path", str(tmp_path / "cols.csv"))[::2], "missing column")
+    (tmp_path / "junk.csv").write_text("t,x,y,z\n0,a,b,c\n1,2,3,4\n")
+    one_line_error(*cli("teach", "--path", str(tmp_path / "junk.csv"))[::2], "non-numeric")
+    (tmp_path / "far.csv").write_text("t,x,y,z\n0,0.6,-0.05,0.0022\n1,1.5,-0.05,0.0022\n")
+    one_line_error(*cli("teach", "--path", str(tmp_path / "far.csv"))[::2], "outside the workspace")
+    (tmp_path / "air.csv").write_text("t,x,y,z\n0,0.6,-0.05,0.0022\n1,0.6,-0.02,0.1\n")
+    one_line_error(*cli("teach", "--path", str(tmp_path / "air.csv"))[::2], "off the paper surface")
+    (tmp_path / "back.csv").write_text("t,x,y,z\n0,0.6,-0.05,0.0022\n0,0.6,-0.04,0.0022\n")
+    one_line_error(*cli("teach", "--path", str(tmp_path / "back.csv"))[::2], "increase strictly")
+
+
+def test_recorded_csv_align_learn_replay(cli, tmp_path):
+    files = [write_demo_csv(tmp_path / f"d{i}.csv", n, w, i) for i, (n, w) in
+             enumerate([(900, 1.2), (1000, 0.9), (950, 1.0)])]
+    out = tmp_path / "aligned"
+    code, stdout, err = cli("align", *map(str, files), "--out", str(out), "--json")
+    assert code == 0, err
+    report = json.loads(stdout)
+    for row in report["demos"][:2]:
+        assert row["distance_after"] <= row["dtw_distance"] + 1e-12
+    for f in files:  # round trip: every column, same reference length
+        a = read_demo(out / f.name)
+        src = read_demo(f)
+        assert a.columns == ["x", "y", "z"] + [c for c in src.columns if c not in "xyz"]
+        assert len(a.t) == 950
+    ref = read_demo(out / "d2.csv")
+    np.testing.assert_array_equal(ref.values, read_demo(files[2]).values)
+    model = tmp_path / "model.json"
+    code, _, err = cli("learn", *map(str, files), "--out", str(model), "--n-weights", "100")
+    assert code == 0, err
+    m = json.loads(model.read_text())
+    assert m["dims"] == ["x", "y", "z", "qw", "qx", "qy", "qz", "fz"] and m["aligned"] is True
+    assert [s["path"] for s in m["sources"]] == list(map(str, files))
+    code, _, err = cli("replay", str(model), "--open-loop", "--out", str(tmp_path / "roll.csv"))
+    assert code == 0, err
+    roll = read_demo(tmp_path / "roll.csv")
+    assert "phase" in roll.columns and len(roll.t) == 950
+
+
+def test_align_failures_write_nothing(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    b = write_demo_csv(tmp_path / "b.csv", 300, 1.0, 1, extra=False)
+    out = tmp_path / "out"
+    one_line_error(*cli("align", str(a), str(b), "--out", str(out))[::2], "columns")
+    assert not out.exists()
+    (tmp_path / "bad.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
+    one_line_error(*cli("align", str(a), str(tmp_path / "bad.mcap"), "--out", str(out))[::2],
+                   "bad.mcap")
+    one_line_error(*cli("align", str(a), "--out", str(out))[::2], "at least 2")
+    one_line_error(*cli("align", str(a), str(a), "--reference", "7", "--out", str(out))[::2],
+                   "out of range")
+    assert not out.exists()
+    single = tmp_path / "single.csv"
+    single.write_text("t,x,y,z\n0,1,2,3\n")
+    one_line_error(*cli("align", str(a), str(single), "--out", str(out))[::2], "at least 2")
+
+
+def test_learn_and_replay_bad_input(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 120, 1.0, 0)
+    one_line_error(*cli("learn", str(a), "--out", str(tmp_path / "m.json"))[::2], "fewer than")
+    one_line_error(*cli("learn", str(a), "--out", str(tmp_path / "m.json"), "--dims", "x,w")[::2],
+                   "valid choices")
+    model = tmp_path / "m.json"
+    assert cli("learn", str(a), "--out", str(model), "--n-weights", "50")[0] == 0
+    obj = json.loads(model.read_text())
+    bad = tmp_path / "bad.json"
+    for mutate, expect in [
+        (lambda o: o.update(version=99), "unknown model version"),
+        (lambda o: o.pop("weights"), "missing weights"),
+        (lambda o: o.update(weights=[[1.0]]), "weights has shape"),
+        (lambda o: o.update(format="other"), "not an iakt DMP model"),
+    ]:
+        o = json.loads(json.dumps(obj))
+        mutate(o)
+        bad.write_text(json.dumps(o))
+        one_line_error(*cli("replay", str(bad), "--open-loop", "--out", str(tmp_path / "r.csv"))[::2],
+                       expect)
+    bad.write_text('{"format": "iakt.dmp", "vers')
+    one_line_error(*cli("replay", str(bad), "--out", str(tmp_path / "r.mcap"))[::2], "not a JSON")
+    one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.mcap"), "--task", "x")[::2],
+                   "valid choices: square, planing")
+    one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.txt"))[::2], ".mcap")

@@ -1,0 +1,103 @@
+"""MCAP writing and reading (against the official mcap reader), CSV round trips, bad files."""
+
+from __future__ import annotations
+
+import io
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import NonSeekingReader, SeekingReader
+
+from iakt_cli.errors import InputFileError
+from iakt_cli.logs import TOPICS, Demo, McapLog, read_demo, write_csv
+from iakt_cli.mcap_writer import FastMcapWriter
+
+
+def test_fast_writer_reads_back_with_official_reader_seeking_and_streaming():
+    buf = io.BytesIO()
+    w = FastMcapWriter(buf, chunk_size=1000)
+    sid = w.register_schema("s", "jsonschema", b"{}")
+    a = w.register_channel("/a", "json", sid)
+    b = w.register_channel("/b", "json", sid)
+    sent = []
+    for i in range(500):
+        ch = a if i % 3 else b
+        data = json.dumps({"i": i}).encode()
+        w.add_message(ch, 1000 * i, data, 1000 * i, i)
+        sent.append((ch, 1000 * i, data))
+    w.add_metadata("meta", {"k": "v"})
+    w.finish()
+    raw = buf.getvalue()
+    for Reader in (SeekingReader, NonSeekingReader):
+        r = Reader(io.BytesIO(raw))
+        got = [(c.id, m.log_time, m.data) for _, c, m in r.iter_messages()]
+        assert got == sent
+    r = SeekingReader(io.BytesIO(raw))
+    s = r.get_summary()
+    assert s.statistics.message_count == 500
+    assert s.statistics.channel_message_counts == {a: 333, b: 167}
+    assert len(s.chunk_indexes) > 1
+    assert [(m.name, m.metadata) for m in r.iter_metadata()] == [("meta", {"k": "v"})]
+    # time-range query through the chunk and message indexes
+    part = [m.log_time for _, _, m in r.iter_messages(topics=["/b"], starting_at=30000, ending_before=60000)]
+    assert part == [t for c, t, _ in sent if c == b and 30000 <= t < 60000]
+
+
+def test_incomplete_log_is_valid_and_named_incomplete(tmp_path):
+    log = McapLog(tmp_path / "demo_01.mcap", {"seed": 3}, ["/tcp/pose"])
+    for i in range(10):
+        log.pose("/tcp/pose", i * 1_000_000, np.array([0.1 * i, 0, 0]), np.array([1.0, 0, 0, 0]))
+    path = log.close(False, "interrupted", 0.009)
+    assert path.name == "demo_01.incomplete.mcap"
+    assert not (tmp_path / "demo_01.mcap").exists() and not list(tmp_path.glob("*.part"))
+    d = read_demo(path)
+    assert d.metadata["status.complete"] == "false" and d.metadata["status.reason"] == "interrupted"
+    np.testing.assert_allclose(d.positions[:, 0], 0.1 * np.arange(10))
+
+
+def test_csv_round_trip_keeps_columns_and_precision(tmp_path):
+    rng = np.random.default_rng(0)
+    cols = ["x", "y", "z", "qw", "qx", "qy", "qz", "fx", "fy", "fz", "extra"]
+    V = rng.normal(size=(50, len(cols)))
+    d = Demo("mem", np.cumsum(rng.uniform(0.001, 0.002, 50)), cols, V)
+    write_csv(tmp_path / "a.csv", d)
+    e = read_demo(tmp_path / "a.csv")
+    assert e.columns == cols
+    np.testing.assert_array_equal(e.values, V)
+    np.testing.assert_array_equal(e.t, d.t)
+
+
+def test_bad_files_give_named_errors(tmp_path):
+    with pytest.raises(InputFileError, match="no such file"):
+        read_demo(tmp_path / "nope.mcap")
+    (tmp_path / "t.txt").write_text("x")
+    with pytest.raises(InputFileError, match="unknown file type"):
+        read_demo(tmp_path / "t.txt")
+    (tmp_path / "m.csv").write_text("t,x,y\n0,1,2\n1,2,3\n")
+    with pytest.raises(InputFileError, match="missing column"):
+        read_demo(tmp_path / "m.csv")
+    (tmp_path / "n.csv").write_text("t,x,y,z\n0,1,2,nan\n1,2,3,4\n")
+    with pytest.raises(InputFileError, match="NaN"):
+        read_demo(tmp_path / "n.csv")
+    log = McapLog(tmp_path / "ok.mcap", {}, ["/tcp/pose", "/ft/wrench"])
+    for i in range(2000):
+        log.pose("/tcp/pose", i, np.array([i * 1e-3, 0, 0]), np.array([1.0, 0, 0, 0]))
+    log.close(True)
+    raw = (tmp_path / "ok.mcap").read_bytes()
+    (tmp_path / "trunc.mcap").write_bytes(raw[: len(raw) // 2])
+    with pytest.raises(InputFileError, match="trunc.mcap"):
+        read_demo(tmp_path / "trunc.mcap")
+    log = McapLog(tmp_path / "nopose.mcap", {}, ["/ft/wrench"])
+    log.wrench("/ft/wrench", 0, np.zeros(6))
+    log.close(True)
+    with pytest.raises(InputFileError, match="/tcp/pose"):
+        read_demo(tmp_path / "nopose.mcap")
+
+
+def test_topic_contract_schemas_are_json_schemas():
+    from iakt_cli.logs import SCHEMAS
+
+    for topic, schema in TOPICS.items():
+        assert topic.startswith("/")
+        assert SCHEMAS[schema]["type"] == "object"
