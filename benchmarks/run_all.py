@@ -1,0 +1,18 @@
+"""``make bench``: every benchmark, each printing its ratio against the named peer in the same run."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import bench_dmp  # noqa: E402
+import bench_dtw  # noqa: E402
+import bench_teach  # noqa: E402
+
+if __name__ == "__main__":
+    for name, mod in (("teach", bench_teach), ("dtw", bench_dtw), ("dmp", bench_dmp)):
+        print(f"== {name} ==")
+        mod.main()
+        print()
