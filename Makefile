@@ -26,6 +26,9 @@ bench: install
 
 demo: install
 	$(VENV)/bin/iakt teach --mode vtd --demos 3 --demonstrator expert --seed 1 --out runs/demo
+	$(VENV)/bin/iakt align runs/demo/demo_01.mcap runs/demo/demo_02.mcap runs/demo/demo_03.mcap --out runs/demo/aligned
+	$(VENV)/bin/iakt learn runs/demo/demo_01.mcap runs/demo/demo_02.mcap runs/demo/demo_03.mcap --out runs/demo/model.json
+	$(VENV)/bin/iakt replay runs/demo/model.json --stiffness 4000 --out runs/demo/replay.mcap
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
