@@ -38,7 +38,7 @@ def _fmt(v: Any, nd: int = 2) -> str:
 
 @app.command()
 def teach(
-    mode: Annotated[str, typer.Option(help="gravity | vtd")] = "vtd",
+    mode: Annotated[str, typer.Option(help="gravity | vtd | iakt")] = "vtd",
     demos: Annotated[int, typer.Option(help="number of demonstrations (>= 1)")] = 1,
     demonstrator: Annotated[str, typer.Option(help="expert | novice")] = "expert",
     participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
@@ -46,22 +46,26 @@ def teach(
     path: Annotated[Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")] = None,
     seed: Annotated[int, typer.Option(help="random seed (>= 0)")] = 0,
     rate: Annotated[float | None, typer.Option(help="control rate [Hz], a divisor of 1000")] = None,
+    schedule: Annotated[str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")] = None,
+    learn: Annotated[bool, typer.Option("--learn", help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m")] = False,
     config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
-    from iakt_cli.config import load_teach_config
+    from iakt_cli.config import load_teach_config, parse_schedule
+    from iakt_cli.experiments.iakt import run_iakt
     from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
 
     cfg = load_teach_config(config, {
         "mode": mode, "demos": demos, "seed": seed, "path": None if path is None else str(path),
+        "schedule": None if schedule is None else parse_schedule(schedule), "learn": learn or None,
         "human.demonstrator": demonstrator, "human.participant": participant, "human.grasp": grasp,
         "sim.control_rate": rate,
     })
     session = prepare_teach(cfg)
     table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
-    for c in ("demo", "duration [s]", "mean dist [mm]", "max dist [mm]", "peak F_h [N]",
-              "mean F_h [N]", "work [J]"):
+    for c in ("demo", "k_xy [N/m]", "duration [s]", "mean dist [mm]", "max dist [mm]",
+              "peak F_h [N]", "mean F_h [N]", "work [J]"):
         table.add_column(c, justify="right")
     with Progress(TextColumn("{task.description}"), BarColumn(), TimeRemainingColumn(),
                   console=err_console, transient=True) as prog:
@@ -73,12 +77,20 @@ def teach(
                             completed=((i - 1) + min(t / total, 1.0)) / cfg.demos)
 
         def on_demo(st: DemoStats) -> None:
-            table.add_row(str(st.index), _fmt(st.duration), _fmt(st.template_mean_mm),
+            k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
+            table.add_row(str(st.index), k, _fmt(st.duration), _fmt(st.template_mean_mm),
                           _fmt(st.template_max_mm), _fmt(st.human_force_peak),
                           _fmt(st.human_force_mean), _fmt(st.human_work_positive))
 
-        run_teach(cfg, out, sys.argv, on_progress, on_demo, session)
+        if cfg.mode == "iakt" or cfg.learn:
+            summary = run_iakt(cfg, out, sys.argv, on_progress, on_demo, session)
+        else:
+            summary = run_teach(cfg, out, sys.argv, on_progress, on_demo, session)
     out_console.print(table)
+    rep = summary.get("replication")
+    if rep:
+        out_console.print(f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
+                          f"max {rep['template_max_mm']:.2f} mm; tracking RMSE {rep['tracking_rmse_mm']:.2f} mm")
     out_console.print(f"logs and summary.json in {out}")
 
 
@@ -155,6 +167,52 @@ def replay(
                                        "template_mean_mm", "template_max_mm")))
     out_console.print(t)
     out_console.print(f"log: {info['out']}")
+
+
+@app.command()
+def evaluate(
+    logs: Annotated[list[Path] | None, typer.Argument(help="logs: .mcap or .csv")] = None,
+    template: Annotated[str, typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'")] = "square",
+    reference: Annotated[Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW)")] = None,
+    group: Annotated[list[str] | None, typer.Option(help="NAME=GLOB; give two to compare them")] = None,
+    paired: Annotated[bool | None, typer.Option("--paired/--unpaired", help="force the pairing (default: from the logs' seed/participant)")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
+    csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
+) -> None:
+    """The papers' metrics: template distance, RMSE after temporal alignment, group tests."""
+    from iakt_cli.experiments import evaluate as ev
+
+    res = ev.evaluate(list(logs or []), template, reference, group, paired)
+    if csv is not None:
+        ev.to_csv(res, csv)
+    if as_json:
+        print(ev.dumps(res))
+        return
+    t = Table(title="iakt evaluate — template distance [mm] (tip in contact)")
+    for c in ("log", "mean", "sd", "max", "samples"):
+        t.add_column(c, justify="right")
+    for r in res["logs"]:
+        d = r["template_distance_mm"]
+        t.add_row(r["path"], _fmt(d["mean"]), _fmt(d["sd"]), _fmt(d["max"]), str(d["n"]))
+    out_console.print(t)
+    s = res["summary"]["template_distance_mm"]
+    out_console.print(f"over {s['n']} log(s): {s['mean']:.2f} ± {s['sd']:.2f} mm")
+    if reference is not None:
+        r = Table(title=f"RMSE against {reference}")
+        for c in ("log", "metric", "aligned (DTW)", "unaligned"):
+            r.add_column(c, justify="right")
+        for row in res["logs"]:
+            for k, v in row["rmse"]["aligned"].items():
+                r.add_row(row["path"], k, f"{v:.4g}", f"{row['rmse']['unaligned'].get(k, float('nan')):.4g}")
+        out_console.print(r)
+    if "groups" in res:
+        g = res["groups"]
+        for n, v in g.items():
+            if n != "test":
+                out_console.print(f"group {n}: {v['mean']:.2f} ± {v['sd']:.2f} mm (n = {v['n']})")
+        tt = g["test"]
+        out_console.print(f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
+                          f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}")
 
 
 def _fail(message: str, code: int) -> None:

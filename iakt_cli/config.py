@@ -10,7 +10,7 @@ from typing import Any
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
 
-MODES = ("gravity", "vtd")
+MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
 DEMONSTRATORS = ("expert", "novice")
 
@@ -51,6 +51,8 @@ class TeachConfig:
     demos: int = 1
     seed: int = 0
     path: str | None = None
+    schedule: tuple[float, ...] | None = None  # stiffness [N/m] of demonstrations 2..N (iakt)
+    learn: bool = False  # gravity/vtd: batch-learn one DMP from all demos and replicate it
     sim: SimConfig = field(default_factory=SimConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
 
@@ -61,9 +63,40 @@ class TeachConfig:
             raise ConfigError(f"teach.demos must be >= 1, got {self.demos}")
         if self.seed < 0:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
+        if self.schedule is not None:
+            if self.mode != "iakt":
+                raise ConfigError("teach.schedule applies to mode 'iakt' only")
+            if len(self.schedule) != self.demos - 1:
+                raise ConfigError(f"teach.schedule has {len(self.schedule)} value(s) but {self.demos} "
+                                  f"demonstrations need {self.demos - 1} (one per assisted demonstration)")
+            if any(not (0 < k <= 5000) for k in self.schedule):
+                raise ConfigError(f"teach.schedule values must be in (0, 5000] N/m, got {list(self.schedule)}")
+        if self.mode == "iakt" and self.schedule is None and 2.0 ** (self.demos - 1) * 100 > 5000:
+            raise ConfigError(f"the default schedule 2^(i-1) 100 N/m reaches {2 ** (self.demos - 1) * 100:.0f} N/m "
+                              f"at demonstration {self.demos}, beyond the LWR4+'s 5000 N/m; use at most "
+                              "6 demonstrations or give --schedule")
+        if self.mode == "iakt" and self.demos < 2:
+            raise ConfigError("mode 'iakt' needs --demos >= 2 (one free demonstration, then assisted ones)")
+        if self.learn and self.mode == "iakt":
+            raise ConfigError("--learn applies to gravity and vtd (mode iakt always learns)")
+        if self.learn and self.path is not None:
+            raise ConfigError("--learn teaches the square; it cannot be combined with --path")
+        if self.mode == "iakt" and self.path is not None:
+            raise ConfigError("mode 'iakt' teaches the square; --path applies to gravity and vtd")
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+
+def parse_schedule(text: str) -> tuple[float, ...]:
+    """``"200,400,800"`` -> ``(200.0, 400.0, 800.0)``; :class:`ConfigError` on anything else."""
+    try:
+        vals = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise ConfigError(f"--schedule must be comma-separated numbers in N/m, got {text!r}") from None
+    if not vals:
+        raise ConfigError("--schedule is empty")
+    return vals
 
 
 def _section(cls: type, data: dict[str, Any], name: str) -> Any:

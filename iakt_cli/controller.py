@@ -179,7 +179,7 @@ class CartesianImpedance:
     def initialize(self, data: mujoco.MjData) -> None:
         """Lock the current pose as the desired pose (start of a demonstration)."""
         self.x_des = data.site_xpos[self.site].copy()
-        self.R_des = np.ascontiguousarray(data.site_xmat[self.site].reshape(3, 3))
+        self.R_des = data.site_xmat[self.site].reshape(3, 3).copy()  # a copy, not a live view
         self._n = 0
         self.F_filt[:] = 0.0
 

@@ -32,3 +32,21 @@ def template_distance(P: NDArray[np.float64], corners: NDArray[np.float64]) -> d
         return {"mean": float("nan"), "sd": float("nan"), "max": float("nan"), "n": 0}
     return {"mean": float(d.mean()), "sd": float(d.std(ddof=1)) if d.size > 1 else 0.0,
             "max": float(d.max()), "n": int(d.size)}
+
+
+def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
+    """Root-mean-square of the row-wise Euclidean distance between ``A, B: (n, d)``."""
+    return float(np.sqrt(np.mean(np.sum((A - B) ** 2, axis=1))))
+
+
+def quat_angle(Q1: NDArray[np.float64], Q2: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant)."""
+    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / (
+        np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1))
+    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
+
+
+def resample_by_time(t_src: NDArray[np.float64], V: NDArray[np.float64],
+                     t_dst: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Linear interpolation of ``V (n, c)`` from ``t_src`` onto ``t_dst`` (held at the ends)."""
+    return np.column_stack([np.interp(t_dst, t_src, V[:, j]) for j in range(V.shape[1])])

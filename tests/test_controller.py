@@ -101,15 +101,17 @@ def test_vtd_accelerates_one_plus_alpha_times_more(axis):
     tool accelerates (1 + alpha) times faster than in gravity compensation.
 
     Joint friction is switched off here: it is an additive force, not inertia, and with it the
-    ratio of a 10 N push is (3.5 F - f) / (F - f), 3.9-5 for the 2-3 N of residual friction."""
+    ratio of a push F is (3.5 F - f) / (F - f), far above 3.5 for pushes of a few newtons. The
+    acceleration is fitted over 0.3 s of a gentle 2 N push: in the first tens of milliseconds the
+    tool swings about the wrist against the orientation lock, which has not engaged yet."""
     cell = make_workcell(0.0, "tool")
     cell.scene.model.dof_frictionloss[:] = 0.0
     q0 = q_in_air(cell, 0.08)
     F = np.zeros(3)
-    F[axis] = 10.0
-    xg, _, _ = run(cell, "gravity", [ForceAt(cell, F, at="grasp")], 0.035, q0)
-    xv, _, _ = run(cell, "vtd", [ForceAt(cell, F, at="grasp")], 0.035, q0)
-    ratio = accel_along(xv, axis, 0.01, 0.03) / accel_along(xg, axis, 0.01, 0.03)
+    F[axis] = 2.0
+    xg, _, _ = run(cell, "gravity", [ForceAt(cell, F, at="grasp")], 0.3, q0)
+    xv, _, _ = run(cell, "vtd", [ForceAt(cell, F, at="grasp")], 0.3, q0)
+    ratio = accel_along(xv, axis, 0.0, 0.299) / accel_along(xg, axis, 0.0, 0.299)
     assert ratio == pytest.approx(1.0 + ALPHA, rel=0.2), ratio
 
 
@@ -189,3 +191,37 @@ def test_vtd_raises_z_stiffness_in_contact(cell):
     assert contact[50:].all()
     np.testing.assert_array_equal(kz[contact], 2000.0)
     assert all(kx == 0.0 for _, _, kx in ks)
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_static_rotational_stiffness(axis):
+    """A torque T about a world axis turns the locked tool by T / k_rot (friction switched off:
+    the claim is about the controller's stiffness)."""
+    cell = make_workcell(0.0, "tool")
+    cell.scene.model.dof_frictionloss[:] = 0.0
+    q0 = q_in_air(cell, 0.08)
+    k_rot, T = 300.0, 9.0
+
+    class Torque(Hook):
+        def before_step(self, sim):
+            tool = sim.model.body("tool").id
+            sim.data.xfrc_applied[tool, :] = 0.0
+            if sim.t >= 0.1:
+                sim.data.xfrc_applied[tool, 3 + axis] = T
+
+    cfg = ControllerConfig(mode="impedance", stiffness=(4000.0,) * 3 + (k_rot,) * 3)
+    ctrl = controller_for(cell, cfg, 0.0)
+    robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, None, noise=False))
+    Rs = []
+
+    class R(Hook):
+        def after_step(self, sim):
+            Rs.append(sim.data.site_xmat[cell.tcp].reshape(3, 3).copy())
+
+    sim = Simulation(cell.scene.model, 0.001, [Torque(), robot, R()])
+    sim.reset(q0)
+    sim.run(2.0)
+    from iakt_cli.robot.kinematics import orientation_error
+
+    rot = -orientation_error(Rs[0], Rs[-1])  # rotation from start to end, world frame
+    assert rot[axis] == pytest.approx(T / k_rot, rel=0.05), rot

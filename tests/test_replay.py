@@ -73,6 +73,12 @@ def test_replay_at_4000_follows_the_model_within_the_controller_lag(square_model
     v = np.linalg.norm(np.gradient(des[:, :2], 0.001, axis=0), axis=1)
     a = np.linalg.norm(np.gradient(np.gradient(des[:, :2], 0.001, axis=0), 0.001, axis=0), axis=1)
     lag = (2 * 0.7 * np.sqrt(k * m) * v + m * a + f) / k
+    # the error at t comes from the recent motion: bound it by the largest lag of the last
+    # 2 D / k = 2.8 sqrt(m / k) s (two damping time constants)
+    from scipy.ndimage import maximum_filter1d
+
+    w = int(2.8 * np.sqrt(m / k) / 0.001)
+    lag = maximum_filter1d(lag, size=w, origin=(w - 1) // 2)
     print(f"in-plane tracking error: rmse {np.sqrt(np.mean(err**2)) * 1e3:.2f} mm, "
           f"max {err.max() * 1e3:.2f} mm (lag bound max {lag.max() * 1e3:.2f} mm); "
           f"template distance {info['template_mean_mm']:.2f} mm")

@@ -50,8 +50,8 @@ TASKS = ("square", "planing")
 class DMPHook(Hook):
     """Steps the DMP each tick and sets the controller's desired pose, stiffness and force."""
 
-    def __init__(self, dmp: DMP, robot: RobotHook, dt: float, stiffness: float, fixed: bool,
-                 coupling: bool = True) -> None:
+    def __init__(self, dmp: DMP, robot: RobotHook, dt: float, stiffness: float | np.ndarray,
+                 fixed: bool, coupling: bool = True) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
         d = list(dmp.dims)
@@ -59,7 +59,8 @@ class DMPHook(Hook):
         self.iq = [d.index(c) for c in ("qw", "qx", "qy", "qz")] if "qw" in d and not fixed else None
         self.ifz = d.index("fz") if "fz" in d else None
         rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
-        self.k = np.array([stiffness] * 3 + list(rot))
+        lin = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (3,))
+        self.k = np.concatenate([lin, rot])
         self.coupling = coupling
         self.C_c = 0.0
         self.y = dmp.y0.copy()

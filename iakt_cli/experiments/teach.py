@@ -49,7 +49,8 @@ class DemoStats:
     human_force_mean: float
     human_work: float  # [J] net mechanical work of the hand on the tool
     human_work_positive: float  # [J]
-    felt_mass: float  # [kg] the inertia the hand felt (internal-model input)
+    felt_mass: float | None  # [kg] the inertia the hand felt (internal-model input)
+    stiffness: list[float] | None = None  # [N/m] commanded translational stiffness (assisted)
 
     def row(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -110,19 +111,29 @@ def demo_metadata(cfg: TeachConfig, human: HumanParams, cell: Workcell, index: i
 def run_demo(cell: Workcell, hand: SimulatedHand, ctrl_cfg: ControllerConfig, plan: Plan,
              out: Path | None, metadata: dict[str, Any], cfg: TeachConfig, rng: np.random.Generator,
              index: int, on_tick: Callable[[float], None] | None = None,
-             extra_hooks: list[Any] | None = None) -> tuple[DemoStats, Path | None]:
-    """One demonstration. The log is finished (complete or not) whatever happens."""
+             extra_hooks: list[Any] | None = None, duration: float | None = None,
+             recorder: Recorder | None = None) -> tuple[DemoStats, Path | None]:
+    """One demonstration. The log is finished (complete or not) whatever happens.
+
+    ``extra_hooks`` run between the robot hook and the logger, or, when they have an attribute
+    ``first = True``, before the hand and the robot (e.g. a DMP setting the desired pose);
+    ``duration`` overrides the plan's."""
     hm = hand.p.hand_mass
     ctrl = controller_for(cell, ctrl_cfg, hm)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
     hh = HandHook(cell, hand, hm)
-    rec = Recorder()
+    rec = Recorder() if recorder is None else recorder
     log = McapLog(out, metadata) if out is not None else None
-    lh = LogHook(cell, log, robot, hh, cfg.mode, cfg.sim.tf_rate, rec)
-    hooks = [hh, robot, *(extra_hooks or []), lh]
+    lh = LogHook(cell, log, robot, hh, ctrl_cfg.mode if cfg.mode == "iakt" else cfg.mode,
+                 cfg.sim.tf_rate, rec)
+    extra = list(extra_hooks or [])
+    first = [h for h in extra if getattr(h, "first", False)]
+    for h in first:
+        h.bind(robot)
+    hooks = [*first, hh, robot, *[h for h in extra if not getattr(h, "first", False)], lh]
     sim = Simulation(cell.scene.model, 1.0 / cfg.sim.control_rate, hooks)
     sim.reset(cell.q_start)
-    duration = plan.duration + cfg.sim.settle_time
+    duration = (plan.duration if duration is None else duration) + cfg.sim.settle_time
     cb = (lambda s: on_tick(s.t)) if on_tick is not None else None
     try:
         sim.run(duration, cb)

@@ -19,6 +19,14 @@ Force applied at the grasp point each control step (world frame) [N]::
 - The hand's own weight is carried by the human (an upward force ``-m_h g`` on the hand body);
   its inertia rides with the tool.
 
+When the robot moves on its own (an assisted IAKT demonstration) the hand *follows* instead of
+running on a clock: its target is the point of its intended path nearest to the tool, on the
+stroke it believes the tool is on (:func:`iakt_cli.human.plans.follow_target`), moving with the
+tool's progress along that stroke, led by how far the person's own pace goes in one visual delay
+(anticipation, est.; never past the stroke's end). The person thus lets the robot set the pace,
+helps it along where it stalls (friction), and corrects where it deviates from the path they
+intend. No inertial feedforward is used then (the person does not drive the motion).
+
 Nothing here knows the outcome: what is drawn is what this force and the robot produce.
 """
 
@@ -29,7 +37,7 @@ import math
 import numba
 import numpy as np
 
-from iakt_cli.human.plans import Plan, nearest_on_polyline, square_plan
+from iakt_cli.human.plans import Plan, follow_target, nearest_on_polyline, square_plan
 from iakt_cli.human.profiles import HumanParams
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
@@ -76,9 +84,11 @@ class SimulatedHand:
         self.plan: Plan | None = None
         self.z_surface = 0.0  # [m] height of the tip centre when it touches the paper
         self._rho = float(np.exp(-2 * np.pi * NOISE_BANDWIDTH * control_dt))
+        self.follow = False  # True: follow the robot's progress (assisted demonstration)
         self.reset_state()
 
     def reset_state(self) -> None:
+        self._seg = 0
         self._n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
         self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw
         self._k = 0
@@ -114,7 +124,19 @@ class SimulatedHand:
         """Hand force ``(3,)`` [N] on the grasp point at time ``t`` (without weight support)."""
         assert self.plan is not None
         p = self.p
-        pd, vd, ad = self.plan.sample(t)
+        if self.follow:
+            self._seg, q, u = follow_target(self.plan.knots, self._seg, tip)
+            k = self._seg
+            pace = float(np.linalg.norm(self.plan.knots[k + 1] - self.plan.knots[k])) / max(
+                float(self.plan.t_end[k] - self.plan.t_start[k]), 1e-6)
+            to_end = float(u @ (self.plan.knots[k + 1] - q))
+            pd = q + min(pace * p.visual_delay, max(to_end, 0.0)) * u
+            vd = (tip_vel @ u) * u
+            ad = np.zeros(3)
+            m_hat = 0.0
+        else:
+            pd, vd, ad = self.plan.sample(t)
+            m_hat = self.m_hat
         # delayed visual correction of the lateral deviation from the intended path
         i = self._k % self._n_delay
         seen = self._seen[i].copy() if self._k >= self._n_delay else tip
@@ -129,7 +151,7 @@ class SimulatedHand:
             self.c[1] -= g * ey
         F, pw, fa, aa = _hand_kernel(
             pd, vd, ad, self.c, tip, tip_vel, tip_acc, p.stiffness, p.damping_ratio_s * p.stiffness,
-            self.m_hat, self.z_surface, p.press_force, p.noise_cv, p.noise_floor, self._rho,
+            m_hat, self.z_surface, p.press_force, p.noise_cv, p.noise_floor, self._rho,
             self._noise, self._acc, self.rng.standard_normal(3), self.dt)
         self._fa += fa
         self._aa += aa
@@ -138,9 +160,12 @@ class SimulatedHand:
         return F
 
     def end_repetition(self) -> float:
-        """Adapt the internal model from what this repetition felt; returns the felt mass."""
+        """Adapt the internal model from what this repetition felt; returns the felt mass.
+
+        Only repetitions where the person drove the tool update the model of its inertia."""
         felt = self._fa / self._aa if self._aa > 1e-12 else self.m_hat
         felt = max(felt, 0.0)
-        self.m_hat += self.p.learning_rate * (felt - self.m_hat)
+        if not self.follow:
+            self.m_hat += self.p.learning_rate * (felt - self.m_hat)
         self.repetition += 1
         return felt

@@ -129,3 +129,37 @@ def recorded_plan(A: NDArray[np.float64]) -> Plan:
     """Plan that follows a recorded path (linear interpolation of the samples, time from 0)."""
     t = A[:, 0] - A[0, 0]
     return Plan(A[:, 1:4].copy(), t, t[1:], "linear")
+
+
+@numba.njit(cache=True)
+def _nearest_on_segment(a: NDArray[np.float64], b: NDArray[np.float64],
+                        p: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+    ab = b - a
+    L2 = ab @ ab
+    s = 0.0 if L2 < 1e-18 else min(1.0, max(0.0, ((p - a) @ ab) / L2))
+    q = a + s * ab
+    return q, (q - p) @ (q - p)
+
+
+@numba.njit(cache=True)
+def follow_target(knots: NDArray[np.float64], seg: int,
+                  p: NDArray[np.float64]) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
+    """Progress along the intended polyline, for a hand that follows a robot moving on its own.
+
+    ``seg`` is the stroke the hand believes the tool is on; it advances (never goes back) as soon
+    as the next stroke is at least as close to the tool as the current one (a robot that rounds
+    a corner moves the person on to the next stroke). Returns the new ``seg``, the nearest point
+    ``q (3,)`` on that stroke and its unit tangent.
+    """
+    last = knots.shape[0] - 2
+    q, d = _nearest_on_segment(knots[seg], knots[seg + 1], p)
+    while seg < last:
+        q2, d2 = _nearest_on_segment(knots[seg + 1], knots[seg + 2], p)
+        if d2 > d:
+            break
+        seg += 1
+        q, d = q2, d2
+    ab = knots[seg + 1] - knots[seg]
+    L = np.sqrt(ab @ ab)
+    u = ab / L if L > 1e-9 else np.zeros(3)
+    return seg, q, u

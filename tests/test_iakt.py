@@ -1,0 +1,77 @@
+"""IAKT end to end: the stiffness schedule and z handling as logged, retention, replication."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from iakt_cli.config import load_teach_config
+from iakt_cli.errors import ConfigError
+from iakt_cli.experiments.iakt import run_iakt, stiffness_schedule
+
+
+def logged_stiffness(path):
+    with open(path, "rb") as fh:
+        ks = [json.loads(m.data)["stiffness"] for _s, _c, m in
+              make_reader(fh).iter_messages(topics=["/controller/state"])]
+    return np.array(ks)
+
+
+def test_default_schedule_is_papers():
+    ks = stiffness_schedule(6, None)
+    np.testing.assert_array_equal([k[0] for k in ks], [200, 400, 800, 1600, 3200])
+    np.testing.assert_array_equal([k[2] for k in ks], [2000, 2000, 2000, 2000, 3200])
+    assert all(k[0] == k[1] for k in ks)
+    with pytest.raises(ConfigError, match="5000"):
+        load_teach_config(None, {"mode": "iakt", "demos": 7})
+    with pytest.raises(ConfigError, match="need 2"):
+        load_teach_config(None, {"mode": "iakt", "demos": 3, "schedule": (200.0,)})
+
+
+@pytest.fixture(scope="module")
+def iakt_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("iakt")
+    cfg = load_teach_config(None, {"mode": "iakt", "demos": 3, "seed": 2})
+    return out, run_iakt(cfg, out, argv=["iakt"])
+
+
+def test_iakt_logs_the_schedule_and_z_handling(iakt_run):
+    out, summary = iakt_run
+    k1 = logged_stiffness(out / "demo_01.mcap")
+    assert np.all(k1[:, :2] == 0.0)  # free demonstration: gravity compensation + VTD
+    assert set(np.unique(k1[:, 2])) <= {0.0, 2000.0}  # z stiff only while in contact
+    for i, k in ((2, 200.0), (3, 400.0)):
+        ki = logged_stiffness(out / f"demo_{i:02d}.mcap")
+        np.testing.assert_array_equal(ki[:, :3], np.tile([k, k, 2000.0], (len(ki), 1)))
+        np.testing.assert_array_equal(ki[:, 3:], np.tile([400.0, 400.0, 300.0], (len(ki), 1)))
+    kr = logged_stiffness(out / "replication.mcap")
+    np.testing.assert_array_equal(kr[:, :3], 4000.0)
+    assert summary["status"] == "complete"
+    assert [r["stiffness"] for r in summary["demos"]] == [[0, 0, 0], [200, 200, 2000], [400, 400, 2000]]
+
+
+def test_iakt_models_retain_the_last_three(iakt_run):
+    out, summary = iakt_run
+    m1 = json.loads((out / "model_after_01.json").read_text())
+    m2 = json.loads((out / "model_after_02.json").read_text())
+    mf = json.loads((out / "model_final.json").read_text())
+    assert [s["path"][-12:] for s in m1["sources"]] == ["demo_01.mcap"] and m1["aligned"] is False
+    assert [s["path"][-12:] for s in m2["sources"]] == ["demo_01.mcap", "demo_02.mcap"]
+    assert [s["path"][-12:] for s in mf["sources"]] == ["demo_01.mcap", "demo_02.mcap", "demo_03.mcap"]
+    assert mf["aligned"] is True and mf["dims"] == ["x", "y", "z"]
+    rep = summary["replication"]
+    assert rep["template_mean_mm"] < 5.0  # it draws the square, whatever the quality
+
+
+def test_schedule_override_and_gravity_batch_learning(tmp_path):
+    cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 3, "schedule": (150.0,)})
+    run_iakt(cfg, tmp_path / "s", argv=["x"])
+    np.testing.assert_array_equal(logged_stiffness(tmp_path / "s/demo_02.mcap")[0, :3], [150, 150, 2000])
+    cfg = load_teach_config(None, {"mode": "gravity", "demos": 2, "seed": 3, "learn": True})
+    s = run_iakt(cfg, tmp_path / "g", argv=["x"])
+    assert all(not r["assisted"] for r in s["demos"])
+    mf = json.loads((tmp_path / "g/model_final.json").read_text())
+    assert len(mf["sources"]) == 2 and (tmp_path / "g/replication.mcap").exists()
