@@ -26,8 +26,10 @@ def demo() -> np.ndarray:
     t = np.arange(0.0, T + DT / 2, DT)
     s = t / T
     mj = 10 * s**3 - 15 * s**4 + 6 * s**5
-    pos = np.stack([0.5 + 0.1 * np.sin(2 * np.pi * s), 0.1 * np.cos(2 * np.pi * s) * mj,
-                    0.2 + 0.05 * mj], axis=1)
+    pos = np.stack(
+        [0.5 + 0.1 * np.sin(2 * np.pi * s), 0.1 * np.cos(2 * np.pi * s) * mj, 0.2 + 0.05 * mj],
+        axis=1,
+    )
     ang = 0.3 * np.sin(np.pi * s)
     quat = np.stack([np.cos(ang / 2), np.sin(ang / 2) * 0.6, np.sin(ang / 2) * 0.8, 0 * s], axis=1)
     fz = (10 * np.sin(np.pi * s) ** 2)[:, None]
@@ -52,9 +54,11 @@ def main() -> None:
     t_roll, (_, Yr, _) = best_of(lambda: rollout(dmp))
     rmse_ours = np.sqrt(np.mean((Yr - Y) ** 2, axis=0))
     print(f"8-D, {T:.0f} s at {1 / DT:.0f} Hz, {NW} basis functions per dimension:")
-    print(f"  iakt               fit {t_fit:.3f} s  rollout {t_roll:.3f} s  total {t_fit + t_roll:.3f} s"
-          f"  RMSE pos {rmse_ours[:3].max() * 1e3:.4f} mm, quat {rmse_ours[3:7].max():.2e}, "
-          f"f_z {rmse_ours[7]:.4f} N")
+    print(
+        f"  iakt               fit {t_fit:.3f} s  rollout {t_roll:.3f} s  total {t_fit + t_roll:.3f} s"
+        f"  RMSE pos {rmse_ours[:3].max() * 1e3:.4f} mm, quat {rmse_ours[3:7].max():.2e}, "
+        f"f_z {rmse_ours[7]:.4f} N"
+    )
     try:
         from movement_primitives.dmp import DMP
     except ImportError as exc:
@@ -62,8 +66,15 @@ def main() -> None:
         return
 
     def mp_fit():
-        m = DMP(n_dims=8, execution_time=T, dt=DT, n_weights_per_dim=NW, int_dt=DT,
-                alpha_y=ALPHA_Z * T, beta_y=ALPHA_Z / 4 * T)
+        m = DMP(
+            n_dims=8,
+            execution_time=T,
+            dt=DT,
+            n_weights_per_dim=NW,
+            int_dt=DT,
+            alpha_y=ALPHA_Z * T,
+            beta_y=ALPHA_Z / 4 * T,
+        )
         m.imitate(t, Y)
         return m
 
@@ -71,12 +82,16 @@ def main() -> None:
     t_mroll, (_, Ym) = best_of(lambda: m.open_loop(step_function="rk4"))
     k = min(len(Ym), len(Y))
     rmse_mp = np.sqrt(np.mean((Ym[:k] - Y[:k]) ** 2, axis=0))
-    print(f"  movement_primitives fit {t_mfit:.3f} s  rollout {t_mroll:.3f} s  total {t_mfit + t_mroll:.3f} s"
-          f"  RMSE pos {rmse_mp[:3].max() * 1e3:.4f} mm, quat {rmse_mp[3:7].max():.2e}, "
-          f"f_z {rmse_mp[7]:.4f} N")
+    print(
+        f"  movement_primitives fit {t_mfit:.3f} s  rollout {t_mroll:.3f} s  total {t_mfit + t_mroll:.3f} s"
+        f"  RMSE pos {rmse_mp[:3].max() * 1e3:.4f} mm, quat {rmse_mp[3:7].max():.2e}, "
+        f"f_z {rmse_mp[7]:.4f} N"
+    )
     ratio = (t_mfit + t_mroll) / (t_fit + t_roll)
-    print(f"  -> iakt is {ratio:.1f}x faster for fit + rollout (target >= 5x at no worse RMSE: "
-          f"{'yes' if rmse_ours.max() <= rmse_mp.max() else 'no'})")
+    print(
+        f"  -> iakt is {ratio:.1f}x faster for fit + rollout (target >= 5x at no worse RMSE: "
+        f"{'yes' if rmse_ours.max() <= rmse_mp.max() else 'no'})"
+    )
 
 
 if __name__ == "__main__":

@@ -71,8 +71,14 @@ def child(which: str, window: float | None, n: int, m: int) -> dict[str, float]:
     elif which == "dtw-python":
         import dtw as dtwpy
 
-        kw = {} if window is None else {"window_type": "sakoechiba",
-                                        "window_args": {"window_size": int(np.ceil(window * max(n, m)))}}
+        kw = (
+            {}
+            if window is None
+            else {
+                "window_type": "sakoechiba",
+                "window_args": {"window_size": int(np.ceil(window * max(n, m)))},
+            }
+        )
         rss0 = _reset_peak()
         t0 = time.perf_counter()
         dist = dtwpy.dtw(A, B, dist_method="cityblock", step_pattern="symmetric1", **kw).distance
@@ -84,8 +90,12 @@ def child(which: str, window: float | None, n: int, m: int) -> dict[str, float]:
 
 
 def run(which: str, window: float | None, n: int = N, m: int = M) -> dict[str, float]:
-    out = subprocess.run([sys.executable, __file__, "--child", which, str(window), str(n), str(m)],
-                         capture_output=True, text=True, check=True)
+    out = subprocess.run(
+        [sys.executable, __file__, "--child", which, str(window), str(n), str(m)],
+        capture_output=True,
+        text=True,
+        check=True,
+    )
     return json.loads(out.stdout)
 
 
@@ -99,18 +109,22 @@ def main() -> None:
         dtai = run("dtaidistance", window)
         rows[label] = (ours, dtai)
         print(f"  {label:9s} iakt L1        {ours['seconds']:.3f} s  {ours['peak_mib'] - idle:6.0f} MiB")
-        print(f"  {label:9s} dtaidistance C {dtai['seconds']:.3f} s  {dtai['peak_mib'] - idle:6.0f} MiB"
-              f"  (Euclidean)  -> iakt is {dtai['seconds'] / ours['seconds']:.2f}x faster"
-              f" (target >= 3x; memory target < 150 MB without band)")
+        print(
+            f"  {label:9s} dtaidistance C {dtai['seconds']:.3f} s  {dtai['peak_mib'] - idle:6.0f} MiB"
+            f"  (Euclidean)  -> iakt is {dtai['seconds'] / ours['seconds']:.2f}x faster"
+            f" (target >= 3x; memory target < 150 MB without band)"
+        )
     n2, m2 = 2000, 1900
     for window in (None, 0.1):
         ours = run("iakt", window, n2, m2)
         ref = run("dtw-python", window, n2, m2)
         same = abs(ours["distance"] - ref["distance"]) <= 1e-9 * abs(ref["distance"])
-        print(f"  {n2} x {m2} {'no band' if window is None else '10 % band'}: dtw-python cityblock "
-              f"{ref['seconds']:.3f} s vs iakt {ours['seconds']:.4f} s -> "
-              f"{ref['seconds'] / ours['seconds']:.0f}x; distances equal: {same} "
-              f"({ours['distance']:.6f} vs {ref['distance']:.6f})")
+        print(
+            f"  {n2} x {m2} {'no band' if window is None else '10 % band'}: dtw-python cityblock "
+            f"{ref['seconds']:.3f} s vs iakt {ours['seconds']:.4f} s -> "
+            f"{ref['seconds'] / ours['seconds']:.0f}x; distances equal: {same} "
+            f"({ours['distance']:.6f} vs {ref['distance']:.6f})"
+        )
 
 
 if __name__ == "__main__":

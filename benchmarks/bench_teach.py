@@ -46,8 +46,13 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
     for _ in range(n):
         mujoco.mj_step(m, d)
     bare = time.perf_counter() - t0
-    return {"sim_time_s": sim_t, "teach_wall_s": best, "teach_rtf": sim_t / best,
-            "bare_wall_s": bare, "bare_rtf": sim_t / bare}
+    return {
+        "sim_time_s": sim_t,
+        "teach_wall_s": best,
+        "teach_rtf": sim_t / best,
+        "bare_wall_s": bare,
+        "bare_rtf": sim_t / bare,
+    }
 
 
 def main() -> None:
@@ -56,7 +61,9 @@ def main() -> None:
     print(f"  simulated {r['sim_time_s']:.2f} s")
     print(f"  teach + logging : {r['teach_wall_s']:.3f} s wall -> {r['teach_rtf']:.1f}x real time")
     print(f"  bare mj_step    : {r['bare_wall_s']:.3f} s wall -> {r['bare_rtf']:.1f}x real time")
-    print(f"  ratio teach/bare: {r['bare_rtf'] / r['teach_rtf']:.2f}x slower  (target: teach >= 40x real time)")
+    print(
+        f"  ratio teach/bare: {r['bare_rtf'] / r['teach_rtf']:.2f}x slower  (target: teach >= 40x real time)"
+    )
 
 
 if __name__ == "__main__":

@@ -22,10 +22,14 @@ from iakt_cli.errors import IaktError
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
 except ImportError:  # pragma: no cover - older typer on click
-    from click.exceptions import ClickException as _ClickException
+    from click.exceptions import ClickException as _ClickException  # type: ignore[no-redef]
 
-app = typer.Typer(add_completion=False, pretty_exceptions_enable=False, no_args_is_help=True,
-                  help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.")
+app = typer.Typer(
+    add_completion=False,
+    pretty_exceptions_enable=False,
+    no_args_is_help=True,
+    help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.",
+)
 out_console = Console()
 err_console = Console(stderr=True)
 
@@ -43,11 +47,21 @@ def teach(
     demonstrator: Annotated[str, typer.Option(help="expert | novice")] = "expert",
     participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
     grasp: Annotated[str, typer.Option(help="tool (below the F/T sensor) | wrist (above it)")] = "tool",
-    path: Annotated[Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")] = None,
+    path: Annotated[
+        Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")
+    ] = None,
     seed: Annotated[int, typer.Option(help="random seed (>= 0)")] = 0,
     rate: Annotated[float | None, typer.Option(help="control rate [Hz], a divisor of 1000")] = None,
-    schedule: Annotated[str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")] = None,
-    learn: Annotated[bool, typer.Option("--learn", help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m")] = False,
+    schedule: Annotated[
+        str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")
+    ] = None,
+    learn: Annotated[
+        bool,
+        typer.Option(
+            "--learn",
+            help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m",
+        ),
+    ] = False,
     config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
 ) -> None:
@@ -56,31 +70,63 @@ def teach(
     from iakt_cli.experiments.iakt import run_iakt
     from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
 
-    cfg = load_teach_config(config, {
-        "mode": mode, "demos": demos, "seed": seed, "path": None if path is None else str(path),
-        "schedule": None if schedule is None else parse_schedule(schedule), "learn": learn or None,
-        "human.demonstrator": demonstrator, "human.participant": participant, "human.grasp": grasp,
-        "sim.control_rate": rate,
-    })
+    cfg = load_teach_config(
+        config,
+        {
+            "mode": mode,
+            "demos": demos,
+            "seed": seed,
+            "path": None if path is None else str(path),
+            "schedule": None if schedule is None else parse_schedule(schedule),
+            "learn": learn or None,
+            "human.demonstrator": demonstrator,
+            "human.participant": participant,
+            "human.grasp": grasp,
+            "sim.control_rate": rate,
+        },
+    )
     session = prepare_teach(cfg)
     table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
-    for c in ("demo", "k_xy [N/m]", "duration [s]", "mean dist [mm]", "max dist [mm]",
-              "peak F_h [N]", "mean F_h [N]", "work [J]"):
+    for c in (
+        "demo",
+        "k_xy [N/m]",
+        "duration [s]",
+        "mean dist [mm]",
+        "max dist [mm]",
+        "peak F_h [N]",
+        "mean F_h [N]",
+        "work [J]",
+    ):
         table.add_column(c, justify="right")
-    with Progress(TextColumn("{task.description}"), BarColumn(), TimeRemainingColumn(),
-                  console=err_console, transient=True) as prog:
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
+    ) as prog:
         task = prog.add_task("demo 1", total=1.0)
 
         def on_progress(i: int, t: float, total: float) -> None:
             if int(t * 1000) % 100 == 0:
-                prog.update(task, description=f"demo {i}/{cfg.demos}",
-                            completed=((i - 1) + min(t / total, 1.0)) / cfg.demos)
+                prog.update(
+                    task,
+                    description=f"demo {i}/{cfg.demos}",
+                    completed=((i - 1) + min(t / total, 1.0)) / cfg.demos,
+                )
 
         def on_demo(st: DemoStats) -> None:
             k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
-            table.add_row(str(st.index), k, _fmt(st.duration), _fmt(st.template_mean_mm),
-                          _fmt(st.template_max_mm), _fmt(st.human_force_peak),
-                          _fmt(st.human_force_mean), _fmt(st.human_work_positive))
+            table.add_row(
+                str(st.index),
+                k,
+                _fmt(st.duration),
+                _fmt(st.template_mean_mm),
+                _fmt(st.template_max_mm),
+                _fmt(st.human_force_peak),
+                _fmt(st.human_force_mean),
+                _fmt(st.human_work_positive),
+            )
 
         if cfg.mode == "iakt" or cfg.learn:
             summary = run_iakt(cfg, out, sys.argv, on_progress, on_demo, session)
@@ -89,8 +135,10 @@ def teach(
     out_console.print(table)
     rep = summary.get("replication")
     if rep:
-        out_console.print(f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
-                          f"max {rep['template_max_mm']:.2f} mm; tracking RMSE {rep['tracking_rmse_mm']:.2f} mm")
+        out_console.print(
+            f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
+            f"max {rep['template_max_mm']:.2f} mm; tracking RMSE {rep['tracking_rmse_mm']:.2f} mm"
+        )
     out_console.print(f"logs and summary.json in {out}")
 
 
@@ -99,8 +147,12 @@ def align(
     demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap (topic contract) or .csv")],
     out: Annotated[Path, typer.Option(help="output directory for the aligned demonstrations")],
     reference: Annotated[str, typer.Option(help="'last' or the 1-based index of the reference")] = "last",
-    window: Annotated[float | None, typer.Option(help="Sakoe-Chiba band as a fraction of the longer series")] = None,
-    no_crosswarp: Annotated[bool, typer.Option("--no-crosswarp", help="single pass onto the reference")] = False,
+    window: Annotated[
+        float | None, typer.Option(help="Sakoe-Chiba band as a fraction of the longer series")
+    ] = None,
+    no_crosswarp: Annotated[
+        bool, typer.Option("--no-crosswarp", help="single pass onto the reference")
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable report on stdout")] = False,
 ) -> None:
     """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
@@ -114,11 +166,18 @@ def align(
     for c in ("demo", "samples", "DTW before", "L1 after", "path length"):
         t.add_column(c, justify="right")
     for row in report["demos"]:
-        t.add_row(row["path"], str(row["samples"]), _fmt(row.get("dtw_distance", "—"), 4),
-                  _fmt(row.get("distance_after", "—"), 4), str(row.get("path_length", "reference")))
+        t.add_row(
+            row["path"],
+            str(row["samples"]),
+            _fmt(row.get("dtw_distance", "—"), 4),
+            _fmt(row.get("distance_after", "—"), 4),
+            str(row.get("path_length", "reference")),
+        )
     out_console.print(t)
-    out_console.print(f"mean pairwise L1 distance between aligned demos: "
-                      f"{report['mean_pairwise_distance']:.6g} (per sample, m)")
+    out_console.print(
+        f"mean pairwise L1 distance between aligned demos: "
+        f"{report['mean_pairwise_distance']:.6g} (per sample, m)"
+    )
 
 
 @app.command()
@@ -131,25 +190,37 @@ def learn(
     alpha_z: Annotated[float, typer.Option(help="transformation gain alpha_z")] = 2000.0,
     alpha_x: Annotated[float, typer.Option(help="canonical system gain alpha_x")] = 1.1,
     scaling: Annotated[str, typer.Option(help="amplitude (paper B) | goal (paper A)")] = "amplitude",
-    dims: Annotated[str, typer.Option(help="comma list of dimensions among x,y,z,qw,qx,qy,qz,fz; 'auto' = all present")] = "auto",
+    dims: Annotated[
+        str,
+        typer.Option(help="comma list of dimensions among x,y,z,qw,qx,qy,qz,fz; 'auto' = all present"),
+    ] = "auto",
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli.experiments.learn import learn_files
 
     info = learn_files(demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims)
-    out_console.print(f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
-                      f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}")
+    out_console.print(
+        f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
+        f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}"
+    )
 
 
 @app.command()
 def replay(
     model: Annotated[Path, typer.Argument(help="model file written by iakt learn")],
-    out: Annotated[Path, typer.Option(help="REPLAY.mcap (simulated) or, with --open-loop, FILE.csv|FILE.mcap")],
+    out: Annotated[
+        Path, typer.Option(help="REPLAY.mcap (simulated) or, with --open-loop, FILE.csv|FILE.mcap")
+    ],
     stiffness: Annotated[float, typer.Option(help="translational stiffness k_c [N/m]")] = 4000.0,
-    fixed_orientation: Annotated[bool, typer.Option("--fixed-orientation", help="hold the start orientation, maximally stiff")] = False,
+    fixed_orientation: Annotated[
+        bool,
+        typer.Option("--fixed-orientation", help="hold the start orientation, maximally stiff"),
+    ] = False,
     rate: Annotated[float, typer.Option(help="control rate [Hz], a divisor of 1000")] = 1000.0,
     task: Annotated[str, typer.Option(help="square | planing")] = "square",
-    open_loop: Annotated[bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")] = False,
+    open_loop: Annotated[
+        bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
+    ] = False,
     seed: Annotated[int, typer.Option(help="random seed (sensor noise)")] = 0,
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
@@ -161,10 +232,26 @@ def replay(
         return
     info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed)
     t = Table(title="iakt replay")
-    for k in ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm"):
+    for k in (
+        "duration",
+        "tracking_rmse_mm",
+        "tracking_max_mm",
+        "template_mean_mm",
+        "template_max_mm",
+    ):
         t.add_column(k, justify="right")
-    t.add_row(*(_fmt(info[k]) for k in ("duration", "tracking_rmse_mm", "tracking_max_mm",
-                                       "template_mean_mm", "template_max_mm")))
+    t.add_row(
+        *(
+            _fmt(info[k])
+            for k in (
+                "duration",
+                "tracking_rmse_mm",
+                "tracking_max_mm",
+                "template_mean_mm",
+                "template_max_mm",
+            )
+        )
+    )
     out_console.print(t)
     out_console.print(f"log: {info['out']}")
 
@@ -172,10 +259,21 @@ def replay(
 @app.command()
 def evaluate(
     logs: Annotated[list[Path] | None, typer.Argument(help="logs: .mcap or .csv")] = None,
-    template: Annotated[str, typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'")] = "square",
-    reference: Annotated[Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW)")] = None,
+    template: Annotated[
+        str,
+        typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'"),
+    ] = "square",
+    reference: Annotated[
+        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW)")
+    ] = None,
     group: Annotated[list[str] | None, typer.Option(help="NAME=GLOB; give two to compare them")] = None,
-    paired: Annotated[bool | None, typer.Option("--paired/--unpaired", help="force the pairing (default: from the logs' seed/participant)")] = None,
+    paired: Annotated[
+        bool | None,
+        typer.Option(
+            "--paired/--unpaired",
+            help="force the pairing (default: from the logs' seed/participant)",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
     csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
 ) -> None:
@@ -203,7 +301,12 @@ def evaluate(
             r.add_column(c, justify="right")
         for row in res["logs"]:
             for k, v in row["rmse"]["aligned"].items():
-                r.add_row(row["path"], k, f"{v:.4g}", f"{row['rmse']['unaligned'].get(k, float('nan')):.4g}")
+                r.add_row(
+                    row["path"],
+                    k,
+                    f"{v:.4g}",
+                    f"{row['rmse']['unaligned'].get(k, float('nan')):.4g}",
+                )
         out_console.print(r)
     if "groups" in res:
         g = res["groups"]
@@ -211,8 +314,10 @@ def evaluate(
             if n != "test":
                 out_console.print(f"group {n}: {v['mean']:.2f} ± {v['sd']:.2f} mm (n = {v['n']})")
         tt = g["test"]
-        out_console.print(f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
-                          f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}")
+        out_console.print(
+            f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
+            f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}"
+        )
 
 
 def _fail(message: str, code: int) -> None:
@@ -238,8 +343,10 @@ def main(argv: list[str] | None = None) -> None:
     except Exception as exc:  # a bug: still one line unless IAKT_DEBUG asks for the traceback
         if os.environ.get("IAKT_DEBUG"):
             raise
-        _fail(f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a "
-              "traceback", 1)
+        _fail(
+            f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a traceback",
+            1,
+        )
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

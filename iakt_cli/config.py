@@ -67,14 +67,20 @@ class TeachConfig:
             if self.mode != "iakt":
                 raise ConfigError("teach.schedule applies to mode 'iakt' only")
             if len(self.schedule) != self.demos - 1:
-                raise ConfigError(f"teach.schedule has {len(self.schedule)} value(s) but {self.demos} "
-                                  f"demonstrations need {self.demos - 1} (one per assisted demonstration)")
+                raise ConfigError(
+                    f"teach.schedule has {len(self.schedule)} value(s) but {self.demos} "
+                    f"demonstrations need {self.demos - 1} (one per assisted demonstration)"
+                )
             if any(not (0 < k <= 5000) for k in self.schedule):
-                raise ConfigError(f"teach.schedule values must be in (0, 5000] N/m, got {list(self.schedule)}")
+                raise ConfigError(
+                    f"teach.schedule values must be in (0, 5000] N/m, got {list(self.schedule)}"
+                )
         if self.mode == "iakt" and self.schedule is None and 2.0 ** (self.demos - 1) * 100 > 5000:
-            raise ConfigError(f"the default schedule 2^(i-1) 100 N/m reaches {2 ** (self.demos - 1) * 100:.0f} N/m "
-                              f"at demonstration {self.demos}, beyond the LWR4+'s 5000 N/m; use at most "
-                              "6 demonstrations or give --schedule")
+            raise ConfigError(
+                f"the default schedule 2^(i-1) 100 N/m reaches {2 ** (self.demos - 1) * 100:.0f} N/m "
+                f"at demonstration {self.demos}, beyond the LWR4+'s 5000 N/m; use at most "
+                "6 demonstrations or give --schedule"
+            )
         if self.mode == "iakt" and self.demos < 2:
             raise ConfigError("mode 'iakt' needs --demos >= 2 (one free demonstration, then assisted ones)")
         if self.learn and self.mode == "iakt":
@@ -103,7 +109,9 @@ def _section(cls: type, data: dict[str, Any], name: str) -> Any:
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(data) - known)
     if unknown:
-        raise ConfigError(f"unknown key(s) in [{name}]: {', '.join(unknown)}; valid: {', '.join(sorted(known))}")
+        raise ConfigError(
+            f"unknown key(s) in [{name}]: {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
+        )
     try:
         return cls(**data)
     except TypeError as exc:
@@ -135,6 +143,13 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
             human[k[6:]] = v
         else:
             teach[k] = v
-    cfg = _section(TeachConfig, {**teach, "sim": _section(SimConfig, sim, "sim"),
-                                 "human": _section(HumanConfig, human, "human")}, "teach")
+    cfg = _section(
+        TeachConfig,
+        {
+            **teach,
+            "sim": _section(SimConfig, sim, "sim"),
+            "human": _section(HumanConfig, human, "human"),
+        },
+        "teach",
+    )
     return replace(cfg)

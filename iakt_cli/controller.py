@@ -73,8 +73,13 @@ def damping(k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float) -
 
 
 @numba.njit(cache=True)
-def impedance_wrench(e: NDArray[np.float64], v: NDArray[np.float64], k: NDArray[np.float64],
-                     D: NDArray[np.float64], f_fwd: NDArray[np.float64]) -> NDArray[np.float64]:
+def impedance_wrench(
+    e: NDArray[np.float64],
+    v: NDArray[np.float64],
+    k: NDArray[np.float64],
+    D: NDArray[np.float64],
+    f_fwd: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """``k e - D v + f_fwd``: ``(6,)``; ``e`` pose error [m, rad], ``v`` twist [m/s, rad/s],
     ``D`` ``(6, 6)``."""
     return k * e - D @ v + f_fwd
@@ -99,11 +104,22 @@ def vtd_feedforward(F_ext_tcp: NDArray[np.float64], alpha: float) -> NDArray[np.
 
 
 @numba.njit(cache=True)
-def control_torques(J: NDArray[np.float64], qvel: NDArray[np.float64], x: NDArray[np.float64],
-                    R: NDArray[np.float64], x_des: NDArray[np.float64], R_des: NDArray[np.float64],
-                    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float,
-                    f_fwd: NDArray[np.float64], f_max: float, t_max: float,
-                    bias: NDArray[np.float64], hi: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def control_torques(
+    J: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    x: NDArray[np.float64],
+    R: NDArray[np.float64],
+    x_des: NDArray[np.float64],
+    R_des: NDArray[np.float64],
+    k: NDArray[np.float64],
+    lam_sqrt: NDArray[np.float64],
+    d_c: float,
+    f_fwd: NDArray[np.float64],
+    f_max: float,
+    t_max: float,
+    bias: NDArray[np.float64],
+    hi: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """``tau = clip(J^T sat(k e - D v + f_fwd) + bias)`` ``(nv,)`` and ``diag(D)`` ``(6,)``."""
     D = damping(k, lam_sqrt, d_c)
     e = np.empty(6)
@@ -122,8 +138,14 @@ class ControllerConfig:
 
     mode: str = "gravity"
     alpha: float = ALPHA_VTD
-    stiffness: tuple[float, ...] = (0.0, 0.0, 0.0, ROT_STIFFNESS_LOCK, ROT_STIFFNESS_LOCK,
-                                     ROT_STIFFNESS_LOCK)
+    stiffness: tuple[float, ...] = (
+        0.0,
+        0.0,
+        0.0,
+        ROT_STIFFNESS_LOCK,
+        ROT_STIFFNESS_LOCK,
+        ROT_STIFFNESS_LOCK,
+    )
     d_c: float = D_C
     z_contact_stiffness: float = Z_CONTACT_STIFFNESS
     f_max: float = F_MAX
@@ -154,9 +176,17 @@ class CartesianImpedance:
     forces are those of the current step.
     """
 
-    def __init__(self, model: mujoco.MjModel, cfg: ControllerConfig, tcp_site: int,
-                 paper_z: float | None, tip_radius: float, compensate: NDArray[np.float64] | None = None,
-                 hand_body: int = -1, hand_mass: float = 0.0) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        cfg: ControllerConfig,
+        tcp_site: int,
+        paper_z: float | None,
+        tip_radius: float,
+        compensate: NDArray[np.float64] | None = None,
+        hand_body: int = -1,
+        hand_mass: float = 0.0,
+    ) -> None:
         self.m = model
         self.cfg = cfg
         self.site = tcp_site
@@ -234,8 +264,22 @@ class CartesianImpedance:
                     # paper A: stiff along the tool axis while the tip touches the paper
                     k[2] = cfg.z_contact_stiffness
                     x_des[2] = self.surface_z
-        tau, Dd = control_torques(self.J, data.qvel, x, R, x_des, self.R_des, k, self.lam_sqrt,
-                                  cfg.d_c, f_fwd, cfg.f_max, cfg.t_max, self.robot_bias(data), self._hi)
+        tau, Dd = control_torques(
+            self.J,
+            data.qvel,
+            x,
+            R,
+            x_des,
+            self.R_des,
+            k,
+            self.lam_sqrt,
+            cfg.d_c,
+            f_fwd,
+            cfg.f_max,
+            cfg.t_max,
+            self.robot_bias(data),
+            self._hi,
+        )
         self.state.stiffness = k
         self.state.damping = Dd
         self.state.f_fwd = f_fwd

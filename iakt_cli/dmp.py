@@ -94,8 +94,13 @@ def _psi(x: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64])
     return np.exp(-((x[:, None] - c[None, :]) ** 2) / (2.0 * s[None, :] ** 2))
 
 
-def _xi(x: NDArray[np.float64], y0: NDArray[np.float64], goal: NDArray[np.float64],
-        amplitude: NDArray[np.float64], scaling: str) -> NDArray[np.float64]:
+def _xi(
+    x: NDArray[np.float64],
+    y0: NDArray[np.float64],
+    goal: NDArray[np.float64],
+    amplitude: NDArray[np.float64],
+    scaling: str,
+) -> NDArray[np.float64]:
     """Scaling ``xi(x)``: ``(len(x), n_dims)``."""
     if scaling == "goal":
         return x[:, None] * (goal - y0)[None, :]
@@ -123,8 +128,7 @@ def fit_dmp(
             raise ShapeError(f"demo {k + 1} has shape {D.shape}, expected (n, {n_dims})")
         if D.shape[0] < params.n_weights:
             raise ShapeError(
-                f"demo {k + 1} has {D.shape[0]} samples, fewer than the {params.n_weights} "
-                "basis functions"
+                f"demo {k + 1} has {D.shape[0]} samples, fewer than the {params.n_weights} basis functions"
             )
         if not np.all(np.isfinite(D)):
             raise ShapeError(f"demo {k + 1} has non-finite values")
@@ -168,8 +172,12 @@ def fit_dmp(
     return DMP(params, names, W, y0, goal, amp, tau, dt, c, s, yd0)
 
 
-def forcing(dmp: DMP, x: NDArray[np.float64], goal: NDArray[np.float64] | None = None,
-            y0: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def forcing(
+    dmp: DMP,
+    x: NDArray[np.float64],
+    goal: NDArray[np.float64] | None = None,
+    y0: NDArray[np.float64] | None = None,
+) -> NDArray[np.float64]:
     """Forcing term ``f(x)``: ``(len(x), n_dims)`` for phases ``x``."""
     g = dmp.goal if goal is None else goal
     s0 = dmp.y0 if y0 is None else y0
@@ -185,7 +193,9 @@ def forcing(dmp: DMP, x: NDArray[np.float64], goal: NDArray[np.float64] | None =
     return (P @ dmp.weights) / norm * _xi(x, s0, g, amp, dmp.params.scaling)
 
 
-def step_matrices(alpha_z: float, beta_z: float, tau: float, dt: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def step_matrices(
+    alpha_z: float, beta_z: float, tau: float, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Exact discretization of ``d/dt (y, z) = (1/tau) [[0, 1], [-a b, -a]] (y, z) + (0, u/tau)``.
 
     Returns ``Phi (2, 2)`` and ``Gam (2,)`` with ``s_{k+1} = Phi s_k + Gam u_k`` for the input
@@ -203,7 +213,9 @@ def step_matrices(alpha_z: float, beta_z: float, tau: float, dt: float) -> tuple
 
 
 @numba.njit(cache=True)
-def _integrate(Phi: np.ndarray, Gam: np.ndarray, y0: np.ndarray, z0: np.ndarray, U: np.ndarray) -> np.ndarray:  # pragma: no cover
+def _integrate(
+    Phi: np.ndarray, Gam: np.ndarray, y0: np.ndarray, z0: np.ndarray, U: np.ndarray
+) -> np.ndarray:  # pragma: no cover
     n, d = U.shape
     Y = np.empty((n + 1, d))
     for k in range(d):
@@ -212,7 +224,10 @@ def _integrate(Phi: np.ndarray, Gam: np.ndarray, y0: np.ndarray, z0: np.ndarray,
         Y[0, k] = y
         for i in range(n):
             u = U[i, k]
-            y, z = Phi[0, 0] * y + Phi[0, 1] * z + Gam[0] * u, Phi[1, 0] * y + Phi[1, 1] * z + Gam[1] * u
+            y, z = (
+                Phi[0, 0] * y + Phi[0, 1] * z + Gam[0] * u,
+                Phi[1, 0] * y + Phi[1, 1] * z + Gam[1] * u,
+            )
             Y[i + 1, k] = y
     return Y
 
@@ -243,15 +258,16 @@ def rollout(
     s0 = dmp.y0 if y0 is None else np.asarray(y0, dtype=np.float64)
     n = int(round(duration / dt)) + 1
     p = dmp.params
-    t = np.arange(n) * dt
-    x = p.x0 * np.exp(-p.alpha_x * t / tau)
+    t = np.arange(n, dtype=np.float64) * dt
+    x = np.asarray(p.x0 * np.exp(-p.alpha_x * t / tau), dtype=np.float64)
     xm = p.x0 * np.exp(-p.alpha_x * (t[:-1] + 0.5 * dt) / tau)  # midpoint phase of each step
-    U = p.alpha_z * p.beta * g[None, :] + forcing(dmp, xm, g if goal is not None else None,
-                                                  s0 if y0 is not None else None)
+    U = p.alpha_z * p.beta * g[None, :] + forcing(
+        dmp, xm, g if goal is not None else None, s0 if y0 is not None else None
+    )
     Phi, Gam = step_matrices(p.alpha_z, p.beta, tau, dt)
     # z = tau * yd; a demonstration's start velocity yd0 replayed with tau keeps z0 = T * yd0
     z0 = dmp.tau * (dmp.yd0 if dmp.yd0.size else np.zeros_like(s0))
-    Y = _integrate(Phi, Gam, s0, z0, U)
+    Y: NDArray[np.float64] = _integrate(Phi, Gam, s0, z0, U)
     return t, Y, x
 
 

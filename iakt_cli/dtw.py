@@ -56,7 +56,9 @@ def band_radius(n: int, m: int, window: float | None) -> int:
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _local_costs(A: np.ndarray, BT: np.ndarray, i: int, jlo: int, jhi: int, out: np.ndarray) -> None:  # pragma: no cover
+def _local_costs(
+    A: np.ndarray, BT: np.ndarray, i: int, jlo: int, jhi: int, out: np.ndarray
+) -> None:  # pragma: no cover
     d = A.shape[1]
     for j in range(jlo, jhi + 1):
         out[j] = 0.0
@@ -137,7 +139,7 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
             i -= 1
         else:
             j -= 1
-    return dist, path[:L][::-1].copy()
+    return float(dist), path[:L][::-1].copy()
 
 
 def dtw_align(
@@ -151,9 +153,7 @@ def dtw_align(
     a = check_trajectory(A, names[0])
     b = check_trajectory(B, names[1])
     if a.shape[1] != b.shape[1]:
-        raise ShapeError(
-            f"{names[0]} has {a.shape[1]} dimensions but {names[1]} has {b.shape[1]}"
-        )
+        raise ShapeError(f"{names[0]} has {a.shape[1]} dimensions but {names[1]} has {b.shape[1]}")
     r = band_radius(a.shape[0], b.shape[0], window)
     dist, path = _dtw_kernel(np.ascontiguousarray(a), np.ascontiguousarray(b.T), r)
     return DTWResult(distance=float(dist), path=path)

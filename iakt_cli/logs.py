@@ -47,38 +47,68 @@ SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": {
         "type": "object",
         "properties": {
-            "timestamp": _TIME, "frame_id": {"type": "string"},
+            "timestamp": _TIME,
+            "frame_id": {"type": "string"},
             "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}},
         },
     },
     "iakt.Wrench": {
         "type": "object",
-        "properties": {"timestamp": _TIME, "frame_id": {"type": "string"},
-                       "force": _VEC3, "torque": _VEC3},
+        "properties": {
+            "timestamp": _TIME,
+            "frame_id": {"type": "string"},
+            "force": _VEC3,
+            "torque": _VEC3,
+        },
     },
     "iakt.JointState": {
         "type": "object",
-        "properties": {"timestamp": _TIME, "name": {"type": "array", "items": {"type": "string"}},
-                       "position": _ARR, "velocity": _ARR, "effort": _ARR},
+        "properties": {
+            "timestamp": _TIME,
+            "name": {"type": "array", "items": {"type": "string"}},
+            "position": _ARR,
+            "velocity": _ARR,
+            "effort": _ARR,
+        },
     },
     "iakt.ControllerState": {
         "type": "object",
-        "properties": {"timestamp": _TIME, "mode": {"type": "string"}, "stiffness": _ARR,
-                       "damping": _ARR, "f_fwd": _ARR, "contact": {"type": "boolean"}},
+        "properties": {
+            "timestamp": _TIME,
+            "mode": {"type": "string"},
+            "stiffness": _ARR,
+            "damping": _ARR,
+            "f_fwd": _ARR,
+            "contact": {"type": "boolean"},
+        },
     },
     "iakt.DMPState": {
         "type": "object",
-        "properties": {"timestamp": _TIME, "phase": {"type": "number"}, "desired": _ARR,
-                       "dims": {"type": "array", "items": {"type": "string"}},
-                       "C_c": {"type": "number"}},
+        "properties": {
+            "timestamp": _TIME,
+            "phase": {"type": "number"},
+            "desired": _ARR,
+            "dims": {"type": "array", "items": {"type": "string"}},
+            "C_c": {"type": "number"},
+        },
     },
     "foxglove.FrameTransforms": {
         "type": "object",
-        "properties": {"transforms": {"type": "array", "items": {
-            "type": "object",
-            "properties": {"timestamp": _TIME, "parent_frame_id": {"type": "string"},
-                           "child_frame_id": {"type": "string"}, "translation": _VEC3,
-                           "rotation": _QUAT}}}},
+        "properties": {
+            "transforms": {
+                "type": "array",
+                "items": {
+                    "type": "object",
+                    "properties": {
+                        "timestamp": _TIME,
+                        "parent_frame_id": {"type": "string"},
+                        "child_frame_id": {"type": "string"},
+                        "translation": _VEC3,
+                        "rotation": _QUAT,
+                    },
+                },
+            }
+        },
     },
 }
 
@@ -93,10 +123,14 @@ TOPICS: dict[str, str] = {
     "/tf": "foxglove.FrameTransforms",
 }
 
-_POSE = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
-         '{"x":%.9g,"y":%.9g,"z":%.9g},"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}')
-_WRENCH = ('{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","force":{"x":%.6g,"y":%.6g,'
-           '"z":%.6g},"torque":{"x":%.6g,"y":%.6g,"z":%.6g}}')
+_POSE = (
+    '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
+    '{"x":%.9g,"y":%.9g,"z":%.9g},"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}'
+)
+_WRENCH = (
+    '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","force":{"x":%.6g,"y":%.6g,'
+    '"z":%.6g},"torque":{"x":%.6g,"y":%.6g,"z":%.6g}}'
+)
 
 
 _ARR_FMT: dict[int, str] = {}
@@ -126,11 +160,14 @@ class McapLog:
             sname = TOPICS[topic]
             if sname not in schema_ids:
                 schema_ids[sname] = self.w.register_schema(
-                    name=sname, encoding="jsonschema", data=json.dumps(SCHEMAS[sname]).encode())
-            self._ch[topic] = self.w.register_channel(topic=topic, message_encoding="json",
-                                                      schema_id=schema_ids[sname])
-        self.w.add_metadata("iakt", {k: v if isinstance(v, str) else json.dumps(v)
-                                     for k, v in metadata.items()})
+                    name=sname, encoding="jsonschema", data=json.dumps(SCHEMAS[sname]).encode()
+                )
+            self._ch[topic] = self.w.register_channel(
+                topic=topic, message_encoding="json", schema_id=schema_ids[sname]
+            )
+        self.w.add_metadata(
+            "iakt", {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()}
+        )
         self._seq = 0
         self.closed = False
 
@@ -140,33 +177,66 @@ class McapLog:
 
     def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
-        self._add(topic, t_ns, _POSE % (s, n, x[0], x[1], x[2], quat_wxyz[1], quat_wxyz[2],
-                                        quat_wxyz[3], quat_wxyz[0]))
+        self._add(
+            topic,
+            t_ns,
+            _POSE % (s, n, x[0], x[1], x[2], quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]),
+        )
 
     def wrench(self, topic: str, t_ns: int, F: NDArray[np.float64]) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
         self._add(topic, t_ns, _WRENCH % (s, n, F[0], F[1], F[2], F[3], F[4], F[5]))
 
-    def joints(self, t_ns: int, names: str, q: NDArray[np.float64], qd: NDArray[np.float64],
-               tau: NDArray[np.float64]) -> None:
+    def joints(
+        self,
+        t_ns: int,
+        names: str,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        tau: NDArray[np.float64],
+    ) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
-        self._add("/joint_states", t_ns,
-                  '{"timestamp":{"sec":%d,"nsec":%d},"name":%s,"position":%s,"velocity":%s,'
-                  '"effort":%s}' % (s, n, names, _fmt_arr(q), _fmt_arr(qd), _fmt_arr(tau)))
+        self._add(
+            "/joint_states",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"name":%s,"position":%s,"velocity":%s,'
+            '"effort":%s}' % (s, n, names, _fmt_arr(q), _fmt_arr(qd), _fmt_arr(tau)),
+        )
 
-    def controller(self, t_ns: int, mode: str, k: NDArray[np.float64], D: NDArray[np.float64],
-                   f_fwd: NDArray[np.float64], contact: bool) -> None:
+    def controller(
+        self,
+        t_ns: int,
+        mode: str,
+        k: NDArray[np.float64],
+        D: NDArray[np.float64],
+        f_fwd: NDArray[np.float64],
+        contact: bool,
+    ) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
-        self._add("/controller/state", t_ns,
-                  '{"timestamp":{"sec":%d,"nsec":%d},"mode":"%s","stiffness":%s,"damping":%s,'
-                  '"f_fwd":%s,"contact":%s}' % (s, n, mode, _fmt_arr(k), _fmt_arr(D),
-                                                _fmt_arr(f_fwd), "true" if contact else "false"))
+        self._add(
+            "/controller/state",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"mode":"%s","stiffness":%s,"damping":%s,'
+            '"f_fwd":%s,"contact":%s}'
+            % (
+                s,
+                n,
+                mode,
+                _fmt_arr(k),
+                _fmt_arr(D),
+                _fmt_arr(f_fwd),
+                "true" if contact else "false",
+            ),
+        )
 
     def dmp(self, t_ns: int, phase: float, desired: NDArray[np.float64], dims: str, C_c: float) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
-        self._add("/dmp/state", t_ns,
-                  '{"timestamp":{"sec":%d,"nsec":%d},"phase":%.9g,"desired":%s,"dims":%s,'
-                  '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c))
+        self._add(
+            "/dmp/state",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"phase":%.9g,"desired":%s,"dims":%s,'
+            '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c),
+        )
 
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
@@ -182,15 +252,24 @@ class McapLog:
         """Finish the file (always a valid MCAP) and move it to its final name."""
         if self.closed:
             return self.final_path
-        self.w.add_metadata("iakt.status", {"complete": json.dumps(complete), "reason": reason,
-                                            "t": "" if t is None else f"{t:.6f}"})
+        self.w.add_metadata(
+            "iakt.status",
+            {
+                "complete": json.dumps(complete),
+                "reason": reason,
+                "t": "" if t is None else f"{t:.6f}",
+            },
+        )
         self.w.finish()
         self._fh.flush()
         os.fsync(self._fh.fileno())
         self._fh.close()
         self.closed = True
-        target = self.final_path if complete else self.final_path.with_name(
-            self.final_path.name.removesuffix(".mcap") + ".incomplete.mcap")
+        target = (
+            self.final_path
+            if complete
+            else self.final_path.with_name(self.final_path.name.removesuffix(".mcap") + ".incomplete.mcap")
+        )
         os.replace(self.part_path, target)
         self.final_path = target
         return target
@@ -255,7 +334,7 @@ class Demo:
     def quat_slice(self) -> tuple[int, int] | None:
         if all(n in self.columns for n in QUAT_COLS):
             i = self.columns.index("qw")
-            if self.columns[i:i + 4] == list(QUAT_COLS):
+            if self.columns[i : i + 4] == list(QUAT_COLS):
                 return (i, i + 4)
         return None
 
@@ -323,12 +402,12 @@ def _read_mcap(p: Path) -> Demo:
             reader = make_reader(fh)
             for rec in reader.iter_metadata():
                 if rec.name in ("iakt", "iakt.status"):
-                    meta.update({f"{'' if rec.name == 'iakt' else 'status.'}{k}": v
-                                 for k, v in rec.metadata.items()})
+                    meta.update(
+                        {f"{'' if rec.name == 'iakt' else 'status.'}{k}": v for k, v in rec.metadata.items()}
+                    )
             fh.seek(0)
             reader = make_reader(fh)
-            for _s, ch, msg in reader.iter_messages(topics=["/tcp/pose", "/ft/wrench",
-                                                            "/controller/state"]):
+            for _s, ch, msg in reader.iter_messages(topics=["/tcp/pose", "/ft/wrench", "/controller/state"]):
                 d = json.loads(msg.data)
                 if ch.topic == "/tcp/pose":
                     po, o = d["pose"]["position"], d["pose"]["orientation"]
@@ -383,7 +462,12 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
         z6 = np.zeros(6)
         for i, t in enumerate(demo.t):
             tn = int(round(t * 1e9))
-            log.pose("/tcp/pose", tn, demo.positions[i], Q[i] if Q is not None else np.array([1.0, 0, 0, 0]))
+            log.pose(
+                "/tcp/pose",
+                tn,
+                demo.positions[i],
+                Q[i] if Q is not None else np.array([1.0, 0, 0, 0]),
+            )
             if F is not None:
                 log.wrench("/ft/wrench", tn, np.r_[F[i], T[i] if T is not None else np.zeros(3)])
             if has_c:

@@ -41,8 +41,13 @@ def _record(op: int, body: bytes) -> bytes:
 class FastMcapWriter:
     """Chunked MCAP writer. ``chunk_size`` [bytes] of uncompressed records per chunk."""
 
-    def __init__(self, stream: IO[bytes], chunk_size: int = 256 * 1024, library: str = "iakt",
-                 compress: bool = True) -> None:
+    def __init__(
+        self,
+        stream: IO[bytes],
+        chunk_size: int = 256 * 1024,
+        library: str = "iakt",
+        compress: bool = True,
+    ) -> None:
         self.f = stream
         self.chunk_size = chunk_size
         self._zstd = None
@@ -81,15 +86,18 @@ class FastMcapWriter:
 
     def register_channel(self, topic: str, message_encoding: str, schema_id: int) -> int:
         cid = len(self.channels)
-        rec = _record(0x04, _U16.pack(cid) + _U16.pack(schema_id) + _s(topic) + _s(message_encoding)
-                      + _map_ss({}))
+        rec = _record(
+            0x04,
+            _U16.pack(cid) + _U16.pack(schema_id) + _s(topic) + _s(message_encoding) + _map_ss({}),
+        )
         self.channels.append(rec)
         self._counts[cid] = 0
         self._write(rec)
         return cid
 
-    def add_message(self, channel_id: int, log_time: int, data: bytes, publish_time: int,
-                    sequence: int = 0) -> None:
+    def add_message(
+        self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
+    ) -> None:
         c = self._chunk
         idx = self._index.get(channel_id)
         if idx is None:
@@ -114,8 +122,15 @@ class FastMcapWriter:
         raw = bytes(self._chunk)
         comp, name = (self._zstd.compress(raw), "zstd") if self._zstd is not None else (raw, "")
         chunk_start = self._pos
-        body = (_U64.pack(self._t0) + _U64.pack(self._t1) + _U64.pack(len(raw)) + _U32.pack(0)
-                + _s(name) + _U64.pack(len(comp)) + comp)
+        body = (
+            _U64.pack(self._t0)
+            + _U64.pack(self._t1)
+            + _U64.pack(len(raw))
+            + _U32.pack(0)
+            + _s(name)
+            + _U64.pack(len(comp))
+            + comp
+        )
         self._write(_record(0x06, body))
         chunk_len = self._pos - chunk_start
         idx_start = self._pos
@@ -127,10 +142,23 @@ class FastMcapWriter:
             offsets.append(_U16.pack(cid) + _U64.pack(off))
         idx_len = self._pos - idx_start
         off_map = b"".join(offsets)
-        self._chunk_indexes.append(_record(0x08, (
-            _U64.pack(self._t0) + _U64.pack(self._t1) + _U64.pack(chunk_start) + _U64.pack(chunk_len)
-            + _U32.pack(len(off_map)) + off_map + _U64.pack(idx_len) + _s(name)
-            + _U64.pack(len(comp)) + _U64.pack(len(raw)))))
+        self._chunk_indexes.append(
+            _record(
+                0x08,
+                (
+                    _U64.pack(self._t0)
+                    + _U64.pack(self._t1)
+                    + _U64.pack(chunk_start)
+                    + _U64.pack(chunk_len)
+                    + _U32.pack(len(off_map))
+                    + off_map
+                    + _U64.pack(idx_len)
+                    + _s(name)
+                    + _U64.pack(len(comp))
+                    + _U64.pack(len(raw))
+                ),
+            )
+        )
         if self._tmin < 0 or self._t0 < self._tmin:
             self._tmin = self._t0
         self._tmax = max(self._tmax, self._t1)
@@ -165,10 +193,21 @@ class FastMcapWriter:
         group(0x03, self.schemas)
         group(0x04, self.channels)
         cmap = b"".join(_U16.pack(c) + _U64.pack(n) for c, n in self._counts.items())
-        stats = _record(0x0B, (
-            _U64.pack(self._n) + _U16.pack(len(self.schemas)) + _U32.pack(len(self.channels))
-            + _U32.pack(0) + _U32.pack(self._n_meta) + _U32.pack(self._n_chunks)
-            + _U64.pack(max(self._tmin, 0)) + _U64.pack(self._tmax) + _U32.pack(len(cmap)) + cmap))
+        stats = _record(
+            0x0B,
+            (
+                _U64.pack(self._n)
+                + _U16.pack(len(self.schemas))
+                + _U32.pack(len(self.channels))
+                + _U32.pack(0)
+                + _U32.pack(self._n_meta)
+                + _U32.pack(self._n_chunks)
+                + _U64.pack(max(self._tmin, 0))
+                + _U64.pack(self._tmax)
+                + _U32.pack(len(cmap))
+                + cmap
+            ),
+        )
         group(0x0B, [stats])
         group(0x08, self._chunk_indexes)
         group(0x0D, self._meta_indexes)

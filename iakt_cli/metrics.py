@@ -6,8 +6,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 
-def polyline_distance(P: NDArray[np.float64], corners: NDArray[np.float64],
-                      closed: bool = True, planar: bool = True) -> NDArray[np.float64]:
+def polyline_distance(
+    P: NDArray[np.float64], corners: NDArray[np.float64], closed: bool = True, planar: bool = True
+) -> NDArray[np.float64]:
     """Distance [m] of each point ``P (n, 3)`` to the polyline through ``corners (k, 3)``.
 
     ``closed`` joins the last corner to the first (the square); ``planar`` measures in x-y only
@@ -30,8 +31,12 @@ def template_distance(P: NDArray[np.float64], corners: NDArray[np.float64]) -> d
     d = polyline_distance(P, corners) * 1e3
     if d.size == 0:
         return {"mean": float("nan"), "sd": float("nan"), "max": float("nan"), "n": 0}
-    return {"mean": float(d.mean()), "sd": float(d.std(ddof=1)) if d.size > 1 else 0.0,
-            "max": float(d.max()), "n": int(d.size)}
+    return {
+        "mean": float(d.mean()),
+        "sd": float(d.std(ddof=1)) if d.size > 1 else 0.0,
+        "max": float(d.max()),
+        "n": int(d.size),
+    }
 
 
 def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
@@ -41,12 +46,12 @@ def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
 
 def quat_angle(Q1: NDArray[np.float64], Q2: NDArray[np.float64]) -> NDArray[np.float64]:
     """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant)."""
-    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / (
-        np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1))
+    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / (np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1))
     return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 
-def resample_by_time(t_src: NDArray[np.float64], V: NDArray[np.float64],
-                     t_dst: NDArray[np.float64]) -> NDArray[np.float64]:
+def resample_by_time(
+    t_src: NDArray[np.float64], V: NDArray[np.float64], t_dst: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """Linear interpolation of ``V (n, c)`` from ``t_src`` onto ``t_dst`` (held at the ends)."""
     return np.column_stack([np.interp(t_dst, t_src, V[:, j]) for j in range(V.shape[1])])

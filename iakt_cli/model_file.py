@@ -39,18 +39,33 @@ def sha256(path: str | Path) -> str:
     return h.hexdigest()
 
 
-def save_model(path: Path, dmp: DMP, sources: list[str], aligned: bool,
-               extra: dict[str, Any] | None = None) -> None:
+def save_model(
+    path: Path, dmp: DMP, sources: list[str], aligned: bool, extra: dict[str, Any] | None = None
+) -> None:
     p = dmp.params
     obj: dict[str, Any] = {
-        "format": FORMAT, "version": VERSION, "created_by": f"iakt {__version__}",
+        "format": FORMAT,
+        "version": VERSION,
+        "created_by": f"iakt {__version__}",
         "dims": list(dmp.dims),
-        "params": {"n_weights": p.n_weights, "alpha_z": p.alpha_z, "beta_z": p.beta,
-                   "alpha_x": p.alpha_x, "x0": p.x0, "scaling": p.scaling,
-                   "width_factor": p.width_factor},
-        "tau": dmp.tau, "dt": dmp.dt,
-        "y0": dmp.y0, "goal": dmp.goal, "amplitude": dmp.amplitude, "yd0": dmp.yd0,
-        "centres": dmp.centres, "widths": dmp.widths, "weights": dmp.weights,
+        "params": {
+            "n_weights": p.n_weights,
+            "alpha_z": p.alpha_z,
+            "beta_z": p.beta,
+            "alpha_x": p.alpha_x,
+            "x0": p.x0,
+            "scaling": p.scaling,
+            "width_factor": p.width_factor,
+        },
+        "tau": dmp.tau,
+        "dt": dmp.dt,
+        "y0": dmp.y0,
+        "goal": dmp.goal,
+        "amplitude": dmp.amplitude,
+        "yd0": dmp.yd0,
+        "centres": dmp.centres,
+        "widths": dmp.widths,
+        "weights": dmp.weights,
         "aligned": aligned,
         "sources": [{"path": s, "sha256": sha256(s)} for s in sources],
     }
@@ -70,27 +85,53 @@ def load_model(path: str | Path) -> tuple[DMP, dict[str, Any]]:
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         raise ModelFileError(f"{p}: not an iakt DMP model (format must be {FORMAT!r})")
     if obj.get("version") != VERSION:
-        raise ModelFileError(f"{p}: unknown model version {obj.get('version')!r}; this iakt reads version {VERSION}")
-    need = ("dims", "params", "tau", "dt", "y0", "goal", "amplitude", "centres", "widths", "weights")
+        raise ModelFileError(
+            f"{p}: unknown model version {obj.get('version')!r}; this iakt reads version {VERSION}"
+        )
+    need = (
+        "dims",
+        "params",
+        "tau",
+        "dt",
+        "y0",
+        "goal",
+        "amplitude",
+        "centres",
+        "widths",
+        "weights",
+    )
     missing = [k for k in need if k not in obj]
     if missing:
         raise ModelFileError(f"{p}: incomplete model, missing {', '.join(missing)}")
     try:
         pr = obj["params"]
-        params = DMPParams(n_weights=int(pr["n_weights"]), alpha_z=float(pr["alpha_z"]),
-                           beta_z=float(pr["beta_z"]), alpha_x=float(pr["alpha_x"]),
-                           x0=float(pr["x0"]), scaling=str(pr["scaling"]),
-                           width_factor=float(pr.get("width_factor", 1.0)))
+        params = DMPParams(
+            n_weights=int(pr["n_weights"]),
+            alpha_z=float(pr["alpha_z"]),
+            beta_z=float(pr["beta_z"]),
+            alpha_x=float(pr["alpha_x"]),
+            x0=float(pr["x0"]),
+            scaling=str(pr["scaling"]),
+            width_factor=float(pr.get("width_factor", 1.0)),
+        )
         dims = tuple(str(d) for d in obj["dims"])
         nd, nw = len(dims), params.n_weights
-        arr = {k: np.asarray(obj[k], dtype=np.float64) for k in
-               ("y0", "goal", "amplitude", "centres", "widths", "weights")}
+        arr = {
+            k: np.asarray(obj[k], dtype=np.float64)
+            for k in ("y0", "goal", "amplitude", "centres", "widths", "weights")
+        }
         yd0 = np.asarray(obj.get("yd0", np.zeros(nd)), dtype=np.float64)
         tau, dt = float(obj["tau"]), float(obj["dt"])
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{p}: malformed model ({exc.__class__.__name__}: {exc})") from None
-    shapes = {"y0": (nd,), "goal": (nd,), "amplitude": (nd,), "centres": (nw,), "widths": (nw,),
-              "weights": (nw, nd)}
+    shapes = {
+        "y0": (nd,),
+        "goal": (nd,),
+        "amplitude": (nd,),
+        "centres": (nw,),
+        "widths": (nw,),
+        "weights": (nw, nd),
+    }
     for k, shp in shapes.items():
         if arr[k].shape != shp:
             raise ModelFileError(f"{p}: {k} has shape {arr[k].shape}, expected {shp}")
@@ -100,6 +141,17 @@ def load_model(path: str | Path) -> tuple[DMP, dict[str, Any]]:
         raise ModelFileError(f"{p}: tau and dt must be positive, got tau={tau}, dt={dt}")
     if yd0.shape != (nd,):
         yd0 = np.zeros(nd)
-    dmp = DMP(params, dims, arr["weights"], arr["y0"], arr["goal"], arr["amplitude"], tau, dt,
-              arr["centres"], arr["widths"], yd0)
+    dmp = DMP(
+        params,
+        dims,
+        arr["weights"],
+        arr["y0"],
+        arr["goal"],
+        arr["amplitude"],
+        tau,
+        dt,
+        arr["centres"],
+        arr["widths"],
+        yd0,
+    )
     return dmp, obj

@@ -79,7 +79,9 @@ class Simulation:
                 mujoco.mj_step(m, d)
             self.tick += 1
             if not (np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED):
-                raise SimulationFault(f"simulation became unstable (NaN or runaway joint speed) at t = {d.time:.3f} s")
+                raise SimulationFault(
+                    f"simulation became unstable (NaN or runaway joint speed) at t = {d.time:.3f} s"
+                )
             for h in self.hooks:
                 h.after_step(self)
             if on_tick is not None:

@@ -20,8 +20,19 @@ def write_demo_csv(path: Path, n: int, warp: float, seed: int, extra: bool = Tru
     y = 0.05 * np.sin(2 * np.pi * s)
     z = np.full(n, 0.0022)
     fz = 2.0 + 0.5 * np.sin(4 * np.pi * s) + 0.01 * rng.normal(size=n)
-    cols = {"t": t, "x": x, "y": y, "z": z, "qw": np.zeros(n), "qx": np.zeros(n),
-            "qy": np.ones(n), "qz": np.zeros(n), "fx": np.zeros(n), "fy": np.zeros(n), "fz": fz}
+    cols = {
+        "t": t,
+        "x": x,
+        "y": y,
+        "z": z,
+        "qw": np.zeros(n),
+        "qx": np.zeros(n),
+        "qy": np.ones(n),
+        "qz": np.zeros(n),
+        "fx": np.zeros(n),
+        "fy": np.zeros(n),
+        "fz": fz,
+    }
     if extra:
         cols["operator_note"] = np.arange(n, dtype=float)
     import pandas as pd
@@ -69,8 +80,10 @@ def test_teach_bad_path_files(cli, tmp_path):
 
 
 def test_recorded_csv_align_learn_replay(cli, tmp_path):
-    files = [write_demo_csv(tmp_path / f"d{i}.csv", n, w, i) for i, (n, w) in
-             enumerate([(900, 1.2), (1000, 0.9), (950, 1.0)])]
+    files = [
+        write_demo_csv(tmp_path / f"d{i}.csv", n, w, i)
+        for i, (n, w) in enumerate([(900, 1.2), (1000, 0.9), (950, 1.0)])
+    ]
     out = tmp_path / "aligned"
     code, stdout, err = cli("align", *map(str, files), "--out", str(out), "--json")
     assert code == 0, err
@@ -103,11 +116,9 @@ def test_align_failures_write_nothing(cli, tmp_path):
     one_line_error(*cli("align", str(a), str(b), "--out", str(out))[::2], "columns")
     assert not out.exists()
     (tmp_path / "bad.mcap").write_bytes(b"\x89MCAP0\r\n garbage")
-    one_line_error(*cli("align", str(a), str(tmp_path / "bad.mcap"), "--out", str(out))[::2],
-                   "bad.mcap")
+    one_line_error(*cli("align", str(a), str(tmp_path / "bad.mcap"), "--out", str(out))[::2], "bad.mcap")
     one_line_error(*cli("align", str(a), "--out", str(out))[::2], "at least 2")
-    one_line_error(*cli("align", str(a), str(a), "--reference", "7", "--out", str(out))[::2],
-                   "out of range")
+    one_line_error(*cli("align", str(a), str(a), "--reference", "7", "--out", str(out))[::2], "out of range")
     assert not out.exists()
     single = tmp_path / "single.csv"
     single.write_text("t,x,y,z\n0,1,2,3\n")
@@ -117,8 +128,10 @@ def test_align_failures_write_nothing(cli, tmp_path):
 def test_learn_and_replay_bad_input(cli, tmp_path):
     a = write_demo_csv(tmp_path / "a.csv", 120, 1.0, 0)
     one_line_error(*cli("learn", str(a), "--out", str(tmp_path / "m.json"))[::2], "fewer than")
-    one_line_error(*cli("learn", str(a), "--out", str(tmp_path / "m.json"), "--dims", "x,w")[::2],
-                   "valid choices")
+    one_line_error(
+        *cli("learn", str(a), "--out", str(tmp_path / "m.json"), "--dims", "x,w")[::2],
+        "valid choices",
+    )
     model = tmp_path / "m.json"
     assert cli("learn", str(a), "--out", str(model), "--n-weights", "50")[0] == 0
     obj = json.loads(model.read_text())
@@ -132,10 +145,11 @@ def test_learn_and_replay_bad_input(cli, tmp_path):
         o = json.loads(json.dumps(obj))
         mutate(o)
         bad.write_text(json.dumps(o))
-        one_line_error(*cli("replay", str(bad), "--open-loop", "--out", str(tmp_path / "r.csv"))[::2],
-                       expect)
+        one_line_error(*cli("replay", str(bad), "--open-loop", "--out", str(tmp_path / "r.csv"))[::2], expect)
     bad.write_text('{"format": "iakt.dmp", "vers')
     one_line_error(*cli("replay", str(bad), "--out", str(tmp_path / "r.mcap"))[::2], "not a JSON")
-    one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.mcap"), "--task", "x")[::2],
-                   "valid choices: square, planing")
+    one_line_error(
+        *cli("replay", str(model), "--out", str(tmp_path / "r.mcap"), "--task", "x")[::2],
+        "valid choices: square, planing",
+    )
     one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.txt"))[::2], ".mcap")

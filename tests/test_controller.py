@@ -60,8 +60,11 @@ class Rec(Hook):
 def run(cell, mode, hooks_before, duration, q0, stiffness=None, noise=False, rng=None, **kw):
     cfg = ControllerConfig(mode=mode, **({"stiffness": stiffness} if stiffness else {}), **kw)
     ctrl = controller_for(cell, cfg, 0.0)
-    robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool,
-                                           rng or np.random.default_rng(0), noise=noise))
+    robot = RobotHook(
+        cell,
+        ctrl,
+        FTSensor(cell.scene.model, cell.scene.tool, rng or np.random.default_rng(0), noise=noise),
+    )
     rec = Rec(cell, robot)
     sim = Simulation(cell.scene.model, 0.001, [*hooks_before, robot, rec])
     sim.reset(q0)
@@ -119,8 +122,7 @@ def test_ft_reads_the_applied_force_within_noise(cell):
     q0 = q_in_air(cell, 0.08)
     F = np.array([4.0, -3.0, 6.0])
     k = (4000.0,) * 3 + (300.0,) * 3
-    _, Fr, _ = run(cell, "impedance", [ForceAt(cell, F, at="grasp")], 1.5, q0, stiffness=k,
-                   noise=True)
+    _, Fr, _ = run(cell, "impedance", [ForceAt(cell, F, at="grasp")], 1.5, q0, stiffness=k, noise=True)
     tail = Fr[-500:, :3]
     # mean within 4 standard errors of the sensor noise (plus 0.02 N for residual motion)
     np.testing.assert_allclose(tail.mean(axis=0), F, atol=4 * FT_NOISE_FORCE / np.sqrt(500) + 0.02)
@@ -131,6 +133,7 @@ def test_vtd_feedforward_filter_pole():
     """The sampled loop against a sticking (rigid) contact: the contact holds against the robot's
     feedforward, so the sensor reads F_ext[k] = F_h - alpha F_filt[k-1]. Iterating the controller's
     filter on it gives the pole b - (1 - b) alpha: unstable without the filter (|-2.5| > 1)."""
+
     def iterate(b, n=60):
         F_filt, F_h, out = 0.0, 1.0, []
         for _ in range(n):

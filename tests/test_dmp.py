@@ -15,8 +15,14 @@ def synthetic(T=4.0, dt=DT):
     t = np.arange(0.0, T + dt / 2, dt)
     s = t / T
     mj = 10 * s**3 - 15 * s**4 + 6 * s**5
-    pos = np.stack([0.1 + 0.2 * mj + 0.03 * np.sin(2 * np.pi * s) * s * (1 - s) * 4,
-                    -0.05 + 0.1 * mj**2, 0.02 * np.sin(np.pi * mj)], axis=1)
+    pos = np.stack(
+        [
+            0.1 + 0.2 * mj + 0.03 * np.sin(2 * np.pi * s) * s * (1 - s) * 4,
+            -0.05 + 0.1 * mj**2,
+            0.02 * np.sin(np.pi * mj),
+        ],
+        axis=1,
+    )
     fz = (8.0 * np.sin(np.pi * s) ** 2)[:, None]  # [N]
     return t, np.hstack([pos, fz])
 

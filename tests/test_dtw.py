@@ -119,8 +119,7 @@ def test_crosswarp_common_base_and_identical_reference():
         s[0], s[-1] = 0.0, 1.0
         pos = np.stack([np.sin(2 * np.pi * s), np.cos(2 * np.pi * s), 0 * s], 1)
         demos.append(np.c_[pos, rng.normal(size=(n, 1))])  # a force channel rides along
-    demos[2] = np.c_[np.stack([np.sin(2 * np.pi * t3), np.cos(2 * np.pi * t3), 0 * t3], 1),
-                     np.zeros(150)]
+    demos[2] = np.c_[np.stack([np.sin(2 * np.pi * t3), np.cos(2 * np.pi * t3), 0 * t3], 1), np.zeros(150)]
     res = crosswarp(demos)
     assert [a.shape for a in res.aligned] == [(150, 4)] * 3
     np.testing.assert_array_equal(res.aligned[2], demos[2])  # t31'' == t32'' == t3

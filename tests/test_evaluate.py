@@ -13,8 +13,9 @@ from iakt_cli.logs import Demo, write_csv
 
 
 def curve(s):
-    return np.stack([0.55 + 0.05 * np.cos(2 * np.pi * s), 0.05 * np.sin(4 * np.pi * s),
-                     0.0022 + 0 * s], axis=1)
+    return np.stack(
+        [0.55 + 0.05 * np.cos(2 * np.pi * s), 0.05 * np.sin(4 * np.pi * s), 0.0022 + 0 * s], axis=1
+    )
 
 
 def write(path, t, s, extra=None):
@@ -76,8 +77,18 @@ def test_evaluate_cli_json_groups_and_errors(cli, tmp_path):
             P[:, 0] = 0.55 + (P[:, 0] - 0.55) * amp
             write_csv(tmp_path / f"{g}{k}.csv", Demo("m", t, ["x", "y", "z"], P))
     tmpl = "0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0;0.6,-0.05,0"
-    code, out, err = cli("evaluate", "--template", tmpl, "--group", f"A={tmp_path}/a*.csv",
-                         "--group", f"B={tmp_path}/b*.csv", "--json", "--csv", str(tmp_path / "o.csv"))
+    code, out, err = cli(
+        "evaluate",
+        "--template",
+        tmpl,
+        "--group",
+        f"A={tmp_path}/a*.csv",
+        "--group",
+        f"B={tmp_path}/b*.csv",
+        "--json",
+        "--csv",
+        str(tmp_path / "o.csv"),
+    )
     assert code == 0, err
     res = json.loads(out)
     assert set(res["groups"]) == {"A", "B", "test"} and res["groups"]["test"]["name"] == "mannwhitneyu"

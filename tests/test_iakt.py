@@ -15,8 +15,10 @@ from iakt_cli.experiments.iakt import run_iakt, stiffness_schedule
 
 def logged_stiffness(path):
     with open(path, "rb") as fh:
-        ks = [json.loads(m.data)["stiffness"] for _s, _c, m in
-              make_reader(fh).iter_messages(topics=["/controller/state"])]
+        ks = [
+            json.loads(m.data)["stiffness"]
+            for _s, _c, m in make_reader(fh).iter_messages(topics=["/controller/state"])
+        ]
     return np.array(ks)
 
 
@@ -50,7 +52,11 @@ def test_iakt_logs_the_schedule_and_z_handling(iakt_run):
     kr = logged_stiffness(out / "replication.mcap")
     np.testing.assert_array_equal(kr[:, :3], 4000.0)
     assert summary["status"] == "complete"
-    assert [r["stiffness"] for r in summary["demos"]] == [[0, 0, 0], [200, 200, 2000], [400, 400, 2000]]
+    assert [r["stiffness"] for r in summary["demos"]] == [
+        [0, 0, 0],
+        [200, 200, 2000],
+        [400, 400, 2000],
+    ]
 
 
 def test_iakt_models_retain_the_last_three(iakt_run):
@@ -60,7 +66,11 @@ def test_iakt_models_retain_the_last_three(iakt_run):
     mf = json.loads((out / "model_final.json").read_text())
     assert [s["path"][-12:] for s in m1["sources"]] == ["demo_01.mcap"] and m1["aligned"] is False
     assert [s["path"][-12:] for s in m2["sources"]] == ["demo_01.mcap", "demo_02.mcap"]
-    assert [s["path"][-12:] for s in mf["sources"]] == ["demo_01.mcap", "demo_02.mcap", "demo_03.mcap"]
+    assert [s["path"][-12:] for s in mf["sources"]] == [
+        "demo_01.mcap",
+        "demo_02.mcap",
+        "demo_03.mcap",
+    ]
     assert mf["aligned"] is True and mf["dims"] == ["x", "y", "z"]
     rep = summary["replication"]
     assert rep["template_mean_mm"] < 5.0  # it draws the square, whatever the quality

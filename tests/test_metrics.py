@@ -14,8 +14,11 @@ SQ = np.array([[0.6, -0.05, 0.0], [0.5, -0.05, 0.0], [0.5, 0.05, 0.0], [0.6, 0.0
 
 def perimeter(corners, n_per_side):
     C = np.vstack([corners, corners[:1]])
-    pts = [a + (b - a) * s for a, b in zip(C[:-1], C[1:], strict=True)
-           for s in (np.arange(n_per_side) + 0.5) / n_per_side]
+    pts = [
+        a + (b - a) * s
+        for a, b in zip(C[:-1], C[1:], strict=True)
+        for s in (np.arange(n_per_side) + 0.5) / n_per_side
+    ]
     return np.array(pts)
 
 
@@ -31,8 +34,8 @@ def test_square_enlarged_by_2mm():
     c = SQ.mean(axis=0)
     big = c + (SQ - c) * (0.104 / 0.100)
     d = template_distance(perimeter(big, 20000), SQ)
-    I = 2 * math.sqrt(2) + 2 * math.log(1 + math.sqrt(2))
-    assert d["mean"] == pytest.approx((200 + 2 * I) / 104, abs=1e-4)
+    integral = 2 * math.sqrt(2) + 2 * math.log(1 + math.sqrt(2))
+    assert d["mean"] == pytest.approx((200 + 2 * integral) / 104, abs=1e-4)
     # the sample nearest a corner lies half a step (0.0026 mm) from it: 0.707 x that below the max
     assert d["max"] == pytest.approx(2 * math.sqrt(2), abs=2.5e-3)
     side = perimeter(big, 20000)

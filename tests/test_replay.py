@@ -79,9 +79,11 @@ def test_replay_at_4000_follows_the_model_within_the_controller_lag(square_model
 
     w = int(2.8 * np.sqrt(m / k) / 0.001)
     lag = maximum_filter1d(lag, size=w, origin=(w - 1) // 2)
-    print(f"in-plane tracking error: rmse {np.sqrt(np.mean(err**2)) * 1e3:.2f} mm, "
-          f"max {err.max() * 1e3:.2f} mm (lag bound max {lag.max() * 1e3:.2f} mm); "
-          f"template distance {info['template_mean_mm']:.2f} mm")
+    print(
+        f"in-plane tracking error: rmse {np.sqrt(np.mean(err**2)) * 1e3:.2f} mm, "
+        f"max {err.max() * 1e3:.2f} mm (lag bound max {lag.max() * 1e3:.2f} mm); "
+        f"template distance {info['template_mean_mm']:.2f} mm"
+    )
     assert np.all(err <= lag)
     assert info["template_mean_mm"] < 1.0
 

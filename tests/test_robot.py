@@ -89,10 +89,11 @@ def test_masses_limits_and_friction_are_the_published_ones(scene):
 def test_inertias_physically_valid(scene):
     m = scene.model
     for b in range(1, m.nbody):
-        I = m.body_inertia[b]
+        inertia = m.body_inertia[b]
         if m.body_mass[b] > 1e-3:
-            assert np.all(I > 0)
-            assert I[0] + I[1] >= I[2] - 1e-12 and I[1] + I[2] >= I[0] - 1e-12  # triangle rule
+            assert np.all(inertia > 0)
+            assert inertia[0] + inertia[1] >= inertia[2] - 1e-12
+            assert inertia[1] + inertia[2] >= inertia[0] - 1e-12  # triangle rule
 
 
 def test_apparent_mass_in_published_range():

@@ -22,8 +22,13 @@ def short_path(tmp_path: Path) -> Path:
     s = t / 1.2
     x = 0.60 - 0.05 * (10 * s**3 - 15 * s**4 + 6 * s**5)
     p = tmp_path / "path.csv"
-    np.savetxt(p, np.column_stack([t, x, np.full_like(t, -0.05), np.full_like(t, 0.0022)]),
-               delimiter=",", header="t,x,y,z", comments="")
+    np.savetxt(
+        p,
+        np.column_stack([t, x, np.full_like(t, -0.05), np.full_like(t, 0.0022)]),
+        delimiter=",",
+        header="t,x,y,z",
+        comments="",
+    )
     return p
 
 
@@ -86,10 +91,16 @@ def test_same_seed_identical_logs_different_participants_differ(tmp_path):
     ma, mb = messages(tmp_path / "a/demo_01.mcap"), messages(tmp_path / "b/demo_01.mcap")
     assert ma == mb
     assert a["demos"][0]["human_work"] == b["demos"][0]["human_work"]
-    n1 = run_teach(cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 1}),
-                   tmp_path / "n1", argv=["x"])
-    n2 = run_teach(cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 2}),
-                   tmp_path / "n2", argv=["x"])
+    n1 = run_teach(
+        cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 1}),
+        tmp_path / "n1",
+        argv=["x"],
+    )
+    n2 = run_teach(
+        cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 2}),
+        tmp_path / "n2",
+        argv=["x"],
+    )
     assert n1["demonstrator"] != n2["demonstrator"]
     P1 = read_demo(tmp_path / "n1/demo_01.mcap").positions
     P2 = read_demo(tmp_path / "n2/demo_01.mcap").positions

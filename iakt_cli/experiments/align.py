@@ -43,7 +43,9 @@ def parse_reference(reference: str, n: int) -> int:
     return k - 1
 
 
-def align_demos(demos: list[Demo], ref: int, window: float | None, cross: bool) -> tuple[list[Demo], dict[str, Any]]:
+def align_demos(
+    demos: list[Demo], ref: int, window: float | None, cross: bool
+) -> tuple[list[Demo], dict[str, Any]]:
     """Align ``demos`` onto ``demos[ref]``'s time base; returns new demos and a report."""
     if len(demos) < 2:
         raise UsageError(f"alignment needs at least 2 demonstrations, got {len(demos)}")
@@ -65,18 +67,30 @@ def align_demos(demos: list[Demo], ref: int, window: float | None, cross: bool) 
         if k == ref:
             row["reference"] = True
         else:
-            row.update({"dtw_distance": res.distances_before[k], "distance_after": res.distances_after[k],
-                        "path_length": res.path_lengths[k]})
+            row.update(
+                {
+                    "dtw_distance": res.distances_before[k],
+                    "distance_after": res.distances_after[k],
+                    "path_length": res.path_lengths[k],
+                }
+            )
         rows.append(row)
     P = [a[:, :3] for a in res.aligned]
     pair = [float(np.abs(P[i] - P[j]).sum(axis=1).mean()) for i, j in combinations(range(len(P)), 2)]
-    report = {"reference": R.path, "crosswarp": cross, "window": window, "demos": rows,
-              "mean_pairwise_distance": float(np.mean(pair)), "samples_aligned": int(len(R.t))}
+    report = {
+        "reference": R.path,
+        "crosswarp": cross,
+        "window": window,
+        "demos": rows,
+        "mean_pairwise_distance": float(np.mean(pair)),
+        "samples_aligned": int(len(R.t)),
+    }
     return out, report
 
 
-def align_files(paths: list[Path], out_dir: Path, reference: str, window: float | None,
-                cross: bool) -> dict[str, Any]:
+def align_files(
+    paths: list[Path], out_dir: Path, reference: str, window: float | None, cross: bool
+) -> dict[str, Any]:
     """Read, align and write; nothing is written to ``out_dir`` if anything fails."""
     demos = load_demos(paths)
     ref = parse_reference(reference, len(demos))

@@ -97,8 +97,11 @@ def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
     qs = demo.quat_slice()
     W = warp_to_reference(res.path, demo.values, len(ref.t), qs)
     U = resample_by_time(demo.t - demo.t[0], demo.values, ref.t - ref.t[0])
-    return {"reference": ref.path, "aligned": rmse_block(ref, W, demo.columns),
-            "unaligned": rmse_block(ref, U, demo.columns)}
+    return {
+        "reference": ref.path,
+        "aligned": rmse_block(ref, W, demo.columns),
+        "unaligned": rmse_block(ref, U, demo.columns),
+    }
 
 
 def pair_key(demo: Demo) -> tuple[Any, Any] | None:
@@ -119,10 +122,16 @@ def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None
     keys_a = [m["key"] for m in a]
     keys_b = [m["key"] for m in b]
     have_keys = all(k is not None for k in keys_a + keys_b)
-    same = have_keys and sorted(map(str, keys_a)) == sorted(map(str, keys_b)) and len(set(map(str, keys_a))) == len(keys_a)
+    same = (
+        have_keys
+        and sorted(map(str, keys_a)) == sorted(map(str, keys_b))
+        and len(set(map(str, keys_a))) == len(keys_a)
+    )
     if paired_flag is True and not (same or (not have_keys and len(a) == len(b))):
-        raise UsageError(f"groups {names[0]} and {names[1]} cannot be paired: their members' "
-                         "(seed, participant) do not match one to one")
+        raise UsageError(
+            f"groups {names[0]} and {names[1]} cannot be paired: their members' "
+            "(seed, participant) do not match one to one"
+        )
     paired = same if paired_flag is None else paired_flag
     if paired:
         if have_keys:
@@ -142,8 +151,13 @@ def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None
     return {"name": name, "paired": bool(paired), "statistic": stat, "p_value": p}
 
 
-def evaluate(paths: list[Path], template_spec: str = "square", reference: Path | None = None,
-             group_specs: list[str] | None = None, paired: bool | None = None) -> dict[str, Any]:
+def evaluate(
+    paths: list[Path],
+    template_spec: str = "square",
+    reference: Path | None = None,
+    group_specs: list[str] | None = None,
+    paired: bool | None = None,
+) -> dict[str, Any]:
     template = parse_template(template_spec)
     groups_in: dict[str, list[Path]] = {}
     for spec in group_specs or []:
@@ -152,7 +166,9 @@ def evaluate(paths: list[Path], template_spec: str = "square", reference: Path |
         name, pattern = spec.split("=", 1)
         members = sorted(Path(p) for p in globmod.glob(pattern))
         if len(members) < 2:
-            raise UsageError(f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2")
+            raise UsageError(
+                f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2"
+            )
         groups_in[name] = members
     all_paths = list(dict.fromkeys([*paths, *[p for ms in groups_in.values() for p in ms]]))
     if not all_paths:
@@ -165,26 +181,47 @@ def evaluate(paths: list[Path], template_spec: str = "square", reference: Path |
         mask = contact_mask(d)
         if not mask.any():
             raise InputFileError(f"{p}: no samples in contact with the paper")
-        row: dict[str, Any] = {"path": str(p),
-                               "template_distance_mm": template_distance(d.positions[mask], corners_for(d, template))}
+        row: dict[str, Any] = {
+            "path": str(p),
+            "template_distance_mm": template_distance(d.positions[mask], corners_for(d, template)),
+        }
         if ref is not None:
             row["rmse"] = rmse_against(d, ref)
         rows.append(row)
         by_path[str(p)] = {"row": row, "key": pair_key(d)}
     means = np.array([r["template_distance_mm"]["mean"] for r in rows])
-    out: dict[str, Any] = {"logs": rows, "summary": {"template_distance_mm": {
-        "mean": float(means.mean()), "sd": float(means.std(ddof=1)) if len(means) > 1 else 0.0,
-        "n": int(len(means))}}}
+    out: dict[str, Any] = {
+        "logs": rows,
+        "summary": {
+            "template_distance_mm": {
+                "mean": float(means.mean()),
+                "sd": float(means.std(ddof=1)) if len(means) > 1 else 0.0,
+                "n": int(len(means)),
+            }
+        },
+    }
     if groups_in:
-        members = {n: [{"path": str(p), "key": by_path[str(p)]["key"],
-                        "value": by_path[str(p)]["row"]["template_distance_mm"]["mean"]} for p in ps]
-                   for n, ps in groups_in.items()}
+        by_group = {
+            n: [
+                {
+                    "path": str(p),
+                    "key": by_path[str(p)]["key"],
+                    "value": by_path[str(p)]["row"]["template_distance_mm"]["mean"],
+                }
+                for p in ps
+            ]
+            for n, ps in groups_in.items()
+        }
         g: dict[str, Any] = {}
-        for n, ms in members.items():
+        for n, ms in by_group.items():
             v = np.array([m["value"] for m in ms])
-            g[n] = {"members": [m["path"] for m in ms], "mean": float(v.mean()),
-                    "sd": float(v.std(ddof=1)), "n": int(len(v))}
-        g["test"] = group_test(members, paired)
+            g[n] = {
+                "members": [m["path"] for m in ms],
+                "mean": float(v.mean()),
+                "sd": float(v.std(ddof=1)),
+                "n": int(len(v)),
+            }
+        g["test"] = group_test(by_group, paired)
         out["groups"] = g
     return out
 

@@ -72,6 +72,23 @@ class AssistHook(Hook):
         self.inner.before_step(sim)
 
 
+MAX_STRETCH = 2.0  # an assisted demonstration may take up to twice the primitive's duration
+
+
+def _finished_when_drawn(
+    hand: SimulatedHand, tcp: int, tau: float, settle: float, done_at: list[float]
+) -> Callable[[Simulation], bool]:
+    """``until`` for an assisted demonstration: records when the task was drawn, then lets the
+    hold of ``settle`` seconds follow."""
+
+    def until(sim: Simulation) -> bool:
+        if not done_at and sim.t >= tau and hand.at_end(sim.data.site_xpos[tcp]):
+            done_at.append(sim.t)
+        return bool(done_at) and sim.t >= done_at[0] + settle
+
+    return until
+
+
 def learn_from(tips: list[np.ndarray], dt: float) -> tuple[DMP, bool]:
     """DMP from the last three demonstrations' tip paths ``(n_k, 3)`` [m], crosswarped."""
     use = tips[-RETAIN:]
@@ -80,10 +97,14 @@ def learn_from(tips: list[np.ndarray], dt: float) -> tuple[DMP, bool]:
     return fit_dmp(arrays, dt, DMPParams(), DIMS), aligned
 
 
-def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
-             progress: Callable[[int, float, float], None] | None = None,
-             on_demo: Callable[[DemoStats], None] | None = None,
-             session: TeachSession | None = None) -> dict[str, Any]:
+def run_iakt(
+    cfg: TeachConfig,
+    out_dir: Path,
+    argv: list[str] | None = None,
+    progress: Callable[[int, float, float], None] | None = None,
+    on_demo: Callable[[DemoStats], None] | None = None,
+    session: TeachSession | None = None,
+) -> dict[str, Any]:
     """The IAKT procedure (``cfg.mode == 'iakt'``) or batch learning after gravity/VTD demos
     (``cfg.learn``); writes demo logs, intermediate models, the replication log and a summary."""
     argv = list(sys.argv) if argv is None else argv
@@ -95,9 +116,17 @@ def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
     schedule = stiffness_schedule(cfg.demos, cfg.schedule) if cfg.mode == "iakt" else []
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    summary: dict[str, Any] = {"version": __version__, "config": cfg.to_dict(), "seed": cfg.seed,
-                               "demonstrator": human.to_dict(), "template": cell.scene.template,
-                               "demos": rows, "models": [], "replication": None, "status": "running"}
+    summary: dict[str, Any] = {
+        "version": __version__,
+        "config": cfg.to_dict(),
+        "seed": cfg.seed,
+        "demonstrator": human.to_dict(),
+        "template": cell.scene.template,
+        "demos": rows,
+        "models": [],
+        "replication": None,
+        "status": "running",
+    }
     tips: list[np.ndarray] = []
     logs: list[str] = []
     dmp: DMP | None = None
@@ -109,12 +138,17 @@ def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
             hand.follow = assisted
             extra: list[Hook] = []
             duration = None
+            until = None
+            done_at: list[float] = []
             if assisted:
                 assert dmp is not None
                 k_lin = schedule[i - 2]
                 ctrl_cfg = ControllerConfig(mode="impedance", control_period=dt)
                 extra = [AssistHook(dmp, dt, k_lin)]
-                duration = dmp.tau
+                # the demonstration lasts until the person has drawn the square back to the end
+                # point and the primitive has run its course (at most MAX_STRETCH x its tau)
+                duration = MAX_STRETCH * dmp.tau
+                until = _finished_when_drawn(hand, cell.tcp, dmp.tau, cfg.sim.settle_time, done_at)
                 stiff = k_lin.tolist()
             else:
                 mode = "vtd" if cfg.mode == "iakt" else cfg.mode
@@ -122,10 +156,24 @@ def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
                 stiff = [0.0, 0.0, 0.0]
             md = demo_metadata(cfg, human, cell, i, argv, {"assisted": assisted, "stiffness": stiff})
             rec = Recorder()
-            tick = (lambda t, i=i: progress(i, t, (duration or plan.duration) + cfg.sim.settle_time)) \
-                if progress else None
-            st, path = run_demo(cell, hand, ctrl_cfg, plan, out_dir / f"demo_{i:02d}.mcap", md, cfg,
-                                rng, i, tick, extra, duration, rec)
+            total = (duration or plan.duration) + cfg.sim.settle_time
+            tick = (lambda t, i=i, total=total: progress(i, t, total)) if progress else None
+            st, path = run_demo(
+                cell,
+                hand,
+                ctrl_cfg,
+                plan,
+                out_dir / f"demo_{i:02d}.mcap",
+                md,
+                cfg,
+                rng,
+                i,
+                tick,
+                extra,
+                duration,
+                rec,
+                until,
+            )
             st.stiffness = stiff
             if assisted:
                 st.felt_mass = None  # the person did not drive the tool
@@ -133,7 +181,9 @@ def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
             row["assisted"] = assisted
             rows.append(row)
             # the demonstration is what was drawn until its end, not the hold that follows
-            n_demo = int(round((duration or plan.duration) / dt)) + 1
+            end = done_at[0] if done_at else (duration or plan.duration)
+            row["task_drawn"] = bool(done_at) if assisted else True
+            n_demo = int(round(end / dt)) + 1
             tips.append(np.array(rec.tip[:n_demo]))
             logs.append(str(path))
             if cfg.mode == "iakt" and i < cfg.demos:
@@ -154,8 +204,13 @@ def run_iakt(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
         final = out_dir / "model_final.json"
         save_model(final, dmp, sources, aligned, {"template": cell.scene.template.tolist()})
         summary["models"].append(str(final))
-        rep = replay(final, out_dir / "replication.mcap", stiffness=K_REPLICATION,
-                     rate=cfg.sim.control_rate, seed=cfg.seed)
+        rep = replay(
+            final,
+            out_dir / "replication.mcap",
+            stiffness=K_REPLICATION,
+            rate=cfg.sim.control_rate,
+            seed=cfg.seed,
+        )
         summary["replication"] = rep
         summary["status"] = "complete"
     except BaseException as exc:

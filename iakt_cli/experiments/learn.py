@@ -46,8 +46,17 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
     return want
 
 
-def learn_files(paths: list[Path], out: Path, last: int, aligned: bool, n_weights: int,
-                alpha_z: float, alpha_x: float, scaling: str, dims: str) -> dict[str, Any]:
+def learn_files(
+    paths: list[Path],
+    out: Path,
+    last: int,
+    aligned: bool,
+    n_weights: int,
+    alpha_z: float,
+    alpha_x: float,
+    scaling: str,
+    dims: str,
+) -> dict[str, Any]:
     if last < 1:
         raise UsageError(f"--last must be >= 1, got {last}")
     if n_weights < 2:
@@ -67,12 +76,16 @@ def learn_files(paths: list[Path], out: Path, last: int, aligned: bool, n_weight
         Y = V[:, cols].copy()
         if "qw" in names:
             i = names.index("qw")
-            Y[:, i:i + 4] = continuous_quaternions(Y[:, i:i + 4])
+            Y[:, i : i + 4] = continuous_quaternions(Y[:, i : i + 4])
         arrays.append(Y)
     assert dt is not None
     try:
-        dmp = fit_dmp(arrays, dt, DMPParams(n_weights=n_weights, alpha_z=alpha_z, alpha_x=alpha_x,
-                                           scaling=scaling), tuple(names))
+        dmp = fit_dmp(
+            arrays,
+            dt,
+            DMPParams(n_weights=n_weights, alpha_z=alpha_z, alpha_x=alpha_x, scaling=scaling),
+            tuple(names),
+        )
     except ShapeError as exc:
         raise UsageError(str(exc)) from None
     template = demos[-1].metadata.get("template")

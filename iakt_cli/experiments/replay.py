@@ -50,8 +50,15 @@ TASKS = ("square", "planing")
 class DMPHook(Hook):
     """Steps the DMP each tick and sets the controller's desired pose, stiffness and force."""
 
-    def __init__(self, dmp: DMP, robot: RobotHook, dt: float, stiffness: float | np.ndarray,
-                 fixed: bool, coupling: bool = True) -> None:
+    def __init__(
+        self,
+        dmp: DMP,
+        robot: RobotHook,
+        dt: float,
+        stiffness: float | np.ndarray,
+        fixed: bool,
+        coupling: bool = True,
+    ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
         d = list(dmp.dims)
@@ -108,22 +115,38 @@ def open_loop(model_path: Path, out: Path) -> dict[str, Any]:
         if "fz" in cols:
             parts.append(np.column_stack([np.zeros(len(t)), np.zeros(len(t)), Y[:, cols.index("fz")]]))
             names += ["fx", "fy", "fz"]
-        write_demo_mcap(out, Demo(str(model_path), t, names, np.hstack(parts), {}, "model"),
-                        {"version": __version__, "command": " ".join(sys.argv), "model": str(model_path),
-                         "open_loop": "true"})
+        write_demo_mcap(
+            out,
+            Demo(str(model_path), t, names, np.hstack(parts), {}, "model"),
+            {
+                "version": __version__,
+                "command": " ".join(sys.argv),
+                "model": str(model_path),
+                "open_loop": "true",
+            },
+        )
     else:
         raise UsageError(f"--out must end in .csv or .mcap, got {out.name!r}")
     return {"samples": len(t), "duration": float(t[-1]), "out": str(out)}
 
 
-def replay(model_path: Path, out: Path, stiffness: float = 4000.0, fixed_orientation: bool = False,
-           rate: float = 1000.0, task: str = "square", seed: int = 0,
-           settle: float = 0.5) -> dict[str, Any]:
+def replay(
+    model_path: Path,
+    out: Path,
+    stiffness: float = 4000.0,
+    fixed_orientation: bool = False,
+    rate: float = 1000.0,
+    task: str = "square",
+    seed: int = 0,
+    settle: float = 0.5,
+) -> dict[str, Any]:
     """Reenact the model on the simulated robot; returns tracking and template statistics."""
     if task not in TASKS:
         raise InvalidChoiceError("task", task, TASKS)
     if task == "planing":
-        raise UsageError("task 'planing' needs the planing workcell, which is not built yet; valid now: square")
+        raise UsageError(
+            "task 'planing' needs the planing workcell, which is not built yet; valid now: square"
+        )
     if not (0 < stiffness <= 5000):
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
     if not (0 < rate <= 1000) or abs(1000 / rate - round(1000 / rate)) > 1e-9:
@@ -143,12 +166,26 @@ def replay(model_path: Path, out: Path, stiffness: float = 4000.0, fixed_orienta
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
     dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation)
     rec = Recorder()
-    md = {"version": __version__, "command": " ".join(sys.argv), "mode": "replay", "task": task,
-          "seed": seed, "model": str(model_path), "stiffness": stiffness,
-          "fixed_orientation": fixed_orientation, "control_rate": rate,
-          "template": obj.get("template") or cell.scene.template.tolist(),
-          "config": {"stiffness": stiffness, "fixed_orientation": fixed_orientation, "rate": rate,
-                     "task": task, "seed": seed, "model": str(model_path)}}
+    md = {
+        "version": __version__,
+        "command": " ".join(sys.argv),
+        "mode": "replay",
+        "task": task,
+        "seed": seed,
+        "model": str(model_path),
+        "stiffness": stiffness,
+        "fixed_orientation": fixed_orientation,
+        "control_rate": rate,
+        "template": obj.get("template") or cell.scene.template.tolist(),
+        "config": {
+            "stiffness": stiffness,
+            "fixed_orientation": fixed_orientation,
+            "rate": rate,
+            "task": task,
+            "seed": seed,
+            "model": str(model_path),
+        },
+    }
     log = McapLog(out, md)
     lh = LogHook(cell, log, robot, None, "replay", 50.0, rec)
     dims = "[" + ",".join(f'"{c}"' for c in dmp.dims) + "]"
@@ -175,11 +212,21 @@ def replay(model_path: Path, out: Path, stiffness: float = 4000.0, fixed_orienta
     tip = np.array(rec.tip)
     contact = np.array(rec.contact, dtype=bool)
     tmpl = np.asarray(md["template"], dtype=np.float64)
-    td = template_distance(tip[contact], tmpl) if contact.any() else {"mean": float("nan"), "max": float("nan")}
+    td = (
+        template_distance(tip[contact], tmpl)
+        if contact.any()
+        else {"mean": float("nan"), "max": float("nan")}
+    )
     tr = np.array(track)
-    return {"out": str(path), "duration": float(rec.t[-1]), "tracking_rmse_mm": float(np.sqrt(np.mean(tr**2)) * 1e3),
-            "tracking_max_mm": float(tr.max() * 1e3), "template_mean_mm": td["mean"],
-            "template_max_mm": td["max"], "contact_fraction": float(contact.mean())}
+    return {
+        "out": str(path),
+        "duration": float(rec.t[-1]),
+        "tracking_rmse_mm": float(np.sqrt(np.mean(tr**2)) * 1e3),
+        "tracking_max_mm": float(tr.max() * 1e3),
+        "template_mean_mm": td["mean"],
+        "template_max_mm": td["max"],
+        "contact_fraction": float(contact.mean()),
+    }
 
 
 class _TrackHook(Hook):

@@ -56,16 +56,34 @@ class DemoStats:
         return dict(self.__dict__)
 
 
-def stats_from(rec: Recorder, template: np.ndarray, hand: SimulatedHand, felt: float,
-               index: int, path: str, complete: bool) -> DemoStats:
+def stats_from(
+    rec: Recorder,
+    template: np.ndarray,
+    hand: SimulatedHand,
+    felt: float,
+    index: int,
+    path: str,
+    complete: bool,
+) -> DemoStats:
     tip = np.array(rec.tip) if rec.tip else np.zeros((0, 3))
     contact = np.array(rec.contact, dtype=bool)
     F = np.array(rec.hand) if rec.hand else np.zeros((0, 3))
     td = template_distance(tip[contact], template) if contact.any() else {"mean": np.nan, "max": np.nan}
     Fn = np.linalg.norm(F, axis=1) if len(F) else np.zeros(1)
-    return DemoStats(index, path, complete, rec.t[-1] if rec.t else 0.0, td["mean"], td["max"],
-                     float(contact.mean()) if contact.size else 0.0, float(Fn.max()),
-                     float(Fn.mean()), hand.work, hand.work_positive, felt)
+    return DemoStats(
+        index,
+        path,
+        complete,
+        rec.t[-1] if rec.t else 0.0,
+        td["mean"],
+        td["max"],
+        float(contact.mean()) if contact.size else 0.0,
+        float(Fn.max()),
+        float(Fn.mean()),
+        hand.work,
+        hand.work_positive,
+        felt,
+    )
 
 
 def _check_on_paper(A: np.ndarray, source: str) -> None:
@@ -73,8 +91,10 @@ def _check_on_paper(A: np.ndarray, source: str) -> None:
     off = np.abs(A[:, 1:3] - [cx, cy]) > PAPER_HALF
     if off.any():
         i = int(np.argwhere(off)[0, 0])
-        raise UsageError(f"{source}: point {i + 1} {A[i, 1:4].round(4).tolist()} is outside the "
-                         "workspace (off the paper sheet)")
+        raise UsageError(
+            f"{source}: point {i + 1} {A[i, 1:4].round(4).tolist()} is outside the "
+            "workspace (off the paper sheet)"
+        )
 
 
 def validate_path(cell: Workcell, A: np.ndarray, source: str) -> None:
@@ -84,14 +104,22 @@ def validate_path(cell: Workcell, A: np.ndarray, source: str) -> None:
     dz = np.abs(A[:, 3] - (sc.paper_z + sc.tip_radius))
     if dz.max() > PATH_Z_TOL:
         i = int(np.argmax(dz))
-        raise UsageError(f"{source}: point {i + 1} is {dz[i] * 1e3:.1f} mm off the paper surface "
-                         f"(z = {sc.paper_z + sc.tip_radius:.4f} m); the path must be drawn on it")
+        raise UsageError(
+            f"{source}: point {i + 1} is {dz[i] * 1e3:.1f} mm off the paper surface "
+            f"(z = {sc.paper_z + sc.tip_radius:.4f} m); the path must be drawn on it"
+        )
     for i in np.linspace(0, len(A) - 1, min(len(A), 12)).astype(int):
         cell.ik(cell.surface_point(A[i, 1:3]))
 
 
-def demo_metadata(cfg: TeachConfig, human: HumanParams, cell: Workcell, index: int,
-                  argv: list[str], extra: dict[str, Any] | None = None) -> dict[str, Any]:
+def demo_metadata(
+    cfg: TeachConfig,
+    human: HumanParams,
+    cell: Workcell,
+    index: int,
+    argv: list[str],
+    extra: dict[str, Any] | None = None,
+) -> dict[str, Any]:
     md: dict[str, Any] = {
         "version": __version__,
         "command": " ".join(argv),
@@ -108,24 +136,44 @@ def demo_metadata(cfg: TeachConfig, human: HumanParams, cell: Workcell, index: i
     return md
 
 
-def run_demo(cell: Workcell, hand: SimulatedHand, ctrl_cfg: ControllerConfig, plan: Plan,
-             out: Path | None, metadata: dict[str, Any], cfg: TeachConfig, rng: np.random.Generator,
-             index: int, on_tick: Callable[[float], None] | None = None,
-             extra_hooks: list[Any] | None = None, duration: float | None = None,
-             recorder: Recorder | None = None) -> tuple[DemoStats, Path | None]:
+def run_demo(
+    cell: Workcell,
+    hand: SimulatedHand,
+    ctrl_cfg: ControllerConfig,
+    plan: Plan,
+    out: Path | None,
+    metadata: dict[str, Any],
+    cfg: TeachConfig,
+    rng: np.random.Generator,
+    index: int,
+    on_tick: Callable[[float], None] | None = None,
+    extra_hooks: list[Any] | None = None,
+    duration: float | None = None,
+    recorder: Recorder | None = None,
+    until: Callable[[Simulation], bool] | None = None,
+) -> tuple[DemoStats, Path | None]:
     """One demonstration. The log is finished (complete or not) whatever happens.
 
     ``extra_hooks`` run between the robot hook and the logger, or, when they have an attribute
     ``first = True``, before the hand and the robot (e.g. a DMP setting the desired pose);
-    ``duration`` overrides the plan's."""
+    ``duration`` overrides the plan's; ``until(sim)`` may end the demonstration earlier."""
     hm = hand.p.hand_mass
     ctrl = controller_for(cell, ctrl_cfg, hm)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
     hh = HandHook(cell, hand, hm)
+    if hand.follow:
+        hh.guide = ctrl
     rec = Recorder() if recorder is None else recorder
     log = McapLog(out, metadata) if out is not None else None
-    lh = LogHook(cell, log, robot, hh, ctrl_cfg.mode if cfg.mode == "iakt" else cfg.mode,
-                 cfg.sim.tf_rate, rec)
+    lh = LogHook(
+        cell,
+        log,
+        robot,
+        hh,
+        ctrl_cfg.mode if cfg.mode == "iakt" else cfg.mode,
+        cfg.sim.tf_rate,
+        rec,
+    )
     extra = list(extra_hooks or [])
     first = [h for h in extra if getattr(h, "first", False)]
     for h in first:
@@ -136,7 +184,7 @@ def run_demo(cell: Workcell, hand: SimulatedHand, ctrl_cfg: ControllerConfig, pl
     duration = (plan.duration if duration is None else duration) + cfg.sim.settle_time
     cb = (lambda s: on_tick(s.t)) if on_tick is not None else None
     try:
-        sim.run(duration, cb)
+        sim.run(duration, cb, until)
     except SimulationFault as exc:
         path = log.close(False, str(exc), sim.t) if log else None
         raise SimulationFault(f"demo {index}: {exc}; log kept at {path}") from None
@@ -176,10 +224,14 @@ def prepare_teach(cfg: TeachConfig) -> TeachSession:
     return TeachSession(cfg, human, cell, rec_path)
 
 
-def run_teach(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
-              progress: Callable[[int, float, float], None] | None = None,
-              on_demo: Callable[[DemoStats], None] | None = None,
-              session: TeachSession | None = None) -> dict[str, Any]:
+def run_teach(
+    cfg: TeachConfig,
+    out_dir: Path,
+    argv: list[str] | None = None,
+    progress: Callable[[int, float, float], None] | None = None,
+    on_demo: Callable[[DemoStats], None] | None = None,
+    session: TeachSession | None = None,
+) -> dict[str, Any]:
     """Run ``cfg.demos`` demonstrations; writes ``demo_NN.mcap`` and ``summary.json``."""
     argv = list(sys.argv) if argv is None else argv
     ses = prepare_teach(cfg) if session is None else session
@@ -189,10 +241,16 @@ def run_teach(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
     ctrl_cfg = ControllerConfig(mode=cfg.mode, control_period=1.0 / cfg.sim.control_rate)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    summary: dict[str, Any] = {"version": __version__, "config": cfg.to_dict(), "seed": cfg.seed,
-                               "demonstrator": human.to_dict(), "template": cell.scene.template,
-                               "apparent_mass_kg": cell.apparent_mass, "demos": rows,
-                               "status": "running"}
+    summary: dict[str, Any] = {
+        "version": __version__,
+        "config": cfg.to_dict(),
+        "seed": cfg.seed,
+        "demonstrator": human.to_dict(),
+        "template": cell.scene.template,
+        "apparent_mass_kg": cell.apparent_mass,
+        "demos": rows,
+        "status": "running",
+    }
     try:
         for i in range(1, cfg.demos + 1):
             if rec_path is not None:
@@ -203,8 +261,9 @@ def run_teach(cfg: TeachConfig, out_dir: Path, argv: list[str] | None = None,
             total = plan.duration + cfg.sim.settle_time
             md = demo_metadata(cfg, human, cell, i, argv, {"internal_model_kg": hand.m_hat})
             tick = (lambda t, i=i, total=total: progress(i, t, total)) if progress else None
-            st, _ = run_demo(cell, hand, ctrl_cfg, plan, out_dir / f"demo_{i:02d}.mcap", md, cfg, rng,
-                             i, tick)
+            st, _ = run_demo(
+                cell, hand, ctrl_cfg, plan, out_dir / f"demo_{i:02d}.mcap", md, cfg, rng, i, tick
+            )
             rows.append(st.row())
             if on_demo is not None:
                 on_demo(st)

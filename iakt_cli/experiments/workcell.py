@@ -104,6 +104,7 @@ class HandHook(Hook):
         self._v_prev = np.zeros(3)
         self._Jp = np.zeros((3, cell.scene.model.nv))
         self.active = True
+        self.guide: Any = None  # a controller whose x_des a following hand goes with
 
     def initialize(self, sim: Simulation) -> None:
         self._v_prev[:] = 0.0
@@ -114,15 +115,26 @@ class HandHook(Hook):
         v = self._Jp @ d.qvel
         a = (v - self._v_prev) / sim.control_period
         self._v_prev = v
-        self.F = self.hand.force(sim.t, d.site_xpos[self.cell.tcp], v, a) if self.active else np.zeros(3)
+        guide = None if self.guide is None else self.guide.x_des
+        self.F = (
+            self.hand.force(sim.t, d.site_xpos[self.cell.tcp], v, a, guide) if self.active else np.zeros(3)
+        )
         d.xfrc_applied[self.cell.hand_body, :3] = self.F + self.support
 
 
 class LogHook(Hook):
     """Writes the topic contract every control tick, /tf decimated."""
 
-    def __init__(self, cell: Workcell, log: McapLog | None, robot: RobotHook, handhook: HandHook | None,
-                 mode: str, tf_rate: float, rec: Recorder) -> None:
+    def __init__(
+        self,
+        cell: Workcell,
+        log: McapLog | None,
+        robot: RobotHook,
+        handhook: HandHook | None,
+        mode: str,
+        tf_rate: float,
+        rec: Recorder,
+    ) -> None:
         self.cell, self.log, self.robot, self.hh = cell, log, robot, handhook
         self.mode = mode
         self.tf_every = 1
@@ -170,5 +182,12 @@ class LogHook(Hook):
 
 
 def controller_for(cell: Workcell, cfg: ControllerConfig, hand_mass: float) -> CartesianImpedance:
-    return CartesianImpedance(cell.scene.model, cfg, cell.tcp, cell.scene.paper_z,
-                              cell.scene.tip_radius, hand_body=cell.hand_body, hand_mass=hand_mass)
+    return CartesianImpedance(
+        cell.scene.model,
+        cfg,
+        cell.tcp,
+        cell.scene.paper_z,
+        cell.scene.tip_radius,
+        hand_body=cell.hand_body,
+        hand_mass=hand_mass,
+    )

@@ -51,7 +51,9 @@ class Plan:
         D = b - a
         return a + D * pos, D * vel, D * acc
 
-    def _sample_linear(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def _sample_linear(
+        self, t: float
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         ts = self.t_start
         if t <= ts[0]:
             return self.knots[0].copy(), np.zeros(3), np.zeros(3)
@@ -85,8 +87,9 @@ def nearest_on_polyline(knots: NDArray[np.float64], p: NDArray[np.float64]) -> N
     return best
 
 
-def square_plan(corners: NDArray[np.float64], side_durations: NDArray[np.float64],
-                dwell: float, t0: float = 0.0) -> Plan:
+def square_plan(
+    corners: NDArray[np.float64], side_durations: NDArray[np.float64], dwell: float, t0: float = 0.0
+) -> Plan:
     """Clockwise square through ``corners (4, 3)`` and back to the first, one stroke per side."""
     knots = np.vstack([corners, corners[:1]])
     starts, ends = [], []
@@ -132,18 +135,20 @@ def recorded_plan(A: NDArray[np.float64]) -> Plan:
 
 
 @numba.njit(cache=True)
-def _nearest_on_segment(a: NDArray[np.float64], b: NDArray[np.float64],
-                        p: NDArray[np.float64]) -> tuple[NDArray[np.float64], float]:
+def _nearest_on_segment(
+    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], float]:
     ab = b - a
-    L2 = ab @ ab
-    s = 0.0 if L2 < 1e-18 else min(1.0, max(0.0, ((p - a) @ ab) / L2))
+    L2 = float(ab @ ab)
+    s = 0.0 if L2 < 1e-18 else min(1.0, max(0.0, float((p - a) @ ab) / L2))
     q = a + s * ab
-    return q, (q - p) @ (q - p)
+    return q, float((q - p) @ (q - p))
 
 
 @numba.njit(cache=True)
-def follow_target(knots: NDArray[np.float64], seg: int,
-                  p: NDArray[np.float64]) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
+def follow_target(
+    knots: NDArray[np.float64], seg: int, p: NDArray[np.float64]
+) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
     """Progress along the intended polyline, for a hand that follows a robot moving on its own.
 
     ``seg`` is the stroke the hand believes the tool is on; it advances (never goes back) as soon
@@ -163,3 +168,22 @@ def follow_target(knots: NDArray[np.float64], seg: int,
     L = np.sqrt(ab @ ab)
     u = ab / L if L > 1e-9 else np.zeros(3)
     return seg, q, u
+
+
+def arc_lengths(knots: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Cumulative arc length ``(K,)`` [m] at each knot of a polyline."""
+    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))])
+
+
+@numba.njit(cache=True)
+def point_at(
+    knots: NDArray[np.float64], cum: NDArray[np.float64], s: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Point ``(3,)`` at arc length ``s`` along the polyline and the unit tangent there."""
+    k = 0
+    while k < knots.shape[0] - 2 and s > cum[k + 1]:
+        k += 1
+    L = cum[k + 1] - cum[k]
+    w = 0.0 if L < 1e-12 else min(1.0, max(0.0, (s - cum[k]) / L))
+    ab = knots[k + 1] - knots[k]
+    return knots[k] + w * ab, (ab / L if L > 1e-12 else np.zeros(3))

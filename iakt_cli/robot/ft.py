@@ -24,9 +24,14 @@ FT_NOISE_TORQUE = 0.003  # [Nm] (est.)
 
 
 @numba.njit(cache=True)
-def wrench_from_reading(R: NDArray[np.float64], f_site: NDArray[np.float64],
-                        t_site: NDArray[np.float64], m_tool: float, g: NDArray[np.float64],
-                        com_local: NDArray[np.float64]) -> NDArray[np.float64]:
+def wrench_from_reading(
+    R: NDArray[np.float64],
+    f_site: NDArray[np.float64],
+    t_site: NDArray[np.float64],
+    m_tool: float,
+    g: NDArray[np.float64],
+    com_local: NDArray[np.float64],
+) -> NDArray[np.float64]:
     """``F_ext (6,)`` world frame from the site-frame reading: ``-R f - m g``,
     ``-R t - (R c) x m g`` (torque about the sensor origin)."""
     W = m_tool * g
@@ -38,8 +43,9 @@ def wrench_from_reading(R: NDArray[np.float64], f_site: NDArray[np.float64],
 
 
 @numba.njit(cache=True)
-def shift_wrench(F: NDArray[np.float64], p_from: NDArray[np.float64],
-                 p_to: NDArray[np.float64]) -> NDArray[np.float64]:
+def shift_wrench(
+    F: NDArray[np.float64], p_from: NDArray[np.float64], p_to: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """The same wrench with its torque taken about ``p_to`` instead of ``p_from`` (world)."""
     out = F.copy()
     out[3:] = F[3:] + np.cross(p_from - p_to, F[:3])
@@ -50,8 +56,13 @@ class FTSensor:
     """Reads the simulated sensor and returns ``F_ext`` ``(6,)`` [N, Nm] in the world frame,
     torque about the sensor origin, tool weight removed, noise drawn from ``rng``."""
 
-    def __init__(self, model: mujoco.MjModel, tool: ToolSpec, rng: np.random.Generator | None,
-                 noise: bool = True) -> None:
+    def __init__(
+        self,
+        model: mujoco.MjModel,
+        tool: ToolSpec,
+        rng: np.random.Generator | None,
+        noise: bool = True,
+    ) -> None:
         self.site = model.site("ft").id
         self.adr_f = model.sensor_adr[model.sensor("ft_force").id]
         self.adr_t = model.sensor_adr[model.sensor("ft_torque").id]
@@ -64,9 +75,14 @@ class FTSensor:
 
     def read(self, data: mujoco.MjData) -> NDArray[np.float64]:
         sd = data.sensordata
-        F = wrench_from_reading(data.site_xmat[self.site].reshape(3, 3),
-                                sd[self.adr_f:self.adr_f + 3], sd[self.adr_t:self.adr_t + 3],
-                                self.m_tool, self.g, self.com_local)
+        F = wrench_from_reading(
+            data.site_xmat[self.site].reshape(3, 3),
+            sd[self.adr_f : self.adr_f + 3],
+            sd[self.adr_t : self.adr_t + 3],
+            self.m_tool,
+            self.g,
+            self.com_local,
+        )
         if self.noise:
             assert self.rng is not None
             F += self._sd * self.rng.standard_normal(6)

@@ -10,13 +10,16 @@ from numpy.typing import NDArray
 from iakt_cli.errors import UsageError
 
 
-def site_pose(model: mujoco.MjModel, data: mujoco.MjData, site: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def site_pose(
+    model: mujoco.MjModel, data: mujoco.MjData, site: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Position ``(3,)`` [m] and rotation matrix ``(3, 3)`` of a site (world frame)."""
     return data.site_xpos[site].copy(), data.site_xmat[site].reshape(3, 3).copy()
 
 
-def site_jacobian(model: mujoco.MjModel, data: mujoco.MjData, site: int,
-                  out: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+def site_jacobian(
+    model: mujoco.MjModel, data: mujoco.MjData, site: int, out: NDArray[np.float64] | None = None
+) -> NDArray[np.float64]:
     """Geometric Jacobian ``(6, nv)``: rows 0-2 linear [m/rad], rows 3-5 angular [1]."""
     J = np.zeros((6, model.nv)) if out is None else out
     mujoco.mj_jacSite(model, data, J[:3], J[3:], site)
@@ -104,10 +107,11 @@ def solve_ik(
     )
 
 
-def operational_inertia(model: mujoco.MjModel, data: mujoco.MjData,
-                        J: NDArray[np.float64]) -> NDArray[np.float64]:
+def operational_inertia(
+    model: mujoco.MjModel, data: mujoco.MjData, J: NDArray[np.float64]
+) -> NDArray[np.float64]:
     """``Lambda = (J M^-1 J^T)^-1`` ``(6, 6)`` for the current configuration (needs mj_forward
     or mj_step1 state)."""
     X = np.zeros((6, model.nv))
     mujoco.mj_solveM(model, data, X, np.ascontiguousarray(J))  # rows: X_k = M^-1 J_k
-    return np.linalg.inv(J @ X.T)
+    return np.asarray(np.linalg.inv(J @ X.T), dtype=np.float64)

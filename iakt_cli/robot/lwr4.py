@@ -89,8 +89,9 @@ def cylinder_inertia(m: float, r: float, L: float) -> tuple[float, float, float]
     return (ixx, ixx, 0.5 * m * r * r)
 
 
-TIP_STIFFNESS = 10000.0  # [N/m] felt marker tip on paper (est., see marker_tool)
-TIP_DAMPING = 450.0  # [N s/m] (est.)
+# Felt marker tip on paper over a table: a soft, well-damped contact (est., see marker_tool).
+TIP_SOLREF = (0.02, 1.0)  # MuJoCo (time constant [s], damping ratio): critically damped, 20 ms
+TIP_SOLIMP = (0.9, 0.95, 0.001)
 
 
 def marker_tool() -> ToolSpec:
@@ -99,11 +100,11 @@ def marker_tool() -> ToolSpec:
     Adapter: 50 mm x 30 mm aluminium cylinder, partly hollow, 0.10 kg (est.); marker: 18 mm x
     120 mm, 0.015 kg (est.); tip: sphere of 2 mm radius (4 mm tip diameter, paper A).
 
-    Contact softness: a felt marker tip on paper over a table is compliant; we take a tip
-    stiffness of 10 N/mm (est.: ~0.2 mm compression under a 2 N writing force) with damping
-    450 N s/m (critical for ~5 kg of apparent mass, est.), given to MuJoCo directly as
-    ``solref = (-stiffness, -damping)``. A rigid-contact default (5 ms time constant) would make
-    the contact ~200 N/mm stiff at this mass and turn every touch into an impact.
+    Contact softness: a felt marker tip on paper over a table is compliant and lossy (est.). We
+    give MuJoCo a critically damped contact with a 20 ms time constant (``TIP_SOLREF``; MuJoCo's
+    stiffness is per unit of the contact's effective mass: ~14 N/mm at 5 kg of arm, ~0.5 N/mm for
+    the light rotational mode of the tool). A rigid default (5 ms) turns every touch into an
+    impact; an over-damped direct stiffness made the sliding tip chatter more (README).
     """
     L_ad, r_ad, m_ad = 0.030, 0.025, 0.10
     L_mk, r_mk, m_mk = 0.120, 0.009, 0.015
@@ -118,10 +119,12 @@ def marker_tool() -> ToolSpec:
             mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
       <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{tip_r}" mass="0.0001"
             rgba="0.05 0.05 0.6 1" contype="1" conaffinity="0" condim="3" friction="0.3 0.005 0.0001"
-            solref="{-TIP_STIFFNESS} {-TIP_DAMPING}" solimp="0.95 0.99 0.001"/>
+            solref="{TIP_SOLREF[0]} {TIP_SOLREF[1]}"
+            solimp="{TIP_SOLIMP[0]} {TIP_SOLIMP[1]} {TIP_SOLIMP[2]}"/>
       <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
-    return ToolSpec("marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip),
-                    (0.0, 0.0, L_ad + 0.06))
+    return ToolSpec(
+        "marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip), (0.0, 0.0, L_ad + 0.06)
+    )
 
 
 def _link_xml(i: int, inner: str) -> str:
@@ -182,8 +185,7 @@ def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
 def actuators_xml() -> str:
     """Torque motors on every joint, clamped at the joint torque limits."""
     rows = [
-        f'<motor name="m{i + 1}" joint="j{i + 1}" gear="1" ctrllimited="true" '
-        f'ctrlrange="{-t} {t}"/>'
+        f'<motor name="m{i + 1}" joint="j{i + 1}" gear="1" ctrllimited="true" ctrlrange="{-t} {t}"/>'
         for i, t in enumerate(TORQUE_LIMIT)
     ]
     return "\n    ".join(rows)

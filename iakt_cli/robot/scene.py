@@ -12,8 +12,8 @@ import mujoco
 import numpy as np
 
 from iakt_cli.robot.lwr4 import (
-    TIP_DAMPING,
-    TIP_STIFFNESS,
+    TIP_SOLIMP,
+    TIP_SOLREF,
     ToolSpec,
     actuators_xml,
     arm_xml,
@@ -42,24 +42,34 @@ class Scene:
     hand_mass: float
 
 
-def square_template(centre: tuple[float, float] = SQUARE_CENTRE, side: float = SQUARE_SIDE,
-                    z: float = PAPER_THICKNESS) -> np.ndarray:
+def square_template(
+    centre: tuple[float, float] = SQUARE_CENTRE,
+    side: float = SQUARE_SIDE,
+    z: float = PAPER_THICKNESS,
+) -> np.ndarray:
     """Corners ``(4, 3)`` [m], clockwise seen from above, starting at the upper-right point.
 
     The sheet's "up" is +x (away from the robot base), "right" is -y.
     """
     cx, cy = centre
     h = side / 2
-    return np.array([
-        [cx + h, cy - h, z],  # upper right (start and end)
-        [cx - h, cy - h, z],  # lower right
-        [cx - h, cy + h, z],  # lower left
-        [cx + h, cy + h, z],  # upper left
-    ])
+    return np.array(
+        [
+            [cx + h, cy - h, z],  # upper right (start and end)
+            [cx - h, cy - h, z],  # lower right
+            [cx - h, cy + h, z],  # lower left
+            [cx + h, cy + h, z],  # upper left
+        ]
+    )
 
 
-def square_scene_xml(tool: ToolSpec, hand_mass: float, grasp: str, template: np.ndarray,
-                     control_timestep: float = TIMESTEP) -> str:
+def square_scene_xml(
+    tool: ToolSpec,
+    hand_mass: float,
+    grasp: str,
+    template: np.ndarray,
+    control_timestep: float = TIMESTEP,
+) -> str:
     dots = "\n".join(
         f'<site name="point{k + 1}" pos="{p[0]} {p[1]} {PAPER_THICKNESS}" size="0.003" '
         f'type="cylinder" rgba="0 0 0 1"/>'
@@ -78,7 +88,8 @@ def square_scene_xml(tool: ToolSpec, hand_mass: float, grasp: str, template: np.
           contype="0" conaffinity="1"/>
     <geom name="paper" type="box" pos="{cx} {cy} {PAPER_THICKNESS / 2}"
           size="0.1485 0.105 {PAPER_THICKNESS / 2}" rgba="1 1 1 1" contype="0" conaffinity="1"
-          friction="{TIP_PAPER_FRICTION} 0.005 0.0001" solref="{-TIP_STIFFNESS} {-TIP_DAMPING}"/>
+          friction="{TIP_PAPER_FRICTION} 0.005 0.0001" solref="{TIP_SOLREF[0]} {TIP_SOLREF[1]}"
+          solimp="{TIP_SOLIMP[0]} {TIP_SOLIMP[1]} {TIP_SOLIMP[2]}"/>
     {dots}
     {arm_xml(tool, hand_mass, grasp)}
   </worldbody>
