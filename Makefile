@@ -25,10 +25,10 @@ bench: install
 	$(PY) benchmarks/run_all.py
 
 demo: install
-	$(VENV)/bin/iakt teach --mode vtd --demos 3 --demonstrator expert --seed 1 --out runs/demo
-	$(VENV)/bin/iakt align runs/demo/demo_01.mcap runs/demo/demo_02.mcap runs/demo/demo_03.mcap --out runs/demo/aligned
-	$(VENV)/bin/iakt learn runs/demo/demo_01.mcap runs/demo/demo_02.mcap runs/demo/demo_03.mcap --out runs/demo/model.json
-	$(VENV)/bin/iakt replay runs/demo/model.json --stiffness 4000 --out runs/demo/replay.mcap
+	$(VENV)/bin/iakt teach --mode iakt --demos 5 --demonstrator expert --seed 1 --out runs/demo/iakt
+	$(VENV)/bin/iakt teach --mode gravity --learn --demos 4 --demonstrator expert --seed 1 --out runs/demo/gravity
+	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
+		--reference runs/demo/iakt/demo_05.mcap
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
