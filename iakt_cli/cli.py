@@ -232,26 +232,10 @@ def replay(
         return
     info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed)
     t = Table(title="iakt replay")
-    for k in (
-        "duration",
-        "tracking_rmse_mm",
-        "tracking_max_mm",
-        "template_mean_mm",
-        "template_max_mm",
-    ):
+    keys = ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm")
+    for k in keys:
         t.add_column(k, justify="right")
-    t.add_row(
-        *(
-            _fmt(info[k])
-            for k in (
-                "duration",
-                "tracking_rmse_mm",
-                "tracking_max_mm",
-                "template_mean_mm",
-                "template_max_mm",
-            )
-        )
-    )
+    t.add_row(*(_fmt(info[k]) for k in keys))
     out_console.print(t)
     out_console.print(f"log: {info['out']}")
 

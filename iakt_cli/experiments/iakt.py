@@ -20,7 +20,6 @@ from typing import Any
 
 import numpy as np
 
-from iakt_cli import __version__
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams, fit_dmp
@@ -32,6 +31,7 @@ from iakt_cli.experiments.teach import (
     demo_metadata,
     prepare_teach,
     run_demo,
+    summary_header,
 )
 from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
@@ -116,17 +116,8 @@ def run_iakt(
     schedule = stiffness_schedule(cfg.demos, cfg.schedule) if cfg.mode == "iakt" else []
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    summary: dict[str, Any] = {
-        "version": __version__,
-        "config": cfg.to_dict(),
-        "seed": cfg.seed,
-        "demonstrator": human.to_dict(),
-        "template": cell.scene.template,
-        "demos": rows,
-        "models": [],
-        "replication": None,
-        "status": "running",
-    }
+    summary = summary_header(cfg, ses, rows)
+    summary.update({"models": [], "replication": None})
     tips: list[np.ndarray] = []
     logs: list[str] = []
     dmp: DMP | None = None

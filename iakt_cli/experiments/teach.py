@@ -224,6 +224,20 @@ def prepare_teach(cfg: TeachConfig) -> TeachSession:
     return TeachSession(cfg, human, cell, rec_path)
 
 
+def summary_header(cfg: TeachConfig, ses: TeachSession, rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """The part of ``summary.json`` every teach run shares; ``rows`` fills in as demos finish."""
+    return {
+        "version": __version__,
+        "config": cfg.to_dict(),
+        "seed": cfg.seed,
+        "demonstrator": ses.human.to_dict(),
+        "template": ses.cell.scene.template,
+        "apparent_mass_kg": ses.cell.apparent_mass,
+        "demos": rows,
+        "status": "running",
+    }
+
+
 def run_teach(
     cfg: TeachConfig,
     out_dir: Path,
@@ -241,16 +255,7 @@ def run_teach(
     ctrl_cfg = ControllerConfig(mode=cfg.mode, control_period=1.0 / cfg.sim.control_rate)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
-    summary: dict[str, Any] = {
-        "version": __version__,
-        "config": cfg.to_dict(),
-        "seed": cfg.seed,
-        "demonstrator": human.to_dict(),
-        "template": cell.scene.template,
-        "apparent_mass_kg": cell.apparent_mass,
-        "demos": rows,
-        "status": "running",
-    }
+    summary = summary_header(cfg, ses, rows)
     try:
         for i in range(1, cfg.demos + 1):
             if rec_path is not None:
