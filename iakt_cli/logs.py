@@ -437,7 +437,7 @@ def _read_mcap(p: Path) -> Demo:
         idx = np.clip(np.searchsorted(C[:, 0], t_ns), 0, len(C) - 1)
         blocks.append(C[idx, 1:2])
         cols.append("contact")
-    for k in ("template", "config", "demonstrator", "seed", "demo_index"):
+    for k in ("template", "config", "teach_config", "demonstrator", "seed", "demo_index"):
         if k in meta:
             try:
                 meta[k] = json.loads(meta[k])

@@ -102,3 +102,25 @@ def test_evaluate_cli_json_groups_and_errors(cli, tmp_path):
     ]:
         code, _, err = cli("evaluate", *args)
         assert code == 2 and len(err.strip().splitlines()) == 1 and expect in err, err
+
+
+def test_pair_key_from_teach_or_replication_metadata():
+    from iakt_cli.experiments.evaluate import pair_key
+
+    demo = Demo(
+        "d",
+        np.arange(2.0),
+        ["x", "y", "z"],
+        np.zeros((2, 3)),
+        {"seed": 7, "config": {"human": {"participant": 3}}},
+    )
+    assert pair_key(demo) == (7, 3)
+    rep = Demo(
+        "r",
+        np.arange(2.0),
+        ["x", "y", "z"],
+        np.zeros((2, 3)),
+        {"seed": 7, "config": {"stiffness": 4000}, "teach_config": {"human": {"participant": 4}}},
+    )
+    assert pair_key(rep) == (7, 4)
+    assert pair_key(Demo("c", np.arange(2.0), ["x", "y", "z"], np.zeros((2, 3)))) is None

@@ -105,11 +105,13 @@ def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
 
 
 def pair_key(demo: Demo) -> tuple[Any, Any] | None:
-    cfg = demo.metadata.get("config")
+    """(seed, participant) of the teach run a log comes from (a replication names its run in
+    ``teach_config``); None for logs without that metadata."""
+    cfg = demo.metadata.get("teach_config", demo.metadata.get("config"))
     seed = demo.metadata.get("seed")
-    if seed is None or not isinstance(cfg, dict):
+    if seed is None or not isinstance(cfg, dict) or "human" not in cfg:
         return None
-    return (seed, cfg.get("human", {}).get("participant"))
+    return (seed, cfg["human"].get("participant"))
 
 
 def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None) -> dict[str, Any]:

@@ -201,6 +201,7 @@ def run_iakt(
             stiffness=K_REPLICATION,
             rate=cfg.sim.control_rate,
             seed=cfg.seed,
+            metadata={"teach_config": cfg.to_dict(), "demonstrator": human.to_dict()},
         )
         summary["replication"] = rep
         summary["status"] = "complete"

@@ -139,8 +139,11 @@ def replay(
     task: str = "square",
     seed: int = 0,
     settle: float = 0.5,
+    metadata: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """Reenact the model on the simulated robot; returns tracking and template statistics."""
+    """Reenact the model on the simulated robot; returns tracking and template statistics.
+
+    ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates)."""
     if task not in TASKS:
         raise InvalidChoiceError("task", task, TASKS)
     if task == "planing":
@@ -186,6 +189,7 @@ def replay(
             "model": str(model_path),
         },
     }
+    md.update(metadata or {})
     log = McapLog(out, md)
     lh = LogHook(cell, log, robot, None, "replay", 50.0, rec)
     dims = "[" + ",".join(f'"{c}"' for c in dmp.dims) + "]"
