@@ -194,11 +194,16 @@ def learn(
         str,
         typer.Option(help="comma list of dimensions among x,y,z,qw,qx,qy,qz,fz; 'auto' = all present"),
     ] = "auto",
+    orientation: Annotated[
+        str, typer.Option(help="components (the papers: 4 independent dims) | quaternion (Ude et al. 2014)")
+    ] = "components",
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli.experiments.learn import learn_files
 
-    info = learn_files(demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims)
+    info = learn_files(
+        demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
+    )
     out_console.print(
         f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
         f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}"

@@ -10,7 +10,9 @@ Format ``iakt.dmp`` version 1::
      "y0": [...], "goal": [...], "amplitude": [...], "yd0": [...],   # one value per dim
      "centres": [...], "widths": [...],                               # n_weights each
      "weights": [[...] * n_dims] * n_weights,
-     "aligned": bool, "sources": [{"path": str, "sha256": str}], "template": [[x,y,z]*4] | null}
+     "aligned": bool, "sources": [{"path": str, "sha256": str}], "template": [[x,y,z]*4] | null,
+     "quaternion_dmp": {"weights": [[wx,wy,wz]*n_weights], "q0", "goal", "eta0", "tau", "dt",
+                        "centres", "widths"}}        # only with --orientation quaternion
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import numpy as np
 
 from iakt_cli import __version__
 from iakt_cli.dmp import DMP, DMPParams
+from iakt_cli.dmp_quat import QuatDMP
 from iakt_cli.errors import ModelFileError
 from iakt_cli.logs import write_json_atomic
 
@@ -37,6 +40,48 @@ def sha256(path: str | Path) -> str:
         for block in iter(lambda: fh.read(1 << 20), b""):
             h.update(block)
     return h.hexdigest()
+
+
+def quat_block(q: QuatDMP) -> dict[str, Any]:
+    """The ``quaternion_dmp`` block of a model file (Ude et al. 2014 orientation DMP)."""
+    return {
+        "weights": q.weights,
+        "q0": q.q0,
+        "goal": q.goal,
+        "eta0": q.eta0,
+        "tau": q.tau,
+        "dt": q.dt,
+        "centres": q.centres,
+        "widths": q.widths,
+    }
+
+
+def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path) -> QuatDMP | None:
+    blk = obj.get("quaternion_dmp")
+    if blk is None:
+        return None
+    try:
+        a = {
+            k: np.asarray(blk[k], dtype=np.float64)
+            for k in ("weights", "q0", "goal", "eta0", "centres", "widths")
+        }
+        q = QuatDMP(
+            dmp.params,
+            a["weights"],
+            a["q0"],
+            a["goal"],
+            a["eta0"],
+            float(blk["tau"]),
+            float(blk["dt"]),
+            a["centres"],
+            a["widths"],
+        )
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ModelFileError(f"{path}: malformed quaternion_dmp ({exc.__class__.__name__}: {exc})") from None
+    nw = dmp.params.n_weights
+    if q.weights.shape != (nw, 3) or q.q0.shape != (4,) or q.goal.shape != (4,):
+        raise ModelFileError(f"{path}: quaternion_dmp has weights {q.weights.shape}, expected ({nw}, 3)")
+    return q
 
 
 def save_model(

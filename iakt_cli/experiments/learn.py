@@ -8,10 +8,11 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.dmp import DMPParams, fit_dmp
+from iakt_cli.dmp_quat import fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
 from iakt_cli.logs import Demo
-from iakt_cli.model_file import save_model
+from iakt_cli.model_file import quat_block, save_model
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
 
@@ -46,6 +47,9 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
     return want
 
 
+ORIENTATIONS = ("components", "quaternion")
+
+
 def learn_files(
     paths: list[Path],
     out: Path,
@@ -56,6 +60,7 @@ def learn_files(
     alpha_x: float,
     scaling: str,
     dims: str,
+    orientation: str = "components",
 ) -> dict[str, Any]:
     if last < 1:
         raise UsageError(f"--last must be >= 1, got {last}")
@@ -66,7 +71,14 @@ def learn_files(
     demos = load_demos(paths)[-last:]
     if aligned and len(demos) >= 2:
         demos, _ = align_demos(demos, len(demos) - 1, None, True)
+    if orientation not in ORIENTATIONS:
+        raise InvalidChoiceError("orientation", orientation, ORIENTATIONS)
     names = select_dims(demos[0], dims)
+    quats: list[np.ndarray] = []
+    if orientation == "quaternion":
+        if not all(c in names for c in ("qw", "qx", "qy", "qz")):
+            raise UsageError("--orientation quaternion needs the columns qw, qx, qy, qz")
+        names = [n for n in names if n not in ("qw", "qx", "qy", "qz")]
     arrays = []
     dt = None
     for d in demos:
@@ -78,6 +90,8 @@ def learn_files(
             i = names.index("qw")
             Y[:, i : i + 4] = continuous_quaternions(Y[:, i : i + 4])
         arrays.append(Y)
+        if orientation == "quaternion":
+            quats.append(V[:, [d.columns.index(c) for c in ("qw", "qx", "qy", "qz")]])
     assert dt is not None
     try:
         dmp = fit_dmp(
@@ -86,8 +100,11 @@ def learn_files(
             DMPParams(n_weights=n_weights, alpha_z=alpha_z, alpha_x=alpha_x, scaling=scaling),
             tuple(names),
         )
+        qdmp = fit_quat_dmp(quats, dt, dmp.params) if quats else None
     except ShapeError as exc:
         raise UsageError(str(exc)) from None
-    template = demos[-1].metadata.get("template")
-    save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, {"template": template})
+    extra: dict[str, Any] = {"template": demos[-1].metadata.get("template")}
+    if qdmp is not None:
+        extra["quaternion_dmp"] = quat_block(qdmp)
+    save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)
     return {"dims": names, "n_demos": len(demos), "tau": dmp.tau}

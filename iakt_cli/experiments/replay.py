@@ -17,14 +17,17 @@ The DMP is integrated online, one step per control tick, inside the simulation l
 from __future__ import annotations
 
 import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+import mujoco
 import numpy as np
 
 from iakt_cli import __version__
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPRunner, rollout
+from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import InvalidChoiceError, UsageError
 from iakt_cli.experiments.workcell import (
     LogHook,
@@ -36,7 +39,7 @@ from iakt_cli.experiments.workcell import (
 )
 from iakt_cli.logs import Demo, McapLog, write_csv, write_demo_mcap
 from iakt_cli.metrics import template_distance
-from iakt_cli.model_file import load_model
+from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
 
@@ -58,6 +61,7 @@ class DMPHook(Hook):
         stiffness: float | np.ndarray,
         fixed: bool,
         coupling: bool = True,
+        quat: QuatDMP | None = None,
     ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
@@ -71,6 +75,7 @@ class DMPHook(Hook):
         self.coupling = coupling
         self.C_c = 0.0
         self.y = dmp.y0.copy()
+        self.qrun = QuatRunner(quat, dt) if quat is not None and not fixed else None
 
     def before_step(self, sim: Simulation) -> None:
         ctrl = self.robot.ctrl
@@ -81,11 +86,14 @@ class DMPHook(Hook):
             self.C_c = p.alpha_x * self.runner.x * float(np.clip((e - E_SLOW) / (E_STOP - E_SLOW), 0, 1))
         self.y = self.runner.step(self.C_c)
         ctrl.x_des = self.y[self.ip].copy()
-        if self.iq is not None:
+        q = None
+        if self.qrun is not None:
+            s = float(np.clip(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0, 1.0))
+            q = self.qrun.step(s)
+        elif self.iq is not None:
             q = self.y[self.iq] / np.linalg.norm(self.y[self.iq])
+        if q is not None:
             R = np.empty(9)
-            import mujoco
-
             mujoco.mju_quat2Mat(R, q)
             ctrl.R_des = R.reshape(3, 3)
         k = self.k.copy()
@@ -100,6 +108,11 @@ class DMPHook(Hook):
 def open_loop(model_path: Path, out: Path) -> dict[str, Any]:
     dmp, obj = load_model(model_path)
     t, Y, x = rollout(dmp)
+    qdmp = load_quat_block(obj, dmp, model_path)
+    if qdmp is not None:  # the orientation comes from the quaternion DMP
+        _, Q = rollout_quat(qdmp, dmp.dt, float(t[-1]))
+        dmp = replace(dmp, dims=(*dmp.dims, "qw", "qx", "qy", "qz"))
+        Y = np.hstack([Y, Q[: len(t)]])
     demo = Demo(str(model_path), t, list(dmp.dims) + ["phase"], np.column_stack([Y, x]), {}, "model")
     suffix = out.suffix.lower()
     if suffix == ".csv":
@@ -167,7 +180,7 @@ def replay(
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
-    dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation)
+    dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation, quat=load_quat_block(obj, dmp, model_path))
     rec = Recorder()
     md = {
         "version": __version__,

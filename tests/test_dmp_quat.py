@@ -1,0 +1,94 @@
+"""Quaternion DMP (Ude et al. 2014) against analytic rotations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iakt_cli.dmp import DMPParams
+from iakt_cli.dmp_quat import fit_quat_dmp, qconj, qexp, qlog, qmul, rollout_quat
+from iakt_cli.errors import ShapeError
+from iakt_cli.metrics import quat_angle
+
+
+def test_log_exp_inverse_and_angle():
+    rng = np.random.default_rng(0)
+    r = rng.normal(size=(50, 3)) * 0.7
+    np.testing.assert_allclose(qlog(qexp(r)), r, atol=1e-12)
+    q = qexp(np.array([[0.0, 0.0, 0.4]]))  # half angle 0.4 about z
+    assert quat_angle(q, np.array([[1.0, 0, 0, 0]]))[0] == pytest.approx(0.8)
+    np.testing.assert_allclose(qmul(q, qconj(q))[0], [1, 0, 0, 0], atol=1e-12)
+
+
+def demo_rotation(T=2.0, dt=0.001, scale=1.0):
+    """A smooth rotation: axis turning in the x-z plane, angle with a minimum-jerk profile."""
+    t = np.arange(0.0, T + dt / 2, dt)
+    s = t / T
+    mj = 10 * s**3 - 15 * s**4 + 6 * s**5
+    axis = np.stack([np.cos(0.5 * s), 0 * s, np.sin(0.5 * s)], 1)
+    ang = scale * (1.2 * mj + 0.2 * np.sin(np.pi * s))
+    return qexp(0.5 * ang[:, None] * axis)
+
+
+def test_reproduces_a_smooth_rotation_and_reaches_the_goal():
+    Q = demo_rotation()
+    dmp = fit_quat_dmp([Q], 0.001, DMPParams(n_weights=100))
+    _, Qr = rollout_quat(dmp)
+    err = quat_angle(Qr, Q)
+    assert np.sqrt(np.mean(err**2)) < 2e-3  # rad
+    np.testing.assert_allclose(np.linalg.norm(Qr, axis=1), 1.0, atol=1e-12)  # stays on the sphere
+    _, Ql = rollout_quat(dmp, duration=4.0)
+    assert quat_angle(Ql[-1:], Q[-1:])[0] < 1e-3  # converges to the goal
+
+
+def test_goal_change_is_reached():
+    Q = demo_rotation()
+    dmp = fit_quat_dmp([Q], 0.001, DMPParams(n_weights=100))
+    g = qexp(np.array([0.0, 0.3, 0.0]))
+    _, Qg = rollout_quat(dmp, duration=4.0, goal=g)
+    assert quat_angle(Qg[-1:], g[None])[0] < 1e-3
+
+
+def test_bad_shapes():
+    with pytest.raises(ShapeError, match="expected"):
+        fit_quat_dmp([np.zeros((500, 3))], 0.001, DMPParams(n_weights=100))
+
+
+def test_learn_and_replay_with_the_quaternion_dmp(cli, tmp_path):
+    """End to end: --orientation quaternion stores the block; open loop and simulated replay use it."""
+    import json
+
+    from iakt_cli.logs import Demo, read_demo, write_csv
+
+    Q = demo_rotation(T=2.0, scale=0.25)  # up to ~0.35 rad, well inside the 15 Nm torque limit
+    Q = qmul(Q, np.array([0.0, 0.0, 1.0, 0.0]))  # about the tool-down orientation
+    n = len(Q)
+    t = np.arange(n) * 0.001
+    P = np.column_stack([0.6 - 0.02 * t / t[-1], np.full(n, -0.05), np.full(n, 0.05)])
+    write_csv(tmp_path / "d.csv", Demo("d", t, ["x", "y", "z", "qw", "qx", "qy", "qz"], np.hstack([P, Q])))
+    model = tmp_path / "m.json"
+    code, _, err = cli(
+        "learn",
+        str(tmp_path / "d.csv"),
+        "--out",
+        str(model),
+        "--n-weights",
+        "100",
+        "--orientation",
+        "quaternion",
+    )
+    assert code == 0, err
+    obj = json.loads(model.read_text())
+    assert obj["dims"] == ["x", "y", "z"] and np.array(obj["quaternion_dmp"]["weights"]).shape == (100, 3)
+    code, _, err = cli("replay", str(model), "--open-loop", "--out", str(tmp_path / "r.csv"))
+    assert code == 0, err
+    r = read_demo(tmp_path / "r.csv")
+    Qr = r.cols(("qw", "qx", "qy", "qz"))
+    assert np.sqrt(np.mean(quat_angle(Qr, Q) ** 2)) < 2e-3
+    code, _, err = cli("replay", str(model), "--out", str(tmp_path / "sim.mcap"), "--stiffness", "2000")
+    assert code == 0, err
+    s = read_demo(tmp_path / "sim.mcap")
+    # the simulated tool turns as the model asks: within a few degrees of the learned rotation
+    k = min(len(s.t), n)
+    ang = quat_angle(s.cols(("qw", "qx", "qy", "qz"))[:k], Q[:k])
+    assert np.median(ang) < 0.05
