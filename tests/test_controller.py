@@ -228,3 +228,17 @@ def test_static_rotational_stiffness(axis):
 
     rot = -orientation_error(Rs[0], Rs[-1])  # rotation from start to end, world frame
     assert rot[axis] == pytest.approx(T / k_rot, rel=0.05), rot
+
+
+def test_wrist_grasp_is_not_measured_by_the_sensor():
+    """A hand on link 7 (above the F/T sensor) pushes the robot but not the sensor (PHYSICAL.md)."""
+    results = {}
+    for grasp in ("tool", "wrist"):
+        cell = make_workcell(0.0, grasp)
+        q0 = q_in_air(cell, 0.08)
+        k = (4000.0,) * 3 + (300.0,) * 3
+        F = np.array([0.0, 5.0, 0.0])
+        _, Fr, _ = run(cell, "impedance", [ForceAt(cell, F, at="grasp")], 1.0, q0, stiffness=k)
+        results[grasp] = Fr[-200:, :3].mean(axis=0)
+    np.testing.assert_allclose(results["tool"], [0.0, 5.0, 0.0], atol=0.05)
+    np.testing.assert_allclose(results["wrist"], [0.0, 0.0, 0.0], atol=0.05)
