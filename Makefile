@@ -3,7 +3,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint bench demo clean
+.PHONY: install test lint bench demo reproduce-figures clean
 
 install: $(STAMP)
 
@@ -29,6 +29,10 @@ demo: install
 	$(VENV)/bin/iakt teach --mode gravity --learn --demos 4 --demonstrator expert --seed 1 --out runs/demo/gravity
 	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
 		--reference runs/demo/iakt/demo_05.mcap
+
+reproduce-figures: install
+	$(VENV)/bin/pip install -q -e '.[figures]'
+	$(PY) experiments/reproduce_figures.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
