@@ -17,7 +17,7 @@ test: install
 	$(PY) -m pytest
 
 lint: install
-	$(VENV)/bin/ruff check iakt_cli tests benchmarks
+	$(VENV)/bin/ruff check iakt_cli tests benchmarks experiments
 	$(VENV)/bin/mypy iakt_cli
 
 bench: install

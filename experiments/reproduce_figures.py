@@ -24,7 +24,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from iakt_cli.logs import read_demo  # noqa: E402
+from iakt_cli.recordings import read_demo  # noqa: E402
 
 OUT = Path("runs/figures")
 DATA = OUT / "data"
@@ -43,8 +43,18 @@ def run_all() -> None:
         who = ["--demonstrator", "novice", "--participant", str(k), "--seed", "7"]
         iakt("teach", "--mode", "iakt", "--demos", "5", *who, "--out", str(DATA / f"iakt_n{k}"))
         iakt("teach", "--mode", "gravity", "--learn", "--demos", "4", *who, "--out", str(DATA / f"A_n{k}"))
-        iakt("teach", "--mode", "iakt", "--demos", "4", "--schedule", "200,400,800", *who,
-             "--out", str(DATA / f"B_n{k}"))
+        iakt(
+            "teach",
+            "--mode",
+            "iakt",
+            "--demos",
+            "4",
+            "--schedule",
+            "200,400,800",
+            *who,
+            "--out",
+            str(DATA / f"B_n{k}"),
+        )
 
 
 def square(ax: plt.Axes, log: Path, label: str, **kw: object) -> None:
@@ -96,8 +106,14 @@ def fig_progress() -> None:
 
 
 def fig_cases() -> None:
-    a = [json.loads((DATA / f"A_n{k}/summary.json").read_text())["replication"]["template_mean_mm"] for k in NOVICES]
-    b = [json.loads((DATA / f"B_n{k}/summary.json").read_text())["replication"]["template_mean_mm"] for k in NOVICES]
+    a = [
+        json.loads((DATA / f"A_n{k}/summary.json").read_text())["replication"]["template_mean_mm"]
+        for k in NOVICES
+    ]
+    b = [
+        json.loads((DATA / f"B_n{k}/summary.json").read_text())["replication"]["template_mean_mm"]
+        for k in NOVICES
+    ]
     from scipy.stats import wilcoxon
 
     p = wilcoxon(a, b).pvalue

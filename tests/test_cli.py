@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from iakt_cli.logs import read_demo
+from iakt_cli.recordings import read_demo
 
 
 def write_demo_csv(path: Path, n: int, warp: float, seed: int, extra: bool = True) -> Path:

@@ -58,7 +58,7 @@ def test_learn_and_replay_with_the_quaternion_dmp(cli, tmp_path):
     """End to end: --orientation quaternion stores the block; open loop and simulated replay use it."""
     import json
 
-    from iakt_cli.logs import Demo, read_demo, write_csv
+    from iakt_cli.recordings import Demo, read_demo, write_csv
 
     Q = demo_rotation(T=2.0, scale=0.25)  # up to ~0.35 rad, well inside the 15 Nm torque limit
     Q = qmul(Q, np.array([0.0, 0.0, 1.0, 0.0]))  # about the tool-down orientation

@@ -9,7 +9,7 @@ import pytest
 from scipy import stats
 
 from iakt_cli.experiments.evaluate import evaluate, group_test
-from iakt_cli.logs import Demo, write_csv
+from iakt_cli.recordings import Demo, write_csv
 
 
 def curve(s):

@@ -10,8 +10,9 @@ import pytest
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from iakt_cli.errors import InputFileError
-from iakt_cli.logs import TOPICS, Demo, McapLog, read_demo, write_csv
+from iakt_cli.logs import TOPICS, McapLog
 from iakt_cli.mcap_writer import FastMcapWriter
+from iakt_cli.recordings import Demo, read_demo, write_csv
 
 
 def test_fast_writer_reads_back_with_official_reader_seeking_and_streaming():

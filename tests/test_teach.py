@@ -12,8 +12,9 @@ from mcap.reader import make_reader
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
 from iakt_cli.experiments.teach import run_teach
-from iakt_cli.logs import TOPICS, read_demo
+from iakt_cli.logs import TOPICS
 from iakt_cli.metrics import polyline_distance
+from iakt_cli.recordings import read_demo
 
 
 def short_path(tmp_path: Path) -> Path:

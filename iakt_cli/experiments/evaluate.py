@@ -28,8 +28,8 @@ import numpy as np
 
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InputFileError, UsageError
-from iakt_cli.logs import FORCE_COLS, QUAT_COLS, Demo, read_demo
 from iakt_cli.metrics import quat_angle, resample_by_time, rmse, template_distance
+from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
 
 
 def parse_template(spec: str) -> np.ndarray | None:

@@ -8,11 +8,11 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.dmp import DMPParams, fit_dmp
-from iakt_cli.dmp_quat import fit_quat_dmp
+from iakt_cli.dmp_quat import continuous, fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
-from iakt_cli.logs import Demo
 from iakt_cli.model_file import quat_block, save_model
+from iakt_cli.recordings import Demo
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
 
@@ -25,14 +25,6 @@ def uniform(d: Demo) -> tuple[float, np.ndarray]:
         return dt, d.values
     tg = np.arange(d.t[0], d.t[-1] + 0.5 * dt, dt)
     return dt, np.column_stack([np.interp(tg, d.t, d.values[:, j]) for j in range(d.values.shape[1])])
-
-
-def continuous_quaternions(Q: np.ndarray) -> np.ndarray:
-    """Flip signs so consecutive quaternions lie in the same hemisphere; renormalize."""
-    Q = Q / np.linalg.norm(Q, axis=1, keepdims=True)
-    dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])
-    signs = np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])
-    return Q * signs[:, None]
 
 
 def select_dims(demo: Demo, dims: str) -> list[str]:
@@ -88,7 +80,7 @@ def learn_files(
         Y = V[:, cols].copy()
         if "qw" in names:
             i = names.index("qw")
-            Y[:, i : i + 4] = continuous_quaternions(Y[:, i : i + 4])
+            Y[:, i : i + 4] = continuous(Y[:, i : i + 4])
         arrays.append(Y)
         if orientation == "quaternion":
             quats.append(V[:, [d.columns.index(c) for c in ("qw", "qx", "qy", "qz")]])

@@ -37,9 +37,10 @@ from iakt_cli.experiments.workcell import (
     make_workcell,
     mat2quat,
 )
-from iakt_cli.logs import Demo, McapLog, write_csv, write_demo_mcap
+from iakt_cli.logs import McapLog
 from iakt_cli.metrics import template_distance
 from iakt_cli.model_file import load_model, load_quat_block
+from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
 

@@ -1,0 +1,197 @@
+"""Demonstrations as named columns: reading MCAP logs (the topic contract) and CSV recordings,
+writing them back. Used by align, learn and evaluate on simulated and outside data alike."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import InputFileError
+from iakt_cli.logs import McapLog
+
+POSE_COLS = ("x", "y", "z")
+QUAT_COLS = ("qw", "qx", "qy", "qz")
+FORCE_COLS = ("fx", "fy", "fz")
+TORQUE_COLS = ("tx", "ty", "tz")
+
+
+@dataclass
+class Demo:
+    """A recorded demonstration: time ``t (n,)`` [s] and named columns ``values (n, c)``.
+
+    Columns ``x, y, z`` [m] are always present; ``qw..qz``, ``fx..fz`` [N], ``tx..tz`` [Nm],
+    ``contact`` (0/1) and any other columns are optional and carried along.
+    """
+
+    path: str
+    t: NDArray[np.float64]
+    columns: list[str]
+    values: NDArray[np.float64]
+    metadata: dict[str, Any] = field(default_factory=dict)
+    source: str = "csv"
+
+    def col(self, name: str) -> NDArray[np.float64]:
+        return self.values[:, self.columns.index(name)]
+
+    def cols(self, names: tuple[str, ...]) -> NDArray[np.float64] | None:
+        if not all(n in self.columns for n in names):
+            return None
+        return self.values[:, [self.columns.index(n) for n in names]]
+
+    @property
+    def positions(self) -> NDArray[np.float64]:
+        P = self.cols(POSE_COLS)
+        assert P is not None
+        return P
+
+    def quat_slice(self) -> tuple[int, int] | None:
+        if all(n in self.columns for n in QUAT_COLS):
+            i = self.columns.index("qw")
+            if self.columns[i : i + 4] == list(QUAT_COLS):
+                return (i, i + 4)
+        return None
+
+
+def read_demo(path: str | Path) -> Demo:
+    """Read an MCAP log (topic contract) or a CSV recording; :class:`InputFileError` on failure."""
+    p = Path(path)
+    if not p.exists():
+        raise InputFileError(f"{p}: no such file")
+    if p.suffix.lower() == ".mcap":
+        return _read_mcap(p)
+    if p.suffix.lower() == ".csv":
+        return _read_csv(p)
+    raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .csv")
+
+
+def _read_csv(p: Path) -> Demo:
+    import pandas as pd
+
+    try:
+        df = pd.read_csv(p)
+    except Exception as exc:
+        raise InputFileError(f"{p}: cannot read as CSV ({exc.__class__.__name__})") from None
+    missing = [c for c in ("t", *POSE_COLS) if c not in df.columns]
+    if missing:
+        raise InputFileError(f"{p}: missing column(s) {', '.join(missing)}; expected t,x,y,z,...")
+    try:
+        V = df.to_numpy(dtype=np.float64)
+    except ValueError:
+        raise InputFileError(f"{p}: non-numeric values") from None
+    if not np.all(np.isfinite(V)):
+        r = int(np.argwhere(~np.isfinite(V))[0, 0])
+        raise InputFileError(f"{p}: NaN or inf in row {r + 2}")
+    if len(V) < 2:
+        raise InputFileError(f"{p}: needs at least 2 samples, has {len(V)}")
+    cols = [str(c) for c in df.columns]
+    ti = cols.index("t")
+    t = V[:, ti]
+    if np.any(np.diff(t) <= 0):
+        raise InputFileError(f"{p}: time column t must increase strictly")
+    keep = [i for i in range(len(cols)) if i != ti]
+    return Demo(str(p), t, [cols[i] for i in keep], V[:, keep], {}, "csv")
+
+
+def write_csv(path: Path, demo: Demo) -> None:
+    """Write ``t`` plus every column at full double precision (round-trips exactly)."""
+    import pandas as pd
+
+    df = pd.DataFrame(demo.values, columns=demo.columns)
+    df.insert(0, "t", demo.t)
+    tmp = Path(str(path) + ".part")
+    df.to_csv(tmp, index=False, float_format="%.17g")
+    os.replace(tmp, path)
+
+
+def _read_mcap(p: Path) -> Demo:
+    from mcap.reader import make_reader
+
+    pose: list[list[float]] = []
+    wrench: list[list[float]] = []
+    contact: list[tuple[int, float]] = []
+    meta: dict[str, Any] = {}
+    try:
+        with open(p, "rb") as fh:
+            reader = make_reader(fh)
+            for rec in reader.iter_metadata():
+                if rec.name in ("iakt", "iakt.status"):
+                    meta.update(
+                        {f"{'' if rec.name == 'iakt' else 'status.'}{k}": v for k, v in rec.metadata.items()}
+                    )
+            fh.seek(0)
+            reader = make_reader(fh)
+            for _s, ch, msg in reader.iter_messages(topics=["/tcp/pose", "/ft/wrench", "/controller/state"]):
+                d = json.loads(msg.data)
+                if ch.topic == "/tcp/pose":
+                    po, o = d["pose"]["position"], d["pose"]["orientation"]
+                    pose.append([msg.log_time, po["x"], po["y"], po["z"], o["w"], o["x"], o["y"], o["z"]])
+                elif ch.topic == "/ft/wrench":
+                    f, tq = d["force"], d["torque"]
+                    wrench.append([msg.log_time, f["x"], f["y"], f["z"], tq["x"], tq["y"], tq["z"]])
+                else:
+                    contact.append((msg.log_time, 1.0 if d.get("contact") else 0.0))
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{p}: unreadable or truncated MCAP ({exc.__class__.__name__}: {exc})") from None
+    if len(pose) < 2:
+        raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
+    P = np.array(pose)
+    t_ns = P[:, 0]
+    cols = list(POSE_COLS + QUAT_COLS)
+    blocks = [P[:, 1:8]]
+    if wrench:
+        Wr = np.array(wrench)
+        idx = np.clip(np.searchsorted(Wr[:, 0], t_ns), 0, len(Wr) - 1)
+        blocks.append(Wr[idx, 1:7])
+        cols += list(FORCE_COLS + TORQUE_COLS)
+    if contact:
+        C = np.array(contact)
+        idx = np.clip(np.searchsorted(C[:, 0], t_ns), 0, len(C) - 1)
+        blocks.append(C[idx, 1:2])
+        cols.append("contact")
+    for k in ("template", "config", "teach_config", "demonstrator", "seed", "demo_index"):
+        if k in meta:
+            try:
+                meta[k] = json.loads(meta[k])
+            except (TypeError, json.JSONDecodeError):
+                pass
+    return Demo(str(p), (t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta, "mcap")
+
+
+def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
+    """Write a demonstration (e.g. an aligned one) back as MCAP with the contract's topics."""
+    topics = ["/tcp/pose"]
+    F = demo.cols(FORCE_COLS)
+    if F is not None:
+        topics.append("/ft/wrench")
+    has_c = "contact" in demo.columns
+    if has_c:
+        topics.append("/controller/state")
+    log = McapLog(path, metadata, topics)
+    try:
+        Q = demo.cols(QUAT_COLS)
+        T = demo.cols(TORQUE_COLS)
+        z6 = np.zeros(6)
+        for i, t in enumerate(demo.t):
+            tn = int(round(t * 1e9))
+            log.pose(
+                "/tcp/pose",
+                tn,
+                demo.positions[i],
+                Q[i] if Q is not None else np.array([1.0, 0, 0, 0]),
+            )
+            if F is not None:
+                log.wrench("/ft/wrench", tn, np.r_[F[i], T[i] if T is not None else np.zeros(3)])
+            if has_c:
+                log.controller(tn, "recorded", z6, z6, z6, bool(demo.col("contact")[i] > 0.5))
+    except BaseException:
+        log.close(False, "interrupted while writing")
+        raise
+    log.close(True)
