@@ -14,8 +14,8 @@ The band (Sakoe-Chiba, ``window`` as a fraction of the longer series) admits the
 ``i - j`` in ``[min(0, n - m) - r, max(0, n - m) + r]``, ``r = ceil(window * max(n, m))``, so a
 path from ``(0, 0)`` to ``(n-1, m-1)`` always exists even when the lengths differ.
 
-Memory: the traceback keeps one byte per cell (``(n, m)`` uint8), the accumulated costs only two
-rows of float64, so 10,000 x 9,500 needs about 95 MB.
+Memory: the traceback keeps one byte per cell of the band (``(n, m)`` uint8 without a band), the
+accumulated costs only two rows of float64, so 10,000 x 9,500 needs about 95 MB.
 """
 
 from __future__ import annotations
@@ -78,13 +78,17 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
     prev = np.full(m + 1, inf)
     cur = np.full(m + 1, inf)
     cost = np.empty(m)
-    back = np.empty((n, m), dtype=np.uint8)
     if r < 0:
         lo_off = -m
         hi_off = n
+        width = m
     else:
         lo_off = min(0, n - m) - r  # i - j >= lo_off  ->  j <= i - lo_off
         hi_off = max(0, n - m) + r  # i - j <= hi_off  ->  j >= i - hi_off
+        width = min(m, hi_off - lo_off + 1)
+    # the traceback keeps one byte per cell of the band: row i stores column j at j - base(i)
+    back = np.empty((n, width), dtype=np.uint8)
+    banded = r >= 0 and width < m
     # row 0: only horizontal steps
     jhi = min(m - 1, 0 - lo_off)
     _local_costs(A, BT, 0, 0, jhi, cost)
@@ -92,11 +96,12 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
     for j in range(0, jhi + 1):
         acc += cost[j]
         prev[j + 1] = acc
-        back[0, j] = 2
+        back[0, j - (max(0, 0 - hi_off) if banded else 0)] = 2
     back[0, 0] = 0
     for i in range(1, n):
         jlo = max(0, i - hi_off)
         jhi = min(m - 1, i - lo_off)
+        base = jlo if banded else 0
         _local_costs(A, BT, i, jlo, jhi, cost)
         # guards: the bands of consecutive rows shift by at most one cell, so these are the only
         # cells outside row i's band that row i + 1 reads
@@ -116,7 +121,7 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
                 code = np.uint8(2)
             left = cost[j] + du
             cur[j + 1] = left
-            back[i, j] = code
+            back[i, j - base] = code
         tmp = prev
         prev = cur
         cur = tmp
@@ -131,7 +136,7 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
         L += 1
         if i == 0 and j == 0:
             break
-        code = back[i, j]
+        code = back[i, j - (max(0, i - hi_off) if banded else 0)]
         if code == 0:
             i -= 1
             j -= 1
