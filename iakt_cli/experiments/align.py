@@ -57,11 +57,10 @@ def align_demos(
         raise UsageError(str(exc)) from None
     out = []
     R = demos[ref]
-    for k, (d, A) in enumerate(zip(demos, res.aligned, strict=True)):
+    for d, A in zip(demos, res.aligned, strict=True):
         md = dict(d.metadata)
         md.update({"aligned_to": R.path, "aligned_from": d.path})
         out.append(Demo(d.path, R.t.copy(), list(d.columns), A, md, d.source))
-        _ = k
     rows = []
     for k, d in enumerate(demos):
         row: dict[str, Any] = {"path": d.path, "samples": int(len(d.t))}

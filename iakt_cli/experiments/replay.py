@@ -35,7 +35,6 @@ from iakt_cli.experiments.workcell import (
     RobotHook,
     controller_for,
     make_workcell,
-    mat2quat,
 )
 from iakt_cli.logs import McapLog
 from iakt_cli.metrics import template_distance
@@ -254,6 +253,3 @@ class _TrackHook(Hook):
     def after_step(self, sim: Simulation) -> None:
         c = self.robot.ctrl
         self.out.append(float(np.linalg.norm(c.x_des - sim.data.site_xpos[c.site])))
-
-
-_ = mat2quat
