@@ -9,10 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
+from iakt_cli.human.profiles import DEMONSTRATORS
 
 MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
-DEMONSTRATORS = ("expert", "novice")
 
 
 @dataclass(frozen=True)

@@ -72,11 +72,15 @@ class QuatDMP:
     widths: NDArray[np.float64]
 
 
-def continuous(Q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions ``(n, 4)`` with signs flipped into one hemisphere along the sequence."""
-    Q = Q / np.linalg.norm(Q, axis=1, keepdims=True)
+def same_hemisphere(Q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Quaternions ``(n, 4)`` with signs flipped so each lies in its predecessor's hemisphere."""
     dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])
     return Q * np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])[:, None]
+
+
+def continuous(Q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions ``(n, 4)`` with signs flipped into one hemisphere along the sequence."""
+    return same_hemisphere(Q / np.linalg.norm(Q, axis=1, keepdims=True))
 
 
 def fit_quat_dmp(demos: list[NDArray[np.float64]], dt: float, params: DMPParams = DMPParams()) -> QuatDMP:  # noqa: B008 (frozen)

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from iakt_cli.checks import check_trajectory
+from iakt_cli.dmp_quat import same_hemisphere
 from iakt_cli.errors import ShapeError
 
 _DIAG, _UP, _LEFT = 0, 1, 2
@@ -181,13 +182,8 @@ def warp_to_reference(
     rows = data[path[:, 1]].copy()
     if quat_cols is not None:
         a, b = quat_cols
-        Q = rows[:, a:b]
         # flip each quaternion into the hemisphere of its predecessor along the path
-        signs = np.ones(len(Q))
-        dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])
-        flips = np.cumprod(np.where(dots < 0.0, -1.0, 1.0))
-        signs[1:] = flips
-        rows[:, a:b] = Q * signs[:, None]
+        rows[:, a:b] = same_hemisphere(rows[:, a:b])
     counts = np.bincount(i_ref, minlength=n_ref).astype(np.float64)
     out = np.zeros((n_ref, data.shape[1]))
     np.add.at(out, i_ref, rows)

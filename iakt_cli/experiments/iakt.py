@@ -89,9 +89,10 @@ def _finished_when_drawn(
     return until
 
 
-def learn_from(tips: list[np.ndarray], dt: float) -> tuple[DMP, bool]:
-    """DMP from the last three demonstrations' tip paths ``(n_k, 3)`` [m], crosswarped."""
-    use = tips[-RETAIN:]
+def learn_from(tips: list[np.ndarray], dt: float, retain: int | None = RETAIN) -> tuple[DMP, bool]:
+    """DMP from the last ``retain`` demonstrations' tip paths ``(n_k, 3)`` [m] (all of them with
+    ``None``), crosswarped onto the last one."""
+    use = tips if retain is None else tips[-retain:]
     aligned = len(use) >= 2
     arrays = crosswarp(use, -1).aligned if aligned else use
     return fit_dmp(arrays, dt, DMPParams(), DIMS), aligned
@@ -189,8 +190,7 @@ def run_iakt(
             dmp, aligned = learn_from(tips, dt)
             sources = logs[-RETAIN:]
         else:
-            arrays = crosswarp(tips, -1).aligned if len(tips) >= 2 else tips  # all N, batch
-            dmp, aligned = fit_dmp(arrays, dt, DMPParams(), DIMS), len(tips) >= 2
+            dmp, aligned = learn_from(tips, dt, retain=None)  # batch: all N demonstrations
             sources = logs
         final = out_dir / "model_final.json"
         save_model(final, dmp, sources, aligned, {"template": cell.scene.template.tolist()})

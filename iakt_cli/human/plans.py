@@ -64,10 +64,6 @@ class Plan:
         v = (self.knots[k + 1] - self.knots[k]) / (ts[k + 1] - ts[k])
         return self.knots[k] + w * (self.knots[k + 1] - self.knots[k]), v, np.zeros(3)
 
-    def nearest_on_path(self, p: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Nearest point of the planned polyline to ``p`` (3-D), used by visual correction."""
-        return nearest_on_polyline(self.knots, p)
-
 
 @numba.njit(cache=True)
 def nearest_on_polyline(knots: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:

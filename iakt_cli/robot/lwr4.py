@@ -12,8 +12,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 # --- kinematics -----------------------------------------------------------------------------
 # z offset of each joint from the previous one at q = 0 [m]. J1 sits 0.11 m above the base,
 # J3 and J5 half-way along the 0.40 m and 0.39 m segments (URDFs above), J7 coincides with J6.
@@ -67,7 +65,6 @@ FT_HEIGHT = 0.0157
 FT_MASS = 0.09  # (est.)
 FT_RANGE_FORCE = (290.0, 290.0, 580.0)  # [N]
 FT_RANGE_TORQUE = (10.0, 10.0, 10.0)  # [Nm]
-FT_ACCURACY = 0.01  # 0.75-1.25 % of range (paper B); 1 % used for noise SD (est.)
 
 
 @dataclass(frozen=True)
@@ -160,7 +157,6 @@ def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
     gx, gy, gz = tool.grasp_tool
     tool_hand = hand.format(pos=f"{gx} {gy} {gz}") if grasp == "tool" else ""
     wrist_hand = hand.format(pos=f"0 0 {0.02}") if grasp == "wrist" else ""
-    ft_inertia = cylinder_inertia(FT_MASS, FT_RADIUS, FT_HEIGHT)
     tool_xml = f"""
       <site name="flange" pos="0 0 {FLANGE_Z}" size="0.005"/>
       <geom name="ft_body" type="cylinder" pos="0 0 {FLANGE_Z + FT_HEIGHT / 2}"
@@ -171,7 +167,6 @@ def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
         <site name="ft" size="0.004" rgba="0 1 0 1"/>{tool.body_xml}
         {tool_hand}
       </body>"""
-    _ = ft_inertia
     inner = tool_xml
     for i in reversed(range(7)):
         inner = _link_xml(i, inner)
@@ -193,8 +188,3 @@ def actuators_xml() -> str:
 
 def sensors_xml() -> str:
     return '<force name="ft_force" site="ft"/>\n    <torque name="ft_torque" site="ft"/>'
-
-
-def joint_limits() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position [rad], velocity [rad/s] and torque [Nm] limits, each ``(7,)``."""
-    return (np.deg2rad(POS_LIMIT_DEG), np.deg2rad(VEL_LIMIT_DEG), np.asarray(TORQUE_LIMIT))
