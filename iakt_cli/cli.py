@@ -62,6 +62,11 @@ def teach(
             help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m",
         ),
     ] = False,
+    task: Annotated[str | None, typer.Option(help="the task: square (paper A)")] = None,
+    assist_vtd: Annotated[
+        bool | None,
+        typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
+    ] = None,
     config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
 ) -> None:
@@ -79,6 +84,8 @@ def teach(
             "path": None if path is None else str(path),
             "schedule": None if schedule is None else parse_schedule(schedule),
             "learn": learn or None,
+            "task": task,
+            "assist_vtd": assist_vtd,
             "human.demonstrator": demonstrator,
             "human.participant": participant,
             "human.grasp": grasp,
@@ -93,6 +100,7 @@ def teach(
         "duration [s]",
         "mean dist [mm]",
         "max dist [mm]",
+        "drawing [%]",
         "peak F_h [N]",
         "mean F_h [N]",
         "work [J]",
@@ -121,17 +129,19 @@ def teach(
                 str(st.index),
                 k,
                 _fmt(st.duration),
-                _fmt(st.template_mean_mm),
-                _fmt(st.template_max_mm),
+                _fmt(st.metrics.get("template_mean_mm", "—")),
+                _fmt(st.metrics.get("template_max_mm", "—")),
+                _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
                 _fmt(st.human_force_peak),
                 _fmt(st.human_force_mean),
                 _fmt(st.human_work_positive),
             )
 
+        command = " ".join(sys.argv)
         if cfg.mode == "iakt" or cfg.learn:
-            summary = run_iakt(cfg, out, sys.argv, on_progress, on_demo, session)
+            summary = run_iakt(cfg, out, command, on_progress, on_demo, session)
         else:
-            summary = run_teach(cfg, out, sys.argv, on_progress, on_demo, session)
+            summary = run_teach(cfg, out, command, on_progress, on_demo, session)
     out_console.print(table)
     rep = summary.get("replication")
     if rep:
@@ -232,10 +242,10 @@ def replay(
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
-        info = rp.open_loop(model, out)
+        info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
-    info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed)
+    info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv))
     t = Table(title="iakt replay")
     keys = ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm")
     for k in keys:

@@ -50,9 +50,11 @@ class TeachConfig:
     mode: str = "vtd"
     demos: int = 1
     seed: int = 0
+    task: str = "square"  # a registered task (iakt_cli.tasks.registry)
     path: str | None = None
     schedule: tuple[float, ...] | None = None  # stiffness [N/m] of demonstrations 2..N (iakt)
     learn: bool = False  # gravity/vtd: batch-learn one DMP from all demos and replicate it
+    assist_vtd: bool = True  # iakt: VTD on in the assisted demonstrations (paper A eq. 4)
     sim: SimConfig = field(default_factory=SimConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
 

@@ -42,9 +42,6 @@ Z_CONTACT_STIFFNESS = 2000.0  # [N/m] paper A, IV-A and V
 ROT_STIFFNESS_LOCK = 300.0  # [Nm/rad] tool orientation lock: paper B's longitudinal value
 D_C = 0.7  # paper B
 F_MAX, T_MAX = 200.0, 15.0  # [N], [Nm] paper B's configured limits
-# Contact detection: the tip is "in contact" within this height above the known paper plane
-# (set when the TCP is placed on the paper at the start), released with hysteresis (est.).
-CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
 # The force feedforward path is band-limited: a first-order low-pass on F_ext before VTD.
 # The real path has the sensor's DAQ filter and the joint torque loop in it (est. 50 Hz; the
 # LWR's torque control bandwidth is of that order, Albu-Schaeffer et al. 2007). Without it the
@@ -153,6 +150,9 @@ class ControllerConfig:
     lambda_every: int = 10  # operational inertia refreshed every N control steps
     vtd_filter_hz: float = VTD_FILTER_HZ
     control_period: float = 0.001  # [s] used by the feedforward filter
+    # VTD on top of the impedance (paper A eq. 4 keeps alpha F_ext with k_c (x_des - x)): the
+    # assisted IAKT demonstrations
+    impedance_vtd: bool = False
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -181,16 +181,16 @@ class CartesianImpedance:
         model: mujoco.MjModel,
         cfg: ControllerConfig,
         tcp_site: int,
-        paper_z: float | None,
-        tip_radius: float,
-        compensate: NDArray[np.float64] | None = None,
+        contact_z: float | None = None,
         hand_body: int = -1,
         hand_mass: float = 0.0,
     ) -> None:
+        """``contact_z``: the TCP height [m] at which z is held stiff while contact is detected
+        (paper A's VTD in contact), None where nothing is to be held."""
         self.m = model
         self.cfg = cfg
         self.site = tcp_site
-        self.surface_z = None if paper_z is None else paper_z + tip_radius
+        self.contact_z = contact_z
         self.J = np.zeros((6, model.nv))
         self.Jh = np.zeros((3, model.nv))
         self.lam_sqrt = np.zeros((6, 6))
@@ -230,18 +230,11 @@ class CartesianImpedance:
             k = self.k_override.copy()
         return k
 
-    def update_contact(self, z: float) -> bool:
-        if self.surface_z is None:
-            return False
-        h = z - self.surface_z
-        if self.state.contact:
-            self.state.contact = h < CONTACT_OFF
-        else:
-            self.state.contact = h < CONTACT_ON
-        return self.state.contact
-
-    def compute(self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Joint torques ``(7,)`` [Nm] for the current state; ``F_ext_tcp`` (6,) from the F/T."""
+    def compute(
+        self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False
+    ) -> NDArray[np.float64]:
+        """Joint torques ``(7,)`` [Nm] for the current state; ``F_ext_tcp`` (6,) from the F/T;
+        ``contact``: the task's contact detector (what the robot measures), this tick."""
         m, cfg = self.m, self.cfg
         site_jacobian(m, data, self.site, self.J)
         if self._n % cfg.lambda_every == 0:
@@ -251,19 +244,19 @@ class CartesianImpedance:
         R = data.site_xmat[self.site].reshape(3, 3)
         k = self.stiffness_now()
         x_des = self.x_des.copy()
-        contact = self.update_contact(float(x[2]))
+        self.state.contact = contact
         f_fwd = self.f_des.copy()
         if cfg.mode in ("gravity", "vtd"):
             k[:3] = 0.0
             x_des = x.copy()
-            if cfg.mode == "vtd":
-                b = self._beta
-                self.F_filt = b * self.F_filt + (1.0 - b) * F_ext_tcp
-                f_fwd = f_fwd + vtd_feedforward(self.F_filt, cfg.alpha)
-                if contact and self.surface_z is not None:
-                    # paper A: stiff along the tool axis while the tip touches the paper
-                    k[2] = cfg.z_contact_stiffness
-                    x_des[2] = self.surface_z
+        if cfg.mode == "vtd" or (cfg.mode == "impedance" and cfg.impedance_vtd):
+            b = self._beta
+            self.F_filt = b * self.F_filt + (1.0 - b) * F_ext_tcp
+            f_fwd = f_fwd + vtd_feedforward(self.F_filt, cfg.alpha)
+            if cfg.mode == "vtd" and contact and self.contact_z is not None:
+                # paper A: stiff along the tool axis while the tip touches the paper
+                k[2] = cfg.z_contact_stiffness
+                x_des[2] = self.contact_z
         tau, Dd = control_torques(
             self.J,
             data.qvel,

@@ -92,6 +92,16 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "C_c": {"type": "number"},
         },
     },
+    "iakt.TaskState": {
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME,
+            "drawing": {"type": "boolean"},
+            "nib_force": {"type": "number"},
+            "nib_compression": {"type": "number"},
+            "extra": {"type": "object", "additionalProperties": {"type": "number"}},
+        },
+    },
     "foxglove.FrameTransforms": {
         "type": "object",
         "properties": {
@@ -121,7 +131,10 @@ TOPICS: dict[str, str] = {
     "/controller/state": "iakt.ControllerState",
     "/dmp/state": "iakt.DMPState",
     "/tf": "foxglove.FrameTransforms",
+    "/task/state": "iakt.TaskState",
 }
+# written by default; tasks add theirs (``extra_topics``)
+DEFAULT_TOPICS = tuple(t for t in TOPICS if t != "/task/state")
 
 _POSE = (
     '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
@@ -147,7 +160,13 @@ def _fmt_arr(a: NDArray[np.float64]) -> str:
 class McapLog:
     """Writes one run's log. Use as a context manager or call :meth:`close` in a ``finally``."""
 
-    def __init__(self, path: Path, metadata: dict[str, Any], topics: list[str] | None = None) -> None:
+    def __init__(
+        self,
+        path: Path,
+        metadata: dict[str, Any],
+        topics: list[str] | None = None,
+        extra_topics: tuple[str, ...] = (),
+    ) -> None:
         self.final_path = Path(path)
         self.part_path = self.final_path.with_name(self.final_path.name + ".part")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
@@ -156,7 +175,7 @@ class McapLog:
         self.w = FastMcapWriter(self._fh, chunk_size=256 * 1024)
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
-        for topic in topics or list(TOPICS):
+        for topic in [*(topics or DEFAULT_TOPICS), *extra_topics]:
             sname = TOPICS[topic]
             if sname not in schema_ids:
                 schema_ids[sname] = self.w.register_schema(
@@ -237,6 +256,27 @@ class McapLog:
             '{"timestamp":{"sec":%d,"nsec":%d},"phase":%.9g,"desired":%s,"dims":%s,'
             '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c),
         )
+
+    def task_state(
+        self,
+        t_ns: int,
+        drawing: bool,
+        nib_force: float,
+        nib_compression: float,
+        extra: dict[str, float] | None = None,
+    ) -> None:
+        s, n = divmod(t_ns, 1_000_000_000)
+        ex = ",".join('"%s":%.9g' % (k, v) for k, v in (extra or {}).items())
+        self._add(
+            "/task/state",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,'
+            '"extra":{%s}}' % (s, n, "true" if drawing else "false", nib_force, nib_compression, ex),
+        )
+
+    def interval(self, start_ns: int, end_ns: int) -> None:
+        """Mark the demonstration's task interval (log time) in a metadata record."""
+        self.w.add_metadata("iakt.interval", {"start_ns": str(int(start_ns)), "end_ns": str(int(end_ns))})
 
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
         s, n = divmod(t_ns, 1_000_000_000)

@@ -7,13 +7,14 @@ demonstration the last three are crosswarped and the DMP is learned again from t
 robot replicates the task on its own at 4000 N/m in all directions.
 
 Choices where paper A is silent (documented in the README): assisted demonstrations run the
-impedance controller without VTD and without the phase coupling (the human's corrections are
-meant to move the robot, not to stop it); the DMP models x, y, z (the orientation stays locked).
+impedance controller with VTD on (paper A eq. 4; ``--no-assist-vtd`` switches it off) and without
+the phase coupling (the human's corrections are meant to move the robot, not to stop it); the DMP
+models x, y, z (the orientation stays locked). Learning reads the demonstrations' logs with the
+same function as ``iakt learn`` (one learning path), cut to each log's task interval.
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -22,8 +23,8 @@ import numpy as np
 
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
-from iakt_cli.dmp import DMP, DMPParams, fit_dmp
-from iakt_cli.dtw import crosswarp
+from iakt_cli.dmp import DMP, DMPParams
+from iakt_cli.experiments.learn import learn_files
 from iakt_cli.experiments.replay import DMPHook, replay
 from iakt_cli.experiments.teach import (
     DemoStats,
@@ -36,7 +37,7 @@ from iakt_cli.experiments.teach import (
 from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import write_json_atomic
-from iakt_cli.model_file import save_model
+from iakt_cli.model_file import load_model
 from iakt_cli.sim import Hook, Simulation
 
 K_BASE = 100.0  # [N/m] k_c = 2^(i-1) * 100 N/m (paper A, V)
@@ -56,19 +57,12 @@ def stiffness_schedule(n_demos: int, schedule: tuple[float, ...] | None) -> list
 
 
 class AssistHook(Hook):
-    """Runs the current DMP on the robot during an assisted demonstration (bound per demo)."""
+    """Runs the current DMP on the robot during an assisted demonstration."""
 
-    first = True
-
-    def __init__(self, dmp: DMP, dt: float, k_lin: np.ndarray) -> None:
-        self.dmp, self.dt, self.k_lin = dmp, dt, k_lin
-        self.inner: DMPHook | None = None
-
-    def bind(self, robot: RobotHook) -> None:
-        self.inner = DMPHook(self.dmp, robot, self.dt, self.k_lin, fixed=False, coupling=False)
+    def __init__(self, dmp: DMP, robot: RobotHook, dt: float, k_lin: np.ndarray) -> None:
+        self.inner = DMPHook(dmp, robot, dt, k_lin, fixed=False, coupling=False)
 
     def before_step(self, sim: Simulation) -> None:
-        assert self.inner is not None
         self.inner.before_step(sim)
 
 
@@ -78,8 +72,9 @@ MAX_STRETCH = 2.0  # an assisted demonstration may take up to twice the primitiv
 def _finished_when_drawn(
     hand: SimulatedHand, tcp: int, tau: float, settle: float, done_at: list[float]
 ) -> Callable[[Simulation], bool]:
-    """``until`` for an assisted demonstration: records when the task was drawn, then lets the
-    hold of ``settle`` seconds follow."""
+    """``until`` for an assisted demonstration: records when the task was drawn (the person's
+    plan has run and the tool is at its end, and the primitive has run), then lets the hold of
+    ``settle`` seconds follow."""
 
     def until(sim: Simulation) -> bool:
         if not done_at and sim.t >= tau and hand.at_end(sim.data.site_xpos[tcp]):
@@ -89,26 +84,33 @@ def _finished_when_drawn(
     return until
 
 
-def learn_from(tips: list[np.ndarray], dt: float, retain: int | None = RETAIN) -> tuple[DMP, bool]:
-    """DMP from the last ``retain`` demonstrations' tip paths ``(n_k, 3)`` [m] (all of them with
-    ``None``), crosswarped onto the last one."""
-    use = tips if retain is None else tips[-retain:]
-    aligned = len(use) >= 2
-    arrays = crosswarp(use, -1).aligned if aligned else use
-    return fit_dmp(arrays, dt, DMPParams(), DIMS), aligned
+def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> dict[str, Any]:
+    """The procedure's learning step: ``iakt learn`` on the last ``retain`` logs (all with
+    None), x, y, z, crosswarped, paper B's DMP parameters (the CLI's defaults)."""
+    use = paths if retain is None else paths[-retain:]
+    return learn_files(
+        use,
+        out,
+        last=len(use),
+        aligned=True,
+        n_weights=DMPParams().n_weights,
+        alpha_z=DMPParams().alpha_z,
+        alpha_x=DMPParams().alpha_x,
+        scaling=DMPParams().scaling,
+        dims=",".join(DIMS),
+    )
 
 
 def run_iakt(
     cfg: TeachConfig,
     out_dir: Path,
-    argv: list[str] | None = None,
+    command: str = "iakt teach",
     progress: Callable[[int, float, float], None] | None = None,
     on_demo: Callable[[DemoStats], None] | None = None,
     session: TeachSession | None = None,
 ) -> dict[str, Any]:
     """The IAKT procedure (``cfg.mode == 'iakt'``) or batch learning after gravity/VTD demos
     (``cfg.learn``); writes demo logs, intermediate models, the replication log and a summary."""
-    argv = list(sys.argv) if argv is None else argv
     ses = prepare_teach(cfg) if session is None else session
     human, cell = ses.human, ses.cell
     dt = 1.0 / cfg.sim.control_rate
@@ -119,34 +121,31 @@ def run_iakt(
     rows: list[dict[str, Any]] = []
     summary = summary_header(cfg, ses, rows)
     summary.update({"models": [], "replication": None})
-    tips: list[np.ndarray] = []
-    logs: list[str] = []
+    logs: list[Path] = []
     dmp: DMP | None = None
-    z_surf = cell.surface_point(cell.scene.template[0, :2])[2]
     try:
         for i in range(1, cfg.demos + 1):
-            plan = hand.new_square(cell.scene.template, z_surf)
+            plan = cell.task.plan(human, rng)
             assisted = cfg.mode == "iakt" and i >= 2
             hand.follow = assisted
-            extra: list[Hook] = []
+            driver: Callable[[RobotHook], Hook] | None = None
             duration = None
             until = None
             done_at: list[float] = []
             if assisted:
                 assert dmp is not None
                 k_lin = schedule[i - 2]
-                ctrl_cfg = ControllerConfig(mode="impedance", control_period=dt)
-                extra = [AssistHook(dmp, dt, k_lin)]
+                ctrl_cfg = ControllerConfig(mode="impedance", control_period=dt, impedance_vtd=cfg.assist_vtd)
+                driver = lambda robot, dmp=dmp, k_lin=k_lin: AssistHook(dmp, robot, dt, k_lin)
                 # the demonstration lasts until the person has drawn the square back to the end
                 # point and the primitive has run its course (at most MAX_STRETCH x its tau)
                 duration = MAX_STRETCH * dmp.tau
                 until = _finished_when_drawn(hand, cell.tcp, dmp.tau, cfg.sim.settle_time, done_at)
                 stiff = k_lin.tolist()
             else:
-                mode = "vtd" if cfg.mode == "iakt" else cfg.mode
-                ctrl_cfg = ControllerConfig(mode=mode, control_period=dt)
+                ctrl_cfg = ControllerConfig(mode="vtd" if cfg.mode == "iakt" else cfg.mode, control_period=dt)
                 stiff = [0.0, 0.0, 0.0]
-            md = demo_metadata(cfg, human, cell, i, argv, {"assisted": assisted, "stiffness": stiff})
+            md = demo_metadata(cfg, human, cell, i, command, {"assisted": assisted, "stiffness": stiff})
             rec = Recorder()
             total = (duration or plan.duration) + cfg.sim.settle_time
             tick = (lambda t, i=i, total=total: progress(i, t, total)) if progress else None
@@ -161,10 +160,11 @@ def run_iakt(
                 rng,
                 i,
                 tick,
-                extra,
+                driver,
                 duration,
                 rec,
                 until,
+                (lambda: done_at[0] if done_at else None) if assisted else None,
             )
             st.stiffness = stiff
             if assisted:
@@ -172,28 +172,20 @@ def run_iakt(
             row = st.row()
             row["assisted"] = assisted
             rows.append(row)
-            # the demonstration is what was drawn until its end, not the hold that follows
-            end = done_at[0] if done_at else (duration or plan.duration)
             row["task_drawn"] = bool(done_at) if assisted else True
-            n_demo = int(round(end / dt)) + 1
-            tips.append(np.array(rec.tip[:n_demo]))
-            logs.append(str(path))
+            assert path is not None
+            logs.append(path)
             if cfg.mode == "iakt" and i < cfg.demos:
-                dmp, aligned = learn_from(tips, dt)
                 mpath = out_dir / f"model_after_{i:02d}.json"
-                save_model(mpath, dmp, logs[-RETAIN:], aligned, {"template": cell.scene.template.tolist()})
+                learn_logs(logs, mpath)
+                dmp, _ = load_model(mpath)
                 summary["models"].append(str(mpath))
             if on_demo is not None:
                 on_demo(st)
             write_json_atomic(out_dir / "summary.json", summary)
-        if cfg.mode == "iakt":
-            dmp, aligned = learn_from(tips, dt)
-            sources = logs[-RETAIN:]
-        else:
-            dmp, aligned = learn_from(tips, dt, retain=None)  # batch: all N demonstrations
-            sources = logs
         final = out_dir / "model_final.json"
-        save_model(final, dmp, sources, aligned, {"template": cell.scene.template.tolist()})
+        # IAKT: the last three; batch learning (case A): all N demonstrations
+        learn_logs(logs, final, RETAIN if cfg.mode == "iakt" else None)
         summary["models"].append(str(final))
         rep = replay(
             final,

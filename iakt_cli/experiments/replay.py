@@ -16,7 +16,6 @@ The DMP is integrated online, one step per control tick, inside the simulation l
 
 from __future__ import annotations
 
-import sys
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -28,26 +27,26 @@ from iakt_cli import __version__
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
-from iakt_cli.errors import InvalidChoiceError, UsageError
+from iakt_cli.errors import UsageError
 from iakt_cli.experiments.workcell import (
     LogHook,
     Recorder,
     RobotHook,
+    TaskHook,
     controller_for,
     make_workcell,
 )
 from iakt_cli.logs import McapLog
-from iakt_cli.metrics import template_distance
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.registry import make_task
 
 FORCE_THRESHOLD = 1.0  # [N] the LWR4+ exerts forces to about 1-3 N (paper B): below is "no force"
 E_SLOW, E_STOP = 0.005, 0.010  # [m] coupling thresholds (est.)
 ROT_STIFFNESS = (400.0, 400.0, 300.0)  # [Nm/rad] paper B: orthogonal, transversal, longitudinal
 ROT_STIFFNESS_FIXED = 400.0  # [Nm/rad] the highest rotational stiffness paper B names
-TASKS = ("square", "planing")
 
 
 class DMPHook(Hook):
@@ -105,7 +104,7 @@ class DMPHook(Hook):
         ctrl.f_des = f
 
 
-def open_loop(model_path: Path, out: Path) -> dict[str, Any]:
+def open_loop(model_path: Path, out: Path, command: str = "iakt replay --open-loop") -> dict[str, Any]:
     dmp, obj = load_model(model_path)
     t, Y, x = rollout(dmp)
     qdmp = load_quat_block(obj, dmp, model_path)
@@ -133,7 +132,7 @@ def open_loop(model_path: Path, out: Path) -> dict[str, Any]:
             Demo(str(model_path), t, names, np.hstack(parts), {}, "model"),
             {
                 "version": __version__,
-                "command": " ".join(sys.argv),
+                "command": command,
                 "model": str(model_path),
                 "open_loop": "true",
             },
@@ -153,16 +152,12 @@ def replay(
     seed: int = 0,
     settle: float = 0.5,
     metadata: dict[str, Any] | None = None,
+    command: str = "iakt replay",
 ) -> dict[str, Any]:
     """Reenact the model on the simulated robot; returns tracking and template statistics.
 
     ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates)."""
-    if task not in TASKS:
-        raise InvalidChoiceError("task", task, TASKS)
-    if task == "planing":
-        raise UsageError(
-            "task 'planing' needs the planing workcell, which is not built yet; valid now: square"
-        )
+    the_task = make_task(task)  # unknown names: one line listing the registered tasks
     if not (0 < stiffness <= 5000):
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
     if not (0 < rate <= 1000) or abs(1000 / rate - round(1000 / rate)) > 1e-9:
@@ -173,10 +168,9 @@ def replay(
     for c in ("x", "y", "z"):
         if c not in dmp.dims:
             raise UsageError(f"{model_path}: the model holds no {c!r} dimension; replay needs x, y, z")
-    cell = make_workcell(0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xy"]])
+    cell = make_workcell(the_task, 0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
     dt = 1.0 / rate
-    q0 = cell.ik(dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
-    cell.q_start = q0
+    q0 = cell.q_start
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
@@ -184,15 +178,14 @@ def replay(
     rec = Recorder()
     md = {
         "version": __version__,
-        "command": " ".join(sys.argv),
+        "command": command,
         "mode": "replay",
-        "task": task,
+        **cell.task.metadata(),
         "seed": seed,
         "model": str(model_path),
         "stiffness": stiffness,
         "fixed_orientation": fixed_orientation,
         "control_rate": rate,
-        "template": obj.get("template") or cell.scene.template.tolist(),
         "config": {
             "stiffness": stiffness,
             "fixed_orientation": fixed_orientation,
@@ -202,14 +195,16 @@ def replay(
             "model": str(model_path),
         },
     }
+    if obj.get("template"):
+        md["template"] = obj["template"]
     md.update(metadata or {})
-    log = McapLog(out, md)
+    log = McapLog(out, md, extra_topics=cell.task.extra_topics)
     lh = LogHook(cell, log, robot, None, "replay", 50.0, rec)
     dims = "[" + ",".join(f'"{c}"' for c in dmp.dims) + "]"
     lh.extra = lambda sim, lg: lg.dmp(sim.t_ns, dh.runner.x, dh.y, dims, dh.C_c)
     track: list[float] = []
     lh2 = _TrackHook(robot, track)
-    sim = Simulation(cell.scene.model, dt, [dh, robot, lh, lh2])
+    sim = Simulation(cell.scene.model, dt, [TaskHook(cell.task, rng), dh, robot, lh, lh2])
     sim.reset(q0)
     # run until the DMP's own clock has covered tau (a held phase delays the end), plus the
     # settle time; at most 3 tau in all
@@ -226,22 +221,14 @@ def replay(
         log.close(False, f"{exc.__class__.__name__}: {exc}", sim.t)
         raise
     path = log.close(True)
-    tip = np.array(rec.tip)
     contact = np.array(rec.contact, dtype=bool)
-    tmpl = np.asarray(md["template"], dtype=np.float64)
-    td = (
-        template_distance(tip[contact], tmpl)
-        if contact.any()
-        else {"mean": float("nan"), "max": float("nan")}
-    )
     tr = np.array(track)
     return {
         "out": str(path),
         "duration": float(rec.t[-1]),
         "tracking_rmse_mm": float(np.sqrt(np.mean(tr**2)) * 1e3),
         "tracking_max_mm": float(tr.max() * 1e3),
-        "template_mean_mm": td["mean"],
-        "template_max_mm": td["max"],
+        **cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),
         "contact_fraction": float(contact.mean()),
     }
 

@@ -1,10 +1,15 @@
-"""The square-task workcell at run time: scene, start posture, and the simulation hooks that
-connect controller, F/T sensor, simulated hand and log."""
+"""The workcell at run time: a task's scene on the arm, the start posture, and the simulation
+hooks that connect the task, the controller, the F/T sensor, the simulated hand and the log.
+
+Hook order per tick (the runner, :mod:`iakt_cli.sim`, owns time): before ``mj_step2`` the task's
+process forces, then the hand, then the robot (F/T -> controller with the task's contact
+detector); after it the task's state update, then the log.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
 
 import mujoco
 import numpy as np
@@ -15,47 +20,49 @@ from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian, solve_ik
-from iakt_cli.robot.scene import Scene, build_square_scene
+from iakt_cli.robot.scene import Scene, build_scene
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.base import Task
 
-# Tool pointing down (flange z along world -z), tool x along world -x: a rotation of pi about y,
-# reachable without running into J7's +-170 deg limit.
-R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])
 Q_SEED = np.array([0.0, -0.35, 0.0, 1.4, 0.0, -1.4, 0.0])  # elbow up, in front of the base
-START_PENETRATION = 0.0  # [m] the tip is placed on the paper, just touching it
 JOINT_NAMES = '["j1","j2","j3","j4","j5","j6","j7"]'
 TF_BODIES = ("link1", "link2", "link3", "link4", "link5", "link6", "link7", "tool")
 
 
 @dataclass
 class Workcell:
+    task: Task
     scene: Scene
     tcp: int
     hand_body: int
     q_start: NDArray[np.float64]
     apparent_mass: float  # mean translational apparent mass in x, y at the start [kg]
 
-    def surface_point(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
-        return np.array([xy[0], xy[1], self.scene.paper_z + self.scene.tip_radius - START_PENETRATION])
-
-    def ik(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        return solve_ik(self.scene.model, self.tcp, x, R_TOOL_DOWN, Q_SEED)
+    def ik(self, x: NDArray[np.float64], R: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        R = self.task.start_pose()[1] if R is None else R
+        return solve_ik(self.scene.model, self.tcp, x, R, Q_SEED)
 
 
-def make_workcell(hand_mass: float, grasp: str, start_xy: NDArray[np.float64] | None = None) -> Workcell:
-    scene = build_square_scene(hand_mass=hand_mass, grasp=grasp)
+def make_workcell(
+    task: Task, hand_mass: float, grasp: str, start: NDArray[np.float64] | None = None
+) -> Workcell:
+    """Compile ``task``'s scene with the arm; the start posture puts the TCP at the task's start
+    pose (or at ``start (3,)`` [m] with the task's start orientation)."""
+    scene = build_scene(task.scene(), hand_mass=hand_mass, grasp=grasp)
     m = scene.model
+    task.bind(m)
     tcp = m.site("tcp").id
     hand = m.body("hand").id
-    xy = scene.template[0, :2] if start_xy is None else start_xy
-    x0 = np.array([xy[0], xy[1], scene.paper_z + scene.tip_radius - START_PENETRATION])
-    q0 = solve_ik(m, tcp, x0, R_TOOL_DOWN, Q_SEED)
+    x0, R0 = task.start_pose()
+    if start is not None:
+        x0 = np.asarray(start, dtype=np.float64)
+    q0 = solve_ik(m, tcp, x0, R0, Q_SEED)
     d = mujoco.MjData(m)
     d.qpos[:] = q0
     mujoco.mj_forward(m, d)
     J = site_jacobian(m, d, tcp)
     lam = operational_inertia(m, d, J)
-    return Workcell(scene, tcp, hand, q0, float(np.mean(np.diag(lam)[:2])))
+    return Workcell(task, scene, tcp, hand, q0, float(np.mean(np.diag(lam)[:2])))
 
 
 def mat2quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -71,12 +78,29 @@ class Recorder:
     t: list[float] = field(default_factory=list)
     tip: list[NDArray[np.float64]] = field(default_factory=list)
     contact: list[bool] = field(default_factory=list)
+    working: list[bool] = field(default_factory=list)  # the task's visible result (a line drawn)
     hand: list[NDArray[np.float64]] = field(default_factory=list)
     f_ext: list[NDArray[np.float64]] = field(default_factory=list)
 
 
+class TaskHook(Hook):
+    """The task's lifecycle inside the loop: episode start, process forces, state update."""
+
+    def __init__(self, task: Task, rng: np.random.Generator) -> None:
+        self.task, self.rng = task, rng
+
+    def initialize(self, sim: Simulation) -> None:
+        self.task.initialize_episode(sim, self.rng)
+
+    def before_step(self, sim: Simulation) -> None:
+        self.task.before_step(sim)
+
+    def after_step(self, sim: Simulation) -> None:
+        self.task.after_step(sim)
+
+
 class RobotHook(Hook):
-    """F/T reading -> controller -> joint torques, every control tick."""
+    """F/T reading -> controller (with the task's contact detector) -> joint torques."""
 
     def __init__(self, cell: Workcell, ctrl: CartesianImpedance, ft: FTSensor) -> None:
         self.cell, self.ctrl, self.ft = cell, ctrl, ft
@@ -89,8 +113,9 @@ class RobotHook(Hook):
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
         self.F_ext = self.ft.read(d)
-        F_tcp = FTSensor.to_point(self.F_ext, d.site_xpos[self.ft.site], d.site_xpos[self.cell.tcp])
-        self.tau = self.ctrl.compute(d, F_tcp)
+        x = d.site_xpos[self.cell.tcp]
+        F_tcp = FTSensor.to_point(self.F_ext, d.site_xpos[self.ft.site], x)
+        self.tau = self.ctrl.compute(d, F_tcp, self.cell.task.contact(x, self.F_ext))
         d.ctrl[:] = self.tau
 
 
@@ -100,11 +125,10 @@ class HandHook(Hook):
     def __init__(self, cell: Workcell, hand: SimulatedHand, hand_mass: float) -> None:
         self.cell, self.hand = cell, hand
         self.support = -hand_mass * np.asarray(cell.scene.model.opt.gravity)
-        self.F = np.zeros(3)
+        self.F = np.zeros(6)
         self._v_prev = np.zeros(3)
         self._Jp = np.zeros((3, cell.scene.model.nv))
         self.active = True
-        self.guide: Any = None  # a controller whose x_des a following hand goes with
 
     def initialize(self, sim: Simulation) -> None:
         self._v_prev[:] = 0.0
@@ -115,11 +139,13 @@ class HandHook(Hook):
         v = self._Jp @ d.qvel
         a = (v - self._v_prev) / sim.control_period
         self._v_prev = v
-        guide = None if self.guide is None else self.guide.x_des
-        self.F = (
-            self.hand.force(sim.t, d.site_xpos[self.cell.tcp], v, a, guide) if self.active else np.zeros(3)
-        )
-        d.xfrc_applied[self.cell.hand_body, :3] = self.F + self.support
+        if self.active:
+            seen = self.cell.task.visible_result()
+            self.F = self.hand.force(sim.t, d.site_xpos[self.cell.tcp], v, a, seen)
+        else:
+            self.F = np.zeros(6)
+        d.xfrc_applied[self.cell.hand_body, :3] = self.F[:3] + self.support
+        d.xfrc_applied[self.cell.hand_body, 3:] = self.F[3:]
 
 
 class LogHook(Hook):
@@ -142,8 +168,7 @@ class LogHook(Hook):
         self.rec = rec
         m = cell.scene.model
         self.tf_ids = [m.body(b).id for b in TF_BODIES]
-        self.extra: Any = None  # optional callable(sim, log) for additional topics
-        self._hw = np.zeros(6)
+        self.extra: Callable[[Simulation, McapLog], None] | None = None  # additional topics
         self.tool_body = m.body("tool").id
 
     def initialize(self, sim: Simulation) -> None:
@@ -155,11 +180,13 @@ class LogHook(Hook):
         x = d.site_xpos[tcp].copy()
         ctrl = self.robot.ctrl
         st = ctrl.state
-        hand_F = self.hh.F if self.hh is not None else np.zeros(3)
+        hand_F = self.hh.F if self.hh is not None else np.zeros(6)
+        task = self.cell.task
         self.rec.t.append(sim.t)
         self.rec.tip.append(x)
         self.rec.contact.append(st.contact)
-        self.rec.hand.append(hand_F.copy())
+        self.rec.working.append(task.state.working)
+        self.rec.hand.append(hand_F[:3].copy())
         self.rec.f_ext.append(self.robot.F_ext.copy())
         log = self.log
         if log is None:
@@ -170,10 +197,10 @@ class LogHook(Hook):
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
         log.pose("/tcp/desired", tn, xd, mat2quat(ctrl.R_des))
         log.wrench("/ft/wrench", tn, self.robot.F_ext)
-        self._hw[:3] = hand_F
-        log.wrench("/human/wrench", tn, self._hw)
+        log.wrench("/human/wrench", tn, hand_F)
         log.joints(tn, JOINT_NAMES, d.qpos, d.qvel, self.robot.tau)
         log.controller(tn, self.mode, st.stiffness, st.damping, st.f_fwd, st.contact)
+        task.log(log, tn)
         if self.extra is not None:
             self.extra(sim, log)
         if sim.tick % self.tf_every == 0:
@@ -186,8 +213,7 @@ def controller_for(cell: Workcell, cfg: ControllerConfig, hand_mass: float) -> C
         cell.scene.model,
         cfg,
         cell.tcp,
-        cell.scene.paper_z,
-        cell.scene.tip_radius,
+        cell.task.contact_height(),
         hand_body=cell.hand_body,
         hand_mass=hand_mass,
     )

@@ -2,16 +2,20 @@
 
 Force applied at the grasp point each control step (world frame) [N]::
 
-    F_h = K (p_plan + c - p) + B (v_plan - v) + m_hat a_plan + n       (x, y)
-    F_h,z = K (z_surface - F_press / K - z) - B v_z + n_z              (keeps the marker down)
+    F_h = K (p_plan + c - p) + B (v_plan - v) + m_hat a_plan + P (1 + e / |P|) + n
 
-- ``K, B``: hand endpoint stiffness and damping (``B = 0.05 s K``).
+- ``K, B``: hand endpoint stiffness and damping (``B = 0.05 s K``), the same on every axis.
+- ``p_plan``: the task's plan (:meth:`iakt_cli.tasks.base.Task.plan`), on the surface where the
+  task works (the paper), so the z spring holds the tool down there.
 - ``m_hat a_plan``: feedforward from the demonstrator's internal model of the felt inertia;
   ``m_hat`` is adapted after every repetition from what the hand felt (least-squares ratio of
   applied force to the tool acceleration it sensed, low-passed at the noise bandwidth), so the
   internal model improves.
-- In z the hand is the same spring-damper, aimed ``F_press / K`` below the paper surface: the
-  marker is pressed with ``F_press`` when it touches, and pulled back if it lifts.
+- ``P``: the pressing wrench the plan intends (the marker pressed with ``F_press``); ``e``: the
+  extra press of a person who sees the result fail. The person sees the task's visible result
+  (a line appearing) ``visual_delay`` late; while they intend to press and see no result they
+  press harder (``PRESS_RAISE_RATE``, up to ``PRESS_EXTRA_MAX``), and relax back
+  (``PRESS_RELAX_TIME``) once it appears.
 - ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; the lateral
   deviation from the intended polyline beyond a dead-band is integrated with
   ``correction_gain`` into an offset of the target. The offset belongs to the line being drawn:
@@ -21,14 +25,12 @@ Force applied at the grasp point each control step (world frame) [N]::
 - The hand's own weight is carried by the human (an upward force ``-m_h g`` on the hand body);
   its inertia rides with the tool.
 
-When the robot moves on its own (an assisted IAKT demonstration) the hand *follows* instead of
-running on a clock: the person goes with the robot's progress and holds the path they intend.
-Their target is the point of their intended path at the robot's progress — the projection of
-where the robot is pulling (its commanded point, which the person feels through the tool) onto
-the intended path (:func:`iakt_cli.human.plans.follow_target`, monotone) — but never behind the
-tool's own progress and never past the corner ahead of the tool until the tool has reached it.
-Along the path the hand thus helps the robot move as fast as it wants to; across it, the spring
-pulls the tool back onto the intended path, and corners are drawn as corners. No inertial
+When the robot moves on its own (an assisted IAKT demonstration) the person keeps their own
+timing plan but goes with the robot: they feel the robot's pull as the force their own hand
+exerts on the tool (the only signal a person has; nothing of the controller's state is read).
+Their plan's clock runs at ``1 + f_t / F_FOLLOW`` (at least 0, at most ``FOLLOW_RATE_MAX``)
+where ``f_t`` is the component of the hand's force on the tool *against* the intended stroke
+direction: a robot pulling ahead makes them hurry, a robot lagging makes them wait. No inertial
 feedforward is used then.
 
 Nothing here knows the outcome: what is drawn is what this force and the robot produce.
@@ -41,22 +43,26 @@ import math
 import numba
 import numpy as np
 
-from iakt_cli.human.plans import (
-    Plan,
-    arc_lengths,
-    follow_target,
-    nearest_on_polyline,
-    point_at,
-    square_plan,
-)
+from iakt_cli.human.plans import Plan, nearest_on_polyline
 from iakt_cli.human.profiles import HumanParams
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
 # An assisted demonstration is over when the tool is back within this distance of the end point
-# (est.: about the 4 mm marker tip) and the robot's primitive has run its course.
+# (est.: about the 4 mm marker tip) and the person's plan has run its course.
 END_TOLERANCE = 0.003  # [m]
 # ... or when it has come to rest (below REST_SPEED) within END_REST_DISTANCE of it (est.).
 END_REST_DISTANCE, REST_SPEED = 0.015, 0.002  # [m], [m/s]
+# A person who sees the marker skip presses harder (PHYSICAL.md, "Drawing with a marker"):
+# about 4 N more per second of a missing line (est.: a 2 N press doubles within half a second
+# after the visual delay), at most 8 N extra (est.: writers' forces stay below ~10 N), relaxing
+# with a 1 s time constant once the line is back (est.).
+PRESS_RAISE_RATE = 4.0  # [N/s]
+PRESS_EXTRA_MAX = 8.0  # [N]
+PRESS_RELAX_TIME = 1.0  # [s]
+# Following a robot that moves on its own: 2 N of felt pull along the stroke doubles the
+# person's pace (est.: the force of a light guiding touch), at most three times their own pace.
+F_FOLLOW = 2.0  # [N]
+FOLLOW_RATE_MAX = 3.0
 
 
 @numba.njit(cache=True)
@@ -65,14 +71,13 @@ def _hand_kernel(
     vd: np.ndarray,
     ad: np.ndarray,
     c: np.ndarray,
+    press: np.ndarray,
     tip: np.ndarray,
     tip_vel: np.ndarray,
     tip_acc: np.ndarray,
     K: float,
     B: float,
     m_hat: float,
-    z_surface: float,
-    press: float,
     cv: float,
     floor: float,
     rho: float,
@@ -84,9 +89,8 @@ def _hand_kernel(
     """The force law of the module docstring. Updates ``noise`` and ``acc`` in place; returns
     the force ``(3,)``, the work increment and the internal-model sums ``F.a``, ``a.a``."""
     F = np.empty(3)
-    for i in range(2):
-        F[i] = K * (pd[i] + c[i] - tip[i]) + B * (vd[i] - tip_vel[i]) + m_hat * ad[i]
-    F[2] = K * (z_surface - tip[2]) - press - B * tip_vel[2]
+    for i in range(3):
+        F[i] = K * (pd[i] + c[i] - tip[i]) + B * (vd[i] - tip_vel[i]) + m_hat * ad[i] + press[i]
     s = np.sqrt(1.0 - rho * rho)
     fa = 0.0
     aa = 0.0
@@ -115,20 +119,15 @@ class SimulatedHand:
         self.m_hat = params.model_fraction0 * apparent_mass
         self.repetition = 0
         self.plan: Plan | None = None
-        self._cum = np.zeros(1)
-        self.z_surface = 0.0  # [m] height of the tip centre when it touches the paper
         self._rho = float(np.exp(-2 * np.pi * NOISE_BANDWIDTH * control_dt))
-        self.follow = False  # True: follow the robot's progress (assisted demonstration)
+        self.follow = False  # True: go with a robot that moves on its own (assisted demonstration)
         self.reset_state()
 
     def reset_state(self) -> None:
-        self._seg = 0
-        self._seg_guide = 0
-        self._q_guide = np.zeros(3)
-        self._speed = 0.0
-        self._s_tool = 0.0
+        self._clock = 0.0  # the person's plan time [s]
         self._n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
-        self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw
+        self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw: the tip
+        self._seen_ok = np.ones(self._n_delay, dtype=bool)  # ... and whether a result appeared
         self._k = 0
         self.c = np.zeros(3)
         self._stroke = 0
@@ -136,116 +135,110 @@ class SimulatedHand:
         self._acc = np.zeros(3)  # sensed (low-passed) tool acceleration
         self._fa = 0.0  # sum F.a along the path
         self._aa = 0.0  # sum a.a
+        self._F = np.zeros(3)
+        self._speed = 0.0
+        self.extra_press = 0.0  # [N] pressing added after seeing the result fail
         self.work = 0.0  # mechanical work done by the hand on the tool [J]
         self.work_positive = 0.0
 
-    def new_square(self, template: np.ndarray, z: float) -> Plan:
-        """Plan this repetition's square: noisy corner targets, variable stroke durations."""
-        p = self.p
-        corners = template.copy()
-        corners[:, 2] = z
-        corners[:, :2] += self.rng.normal(0.0, p.planning_sd, size=(4, 2))
-        corners[0] = template[0]  # the start point is where the robot placed the tip
-        corners[0, 2] = z
-        self.z_surface = z
-        T = p.side_duration * (1.0 + p.duration_cv * self.rng.standard_normal(4))
-        T = np.clip(T, 0.4 * p.side_duration, 3.0 * p.side_duration)
-        self.plan = square_plan(corners, T, p.dwell)
-        self._cum = arc_lengths(self.plan.knots)
-        self.reset_state()
-        return self.plan
-
-    def use_plan(self, plan: Plan, z_surface: float) -> None:
+    def use_plan(self, plan: Plan) -> None:
+        """Start a repetition with this plan (the task's, see Task.plan)."""
         self.plan = plan
-        self._cum = arc_lengths(plan.knots)
-        self.z_surface = z_surface
         self.reset_state()
+
+    @property
+    def clock(self) -> float:
+        """The person's plan time [s] (equal to the simulation time unless following)."""
+        return self._clock
 
     def force(
-        self,
-        t: float,
-        tip: np.ndarray,
-        tip_vel: np.ndarray,
-        tip_acc: np.ndarray,
-        guide: np.ndarray | None = None,
+        self, t: float, tip: np.ndarray, tip_vel: np.ndarray, tip_acc: np.ndarray, visible: bool = True
     ) -> np.ndarray:
-        """Hand force ``(3,)`` [N] on the grasp point at time ``t`` (without weight support).
-
-        ``guide``: where the robot is pulling (its commanded point), for a following hand."""
+        """Hand wrench ``(6,)`` [N, Nm] on the grasp point at time ``t`` (without weight
+        support). ``visible``: the task's visible result now (the eye sees it after its delay)."""
         assert self.plan is not None
-        p = self.p
+        p, plan, dt = self.p, self.plan, self.dt
         if self.follow:
-            kn, cum = self.plan.knots, self._cum
-            self._seg, q, _u = follow_target(kn, self._seg, tip)
-            self._s_tool = float(cum[self._seg] + np.linalg.norm(q - kn[self._seg]))
-            g = tip if guide is None else guide
-            self._seg_guide, qg, ug = follow_target(kn, self._seg_guide, g)
-            s_guide = float(cum[self._seg_guide] + np.linalg.norm(qg - kn[self._seg_guide]))
-            s_target = max(self._s_tool, s_guide)  # go with the robot, never drag it back
-            corner = kn[self._seg + 1]
-            if float(np.linalg.norm((tip - corner)[:2])) > END_TOLERANCE:
-                s_target = min(s_target, float(cum[self._seg + 1]))  # the corner first
-            pd, ut = point_at(kn, cum, s_target)
-            v_guide = (g - self._q_guide) / self.dt if self._k > 0 else np.zeros(3)
-            self._q_guide = g.copy()
-            vd = max(float(ug @ v_guide), 0.0) * ut  # the robot's pace, along the intended stroke
-            self._speed = float(np.linalg.norm(tip_vel[:2]))
+            k = plan.stroke(self._clock)
+            u = plan.knots[k + 1] - plan.knots[k]
+            L = float(np.linalg.norm(u[:2]))
+            f_t = -float(self._F[:2] @ u[:2]) / L if L > 1e-9 else 0.0
+            rate = min(max(1.0 + f_t / F_FOLLOW, 0.0), FOLLOW_RATE_MAX)
+            self._clock += rate * dt
+            pd, vd, _ = plan.sample(self._clock)
+            vd = rate * vd
             ad = np.zeros(3)
             m_hat = 0.0
         else:
-            pd, vd, ad = self.plan.sample(t)
+            self._clock = t
+            pd, vd, ad = plan.sample(t)
             m_hat = self.m_hat
+        self._speed = float(np.linalg.norm(tip_vel[:2]))
+        # what the eye sees now happened visual_delay ago
+        i = self._k % self._n_delay
+        full = self._k >= self._n_delay
+        seen = self._seen[i].copy() if full else tip
+        seen_ok = bool(self._seen_ok[i]) if full else True
+        self._seen[i] = tip
+        self._seen_ok[i] = visible
+        self._k += 1
         # delayed visual correction of the lateral deviation from the intended path
-        stroke = self._seg if self.follow else int(np.searchsorted(self.plan.t_end, t, side="left"))
+        stroke = plan.stroke(self._clock)
         if stroke != self._stroke:
             self._stroke = stroke
             self.c[:] = 0.0
-        i = self._k % self._n_delay
-        seen = self._seen[i].copy() if self._k >= self._n_delay else tip
-        self._seen[i] = tip
-        self._k += 1
-        near = nearest_on_polyline(self.plan.knots, seen)
+        near = nearest_on_polyline(plan.knots, seen)
         ex, ey = seen[0] - near[0], seen[1] - near[1]
         ne = math.hypot(ex, ey)
         if ne > p.deadband:
-            gain = self.dt * p.correction_gain * (1.0 - p.deadband / ne)
+            gain = dt * p.correction_gain * (1.0 - p.deadband / ne)
             self.c[0] -= gain * ex
             self.c[1] -= gain * ey
+        # pressing, harder while the result is seen to fail
+        W = plan.press_at(self._clock)
+        Pn = float(np.linalg.norm(W[:3]))
+        if Pn > 0.0 and not seen_ok:
+            self.extra_press = min(self.extra_press + PRESS_RAISE_RATE * dt, PRESS_EXTRA_MAX)
+        else:
+            self.extra_press -= self.extra_press * dt / PRESS_RELAX_TIME
+        press = W[:3] * (1.0 + self.extra_press / Pn) if Pn > 0.0 else W[:3]
         F, pw, fa, aa = _hand_kernel(
             pd,
             vd,
             ad,
             self.c,
+            press,
             tip,
             tip_vel,
             tip_acc,
             p.stiffness,
             p.damping_ratio_s * p.stiffness,
             m_hat,
-            self.z_surface,
-            p.press_force,
             p.noise_cv,
             p.noise_floor,
             self._rho,
             self._noise,
             self._acc,
             self.rng.standard_normal(3),
-            self.dt,
+            dt,
         )
+        self._F = F
         self._fa += fa
         self._aa += aa
         self.work += pw
         self.work_positive += max(pw, 0.0)
-        return F
+        out = np.empty(6)
+        out[:3] = F
+        out[3:] = W[3:]
+        return out
 
     def at_end(self, tip: np.ndarray) -> bool:
-        """The person sees the tool at the end of the last stroke, or come to rest close to it:
-        the task is drawn."""
+        """The person's plan has run its course and they see the tool at its end point, or come
+        to rest close to it: the task is done."""
         assert self.plan is not None
-        last = len(self.plan.knots) - 2
         dist = float(np.linalg.norm((tip - self.plan.knots[-1])[:2]))
         near = dist < END_TOLERANCE or (dist < END_REST_DISTANCE and self._speed < REST_SPEED)
-        return self._seg == last and near and self._s_tool > 0.5 * float(self._cum[-1])
+        return self._clock >= self.plan.duration and near
 
     def end_repetition(self) -> float:
         """Adapt the internal model from what this repetition felt; returns the felt mass.

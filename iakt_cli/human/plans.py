@@ -1,6 +1,8 @@
 """Movement plans of the simulated demonstrator: the square, or a recorded path.
 
-A plan is a time-parameterized tool-tip path ``p(t) (3,)`` [m] with velocity and acceleration.
+A plan is a time-parameterized tool-tip path ``p(t) (3,)`` [m] with velocity and acceleration,
+and the wrench ``(6,)`` [N, Nm] the person means to press with along it (the task sets it: a
+marker pressed onto the paper; a plane pressed on its front, then its back).
 The square: clockwise from the upper-right point back to it, one minimum-jerk stroke per side
 (Flash & Hogan 1985: ``x = x0 + D (10 s^3 - 15 s^4 + 6 s^5)``) with short dwells at the corners.
 """
@@ -27,10 +29,27 @@ class Plan:
     t_start: NDArray[np.float64]  # (K-1,) start time of each stroke
     t_end: NDArray[np.float64]  # (K-1,) end time of each stroke
     kind: str = "minjerk"
+    # (K-1, 6) pressing wrench [N, Nm] at the start and at the end of each stroke (linear in
+    # between; before a stroke its start value, after the last its end value); None: no pressing
+    press_start: NDArray[np.float64] | None = None
+    press_end: NDArray[np.float64] | None = None
 
     @property
     def duration(self) -> float:
         return float(self.t_end[-1])
+
+    def stroke(self, t: float) -> int:
+        """Index of the stroke under way (or next) at time ``t``, the last one after the end."""
+        return min(int(np.searchsorted(self.t_end, t, side="left")), len(self.t_end) - 1)
+
+    def press_at(self, t: float) -> NDArray[np.float64]:
+        """The intended pressing wrench ``(6,)`` [N, Nm] at time ``t``."""
+        if self.press_start is None or self.press_end is None:
+            return np.zeros(6)
+        k = self.stroke(t)
+        t0, t1 = self.t_start[k], self.t_end[k]
+        w = 0.0 if t <= t0 else (1.0 if t >= t1 else (t - t0) / (t1 - t0))
+        return (1.0 - w) * self.press_start[k] + w * self.press_end[k]
 
     def sample(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``."""
@@ -84,18 +103,43 @@ def nearest_on_polyline(knots: NDArray[np.float64], p: NDArray[np.float64]) -> N
 
 
 def square_plan(
-    corners: NDArray[np.float64], side_durations: NDArray[np.float64], dwell: float, t0: float = 0.0
+    corners: NDArray[np.float64],
+    side_durations: NDArray[np.float64],
+    dwell: float,
+    t0: float = 0.0,
+    press: NDArray[np.float64] | None = None,
 ) -> Plan:
-    """Clockwise square through ``corners (4, 3)`` and back to the first, one stroke per side."""
+    """Clockwise square through ``corners (4, 3)`` and back to the first, one stroke per side,
+    pressing with the constant wrench ``press (6,)`` (if given)."""
     knots = np.vstack([corners, corners[:1]])
+    return stroke_plan(knots, np.asarray(side_durations, dtype=np.float64), dwell, t0, press, press)
+
+
+def stroke_plan(
+    knots: NDArray[np.float64],
+    durations: NDArray[np.float64],
+    dwell: float,
+    t0: float = 0.0,
+    press_start: NDArray[np.float64] | None = None,
+    press_end: NDArray[np.float64] | None = None,
+) -> Plan:
+    """Minimum-jerk strokes between ``knots (K, 3)`` [m] of ``durations (K-1,)`` [s], each after a
+    ``dwell`` [s]; pressing wrenches ``(6,)`` or ``(K-1, 6)`` at each stroke's start and end."""
     starts, ends = [], []
     t = t0
-    for T in side_durations:
+    for T in durations:
         t += dwell
         starts.append(t)
         t += float(T)
         ends.append(t)
-    return Plan(knots, np.array(starts), np.array(ends), "minjerk")
+    n = len(knots) - 1
+
+    def per_stroke(p: NDArray[np.float64] | None) -> NDArray[np.float64] | None:
+        return None if p is None else np.broadcast_to(np.asarray(p, dtype=np.float64), (n, 6)).copy()
+
+    return Plan(
+        knots, np.array(starts), np.array(ends), "minjerk", per_stroke(press_start), per_stroke(press_end)
+    )
 
 
 def read_path_csv(path: Path) -> NDArray[np.float64]:
@@ -124,62 +168,9 @@ def read_path_csv(path: Path) -> NDArray[np.float64]:
     return A
 
 
-def recorded_plan(A: NDArray[np.float64]) -> Plan:
-    """Plan that follows a recorded path (linear interpolation of the samples, time from 0)."""
+def recorded_plan(A: NDArray[np.float64], press: NDArray[np.float64] | None = None) -> Plan:
+    """Plan that follows a recorded path ``A (n, 4)`` (t, x, y, z) by linear interpolation of
+    the samples, time from 0, pressing with the constant wrench ``press (6,)`` (if given)."""
     t = A[:, 0] - A[0, 0]
-    return Plan(A[:, 1:4].copy(), t, t[1:], "linear")
-
-
-@numba.njit(cache=True)
-def _nearest_on_segment(
-    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
-) -> tuple[NDArray[np.float64], float]:
-    ab = b - a
-    L2 = float(ab @ ab)
-    s = 0.0 if L2 < 1e-18 else min(1.0, max(0.0, float((p - a) @ ab) / L2))
-    q = a + s * ab
-    return q, float((q - p) @ (q - p))
-
-
-@numba.njit(cache=True)
-def follow_target(
-    knots: NDArray[np.float64], seg: int, p: NDArray[np.float64]
-) -> tuple[int, NDArray[np.float64], NDArray[np.float64]]:
-    """Progress along the intended polyline, for a hand that follows a robot moving on its own.
-
-    ``seg`` is the stroke the hand believes the tool is on; it advances (never goes back) as soon
-    as the next stroke is at least as close to the tool as the current one (a robot that rounds
-    a corner moves the person on to the next stroke). Returns the new ``seg``, the nearest point
-    ``q (3,)`` on that stroke and its unit tangent.
-    """
-    last = knots.shape[0] - 2
-    q, d = _nearest_on_segment(knots[seg], knots[seg + 1], p)
-    while seg < last:
-        q2, d2 = _nearest_on_segment(knots[seg + 1], knots[seg + 2], p)
-        if d2 > d:
-            break
-        seg += 1
-        q, d = q2, d2
-    ab = knots[seg + 1] - knots[seg]
-    L = np.sqrt(ab @ ab)
-    u = ab / L if L > 1e-9 else np.zeros(3)
-    return seg, q, u
-
-
-def arc_lengths(knots: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Cumulative arc length ``(K,)`` [m] at each knot of a polyline."""
-    return np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(knots, axis=0), axis=1))])
-
-
-@numba.njit(cache=True)
-def point_at(
-    knots: NDArray[np.float64], cum: NDArray[np.float64], s: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Point ``(3,)`` at arc length ``s`` along the polyline and the unit tangent there."""
-    k = 0
-    while k < knots.shape[0] - 2 and s > cum[k + 1]:
-        k += 1
-    L = cum[k + 1] - cum[k]
-    w = 0.0 if L < 1e-12 else min(1.0, max(0.0, (s - cum[k]) / L))
-    ab = knots[k + 1] - knots[k]
-    return knots[k] + w * ab, (ab / L if L > 1e-12 else np.zeros(3))
+    P = None if press is None else np.tile(np.asarray(press, dtype=np.float64), (len(A) - 1, 1))
+    return Plan(A[:, 1:4].copy(), t, t[1:], "linear", P, P)

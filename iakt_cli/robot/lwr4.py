@@ -86,44 +86,6 @@ def cylinder_inertia(m: float, r: float, L: float) -> tuple[float, float, float]
     return (ixx, ixx, 0.5 * m * r * r)
 
 
-# Felt marker tip on paper over a table: a soft, well-damped contact (est., see marker_tool).
-TIP_SOLREF = (0.02, 1.0)  # MuJoCo (time constant [s], damping ratio): critically damped, 20 ms
-TIP_SOLIMP = (0.9, 0.95, 0.001)
-
-
-def marker_tool() -> ToolSpec:
-    """Aluminium adapter + whiteboard marker with a 4 mm tip (paper A).
-
-    Adapter: 50 mm x 30 mm aluminium cylinder, partly hollow, 0.10 kg (est.); marker: 18 mm x
-    120 mm, 0.015 kg (est.); tip: sphere of 2 mm radius (4 mm tip diameter, paper A).
-
-    Contact softness: a felt marker tip on paper over a table is compliant and lossy (est.). We
-    give MuJoCo a critically damped contact with a 20 ms time constant (``TIP_SOLREF``; MuJoCo's
-    stiffness is per unit of the contact's effective mass: ~14 N/mm at 5 kg of arm, ~0.5 N/mm for
-    the light rotational mode of the tool). A rigid default (5 ms) turns every touch into an
-    impact; an over-damped direct stiffness made the sliding tip chatter more (README).
-    """
-    L_ad, r_ad, m_ad = 0.030, 0.025, 0.10
-    L_mk, r_mk, m_mk = 0.120, 0.009, 0.015
-    tip_r = 0.002
-    z_tip = L_ad + L_mk + tip_r * 0.0
-    mass = m_ad + m_mk
-    com_z = (m_ad * L_ad / 2 + m_mk * (L_ad + L_mk / 2)) / mass
-    xml = f"""
-      <geom name="adapter" type="cylinder" pos="0 0 {L_ad / 2}" size="{r_ad} {L_ad / 2}"
-            mass="{m_ad}" rgba="0.75 0.75 0.78 1" contype="0" conaffinity="0"/>
-      <geom name="marker" type="cylinder" pos="0 0 {L_ad + L_mk / 2}" size="{r_mk} {L_mk / 2}"
-            mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
-      <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{tip_r}" mass="0.0001"
-            rgba="0.05 0.05 0.6 1" contype="1" conaffinity="0" condim="3" friction="0.3 0.005 0.0001"
-            solref="{TIP_SOLREF[0]} {TIP_SOLREF[1]}"
-            solimp="{TIP_SOLIMP[0]} {TIP_SOLIMP[1]} {TIP_SOLIMP[2]}"/>
-      <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
-    return ToolSpec(
-        "marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip), (0.0, 0.0, L_ad + 0.06)
-    )
-
-
 def _link_xml(i: int, inner: str) -> str:
     m = LINK_MASS[i]
     r, L = LINK_RADIUS[i], LINK_LENGTH[i]
@@ -143,12 +105,21 @@ def _link_xml(i: int, inner: str) -> str:
     </body>"""
 
 
-def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
+WRIST_GRASP = (0.0, 0.0, 0.02)  # [m] a grasp on link 7 just above the flange (flange frame)
+
+
+def arm_xml(
+    tool: ToolSpec,
+    hand_mass: float,
+    grasp: str,
+    grasp_above: tuple[float, float, float] = WRIST_GRASP,
+) -> str:
     """The arm from the base up: links, flange, F/T sensor, tool and (optionally) the hand body.
 
-    ``grasp``: ``"tool"`` (hand below the sensor, on the tool) or ``"wrist"`` (on link 7, above
-    the sensor). The hand is a welded point mass ``hand_mass`` [kg]: the effective mass of hand and
-    forearm that rides with the tool (Selen et al. 2009: 1-2 kg).
+    ``grasp``: ``"tool"`` (hand below the sensor, on the tool) or ``"wrist"`` (above the sensor,
+    at ``grasp_above`` in link 7's frame: on the wrist, or on handles mounted on the flange). The
+    hand is a welded point mass ``hand_mass`` [kg]: the effective mass of hand and forearm that
+    rides with the tool (Selen et al. 2009: 1-2 kg).
     """
     hand = (
         f'<body name="hand" pos="{{pos}}"><inertial pos="0 0 0" mass="{hand_mass}" '
@@ -156,7 +127,8 @@ def arm_xml(tool: ToolSpec, hand_mass: float, grasp: str) -> str:
     )
     gx, gy, gz = tool.grasp_tool
     tool_hand = hand.format(pos=f"{gx} {gy} {gz}") if grasp == "tool" else ""
-    wrist_hand = hand.format(pos=f"0 0 {0.02}") if grasp == "wrist" else ""
+    ax, ay, az = grasp_above
+    wrist_hand = hand.format(pos=f"{ax} {ay} {az}") if grasp == "wrist" else ""
     tool_xml = f"""
       <site name="flange" pos="0 0 {FLANGE_Z}" size="0.005"/>
       <geom name="ft_body" type="cylinder" pos="0 0 {FLANGE_Z + FT_HEIGHT / 2}"

@@ -1,0 +1,1 @@
+"""Experiment tasks (square drawing, wood planing) on a task-free robot, hand and loop."""

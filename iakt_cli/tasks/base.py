@@ -1,0 +1,146 @@
+"""What a task supplies to the simulation (in the spirit of dm_control's composer).
+
+A :class:`Task` owns everything that is specific to one experiment: its scene additions (the
+tool below the F/T sensor, the workpiece, where the hand grasps), the start pose, the robot's
+contact detector, the per-tick process model (the marker's nib force; the plane's cutting force
+and the height field it lowers), what the person sees of the result, when the task is done or has
+failed, what it logs beyond the topic contract, and its metrics. The runner
+(:mod:`iakt_cli.sim`) owns time and calls the hooks in a fixed order; the controller, the hand
+and the loop know no task.
+
+Per control tick the runner calls, in this order::
+
+    mj_step1 -> task.before_step -> hand -> controller (task.contact) -> mj_step2 (+ sub-steps)
+             -> task.after_step -> logging (task.log) -> task.status
+
+Adding a task: a module with a :class:`Task` subclass, registered with
+:func:`iakt_cli.tasks.registry.register` (see the README, "Adding a task").
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.robot.lwr4 import ToolSpec
+
+if TYPE_CHECKING:
+    from iakt_cli.human.plans import Plan
+    from iakt_cli.human.profiles import HumanParams
+    from iakt_cli.logs import McapLog
+    from iakt_cli.sim import Simulation
+
+# Where the hand can grasp: on the tool below the F/T sensor (measured by it) or above the sensor
+# (on the wrist, or on handles on a plate mounted on the flange: not measured).
+GRASPS = ("tool", "wrist")
+
+
+@dataclass(frozen=True)
+class TaskScene:
+    """A task's additions to the workcell.
+
+    ``tool``: the rigid tool below the F/T sensor (its body XML may hold child bodies with their
+    own joints, e.g. a compliant nib). ``worldbody_xml``: the workpiece and markings, world
+    frame [m]. ``asset_xml``: assets they need (height fields). ``option_xml``: extra children of
+    ``<mujoco>`` (e.g. ``<default>`` classes). ``grasp_above``: the hand's grasp point in the
+    flange frame when the task grasps above the sensor (paper B's handles) [m], else None.
+    """
+
+    name: str
+    tool: ToolSpec
+    worldbody_xml: str = ""
+    asset_xml: str = ""
+    grasp_above: tuple[float, float, float] | None = None
+
+
+@dataclass
+class TaskState:
+    """What the task reports each tick (logged on ``/task/state``)."""
+
+    working: bool = False  # the task's visible result is being produced (a line is drawn)
+    values: dict[str, float] = field(default_factory=dict)
+
+
+class Task(ABC):
+    """Base class of the experiment tasks. Subclasses override what their task needs."""
+
+    name: str = "task"
+    #: contract topics the task writes beyond the default set (see iakt_cli.logs)
+    extra_topics: tuple[str, ...] = ("/task/state",)
+
+    def __init__(self) -> None:
+        self.state = TaskState()
+
+    # --- scene ----------------------------------------------------------------------------
+    @abstractmethod
+    def scene(self) -> TaskScene:
+        """The tool, the workpiece and the grasp: compiled with the arm by the workcell."""
+
+    def bind(self, model: mujoco.MjModel) -> None:  # noqa: B027 - optional hook
+        """Resolve ids in the compiled model (called once after compilation)."""
+
+    @abstractmethod
+    def start_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """TCP position ``(3,)`` [m] and orientation ``(3, 3)`` at the start of a demonstration."""
+
+    # --- the person --------------------------------------------------------------------------
+    @abstractmethod
+    def plan(self, human: HumanParams, rng: np.random.Generator) -> Plan:
+        """The person's intended tool-tip motion (and pressing) for one demonstration."""
+
+    def visible_result(self) -> bool:
+        """What the person sees of the result right now (before their visual delay): whether
+        the task's result is being produced (a line appears). Only the task's physical state is
+        used, never the controller's."""
+        return self.state.working
+
+    # --- the robot ---------------------------------------------------------------------------
+    def contact(self, tcp: NDArray[np.float64], F_ext: NDArray[np.float64]) -> bool:
+        """The robot's contact detector from what the robot measures (TCP pose, F/T)."""
+        return False
+
+    def contact_height(self) -> float | None:
+        """The height [m] of the TCP at which the robot holds z when it detects contact (paper
+        A's stiff z in contact); None where the task has no such surface."""
+        return None
+
+    # --- lifecycle -------------------------------------------------------------------------
+    def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:  # noqa: B027
+        """Reset the task's state at the start of a demonstration or replay."""
+
+    def before_step(self, sim: Simulation) -> None:  # noqa: B027
+        """Process forces (e.g. cutting) on ``sim.data.xfrc_applied`` before ``mj_step2``."""
+
+    def after_step(self, sim: Simulation) -> None:  # noqa: B027
+        """Update the task's state from the step's physics (nib force, removed material)."""
+
+    def log(self, log: McapLog, t_ns: int) -> None:
+        """Write the task's own topics (default: ``/task/state``)."""
+        v = self.state.values
+        log.task_state(
+            t_ns,
+            self.state.working,
+            float(v.get("nib_force", 0.0)),
+            float(v.get("nib_compression", 0.0)),
+            {k: x for k, x in v.items() if k not in ("nib_force", "nib_compression")},
+        )
+
+    def status(self, sim: Simulation) -> str | None:
+        """``None`` while running normally; a reason string when the task has failed."""
+        return None
+
+    def metadata(self) -> dict[str, Any]:
+        """Task facts for the log's ``iakt`` record (e.g. the template)."""
+        return {"task": self.name}
+
+    def metrics(
+        self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
+    ) -> dict[str, Any]:
+        """The task's metrics of one run from its tip path ``(n, 3)`` [m] and the ``working``
+        mask ``(n,)``; every sample is accounted for (what is left out is reported)."""
+        return {"samples": int(len(t)), "working_fraction": float(np.mean(working)) if len(working) else 0.0}

@@ -1,0 +1,255 @@
+"""Paper A's task: draw a square with a felt-tip marker on a sheet of paper.
+
+Scene: the robot stands on a table (base at the world origin, table top at z = 0); an A4 sheet
+lies on the table; four points 10 cm apart mark the square's corners. Tool: an aluminium adapter
+and a marker with a 4 mm felt tip, below the F/T sensor.
+
+The nib (process model, every tick): a felt-tip nib is a compliant, lightly damped spring between
+the rigid marker and the paper (PHYSICAL.md: est. 2-5 N/mm). We model it as a massless
+spring-damper in series with the rigid tool: its compression is how far the rigid tip sphere
+reaches below the paper surface, ``c = z_paper + r_tip - z_tcp``; the nib force is
+``F_n = max(0, K_NIB c + B_NIB c_dot)`` along the paper normal, plus Coulomb friction ``mu F_n``
+against the sliding direction (regularised below ``V_STICK``), applied to the tool at the tip.
+Past ``NIB_TRAVEL`` the nib holder meets the paper (a stiff stop, ``K_STOP``). The marker draws
+while ``F_n`` exceeds ``F_INK``: the task, not a height guess, decides that a line appears.
+
+MuJoCo's own contacts are mass-normalised (a time constant and a damping ratio, not N/m): on a
+light nib body they are much softer than a real nib, on the heavy arm much stiffer. The explicit
+spring in newtons per metre is what the nib's published stiffness describes.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import UsageError
+from iakt_cli.human.plans import Plan, recorded_plan, square_plan
+from iakt_cli.human.profiles import HumanParams
+from iakt_cli.metrics import template_distance
+from iakt_cli.robot.lwr4 import ToolSpec
+from iakt_cli.sim import Simulation
+from iakt_cli.tasks.base import Task, TaskScene
+
+PAPER_THICKNESS = 0.0002  # [m] 80 g/m^2 office paper is ~0.1 mm; 0.2 mm keeps the geom resolvable
+PAPER_HALF = (0.1485, 0.105)  # [m] A4 sheet half sizes
+SQUARE_SIDE = 0.10  # [m] four points 10 cm apart (paper A)
+SQUARE_CENTRE = (0.55, 0.0)  # [m] in front of the robot at a comfortable reach (est.)
+TIP_RADIUS = 0.002  # [m] 4 mm marker tip (paper A)
+# Felt-tip nib: compliant, lightly damped (PHYSICAL.md: est. 2-5 N/mm). 3 N/mm, the middle.
+K_NIB = 3000.0  # [N/m] (est.)
+B_NIB = 3.0  # [N s/m] (est.: "lightly damped"; damping ratio ~0.03 with ~3 kg of arm on it)
+NIB_TRAVEL = 0.0012  # [m] before the holder meets the paper (est.: felt protrudes ~1-2 mm)
+K_STOP = 1.0e5  # [N/m] the nib holder on the paper: rigid next to the nib (est.)
+# Felt marker tip on paper: no primary source; 0.3 sits in the range for polymer on paper (est.).
+MU_TIP = 0.3
+V_STICK = 0.01  # [m/s] friction regularisation: below it friction falls linearly (est.)
+F_INK = 0.1  # [N] least nib force that leaves a line (est.: felt tips mark at a touch)
+# The robot's contact detector (paper A: "when contact is detected"): the robot placed the tip on
+# the paper at the start and knows that height; contact within CONTACT_ON of it, released above
+# CONTACT_OFF (hysteresis, est.).
+CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
+PATH_Z_TOL = 0.005  # [m] a recorded path must stay this close to the paper surface
+# Tool pointing down (flange z along world -z), tool x along world -x: a rotation of pi about y,
+# reachable without running into J7's +-170 deg limit.
+R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])
+
+
+def square_template(
+    centre: tuple[float, float] = SQUARE_CENTRE,
+    side: float = SQUARE_SIDE,
+    z: float = PAPER_THICKNESS,
+) -> NDArray[np.float64]:
+    """Corners ``(4, 3)`` [m], clockwise seen from above, starting at the upper-right point.
+
+    The sheet's "up" is +x (away from the robot base), "right" is -y.
+    """
+    cx, cy = centre
+    h = side / 2
+    return np.array(
+        [
+            [cx + h, cy - h, z],  # upper right (start and end)
+            [cx - h, cy - h, z],  # lower right
+            [cx - h, cy + h, z],  # lower left
+            [cx + h, cy + h, z],  # upper left
+        ]
+    )
+
+
+def marker_tool() -> ToolSpec:
+    """Aluminium adapter + marker with a 4 mm felt tip (paper A).
+
+    Adapter: 50 mm x 30 mm aluminium cylinder, partly hollow, 0.10 kg (est.); marker: 18 mm x
+    120 mm, 0.015 kg (est.); tip: sphere of 2 mm radius (visual only: the nib's force is the
+    task's process model, see the module docstring). The TCP is the tip sphere's centre with the
+    nib uncompressed.
+    """
+    L_ad, r_ad, m_ad = 0.030, 0.025, 0.10
+    L_mk, r_mk, m_mk = 0.120, 0.009, 0.015
+    z_tip = L_ad + L_mk
+    mass = m_ad + m_mk
+    com_z = (m_ad * L_ad / 2 + m_mk * (L_ad + L_mk / 2)) / mass
+    xml = f"""
+      <geom name="adapter" type="cylinder" pos="0 0 {L_ad / 2}" size="{r_ad} {L_ad / 2}"
+            mass="{m_ad}" rgba="0.75 0.75 0.78 1" contype="0" conaffinity="0"/>
+      <geom name="marker" type="cylinder" pos="0 0 {L_ad + L_mk / 2}" size="{r_mk} {L_mk / 2}"
+            mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
+      <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{TIP_RADIUS}" mass="0.0001"
+            rgba="0.05 0.05 0.6 1" contype="0" conaffinity="0"/>
+      <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
+    return ToolSpec(
+        "marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip), (0.0, 0.0, L_ad + 0.06)
+    )
+
+
+@dataclass(frozen=True)
+class NibForce:
+    """The nib's force on the tool this tick: normal [N], tangential ``(2,)`` [N], compression [m]."""
+
+    normal: float
+    tangential: NDArray[np.float64]
+    compression: float
+
+
+def nib_force(compression: float, compression_rate: float, v_tangential: NDArray[np.float64]) -> NibForce:
+    """The nib's force for a compression [m] (> 0 pressed), its rate [m/s] and the tip's sliding
+    velocity ``(2,)`` [m/s] (module docstring)."""
+    if compression <= 0.0:
+        return NibForce(0.0, np.zeros(2), max(compression, 0.0))
+    Fn = K_NIB * compression + B_NIB * compression_rate
+    if compression > NIB_TRAVEL:
+        Fn += K_STOP * (compression - NIB_TRAVEL)
+    Fn = max(Fn, 0.0)
+    speed = float(np.hypot(v_tangential[0], v_tangential[1]))
+    Ft = -MU_TIP * Fn * v_tangential / max(speed, V_STICK)
+    return NibForce(Fn, Ft, compression)
+
+
+class SquareTask(Task):
+    """Draw the square (or a recorded path on the sheet) with the felt-tip marker."""
+
+    name = "square"
+    extra_topics = ("/task/state",)
+
+    def __init__(self, path: NDArray[np.float64] | None = None, source: str = "path") -> None:
+        super().__init__()
+        self.template = square_template()
+        self.path = path
+        self.surface = PAPER_THICKNESS + TIP_RADIUS  # TCP height with the nib just touching [m]
+        self._z_prev: float | None = None
+        if path is not None:
+            self._check_path(path, source)
+
+    # --- scene ---------------------------------------------------------------------------------
+    def scene(self) -> TaskScene:
+        dots = "\n".join(
+            f'<site name="point{k + 1}" pos="{p[0]} {p[1]} {PAPER_THICKNESS}" size="0.003" '
+            f'type="cylinder" rgba="0 0 0 1"/>'
+            for k, p in enumerate(self.template)
+        )
+        cx, cy = SQUARE_CENTRE
+        world = f"""
+    <geom name="table" type="box" pos="0.4 0 -0.02" size="0.6 0.6 0.02" rgba="0.55 0.4 0.25 1"
+          contype="0" conaffinity="0"/>
+    <geom name="paper" type="box" pos="{cx} {cy} {PAPER_THICKNESS / 2}"
+          size="{PAPER_HALF[0]} {PAPER_HALF[1]} {PAPER_THICKNESS / 2}" rgba="1 1 1 1"
+          contype="0" conaffinity="0"/>
+    {dots}"""
+        return TaskScene("square", marker_tool(), world)
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self._tool = model.body("tool").id
+        self._tcp = model.site("tcp").id
+        self._jac = np.zeros((3, model.nv))
+
+    def start_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        xy = self.template[0, :2] if self.path is None else self.path[0, 1:3]
+        return np.array([xy[0], xy[1], self.surface]), R_TOOL_DOWN.copy()
+
+    def surface_point(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        return np.array([xy[0], xy[1], self.surface])
+
+    # --- the person ----------------------------------------------------------------------------
+    def plan(self, human: HumanParams, rng: np.random.Generator) -> Plan:
+        """The square with noisy corner targets and variable stroke durations (or the recorded
+        path), pressing the marker down with the person's press force."""
+        press = np.array([0.0, 0.0, -human.press_force, 0.0, 0.0, 0.0])
+        if self.path is not None:
+            return recorded_plan(self.path, press)
+        corners = self.template.copy()
+        corners[:, 2] = self.surface
+        corners[:, :2] += rng.normal(0.0, human.planning_sd, size=(4, 2))
+        corners[0] = self.surface_point(self.template[0, :2])  # where the robot placed the tip
+        T = human.side_duration * (1.0 + human.duration_cv * rng.standard_normal(4))
+        T = np.clip(T, 0.4 * human.side_duration, 3.0 * human.side_duration)
+        return square_plan(corners, T, human.dwell, press=press)
+
+    # --- the robot -----------------------------------------------------------------------------
+    def contact(self, tcp: NDArray[np.float64], F_ext: NDArray[np.float64]) -> bool:
+        h = float(tcp[2]) - self.surface
+        self._contact = h < (CONTACT_OFF if getattr(self, "_contact", False) else CONTACT_ON)
+        return self._contact
+
+    def contact_height(self) -> float | None:
+        return self.surface
+
+    # --- lifecycle -----------------------------------------------------------------------------
+    def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
+        self._z_prev = None
+        self._contact = False
+        self.state.working = False
+        self.state.values = {"nib_force": 0.0, "nib_compression": 0.0}
+
+    def before_step(self, sim: Simulation) -> None:
+        d = sim.data
+        tip = d.site_xpos[self._tcp]
+        mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
+        v = self._jac @ d.qvel
+        c = self.surface - float(tip[2])
+        nf = nib_force(c, -float(v[2]), v[:2])
+        F = np.array([nf.tangential[0], nf.tangential[1], nf.normal])
+        com = d.xipos[self._tool]
+        d.xfrc_applied[self._tool, :3] = F
+        d.xfrc_applied[self._tool, 3:] = np.cross(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
+        self.state.working = nf.normal > F_INK
+        self.state.values = {"nib_force": nf.normal, "nib_compression": nf.compression}
+
+    def metrics(
+        self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
+    ) -> dict[str, Any]:
+        """Paper A's template distance of the whole drawn path and how much of it was drawn."""
+        whole = template_distance(tip, self.template)
+        drawn = template_distance(tip[working], self.template) if working.any() else None
+        return {
+            "template_mean_mm": whole["mean"],
+            "template_max_mm": whole["max"],
+            "template_mean_drawing_mm": None if drawn is None else drawn["mean"],
+            "drawing_fraction": float(working.mean()) if working.size else 0.0,
+            "samples": int(len(t)),
+        }
+
+    def metadata(self) -> dict[str, Any]:
+        return {"task": self.name if self.path is None else "path", "template": self.template.tolist()}
+
+    # --- input checks --------------------------------------------------------------------------
+    def _check_path(self, A: NDArray[np.float64], source: str) -> None:
+        """A recorded path ``(n, 4)`` (t, x, y, z) must lie on the sheet and on its surface."""
+        cx, cy = SQUARE_CENTRE
+        off = np.abs(A[:, 1:3] - [cx, cy]) > PAPER_HALF
+        if off.any():
+            i = int(np.argwhere(off)[0, 0])
+            raise UsageError(
+                f"{source}: point {i + 1} {A[i, 1:4].round(4).tolist()} is outside the "
+                "workspace (off the paper sheet)"
+            )
+        dz = np.abs(A[:, 3] - self.surface)
+        if dz.max() > PATH_Z_TOL:
+            i = int(np.argmax(dz))
+            raise UsageError(
+                f"{source}: point {i + 1} is {dz[i] * 1e3:.1f} mm off the paper surface "
+                f"(z = {self.surface:.4f} m); the path must be drawn on it"
+            )
