@@ -18,11 +18,12 @@ from iakt_cli.experiments.teach import demo_metadata, run_demo
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
+from iakt_cli.tasks.square import SquareTask
 
 
 def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
     cfg = load_teach_config(None, {"mode": mode, "demos": 1, "seed": 0})
-    cell = make_workcell(EXPERT.hand_mass, "tool")
+    cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
     rng = np.random.default_rng(0)
     hand = SimulatedHand(EXPERT, rng, cell.apparent_mass, 1e-3)
     ctrl_cfg = ControllerConfig(mode=mode)
@@ -30,8 +31,8 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
     sim_t = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats + 1):  # the first run warms up numba's cache
-            plan = hand.new_square(cell.scene.template, cell.surface_point(cell.scene.template[0, :2])[2])
-            md = demo_metadata(cfg, EXPERT, cell, 1, ["bench"])
+            plan = cell.task.plan(EXPERT, rng)
+            md = demo_metadata(cfg, EXPERT, cell, 1, "bench")
             t0 = time.perf_counter()
             st, _ = run_demo(cell, hand, ctrl_cfg, plan, Path(tmp) / f"d{r}.mcap", md, cfg, rng, 1)
             wall = time.perf_counter() - t0

@@ -14,6 +14,12 @@ import numpy as np
 from iakt_cli.errors import ConfigError, SimulationFault
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond any LWR4+ joint's limit by 10x: the simulation blew up
+# MuJoCo's own instability warnings: it resets the data and goes on, which must not pass silently
+_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+def _bad_count(d: mujoco.MjData) -> int:
+    return int(sum(d.warning[w].number for w in _BAD))
 
 
 class Hook:
@@ -70,7 +76,9 @@ class Simulation:
         for h in self.hooks:
             h.initialize(self)
         n_ticks = int(round(duration / self.control_period))
+        bad0 = _bad_count(d)
         for _ in range(n_ticks):
+            t_tick = float(d.time)
             mujoco.mj_step1(m, d)
             for h in self.hooks:
                 h.before_step(self)
@@ -78,9 +86,10 @@ class Simulation:
             for _ in range(self.n_sub - 1):
                 mujoco.mj_step(m, d)
             self.tick += 1
-            if not (np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED):
+            if _bad_count(d) > bad0 or not (np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED):
+                t_fault = t_tick + self.control_period
                 raise SimulationFault(
-                    f"simulation became unstable (NaN or runaway joint speed) at t = {d.time:.3f} s"
+                    f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
                 )
             for h in self.hooks:
                 h.after_step(self)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from iakt_cli.recordings import read_demo
+from iakt_cli.tasks import registry
 
 
 def write_demo_csv(path: Path, n: int, warp: float, seed: int, extra: bool = True) -> Path:
@@ -150,6 +151,6 @@ def test_learn_and_replay_bad_input(cli, tmp_path):
     one_line_error(*cli("replay", str(bad), "--out", str(tmp_path / "r.mcap"))[::2], "not a JSON")
     one_line_error(
         *cli("replay", str(model), "--out", str(tmp_path / "r.mcap"), "--task", "x")[::2],
-        "valid choices: square, planing",
+        "valid choices: " + ", ".join(registry.names()),
     )
     one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.txt"))[::2], ".mcap")

@@ -14,17 +14,18 @@ from iakt_cli.controller import (
 from iakt_cli.experiments.workcell import RobotHook, controller_for, make_workcell
 from iakt_cli.robot.ft import FT_NOISE_FORCE, FTSensor
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.square import SquareTask
 
 ALPHA = 2.5
 
 
 @pytest.fixture(scope="module")
 def cell():
-    return make_workcell(0.0, "tool")
+    return make_workcell(SquareTask(), 0.0, "tool")
 
 
 def q_in_air(cell, lift=0.05):
-    return cell.ik(cell.surface_point(cell.scene.template[0, :2]) + np.array([0.0, 0.0, lift]))
+    return cell.ik(cell.task.surface_point(cell.task.template[0, :2]) + np.array([0.0, 0.0, lift]))
 
 
 class ForceAt(Hook):
@@ -107,7 +108,7 @@ def test_vtd_accelerates_one_plus_alpha_times_more(axis):
     ratio of a push F is (3.5 F - f) / (F - f), far above 3.5 for pushes of a few newtons. The
     acceleration is fitted over 0.3 s of a gentle 2 N push: in the first tens of milliseconds the
     tool swings about the wrist against the orientation lock, which has not engaged yet."""
-    cell = make_workcell(0.0, "tool")
+    cell = make_workcell(SquareTask(), 0.0, "tool")
     cell.scene.model.dof_frictionloss[:] = 0.0
     q0 = q_in_air(cell, 0.08)
     F = np.zeros(3)
@@ -200,7 +201,7 @@ def test_vtd_raises_z_stiffness_in_contact(cell):
 def test_static_rotational_stiffness(axis):
     """A torque T about a world axis turns the locked tool by T / k_rot (friction switched off:
     the claim is about the controller's stiffness)."""
-    cell = make_workcell(0.0, "tool")
+    cell = make_workcell(SquareTask(), 0.0, "tool")
     cell.scene.model.dof_frictionloss[:] = 0.0
     q0 = q_in_air(cell, 0.08)
     k_rot, T = 300.0, 9.0
@@ -234,7 +235,7 @@ def test_wrist_grasp_is_not_measured_by_the_sensor():
     """A hand on link 7 (above the F/T sensor) pushes the robot but not the sensor (PHYSICAL.md)."""
     results = {}
     for grasp in ("tool", "wrist"):
-        cell = make_workcell(0.0, grasp)
+        cell = make_workcell(SquareTask(), 0.0, grasp)
         q0 = q_in_air(cell, 0.08)
         k = (4000.0,) * 3 + (300.0,) * 3
         F = np.array([0.0, 5.0, 0.0])

@@ -37,7 +37,7 @@ def test_default_schedule_is_papers():
 def iakt_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("iakt")
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 3, "seed": 2})
-    return out, run_iakt(cfg, out, argv=["iakt"])
+    return out, run_iakt(cfg, out, command="iakt")
 
 
 def test_iakt_logs_the_schedule_and_z_handling(iakt_run):
@@ -78,10 +78,10 @@ def test_iakt_models_retain_the_last_three(iakt_run):
 
 def test_schedule_override_and_gravity_batch_learning(tmp_path):
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 3, "schedule": (150.0,)})
-    run_iakt(cfg, tmp_path / "s", argv=["x"])
+    run_iakt(cfg, tmp_path / "s", command="x")
     np.testing.assert_array_equal(logged_stiffness(tmp_path / "s/demo_02.mcap")[0, :3], [150, 150, 2000])
     cfg = load_teach_config(None, {"mode": "gravity", "demos": 2, "seed": 3, "learn": True})
-    s = run_iakt(cfg, tmp_path / "g", argv=["x"])
+    s = run_iakt(cfg, tmp_path / "g", command="x")
     assert all(not r["assisted"] for r in s["demos"])
     mf = json.loads((tmp_path / "g/model_final.json").read_text())
     assert len(mf["sources"]) == 2 and (tmp_path / "g/replication.mcap").exists()

@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from iakt_cli.experiments.learn import learn_files
 from iakt_cli.experiments.replay import E_STOP, FORCE_THRESHOLD, replay
 from iakt_cli.recordings import Demo, read_demo, write_csv
-from iakt_cli.robot.scene import square_template
+from iakt_cli.tasks.square import square_template
 
 SURFACE_Z = 0.0002 + 0.002
 

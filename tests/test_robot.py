@@ -8,7 +8,8 @@ import pytest
 
 from iakt_cli.robot import lwr4
 from iakt_cli.robot.kinematics import operational_inertia, orientation_error, site_jacobian
-from iakt_cli.robot.scene import build_square_scene
+from iakt_cli.robot.scene import build_scene
+from iakt_cli.tasks.square import SquareTask
 
 
 def axis_rot(axis, q):
@@ -31,7 +32,7 @@ def reference_fk(q):
 
 @pytest.fixture(scope="module")
 def scene():
-    return build_square_scene(hand_mass=0.0)
+    return build_scene(SquareTask().scene(), hand_mass=0.0)
 
 
 def test_height_at_zero_is_published_value(scene):
@@ -105,7 +106,7 @@ def test_apparent_mass_in_published_range():
     estimate: the posture, not the armature, sets it."""
     from iakt_cli.experiments.workcell import make_workcell
 
-    cell = make_workcell(0.0, "tool")
+    cell = make_workcell(SquareTask(), 0.0, "tool")
     m = cell.scene.model
     d = mujoco.MjData(m)
     d.qpos[:] = cell.q_start

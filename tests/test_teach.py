@@ -50,7 +50,7 @@ def cfg(**kw):
 @pytest.fixture(scope="module")
 def square_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("square")
-    summary = run_teach(cfg(demos=2), out, argv=["iakt", "teach"])
+    summary = run_teach(cfg(demos=2), out, command="iakt teach")
     return out, summary
 
 
@@ -75,11 +75,14 @@ def test_square_demo_logs_every_topic_and_metadata(square_run):
 def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run):
     out, summary = square_run
     d = read_demo(out / "demo_01.mcap")
-    contact = d.col("contact") > 0.5
-    P = d.positions[contact]
-    dist = polyline_distance(P, np.array(d.metadata["template"])) * 1e3
+    dist = polyline_distance(d.positions, np.array(d.metadata["template"])) * 1e3
     row = summary["demos"][0]
-    assert row["template_mean_mm"] == pytest.approx(dist.mean(), rel=1e-6)
+    # the statistics cover the whole path of the task's interval (the log marks it)
+    assert row["metrics"]["samples"] <= len(d.t)
+    n = row["metrics"]["samples"]
+    assert row["metrics"]["template_max_mm"] == pytest.approx(dist[:n].max(), abs=1e-5)
+    drawing = np.array([json.loads(m)["drawing"] for m in messages(out / "demo_01.mcap")["/task/state"]])
+    assert row["metrics"]["drawing_fraction"] == pytest.approx(drawing[:n].mean(), abs=1e-12)
     # the hand went all the way round: the path visits all four corners within 1 cm
     for c in np.array(d.metadata["template"]):
         assert np.min(np.linalg.norm(d.positions[:, :2] - c[:2], axis=1)) < 0.01
@@ -87,20 +90,20 @@ def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run):
 
 def test_same_seed_identical_logs_different_participants_differ(tmp_path):
     p = short_path(tmp_path)
-    a = run_teach(cfg(path=str(p), seed=5), tmp_path / "a", argv=["x"])
-    b = run_teach(cfg(path=str(p), seed=5), tmp_path / "b", argv=["x"])
+    a = run_teach(cfg(path=str(p), seed=5), tmp_path / "a", command="x")
+    b = run_teach(cfg(path=str(p), seed=5), tmp_path / "b", command="x")
     ma, mb = messages(tmp_path / "a/demo_01.mcap"), messages(tmp_path / "b/demo_01.mcap")
     assert ma == mb
     assert a["demos"][0]["human_work"] == b["demos"][0]["human_work"]
     n1 = run_teach(
         cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 1}),
         tmp_path / "n1",
-        argv=["x"],
+        command="x",
     )
     n2 = run_teach(
         cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 2}),
         tmp_path / "n2",
-        argv=["x"],
+        command="x",
     )
     assert n1["demonstrator"] != n2["demonstrator"]
     P1 = read_demo(tmp_path / "n1/demo_01.mcap").positions
@@ -117,7 +120,7 @@ def test_interrupt_keeps_finished_and_partial_logs(tmp_path):
             raise KeyboardInterrupt
 
     with pytest.raises(KeyboardInterrupt):
-        run_teach(cfg(path=str(p), demos=3), tmp_path, argv=["x"], progress=progress)
+        run_teach(cfg(path=str(p), demos=3), tmp_path, command="x", progress=progress)
     assert (tmp_path / "demo_01.mcap").exists()
     part = tmp_path / "demo_02.incomplete.mcap"
     d = read_demo(part)
@@ -134,7 +137,7 @@ def test_simulation_fault_names_demo_and_time(tmp_path, monkeypatch):
 
     real = teach.run_demo
 
-    def faulty(cell, hand, ctrl_cfg, plan, out, md, c, rng, index, on_tick=None, extra_hooks=None):
+    def faulty(cell, hand, ctrl_cfg, plan, out, md, c, rng, index, on_tick=None, driver=None):
         from iakt_cli.sim import Hook
 
         class Blow(Hook):
@@ -142,11 +145,11 @@ def test_simulation_fault_names_demo_and_time(tmp_path, monkeypatch):
                 if index == 2 and sim.t >= 0.3:
                     sim.data.qvel[3] = np.nan
 
-        return real(cell, hand, ctrl_cfg, plan, out, md, c, rng, index, on_tick, [Blow()])
+        return real(cell, hand, ctrl_cfg, plan, out, md, c, rng, index, on_tick, lambda robot: Blow())
 
     monkeypatch.setattr(teach, "run_demo", faulty)
     with pytest.raises(SimulationFault, match=r"demo 2: .*t = 0\.30"):
-        run_teach(cfg(path=str(p), demos=2), tmp_path, argv=["x"])
+        run_teach(cfg(path=str(p), demos=2), tmp_path, command="x")
     assert (tmp_path / "demo_01.mcap").exists()
     d = read_demo(tmp_path / "demo_02.incomplete.mcap")
     assert d.t[-1] == pytest.approx(0.3, abs=0.002)

@@ -98,8 +98,10 @@ def marker_tool() -> ToolSpec:
             mass="{m_ad}" rgba="0.75 0.75 0.78 1" contype="0" conaffinity="0"/>
       <geom name="marker" type="cylinder" pos="0 0 {L_ad + L_mk / 2}" size="{r_mk} {L_mk / 2}"
             mass="{m_mk}" rgba="0.1 0.1 0.12 1" contype="0" conaffinity="0"/>
-      <geom name="tip" type="sphere" pos="0 0 {z_tip}" size="{TIP_RADIUS}" mass="0.0001"
-            rgba="0.05 0.05 0.6 1" contype="0" conaffinity="0"/>
+      <body name="nib" pos="0 0 {z_tip}">
+        <geom name="tip" type="sphere" size="{TIP_RADIUS}" mass="0.0001"
+              rgba="0.05 0.05 0.6 1" contype="0" conaffinity="0"/>
+      </body>
       <site name="tcp" pos="0 0 {z_tip}" size="0.003" rgba="1 0 0 1"/>"""
     return ToolSpec(
         "marker", xml, mass + 0.0001, (0.0, 0.0, com_z), (0.0, 0.0, z_tip), (0.0, 0.0, L_ad + 0.06)
@@ -162,7 +164,7 @@ class SquareTask(Task):
         return TaskScene("square", marker_tool(), world)
 
     def bind(self, model: mujoco.MjModel) -> None:
-        self._tool = model.body("tool").id
+        self._nib = model.body("nib").id
         self._tcp = model.site("tcp").id
         self._jac = np.zeros((3, model.nv))
 
@@ -212,9 +214,9 @@ class SquareTask(Task):
         c = self.surface - float(tip[2])
         nf = nib_force(c, -float(v[2]), v[:2])
         F = np.array([nf.tangential[0], nf.tangential[1], nf.normal])
-        com = d.xipos[self._tool]
-        d.xfrc_applied[self._tool, :3] = F
-        d.xfrc_applied[self._tool, 3:] = np.cross(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
+        com = d.xipos[self._nib]
+        d.xfrc_applied[self._nib, :3] = F
+        d.xfrc_applied[self._nib, 3:] = np.cross(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
         self.state.working = nf.normal > F_INK
         self.state.values = {"nib_force": nf.normal, "nib_compression": nf.compression}
 
