@@ -1,23 +1,7 @@
 """MCAP logs (the topic contract) and CSV recordings: writing, reading, crash-safe finishing.
 
-Topic contract (JSON messages with jsonschema schemas; log time = simulation time in ns):
-
-==================== ========================= ===============================================
-topic                schema                    content
-==================== ========================= ===============================================
-/tcp/pose            foxglove.PoseInFrame      measured tool-tip pose, frame ``world`` [m]
-/tcp/desired         foxglove.PoseInFrame      the controller's x_des
-/ft/wrench           iakt.Wrench               F_ext on the tool, world frame [N, Nm]
-/human/wrench        iakt.Wrench               what the simulated hand applies, world frame
-/joint_states        iakt.JointState           name[], position[], velocity[], effort[]
-/controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
-/dmp/state           iakt.DMPState             phase, desired[], C_c (replay only)
-/tf                  foxglove.FrameTransforms  links and tool (decimated, 50 Hz)
-==================== ========================= ===============================================
-
-Metadata record ``iakt``: version, command line, mode, task, seed, demo index, template (JSON),
-demonstrator parameters and full config (JSON). A record ``iakt.status`` says whether the run
-finished (``complete``) or why it stopped (``reason``, ``t``).
+The topic contract (topics, schemas, metadata records) is the table in :mod:`iakt_cli.contract`;
+every log writes its default topics, and task topics (``/task/state``, ``/plane/cut``) on request.
 
 Reading logs back (and CSV recordings) lives in :mod:`iakt_cli.recordings`.
 
@@ -36,105 +20,14 @@ from typing import IO, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STATUS, SCHEMAS, schema_bytes
+from iakt_cli.contract import TOPICS as CONTRACT_TOPICS
 from iakt_cli.mcap_writer import FastMcapWriter
 
-_VEC3 = {"type": "object", "properties": {k: {"type": "number"} for k in "xyz"}}
-_QUAT = {"type": "object", "properties": {k: {"type": "number"} for k in "xyzw"}}
-_TIME = {"type": "object", "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}}}
-_ARR = {"type": "array", "items": {"type": "number"}}
+__all__ = ["McapLog", "SCHEMAS", "TOPICS", "write_json_atomic"]
 
-SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.PoseInFrame": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "frame_id": {"type": "string"},
-            "pose": {"type": "object", "properties": {"position": _VEC3, "orientation": _QUAT}},
-        },
-    },
-    "iakt.Wrench": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "frame_id": {"type": "string"},
-            "force": _VEC3,
-            "torque": _VEC3,
-        },
-    },
-    "iakt.JointState": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "name": {"type": "array", "items": {"type": "string"}},
-            "position": _ARR,
-            "velocity": _ARR,
-            "effort": _ARR,
-        },
-    },
-    "iakt.ControllerState": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "mode": {"type": "string"},
-            "stiffness": _ARR,
-            "damping": _ARR,
-            "f_fwd": _ARR,
-            "contact": {"type": "boolean"},
-        },
-    },
-    "iakt.DMPState": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "phase": {"type": "number"},
-            "desired": _ARR,
-            "dims": {"type": "array", "items": {"type": "string"}},
-            "C_c": {"type": "number"},
-        },
-    },
-    "iakt.TaskState": {
-        "type": "object",
-        "properties": {
-            "timestamp": _TIME,
-            "drawing": {"type": "boolean"},
-            "nib_force": {"type": "number"},
-            "nib_compression": {"type": "number"},
-            "extra": {"type": "object", "additionalProperties": {"type": "number"}},
-        },
-    },
-    "foxglove.FrameTransforms": {
-        "type": "object",
-        "properties": {
-            "transforms": {
-                "type": "array",
-                "items": {
-                    "type": "object",
-                    "properties": {
-                        "timestamp": _TIME,
-                        "parent_frame_id": {"type": "string"},
-                        "child_frame_id": {"type": "string"},
-                        "translation": _VEC3,
-                        "rotation": _QUAT,
-                    },
-                },
-            }
-        },
-    },
-}
-
-TOPICS: dict[str, str] = {
-    "/tcp/pose": "foxglove.PoseInFrame",
-    "/tcp/desired": "foxglove.PoseInFrame",
-    "/ft/wrench": "iakt.Wrench",
-    "/human/wrench": "iakt.Wrench",
-    "/joint_states": "iakt.JointState",
-    "/controller/state": "iakt.ControllerState",
-    "/dmp/state": "iakt.DMPState",
-    "/tf": "foxglove.FrameTransforms",
-    "/task/state": "iakt.TaskState",
-}
-# written by default; tasks add theirs (``extra_topics``)
-DEFAULT_TOPICS = tuple(t for t in TOPICS if t != "/task/state")
+# the default topics and their schema names (a view of the contract's table)
+TOPICS: dict[str, str] = {t: CONTRACT_TOPICS[t] for t in DEFAULT_TOPICS}
 
 _POSE = (
     '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
@@ -165,8 +58,14 @@ class McapLog:
         path: Path,
         metadata: dict[str, Any],
         topics: list[str] | None = None,
-        extra_topics: tuple[str, ...] = (),
+        extra_topics: tuple[str, ...] | list[str] = (),
     ) -> None:
+        """``topics``: the channels to open (default: the contract's default topics);
+        ``extra_topics``: contract topics beyond those, e.g. ``("/task/state",)``."""
+        chosen = list(dict.fromkeys([*(topics or DEFAULT_TOPICS), *extra_topics]))
+        unknown = [t for t in chosen if t not in CONTRACT_TOPICS]
+        if unknown:
+            raise ValueError(f"topic(s) {unknown} not in the contract; valid: {', '.join(CONTRACT_TOPICS)}")
         self.final_path = Path(path)
         self.part_path = self.final_path.with_name(self.final_path.name + ".part")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
@@ -175,20 +74,30 @@ class McapLog:
         self.w = FastMcapWriter(self._fh, chunk_size=256 * 1024)
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
-        for topic in [*(topics or DEFAULT_TOPICS), *extra_topics]:
-            sname = TOPICS[topic]
+        for topic in chosen:
+            sname = CONTRACT_TOPICS[topic]
             if sname not in schema_ids:
                 schema_ids[sname] = self.w.register_schema(
-                    name=sname, encoding="jsonschema", data=json.dumps(SCHEMAS[sname]).encode()
+                    name=sname, encoding="jsonschema", data=schema_bytes(sname)
                 )
             self._ch[topic] = self.w.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[sname]
             )
         self.w.add_metadata(
-            "iakt", {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()}
+            META_RUN, {k: v if isinstance(v, str) else json.dumps(v) for k, v in metadata.items()}
         )
         self._seq = 0
         self.closed = False
+
+    def __enter__(self) -> McapLog:
+        return self
+
+    def __exit__(self, exc_type: object, exc: object, tb: object) -> None:
+        """Finish as complete, or as incomplete when the block raised."""
+        if exc_type is None:
+            self.close(True)
+        else:
+            self.close(False, f"stopped by {getattr(exc_type, '__name__', 'an exception')}")
 
     def _add(self, topic: str, t_ns: int, payload: str) -> None:
         self._seq += 1
@@ -257,27 +166,6 @@ class McapLog:
             '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c),
         )
 
-    def task_state(
-        self,
-        t_ns: int,
-        drawing: bool,
-        nib_force: float,
-        nib_compression: float,
-        extra: dict[str, float] | None = None,
-    ) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        ex = ",".join('"%s":%.9g' % (k, v) for k, v in (extra or {}).items())
-        self._add(
-            "/task/state",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,'
-            '"extra":{%s}}' % (s, n, "true" if drawing else "false", nib_force, nib_compression, ex),
-        )
-
-    def interval(self, start_ns: int, end_ns: int) -> None:
-        """Mark the demonstration's task interval (log time) in a metadata record."""
-        self.w.add_metadata("iakt.interval", {"start_ns": str(int(start_ns)), "end_ns": str(int(end_ns))})
-
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
         s, n = divmod(t_ns, 1_000_000_000)
         items = [
@@ -288,12 +176,57 @@ class McapLog:
         ]
         self._add("/tf", t_ns, '{"transforms":[' + ",".join(items) + "]}")
 
+    def task_state(
+        self,
+        t_ns: int,
+        drawing: bool,
+        nib_force: float,
+        nib_compression: float,
+        extra: dict[str, float] | None = None,
+    ) -> None:
+        """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
+        s, n = divmod(t_ns, 1_000_000_000)
+        ex = ",".join("%s:%.9g" % (json.dumps(k), v) for k, v in extra.items()) if extra else ""
+        self._add(
+            "/task/state",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"drawing":%s,"nib_force":%.9g,'
+            '"nib_compression":%.9g,"extra":{%s}}'
+            % (s, n, "true" if drawing else "false", nib_force, nib_compression, ex),
+        )
+
+    def plane_cut(
+        self,
+        t_ns: int,
+        chip_thickness: float,
+        f_parallel: float,
+        f_normal: float,
+        volume: float,
+        mass: float,
+        stall: bool,
+    ) -> None:
+        """``/plane/cut``: chip thickness [m], cutting forces [N], removed volume [m^3] and mass [kg]."""
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add(
+            "/plane/cut",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"chip_thickness":%.9g,"f_parallel":%.9g,'
+            '"f_normal":%.9g,"volume_removed":%.9g,"mass_removed":%.9g,"stall":%s}'
+            % (s, n, chip_thickness, f_parallel, f_normal, volume, mass, "true" if stall else "false"),
+        )
+
+    def interval(self, start_ns: int, end_ns: int) -> None:
+        """Metadata record ``iakt.interval``: the demonstration's task interval in log time [ns]."""
+        if not 0 <= start_ns <= end_ns:
+            raise ValueError(f"interval needs 0 <= start_ns <= end_ns, got {start_ns}, {end_ns}")
+        self.w.add_metadata(META_INTERVAL, {"start_ns": str(int(start_ns)), "end_ns": str(int(end_ns))})
+
     def close(self, complete: bool, reason: str = "", t: float | None = None) -> Path:
         """Finish the file (always a valid MCAP) and move it to its final name."""
         if self.closed:
             return self.final_path
         self.w.add_metadata(
-            "iakt.status",
+            META_STATUS,
             {
                 "complete": json.dumps(complete),
                 "reason": reason,

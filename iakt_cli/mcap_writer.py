@@ -6,12 +6,17 @@ official ``mcap`` reader (seeking and streaming), see tests/test_logs.py.
 
 Records used (opcode): Header 0x01, Footer 0x02, Schema 0x03, Channel 0x04, Message 0x05,
 Chunk 0x06, MessageIndex 0x07, ChunkIndex 0x08, Statistics 0x0B, Metadata 0x0C,
-MetadataIndex 0x0D, SummaryOffset 0x0E, DataEnd 0x0F. CRC fields are 0 ("not computed").
+MetadataIndex 0x0D, SummaryOffset 0x0E, DataEnd 0x0F.
+
+CRCs (CRC-32 as ``zlib.crc32``) as the spec defines them: each chunk's over its uncompressed
+records, DataEnd's over every byte of the data section (from the leading magic up to DataEnd),
+the Footer's over the summary section through the Footer's summary_offset_start field.
 """
 
 from __future__ import annotations
 
 import struct
+import zlib
 from typing import IO
 
 MAGIC = b"\x89MCAP0\r\n"
@@ -57,6 +62,7 @@ class FastMcapWriter:
             self._zstd = zstandard.ZstdCompressor(level=3)
         self.f.write(MAGIC)
         self._pos = len(MAGIC)
+        self._crc = zlib.crc32(MAGIC)  # running CRC of the section being written
         self._write(_record(0x01, _s("") + _s(library)))
         self.schemas: list[bytes] = []
         self.channels: list[bytes] = []
@@ -76,6 +82,7 @@ class FastMcapWriter:
     def _write(self, data: bytes) -> None:
         self.f.write(data)
         self._pos += len(data)
+        self._crc = zlib.crc32(data, self._crc)
 
     def register_schema(self, name: str, encoding: str, data: bytes) -> int:
         sid = len(self.schemas) + 1
@@ -126,7 +133,7 @@ class FastMcapWriter:
             _U64.pack(self._t0)
             + _U64.pack(self._t1)
             + _U64.pack(len(raw))
-            + _U32.pack(0)
+            + _U32.pack(zlib.crc32(raw))
             + _s(name)
             + _U64.pack(len(comp))
             + comp
@@ -178,8 +185,9 @@ class FastMcapWriter:
 
     def finish(self) -> None:
         self.flush_chunk()
-        self._write(_record(0x0F, _U32.pack(0)))
+        self._write(_record(0x0F, _U32.pack(self._crc)))
         summary_start = self._pos
+        self._crc = 0
         groups: list[tuple[int, int, int]] = []
 
         def group(op: int, recs: list[bytes]) -> None:
@@ -214,6 +222,7 @@ class FastMcapWriter:
         offset_start = self._pos
         for op, start, length in groups:
             self._write(_record(0x0E, struct.pack("<BQQ", op, start, length)))
-        self._write(_record(0x02, _U64.pack(summary_start) + _U64.pack(offset_start) + _U32.pack(0)))
+        footer = _REC.pack(0x02, 20) + _U64.pack(summary_start) + _U64.pack(offset_start)
+        self._write(footer + _U32.pack(zlib.crc32(footer, self._crc)))
         self.f.write(MAGIC)
         self.f.flush()

@@ -1,10 +1,13 @@
-"""Demonstrations as named columns: reading MCAP logs (the topic contract) and CSV recordings,
-writing them back. Used by align, learn and evaluate on simulated and outside data alike."""
+"""Demonstrations as named columns: reading MCAP logs (the topic contract; the decoding lives in
+:mod:`iakt_cli.mcap_read`) and CSV recordings, writing them back. Used by align, learn and evaluate on simulated and outside data alike."""
 
 from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -26,7 +29,9 @@ class Demo:
     """A recorded demonstration: time ``t (n,)`` [s] and named columns ``values (n, c)``.
 
     Columns ``x, y, z`` [m] are always present; ``qw..qz``, ``fx..fz`` [N], ``tx..tz`` [Nm],
-    ``contact`` (0/1) and any other columns are optional and carried along.
+    ``contact`` (0/1), ``drawing`` (0/1), ``nib_force`` [N] and any other columns are optional
+    and carried along. From MCAP, ``metadata["interval"] = (start, end)`` [s] on ``t``'s time
+    base when the log marks the task interval.
     """
 
     path: str
@@ -58,16 +63,54 @@ class Demo:
         return None
 
 
-def read_demo(path: str | Path) -> Demo:
-    """Read an MCAP log (topic contract) or a CSV recording; :class:`InputFileError` on failure."""
+@dataclass(frozen=True)
+class ReadPolicy:
+    """How :func:`read_demo` treats a truncated MCAP log: refuse it (``strict``) or read what
+    it holds and tell ``on_note`` one line about it."""
+
+    strict: bool = False
+    on_note: Callable[[str], None] | None = None
+
+
+_POLICY: ContextVar[ReadPolicy] = ContextVar("iakt_read_policy", default=ReadPolicy())
+
+
+@contextmanager
+def read_policy(strict: bool, on_note: Callable[[str], None] | None = None) -> Iterator[None]:
+    """Within the block, :func:`read_demo` calls without ``strict``/``on_note`` use these."""
+    token = _POLICY.set(ReadPolicy(strict, on_note))
+    try:
+        yield
+    finally:
+        _POLICY.reset(token)
+
+
+def read_demo(
+    path: str | Path, strict: bool | None = None, on_note: Callable[[str], None] | None = None
+) -> Demo:
+    """Read an MCAP log (topic contract) or a CSV recording; :class:`InputFileError` on failure.
+
+    A truncated MCAP log (no footer: a ``.part`` left by a killed run, a cut copy) is read up to
+    its last complete chunk; ``metadata["recovered"]`` then says how many messages, and
+    ``on_note`` gets one line. With ``strict`` it is refused. Both default to the enclosing
+    :func:`read_policy`.
+    """
+    pol = _POLICY.get()
+    strict = pol.strict if strict is None else strict
+    on_note = pol.on_note if on_note is None else on_note
     p = Path(path)
     if not p.exists():
         raise InputFileError(f"{p}: no such file")
-    if p.suffix.lower() == ".mcap":
-        return _read_mcap(p)
+    if p.is_dir():
+        raise InputFileError(f"{p}: is a directory, not a recording")
+    suffixes = [x.lower() for x in p.suffixes[-2:]]
+    if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
+        from iakt_cli.mcap_read import read_mcap_demo
+
+        return read_mcap_demo(p, strict, on_note)
     if p.suffix.lower() == ".csv":
         return _read_csv(p)
-    raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .csv")
+    raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .mcap.part, .csv")
 
 
 def _read_csv(p: Path) -> Demo:
@@ -107,62 +150,6 @@ def write_csv(path: Path, demo: Demo) -> None:
     tmp = Path(str(path) + ".part")
     df.to_csv(tmp, index=False, float_format="%.17g")
     os.replace(tmp, path)
-
-
-def _read_mcap(p: Path) -> Demo:
-    from mcap.reader import make_reader
-
-    pose: list[list[float]] = []
-    wrench: list[list[float]] = []
-    contact: list[tuple[int, float]] = []
-    meta: dict[str, Any] = {}
-    try:
-        with open(p, "rb") as fh:
-            reader = make_reader(fh)
-            for rec in reader.iter_metadata():
-                if rec.name in ("iakt", "iakt.status"):
-                    meta.update(
-                        {f"{'' if rec.name == 'iakt' else 'status.'}{k}": v for k, v in rec.metadata.items()}
-                    )
-            fh.seek(0)
-            reader = make_reader(fh)
-            for _s, ch, msg in reader.iter_messages(topics=["/tcp/pose", "/ft/wrench", "/controller/state"]):
-                d = json.loads(msg.data)
-                if ch.topic == "/tcp/pose":
-                    po, o = d["pose"]["position"], d["pose"]["orientation"]
-                    pose.append([msg.log_time, po["x"], po["y"], po["z"], o["w"], o["x"], o["y"], o["z"]])
-                elif ch.topic == "/ft/wrench":
-                    f, tq = d["force"], d["torque"]
-                    wrench.append([msg.log_time, f["x"], f["y"], f["z"], tq["x"], tq["y"], tq["z"]])
-                else:
-                    contact.append((msg.log_time, 1.0 if d.get("contact") else 0.0))
-    except InputFileError:
-        raise
-    except Exception as exc:
-        raise InputFileError(f"{p}: unreadable or truncated MCAP ({exc.__class__.__name__}: {exc})") from None
-    if len(pose) < 2:
-        raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
-    P = np.array(pose)
-    t_ns = P[:, 0]
-    cols = list(POSE_COLS + QUAT_COLS)
-    blocks = [P[:, 1:8]]
-    if wrench:
-        Wr = np.array(wrench)
-        idx = np.clip(np.searchsorted(Wr[:, 0], t_ns), 0, len(Wr) - 1)
-        blocks.append(Wr[idx, 1:7])
-        cols += list(FORCE_COLS + TORQUE_COLS)
-    if contact:
-        C = np.array(contact)
-        idx = np.clip(np.searchsorted(C[:, 0], t_ns), 0, len(C) - 1)
-        blocks.append(C[idx, 1:2])
-        cols.append("contact")
-    for k in ("template", "config", "teach_config", "demonstrator", "seed", "demo_index"):
-        if k in meta:
-            try:
-                meta[k] = json.loads(meta[k])
-            except (TypeError, json.JSONDecodeError):
-                pass
-    return Demo(str(p), (t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta, "mcap")
 
 
 def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:

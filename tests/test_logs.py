@@ -87,8 +87,11 @@ def test_bad_files_give_named_errors(tmp_path):
     log.close(True)
     raw = (tmp_path / "ok.mcap").read_bytes()
     (tmp_path / "trunc.mcap").write_bytes(raw[: len(raw) // 2])
-    with pytest.raises(InputFileError, match="trunc.mcap"):
-        read_demo(tmp_path / "trunc.mcap")
+    with pytest.raises(InputFileError, match="trunc.mcap.*truncated"):
+        read_demo(tmp_path / "trunc.mcap", strict=True)
+    (tmp_path / "junk.mcap").write_bytes(b"not an mcap file at all")
+    with pytest.raises(InputFileError, match="junk.mcap.*not an MCAP"):
+        read_demo(tmp_path / "junk.mcap")
     log = McapLog(tmp_path / "nopose.mcap", {}, ["/ft/wrench"])
     log.wrench("/ft/wrench", 0, np.zeros(6))
     log.close(True)
@@ -96,9 +99,3 @@ def test_bad_files_give_named_errors(tmp_path):
         read_demo(tmp_path / "nopose.mcap")
 
 
-def test_topic_contract_schemas_are_json_schemas():
-    from iakt_cli.logs import SCHEMAS
-
-    for topic, schema in TOPICS.items():
-        assert topic.startswith("/")
-        assert SCHEMAS[schema]["type"] == "object"

@@ -1,0 +1,181 @@
+"""The data contract of iakt's MCAP logs: one table, topic -> schema name -> JSON schema.
+
+:mod:`iakt_cli.logs` writes every channel with the schema named here (encoding ``jsonschema``,
+messages ``json``); :mod:`iakt_cli.recordings` reads the same topics back; tests/test_contract.py
+validates real messages written by :class:`iakt_cli.logs.McapLog` against this table.
+Log time = simulation time [ns]. Units: SI (m, rad, N, Nm, kg, m^3) unless a field says otherwise.
+
+==================== ========================= ===============================================
+topic                schema                    content
+==================== ========================= ===============================================
+/tcp/pose            foxglove.PoseInFrame      measured tool-tip pose, frame ``world`` [m]
+/tcp/desired         foxglove.PoseInFrame      the controller's x_des
+/ft/wrench           iakt.Wrench               F_ext on the tool, world frame [N, Nm]
+/human/wrench        iakt.Wrench               what the simulated hand applies, world frame
+/joint_states        iakt.JointState           name[], position[], velocity[], effort[]
+/controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
+/dmp/state           iakt.DMPState             phase, desired[], C_c (replay only)
+/tf                  foxglove.FrameTransforms  links and tool (decimated, 50 Hz)
+/task/state          iakt.TaskState            drawing, nib_force [N], nib_compression [m],
+                                               extra{name: number} for other tasks (opt-in)
+/plane/cut           iakt.PlaneCut             chip_thickness [m], f_parallel, f_normal [N],
+                                               volume_removed [m^3], mass_removed [kg], stall
+                                               (planing, opt-in)
+==================== ========================= ===============================================
+
+Metadata records (name: keys, all values strings): ``iakt``: version, command line, mode, task,
+seed, demo index, template (JSON), demonstrator parameters and full config (JSON);
+``iakt.status``: complete (``true``/``false``), reason, t [s]; ``iakt.interval``: start_ns,
+end_ns, the demonstration's task interval in log time [ns].
+
+Readers also accept ``/tcp/pose`` as Foxglove writes it: ``foxglove.PoseInFrame`` or
+``foxglove.Pose`` in JSON or protobuf (the schema record carrying a FileDescriptorSet).
+"""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+_NUM = {"type": "number"}
+_VEC3 = {
+    "type": "object",
+    "properties": {k: _NUM for k in "xyz"},
+    "required": list("xyz"),
+}
+_QUAT = {
+    "type": "object",
+    "properties": {k: _NUM for k in "xyzw"},
+    "required": list("xyzw"),
+}
+_TIME = {
+    "type": "object",
+    "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
+    "required": ["sec", "nsec"],
+}
+_ARR = {"type": "array", "items": _NUM}
+_STR = {"type": "string"}
+_BOOL = {"type": "boolean"}
+
+
+def _obj(props: dict[str, Any], open_: bool = False) -> dict[str, Any]:
+    """An object schema whose listed properties are all required; closed unless ``open_``."""
+    return {
+        "type": "object",
+        "properties": props,
+        "required": list(props),
+        "additionalProperties": open_,
+    }
+
+
+SCHEMAS: dict[str, dict[str, Any]] = {
+    "foxglove.PoseInFrame": _obj(
+        {
+            "timestamp": _TIME,
+            "frame_id": _STR,
+            "pose": _obj({"position": _VEC3, "orientation": _QUAT}),
+        }
+    ),
+    "iakt.Wrench": _obj({"timestamp": _TIME, "frame_id": _STR, "force": _VEC3, "torque": _VEC3}),
+    "iakt.JointState": _obj(
+        {
+            "timestamp": _TIME,
+            "name": {"type": "array", "items": _STR},
+            "position": _ARR,
+            "velocity": _ARR,
+            "effort": _ARR,
+        }
+    ),
+    "iakt.ControllerState": _obj(
+        {
+            "timestamp": _TIME,
+            "mode": _STR,
+            "stiffness": _ARR,
+            "damping": _ARR,
+            "f_fwd": _ARR,
+            "contact": _BOOL,
+        }
+    ),
+    "iakt.DMPState": _obj(
+        {
+            "timestamp": _TIME,
+            "phase": _NUM,
+            "desired": _ARR,
+            "dims": {"type": "array", "items": _STR},
+            "C_c": _NUM,
+        }
+    ),
+    "foxglove.FrameTransforms": _obj(
+        {
+            "transforms": {
+                "type": "array",
+                "items": _obj(
+                    {
+                        "timestamp": _TIME,
+                        "parent_frame_id": _STR,
+                        "child_frame_id": _STR,
+                        "translation": _VEC3,
+                        "rotation": _QUAT,
+                    }
+                ),
+            }
+        }
+    ),
+    "iakt.TaskState": _obj(
+        {
+            "timestamp": _TIME,
+            "drawing": _BOOL,
+            "nib_force": _NUM,  # [N]
+            "nib_compression": _NUM,  # [m]
+            "extra": {"type": "object", "additionalProperties": _NUM},
+        }
+    ),
+    "iakt.PlaneCut": _obj(
+        {
+            "timestamp": _TIME,
+            "chip_thickness": _NUM,  # [m]
+            "f_parallel": _NUM,  # [N]
+            "f_normal": _NUM,  # [N]
+            "volume_removed": _NUM,  # [m^3]
+            "mass_removed": _NUM,  # [kg]
+            "stall": _BOOL,
+        }
+    ),
+}
+
+TOPICS: dict[str, str] = {
+    "/tcp/pose": "foxglove.PoseInFrame",
+    "/tcp/desired": "foxglove.PoseInFrame",
+    "/ft/wrench": "iakt.Wrench",
+    "/human/wrench": "iakt.Wrench",
+    "/joint_states": "iakt.JointState",
+    "/controller/state": "iakt.ControllerState",
+    "/dmp/state": "iakt.DMPState",
+    "/tf": "foxglove.FrameTransforms",
+    "/task/state": "iakt.TaskState",
+    "/plane/cut": "iakt.PlaneCut",
+}
+
+# what a log writes unless told otherwise; task topics are added with ``extra_topics``
+DEFAULT_TOPICS: tuple[str, ...] = (
+    "/tcp/pose",
+    "/tcp/desired",
+    "/ft/wrench",
+    "/human/wrench",
+    "/joint_states",
+    "/controller/state",
+    "/dmp/state",
+    "/tf",
+)
+
+META_RUN = "iakt"
+META_STATUS = "iakt.status"
+META_INTERVAL = "iakt.interval"
+
+# schema names a reader accepts on /tcp/pose (Foxglove's own, JSON or protobuf)
+POSE_SCHEMAS = ("foxglove.PoseInFrame", "foxglove.Pose")
+
+
+def schema_bytes(name: str) -> bytes:
+    """The JSON schema ``name`` as stored in the MCAP schema record (compact, key order kept)."""
+    return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()

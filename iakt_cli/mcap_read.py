@@ -1,0 +1,253 @@
+"""Reading an MCAP log into a :class:`~iakt_cli.recordings.Demo`: the topic contract's topics,
+Foxglove's own pose schemas (JSON or protobuf), and truncated files.
+
+A complete file (ending in the MCAP magic) is read through its summary with CRCs checked. A file
+without its footer (a ``.part`` left by a killed run, a cut copy) is read by the streaming
+reader up to its last complete record: every message of every complete chunk is recovered.
+Messages are decoded with the schema the file carries; protobuf schemas are FileDescriptorSets.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iakt_cli.contract import META_INTERVAL, META_RUN, META_STATUS, POSE_SCHEMAS
+from iakt_cli.errors import InputFileError
+from iakt_cli.recordings import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS, Demo
+
+MAGIC = b"\x89MCAP0\r\n"
+POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC = (
+    "/tcp/pose",
+    "/ft/wrench",
+    "/controller/state",
+    "/task/state",
+)
+_READ = (POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC)
+_JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "demo_index")
+
+
+def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None) -> Demo:
+    """Read ``p``; a truncated file is recovered (or, ``strict``, refused). Named errors only."""
+    raw = p.read_bytes()
+    if not raw.startswith(MAGIC):
+        raise InputFileError(f"{p}: not an MCAP file (no MCAP magic at the start)")
+    complete = len(raw) >= 2 * len(MAGIC) + 9 and raw.endswith(MAGIC)
+    if not complete and strict:
+        raise InputFileError(f"{p}: truncated MCAP (no footer); refused in strict mode")
+    rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in _READ}
+    meta: dict[str, Any] = {}
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    n_msgs = 0
+    try:
+        for schema, channel, msg in _messages(raw, complete, meta):
+            n_msgs += 1
+            if channel.topic not in rows:
+                continue
+            dec = decoders.get(channel.id)
+            if dec is None:
+                dec = decoders[channel.id] = _decoder(p, schema, channel)
+            try:
+                rows[channel.topic].append((msg.log_time, _extract(channel.topic, dec(msg.data))))
+            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+                raise InputFileError(
+                    f"{p}: {channel.topic} message at log time {msg.log_time} ns is malformed "
+                    f"({exc.__class__.__name__}: {exc})"
+                ) from None
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{p}: unreadable or corrupt MCAP ({exc.__class__.__name__}: {exc})") from None
+    demo = _to_demo(p, rows, meta)
+    if not complete:
+        demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}
+        if on_note is not None:
+            on_note(f"{p}: truncated MCAP, recovered {n_msgs} messages up to t = {demo.t[-1]:.3f} s")
+    return demo
+
+
+def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tuple[Any, Any, Any]]:
+    """(schema, channel, message) in file order; metadata records go into ``meta``."""
+    from mcap.exceptions import EndOfFile
+    from mcap.reader import SeekingReader
+    from mcap.records import Channel, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader
+
+    if complete:
+        reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
+        for rec in reader.iter_metadata():
+            _add_meta(meta, rec.name, rec.metadata)
+        yield from reader.iter_messages(topics=list(_READ), log_time_order=False)
+        return
+    end = _last_complete_record_end(raw)
+    schemas: dict[int, Any] = {}
+    channels: dict[int, Any] = {}
+    stream = StreamReader(io.BytesIO(raw[:end]), validate_crcs=True)
+    try:
+        for rec in stream.records:
+            if isinstance(rec, Message):
+                ch = channels[rec.channel_id]
+                yield schemas.get(ch.schema_id), ch, rec
+            elif isinstance(rec, Schema):
+                schemas[rec.id] = rec
+            elif isinstance(rec, Channel):
+                channels[rec.id] = rec
+            elif isinstance(rec, Metadata):
+                _add_meta(meta, rec.name, rec.metadata)
+    except EndOfFile:
+        return  # the expected end: the cut after the last complete record
+
+
+def _last_complete_record_end(raw: bytes) -> int:
+    """Offset just past the last top-level record that lies wholly inside ``raw``."""
+    pos, n = len(MAGIC), len(raw)
+    while pos + 9 <= n:
+        length = int.from_bytes(raw[pos + 1 : pos + 9], "little")
+        if pos + 9 + length > n:
+            break
+        pos += 9 + length
+    return pos
+
+
+def _add_meta(meta: dict[str, Any], name: str, data: dict[str, str]) -> None:
+    if name == META_RUN:
+        meta.update(data)
+    elif name == META_STATUS:
+        meta.update({f"status.{k}": v for k, v in data.items()})
+    elif name == META_INTERVAL:
+        meta["_interval_ns"] = (data.get("start_ns"), data.get("end_ns"))
+
+
+def _decoder(p: Path, schema: Any, channel: Any) -> Callable[[bytes], Any]:
+    enc = channel.message_encoding
+    if channel.topic == POSE_TOPIC and schema is not None and schema.name not in POSE_SCHEMAS:
+        raise InputFileError(
+            f"{p}: {POSE_TOPIC} has schema {schema.name!r}; readable: {', '.join(POSE_SCHEMAS)}"
+        )
+    if enc == "json":
+        return json.loads
+    if enc == "protobuf":
+        if schema is None or schema.encoding != "protobuf":
+            raise InputFileError(f"{p}: {channel.topic} is protobuf but has no protobuf schema")
+        return _protobuf_class(p, schema.name, schema.data).FromString
+    raise InputFileError(
+        f"{p}: {channel.topic} has message encoding {enc!r}; readable: json, protobuf"
+    )
+
+
+def _protobuf_class(p: Path, name: str, fds_bytes: bytes) -> Any:
+    """The message class ``name`` built from the schema record's FileDescriptorSet."""
+    try:
+        from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    except ImportError:
+        raise InputFileError(f"{p}: reading protobuf messages needs the 'protobuf' package") from None
+    try:
+        files = list(descriptor_pb2.FileDescriptorSet.FromString(fds_bytes).file)
+        pool = descriptor_pool.DescriptorPool()
+        added: set[str] = set()
+        while files:  # add each file after the files it imports
+            ready = [f for f in files if all(d in added for d in f.dependency)]
+            if not ready:
+                missing = sorted({d for f in files for d in f.dependency} - added - {f.name for f in files})
+                raise InputFileError(f"{p}: protobuf schema {name} lacks file(s) {', '.join(missing)}")
+            for f in ready:
+                pool.Add(f)
+                added.add(f.name)
+                files.remove(f)
+        return message_factory.GetMessageClass(pool.FindMessageTypeByName(name))
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{p}: bad protobuf schema {name} ({exc.__class__.__name__})") from None
+
+
+def _field(obj: Any, key: str) -> Any:
+    """``obj[key]`` of a JSON object or a protobuf message; None when absent."""
+    if isinstance(obj, dict):
+        return obj.get(key)
+    return getattr(obj, key) if obj.HasField(key) else None
+
+
+def _num(obj: Any, key: str, default: float) -> float:
+    if isinstance(obj, dict):
+        v = obj.get(key, default)
+        if not isinstance(v, int | float) or isinstance(v, bool):
+            raise TypeError(f"{key} is not a number")
+        return float(v)
+    return float(getattr(obj, key))
+
+
+def _extract(topic: str, d: Any) -> list[float]:
+    """The numbers a Demo keeps from one decoded message of ``topic``."""
+    if topic == POSE_TOPIC:
+        pose = _field(d, "pose") if _has(d, "pose") else d  # PoseInFrame or a bare Pose
+        pos = _field(pose, "position")
+        if pos is None:
+            raise KeyError("position")
+        o = _field(pose, "orientation")
+        q = [1.0, 0.0, 0.0, 0.0] if o is None else [_num(o, k, 1.0 if k == "w" else 0.0) for k in "wxyz"]
+        return [_num(pos, "x", 0.0), _num(pos, "y", 0.0), _num(pos, "z", 0.0), *q]
+    if topic == WRENCH_TOPIC:
+        f, tq = d["force"], d["torque"]
+        return [_num(f, k, 0.0) for k in "xyz"] + [_num(tq, k, 0.0) for k in "xyz"]
+    if topic == CONTROLLER_TOPIC:
+        return [1.0 if d.get("contact") else 0.0]
+    return [1.0 if d["drawing"] else 0.0, _num(d, "nib_force", 0.0)]
+
+
+def _has(d: Any, key: str) -> bool:
+    if isinstance(d, dict):
+        return key in d
+    return key in d.DESCRIPTOR.fields_by_name
+
+
+def _times(p: Path, topic: str, rows: list[tuple[int, list[float]]]) -> np.ndarray:
+    t = np.array([r[0] for r in rows], dtype=np.int64)
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        what = "duplicate" if t[i] == t[i - 1] else "decreasing"
+        raise InputFileError(
+            f"{p}: {topic} has a {what} timestamp at t = {(t[i] - t[0]) * 1e-9:.6f} s "
+            f"(log time {t[i]} ns); time must increase strictly"
+        )
+    return t
+
+
+def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict[str, Any]) -> Demo:
+    pose = rows[POSE_TOPIC]
+    if len(pose) < 2:
+        raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
+    t_ns = _times(p, POSE_TOPIC, pose)
+    cols = list(POSE_COLS + QUAT_COLS)
+    blocks = [np.array([r[1] for r in pose])]
+    for topic, names in (
+        (WRENCH_TOPIC, FORCE_COLS + TORQUE_COLS),
+        (CONTROLLER_TOPIC, ("contact",)),
+        (TASK_TOPIC, ("drawing", "nib_force")),
+    ):
+        if rows[topic]:
+            ts = _times(p, topic, rows[topic])
+            V = np.array([r[1] for r in rows[topic]])
+            idx = np.clip(np.searchsorted(ts, t_ns), 0, len(ts) - 1)  # sample and hold
+            blocks.append(V[idx])
+            cols += list(names)
+    for k in _JSON_KEYS:
+        if k in meta:
+            try:
+                meta[k] = json.loads(meta[k])
+            except (TypeError, json.JSONDecodeError):
+                pass
+    if "_interval_ns" in meta:
+        start, end = meta.pop("_interval_ns")
+        try:
+            a, b = int(start), int(end)
+        except (TypeError, ValueError):
+            raise InputFileError(f"{p}: metadata {META_INTERVAL} has bad start_ns/end_ns") from None
+        meta["interval"] = ((a - int(t_ns[0])) * 1e-9, (b - int(t_ns[0])) * 1e-9)
+    return Demo(str(p), (t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta, "mcap")
