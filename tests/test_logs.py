@@ -99,3 +99,72 @@ def test_bad_files_give_named_errors(tmp_path):
         read_demo(tmp_path / "nopose.mcap")
 
 
+
+
+def _real_log(path, n_ticks=1500):
+    """A log as teach writes it: every default topic at each tick, realistic magnitudes."""
+    rng = np.random.default_rng(11)
+    log = McapLog(path, {"seed": 1})
+    names = json.dumps([f"j{i}" for i in range(7)])
+    for i in range(n_ticks):
+        t = 1_000_000 * i
+        x = np.array([0.5 + 1e-4 * i, 0.1 * np.sin(1e-3 * i), 0.002])
+        q = np.array([0.0, 1.0, 0.0, 0.0])
+        log.pose("/tcp/pose", t, x + rng.normal(0, 1e-5, 3), q)
+        log.pose("/tcp/desired", t, x, q)
+        log.wrench("/ft/wrench", t, rng.normal(0, 1, 6))
+        log.wrench("/human/wrench", t, rng.normal(0, 1, 6))
+        log.joints(t, names, rng.normal(0, 1, 7), rng.normal(0, 1, 7), rng.normal(0, 5, 7))
+        log.controller(t, "vtd", np.full(6, 4000.0), np.full(6, 40.0), rng.normal(0, 1, 6), True)
+        if i % 20 == 0:
+            log.tf(t, [("world", "tool", x, q)])
+    return log.close(True)
+
+
+def test_crcs_are_written_as_the_spec_defines_them(tmp_path):
+    import struct
+    import zlib
+
+    import zstandard
+
+    raw = _real_log(tmp_path / "r.mcap").read_bytes()
+    for Reader in (SeekingReader, NonSeekingReader):  # the official reader, CRCs checked
+        n = sum(1 for _ in Reader(io.BytesIO(raw), validate_crcs=True).iter_messages())
+        assert n == 1500 * 6 + 75
+    s = SeekingReader(io.BytesIO(raw)).get_summary()
+    for ci in s.chunk_indexes:  # chunk CRC = crc32 of the decompressed records
+        rec = raw[ci.chunk_start_offset : ci.chunk_start_offset + ci.chunk_length]
+        crc = struct.unpack_from("<I", rec, 9 + 24)[0]
+        comp = rec[len(rec) - ci.compressed_size :]
+        data = zstandard.ZstdDecompressor().decompress(comp, max_output_size=ci.uncompressed_size)
+        assert crc == zlib.crc32(data) != 0
+    footer = len(raw) - 8 - (9 + 20)
+    summary_start, _, summary_crc = struct.unpack_from("<QQI", raw, footer + 9)
+    assert summary_crc == zlib.crc32(raw[summary_start : footer + 9 + 16])
+    data_end = summary_start - (9 + 4)
+    assert raw[data_end] == 0x0F
+    assert struct.unpack_from("<I", raw, data_end + 9)[0] == zlib.crc32(raw[:data_end])
+
+
+def test_single_bit_flips_in_compressed_chunks_are_detected(tmp_path):
+    import zstandard
+    from mcap.stream_reader import CRCValidationError
+
+    path = _real_log(tmp_path / "r.mcap", 600)
+    raw = path.read_bytes()
+    chunks = SeekingReader(io.BytesIO(raw)).get_summary().chunk_indexes
+    rng = np.random.default_rng(5)
+    bad = tmp_path / "flipped.mcap"
+    for _ in range(50):
+        ci = chunks[int(rng.integers(len(chunks)))]
+        end = ci.chunk_start_offset + ci.chunk_length
+        pos = int(rng.integers(end - ci.compressed_size, end))
+        flipped = bytearray(raw)
+        flipped[pos] ^= 1 << int(rng.integers(8))
+        # either the CRC of the decompressed records or zstd's own frame checks catch it
+        with pytest.raises((CRCValidationError, zstandard.ZstdError)):
+            for _ in SeekingReader(io.BytesIO(bytes(flipped)), validate_crcs=True).iter_messages():
+                pass
+        bad.write_bytes(flipped)
+        with pytest.raises(InputFileError, match="flipped.mcap"):
+            read_demo(bad)

@@ -1,0 +1,80 @@
+"""The data contract: real messages written by McapLog validate against the one schema table."""
+
+from __future__ import annotations
+
+import json
+
+import jsonschema
+import numpy as np
+import pytest
+from mcap.reader import SeekingReader
+
+from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, SCHEMAS, TOPICS
+from iakt_cli.logs import McapLog
+
+
+def _write_every_topic(path, rng):
+    """One log with every contract topic, values drawn at random (finite)."""
+    log = McapLog(path, {"seed": 7, "task": "square"}, extra_topics=("/task/state", "/plane/cut"))
+    names = json.dumps([f"j{i}" for i in range(7)])
+    for i in range(50):
+        t = 1_000_000 * i + 17
+        v = rng.normal(size=40)
+        q = v[3:7] / np.linalg.norm(v[3:7])
+        log.pose("/tcp/pose", t, v[:3], q)
+        log.pose("/tcp/desired", t, v[7:10], q)
+        log.wrench("/ft/wrench", t, v[10:16])
+        log.wrench("/human/wrench", t, v[16:22])
+        log.joints(t, names, v[:7], v[7:14], v[14:21])
+        log.controller(t, "iakt", np.abs(v[:6]), np.abs(v[6:12]), v[12:18], bool(i % 2))
+        log.dmp(t, float(abs(v[0])), v[1:4], '["x","y","z"]', float(v[5]))
+        log.tf(t, [("world", "link1", v[:3], q), ("link1", "tool", v[3:6], q)])
+        log.task_state(t, bool(i % 3), float(v[0]), float(v[1] * 1e-3), {"ink": float(v[2])} if i % 2 else None)
+        log.plane_cut(t, float(v[0] * 1e-4), float(v[1]), float(v[2]), float(v[3] * 1e-9), float(v[4]), i == 3)
+    log.interval(5_000_000, 40_000_000)
+    return log.close(True)
+
+
+def test_every_message_of_every_topic_validates_against_the_contract(tmp_path):
+    path = _write_every_topic(tmp_path / "all.mcap", np.random.default_rng(3))
+    r = SeekingReader(open(path, "rb"), validate_crcs=True)
+    seen: dict[str, int] = {}
+    for schema, ch, msg in r.iter_messages():
+        assert TOPICS[ch.topic] == schema.name and schema.encoding == "jsonschema"
+        assert json.loads(schema.data) == SCHEMAS[schema.name]  # the file carries the table's schema
+        jsonschema.validate(json.loads(msg.data), SCHEMAS[schema.name])
+        seen[ch.topic] = seen.get(ch.topic, 0) + 1
+    assert seen == {t: 50 for t in TOPICS}
+    meta = {m.name: m.metadata for m in r.iter_metadata()}
+    assert meta[META_INTERVAL] == {"start_ns": "5000000", "end_ns": "40000000"}
+
+
+def test_schemas_are_valid_json_schemas_and_have_teeth():
+    for name, schema in SCHEMAS.items():
+        jsonschema.Draft202012Validator.check_schema(schema)
+    good = {
+        "timestamp": {"sec": 1, "nsec": 5},
+        "drawing": True,
+        "nib_force": 1.5,
+        "nib_compression": 2e-4,
+        "extra": {"ink": 0.3},
+    }
+    jsonschema.validate(good, SCHEMAS["iakt.TaskState"])
+    for broken in (
+        {k: v for k, v in good.items() if k != "drawing"},  # a field missing
+        {**good, "nib_force": "1.5"},  # a string where a number belongs
+        {**good, "extra": {"ink": "wet"}},  # extra holds numbers only
+        {**good, "unknown": 1},  # the schema is closed
+    ):
+        with pytest.raises(jsonschema.ValidationError):
+            jsonschema.validate(broken, SCHEMAS["iakt.TaskState"])
+
+
+def test_default_topics_are_a_subset_and_task_topics_are_opt_in(tmp_path):
+    assert set(DEFAULT_TOPICS) < set(TOPICS)
+    log = McapLog(tmp_path / "d.mcap", {})
+    log.close(True)
+    r = SeekingReader(open(tmp_path / "d.mcap", "rb"))
+    assert {c.topic for c in r.get_summary().channels.values()} == set(DEFAULT_TOPICS)
+    with pytest.raises(ValueError, match="/no/such"):
+        McapLog(tmp_path / "e.mcap", {}, extra_topics=("/no/such",))
