@@ -164,11 +164,15 @@ def align(
         bool, typer.Option("--no-crosswarp", help="single pass onto the reference")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable report on stdout")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
 ) -> None:
     """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
     from iakt_cli.experiments.align import align_files
 
-    report = align_files(demos, out, reference, window, not no_crosswarp)
+    with _reading(strict):
+        report = align_files(demos, out, reference, window, not no_crosswarp)
     if as_json:
         print(json.dumps(report, indent=2))
         return
@@ -207,13 +211,17 @@ def learn(
     orientation: Annotated[
         str, typer.Option(help="components (the papers: 4 independent dims) | quaternion (Ude et al. 2014)")
     ] = "components",
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli.experiments.learn import learn_files
 
-    info = learn_files(
-        demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
-    )
+    with _reading(strict):
+        info = learn_files(
+            demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
+        )
     out_console.print(
         f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
         f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}"
@@ -275,11 +283,15 @@ def evaluate(
     ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
     csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
 ) -> None:
     """The papers' metrics: template distance, RMSE after temporal alignment, group tests."""
     from iakt_cli.experiments import evaluate as ev
 
-    res = ev.evaluate(list(logs or []), template, reference, group, paired)
+    with _reading(strict):
+        res = ev.evaluate(list(logs or []), template, reference, group, paired)
     if csv is not None:
         ev.to_csv(res, csv)
     if as_json:
@@ -317,6 +329,13 @@ def evaluate(
             f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
             f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}"
         )
+
+
+def _reading(strict: bool) -> Any:
+    """Log reading for one command: truncated MCAP logs refused, or read with a note on stderr."""
+    from iakt_cli.recordings import read_policy
+
+    return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr))
 
 
 def _fail(message: str, code: int) -> None:

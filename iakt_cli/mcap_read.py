@@ -80,8 +80,8 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
 
     if complete:
         reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
-        for rec in reader.iter_metadata():
-            _add_meta(meta, rec.name, rec.metadata)
+        for meta_rec in reader.iter_metadata():
+            _add_meta(meta, meta_rec.name, meta_rec.metadata)
         yield from reader.iter_messages(topics=list(_READ), log_time_order=False)
         return
     end = _last_complete_record_end(raw)
@@ -125,7 +125,13 @@ def _add_meta(meta: dict[str, Any], name: str, data: dict[str, str]) -> None:
 
 def _decoder(p: Path, schema: Any, channel: Any) -> Callable[[bytes], Any]:
     enc = channel.message_encoding
-    if channel.topic == POSE_TOPIC and schema is not None and schema.name not in POSE_SCHEMAS:
+    # protobuf decodes by the schema's name; JSON is read by its field names, whatever the schema
+    if (
+        channel.topic == POSE_TOPIC
+        and enc == "protobuf"
+        and schema is not None
+        and schema.name not in POSE_SCHEMAS
+    ):
         raise InputFileError(
             f"{p}: {POSE_TOPIC} has schema {schema.name!r}; readable: {', '.join(POSE_SCHEMAS)}"
         )
@@ -135,9 +141,7 @@ def _decoder(p: Path, schema: Any, channel: Any) -> Callable[[bytes], Any]:
         if schema is None or schema.encoding != "protobuf":
             raise InputFileError(f"{p}: {channel.topic} is protobuf but has no protobuf schema")
         return _protobuf_class(p, schema.name, schema.data).FromString
-    raise InputFileError(
-        f"{p}: {channel.topic} has message encoding {enc!r}; readable: json, protobuf"
-    )
+    raise InputFileError(f"{p}: {channel.topic} has message encoding {enc!r}; readable: json, protobuf")
 
 
 def _protobuf_class(p: Path, name: str, fds_bytes: bytes) -> Any:

@@ -1,9 +1,9 @@
 """Demonstrations as named columns: reading MCAP logs (the topic contract; the decoding lives in
-:mod:`iakt_cli.mcap_read`) and CSV recordings, writing them back. Used by align, learn and evaluate on simulated and outside data alike."""
+:mod:`iakt_cli.mcap_read`) and CSV recordings, writing them back. Used by align, learn and
+evaluate on simulated and outside data alike."""
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -72,7 +72,8 @@ class ReadPolicy:
     on_note: Callable[[str], None] | None = None
 
 
-_POLICY: ContextVar[ReadPolicy] = ContextVar("iakt_read_policy", default=ReadPolicy())
+_DEFAULT_POLICY = ReadPolicy()
+_POLICY: ContextVar[ReadPolicy] = ContextVar("iakt_read_policy")
 
 
 @contextmanager
@@ -95,7 +96,7 @@ def read_demo(
     ``on_note`` gets one line. With ``strict`` it is refused. Both default to the enclosing
     :func:`read_policy`.
     """
-    pol = _POLICY.get()
+    pol = _POLICY.get(_DEFAULT_POLICY)
     strict = pol.strict if strict is None else strict
     on_note = pol.on_note if on_note is None else on_note
     p = Path(path)

@@ -29,8 +29,12 @@ def _write_every_topic(path, rng):
         log.controller(t, "iakt", np.abs(v[:6]), np.abs(v[6:12]), v[12:18], bool(i % 2))
         log.dmp(t, float(abs(v[0])), v[1:4], '["x","y","z"]', float(v[5]))
         log.tf(t, [("world", "link1", v[:3], q), ("link1", "tool", v[3:6], q)])
-        log.task_state(t, bool(i % 3), float(v[0]), float(v[1] * 1e-3), {"ink": float(v[2])} if i % 2 else None)
-        log.plane_cut(t, float(v[0] * 1e-4), float(v[1]), float(v[2]), float(v[3] * 1e-9), float(v[4]), i == 3)
+        log.task_state(
+            t, bool(i % 3), float(v[0]), float(v[1] * 1e-3), {"ink": float(v[2])} if i % 2 else None
+        )
+        log.plane_cut(
+            t, float(v[0] * 1e-4), float(v[1]), float(v[2]), float(v[3] * 1e-9), float(v[4]), i == 3
+        )
     log.interval(5_000_000, 40_000_000)
     return log.close(True)
 
@@ -50,7 +54,7 @@ def test_every_message_of_every_topic_validates_against_the_contract(tmp_path):
 
 
 def test_schemas_are_valid_json_schemas_and_have_teeth():
-    for name, schema in SCHEMAS.items():
+    for schema in SCHEMAS.values():
         jsonschema.Draft202012Validator.check_schema(schema)
     good = {
         "timestamp": {"sec": 1, "nsec": 5},

@@ -10,7 +10,7 @@ import pytest
 from mcap.reader import NonSeekingReader, SeekingReader
 
 from iakt_cli.errors import InputFileError
-from iakt_cli.logs import TOPICS, McapLog
+from iakt_cli.logs import McapLog
 from iakt_cli.mcap_writer import FastMcapWriter
 from iakt_cli.recordings import Demo, read_demo, write_csv
 
@@ -97,8 +97,6 @@ def test_bad_files_give_named_errors(tmp_path):
     log.close(True)
     with pytest.raises(InputFileError, match="/tcp/pose"):
         read_demo(tmp_path / "nopose.mcap")
-
-
 
 
 def _real_log(path, n_ticks=1500):

@@ -1,0 +1,225 @@
+"""Reading logs back: truncated MCAP recovery, Foxglove SDK files (protobuf and JSON), bad
+timestamps, the task topics and the demonstration's interval."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import signal
+import struct
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import zstandard
+from mcap.reader import NonSeekingReader
+
+from iakt_cli.errors import InputFileError
+from iakt_cli.logs import McapLog
+from iakt_cli.mcap_writer import FastMcapWriter
+from iakt_cli.recordings import read_demo, read_policy
+
+N_TICKS = 3000
+
+
+def _x(i: int) -> list[float]:
+    return [0.5 + 1e-4 * i, 0.02 * np.sin(0.01 * i), 0.002]
+
+
+def _write_log(path: Path, n: int = N_TICKS) -> Path:
+    rng = np.random.default_rng(2)
+    log = McapLog(path, {"seed": 4}, extra_topics=("/task/state",))
+    for i in range(n):
+        t = 1_000_000 * i
+        log.pose("/tcp/pose", t, np.array(_x(i)), np.array([0.0, 1.0, 0.0, 0.0]))
+        log.pose("/tcp/desired", t, np.array(_x(i)), np.array([0.0, 1.0, 0.0, 0.0]))
+        log.wrench("/ft/wrench", t, rng.normal(size=6))
+        log.joints(t, '["a","b"]', rng.normal(size=7), rng.normal(size=7), rng.normal(size=7))
+        log.controller(t, "vtd", np.ones(6), np.ones(6), np.zeros(6), True)
+        log.task_state(t, i % 10 != 0, 2.0 + 1e-3 * i, 1e-4)
+    return log.close(True)
+
+
+def _complete_chunks(raw: bytes) -> tuple[int, int]:
+    """(messages, messages on channel 0 = /tcp/pose) in the chunks wholly inside ``raw``,
+    counted by walking the records as the MCAP spec lays them out."""
+    pos, n_all, n_pose = 8, 0, 0
+    while pos + 9 <= len(raw):
+        op, length = struct.unpack_from("<BQ", raw, pos)
+        if pos + 9 + length > len(raw):
+            break
+        if op == 0x06:
+            b = pos + 9 + 24 + 4
+            (name_len,) = struct.unpack_from("<I", raw, b)
+            (csize,) = struct.unpack_from("<Q", raw, b + 4 + name_len)
+            comp = raw[b + 12 + name_len : b + 12 + name_len + csize]
+            data = zstandard.ZstdDecompressor().decompress(comp, max_output_size=64 << 20)
+            q = 0
+            while q < len(data):
+                iop, ilen = struct.unpack_from("<BQ", data, q)
+                if iop == 0x05:
+                    n_all += 1
+                    n_pose += struct.unpack_from("<H", data, q + 9)[0] == 0
+                q += 9 + ilen
+        pos += 9 + length
+    return n_all, n_pose
+
+
+def _official_streaming_count(raw: bytes) -> int:
+    n = 0
+    try:
+        for _ in NonSeekingReader(io.BytesIO(raw), validate_crcs=True).iter_messages(log_time_order=False):
+            n += 1
+    except Exception:
+        pass
+    return n
+
+
+@pytest.fixture(scope="module")
+def full_log(tmp_path_factory) -> bytes:
+    return _write_log(tmp_path_factory.mktemp("full") / "full.mcap").read_bytes()
+
+
+@pytest.mark.parametrize("cut", ["50%", "90%", "-100", "-8"])
+def test_truncated_log_recovers_every_complete_chunk(full_log, tmp_path, cut):
+    n = len(full_log)
+    end = {"50%": n // 2, "90%": int(n * 0.9), "-100": n - 100, "-8": n - 8}[cut]
+    raw = full_log[:end]
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(raw)
+    n_all, n_pose = _complete_chunks(raw)
+    assert n_all == _official_streaming_count(raw)  # the official streaming reader agrees
+    notes: list[str] = []
+    d = read_demo(path, on_note=notes.append)
+    assert d.metadata["recovered"] == {"messages": n_all, "complete": False}
+    assert len(d.t) == n_pose and n_pose > 0
+    # %.9g in the JSON: 9 significant digits
+    np.testing.assert_allclose(d.positions, [_x(i) for i in range(n_pose)], rtol=6e-9, atol=1e-15)
+    assert notes == [f"{path}: truncated MCAP, recovered {n_all} messages up to t = {d.t[-1]:.3f} s"]
+    assert d.metadata["seed"] == 4  # the run's metadata record comes first in the file
+    if cut in ("-100", "-8"):  # only the summary (or the trailing magic) is missing
+        assert n_pose == N_TICKS and d.metadata["status.complete"] == "true"
+    with pytest.raises(InputFileError, match="cut.mcap: truncated"):
+        read_demo(path, strict=True)
+    with read_policy(strict=True), pytest.raises(InputFileError, match="truncated"):
+        read_demo(path)
+
+
+def test_part_file_after_sigkill_is_readable(tmp_path):
+    out = tmp_path / "demo_01.mcap"
+    code = (
+        "import os, signal, sys\n"
+        f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+        "from test_recordings import _write_log\n"
+        "import iakt_cli.logs as L\n"
+        "L.McapLog.close = lambda self, *a, **k: os.kill(os.getpid(), signal.SIGKILL)\n"
+        f"_write_log(__import__('pathlib').Path({str(out)!r}))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
+    r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True)
+    assert r.returncode == -signal.SIGKILL
+    part = tmp_path / "demo_01.mcap.part"
+    assert not out.exists() and part.exists()
+    raw = part.read_bytes()
+    n_all, n_pose = _complete_chunks(raw)
+    d = read_demo(part)
+    assert d.metadata["recovered"]["messages"] == n_all == _official_streaming_count(raw)
+    assert 0 < len(d.t) == n_pose <= N_TICKS
+    np.testing.assert_allclose(d.positions[-1], _x(n_pose - 1), rtol=6e-9, atol=1e-15)
+
+
+def test_task_state_columns_and_interval_on_the_demo_time_base(tmp_path):
+    log = McapLog(tmp_path / "t.mcap", {}, ["/tcp/pose"], extra_topics=["/task/state"])
+    t0 = 500_000_000  # the first pose at 0.5 s log time: Demo.t starts there at 0
+    for i in range(100):
+        t = t0 + 2_000_000 * i
+        log.pose("/tcp/pose", t, np.array([1e-3 * i, 0, 0]), np.array([1.0, 0, 0, 0]))
+        log.task_state(t, 20 <= i < 70, 0.01 * i, 1e-5 * i, {"ink": 1.0})
+    log.interval(t0 + 40_000_000, t0 + 140_000_000)
+    d = read_demo(log.close(True))
+    assert d.metadata["interval"] == pytest.approx((0.040, 0.140), abs=1e-12)
+    i = np.arange(100)
+    np.testing.assert_array_equal(d.col("drawing"), ((i >= 20) & (i < 70)).astype(float))
+    np.testing.assert_allclose(d.col("nib_force"), 0.01 * i, rtol=1e-9)
+
+
+def _foxglove_log(path: Path, encoding: str, with_orientation: bool, bare_pose: bool = False) -> list:
+    import foxglove
+    from foxglove.channels import PoseChannel, PoseInFrameChannel
+    from foxglove.messages import Pose, PoseInFrame, Quaternion, Timestamp, Vector3
+
+    ctx = foxglove.Context()
+    w = foxglove.open_mcap(path, context=ctx)
+    sent = []
+    if encoding == "protobuf":
+        ch = (PoseChannel if bare_pose else PoseInFrameChannel)("/tcp/pose", context=ctx)
+    else:
+        ch = foxglove.Channel("/tcp/pose", message_encoding="json", context=ctx)
+    for i in range(20):
+        p, q = [0.1 * i, -0.2, 0.003 * i], [0.0, 0.6, 0.0, 0.8]  # x, y, z, w
+        if encoding == "protobuf":
+            o = {"orientation": Quaternion(x=q[0], y=q[1], z=q[2], w=q[3])} if with_orientation else {}
+            pose = Pose(position=Vector3(x=p[0], y=p[1], z=p[2]), **o)
+            msg = pose if bare_pose else PoseInFrame(timestamp=Timestamp(sec=i), frame_id="world", pose=pose)
+        else:
+            pd = {"position": dict(zip("xyz", p, strict=True))}
+            if with_orientation:
+                pd["orientation"] = dict(zip("xyzw", q, strict=True))
+            msg = {"timestamp": {"sec": i, "nsec": 0}, "frame_id": "world", "pose": pd}
+        ch.log(msg, log_time=1_000_000_000 * i)
+        sent.append(p + ([q[3], *q[:3]] if with_orientation else [1.0, 0.0, 0.0, 0.0]))
+    w.close()
+    return sent
+
+
+@pytest.mark.parametrize(
+    "encoding, with_orientation, bare",
+    [("protobuf", True, False), ("protobuf", False, False), ("protobuf", True, True), ("json", False, False)],
+)
+def test_poses_written_by_the_foxglove_sdk(tmp_path, encoding, with_orientation, bare):
+    path = tmp_path / "fox.mcap"
+    sent = _foxglove_log(path, encoding, with_orientation, bare)
+    d = read_demo(path)
+    np.testing.assert_array_equal(d.values[:, :7], np.array(sent))
+    np.testing.assert_allclose(d.t, np.arange(20.0))
+
+
+@pytest.mark.parametrize(
+    "times, what", [([0, 1000, 1000, 3000], "duplicate"), ([0, 2000, 1000], "decreasing")]
+)
+def test_non_increasing_timestamps_are_a_named_error(tmp_path, times, what):
+    path = tmp_path / "dup.mcap"
+    with open(path, "wb") as fh:
+        w = FastMcapWriter(fh)
+        sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        cid = w.register_channel("/tcp/pose", "json", sid)
+        for t in times:
+            m = {"pose": {"position": {"x": 0.0, "y": 0.0, "z": 0.0}}}
+            w.add_message(cid, t, json.dumps(m).encode(), t)
+        w.finish()
+    t_bad = times[[i for i in range(1, len(times)) if times[i] <= times[i - 1]][0]]
+    with pytest.raises(InputFileError, match=rf"dup.mcap: /tcp/pose has a {what} timestamp .*{t_bad} ns"):
+        read_demo(path)
+
+
+def test_cli_strict_refuses_and_default_notes_one_line(full_log, tmp_path, capsys):
+    from iakt_cli.cli import main
+
+    path = tmp_path / "cut.mcap"
+    path.write_bytes(full_log[: len(full_log) // 2])
+    args = ["evaluate", str(path), "--template", "0.5,0,0.002;0.8,0,0.002;0.8,0.1,0.002", "--json"]
+    with pytest.raises(SystemExit) as e:
+        main([*args, "--strict"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and err.count("\n") == 1 and "truncated MCAP" in err
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    captured = capsys.readouterr()
+    assert e.value.code == 0
+    notes = [ln for ln in captured.err.splitlines() if ln.startswith("note:")]
+    assert len(notes) == 1 and "recovered" in notes[0]
+    n_pose = _complete_chunks(full_log[: len(full_log) // 2])[1]
+    assert json.loads(captured.out)["logs"][0]["template_distance_mm"]["n"] == n_pose
