@@ -9,10 +9,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_dmp  # noqa: E402
 import bench_dtw  # noqa: E402
+import bench_logging  # noqa: E402
 import bench_teach  # noqa: E402
 
 if __name__ == "__main__":
-    for name, mod in (("teach", bench_teach), ("dtw", bench_dtw), ("dmp", bench_dmp)):
+    for name, mod in (
+        ("teach", bench_teach),
+        ("logging", bench_logging),
+        ("dtw", bench_dtw),
+        ("dmp", bench_dmp),
+    ):
         print(f"== {name} ==")
         mod.main()
         print()

@@ -105,20 +105,14 @@ class FastMcapWriter:
     def add_message(
         self, channel_id: int, log_time: int, data: bytes, publish_time: int, sequence: int = 0
     ) -> None:
+        # per message only the index pair and the record; times and counts are taken at flush
         c = self._chunk
         idx = self._index.get(channel_id)
         if idx is None:
             idx = self._index[channel_id] = []
-        idx.append(log_time)
-        idx.append(len(c))
+        idx += (log_time, len(c))
         c += _MSG.pack(0x05, 22 + len(data), channel_id, sequence & 0xFFFFFFFF, log_time, publish_time)
         c += data
-        if self._t0 < 0 or log_time < self._t0:
-            self._t0 = log_time
-        if log_time > self._t1:
-            self._t1 = log_time
-        self._counts[channel_id] += 1
-        self._n += 1
         if len(c) >= self.chunk_size:
             self.flush_chunk()
 
@@ -126,6 +120,13 @@ class FastMcapWriter:
         """Write the current chunk and its message indexes (makes them durable on disk)."""
         if not self._chunk:
             return
+        for cid, vals in self._index.items():
+            times = vals[0::2]
+            lo, hi = min(times), max(times)
+            self._t0 = lo if self._t0 < 0 else min(self._t0, lo)
+            self._t1 = max(self._t1, hi)
+            self._counts[cid] += len(times)
+            self._n += len(times)
         raw = bytes(self._chunk)
         comp, name = (self._zstd.compress(raw), "zstd") if self._zstd is not None else (raw, "")
         chunk_start = self._pos
