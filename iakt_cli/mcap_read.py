@@ -63,6 +63,11 @@ def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None)
         raise
     except Exception as exc:
         raise InputFileError(f"{p}: unreadable or corrupt MCAP ({exc.__class__.__name__}: {exc})") from None
+    if not complete and len(rows[POSE_TOPIC]) < 2:
+        raise InputFileError(
+            f"{p}: truncated MCAP; its complete chunks hold {len(rows[POSE_TOPIC])} /tcp/pose "
+            "message(s), at least 2 are needed"
+        )
     demo = _to_demo(p, rows, meta)
     if not complete:
         demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}

@@ -223,3 +223,15 @@ def test_cli_strict_refuses_and_default_notes_one_line(full_log, tmp_path, capsy
     assert len(notes) == 1 and "recovered" in notes[0]
     n_pose = _complete_chunks(full_log[: len(full_log) // 2])[1]
     assert json.loads(captured.out)["logs"][0]["template_distance_mm"]["n"] == n_pose
+
+
+def test_truncated_before_the_first_chunk_is_a_named_error(full_log, tmp_path):
+    from mcap.reader import SeekingReader
+
+    first = SeekingReader(io.BytesIO(full_log)).get_summary().chunk_indexes[0]
+    raw = full_log[: first.chunk_start_offset + first.chunk_length - 1]  # the first chunk less a byte
+    path = tmp_path / "head.mcap"
+    path.write_bytes(raw)
+    assert _complete_chunks(raw) == (0, 0)
+    with pytest.raises(InputFileError, match="head.mcap: truncated MCAP; its complete chunks hold 0"):
+        read_demo(path)
