@@ -24,10 +24,9 @@ from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STAT
 from iakt_cli.contract import TOPICS as CONTRACT_TOPICS
 from iakt_cli.mcap_writer import FastMcapWriter
 
-__all__ = ["McapLog", "SCHEMAS", "TOPICS", "write_json_atomic"]
+__all__ = ["DEFAULT_TOPICS", "McapLog", "SCHEMAS", "TOPICS", "write_json_atomic"]
 
-# the default topics and their schema names (a view of the contract's table)
-TOPICS: dict[str, str] = {t: CONTRACT_TOPICS[t] for t in DEFAULT_TOPICS}
+TOPICS = CONTRACT_TOPICS  # every contract topic -> its schema name (the contract's table)
 
 _POSE = (
     '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
