@@ -34,7 +34,10 @@ _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "dem
 
 def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None) -> Demo:
     """Read ``p``; a truncated file is recovered (or, ``strict``, refused). Named errors only."""
-    raw = p.read_bytes()
+    try:
+        raw = p.read_bytes()
+    except OSError as exc:
+        raise InputFileError(f"{p}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
     if not raw.startswith(MAGIC):
         raise InputFileError(f"{p}: not an MCAP file (no MCAP magic at the start)")
     complete = len(raw) >= 2 * len(MAGIC) + 9 and raw.endswith(MAGIC)
@@ -54,7 +57,7 @@ def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None)
                 dec = decoders[channel.id] = _decoder(p, schema, channel)
             try:
                 rows[channel.topic].append((msg.log_time, _extract(channel.topic, dec(msg.data))))
-            except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            except Exception as exc:  # decoding or a missing/mistyped field: this message is bad
                 raise InputFileError(
                     f"{p}: {channel.topic} message at log time {msg.log_time} ns is malformed "
                     f"({exc.__class__.__name__}: {exc})"
@@ -228,13 +231,21 @@ def _times(p: Path, topic: str, rows: list[tuple[int, list[float]]]) -> np.ndarr
     return t
 
 
+def _values(p: Path, topic: str, rows: list[tuple[int, list[float]]]) -> np.ndarray:
+    V = np.array([r[1] for r in rows], dtype=np.float64)
+    bad = np.flatnonzero(~np.isfinite(V).all(axis=1))
+    if bad.size:
+        raise InputFileError(f"{p}: {topic} has NaN or inf at log time {rows[int(bad[0])][0]} ns")
+    return V
+
+
 def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict[str, Any]) -> Demo:
     pose = rows[POSE_TOPIC]
     if len(pose) < 2:
         raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
     t_ns = _times(p, POSE_TOPIC, pose)
     cols = list(POSE_COLS + QUAT_COLS)
-    blocks = [np.array([r[1] for r in pose])]
+    blocks = [_values(p, POSE_TOPIC, pose)]
     for topic, names in (
         (WRENCH_TOPIC, FORCE_COLS + TORQUE_COLS),
         (CONTROLLER_TOPIC, ("contact",)),
@@ -242,7 +253,7 @@ def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict
     ):
         if rows[topic]:
             ts = _times(p, topic, rows[topic])
-            V = np.array([r[1] for r in rows[topic]])
+            V = _values(p, topic, rows[topic])
             idx = np.clip(np.searchsorted(ts, t_ns), 0, len(ts) - 1)  # sample and hold
             blocks.append(V[idx])
             cols += list(names)

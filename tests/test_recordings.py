@@ -235,3 +235,25 @@ def test_truncated_before_the_first_chunk_is_a_named_error(full_log, tmp_path):
     assert _complete_chunks(raw) == (0, 0)
     with pytest.raises(InputFileError, match="head.mcap: truncated MCAP; its complete chunks hold 0"):
         read_demo(path)
+
+
+def test_non_finite_and_malformed_messages_are_named_errors(tmp_path):
+    def write(name, payloads):
+        path = tmp_path / name
+        with open(path, "wb") as fh:
+            w = FastMcapWriter(fh)
+            cid = w.register_channel(
+                "/tcp/pose", "json", w.register_schema("foxglove.Pose", "jsonschema", b"{}")
+            )
+            for i, m in enumerate(payloads):
+                w.add_message(cid, 1000 * (i + 1), m.encode(), 1000 * (i + 1))
+            w.finish()
+        return path
+
+    ok = '{"position":{"x":0,"y":0,"z":0}}'
+    with pytest.raises(InputFileError, match=r"nan.mcap: /tcp/pose has NaN or inf at log time 2000 ns"):
+        read_demo(write("nan.mcap", [ok, '{"position":{"x":NaN,"y":0,"z":0}}', ok]))
+    with pytest.raises(InputFileError, match=r"bad.mcap: /tcp/pose message at log time 3000 ns is malformed"):
+        read_demo(write("bad.mcap", [ok, ok, '{"position":{"x":0,"y":0,"z":0}']))
+    with pytest.raises(InputFileError, match=r"nopos.mcap: /tcp/pose message at log time 1000 ns .*position"):
+        read_demo(write("nopos.mcap", ['{"orientation":{"x":0,"y":0,"z":0,"w":1}}', ok]))
