@@ -43,10 +43,11 @@ def test_every_message_of_every_topic_validates_against_the_contract(tmp_path):
     path = _write_every_topic(tmp_path / "all.mcap", np.random.default_rng(3))
     r = SeekingReader(open(path, "rb"), validate_crcs=True)
     seen: dict[str, int] = {}
+    validators = {name: jsonschema.Draft202012Validator(s) for name, s in SCHEMAS.items()}
     for schema, ch, msg in r.iter_messages():
         assert TOPICS[ch.topic] == schema.name and schema.encoding == "jsonschema"
         assert json.loads(schema.data) == SCHEMAS[schema.name]  # the file carries the table's schema
-        jsonschema.validate(json.loads(msg.data), SCHEMAS[schema.name])
+        validators[schema.name].validate(json.loads(msg.data))
         seen[ch.topic] = seen.get(ch.topic, 0) + 1
     assert seen == {t: 50 for t in TOPICS}
     meta = {m.name: m.metadata for m in r.iter_metadata()}

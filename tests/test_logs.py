@@ -166,3 +166,16 @@ def test_single_bit_flips_in_compressed_chunks_are_detected(tmp_path):
         bad.write_bytes(flipped)
         with pytest.raises(InputFileError, match="flipped.mcap"):
             read_demo(bad)
+
+
+def test_log_as_context_manager_is_incomplete_when_the_block_raises(tmp_path):
+    with pytest.raises(RuntimeError), McapLog(tmp_path / "c.mcap", {}, ["/tcp/pose"]) as log:
+        for i in range(3):
+            log.pose("/tcp/pose", i, np.zeros(3), np.array([1.0, 0, 0, 0]))
+        raise RuntimeError("boom")
+    d = read_demo(tmp_path / "c.incomplete.mcap")
+    assert d.metadata["status.reason"] == "stopped by RuntimeError" and len(d.t) == 3
+    with McapLog(tmp_path / "ok.mcap", {}, ["/tcp/pose"]) as log:
+        for i in range(3):
+            log.pose("/tcp/pose", i, np.zeros(3), np.array([1.0, 0, 0, 0]))
+    assert read_demo(tmp_path / "ok.mcap").metadata["status.complete"] == "true"

@@ -257,3 +257,19 @@ def test_non_finite_and_malformed_messages_are_named_errors(tmp_path):
         read_demo(write("bad.mcap", [ok, ok, '{"position":{"x":0,"y":0,"z":0}']))
     with pytest.raises(InputFileError, match=r"nopos.mcap: /tcp/pose message at log time 1000 ns .*position"):
         read_demo(write("nopos.mcap", ['{"orientation":{"x":0,"y":0,"z":0,"w":1}}', ok]))
+
+
+def test_protobuf_pose_topic_with_another_schema_is_a_named_error(tmp_path):
+    import foxglove
+    from foxglove.channels import Vector3Channel
+    from foxglove.messages import Vector3
+
+    path = tmp_path / "vec.mcap"
+    ctx = foxglove.Context()
+    w = foxglove.open_mcap(path, context=ctx)
+    ch = Vector3Channel("/tcp/pose", context=ctx)
+    for i in range(3):
+        ch.log(Vector3(x=1.0, y=2.0, z=3.0), log_time=i)
+    w.close()
+    with pytest.raises(InputFileError, match=r"vec.mcap: /tcp/pose has schema 'foxglove.Vector3'"):
+        read_demo(path)
