@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
 from iakt_cli.experiments.teach import run_teach
-from iakt_cli.logs import TOPICS
+from iakt_cli.logs import DEFAULT_TOPICS
 from iakt_cli.metrics import polyline_distance
 from iakt_cli.recordings import read_demo
 
@@ -58,7 +58,7 @@ def test_square_demo_logs_every_topic_and_metadata(square_run):
     out, summary = square_run
     assert summary["status"] == "complete" and len(summary["demos"]) == 2
     msgs = messages(out / "demo_01.mcap")
-    expected = set(TOPICS) - {"/dmp/state"}
+    expected = (set(DEFAULT_TOPICS) | {"/task/state"}) - {"/dmp/state"}
     assert expected <= set(msgs)
     n = len(msgs["/tcp/pose"])
     assert all(len(msgs[t]) == n for t in expected - {"/tf"})
