@@ -85,3 +85,19 @@ def test_schedule_override_and_gravity_batch_learning(tmp_path):
     assert all(not r["assisted"] for r in s["demos"])
     mf = json.loads((tmp_path / "g/model_final.json").read_text())
     assert len(mf["sources"]) == 2 and (tmp_path / "g/replication.mcap").exists()
+
+
+def test_iakt_learn_on_the_last_three_logs_reproduces_the_procedures_model(iakt_run, tmp_path, cli):
+    """One learning path: ``iakt learn`` on the procedure's logs gives its model exactly."""
+    out, _summary = iakt_run
+    logs = [str(out / f"demo_{i:02d}.mcap") for i in (1, 2, 3)]
+    code, _o, err = cli("learn", *logs, "--dims", "x,y,z", "--out", str(tmp_path / "m.json"))
+    assert code == 0, err
+    mine = json.loads((tmp_path / "m.json").read_text())
+    theirs = json.loads((out / "model_final.json").read_text())
+    assert mine["weights"] == theirs["weights"] and mine["tau"] == theirs["tau"]
+    # the model covers the demonstration's task interval, not the settle hold after it
+    from iakt_cli.recordings import read_demo
+
+    d = read_demo(out / "demo_03.mcap")
+    assert d.metadata["interval"][1] < d.t[-1]

@@ -16,9 +16,25 @@ from iakt_cli.logs import write_json_atomic
 from iakt_cli.recordings import POSE_COLS, Demo, read_demo, write_csv, write_demo_mcap
 
 
+def task_interval(d: Demo) -> Demo:
+    """The part of a demonstration inside the task interval its log marks (``iakt.interval``:
+    the demonstration itself, without the hold that follows); the whole recording otherwise."""
+    iv = d.metadata.get("interval")
+    if iv is None:
+        return d
+    eps = 1e-6
+    keep = (d.t >= iv[0] - eps) & (d.t <= iv[1] + eps)
+    if keep.sum() < 2:
+        raise InputFileError(f"{d.path}: its task interval {iv} holds fewer than 2 samples")
+    t0 = d.t[keep][0]
+    md = {**d.metadata, "cut_to_interval": [float(iv[0]), float(iv[1])]}
+    return Demo(d.path, d.t[keep] - t0, d.columns, d.values[keep], md, d.source)
+
+
 def load_demos(paths: list[Path]) -> list[Demo]:
-    """Read every file, with x, y, z first and identical column sets (named errors)."""
-    demos = [read_demo(p) for p in paths]
+    """Read every file, cut to its task interval (:func:`task_interval`), with x, y, z first and
+    identical column sets (named errors)."""
+    demos = [task_interval(read_demo(p)) for p in paths]
     for d in demos:
         order = list(POSE_COLS) + [c for c in d.columns if c not in POSE_COLS]
         idx = [d.columns.index(c) for c in order]
