@@ -14,8 +14,12 @@ The band (Sakoe-Chiba, ``window`` as a fraction of the longer series) admits the
 ``i - j`` in ``[min(0, n - m) - r, max(0, n - m) + r]``, ``r = ceil(window * max(n, m))``, so a
 path from ``(0, 0)`` to ``(n-1, m-1)`` always exists even when the lengths differ.
 
-Memory: the traceback keeps one byte per cell of the band (``(n, m)`` uint8 without a band), the
-accumulated costs only two rows of float64, so 10,000 x 9,500 needs about 95 MB.
+Computation: the dynamic programme runs over anti-diagonals ``i + j = s``, whose cells are
+independent of each other, so each diagonal is one vectorized loop (a row-wise sweep waits for the
+left neighbour at every cell). Distances and paths are those of the row-wise recursion, bit for bit.
+
+Memory: the traceback keeps one byte per cell of the band (``n * m`` bytes without a band), the
+accumulated costs only three anti-diagonals of float64, so 10,000 x 9,500 needs about 95 MB.
 """
 
 from __future__ import annotations
@@ -57,94 +61,102 @@ def band_radius(n: int, m: int, window: float | None) -> int:
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _local_costs(
-    A: np.ndarray, BT: np.ndarray, i: int, jlo: int, jhi: int, out: np.ndarray
-) -> None:  # pragma: no cover
-    d = A.shape[1]
-    for j in range(jlo, jhi + 1):
-        out[j] = 0.0
-    for k in range(d):
-        a = A[i, k]
-        for j in range(jlo, jhi + 1):
-            out[j] += abs(a - BT[k, j])
+def _diagonal_rows(s: int, n: int, m: int, lo: int, hi: int) -> tuple[int, int]:  # pragma: no cover
+    """First and last row ``i`` of anti-diagonal ``s = i + j`` inside the grid and the band
+    ``lo <= i - j <= hi`` (empty when first > last)."""
+    first = max(0, s - m + 1, -((-(s + lo)) // 2))
+    last = min(n - 1, s, (s + hi) // 2)
+    return first, last
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarray]:  # pragma: no cover
-    """Row-by-row DP. ``prev``/``cur`` are shifted by one: index ``j + 1`` holds column ``j`` and
-    index 0 is an inf sentinel, so the first column needs no branch."""
-    n = A.shape[0]
-    m = BT.shape[1]
+def _dtw_kernel(
+    AT: np.ndarray, BR: np.ndarray, lo: int, hi: int
+) -> tuple[float, np.ndarray]:  # pragma: no cover
+    """Exact DP over anti-diagonals: ``AT: (d, n)`` is ``A`` transposed, ``BR: (d, m)`` is ``B``
+    reversed in time and transposed, cells with ``lo <= i - j <= hi`` are admitted.
+
+    The cells of one anti-diagonal ``s = i + j`` depend only on diagonals ``s - 1`` and ``s - 2``,
+    so each diagonal is one branch-free loop over contiguous memory that the compiler vectorizes
+    (along a row every cell waits for its left neighbour). Diagonal buffers are indexed by
+    ``i + 1``; index 0 and the cells just outside a diagonal's rows hold inf, so the borders need
+    no branch. The traceback keeps one byte per admitted cell, diagonal after diagonal.
+    Ties resolve as the row-wise recursion: diagonal over vertical over horizontal, a later
+    candidate only when strictly smaller."""
+    d, n = AT.shape
+    m = BR.shape[1]
+    S = n + m - 1
+    first = np.empty(S, dtype=np.int64)
+    offset = np.empty(S + 1, dtype=np.int64)
+    offset[0] = 0
+    for s in range(S):
+        a, b = _diagonal_rows(s, n, m, lo, hi)
+        first[s] = a
+        offset[s + 1] = offset[s] + max(0, b - a + 1)
+    back = np.empty(offset[S], dtype=np.uint8)
     inf = np.inf
-    prev = np.full(m + 1, inf)
-    cur = np.full(m + 1, inf)
-    cost = np.empty(m)
-    if r < 0:
-        lo_off = -m
-        hi_off = n
-        width = m
-    else:
-        lo_off = min(0, n - m) - r  # i - j >= lo_off  ->  j <= i - lo_off
-        hi_off = max(0, n - m) + r  # i - j <= hi_off  ->  j >= i - hi_off
-        width = min(m, hi_off - lo_off + 1)
-    # the traceback keeps one byte per cell of the band: row i stores column j at j - base(i)
-    back = np.empty((n, width), dtype=np.uint8)
-    banded = r >= 0 and width < m
-    # row 0: only horizontal steps
-    jhi = min(m - 1, 0 - lo_off)
-    _local_costs(A, BT, 0, 0, jhi, cost)
-    acc = 0.0
-    for j in range(0, jhi + 1):
-        acc += cost[j]
-        prev[j + 1] = acc
-        back[0, j - (max(0, 0 - hi_off) if banded else 0)] = 2
-    back[0, 0] = 0
-    for i in range(1, n):
-        jlo = max(0, i - hi_off)
-        jhi = min(m - 1, i - lo_off)
-        base = jlo if banded else 0
-        _local_costs(A, BT, i, jlo, jhi, cost)
-        # guards: the bands of consecutive rows shift by at most one cell, so these are the only
-        # cells outside row i's band that row i + 1 reads
-        cur[jlo] = inf
-        if jhi + 2 <= m:
-            cur[jhi + 2] = inf
-        left = inf
-        for j in range(jlo, jhi + 1):
-            # min(diagonal, vertical) does not depend on this row, so the serial chain through
-            # ``left`` is one compare and one add per cell
-            dg = prev[j]
-            up = prev[j + 1]
-            du = up if up < dg else dg
-            code = np.uint8(1) if up < dg else np.uint8(0)
-            if left < du:
-                du = left
-                code = np.uint8(2)
-            left = cost[j] + du
-            cur[j + 1] = left
-            back[i, j - base] = code
-        tmp = prev
-        prev = cur
+    pp = np.full(n + 2, inf)  # diagonal s - 2
+    p = np.full(n + 2, inf)  # diagonal s - 1
+    cur = np.full(n + 2, inf)
+    pp[0] = 0.0  # the virtual cell (-1, -1) that (0, 0) steps from
+    cost = np.empty(n)
+    for s in range(S):
+        a, b = _diagonal_rows(s, n, m, lo, hi)
+        L = b - a + 1
+        if L > 0:
+            # loops run from 0 over slices: no negative-index handling, so they vectorize
+            c = cost[:L]
+            c[:] = 0.0
+            jr = m - 1 - s + a  # BR column of cell (a, s - a)
+            for k in range(d):
+                av = AT[k, a : a + L]
+                bv = BR[k, jr : jr + L]
+                for t in range(L):
+                    c[t] += abs(av[t] - bv[t])
+            dgv = pp[a : a + L]  # D[i-1, j-1]
+            upv = p[a : a + L]  # D[i-1, j]
+            lfv = p[a + 1 : a + 1 + L]  # D[i, j-1]
+            cv = cur[a + 1 : a + 1 + L]
+            bk = back[offset[s] : offset[s] + L]
+            for t in range(L):
+                dg = dgv[t]
+                up = upv[t]
+                lf = lfv[t]
+                du = up if up < dg else dg
+                code = np.uint8(_UP) if up < dg else np.uint8(_DIAG)
+                best = lf if lf < du else du
+                code = np.uint8(_LEFT) if lf < du else code
+                cv[t] = c[t] + best
+                bk[t] = code
+        # guards: diagonals s + 1 and s + 2 read this one only within one cell of its rows
+        cur[a] = inf
+        cur[min(b + 2, n + 1)] = inf
+        for idx in range(b + 1, a + 1):  # an empty diagonal: everything between the guards
+            cur[idx] = inf
+        tmp = pp
+        pp = p
+        p = cur
         cur = tmp
-    dist = prev[m]
+    dist = p[n]  # cell (n - 1, m - 1) on the last diagonal
     path = np.empty((n + m, 2), dtype=np.int64)
     i = n - 1
-    j = m - 1
+    s = S - 1
     L = 0
     while True:
         path[L, 0] = i
-        path[L, 1] = j
+        path[L, 1] = s - i
         L += 1
-        if i == 0 and j == 0:
+        if s == 0:
             break
-        code = back[i, j - (max(0, i - hi_off) if banded else 0)]
-        if code == 0:
+        code = back[offset[s] + i - first[s]]
+        if code == _DIAG:
             i -= 1
-            j -= 1
-        elif code == 1:
+            s -= 2
+        elif code == _UP:
             i -= 1
+            s -= 1
         else:
-            j -= 1
+            s -= 1
     return float(dist), path[:L][::-1].copy()
 
 
@@ -160,8 +172,10 @@ def dtw_align(
     b = check_trajectory(B, names[1])
     if a.shape[1] != b.shape[1]:
         raise ShapeError(f"{names[0]} has {a.shape[1]} dimensions but {names[1]} has {b.shape[1]}")
-    r = band_radius(a.shape[0], b.shape[0], window)
-    dist, path = _dtw_kernel(np.ascontiguousarray(a), np.ascontiguousarray(b.T), r)
+    n, m = a.shape[0], b.shape[0]
+    r = band_radius(n, m, window)
+    lo, hi = (-m, n) if r < 0 else (min(0, n - m) - r, max(0, n - m) + r)
+    dist, path = _dtw_kernel(np.ascontiguousarray(a.T), np.ascontiguousarray(b[::-1].T), lo, hi)
     return DTWResult(distance=float(dist), path=path)
 
 
