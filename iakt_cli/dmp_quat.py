@@ -9,13 +9,17 @@ four independent dimensions.
 ``2 log(g * conj(q))`` is the rotation vector from ``q`` to ``g``. Phase, basis and tau follow
 :mod:`iakt_cli.dmp` (tau = the demonstration's duration). Integration: the orientation is
 advanced on the sphere by the exponential map; ``eta`` semi-implicitly with sub-steps small
-enough for the stiff gains (``omega h <= 0.05``).
+enough for the stiff gains (``omega h <= 0.05``). The integration loop is compiled
+(:func:`_substep`); fitting stays vectorized numpy.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -118,6 +122,115 @@ def fit_quat_dmp(demos: list[NDArray[np.float64]], dt: float, params: DMPParams 
     return QuatDMP(params, W, q0, goal, eta0, tau, dt, c, s)
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _substep(
+    q: np.ndarray,
+    eta: np.ndarray,
+    g: np.ndarray,
+    W: np.ndarray,
+    c: np.ndarray,
+    s: np.ndarray,
+    x: float,
+    h: float,
+    alpha_z: float,
+    beta_z: float,
+    tau: float,
+) -> None:  # pragma: no cover
+    """One sub-step of length ``h`` [s] at phase ``x``; updates ``q (4,)`` and ``eta (3,)`` in
+    place: ``eta`` semi-implicitly, then ``q <- exp(h eta / (2 tau)) * q``. The same operations
+    in the same order as the vectorized formulas (:func:`qmul`, :func:`qlog`, :func:`qexp`)."""
+    den = 0.0
+    f0 = f1 = f2 = 0.0
+    for i in range(c.shape[0]):
+        u = x - c[i]
+        psi = math.exp(-(u * u) / (2.0 * (s[i] * s[i])))
+        den += psi
+        f0 += psi * W[i, 0]
+        f1 += psi * W[i, 1]
+        f2 += psi * W[i, 2]
+    den = max(den, 1e-300)
+    # err = 2 log(g * conj(q)), the rotation vector from q to g
+    gw, gx, gy, gz = g[0], g[1], g[2], g[3]
+    qw, qx, qy, qz = q[0], -q[1], -q[2], -q[3]
+    rw = gw * qw - gx * qx - gy * qy - gz * qz
+    rx = gw * qx + gx * qw + gy * qz - gz * qy
+    ry = gw * qy - gx * qz + gy * qw + gz * qx
+    rz = gw * qz + gx * qy - gy * qx + gz * qw
+    nv = math.sqrt(rx * rx + ry * ry + rz * rz)
+    if nv > 1e-12:
+        ang = math.atan2(nv, rw)
+        rx, ry, rz = rx / nv * ang, ry / nv * ang, rz / nv * ang
+    a = alpha_z
+    e0 = eta[0] + h * (a * (beta_z * (2.0 * rx) - eta[0]) + f0 / den * x) / tau
+    e1 = eta[1] + h * (a * (beta_z * (2.0 * ry) - eta[1]) + f1 / den * x) / tau
+    e2 = eta[2] + h * (a * (beta_z * (2.0 * rz) - eta[2]) + f2 / den * x) / tau
+    eta[0], eta[1], eta[2] = e0, e1, e2
+    # q <- exp(0.5 h eta / tau) * q
+    vx, vy, vz = 0.5 * h * e0 / tau, 0.5 * h * e1 / tau, 0.5 * h * e2 / tau
+    n = math.sqrt(vx * vx + vy * vy + vz * vz)
+    sinc = math.sin(n) / n if n > 1e-12 else 1.0
+    w1, x1, y1, z1 = math.cos(n), vx * sinc, vy * sinc, vz * sinc
+    w2, x2, y2, z2 = q[0], q[1], q[2], q[3]
+    q[0] = w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2
+    q[1] = w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2
+    q[2] = w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2
+    q[3] = w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _rollout_kernel(
+    q0: np.ndarray, eta0: np.ndarray, model: tuple, dt: float, sub: int, n: int
+) -> np.ndarray:  # pragma: no cover
+    """``n`` samples every ``dt`` [s] from ``q0 (4,)``, ``eta0 (3,)``, ``sub`` sub-steps each, the
+    phase taken at each sub-step's midpoint. ``model``: see :func:`_model`."""
+    g, W, c, s, alpha_z, beta_z, alpha_x, x0, tau = model
+    h = dt / sub
+    Q = np.empty((n, 4))
+    q = q0.copy()
+    eta = eta0.copy()
+    Q[0] = q
+    for k in range(1, n):
+        for j in range(sub):
+            tt = (k - 1) * dt + (j + 0.5) * h
+            x = x0 * math.exp(-alpha_x * tt / tau)
+            _substep(q, eta, g, W, c, s, x, h, alpha_z, beta_z, tau)
+        nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+        for i in range(4):
+            Q[k, i] = q[i] / nq
+    return Q
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _runner_kernel(
+    q: np.ndarray, eta: np.ndarray, t: float, model: tuple, h: float, sub: int
+) -> float:  # pragma: no cover
+    """``sub`` sub-steps of ``h`` [s] from DMP time ``t`` [s]; updates ``q`` (then normalized) and
+    ``eta`` in place, returns the new time."""
+    g, W, c, s, alpha_z, beta_z, alpha_x, x0, tau = model
+    for _ in range(sub):
+        x = x0 * math.exp(-alpha_x * (t + 0.5 * h) / tau)
+        _substep(q, eta, g, W, c, s, x, h, alpha_z, beta_z, tau)
+        t += h
+    nq = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for i in range(4):
+        q[i] = q[i] / nq
+    return t
+
+
+def _sub_steps(dmp: QuatDMP, dt: float) -> int:
+    """Sub-steps per ``dt`` that keep ``omega_n h <= 0.05`` (omega_n = sqrt(alpha_z beta_z) / tau)."""
+    p = dmp.params
+    return max(1, int(np.ceil(np.sqrt(p.alpha_z * p.beta) / dmp.tau * dt / 0.05)))
+
+
+def _model(dmp: QuatDMP, goal: NDArray[np.float64]) -> tuple[Any, ...]:
+    """The kernels' model arguments: goal, weights, centres, widths, alpha_z, beta_z, alpha_x, x0, tau."""
+    p = dmp.params
+    arrays = (goal, dmp.weights, dmp.centres, dmp.widths)
+    gains = (p.alpha_z, p.beta, p.alpha_x, p.x0, dmp.tau)
+    return (*(np.ascontiguousarray(a, dtype=np.float64) for a in arrays), *(float(v) for v in gains))
+
+
 def rollout_quat(
     dmp: QuatDMP,
     dt: float | None = None,
@@ -128,26 +241,11 @@ def rollout_quat(
     dt = dmp.dt if dt is None else dt
     duration = dmp.tau if duration is None else duration
     g = dmp.goal if goal is None else np.asarray(goal, dtype=np.float64)
-    p = dmp.params
     n = int(round(duration / dt)) + 1
-    omega_n = np.sqrt(p.alpha_z * p.beta) / dmp.tau
-    sub = max(1, int(np.ceil(omega_n * dt / 0.05)))
-    h = dt / sub
     t = np.arange(n, dtype=np.float64) * dt
-    Q = np.empty((n, 4))
-    q = dmp.q0.copy()
-    eta = dmp.eta0.copy()
-    Q[0] = q
-    for k in range(1, n):
-        for j in range(sub):
-            tt = (k - 1) * dt + (j + 0.5) * h
-            x = p.x0 * np.exp(-p.alpha_x * tt / dmp.tau)
-            psi = _psi(np.array([x]), dmp.centres, dmp.widths)[0]
-            f = (psi @ dmp.weights) / max(psi.sum(), 1e-300) * x
-            err = 2.0 * qlog(qmul(g, qconj(q)))
-            eta = eta + h * (p.alpha_z * (p.beta * err - eta) + f) / dmp.tau
-            q = qmul(qexp(0.5 * h * eta / dmp.tau), q)
-        Q[k] = q / np.linalg.norm(q)
+    q0 = np.array(dmp.q0, dtype=np.float64)
+    eta0 = np.array(dmp.eta0, dtype=np.float64)
+    Q = _rollout_kernel(q0, eta0, _model(dmp, g), float(dt), _sub_steps(dmp, dt), n)
     return t, Q
 
 
@@ -157,22 +255,13 @@ class QuatRunner:
 
     def __init__(self, dmp: QuatDMP, dt: float) -> None:
         self.dmp, self.dt = dmp, dt
-        p = dmp.params
-        self.sub = max(1, int(np.ceil(np.sqrt(p.alpha_z * p.beta) / dmp.tau * dt / 0.05)))
-        self.q = dmp.q0.copy()
-        self.eta = dmp.eta0.copy()
+        self.sub = _sub_steps(dmp, dt)
+        self.q = np.array(dmp.q0, dtype=np.float64)
+        self.eta = np.array(dmp.eta0, dtype=np.float64)
         self.t = 0.0
+        self._model = _model(dmp, dmp.goal)
 
     def step(self, s: float = 1.0) -> NDArray[np.float64]:
-        d, p = self.dmp, self.dmp.params
         h = s * self.dt / self.sub
-        for _ in range(self.sub if s > 0 else 0):
-            x = p.x0 * np.exp(-p.alpha_x * (self.t + 0.5 * h) / d.tau)
-            psi = _psi(np.array([x]), d.centres, d.widths)[0]
-            f = (psi @ d.weights) / max(psi.sum(), 1e-300) * x
-            err = 2.0 * qlog(qmul(d.goal, qconj(self.q)))
-            self.eta = self.eta + h * (p.alpha_z * (p.beta * err - self.eta) + f) / d.tau
-            self.q = qmul(qexp(0.5 * h * self.eta / d.tau), self.q)
-            self.t += h
-        self.q = self.q / np.linalg.norm(self.q)
+        self.t = _runner_kernel(self.q, self.eta, self.t, self._model, h, self.sub if s > 0 else 0)
         return self.q.copy()
