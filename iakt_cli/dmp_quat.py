@@ -143,7 +143,10 @@ def _substep(
     f0 = f1 = f2 = 0.0
     for i in range(c.shape[0]):
         u = x - c[i]
-        psi = math.exp(-(u * u) / (2.0 * (s[i] * s[i])))
+        y = -(u * u) / (2.0 * (s[i] * s[i]))
+        if y < -750.0:  # exp(y) is exactly 0.0 below about -745: skip the call, not the result
+            continue
+        psi = math.exp(y)
         den += psi
         f0 += psi * W[i, 0]
         f1 += psi * W[i, 1]
