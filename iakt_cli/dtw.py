@@ -60,104 +60,177 @@ def band_radius(n: int, m: int, window: float | None) -> int:
     return int(math.ceil(window * max(n, m)))
 
 
+def _band_limits(n: int, m: int, r: int) -> tuple[int, int]:
+    """The admitted ``lo <= i - j <= hi`` for band radius ``r`` (``r < 0``: every cell)."""
+    return (-m, n) if r < 0 else (min(0, n - m) - r, max(0, n - m) + r)
+
+
+_STRIP = 512  # rows per strip: a strip's anti-diagonals (<= 512 cells) stay in the L1 cache
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _diagonal_rows(s: int, n: int, m: int, lo: int, hi: int) -> tuple[int, int]:  # pragma: no cover
-    """First and last row ``i`` of anti-diagonal ``s = i + j`` inside the grid and the band
-    ``lo <= i - j <= hi`` (empty when first > last)."""
-    first = max(0, s - m + 1, -((-(s + lo)) // 2))
-    last = min(n - 1, s, (s + hi) // 2)
-    return first, last
+def _rows(s: int, i0: int, i1: int, m: int, lo: int, hi: int) -> tuple[int, int]:  # pragma: no cover
+    """First and last row of anti-diagonal ``s = i + j`` inside rows ``[i0, i1]``, columns
+    ``[0, m)`` and the band ``lo <= i - j <= hi`` (empty when first > last). Both move by at most
+    one row from one diagonal to the next."""
+    return max(i0, s - m + 1, -((-(s + lo)) // 2)), min(i1, s, (s + hi) // 2)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _layout(
+    n: int, m: int, lo: int, hi: int, H: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Where each (strip, diagonal) keeps its traceback bytes: diagonal ``s`` of strip ``k``
+    (rows ``[kH, kH + H)``) is entry ``k * (H + m - 1) + s - kH`` of ``first`` (its first row)
+    and ``offset``; ``s_lo[k]``, ``s_hi[k]`` are the strip's first and last diagonal that meets the
+    band."""
+    K = (n + H - 1) // H
+    per = H + m - 1
+    first = np.zeros(K * per, dtype=np.int64)
+    offset = np.zeros(K * per + 1, dtype=np.int64)
+    s_lo = np.empty(K, dtype=np.int64)
+    s_hi = np.empty(K, dtype=np.int64)
+    total = 0
+    for k in range(K):
+        i0 = k * H
+        i1 = min(n, i0 + H) - 1
+        s_lo[k] = i0 + max(0, i0 - hi)
+        s_hi[k] = i1 + min(m - 1, i1 - lo)
+        for q in range(per):
+            offset[k * per + q] = total
+            s = i0 + q
+            if s_lo[k] <= s <= s_hi[k]:
+                a, b = _rows(s, i0, i1, m, lo, hi)
+                first[k * per + q] = a
+                total += max(0, b - a + 1)
+    offset[K * per] = total
+    return first, offset, s_lo, s_hi
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _local_costs(
+    AT: np.ndarray, BR: np.ndarray, a: int, jr: int, out: np.ndarray
+) -> None:  # pragma: no cover
+    """``out[t] = sum_k |A[a + t, k] - B[m - 1 - jr - t, k]|``, summed in the order k = 0, 1, ...
+    Loops run from 0 over slices (no negative-index handling), so they vectorize."""
+    L = out.shape[0]
+    if AT.shape[0] == 3:  # positions: one pass
+        a0, a1, a2 = AT[0, a : a + L], AT[1, a : a + L], AT[2, a : a + L]
+        b0, b1, b2 = BR[0, jr : jr + L], BR[1, jr : jr + L], BR[2, jr : jr + L]
+        for t in range(L):
+            out[t] = abs(a0[t] - b0[t]) + abs(a1[t] - b1[t]) + abs(a2[t] - b2[t])
+    else:
+        out[:] = 0.0
+        for k in range(AT.shape[0]):
+            av = AT[k, a : a + L]
+            bv = BR[k, jr : jr + L]
+            for t in range(L):
+                out[t] += abs(av[t] - bv[t])
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _dtw_kernel(
-    AT: np.ndarray, BR: np.ndarray, lo: int, hi: int
+    AT: np.ndarray, BR: np.ndarray, lo: int, hi: int, H: int
 ) -> tuple[float, np.ndarray]:  # pragma: no cover
     """Exact DP over anti-diagonals: ``AT: (d, n)`` is ``A`` transposed, ``BR: (d, m)`` is ``B``
     reversed in time and transposed, cells with ``lo <= i - j <= hi`` are admitted.
 
     The cells of one anti-diagonal ``s = i + j`` depend only on diagonals ``s - 1`` and ``s - 2``,
     so each diagonal is one branch-free loop over contiguous memory that the compiler vectorizes
-    (along a row every cell waits for its left neighbour). Diagonal buffers are indexed by
-    ``i + 1``; index 0 and the cells just outside a diagonal's rows hold inf, so the borders need
-    no branch. The traceback keeps one byte per admitted cell, diagonal after diagonal.
-    Ties resolve as the row-wise recursion: diagonal over vertical over horizontal, a later
-    candidate only when strictly smaller."""
-    d, n = AT.shape
+    (along a row every cell waits for its left neighbour). The rows are cut into strips of ``H``
+    so that a diagonal stays short enough for the L1 cache; a strip's last row is handed to the
+    next strip in ``row``. Diagonal buffers are indexed by ``i + 1``: the cell above a strip's
+    first row and the cells just outside a diagonal's rows hold ``row``'s value or inf, so the
+    borders need no branch. The traceback keeps one byte per admitted cell. Ties resolve as the
+    row-wise recursion: diagonal over vertical over horizontal, a later one only when smaller.
+    """
+    n = AT.shape[1]
     m = BR.shape[1]
-    S = n + m - 1
-    first = np.empty(S, dtype=np.int64)
-    offset = np.empty(S + 1, dtype=np.int64)
-    offset[0] = 0
-    for s in range(S):
-        a, b = _diagonal_rows(s, n, m, lo, hi)
-        first[s] = a
-        offset[s + 1] = offset[s] + max(0, b - a + 1)
-    back = np.empty(offset[S], dtype=np.uint8)
+    per = H + m - 1
+    first, offset, s_lo, s_hi = _layout(n, m, lo, hi, H)
+    back = np.empty(offset[-1], dtype=np.uint8)
     inf = np.inf
+    # D[i0 - 1, j], the last row of the strip above (none: inf). The band's columns only move
+    # right from row to row, so a strip reads it only where the row above wrote it or at columns
+    # right of every row so far (still inf); no reset between strips.
+    row = np.full(m, inf)
     pp = np.full(n + 2, inf)  # diagonal s - 2
     p = np.full(n + 2, inf)  # diagonal s - 1
     cur = np.full(n + 2, inf)
-    pp[0] = 0.0  # the virtual cell (-1, -1) that (0, 0) steps from
-    cost = np.empty(n)
-    for s in range(S):
-        a, b = _diagonal_rows(s, n, m, lo, hi)
-        L = b - a + 1
-        if L > 0:
-            # loops run from 0 over slices: no negative-index handling, so they vectorize
-            c = cost[:L]
-            c[:] = 0.0
-            jr = m - 1 - s + a  # BR column of cell (a, s - a)
-            for k in range(d):
-                av = AT[k, a : a + L]
-                bv = BR[k, jr : jr + L]
+    cost = np.empty(H)
+    for k in range(s_lo.shape[0]):
+        i0 = k * H
+        i1 = min(n, i0 + H) - 1
+        top = min(i1 + 2, n + 1)
+        pp[i0 : top + 1] = inf
+        p[i0 : top + 1] = inf
+        cur[i0 : top + 1] = inf
+        s0, s1 = s_lo[k], s_hi[k]
+        if k == 0:
+            pp[0] = 0.0 if s0 == 0 else inf  # the virtual cell (-1, -1) that (0, 0) steps from
+        elif 0 <= s0 - i0 - 1 < m:
+            pp[i0] = row[s0 - i0 - 1]
+        for s in range(s0, s1 + 1):
+            j_top = s - i0  # column of this diagonal's cell in row i0 - 1 (its diagonal: s - 1)
+            p[i0] = row[j_top] if k > 0 and j_top < m else inf
+            a, b = _rows(s, i0, i1, m, lo, hi)
+            L = b - a + 1
+            if L > 0:
+                c = cost[:L]
+                _local_costs(AT, BR, a, m - 1 - s + a, c)
+                dgv = pp[a : a + L]  # D[i-1, j-1]
+                upv = p[a : a + L]  # D[i-1, j]
+                lfv = p[a + 1 : a + 1 + L]  # D[i, j-1]
+                cv = cur[a + 1 : a + 1 + L]
+                o = offset[k * per + s - i0]
+                bk = back[o : o + L]
                 for t in range(L):
-                    c[t] += abs(av[t] - bv[t])
-            dgv = pp[a : a + L]  # D[i-1, j-1]
-            upv = p[a : a + L]  # D[i-1, j]
-            lfv = p[a + 1 : a + 1 + L]  # D[i, j-1]
-            cv = cur[a + 1 : a + 1 + L]
-            bk = back[offset[s] : offset[s] + L]
-            for t in range(L):
-                dg = dgv[t]
-                up = upv[t]
-                lf = lfv[t]
-                du = up if up < dg else dg
-                code = np.uint8(_UP) if up < dg else np.uint8(_DIAG)
-                best = lf if lf < du else du
-                code = np.uint8(_LEFT) if lf < du else code
-                cv[t] = c[t] + best
-                bk[t] = code
-        # guards: diagonals s + 1 and s + 2 read this one only within one cell of its rows
-        cur[a] = inf
-        cur[min(b + 2, n + 1)] = inf
-        for idx in range(b + 1, a + 1):  # an empty diagonal: everything between the guards
-            cur[idx] = inf
-        tmp = pp
-        pp = p
-        p = cur
-        cur = tmp
-    dist = p[n]  # cell (n - 1, m - 1) on the last diagonal
+                    dg = dgv[t]
+                    up = upv[t]
+                    lf = lfv[t]
+                    du = up if up < dg else dg
+                    code = np.uint8(_UP) if up < dg else np.uint8(_DIAG)
+                    best = lf if lf < du else du
+                    code = np.uint8(_LEFT) if lf < du else code
+                    cv[t] = c[t] + best
+                    bk[t] = code
+                if b == i1:
+                    row[s - i1] = cur[i1 + 1]
+            # guards: diagonals s + 1 and s + 2 read this one only within one cell of its rows
+            cur[a] = inf
+            cur[min(b + 2, n + 1)] = inf
+            for idx in range(b + 1, a + 1):  # an empty diagonal: everything between the guards
+                cur[idx] = inf
+            pp, p, cur = p, cur, pp
+    return row[m - 1], _traceback(back, first, offset, n, m, H)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _traceback(
+    back: np.ndarray, first: np.ndarray, offset: np.ndarray, n: int, m: int, H: int
+) -> np.ndarray:  # pragma: no cover
+    """The path ``(L, 2)`` from ``(0, 0)`` to ``(n-1, m-1)`` by the stored step codes."""
+    per = H + m - 1
     path = np.empty((n + m, 2), dtype=np.int64)
     i = n - 1
-    s = S - 1
+    j = m - 1
     L = 0
     while True:
         path[L, 0] = i
-        path[L, 1] = s - i
+        path[L, 1] = j
         L += 1
-        if s == 0:
+        if i == 0 and j == 0:
             break
-        code = back[offset[s] + i - first[s]]
+        q = (i // H) * per + i + j - (i // H) * H
+        code = back[offset[q] + i - first[q]]
         if code == _DIAG:
             i -= 1
-            s -= 2
+            j -= 1
         elif code == _UP:
             i -= 1
-            s -= 1
         else:
-            s -= 1
-    return float(dist), path[:L][::-1].copy()
+            j -= 1
+    return path[:L][::-1].copy()
 
 
 def dtw_align(
@@ -172,10 +245,8 @@ def dtw_align(
     b = check_trajectory(B, names[1])
     if a.shape[1] != b.shape[1]:
         raise ShapeError(f"{names[0]} has {a.shape[1]} dimensions but {names[1]} has {b.shape[1]}")
-    n, m = a.shape[0], b.shape[0]
-    r = band_radius(n, m, window)
-    lo, hi = (-m, n) if r < 0 else (min(0, n - m) - r, max(0, n - m) + r)
-    dist, path = _dtw_kernel(np.ascontiguousarray(a.T), np.ascontiguousarray(b[::-1].T), lo, hi)
+    lo, hi = _band_limits(a.shape[0], b.shape[0], band_radius(a.shape[0], b.shape[0], window))
+    dist, path = _dtw_kernel(np.ascontiguousarray(a.T), np.ascontiguousarray(b[::-1].T), lo, hi, _STRIP)
     return DTWResult(distance=float(dist), path=path)
 
 

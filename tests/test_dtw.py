@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from iakt_cli.dtw import band_radius, crosswarp, dtw_align, warp_to_reference
+from iakt_cli.dtw import _band_limits, _dtw_kernel, band_radius, crosswarp, dtw_align, warp_to_reference
 from iakt_cli.errors import ShapeError
 
 
@@ -57,6 +57,28 @@ def test_distance_and_path_equal_brute_force(seed):
     if r >= 0:
         diff = res.path[:, 0] - res.path[:, 1]
         assert diff.min() >= min(0, n - m) - r and diff.max() <= max(0, n - m) + r
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_strips_of_any_height_equal_brute_force(seed):
+    """The kernel cuts the rows into strips (512 rows in use, more than these series have):
+    strips of a few rows exercise the hand-over of each strip's last row to the next."""
+    rng = np.random.default_rng(100 + seed)
+    n, m = (int(v) for v in rng.integers(2, 40, size=2))
+    d = int(rng.integers(1, 5))
+    A = rng.normal(size=(n, d))
+    B = rng.normal(size=(m, d))
+    window = None if seed % 3 == 0 else (0.0 if seed % 3 == 1 else float(rng.uniform(0.0, 0.4)))
+    r = band_radius(n, m, window)
+    lo, hi = _band_limits(n, m, r)
+    ref = brute_force_dtw(A, B, r)
+    for height in (1, 2, 3, 7, n):
+        dist, path = _dtw_kernel(np.ascontiguousarray(A.T), np.ascontiguousarray(B[::-1].T), lo, hi, height)
+        assert math.isclose(dist, ref, rel_tol=1e-12, abs_tol=1e-12)
+        check_path(path, n, m)
+        assert math.isclose(path_cost(A, B, path), ref, rel_tol=1e-12, abs_tol=1e-12)
+        diff = path[:, 0] - path[:, 1]
+        assert diff.min() >= lo and diff.max() <= hi
 
 
 def test_against_dtw_python_cityblock_symmetric1():
