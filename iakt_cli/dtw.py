@@ -16,7 +16,8 @@ path from ``(0, 0)`` to ``(n-1, m-1)`` always exists even when the lengths diffe
 
 Computation: the dynamic programme runs over anti-diagonals ``i + j = s``, whose cells are
 independent of each other, so each diagonal is one vectorized loop (a row-wise sweep waits for the
-left neighbour at every cell). Distances and paths are those of the row-wise recursion, bit for bit.
+left neighbour at every cell); the rows are taken in strips of 512 so that a diagonal's buffers stay
+in the L1 cache. Distances and paths are those of the row-wise recursion, bit for bit.
 
 Memory: the traceback keeps one byte per cell of the band (``n * m`` bytes without a band), the
 accumulated costs only three anti-diagonals of float64, so 10,000 x 9,500 needs about 95 MB.
