@@ -7,16 +7,33 @@ movement_primitives' ``DMP`` takes its ``execution_time`` as tau; the paper's ga
 1 s) then read ``alpha_y = alpha_z T``, ``beta_y = beta_z T``. Its RK4 rollout is used (its Euler
 rollout diverges at these gains). iakt uses tau = T with the same alpha_z (see dmp.py).
 
+The quaternion DMP (Ude et al. 2014) of the same demonstration's orientation, open-loop rollout
+only (fitting is vectorized numpy and unchanged), three ways in the same run:
+
+- iakt's compiled rollout (numba);
+- the plain numpy implementation the tests pin it to within 1e-12
+  (``tests/test_dmp_quat.py::reference_rollout``, a plain rewrite of the numpy code the compiled
+  kernel replaced);
+- movement_primitives' quaternion rollout (``dmp_open_loop_quaternion``, the orientation half of
+  ``CartesianDMP.open_loop``, its Cython step), fitted by ``CartesianDMP.imitate`` (untimed). Its
+  equation has the same form with ``alpha_y = alpha_z``, ``beta_y = beta_z``, tau = T, and the
+  same semi-implicit Euler step; its ``int_dt`` is set to iakt's sub-step, so both integrate the
+  same number of steps. Its basis functions and regression differ, hence the RMSE printed beside.
+
 Run: ``.venv/bin/python benchmarks/bench_dmp.py``.
 """
 
 from __future__ import annotations
 
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 from iakt_cli.dmp import DMPParams, fit_dmp, rollout
+from iakt_cli.dmp_quat import _sub_steps, fit_quat_dmp, rollout_quat
+from iakt_cli.metrics import quat_angle
 
 T, DT, NW = 10.0, 0.001, 500
 ALPHA_Z = 2000.0
@@ -45,7 +62,7 @@ def best_of(fn, k=3):
     return best, out
 
 
-def main() -> None:
+def positional() -> None:
     Y = demo()
     t = np.arange(len(Y)) * DT
     params = DMPParams(n_weights=NW, alpha_z=ALPHA_Z, alpha_x=1.1)
@@ -92,6 +109,63 @@ def main() -> None:
         f"  -> iakt is {ratio:.1f}x faster for fit + rollout (target >= 5x at no worse RMSE: "
         f"{'yes' if rmse_ours.max() <= rmse_mp.max() else 'no'})"
     )
+
+
+def quaternion() -> None:
+    Q = demo()[:, 3:7]
+    params = DMPParams(n_weights=NW, alpha_z=ALPHA_Z, alpha_x=1.1)
+    dmp = fit_quat_dmp([Q], DT, params)
+    sub = _sub_steps(dmp, DT)
+    rollout_quat(dmp)  # load the compiled kernel
+    t_ours, (_, Qr) = best_of(lambda: rollout_quat(dmp), k=5)
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from test_dmp_quat import reference_rollout
+
+    t_plain, Qp = best_of(lambda: reference_rollout(dmp, DT, dmp.tau, dmp.goal), k=2)
+    rmse = lambda R: float(np.sqrt(np.mean(quat_angle(R[: len(Q)], Q[: len(R)]) ** 2)))  # noqa: E731
+    print(
+        f"Quaternion DMP open-loop rollout, {T:.0f} s at {1 / DT:.0f} Hz, {sub} sub-steps, "
+        f"{NW} basis functions:"
+    )
+    print(f"  iakt compiled  {t_ours:.3f} s  RMSE {rmse(Qr):.2e} rad")
+    print(
+        f"  plain numpy    {t_plain:.3f} s  (max |difference| {np.abs(Qr - Qp).max():.1e}, bound 1e-12)"
+        f"  -> compiled is {t_plain / t_ours:.0f}x faster"
+    )
+    try:
+        from movement_primitives.dmp import CartesianDMP
+        from movement_primitives.dmp._cartesian_dmp import dmp_open_loop_quaternion
+    except ImportError as exc:
+        print(f"  movement_primitives not installed ({exc}); run `make bench`")
+        return
+    m = CartesianDMP(
+        execution_time=T, dt=DT, n_weights_per_dim=NW, int_dt=DT / sub, alpha_y=ALPHA_Z, beta_y=ALPHA_Z / 4
+    )
+    m.imitate(np.arange(len(Q)) * DT, np.hstack([np.zeros((len(Q), 3)), Q]))
+
+    def mp_roll():
+        return dmp_open_loop_quaternion(
+            m.execution_time_,
+            0.0,
+            m.dt_,
+            m.start_y[3:],
+            m.goal_y[3:],
+            m.alpha_y[3:],
+            m.beta_y[3:],
+            m.forcing_term_rot,
+            int_dt=m.int_dt,
+        )[1]
+
+    t_mp, Qm = best_of(mp_roll, k=3)
+    print(
+        f"  movement_primitives (Cython step) {t_mp:.3f} s  RMSE {rmse(Qm):.2e} rad"
+        f"  -> iakt is {t_mp / t_ours:.0f}x faster"
+    )
+
+
+def main() -> None:
+    positional()
+    quaternion()
 
 
 if __name__ == "__main__":

@@ -83,7 +83,8 @@ def _ref_sub(dmp, dt):
     return max(1, int(np.ceil(np.sqrt(p.alpha_z * p.beta) / dmp.tau * dt / 0.05)))
 
 
-def _ref_rollout(dmp, dt, duration, g):
+def reference_rollout(dmp, dt, duration, g):
+    """The rollout written plainly: ``(n, 4)`` quaternions (also the baseline of bench_dmp)."""
     n = int(round(duration / dt)) + 1
     sub = _ref_sub(dmp, dt)
     h = dt / sub
@@ -107,7 +108,7 @@ def test_compiled_rollout_equals_a_plain_implementation(params, dt, duration, go
     dmp = fit_quat_dmp([demo_rotation(T=1.0, scale=0.8)], 0.001, params)
     g = dmp.goal if goal is None else qexp(np.array(goal))
     _, Q = rollout_quat(dmp, dt, duration, None if goal is None else g)
-    np.testing.assert_allclose(Q, _ref_rollout(dmp, dt, duration, g), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(Q, reference_rollout(dmp, dt, duration, g), rtol=0, atol=1e-12)
 
 
 def test_compiled_runner_equals_a_plain_implementation():
