@@ -19,9 +19,10 @@ What each side computes:
   iakt's distance; it builds dense matrices, so it is timed (and cross-checked) at 2,000 x 1,900.
 
 Timing: each library runs in a fresh process; one untimed warm-up call of the full size, then the
-best of ``REPEATS`` calls. Memory: the largest peak resident set of a timed call above the
-resident set just before it (Linux: the peak is reset through /proc/self/clear_refs, then read
-from VmHWM).
+best of ``REPEATS`` calls, wall-clock (the ratio) and the process's CPU time beside it (both sides
+are single-threaded; other work on the machine inflates wall-clock time, CPU time much less).
+Memory: the largest peak resident set of a timed call above the resident set just before it
+(Linux: the peak is reset through /proc/self/clear_refs, then read from VmHWM).
 
 Run: ``.venv/bin/python benchmarks/bench_dtw.py``.
 """
@@ -116,15 +117,24 @@ def child(which: str, window: float | None, n: int, m: int) -> dict[str, float]:
     call = _callable(which, A, B, window)
     call()  # warm-up: loads compiled code, touches the allocator, not timed
     times: list[float] = []
+    cpu: list[float] = []
     peak = 0.0
     while len(times) < REPEATS and not (len(times) >= 3 and sum(times) > 10.0):
         rss0 = _reset_peak()
+        c0 = time.process_time()
         t0 = time.perf_counter()
         dist, path = call()
         times.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
         peak = max(peak, (_status_kib("VmHWM") - rss0) / 1024.0)
         del path
-    return {"seconds": min(times), "runs": len(times), "peak_mib": peak, "distance": float(dist)}
+    return {
+        "seconds": min(times),
+        "cpu_seconds": min(cpu),
+        "runs": len(times),
+        "peak_mib": peak,
+        "distance": float(dist),
+    }
 
 
 def check_same_problem(window: float | None, n: int, m: int) -> dict[str, float]:
@@ -179,7 +189,9 @@ def main() -> None:
             target = f"target >= {BANDED_TARGET:.0f}x: {'met' if ok else 'NOT met'}"
         print(
             f"  {label:9s} iakt {ours['seconds']:.4f} s {ours['peak_mib']:5.0f} MiB | dtaidistance "
-            f"{dtai['seconds']:.4f} s {dtai['peak_mib']:5.0f} MiB -> iakt {ratio:.1f}x faster ({target})"
+            f"{dtai['seconds']:.4f} s {dtai['peak_mib']:5.0f} MiB -> iakt {ratio:.1f}x faster ({target}); "
+            f"CPU time {ours['cpu_seconds']:.4f} s vs {dtai['cpu_seconds']:.4f} s: "
+            f"{dtai['cpu_seconds'] / ours['cpu_seconds']:.1f}x"
         )
     for window, (n, m) in ((0.1, (N, M)), (None, (2000, 1900))):
         c = check_same_problem(window, n, m)
