@@ -271,7 +271,7 @@ def evaluate(
         typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'"),
     ] = "square",
     reference: Annotated[
-        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW)")
+        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW), any task")
     ] = None,
     group: Annotated[list[str] | None, typer.Option(help="NAME=GLOB; give two to compare them")] = None,
     paired: Annotated[
@@ -281,52 +281,77 @@ def evaluate(
             help="force the pairing (default: from the logs' seed/participant)",
         ),
     ] = None,
+    metric: Annotated[
+        str, typer.Option(help="per-log value the group test compares, e.g. coverage, hausdorff_mm")
+    ] = "template_distance_mm",
+    radius: Annotated[
+        float, typer.Option(help="coverage: a template point is drawn within this distance [mm]")
+    ] = 10.0,
+    workers: Annotated[
+        int | None, typer.Option(help="processes evaluating logs in parallel (default: all cores)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
     csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
     strict: Annotated[
         bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
     ] = False,
 ) -> None:
-    """The papers' metrics: template distance, RMSE after temporal alignment, group tests."""
+    """The papers' metrics: template distance, coverage, corners, RMSE after temporal alignment,
+    group tests. Each log gets what it supports; its notes say what could not be computed."""
     from iakt_cli.experiments import evaluate as ev
 
+    if csv is not None:
+        ev.check_csv_out(csv)
     with _reading(strict):
-        res = ev.evaluate(list(logs or []), template, reference, group, paired)
+        res = ev.evaluate(list(logs or []), template, reference, group, paired, metric, workers, radius)
     if csv is not None:
         ev.to_csv(res, csv)
     if as_json:
         print(ev.dumps(res))
         return
-    t = Table(title="iakt evaluate — template distance [mm] (tip in contact)")
-    for c in ("log", "mean", "sd", "max", "samples"):
-        t.add_column(c, justify="right")
-    for r in res["logs"]:
-        d = r["template_distance_mm"]
-        t.add_row(r["path"], _fmt(d["mean"]), _fmt(d["sd"]), _fmt(d["max"]), str(d["n"]))
-    out_console.print(t)
-    s = res["summary"]["template_distance_mm"]
-    out_console.print(f"over {s['n']} log(s): {s['mean']:.2f} ± {s['sd']:.2f} mm")
+    values = [ev.scalars(r) for r in res["logs"]]
+    shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
+    names = [Path(r["path"]).name for r in res["logs"]]
+    if len(set(names)) < len(names):
+        names = [r["path"] for r in res["logs"]]
+    if shown:
+        t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
+        t.add_column("log", overflow="fold")
+        for n in shown:
+            t.add_column(ev.TABLE_COLUMNS[n], justify="right")
+        for name, v in zip(names, values, strict=True):
+            cells = ("—" if v[n] is None else _fmt(v[n], 3 if n == "coverage" else 2) for n in shown)
+            t.add_row(name, *cells)
+        out_console.print(t)
+        for n in ("template_distance_mm", "coverage"):
+            s = res["summary"].get(n)
+            if s is not None and s["n"] > 1:
+                out_console.print(
+                    f"{ev.SCALARS[n][0]} over {s['n']} log(s): {s['mean']:.3g} ± {s['sd']:.3g}"
+                    + (f" ({s['missing']} without)" if s["missing"] else "")
+                )
     if reference is not None:
         r = Table(title=f"RMSE against {reference}")
         for c in ("log", "metric", "aligned (DTW)", "unaligned"):
             r.add_column(c, justify="right")
         for row in res["logs"]:
-            for k, v in row["rmse"]["aligned"].items():
-                r.add_row(
-                    row["path"],
-                    k,
-                    f"{v:.4g}",
-                    f"{row['rmse']['unaligned'].get(k, float('nan')):.4g}",
-                )
+            rm = row.get("rmse")
+            for k, v in (rm["aligned"] if rm else {}).items():
+                u = rm["unaligned"].get(k)
+                r.add_row(row["path"], k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
+    for row in res["logs"]:
+        for note in row["notes"]:
+            out_console.print(f"note: {row['path']}: {note}", markup=False, highlight=False)
     if "groups" in res:
         g = res["groups"]
+        tt = g["test"]
+        label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():
             if n != "test":
-                out_console.print(f"group {n}: {v['mean']:.2f} ± {v['sd']:.2f} mm (n = {v['n']})")
-        tt = g["test"]
+                out_console.print(f"group {n}: {label} {v['mean']:.3g} ± {v['sd']:.3g} (n = {v['n']})")
         out_console.print(
-            f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
+            f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}) on {tt['metric']}: "
             f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}"
         )
 

@@ -59,9 +59,7 @@ def polyline_distance(
     return project_to_polyline(P, C)[0]
 
 
-def subdivide(
-    P: NDArray[np.float64], step_m: float = STEP_M
-) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+def subdivide(P: NDArray[np.float64], step_m: float = STEP_M) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
     """Points ``Q (N, d)`` along the polyline ``P (n, d)`` [m] with no piece longer than ``step_m``,
     the original samples among them; ``parent (N-1,)`` is the segment of ``P`` each piece is on."""
     seg = np.diff(P, axis=0)
@@ -170,9 +168,10 @@ def coverage(
     hi = np.maximum(sig[:-1], sig[1:])[ok]
     if closed:  # the short way round: an interval longer than half the loop passes the start
         wrap = hi - lo > total / 2
-        lo, hi = np.r_[lo[~wrap], hi[wrap], np.zeros(int(wrap.sum()))], np.r_[
-            hi[~wrap], np.full(int(wrap.sum()), total), lo[wrap]
-        ]
+        lo, hi = (
+            np.r_[lo[~wrap], hi[wrap], np.zeros(int(wrap.sum()))],
+            np.r_[hi[~wrap], np.full(int(wrap.sum()), total), lo[wrap]],
+        )
     s, e = _union(lo, hi)
     covered = float(np.sum(e - s))
     if s.size == 0:

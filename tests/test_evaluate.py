@@ -38,16 +38,23 @@ def test_time_warped_copy_aligned_rmse_near_zero(tmp_path):
     assert rm["aligned"]["fz_N"] < 0.01 < rm["unaligned"]["fz_N"]
 
 
-def test_contact_column_selects_samples(tmp_path):
+def test_contact_column_selects_samples_of_the_old_metric_and_no_contact_is_a_note(tmp_path):
+    """The earlier in-contact mean keeps only contact samples (now under its own name); a log
+    with no contact at all gets a note instead of aborting the batch."""
     t = np.arange(1000) * 0.001
     s = t / t[-1]
     contact = (s < 0.5).astype(float)
     p = write(tmp_path / "c.csv", t, s, contact)
-    r = evaluate([p], "0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0")
-    assert r["logs"][0]["template_distance_mm"]["n"] == int(contact.sum())
     q = write(tmp_path / "none.csv", t, s, np.zeros_like(s))
-    with pytest.raises(Exception, match="no samples in contact"):
-        evaluate([q], "0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0")
+    r = evaluate([p, q], "0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0", workers=1)
+    a, b = r["logs"]
+    assert a["template_distance_contact_mm"]["n"] == int(contact.sum())
+    assert a["template_distance_contact_mm"]["fraction"] == pytest.approx(contact.mean())
+    assert "template_distance_contact_mm" not in b
+    assert any("no samples in contact" in n for n in b["notes"])
+    assert b["coverage"]["coverage"] == 0.0 and b["coverage"]["n_drawn"] == 0  # nothing drawn
+    # the whole-path distance does not depend on contact: the same path, the same value
+    assert a["template_distance_mm"]["mean"] == pytest.approx(b["template_distance_mm"]["mean"], abs=1e-12)
 
 
 def member(v, key):
@@ -124,3 +131,106 @@ def test_pair_key_from_teach_or_replication_metadata():
     )
     assert pair_key(rep) == (7, 4)
     assert pair_key(Demo("c", np.arange(2.0), ["x", "y", "z"], np.zeros((2, 3)))) is None
+
+
+SQ = np.array([[0.6, -0.05, 0.0], [0.5, -0.05, 0.0], [0.5, 0.05, 0.0], [0.6, 0.05, 0.0]])
+SQ_SPEC = ";".join(",".join(f"{v:g}" for v in c) for c in SQ)
+
+
+def square_log(path, gap_mm=0.0, offset_m=0.0, columns=("drawing", "contact"), n=4001):
+    """The square's perimeter from corner 0 (t = 0 .. 4 s), moved ``offset_m`` in y; the marker is
+    up (``drawing`` 0) for ``gap_mm`` from 150 mm along it, ``contact`` is 1 throughout."""
+    s = np.linspace(0.0, 400.0, n)  # [mm] along the perimeter, a sample every 0.1 mm
+    side = np.minimum((s // 100).astype(int), 3)
+    u = (s - 100 * side)[:, None] / 100
+    P = SQ[side] + u * (SQ[(side + 1) % 4] - SQ[side])
+    P[:, 1] += offset_m
+    cols, V = ["x", "y", "z"], P
+    if "drawing" in columns:
+        cols, V = cols + ["drawing"], np.column_stack([V, ~((s > 150) & (s < 150 + gap_mm))])
+    if "contact" in columns:
+        cols, V = cols + ["contact"], np.column_stack([V, np.ones(n)])
+    write_csv(path, Demo(str(path), s / 100, cols, V.astype(float)))
+    return path
+
+
+def test_coverage_uses_drawing_over_contact_and_says_when_there_is_no_pen_signal(tmp_path):
+    a = square_log(tmp_path / "a.csv", gap_mm=20.0)
+    b = square_log(tmp_path / "b.csv", gap_mm=20.0, columns=("contact",))
+    c = square_log(tmp_path / "c.csv", gap_mm=20.0, columns=())
+    ra, rb, rc = evaluate([a, b, c], SQ_SPEC, workers=1)["logs"]
+    assert ra["pen_signal"] == "drawing" and ra["coverage"]["coverage"] == pytest.approx(380 / 400, abs=1e-9)
+    assert ra["coverage"]["not_drawn_mm"] == pytest.approx(20.0, abs=1e-9)
+    assert rb["pen_signal"] == "contact" and rb["coverage"]["coverage"] == pytest.approx(1.0, abs=1e-9)
+    assert rc["pen_signal"] is None and "coverage" not in rc
+    assert any("no pen-down signal" in n for n in rc["notes"])
+    for r in (ra, rb, rc):  # on the template: distance 0 whatever the pen signal
+        assert r["template_distance_mm"]["mean"] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_reference_rmse_for_a_log_without_template(tmp_path):
+    """No template anywhere: the RMSE is still reported (a 3 mm shifted copy on the same timing
+    has an unaligned RMSE of exactly 3 mm; alignment can only lower it) with a note."""
+    ref = square_log(tmp_path / "ref.csv", columns=())
+    shifted = square_log(tmp_path / "s.csv", offset_m=0.003, columns=())
+    (log,) = evaluate([shifted], "square", ref, workers=1)["logs"]
+    assert "template_distance_mm" not in log and any("no template" in n for n in log["notes"])
+    assert log["rmse"]["unaligned"]["position_m"] == pytest.approx(0.003, abs=1e-12)
+    assert log["rmse"]["aligned"]["position_m"] <= 0.003 + 1e-12
+
+
+def test_parallel_evaluation_keeps_input_order_and_bytes(tmp_path):
+    paths = [square_log(tmp_path / f"g{k}.csv", gap_mm=5.0 * k) for k in (3, 0, 2, 1)]
+    one = evaluate(paths, SQ_SPEC, workers=1)
+    two = evaluate(paths, SQ_SPEC, workers=2)
+    assert [r["path"] for r in two["logs"]] == [str(p) for p in paths]
+    assert json.dumps(one) == json.dumps(two)
+    got = [r["coverage"]["not_drawn_mm"] for r in two["logs"]]
+    np.testing.assert_allclose(got, [15.0, 0.0, 10.0, 5.0], atol=1e-9)
+
+
+def test_group_test_on_a_chosen_metric(tmp_path):
+    """--metric coverage compares the logs' coverages, known exactly from their gaps."""
+    gaps = {"a": (4.0, 8.0, 12.0), "b": (16.0, 24.0, 32.0)}
+    for g, gs in gaps.items():
+        for k, gap in enumerate(gs):
+            square_log(tmp_path / f"{g}{k}.csv", gap_mm=gap)
+    r = evaluate(
+        [],
+        SQ_SPEC,
+        group_specs=[f"A={tmp_path}/a*.csv", f"B={tmp_path}/b*.csv"],
+        metric="coverage",
+        workers=1,
+    )
+    cov = {g: [1 - x / 400 for x in gs] for g, gs in gaps.items()}
+    ref = stats.mannwhitneyu(cov["a"], cov["b"], alternative="two-sided")
+    assert r["groups"]["test"]["metric"] == "coverage"
+    assert r["groups"]["test"]["p_value"] == pytest.approx(ref.pvalue)
+    assert r["groups"]["A"]["mean"] == pytest.approx(np.mean(cov["a"]), abs=1e-9)
+    with pytest.raises(Exception, match="unknown --metric"):
+        evaluate([], SQ_SPEC, group_specs=[f"A={tmp_path}/a*.csv"], metric="nope")
+
+
+def test_evaluate_cli_shows_only_what_applies(cli, tmp_path):
+    ref = square_log(tmp_path / "ref.csv", columns=())
+    log = square_log(tmp_path / "s.csv", offset_m=0.003, columns=())
+    code, out, err = cli("evaluate", str(log), "--reference", str(ref), "--workers", "1")
+    assert code == 0, err
+    assert "nan" not in out.lower() and "dist" not in out and "cover" not in out
+    assert "RMSE against" in out and "note:" in out and "no template" in out
+    code, out, err = cli(
+        "evaluate",
+        str(square_log(tmp_path / "d.csv", gap_mm=20.0)),
+        "--template",
+        SQ_SPEC,
+        "--csv",
+        str(tmp_path / "o.csv"),
+    )
+    assert code == 0, err
+    assert "cover" in out and "0.950" in out and "nan" not in out.lower()
+    import pandas as pd
+
+    row = pd.read_csv(tmp_path / "o.csv").iloc[0]
+    assert row["coverage"] == pytest.approx(0.95, abs=1e-9) and row["not_drawn_mm"] == pytest.approx(20.0)
+    code, _, err = cli("evaluate", str(log), "--template", SQ_SPEC, "--csv", str(tmp_path))
+    assert code == 2 and "is a directory" in err and len(err.strip().splitlines()) == 1

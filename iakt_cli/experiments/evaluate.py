@@ -1,34 +1,70 @@
 """``iakt evaluate``: the papers' metrics on simulated logs or recordings made elsewhere.
 
-JSON output (``--json``)::
+Each log gets what it supports: the template metrics when a template is known (the log's
+metadata, or ``--template``), coverage when it also has a pen-down signal (the ``drawing`` column
+from ``/task/state``, else ``contact``), the RMSE against ``--reference`` for any log. What cannot
+be computed is named in the log's ``notes``; it never stops the batch. Distances are planar
+(x-y, the drawing plane); see :mod:`iakt_cli.metrics` for the definitions.
 
-    {"logs": [{"path": str,
-               "template_distance_mm": {"mean": float, "sd": float, "max": float, "n": int},
-               "rmse": {"aligned": {"position_m": float, "fx_N": ..., "fy_N": ..., "fz_N": ...,
-                                    "orientation_rad": ...},
-                        "unaligned": {...}, "reference": str}}],      # rmse only with --reference
-     "summary": {"template_distance_mm": {"mean": float, "sd": float, "n": int}},
+JSON output (``--json``); a key is absent when its metric does not apply (the notes say why)::
+
+    {"logs": [{"path": str, "samples": int, "duration_s": float,
+               "pen_signal": "drawing" | "contact" | null,
+               "pair_key": [seed, participant] | null,      # the teach run it comes from
+               "notes": [str, ...],
+               "template": {"source": "metadata" | "--template", "corners_m": [[x, y, z], ...]},
+               "template_distance_mm": {"mean", "sd", "max", "path_length_mm"},  # headline:
+                                  # the whole path, arc-length weighted
+               "template_distance_contact_mm": {"mean", "sd", "max", "n", "fraction"},
+                                  # the earlier metric: samples in contact only, time-weighted
+               "coverage": {"coverage", "template_length_mm", "not_drawn_mm", "largest_gap_mm",
+                            "radius_mm", "n", "n_drawn", "drawn_fraction",
+                            "lifted_mean_mm", "lifted_max_mm"},
+               "hausdorff_mm": {"hausdorff", "path_to_template", "template_to_path"},
+               "corners": [{"index": int, "xy_m": [x, y], "cut_mm": float | null,
+                            "turn_onset_mm": float | null, "note": str}, ...],  # note if null
+               "rmse": {"reference": str,
+                        "aligned": {"position_m", "fx_N", "fy_N", "fz_N", "orientation_rad"},
+                        "unaligned": {...}}},                  # components the logs both have
+              ...],                                            # in the order given
+     "summary": {NAME: {"mean": float, "sd": float, "n": int, "missing": int}, ...},
      "groups": {"A": {"members": [...], "mean": float, "sd": float, "n": int}, ...,
-                "test": {"name": "wilcoxon" | "mannwhitneyu", "paired": bool,
+                "test": {"name": "wilcoxon" | "mannwhitneyu", "paired": bool, "metric": NAME,
                          "statistic": float, "p_value": float}}}     # groups only with --group
 
-The group value is each member's mean template distance [mm]. Groups are paired when every
-member carries a (seed, participant) key in its metadata and both groups hold the same keys
-(Wilcoxon signed-rank on the pairs); otherwise they are independent (Mann-Whitney U).
+NAME is one of :data:`SCALARS` (one number per log; ``missing`` counts the logs without it).
+Values that are undefined are ``null``, never NaN. The group value is each member's NAME
+(``--metric``, default ``template_distance_mm``, the mean). Groups are paired when every member
+carries a (seed, participant) key in its metadata and both groups hold the same keys (Wilcoxon
+signed-rank on the pairs); otherwise they are independent (Mann-Whitney U).
 """
 
 from __future__ import annotations
 
 import glob as globmod
 import json
+import math
+import os
+from collections.abc import Callable
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from iakt_cli.dtw import dtw_align, warp_to_reference
-from iakt_cli.errors import InputFileError, UsageError
-from iakt_cli.metrics import quat_angle, resample_by_time, rmse, template_distance
+from iakt_cli.errors import InputFileError, InvalidChoiceError, UsageError
+from iakt_cli.metrics import (
+    COVER_RADIUS_M,
+    corner_metrics,
+    coverage,
+    hausdorff_mm,
+    quat_angle,
+    resample_by_time,
+    rmse,
+    template_distance_contact_mm,
+    template_distance_mm,
+)
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
 
 
@@ -54,24 +90,30 @@ def parse_template(spec: str) -> np.ndarray | None:
         C = np.array([[float(v) for v in r] for r in text_rows], dtype=np.float64)
     except ValueError:
         raise UsageError(f"--template {spec!r}: corner points must be numbers") from None
-    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3:
-        raise UsageError(f"--template {spec!r}: needs at least 3 points of x,y,z, got shape {C.shape}")
+    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
+        raise UsageError(f"--template {spec!r}: needs at least 3 finite points of x,y,z, got shape {C.shape}")
     return C
 
 
-def corners_for(demo: Demo, template: np.ndarray | None) -> np.ndarray:
+def template_of(demo: Demo, template: np.ndarray | None) -> tuple[np.ndarray | None, str]:
+    """The template ``(k, 3)`` [m] for ``demo`` and where it came from; None if none is known."""
     if template is not None:
-        return template
+        return template, "--template"
     t = demo.metadata.get("template")
     if t is None:
-        raise UsageError(f"{demo.path}: no template in its metadata; give --template FILE or 'x,y,z;...'")
-    return np.asarray(t, dtype=np.float64)
+        return None, ""
+    C = np.asarray(t, dtype=np.float64)
+    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
+        raise InputFileError(f"{demo.path}: the template in its metadata is not (k >= 3, 3) numbers")
+    return C, "metadata"
 
 
-def contact_mask(demo: Demo) -> np.ndarray:
-    if "contact" in demo.columns:
-        return demo.col("contact") > 0.5
-    return np.ones(len(demo.t), dtype=bool)
+def pen_signal(demo: Demo) -> tuple[str | None, np.ndarray | None]:
+    """Which column says the marker draws (``drawing``, else ``contact``) and its mask ``(n,)``."""
+    for name in ("drawing", "contact"):
+        if name in demo.columns:
+            return name, demo.col(name) > 0.5
+    return None, None
 
 
 def rmse_block(ref: Demo, A: np.ndarray, cols: list[str]) -> dict[str, float]:
@@ -102,6 +144,137 @@ def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
         "aligned": rmse_block(ref, W, demo.columns),
         "unaligned": rmse_block(ref, U, demo.columns),
     }
+
+
+def _finite(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def template_metrics(d: Demo, C: np.ndarray, radius_m: float, notes: list[str]) -> dict[str, Any]:
+    """Every template metric ``d`` supports against the closed template ``C (k, 3)`` [m];
+    ``radius_m`` is coverage's radius. Appends to ``notes`` what it cannot compute."""
+    P = d.positions
+    out: dict[str, Any] = {"template_distance_mm": template_distance_mm(P, C)}
+    if out["template_distance_mm"]["path_length_mm"] == 0.0:
+        notes.append("the path has zero length in the drawing plane: no arc-length mean")
+    out["hausdorff_mm"] = hausdorff_mm(P, C)
+    pen, mask = pen_signal(d)
+    if "contact" in d.columns:
+        contact = d.col("contact") > 0.5
+        if contact.any():
+            out["template_distance_contact_mm"] = template_distance_contact_mm(P, C, contact)
+        else:
+            notes.append("no samples in contact: no template_distance_contact_mm")
+    else:
+        notes.append("no contact column: no template_distance_contact_mm")
+    if mask is None:
+        notes.append(
+            "no pen-down signal (neither a drawing nor a contact column): coverage not computable, "
+            "corner cuts from the whole path"
+        )
+    else:
+        out["coverage"] = coverage(P, mask, C, radius_m)
+        if not mask.any():
+            notes.append(f"the marker never draws ({pen} is 0 throughout): coverage 0")
+    out["corners"] = corner_metrics(P, C, mask)
+    return out
+
+
+_CTX: dict[str, Any] = {}
+
+
+def _init_worker(ctx: dict[str, Any]) -> None:
+    _CTX.clear()
+    _CTX.update(ctx)
+
+
+def evaluate_log(path: Path) -> dict[str, Any]:
+    """The metrics of one log (template, reference and radius from :func:`_init_worker`)."""
+    d = read_demo(path)
+    notes: list[str] = []
+    row: dict[str, Any] = {
+        "path": str(path),
+        "samples": int(len(d.t)),
+        "duration_s": float(d.t[-1] - d.t[0]),
+        "pen_signal": pen_signal(d)[0],
+        "pair_key": None if (key := pair_key(d)) is None else list(key),
+        "notes": notes,
+    }
+    C, source = template_of(d, _CTX.get("template"))
+    if C is None:
+        notes.append("no template (none in its metadata, no --template): no template metrics")
+    else:
+        row["template"] = {"source": source, "corners_m": C.tolist()}
+        row.update(template_metrics(d, C, _CTX["radius_m"], notes))
+    ref = _CTX.get("reference")
+    if ref is not None:
+        try:
+            row["rmse"] = rmse_against(d, ref)
+        except UsageError as exc:
+            notes.append(f"no RMSE against the reference: {exc}")
+    return _finite(row)
+
+
+def _mean_of(key: str) -> Callable[[dict[str, Any]], float | None]:
+    def get(r: dict[str, Any]) -> float | None:
+        v = [c[key] for c in r.get("corners", []) if c[key] is not None]
+        return float(np.mean(v)) if v else None
+
+    return get
+
+
+def _field(block: str, key: str) -> Callable[[dict[str, Any]], float | None]:
+    return lambda r: r.get(block, {}).get(key)
+
+
+def _rmse(kind: str, key: str) -> Callable[[dict[str, Any]], float | None]:
+    return lambda r: r.get("rmse", {}).get(kind, {}).get(key)
+
+
+RMSE_PARTS = ("position_m", "fx_N", "fy_N", "fz_N", "orientation_rad")
+SCALARS: dict[str, tuple[str, Callable[[dict[str, Any]], float | None]]] = {
+    "template_distance_mm": ("distance mean [mm]", _field("template_distance_mm", "mean")),
+    "template_sd_mm": ("distance sd [mm]", _field("template_distance_mm", "sd")),
+    "template_max_mm": ("distance max [mm]", _field("template_distance_mm", "max")),
+    "coverage": ("coverage", _field("coverage", "coverage")),
+    "not_drawn_mm": ("not drawn [mm]", _field("coverage", "not_drawn_mm")),
+    "largest_gap_mm": ("largest gap [mm]", _field("coverage", "largest_gap_mm")),
+    "lifted_mean_mm": ("lifted dist [mm]", _field("coverage", "lifted_mean_mm")),
+    "drawn_fraction": ("drawn samples", _field("coverage", "drawn_fraction")),
+    "hausdorff_mm": ("Hausdorff [mm]", _field("hausdorff_mm", "hausdorff")),
+    "corner_cut_mm": ("corner cut [mm]", _mean_of("cut_mm")),
+    "turn_onset_mm": ("turn onset [mm]", _mean_of("turn_onset_mm")),
+    "template_distance_contact_mm": ("in-contact mean [mm]", _field("template_distance_contact_mm", "mean")),
+    **{
+        f"rmse_{kind}_{k}": (f"RMSE {kind} {k}", _rmse(kind, k))
+        for kind in ("aligned", "unaligned")
+        for k in RMSE_PARTS
+    },
+}
+
+TABLE_COLUMNS = {  # the scalars a terminal table shows, with short headers (JSON and CSV: all)
+    "template_distance_mm": "dist\nmean",
+    "template_max_mm": "dist\nmax",
+    "coverage": "cover",
+    "not_drawn_mm": "un-\ndrawn",
+    "lifted_mean_mm": "lift\ndist",
+    "hausdorff_mm": "Haus\ndorff",
+    "corner_cut_mm": "cor.\ncut",
+    "turn_onset_mm": "turn\nonset",
+    "template_distance_contact_mm": "cont.\nmean",
+}
+
+
+def scalars(row: dict[str, Any]) -> dict[str, float | None]:
+    """One number (or None) per :data:`SCALARS` name for a log's row."""
+    return {name: get(row) for name, (_label, get) in SCALARS.items()}
 
 
 def pair_key(demo: Demo) -> tuple[Any, Any] | None:
@@ -153,16 +326,9 @@ def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None
     return {"name": name, "paired": bool(paired), "statistic": stat, "p_value": p}
 
 
-def evaluate(
-    paths: list[Path],
-    template_spec: str = "square",
-    reference: Path | None = None,
-    group_specs: list[str] | None = None,
-    paired: bool | None = None,
-) -> dict[str, Any]:
-    template = parse_template(template_spec)
-    groups_in: dict[str, list[Path]] = {}
-    for spec in group_specs or []:
+def _resolve_groups(group_specs: list[str]) -> dict[str, list[Path]]:
+    groups: dict[str, list[Path]] = {}
+    for spec in group_specs:
         if "=" not in spec:
             raise UsageError(f"--group must be NAME=GLOB, got {spec!r}")
         name, pattern = spec.split("=", 1)
@@ -171,79 +337,115 @@ def evaluate(
             raise UsageError(
                 f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2"
             )
-        groups_in[name] = members
+        groups[name] = members
+    return groups
+
+
+def _map_logs(paths: list[Path], ctx: dict[str, Any], workers: int) -> list[dict[str, Any]]:
+    """:func:`evaluate_log` over ``paths`` on ``workers`` processes; results in input order."""
+    workers = min(workers, len(paths))
+    if workers <= 1:
+        _init_worker(ctx)
+        return [evaluate_log(p) for p in paths]
+    ex = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(ctx,))
+    try:
+        return list(ex.map(evaluate_log, paths, chunksize=max(1, len(paths) // (4 * workers))))
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _spread(v: list[float]) -> dict[str, Any]:
+    a = np.array(v, dtype=np.float64)
+    return {
+        "mean": float(a.mean()) if a.size else None,
+        "sd": float(a.std(ddof=1)) if a.size > 1 else (0.0 if a.size else None),
+        "n": int(a.size),
+    }
+
+
+def evaluate(
+    paths: list[Path],
+    template_spec: str = "square",
+    reference: Path | None = None,
+    group_specs: list[str] | None = None,
+    paired: bool | None = None,
+    metric: str = "template_distance_mm",
+    workers: int | None = None,
+    radius_mm: float = COVER_RADIUS_M * 1e3,
+) -> dict[str, Any]:
+    if metric not in SCALARS:
+        raise InvalidChoiceError("--metric", metric, list(SCALARS))
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+    if not (math.isfinite(radius_mm) and radius_mm > 0):
+        raise UsageError(f"--radius must be a positive number of mm, got {radius_mm}")
+    template = parse_template(template_spec)
+    groups_in = _resolve_groups(group_specs or [])
     all_paths = list(dict.fromkeys([*paths, *[p for ms in groups_in.values() for p in ms]]))
     if not all_paths:
         raise UsageError("no logs given")
-    ref = read_demo(reference) if reference is not None else None
-    rows: list[dict[str, Any]] = []
-    by_path: dict[str, dict[str, Any]] = {}
     for p in all_paths:
-        d = read_demo(p)
-        mask = contact_mask(d)
-        if not mask.any():
-            raise InputFileError(f"{p}: no samples in contact with the paper")
-        row: dict[str, Any] = {
-            "path": str(p),
-            "template_distance_mm": template_distance(d.positions[mask], corners_for(d, template)),
-        }
-        if ref is not None:
-            row["rmse"] = rmse_against(d, ref)
-        rows.append(row)
-        by_path[str(p)] = {"row": row, "key": pair_key(d)}
-    means = np.array([r["template_distance_mm"]["mean"] for r in rows])
-    out: dict[str, Any] = {
-        "logs": rows,
-        "summary": {
-            "template_distance_mm": {
-                "mean": float(means.mean()),
-                "sd": float(means.std(ddof=1)) if len(means) > 1 else 0.0,
-                "n": int(len(means)),
-            }
-        },
+        if not Path(p).is_file():
+            raise InputFileError(f"{p}: no such file")
+    ctx = {
+        "template": template,
+        "reference": read_demo(reference) if reference is not None else None,
+        "radius_m": radius_mm * 1e-3,
     }
+    rows = _map_logs(all_paths, ctx, workers)
+    values = [scalars(r) for r in rows]
+    if reference is None and not any("template" in r for r in rows):
+        raise UsageError(
+            f"nothing to evaluate: {rows[0]['path']} has no template in its metadata; "
+            "give --template FILE or 'x,y,z;...', or --reference"
+        )
+    summary = {}
+    for name in SCALARS:
+        have = [float(x) for v in values if (x := v[name]) is not None]
+        if have:
+            summary[name] = {**_spread(have), "missing": len(rows) - len(have)}
+    out: dict[str, Any] = {"logs": rows, "summary": summary}
     if groups_in:
-        by_group = {
-            n: [
-                {
-                    "path": str(p),
-                    "key": by_path[str(p)]["key"],
-                    "value": by_path[str(p)]["row"]["template_distance_mm"]["mean"],
-                }
-                for p in ps
-            ]
-            for n, ps in groups_in.items()
+        by_path = {r["path"]: (r, v) for r, v in zip(rows, values, strict=True)}
+        by_group: dict[str, list[dict[str, Any]]] = {}
+        for n, ps in groups_in.items():
+            by_group[n] = []
+            for p in ps:
+                r, v = by_path[str(p)]
+                if v[metric] is None:
+                    why = "; ".join(r["notes"]) or "undefined"
+                    raise UsageError(f"group {n}: {p} has no {metric} ({why})")
+                key = None if r["pair_key"] is None else tuple(r["pair_key"])
+                by_group[n].append({"path": str(p), "key": key, "value": v[metric]})
+        g: dict[str, Any] = {
+            n: {"members": [m["path"] for m in ms], **_spread([m["value"] for m in ms])}
+            for n, ms in by_group.items()
         }
-        g: dict[str, Any] = {}
-        for n, ms in by_group.items():
-            v = np.array([m["value"] for m in ms])
-            g[n] = {
-                "members": [m["path"] for m in ms],
-                "mean": float(v.mean()),
-                "sd": float(v.std(ddof=1)),
-                "n": int(len(v)),
-            }
-        g["test"] = group_test(by_group, paired)
+        g["test"] = {**group_test(by_group, paired), "metric": metric}
         out["groups"] = g
     return out
 
 
+def check_csv_out(path: Path) -> None:
+    """Refuse a ``--csv`` path that cannot be written, before any work."""
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"--csv {p}: is a directory")
+    if not p.parent.is_dir():
+        raise UsageError(f"--csv {p}: directory {p.parent} does not exist")
+
+
 def to_csv(result: dict[str, Any], path: Path) -> None:
+    """One row per log: path, every :data:`SCALARS` value (empty when missing), the notes."""
     import pandas as pd
 
-    flat = []
-    for r in result["logs"]:
-        row: dict[str, Any] = {"path": r["path"]}
-        for k, v in r["template_distance_mm"].items():
-            row[f"template_{k}_mm"] = v
-        for kind in ("aligned", "unaligned"):
-            for k, v in r.get("rmse", {}).get(kind, {}).items():
-                row[f"rmse_{kind}_{k}"] = v
-        flat.append(row)
+    flat = [{"path": r["path"], **scalars(r), "notes": "; ".join(r["notes"])} for r in result["logs"]]
     tmp = Path(str(path) + ".part")
     pd.DataFrame(flat).to_csv(tmp, index=False)
     tmp.replace(path)
 
 
 def dumps(result: dict[str, Any]) -> str:
-    return json.dumps(result, indent=2)
+    return json.dumps(result, indent=2, allow_nan=False)
