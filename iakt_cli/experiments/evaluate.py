@@ -41,7 +41,6 @@ signed-rank on the pairs); otherwise they are independent (Mann-Whitney U).
 
 from __future__ import annotations
 
-import glob as globmod
 import json
 import math
 import os
@@ -54,6 +53,7 @@ import numpy as np
 
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InputFileError, InvalidChoiceError, UsageError
+from iakt_cli.experiments.compare import group_test, pair_key, resolve_groups
 from iakt_cli.metrics import (
     COVER_RADIUS_M,
     corner_metrics,
@@ -277,70 +277,6 @@ def scalars(row: dict[str, Any]) -> dict[str, float | None]:
     return {name: get(row) for name, (_label, get) in SCALARS.items()}
 
 
-def pair_key(demo: Demo) -> tuple[Any, Any] | None:
-    """(seed, participant) of the teach run a log comes from (a replication names its run in
-    ``teach_config``); None for logs without that metadata."""
-    cfg = demo.metadata.get("teach_config", demo.metadata.get("config"))
-    seed = demo.metadata.get("seed")
-    if seed is None or not isinstance(cfg, dict) or "human" not in cfg:
-        return None
-    return (seed, cfg["human"].get("participant"))
-
-
-def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None) -> dict[str, Any]:
-    from scipy import stats
-
-    names = list(groups)
-    if len(names) != 2:
-        raise UsageError(f"comparisons need exactly two --group options, got {len(names)}")
-    a, b = (groups[n] for n in names)
-    keys_a = [m["key"] for m in a]
-    keys_b = [m["key"] for m in b]
-    have_keys = all(k is not None for k in keys_a + keys_b)
-    same = (
-        have_keys
-        and sorted(map(str, keys_a)) == sorted(map(str, keys_b))
-        and len(set(map(str, keys_a))) == len(keys_a)
-    )
-    if paired_flag is True and not (same or (not have_keys and len(a) == len(b))):
-        raise UsageError(
-            f"groups {names[0]} and {names[1]} cannot be paired: their members' "
-            "(seed, participant) do not match one to one"
-        )
-    paired = same if paired_flag is None else paired_flag
-    if paired:
-        if have_keys:
-            a = sorted(a, key=lambda m: str(m["key"]))
-            b = sorted(b, key=lambda m: str(m["key"]))
-        x = np.array([m["value"] for m in a])
-        y = np.array([m["value"] for m in b])
-        if np.all(x == y):
-            stat, p = 0.0, 1.0
-        else:
-            r = stats.wilcoxon(x, y)
-            stat, p = float(r.statistic), float(r.pvalue)
-        name = "wilcoxon"
-    else:
-        r = stats.mannwhitneyu([m["value"] for m in a], [m["value"] for m in b], alternative="two-sided")
-        stat, p, name = float(r.statistic), float(r.pvalue), "mannwhitneyu"
-    return {"name": name, "paired": bool(paired), "statistic": stat, "p_value": p}
-
-
-def _resolve_groups(group_specs: list[str]) -> dict[str, list[Path]]:
-    groups: dict[str, list[Path]] = {}
-    for spec in group_specs:
-        if "=" not in spec:
-            raise UsageError(f"--group must be NAME=GLOB, got {spec!r}")
-        name, pattern = spec.split("=", 1)
-        members = sorted(Path(p) for p in globmod.glob(pattern))
-        if len(members) < 2:
-            raise UsageError(
-                f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2"
-            )
-        groups[name] = members
-    return groups
-
-
 def _map_logs(paths: list[Path], ctx: dict[str, Any], workers: int) -> list[dict[str, Any]]:
     """:func:`evaluate_log` over ``paths`` on ``workers`` processes; results in input order."""
     workers = min(workers, len(paths))
@@ -382,7 +318,7 @@ def evaluate(
     if not (math.isfinite(radius_mm) and radius_mm > 0):
         raise UsageError(f"--radius must be a positive number of mm, got {radius_mm}")
     template = parse_template(template_spec)
-    groups_in = _resolve_groups(group_specs or [])
+    groups_in = resolve_groups(group_specs or [])
     all_paths = list(dict.fromkeys([*paths, *[p for ms in groups_in.values() for p in ms]]))
     if not all_paths:
         raise UsageError("no logs given")
