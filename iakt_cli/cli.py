@@ -316,7 +316,7 @@ def evaluate(
         names = [r["path"] for r in res["logs"]]
     if shown:
         t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
-        t.add_column("log", overflow="fold")
+        t.add_column("log", overflow="fold", min_width=min(max(map(len, names)), 16))
         for n in shown:
             t.add_column(ev.TABLE_COLUMNS[n], justify="right")
         for name, v in zip(names, values, strict=True):

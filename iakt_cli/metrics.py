@@ -225,24 +225,31 @@ def _runs(mask: NDArray[np.bool_]) -> list[tuple[int, int]]:
 
 def _onset(
     Q: NDArray[np.float64], c: NDArray[np.float64], u_in: NDArray[np.float64], turn_deg: float, step: float
-) -> float:
-    """How far [m] before the corner ``c``, along the incoming direction ``u_in``, the heading of
-    the path ``Q (m, 2)`` (taken over chords of arc length ``step``) first deviates by more than
-    ``turn_deg`` from ``u_in``; negative if after the corner, NaN if it never does."""
+) -> tuple[float, str]:
+    """How far [m] before the corner ``c``, along the incoming direction ``u_in``, the path
+    ``Q (m, 2)`` starts its turn (negative if after the corner), or NaN and why not.
+
+    The heading is taken over chords of arc length ``step``. The turn starts at the first chord
+    deviating by more than ``turn_deg`` from ``u_in`` after the last chord, before the point
+    nearest the corner, that runs along ``u_in`` (a heading still settling from the previous
+    corner is not this corner's turn)."""
     seg = np.diff(Q, axis=0)
-    keep = np.r_[True, np.linalg.norm(seg, axis=1) > 0]
-    Q = Q[keep]
+    Q = Q[np.r_[True, np.linalg.norm(seg, axis=1) > 0]]
     s = np.r_[0.0, np.cumsum(_lengths(Q))]
     if s[-1] <= 0.0:
-        return float("nan")
+        return float("nan"), "the path stands still near this corner"
     si = np.r_[np.arange(0.0, s[-1], step), s[-1]]
     R = np.column_stack([np.interp(si, s, Q[:, 0]), np.interp(si, s, Q[:, 1])])
     ch = np.diff(R, axis=0)
-    cos = (ch @ u_in) / np.maximum(np.linalg.norm(ch, axis=1), 1e-300)
-    dev = np.flatnonzero(cos < np.cos(np.radians(turn_deg)))
+    along = (ch @ u_in) / np.maximum(np.linalg.norm(ch, axis=1), 1e-300) >= np.cos(np.radians(turn_deg))
+    i_c = int(np.argmin(np.linalg.norm(R - c, axis=1)))
+    before = np.flatnonzero(along[: max(i_c, 1)])
+    if before.size == 0:
+        return float("nan"), f"the path never runs within {turn_deg:g} deg of the incoming side near this corner"
+    dev = np.flatnonzero(~along[before[-1] + 1 :])
     if dev.size == 0:
-        return float("nan")
-    return float((c - R[dev[0]]) @ u_in)
+        return float("nan"), f"the heading never deviates by more than {turn_deg:g} deg near this corner"
+    return float((c - R[before[-1] + 1 + dev[0]]) @ u_in), ""
 
 
 def corner_metrics(
@@ -263,7 +270,8 @@ def corner_metrics(
     part (``drawing (n,)``; all of it if None) of the passages. ``turn_onset_mm``: in the passage
     nearest the corner, how far before the corner [mm], measured along the side the path comes
     from, its heading first deviates by more than ``turn_deg`` from that side's direction
-    (negative: after the corner). A value that cannot be had is None with a ``note``.
+    (negative: after the corner), counted from the last stretch before the corner that runs
+    along that side. A value that cannot be had is None with a ``note``.
     Corners are all vertices of a closed template, the inner ones of an open one.
     """
     C = np.asarray(corners, dtype=np.float64)[:, :2]
@@ -295,11 +303,11 @@ def corner_metrics(
         i_min = int(np.argmin(dist[a - 1 : b + 1]))
         cand = [(c - prev) / np.linalg.norm(c - prev), (c - nxt) / np.linalg.norm(c - nxt)]
         u_in = max(cand, key=lambda u: float((V[i_min] - V[0]) @ u))
-        onset = _onset(V, c, u_in, turn_deg, heading_step_m)
+        onset, why = _onset(V, c, u_in, turn_deg, heading_step_m)
         if np.isfinite(onset):
             row["turn_onset_mm"] = onset * 1e3
         else:
-            row["note"] = f"the heading never deviates by more than {turn_deg:g} deg near this corner"
+            row["note"] = why if "note" not in row else f"{row['note']}; {why}"
     return out
 
 

@@ -283,3 +283,20 @@ def test_old_contact_metric_keeps_only_contact_samples():
     d = template_distance_contact_mm(P, SQ, contact)
     assert d["mean"] == pytest.approx(0.0, abs=1e-12) and d["n"] == int(contact.sum())
     assert d["fraction"] == pytest.approx(contact.mean())
+
+
+def test_turn_onset_counts_from_the_last_stretch_along_the_side():
+    """A 60 mm chamfer at corner 1 rejoins side 2 only 40 mm before corner 2, which is then
+    chamfered at 10 mm: corner 2's onset is 10 mm, not the 45 mm where its visit begins on the
+    slanted line; corner 1's visit begins on its chamfer, so its onset cannot be had."""
+    from iakt_cli.metrics import HEADING_STEP_M, corner_metrics
+
+    u = [(SQ[(j + 1) % 4] - SQ[j]) / 0.1 for j in range(4)]  # side j runs from corner j along u[j]
+    pts = [SQ[0] + 0.01 * u[0], SQ[1] - 0.06 * u[0], SQ[1] + 0.06 * u[1]]
+    pts += [SQ[2] - 0.01 * u[1], SQ[2] + 0.01 * u[2], SQ[3] - 0.01 * u[2], SQ[3] + 0.01 * u[3]]
+    pts += [SQ[0] - 0.02 * u[3]]
+    cm = corner_metrics(dense(pts), SQ)
+    assert cm[2]["turn_onset_mm"] == pytest.approx(10.0, abs=HEADING_STEP_M * 1e3)
+    assert cm[3]["turn_onset_mm"] == pytest.approx(10.0, abs=HEADING_STEP_M * 1e3)
+    assert cm[1]["turn_onset_mm"] is None and "never runs within 15 deg" in cm[1]["note"]
+    assert cm[1]["cut_mm"] == pytest.approx(60 / math.sqrt(2), abs=1e-9)
