@@ -298,6 +298,8 @@ def evaluate(
 ) -> None:
     """The papers' metrics: template distance, coverage, corners, RMSE after temporal alignment,
     group tests. Each log gets what it supports; its notes say what could not be computed."""
+    from rich.markup import escape
+
     from iakt_cli.experiments import evaluate as ev
 
     if csv is not None:
@@ -316,29 +318,30 @@ def evaluate(
         names = [r["path"] for r in res["logs"]]
     if shown:
         t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
-        t.add_column("log", overflow="fold", min_width=min(max(map(len, names)), 16))
+        t.add_column("log", overflow="fold")
         for n in shown:
             t.add_column(ev.TABLE_COLUMNS[n], justify="right")
         for name, v in zip(names, values, strict=True):
             cells = ("—" if v[n] is None else _fmt(v[n], 3 if n == "coverage" else 2) for n in shown)
-            t.add_row(name, *cells)
+            t.add_row(escape(name), *cells)
         out_console.print(t)
         for n in ("template_distance_mm", "coverage"):
             s = res["summary"].get(n)
             if s is not None and s["n"] > 1:
                 out_console.print(
                     f"{ev.SCALARS[n][0]} over {s['n']} log(s): {s['mean']:.3g} ± {s['sd']:.3g}"
-                    + (f" ({s['missing']} without)" if s["missing"] else "")
+                    + (f" ({s['missing']} without)" if s["missing"] else ""),
+                    markup=False,
                 )
     if reference is not None:
-        r = Table(title=f"RMSE against {reference}")
+        r = Table(title=f"RMSE against {escape(str(reference))}")
         for c in ("log", "metric", "aligned (DTW)", "unaligned"):
             r.add_column(c, justify="right")
-        for row in res["logs"]:
+        for name, row in zip(names, res["logs"], strict=True):
             rm = row.get("rmse")
             for k, v in (rm["aligned"] if rm else {}).items():
                 u = rm["unaligned"].get(k)
-                r.add_row(row["path"], k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
+                r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
     for row in res["logs"]:
         for note in row["notes"]:
@@ -349,7 +352,9 @@ def evaluate(
         label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():
             if n != "test":
-                out_console.print(f"group {n}: {label} {v['mean']:.3g} ± {v['sd']:.3g} (n = {v['n']})")
+                out_console.print(
+                    f"group {n}: {label} {v['mean']:.3g} ± {v['sd']:.3g} (n = {v['n']})", markup=False
+                )
         out_console.print(
             f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}) on {tt['metric']}: "
             f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}"

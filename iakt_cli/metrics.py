@@ -245,7 +245,7 @@ def _onset(
     i_c = int(np.argmin(np.linalg.norm(R - c, axis=1)))
     before = np.flatnonzero(along[: max(i_c, 1)])
     if before.size == 0:
-        return float("nan"), f"the path never runs within {turn_deg:g} deg of the incoming side near this corner"
+        return float("nan"), f"the path never runs within {turn_deg:g} deg of the incoming side here"
     dev = np.flatnonzero(~along[before[-1] + 1 :])
     if dev.size == 0:
         return float("nan"), f"the heading never deviates by more than {turn_deg:g} deg near this corner"
