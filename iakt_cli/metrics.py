@@ -35,7 +35,7 @@ def project_to_polyline(
     A, B = V[:-1], V[1:]
     AB = B - A
     L = np.sqrt(np.einsum("ij,ij->i", AB, AB))
-    s = np.clip(np.einsum("nij,ij->ni", P[:, None, :] - A[None], AB) / np.maximum(L, 1e-300) ** 2, 0.0, 1.0)
+    s = np.clip(np.einsum("nij,ij->ni", P[:, None, :] - A[None], AB) / np.maximum(L * L, 1e-300), 0.0, 1.0)
     Q = A[None] + s[..., None] * AB[None]
     D = np.linalg.norm(P[:, None, :] - Q, axis=2)
     j = np.argmin(D, axis=1)

@@ -104,6 +104,9 @@ def test_evaluate_cli_json_groups_and_errors(cli, tmp_path):
         (["--group", f"A={tmp_path}/a0.csv", "--group", f"B={tmp_path}/b*.csv"], "at least 2"),
         ([str(tmp_path / "a0.csv")], "no template"),
         ([str(tmp_path / "a0.csv"), "--template", "1,2"], "--template"),
+        ([str(tmp_path / "a0.csv"), "--template", "0,0,0;0,0,1;1,0,0"], "neighbours apart"),
+        ([str(tmp_path / "a0.csv"), "--template", tmpl, "--workers", "0"], "--workers"),
+        ([str(tmp_path / "a0.csv"), "--template", tmpl, "--radius", "nan"], "--radius"),
         ([str(tmp_path / "missing.mcap"), "--template", tmpl], "no such file"),
         (["--group", "nonsense"], "NAME=GLOB"),
     ]:

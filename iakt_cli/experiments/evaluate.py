@@ -90,9 +90,19 @@ def parse_template(spec: str) -> np.ndarray | None:
         C = np.array([[float(v) for v in r] for r in text_rows], dtype=np.float64)
     except ValueError:
         raise UsageError(f"--template {spec!r}: corner points must be numbers") from None
-    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
-        raise UsageError(f"--template {spec!r}: needs at least 3 finite points of x,y,z, got shape {C.shape}")
+    if not _template_ok(C):
+        raise UsageError(
+            f"--template {spec!r}: needs at least 3 finite points of x,y,z, neighbours apart in x-y, "
+            f"got shape {C.shape}"
+        )
     return C
+
+
+def _template_ok(C: np.ndarray) -> bool:
+    """``(k >= 3, 3)`` finite corners, neighbours (and last to first) apart in the drawing plane."""
+    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
+        return False
+    return bool(np.all(np.linalg.norm(C[:, :2] - np.roll(C[:, :2], 1, axis=0), axis=1) > 0))
 
 
 def template_of(demo: Demo, template: np.ndarray | None) -> tuple[np.ndarray | None, str]:
@@ -102,9 +112,12 @@ def template_of(demo: Demo, template: np.ndarray | None) -> tuple[np.ndarray | N
     t = demo.metadata.get("template")
     if t is None:
         return None, ""
-    C = np.asarray(t, dtype=np.float64)
-    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
-        raise InputFileError(f"{demo.path}: the template in its metadata is not (k >= 3, 3) numbers")
+    try:
+        C = np.asarray(t, dtype=np.float64)
+    except (TypeError, ValueError):
+        C = np.zeros((0, 0))
+    if not _template_ok(C):
+        raise InputFileError(f"{demo.path}: the template in its metadata is not (k >= 3, 3) distinct corners")
     return C, "metadata"
 
 
