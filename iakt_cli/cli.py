@@ -345,7 +345,7 @@ def evaluate(
         out_console.print(r)
     for row in res["logs"]:
         for note in row["notes"]:
-            out_console.print(f"note: {row['path']}: {note}", markup=False, highlight=False)
+            out_console.print(f"note: {row['path']}: {note}", markup=False, highlight=False, soft_wrap=True)
     if "groups" in res:
         g = res["groups"]
         tt = g["test"]
