@@ -305,7 +305,9 @@ def evaluate(
     if csv is not None:
         ev.check_csv_out(csv)
     with _reading(strict):
-        res = ev.evaluate(list(logs or []), template, reference, group, paired, metric, workers, radius)
+        res = ev.evaluate(
+            list(logs or []), template, reference, group, paired, metric, workers, radius, strict
+        )
     if csv is not None:
         ev.to_csv(res, csv)
     if as_json:

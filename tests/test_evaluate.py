@@ -237,3 +237,31 @@ def test_evaluate_cli_shows_only_what_applies(cli, tmp_path):
     assert row["coverage"] == pytest.approx(0.95, abs=1e-9) and row["not_drawn_mm"] == pytest.approx(20.0)
     code, _, err = cli("evaluate", str(log), "--template", SQ_SPEC, "--csv", str(tmp_path))
     assert code == 2 and "is a directory" in err and len(err.strip().splitlines()) == 1
+
+
+def test_mcap_log_drawing_from_task_state_and_its_task_interval(tmp_path):
+    """A log of the square whose /task/state lifts the marker on side 4 while /controller/state
+    says contact throughout, and which goes on 30 mm off the template after its task interval:
+    coverage 0.75 from drawing, distance 0 on the interval, the samples outside it reported."""
+    from iakt_cli.logs import McapLog
+
+    s = np.linspace(0.0, 400.0, 4001)
+    side = np.minimum((s // 100).astype(int), 3)
+    P = SQ[side] + ((s - 100 * side)[:, None] / 100) * (SQ[(side + 1) % 4] - SQ[side])
+    after = SQ[0] + np.linspace(0.0, 0.03, 200)[:, None] * np.array([1.0, 0.0, 0.0])
+    P = np.vstack([P, after[1:]])
+    dt = 1_000_000  # 1 ms
+    z6 = np.zeros(6)
+    path = tmp_path / "sq.mcap"
+    with McapLog(path, {"template": SQ.tolist()}, extra_topics=("/task/state",)) as log:
+        for i, p in enumerate(P):
+            log.pose("/tcp/pose", i * dt, p, np.array([1.0, 0, 0, 0]))
+            log.controller(i * dt, "gravity", z6, z6, z6, True)
+            log.task_state(i * dt, bool(i < 4001 and s[i] <= 300 + 1e-9), 2.0, 0.0)
+        log.interval(0, 4000 * dt)
+    (r,) = evaluate([path], workers=1)["logs"]
+    assert r["pen_signal"] == "drawing" and r["coverage"]["coverage"] == pytest.approx(0.75, abs=1e-9)
+    assert r["samples"] == len(P) and r["samples_used"] == 4001
+    assert r["interval_s"] == pytest.approx([0.0, 4.0])
+    assert r["template_distance_mm"]["mean"] == pytest.approx(0.0, abs=1e-9)
+    assert r["hausdorff_mm"]["path_to_template"] == pytest.approx(0.0, abs=1e-9)

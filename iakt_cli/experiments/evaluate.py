@@ -4,11 +4,14 @@ Each log gets what it supports: the template metrics when a template is known (t
 metadata, or ``--template``), coverage when it also has a pen-down signal (the ``drawing`` column
 from ``/task/state``, else ``contact``), the RMSE against ``--reference`` for any log. What cannot
 be computed is named in the log's ``notes``; it never stops the batch. Distances are planar
-(x-y, the drawing plane); see :mod:`iakt_cli.metrics` for the definitions.
+(x-y, the drawing plane); see :mod:`iakt_cli.metrics` for the definitions. A log that marks its
+task interval (``iakt.interval``) is evaluated on that interval (the reference too).
 
 JSON output (``--json``); a key is absent when its metric does not apply (the notes say why)::
 
-    {"logs": [{"path": str, "samples": int, "duration_s": float,
+    {"logs": [{"path": str, "samples": int,                   # in the log
+               "samples_used": int, "interval_s": [start, end] | null,  # the task interval
+               "duration_s": float,                          # of the samples used
                "pen_signal": "drawing" | "contact" | null,
                "pair_key": [seed, participant] | null,      # the teach run it comes from
                "notes": [str, ...],
@@ -51,154 +54,19 @@ from typing import Any
 
 import numpy as np
 
-from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InputFileError, InvalidChoiceError, UsageError
 from iakt_cli.experiments.compare import group_test, pair_key, resolve_groups
-from iakt_cli.metrics import (
-    COVER_RADIUS_M,
-    corner_metrics,
-    coverage,
-    hausdorff_mm,
-    quat_angle,
-    resample_by_time,
-    rmse,
-    template_distance_contact_mm,
-    template_distance_mm,
+from iakt_cli.experiments.log_metrics import (
+    finite_or_none,
+    parse_template,
+    pen_signal,
+    rmse_against,
+    task_interval,
+    template_metrics,
+    template_of,
 )
-from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
-
-
-def parse_template(spec: str) -> np.ndarray | None:
-    """``square`` -> None (read each log's metadata); a file of ``x,y,z`` rows; or
-    ``"x,y,z;x,y,z;..."``. Returns ``(k, 3)`` [m]."""
-    if spec == "square":
-        return None
-    p = Path(spec)
-    if p.exists():
-        rows = []
-        for line in p.read_text().splitlines():
-            line = line.strip()
-            if not line or line.startswith("#") or line[0].isalpha():
-                continue
-            rows.append(line.replace(";", ",").split(","))
-        text_rows = rows
-    elif ";" in spec or spec.count(",") >= 2:
-        text_rows = [r.split(",") for r in spec.split(";") if r.strip()]
-    else:
-        raise UsageError(f"--template must be 'square', a file, or 'x,y,z;x,y,z;...', got {spec!r}")
-    try:
-        C = np.array([[float(v) for v in r] for r in text_rows], dtype=np.float64)
-    except ValueError:
-        raise UsageError(f"--template {spec!r}: corner points must be numbers") from None
-    if not _template_ok(C):
-        raise UsageError(
-            f"--template {spec!r}: needs at least 3 finite points of x,y,z, neighbours apart in x-y, "
-            f"got shape {C.shape}"
-        )
-    return C
-
-
-def _template_ok(C: np.ndarray) -> bool:
-    """``(k >= 3, 3)`` finite corners, neighbours (and last to first) apart in the drawing plane."""
-    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
-        return False
-    return bool(np.all(np.linalg.norm(C[:, :2] - np.roll(C[:, :2], 1, axis=0), axis=1) > 0))
-
-
-def template_of(demo: Demo, template: np.ndarray | None) -> tuple[np.ndarray | None, str]:
-    """The template ``(k, 3)`` [m] for ``demo`` and where it came from; None if none is known."""
-    if template is not None:
-        return template, "--template"
-    t = demo.metadata.get("template")
-    if t is None:
-        return None, ""
-    try:
-        C = np.asarray(t, dtype=np.float64)
-    except (TypeError, ValueError):
-        C = np.zeros((0, 0))
-    if not _template_ok(C):
-        raise InputFileError(f"{demo.path}: the template in its metadata is not (k >= 3, 3) distinct corners")
-    return C, "metadata"
-
-
-def pen_signal(demo: Demo) -> tuple[str | None, np.ndarray | None]:
-    """Which column says the marker draws (``drawing``, else ``contact``) and its mask ``(n,)``."""
-    for name in ("drawing", "contact"):
-        if name in demo.columns:
-            return name, demo.col(name) > 0.5
-    return None, None
-
-
-def rmse_block(ref: Demo, A: np.ndarray, cols: list[str]) -> dict[str, float]:
-    """Position, force components and orientation errors of ``A`` (columns ``cols``, already on
-    the reference's time base) against ``ref``."""
-    out: dict[str, float] = {}
-    idx = {c: i for i, c in enumerate(cols)}
-    out["position_m"] = rmse(ref.positions, A[:, [idx[c] for c in "xyz"]])
-    for c in FORCE_COLS:
-        if c in idx and c in ref.columns:
-            out[f"{c}_N"] = float(np.sqrt(np.mean((ref.col(c) - A[:, idx[c]]) ** 2)))
-    if all(c in idx for c in QUAT_COLS) and ref.cols(QUAT_COLS) is not None:
-        Qr = ref.cols(QUAT_COLS)
-        assert Qr is not None
-        Qa = A[:, [idx[c] for c in QUAT_COLS]]
-        out["orientation_rad"] = float(np.sqrt(np.mean(quat_angle(Qr, Qa) ** 2)))
-    return out
-
-
-def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
-    """RMSE after DTW temporal alignment onto the reference, and without (time-resampled)."""
-    res = dtw_align(ref.positions, demo.positions, names=(ref.path, demo.path))
-    qs = demo.quat_slice()
-    W = warp_to_reference(res.path, demo.values, len(ref.t), qs)
-    U = resample_by_time(demo.t - demo.t[0], demo.values, ref.t - ref.t[0])
-    return {
-        "reference": ref.path,
-        "aligned": rmse_block(ref, W, demo.columns),
-        "unaligned": rmse_block(ref, U, demo.columns),
-    }
-
-
-def _finite(obj: Any) -> Any:
-    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_finite(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def template_metrics(d: Demo, C: np.ndarray, radius_m: float, notes: list[str]) -> dict[str, Any]:
-    """Every template metric ``d`` supports against the closed template ``C (k, 3)`` [m];
-    ``radius_m`` is coverage's radius. Appends to ``notes`` what it cannot compute."""
-    P = d.positions
-    out: dict[str, Any] = {"template_distance_mm": template_distance_mm(P, C)}
-    if out["template_distance_mm"]["path_length_mm"] == 0.0:
-        notes.append("the path has zero length in the drawing plane: no arc-length mean")
-    out["hausdorff_mm"] = hausdorff_mm(P, C)
-    pen, mask = pen_signal(d)
-    if "contact" in d.columns:
-        contact = d.col("contact") > 0.5
-        if contact.any():
-            out["template_distance_contact_mm"] = template_distance_contact_mm(P, C, contact)
-        else:
-            notes.append("no samples in contact: no template_distance_contact_mm")
-    else:
-        notes.append("no contact column: no template_distance_contact_mm")
-    if mask is None:
-        notes.append(
-            "no pen-down signal (neither a drawing nor a contact column): coverage not computable, "
-            "corner cuts from the whole path"
-        )
-    else:
-        out["coverage"] = coverage(P, mask, C, radius_m)
-        if not mask.any():
-            notes.append(f"the marker never draws ({pen} is 0 throughout): coverage 0")
-    out["corners"] = corner_metrics(P, C, mask)
-    return out
-
+from iakt_cli.metrics import COVER_RADIUS_M
+from iakt_cli.recordings import read_demo
 
 _CTX: dict[str, Any] = {}
 
@@ -209,12 +77,18 @@ def _init_worker(ctx: dict[str, Any]) -> None:
 
 
 def evaluate_log(path: Path) -> dict[str, Any]:
-    """The metrics of one log (template, reference and radius from :func:`_init_worker`)."""
-    d = read_demo(path)
+    """The metrics of one log (template, reference, radius and read policy from
+    :func:`_init_worker`); what it cannot compute goes into the row's ``notes``."""
     notes: list[str] = []
+    whole = read_demo(path, _CTX.get("strict"), notes.append)
+    d, interval = task_interval(whole)
+    if interval is None and "interval" in whole.metadata:
+        notes.append("its task interval holds fewer than 2 samples: the whole log is used")
     row: dict[str, Any] = {
         "path": str(path),
-        "samples": int(len(d.t)),
+        "samples": int(len(whole.t)),
+        "samples_used": int(len(d.t)),
+        "interval_s": interval,
         "duration_s": float(d.t[-1] - d.t[0]),
         "pen_signal": pen_signal(d)[0],
         "pair_key": None if (key := pair_key(d)) is None else list(key),
@@ -232,7 +106,7 @@ def evaluate_log(path: Path) -> dict[str, Any]:
             row["rmse"] = rmse_against(d, ref)
         except UsageError as exc:
             notes.append(f"no RMSE against the reference: {exc}")
-    return _finite(row)
+    return finite_or_none(row)
 
 
 def _mean_of(key: str) -> Callable[[dict[str, Any]], float | None]:
@@ -321,7 +195,10 @@ def evaluate(
     metric: str = "template_distance_mm",
     workers: int | None = None,
     radius_mm: float = COVER_RADIUS_M * 1e3,
+    strict: bool | None = None,
 ) -> dict[str, Any]:
+    """Evaluate ``paths`` and the groups' members (see the module docstring for the result).
+    ``strict``: refuse truncated MCAP logs (None: the enclosing read policy)."""
     if metric not in SCALARS:
         raise InvalidChoiceError("--metric", metric, list(SCALARS))
     if workers is None:
@@ -340,8 +217,9 @@ def evaluate(
             raise InputFileError(f"{p}: no such file")
     ctx = {
         "template": template,
-        "reference": read_demo(reference) if reference is not None else None,
+        "reference": task_interval(read_demo(reference, strict))[0] if reference is not None else None,
         "radius_m": radius_mm * 1e-3,
+        "strict": strict,
     }
     rows = _map_logs(all_paths, ctx, workers)
     values = [scalars(r) for r in rows]

@@ -1,0 +1,171 @@
+"""What one log supports, as plain functions of a :class:`Demo`: its template, its pen-down
+signal, its task interval, the template metrics against it, and the RMSE against a reference.
+Used by :mod:`iakt_cli.experiments.evaluate`."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iakt_cli.dtw import dtw_align, warp_to_reference
+from iakt_cli.errors import InputFileError, UsageError
+from iakt_cli.metrics import (
+    corner_metrics,
+    coverage,
+    hausdorff_mm,
+    quat_angle,
+    resample_by_time,
+    rmse,
+    template_distance_contact_mm,
+    template_distance_mm,
+)
+from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo
+
+
+def parse_template(spec: str) -> np.ndarray | None:
+    """``square`` -> None (read each log's metadata); a file of ``x,y,z`` rows; or
+    ``"x,y,z;x,y,z;..."``. Returns ``(k, 3)`` [m]."""
+    if spec == "square":
+        return None
+    p = Path(spec)
+    if p.exists():
+        rows = []
+        for line in p.read_text().splitlines():
+            line = line.strip()
+            if not line or line.startswith("#") or line[0].isalpha():
+                continue
+            rows.append(line.replace(";", ",").split(","))
+        text_rows = rows
+    elif ";" in spec or spec.count(",") >= 2:
+        text_rows = [r.split(",") for r in spec.split(";") if r.strip()]
+    else:
+        raise UsageError(f"--template must be 'square', a file, or 'x,y,z;x,y,z;...', got {spec!r}")
+    try:
+        C = np.array([[float(v) for v in r] for r in text_rows], dtype=np.float64)
+    except ValueError:
+        raise UsageError(f"--template {spec!r}: corner points must be numbers") from None
+    if not _template_ok(C):
+        raise UsageError(
+            f"--template {spec!r}: needs at least 3 finite points of x,y,z, neighbours apart in x-y, "
+            f"got shape {C.shape}"
+        )
+    return C
+
+
+def _template_ok(C: np.ndarray) -> bool:
+    """``(k >= 3, 3)`` finite corners, neighbours (and last to first) apart in the drawing plane."""
+    if C.ndim != 2 or C.shape[1] != 3 or len(C) < 3 or not np.all(np.isfinite(C)):
+        return False
+    return bool(np.all(np.linalg.norm(C[:, :2] - np.roll(C[:, :2], 1, axis=0), axis=1) > 0))
+
+
+def template_of(demo: Demo, template: np.ndarray | None) -> tuple[np.ndarray | None, str]:
+    """The template ``(k, 3)`` [m] for ``demo`` and where it came from; None if none is known."""
+    if template is not None:
+        return template, "--template"
+    t = demo.metadata.get("template")
+    if t is None:
+        return None, ""
+    try:
+        C = np.asarray(t, dtype=np.float64)
+    except (TypeError, ValueError):
+        C = np.zeros((0, 0))
+    if not _template_ok(C):
+        raise InputFileError(f"{demo.path}: the template in its metadata is not (k >= 3, 3) distinct corners")
+    return C, "metadata"
+
+
+def pen_signal(demo: Demo) -> tuple[str | None, np.ndarray | None]:
+    """Which column says the marker draws (``drawing``, else ``contact``) and its mask ``(n,)``."""
+    for name in ("drawing", "contact"):
+        if name in demo.columns:
+            return name, demo.col(name) > 0.5
+    return None, None
+
+
+def rmse_block(ref: Demo, A: np.ndarray, cols: list[str]) -> dict[str, float]:
+    """Position, force components and orientation errors of ``A`` (columns ``cols``, already on
+    the reference's time base) against ``ref``."""
+    out: dict[str, float] = {}
+    idx = {c: i for i, c in enumerate(cols)}
+    out["position_m"] = rmse(ref.positions, A[:, [idx[c] for c in "xyz"]])
+    for c in FORCE_COLS:
+        if c in idx and c in ref.columns:
+            out[f"{c}_N"] = float(np.sqrt(np.mean((ref.col(c) - A[:, idx[c]]) ** 2)))
+    if all(c in idx for c in QUAT_COLS) and ref.cols(QUAT_COLS) is not None:
+        Qr = ref.cols(QUAT_COLS)
+        assert Qr is not None
+        Qa = A[:, [idx[c] for c in QUAT_COLS]]
+        out["orientation_rad"] = float(np.sqrt(np.mean(quat_angle(Qr, Qa) ** 2)))
+    return out
+
+
+def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
+    """RMSE after DTW temporal alignment onto the reference, and without (time-resampled)."""
+    res = dtw_align(ref.positions, demo.positions, names=(ref.path, demo.path))
+    qs = demo.quat_slice()
+    W = warp_to_reference(res.path, demo.values, len(ref.t), qs)
+    U = resample_by_time(demo.t - demo.t[0], demo.values, ref.t - ref.t[0])
+    return {
+        "reference": ref.path,
+        "aligned": rmse_block(ref, W, demo.columns),
+        "unaligned": rmse_block(ref, U, demo.columns),
+    }
+
+
+def finite_or_none(obj: Any) -> Any:
+    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
+    if isinstance(obj, dict):
+        return {k: finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [finite_or_none(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def template_metrics(d: Demo, C: np.ndarray, radius_m: float, notes: list[str]) -> dict[str, Any]:
+    """Every template metric ``d`` supports against the closed template ``C (k, 3)`` [m];
+    ``radius_m`` is coverage's radius. Appends to ``notes`` what it cannot compute."""
+    P = d.positions
+    out: dict[str, Any] = {"template_distance_mm": template_distance_mm(P, C)}
+    if out["template_distance_mm"]["path_length_mm"] == 0.0:
+        notes.append("the path has zero length in the drawing plane: no arc-length mean")
+    out["hausdorff_mm"] = hausdorff_mm(P, C)
+    pen, mask = pen_signal(d)
+    if "contact" in d.columns:
+        contact = d.col("contact") > 0.5
+        if contact.any():
+            out["template_distance_contact_mm"] = template_distance_contact_mm(P, C, contact)
+        else:
+            notes.append("no samples in contact: no template_distance_contact_mm")
+    else:
+        notes.append("no contact column: no template_distance_contact_mm")
+    if mask is None:
+        notes.append(
+            "no pen-down signal (neither a drawing nor a contact column): coverage not computable, "
+            "corner cuts from the whole path"
+        )
+    else:
+        out["coverage"] = coverage(P, mask, C, radius_m)
+        if not mask.any():
+            notes.append(f"the marker never draws ({pen} is 0 throughout): coverage 0")
+    out["corners"] = corner_metrics(P, C, mask)
+    return out
+
+
+def task_interval(d: Demo) -> tuple[Demo, list[float] | None]:
+    """``d`` cut to the task interval its log marks (``metadata["interval"]``, [s] on ``d.t``),
+    and that interval; ``d`` itself and None when it marks none or one holding < 2 samples."""
+    iv = d.metadata.get("interval")
+    if iv is None:
+        return d, None
+    a, b = float(iv[0]), float(iv[1])
+    keep = (d.t >= a - 1e-9) & (d.t <= b + 1e-9)
+    if keep.sum() < 2:
+        return d, None
+    return replace(d, t=d.t[keep], values=d.values[keep]), [a, b]
