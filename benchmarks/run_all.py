@@ -9,6 +9,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import bench_dmp  # noqa: E402
 import bench_dtw  # noqa: E402
+import bench_evaluate  # noqa: E402
 import bench_logging  # noqa: E402
 import bench_teach  # noqa: E402
 
@@ -18,6 +19,7 @@ if __name__ == "__main__":
         ("logging", bench_logging),
         ("dtw", bench_dtw),
         ("dmp", bench_dmp),
+        ("evaluate", bench_evaluate),
     ):
         print(f"== {name} ==")
         mod.main()
