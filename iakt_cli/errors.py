@@ -43,3 +43,8 @@ class ModelFileError(UsageError):
 
 class SimulationFault(IaktError):
     """The simulation became invalid (NaN, unstable contact). Names demo and time."""
+
+
+class RunFailed(IaktError):
+    """A run that ended without doing its task (time cap, phase short of its end, contact lost).
+    Its log is closed as incomplete with the reason. Exit code 1."""

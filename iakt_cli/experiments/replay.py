@@ -5,13 +5,19 @@ The DMP is integrated online, one step per control tick, inside the simulation l
 - Position: ``x_des`` from the DMP's x, y, z; orientation from its quaternion (renormalized)
   when the model holds one, else the start orientation; ``--fixed-orientation`` keeps the start
   orientation with the rotational stiffness raised to the highest value paper B names.
-- Hybrid z (paper B, II-C): when the model's ``f_z`` asks for more than ``FORCE_THRESHOLD``
-  the z stiffness is 0 and the controller commands ``f_des = (0, 0, -f_z)`` (``f_z`` is the
-  environment's force on the tool as the F/T sensor logged it; the robot pushes the opposite
-  way to reproduce it); otherwise z is position-controlled with ``f_des = 0``.
-- Coupling (paper B, II-D): the tracking error ``e = |x_des - x|`` slows the phase,
-  ``C_c = alpha_x x clip((e - E_SLOW) / (E_STOP - E_SLOW), 0, 1)``: from ``E_SLOW`` on it slows,
-  at ``E_STOP`` it stops, and it resumes as the disturbance fades.
+- Hybrid z (paper B, II-C): when the model's ``f_z`` presses the tool onto the surface with
+  more than ``FORCE_THRESHOLD`` the z stiffness is 0 and the controller commands
+  ``f_des = (0, 0, -f_z)`` (``f_z`` is the environment's force on the tool as the F/T sensor
+  logged it, positive when the surface pushes back; the robot pushes the opposite way to reproduce
+  it); it returns to position control below ``FORCE_RELEASE`` (hysteresis). A negative ``f_z``
+  (a pull) is never force-controlled: with zero z stiffness it would lift the tool off.
+- Coupling (paper B, II-D): the tracking error beyond the lag the controller predicts for the
+  commanded motion slows and stops the phase (:mod:`iakt_cli.coupling`).
+- The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
+  ``complete: false`` with the reason, :class:`RunFailed`) if the phase did not reach its end by
+  the time cap (3 tau + settle), or if the tool, once on the surface, leaves it for longer than
+  ``CONTACT_LOST_MAX``: the replay has left its task (a model learned in free space never
+  touches it and is not held to this).
 """
 
 from __future__ import annotations
@@ -24,10 +30,19 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.controller import ControllerConfig
+from iakt_cli.controller import ControllerConfig, damping
+from iakt_cli.coupling import (
+    commanded_lag,
+    coupling_term,
+    decay_time,
+    joint_friction_at_tcp,
+    F_TIP,
+    lag_envelope,
+    unexplained_force,
+)
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
-from iakt_cli.errors import UsageError
+from iakt_cli.errors import RunFailed, UsageError
 from iakt_cli.experiments.workcell import (
     LogHook,
     Recorder,
@@ -44,13 +59,24 @@ from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.registry import make_task
 
 FORCE_THRESHOLD = 1.0  # [N] the LWR4+ exerts forces to about 1-3 N (paper B): below is "no force"
-E_SLOW, E_STOP = 0.005, 0.010  # [m] coupling thresholds (est.)
+# [N] back to position control below half the threshold (est.): 8 x the F/T noise SD (0.06 N),
+# so neither the noise nor the DMP's ripple around 1 N toggles the z mode every tick
+FORCE_RELEASE = 0.5
+# [s] the tool off the surface this long after touching it: the replay has left its task (est.:
+# 2/3 of the 1.5 s the expert takes for a 10 cm side, so most of a side is left undrawn; far above
+# the 0.05-0.15 s a 1-3 N push needs to bring a 2-7 kg tool back through the 1.5 mm contact
+# hysteresis, h = F t^2 / 2 m)
+CONTACT_LOST_MAX = 1.0
 ROT_STIFFNESS = (400.0, 400.0, 300.0)  # [Nm/rad] paper B: orthogonal, transversal, longitudinal
 ROT_STIFFNESS_FIXED = 400.0  # [Nm/rad] the highest rotational stiffness paper B names
 
 
 class DMPHook(Hook):
-    """Steps the DMP each tick and sets the controller's desired pose, stiffness and force."""
+    """Steps the DMP each tick and sets the controller's desired pose, stiffness and force.
+
+    Keeps what the termination needs: ``f_u`` [N] (the perturbation force the coupling sees),
+    ``lost_for`` [s] (how long the tool has been off the surface since it last touched it).
+    """
 
     def __init__(
         self,
@@ -71,23 +97,62 @@ class DMPHook(Hook):
         rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
         lin = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (3,))
         self.k = np.concatenate([lin, rot])
+        self.k_now = self.k.copy()  # stiffness commanded on the last tick (z is 0 under force)
         self.coupling = coupling
         self.C_c = 0.0
         self.y = dmp.y0.copy()
         self.qrun = QuatRunner(quat, dt) if quat is not None and not fixed else None
+        # commanded motion [m/s], [m/s^2], the lag bound [m] and the perturbation force [N]
+        self.v_des = dmp.yd0[self.ip].copy() if dmp.yd0.size else np.zeros(3)
+        self.a_des = np.zeros(3)
+        self.lag = 0.0
+        self.f_u = 0.0
+        self.force_on = False
+        self.touched = False  # the tool has been on the surface (the task has begun)
+        self.lost_for = 0.0
+
+    def _perturbation(self, sim: Simulation) -> float:
+        """The perturbation force [N] behind the current tracking error (iakt_cli.coupling)."""
+        ctrl = self.robot.ctrl
+        if sim.tick == 0:
+            return 0.0
+        k = self.k_now
+        ls = ctrl.lam_sqrt
+        D = damping(k, ls, ctrl.cfg.d_c)[:3, :3]
+        Lam = (ls @ ls)[:3, :3]
+        kt = k[:3]
+        m = sim.model
+        tau_f = m.dof_frictionloss + m.dof_damping * np.abs(sim.data.qvel)
+        f_res = joint_friction_at_tcp(ctrl.J, tau_f) + F_TIP
+        lag = commanded_lag(self.v_des, self.a_des, D, Lam, kt, f_res)
+        pos = kt[kt > 0]
+        if pos.size:
+            t_dec = decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), ctrl.cfg.d_c)
+            self.lag = lag_envelope(self.lag, lag, self.dt, t_dec)
+        e = ctrl.x_des - sim.data.site_xpos[ctrl.site]
+        return unexplained_force(e, self.lag, kt)
 
     def before_step(self, sim: Simulation) -> None:
         ctrl = self.robot.ctrl
-        x = sim.data.site_xpos[ctrl.site]
-        e = float(np.linalg.norm(ctrl.x_des - x)) if sim.tick > 0 else 0.0
         p = self.dmp.params
+        contact = bool(ctrl.state.contact)
+        self.touched |= contact
+        self.lost_for = 0.0 if contact or not self.touched else self.lost_for + self.dt
+        self.f_u = self._perturbation(sim)
         if self.coupling:
-            self.C_c = p.alpha_x * self.runner.x * float(np.clip((e - E_SLOW) / (E_STOP - E_SLOW), 0, 1))
+            self.C_c = coupling_term(self.f_u, self.runner.x, p.alpha_x)
+        s = float(np.clip(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0, 1.0))
+        vn_prev = self.runner.z[self.ip] / self.runner.tau  # nominal velocity (DMP clock) [m/s]
         self.y = self.runner.step(self.C_c)
+        vn = self.runner.z[self.ip] / self.runner.tau
+        # the commanded motion on the wall clock: v = s v_n, a = s^2 dv_n/dt_dmp = s dv_n / dt.
+        # The change of s itself (the coupling's own braking) is left out: a set-point that slows
+        # shortens the lag, and the held envelope already covers the tool running on.
+        self.v_des = s * vn
+        self.a_des = s * (vn - vn_prev) / self.dt
         ctrl.x_des = self.y[self.ip].copy()
         q = None
         if self.qrun is not None:
-            s = float(np.clip(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0, 1.0))
             q = self.qrun.step(s)
         elif self.iq is not None:
             q = self.y[self.iq] / np.linalg.norm(self.y[self.iq])
@@ -97,11 +162,27 @@ class DMPHook(Hook):
             ctrl.R_des = R.reshape(3, 3)
         k = self.k.copy()
         f = np.zeros(6)
-        if self.ifz is not None and abs(self.y[self.ifz]) > FORCE_THRESHOLD:
+        if self.ifz is not None:
+            self.force_on = presses(float(self.y[self.ifz]), self.force_on)
+        if self.force_on:
             k[2] = 0.0
             f[2] = -self.y[self.ifz]
         ctrl.k_override = k
         ctrl.f_des = f
+        self.k_now = k
+
+
+def presses(f_z: float, on: bool) -> bool:
+    """Hybrid z switch with hysteresis: is z force-controlled for the learned ``f_z`` [N]?
+
+    ``f_z`` is the environment's force on the tool along world z (F/T convention): positive when
+    the surface below pushes back, i.e. when the tool presses onto it. Only such a force can be
+    reproduced by pushing (``f_des = -f_z``, down); a negative ``f_z`` (a pull off the surface, as
+    a demonstrator's hand lifting the tool leaves in the recording) would lift the tool with zero
+    z stiffness, so it is never force-controlled. On from ``FORCE_THRESHOLD``, off below
+    ``FORCE_RELEASE``.
+    """
+    return f_z > FORCE_RELEASE if on else f_z >= FORCE_THRESHOLD
 
 
 def open_loop(model_path: Path, out: Path, command: str = "iakt replay --open-loop") -> dict[str, Any]:
@@ -208,24 +289,45 @@ def replay(
     sim.reset(q0)
     # run until the DMP's own clock has covered tau (a held phase delays the end), plus the
     # settle time; at most 3 tau in all
+    cap = 3.0 * dmp.tau + settle
     done_at: list[float] = []
+    failure: list[str] = []
+    n_coupled = [0]
 
     def finished(s: Simulation) -> bool:
+        n_coupled[0] += dh.C_c > 0.0
         if not done_at and dh.runner.t_phase >= dmp.tau:
             done_at.append(s.t)
+        if dh.lost_for > CONTACT_LOST_MAX:
+            failure.append(
+                f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it "
+                f"(t = {s.t:.2f} s, phase at {dh.runner.t_phase / dmp.tau:.0%} of tau): it left the task"
+            )
+            return True
         return bool(done_at) and s.t >= done_at[0] + settle
 
     try:
-        sim.run(3.0 * dmp.tau + settle, until=finished)
+        sim.run(cap, until=finished)
     except BaseException as exc:
         log.close(False, f"{exc.__class__.__name__}: {exc}", sim.t)
         raise
+    if not failure and not done_at:
+        failure.append(
+            f"the phase did not reach its end: {dh.runner.t_phase / dmp.tau:.0%} of tau "
+            f"({dh.runner.t_phase:.2f} of {dmp.tau:.2f} s) when the time cap of {cap:.2f} s "
+            f"(3 tau + settle) ran out"
+        )
+    if failure:
+        path = log.close(False, failure[0], sim.t)
+        raise RunFailed(f"replay failed: {failure[0]}; log marked incomplete: {path}")
     path = log.close(True)
     contact = np.array(rec.contact, dtype=bool)
     tr = np.array(track)
     return {
         "out": str(path),
         "duration": float(rec.t[-1]),
+        "phase_end_s": done_at[0],
+        "coupling_fraction": n_coupled[0] / max(sim.tick, 1),
         "tracking_rmse_mm": float(np.sqrt(np.mean(tr**2)) * 1e3),
         "tracking_max_mm": float(tr.max() * 1e3),
         **cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),

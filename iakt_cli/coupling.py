@@ -1,0 +1,102 @@
+"""Phase coupling ``C_c`` (paper B, II-D) that reacts to perturbations, not to the controller's lag.
+
+An impedance controller ``F = K (x_des - x) - D xdot`` trails a moving set-point even when
+nothing disturbs it: per axis the closed loop ``m xdd + D xdot + k x = k x_des + f`` leaves the
+error ``e = x_des - x = (D v + m a + f) / k`` to first order in the motion's frequency
+(``v``, ``a``: commanded velocity and acceleration; ``f``: friction the model does not hold).
+At 4000 N/m and 0.5 m/s that is about 2.5 cm, at 2000 N/m about 3.5 cm: an error threshold of a
+few millimetres calls every fast motion a perturbation.
+
+The rule used here (replay and planing alike):
+
+1. ``lag = |(|D v| + |Lambda a|) / k| + f_res / k_min`` [m] over the position-controlled axes
+   (``k_i > 0``), with the controller's own damping ``D`` and the apparent mass ``Lambda``
+   (translational blocks) and ``f_res`` the friction the model does not hold: the joints'
+   residual Coulomb and viscous friction mapped to the TCP (:func:`joint_friction_at_tcp`, up to
+   ~9 N where the arm reaches out) plus ``F_TIP``. This is what the controller predicts for the
+   commanded motion (:func:`commanded_lag`).
+2. The error of a second-order loop decays with ``exp(-zeta omega t)`` after the motion that caused
+   it; the bound is held with that decay (:func:`lag_envelope`), so a deceleration does not
+   shrink the bound faster than the physical error can shrink.
+3. What the model does not explain, ``F_u = k_min max(0, |e| - lag)`` [N], is the perturbation
+   force (:func:`unexplained_force`). From ``F_SLOW`` on the phase slows, at ``F_STOP`` it stops:
+   ``C_c = alpha_x x clip((F_u - F_SLOW) / (F_STOP - F_SLOW), 0, 1)`` (:func:`coupling_term`).
+   When the push is released ``F_u`` falls back and the phase resumes.
+
+The thresholds are forces so that the same push slows the phase whatever the stiffness. Values
+and reasons in docs/PARAMETERS.md ("Phase coupling").
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+# Friction at the tool tip the controller model does not hold: marker on paper, friction 0.3 x a
+# 2 N press (docs/PARAMETERS.md, tool and scene). The joints' residual friction is added from the
+# robot's identified values through the Jacobian (:func:`joint_friction_at_tcp`).
+F_TIP = 0.6  # [N]
+# Perturbation forces: slow from 10 N, stop at 20 N (est.). Above the LWR4+'s force accuracy of
+# 1-3 N (paper B) and the model's residual, below a deliberate push by a person (tens of N).
+F_SLOW, F_STOP = 10.0, 20.0  # [N]
+
+
+def commanded_lag(
+    v: NDArray[np.float64],
+    a: NDArray[np.float64],
+    D: NDArray[np.float64],
+    Lam: NDArray[np.float64],
+    k: NDArray[np.float64],
+    f_res: float,
+) -> float:
+    """Tracking lag the controller model predicts for the commanded motion [m].
+
+    ``v (3,)`` [m/s], ``a (3,)`` [m/s^2]: commanded velocity and acceleration; ``D (3, 3)``
+    [N s/m]: the controller's translational damping; ``Lam (3, 3)`` [kg]: apparent mass;
+    ``k (3,)`` [N/m]: stiffness (axes with ``k = 0`` are force-controlled and left out);
+    ``f_res`` [N]: unmodelled friction. Returns ``inf`` if no axis is position-controlled.
+    """
+    act = k > 0
+    if not act.any():
+        return float("inf")
+    per_axis = (np.abs(D @ v) + np.abs(Lam @ a))[act] / k[act]
+    return float(np.linalg.norm(per_axis) + f_res / k[act].min())
+
+
+def joint_friction_at_tcp(
+    J: NDArray[np.float64], tau_f: NDArray[np.float64]
+) -> float:
+    """Largest TCP force [N] the joint friction torques ``tau_f (n,)`` [Nm] (each of either sign)
+    can hold against the controller: ``sum_j |(J^T)^+_{:3, j}| tau_f_j`` (triangle inequality over
+    the sign combinations), ``J (6, n)`` the TCP Jacobian."""
+    P = np.linalg.pinv(J.T)[:3]  # (3, n): joint torques -> TCP force
+    return float(np.linalg.norm(P, axis=0) @ np.abs(tau_f))
+
+
+def decay_time(k: float, m: float, d_c: float) -> float:
+    """``1 / (zeta omega)`` [s] of the loop ``m xdd + 2 d_c sqrt(k m) xdot + k x``: how long its
+    error takes to fall by ``1/e`` once the motion that caused it is over."""
+    return float(np.sqrt(m / k) / d_c)
+
+
+def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
+    """The lag bound held with the loop's decay: ``max(lag, prev exp(-dt / t_decay))`` [m]."""
+    return max(lag, prev * float(np.exp(-dt / t_decay)))
+
+
+def unexplained_force(e: NDArray[np.float64], lag: float, k: NDArray[np.float64]) -> float:
+    """``F_u = k_min max(0, |e| - lag)`` [N]: the part of the tracking error ``e (3,)`` [m] beyond
+    the predicted lag, as a force. Force-controlled axes (``k = 0``) are left out."""
+    act = k > 0
+    if not act.any():
+        return 0.0
+    excess = max(0.0, float(np.linalg.norm(e[act])) - lag)
+    return float(k[act].min() * excess)
+
+
+def coupling_term(
+    f_u: float, x: float, alpha_x: float, f_slow: float = F_SLOW, f_stop: float = F_STOP
+) -> float:
+    """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
+    alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D)."""
+    return float(alpha_x * x * np.clip((f_u - f_slow) / (f_stop - f_slow), 0.0, 1.0))
