@@ -198,7 +198,9 @@ def align(
 def learn(
     demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap or .csv")],
     out: Annotated[Path, typer.Option(help="model file to write (.json)")],
-    last: Annotated[int, typer.Option(help="learn from the last K demonstrations (paper A: 3)")] = 3,
+    last: Annotated[
+        str, typer.Option(help="learn from the last K demonstrations (paper A: 3); 0 or 'all': every one")
+    ] = "3",
     no_align: Annotated[bool, typer.Option("--no-align", help="learn from unaligned trajectories")] = False,
     n_weights: Annotated[int, typer.Option(help="basis functions per dimension")] = 500,
     alpha_z: Annotated[float, typer.Option(help="transformation gain alpha_z")] = 2000.0,
@@ -224,7 +226,8 @@ def learn(
         )
     out_console.print(
         f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
-        f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}"
+        f"demonstration(s) — {info['rule']}: {', '.join(info['used'])}; "
+        f"tau = {info['tau']:.3f} s, written to {out}"
     )
 
 
@@ -255,7 +258,17 @@ def replay(
         return
     info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv))
     t = Table(title="iakt replay")
-    keys = ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm")
+    keys = (
+        "duration",
+        "phase_end_s",
+        "coupling_fraction",
+        "tracking_rmse_mm",
+        "tracking_max_mm",
+        "template_mean_mm",
+        "template_max_mm",
+    )
+    # only what applies: no template columns for a replay that never touched the paper
+    keys = tuple(k for k in keys if not (isinstance(info[k], float) and info[k] != info[k]))
     for k in keys:
         t.add_column(k, justify="right")
     t.add_row(*(_fmt(info[k]) for k in keys))

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from iakt_cli.errors import InvalidChoiceError
+from iakt_cli.errors import ConfigError, InvalidChoiceError
 from iakt_cli.robot.kinematics import operational_inertia, orientation_error, site_jacobian
 
 MODES = ("gravity", "vtd", "impedance")
@@ -128,6 +128,55 @@ def control_torques(
     return tau, np.diag(D).copy()
 
 
+def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
+    """Pole ``b - (1 - b) alpha`` of the sampled VTD loop against a sticking contact, with
+    ``b = exp(-2 pi filter_hz period)`` the feedforward filter's pole (see ``VTD_FILTER_HZ``);
+    ``period`` [s]. The loop is stable for ``|pole| < 1``."""
+    b = float(np.exp(-2.0 * np.pi * filter_hz * period))
+    return b - (1.0 - b) * alpha
+
+
+def check_vtd_rate(alpha: float, filter_hz: float, period: float) -> None:
+    """Refuse a control period at which the VTD loop is unstable (``|vtd_pole| >= 1``)."""
+    pole = vtd_pole(alpha, filter_hz, period)
+    if abs(pole) >= 1.0:
+        raise ConfigError(
+            f"control rate {1.0 / period:g} Hz is unstable for VTD (alpha {alpha:g}, feedforward "
+            f"filter {filter_hz:g} Hz): the loop's pole b - (1 - b) alpha is {pole:.2f}, "
+            f"|pole| must be < 1"
+        )
+
+
+def sampling_margin(
+    k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float
+) -> float:
+    """``d_c omega_max T`` of the sampled impedance loop; ``k (6,)``, ``lam (6, 6)`` [kg, kg m^2].
+
+    Per mode ``lam x'' = -k x - d x'`` with ``d = 2 d_c sqrt(k lam)`` (the factorization design),
+    a control force held over ``T`` (explicit, zero-order hold): the one-step map has the
+    characteristic polynomial ``z^2 - (2 - a/2 - b) z + (1 - b + a/2)`` with ``a = omega^2 T^2``,
+    ``b = 2 d_c omega T``; Jury's conditions reduce to ``d_c omega T < 1`` (and
+    ``omega T < 4 d_c``). ``omega_max^2`` is the largest generalized eigenvalue of ``(K, lam)``:
+    the light wrist rotation sets it (~265 rad/s at 400 Nm/rad)."""
+    from scipy.linalg import eigh
+
+    w2 = float(eigh(np.diag(np.asarray(k, dtype=np.float64)), lam, eigvals_only=True).max())
+    return d_c * float(np.sqrt(max(w2, 0.0))) * period
+
+
+def check_impedance_rate(
+    k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float
+) -> None:
+    """Refuse a control period at which the impedance loop is unstable (``d_c omega T >= 1``)."""
+    m = sampling_margin(k, lam, d_c, period)
+    w = m / (d_c * period)
+    if m >= 1.0 or w * period >= 4.0 * d_c:
+        raise ConfigError(
+            f"control rate {1.0 / period:g} Hz is unstable for the impedance controller: its "
+            f"fastest mode (omega {w:.0f} rad/s) gives d_c omega T = {m:.2f}, which must be < 1"
+        )
+
+
 @dataclass(frozen=True)
 class ControllerConfig:
     """Controller parameters. ``stiffness`` is the commanded ``k_c`` ``(6,)`` for ``impedance``
@@ -157,6 +206,8 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidChoiceError("mode", self.mode, MODES)
+        if self.mode == "vtd":
+            check_vtd_rate(self.alpha, self.vtd_filter_hz, self.control_period)
 
 
 @dataclass

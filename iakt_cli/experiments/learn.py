@@ -1,4 +1,8 @@
-"""``iakt learn``: a DMP from the last K (aligned) demonstrations."""
+"""``iakt learn``: a DMP from the last K (aligned) demonstrations.
+
+Which demonstrations: the last ``K`` in the order given (``--last K``, default 3: paper A's
+retention rule), or every one (``--last 0`` or ``--last all``). The result names the files used.
+"""
 
 from __future__ import annotations
 
@@ -40,12 +44,39 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
 
 
 ORIENTATIONS = ("components", "quaternion")
+RETAIN_DEFAULT = 3  # paper A: the last three demonstrations feed the model
+
+
+def parse_last(text: str | int | None) -> int | None:
+    """``--last``: a count ``K >= 1``, or ``0`` / ``'all'`` for every demonstration (``None``)."""
+    if text is None:
+        return None
+    s = str(text).strip().lower()
+    if s == "all":
+        return None
+    try:
+        k = int(s)
+    except ValueError:
+        raise UsageError(f"--last must be a count >= 0 or 'all', got {text!r}") from None
+    if k < 0:
+        raise UsageError(f"--last must be a count >= 0 or 'all', got {k}")
+    return None if k == 0 else k
+
+
+def selection_rule(last: int | None, n_given: int) -> str:
+    """Why these demonstrations, in words (printed by the CLI)."""
+    if last is None:
+        return f"all {n_given} given (--last all)"
+    if last >= n_given:
+        return f"all {n_given} given (--last {last} keeps up to {last})"
+    why = ", paper A's retention" if last == RETAIN_DEFAULT else ""
+    return f"the last {last} of {n_given} in the order given (--last {last}{why}; --last all for every one)"
 
 
 def learn_files(
     paths: list[Path],
     out: Path,
-    last: int,
+    last: int | str | None,
     aligned: bool,
     n_weights: int,
     alpha_z: float,
@@ -54,13 +85,13 @@ def learn_files(
     dims: str,
     orientation: str = "components",
 ) -> dict[str, Any]:
-    if last < 1:
-        raise UsageError(f"--last must be >= 1, got {last}")
+    keep = parse_last(last)
     if n_weights < 2:
         raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
     if not (alpha_z > 0 and alpha_x > 0):
         raise UsageError("--alpha-z and --alpha-x must be positive")
-    demos = load_demos(paths)[-last:]
+    given = load_demos(paths)
+    demos = given if keep is None else given[-keep:]
     if aligned and len(demos) >= 2:
         demos, _ = align_demos(demos, len(demos) - 1, None, True)
     if orientation not in ORIENTATIONS:
@@ -85,6 +116,13 @@ def learn_files(
         if orientation == "quaternion":
             quats.append(V[:, [d.columns.index(c) for c in ("qw", "qx", "qy", "qz")]])
     assert dt is not None
+    for d, Y in zip(demos, arrays, strict=True):
+        if len(Y) < n_weights:
+            raise UsageError(
+                f"{d.path}: {len(Y)} samples{' after alignment' if aligned and len(demos) >= 2 else ''}"
+                f" are fewer than the {n_weights} basis functions; use --n-weights {len(Y)} or fewer"
+                f" (a basis per sample at most)"
+            )
     try:
         dmp = fit_dmp(
             arrays,
@@ -99,4 +137,10 @@ def learn_files(
     if qdmp is not None:
         extra["quaternion_dmp"] = quat_block(qdmp)
     save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)
-    return {"dims": names, "n_demos": len(demos), "tau": dmp.tau}
+    return {
+        "dims": names,
+        "n_demos": len(demos),
+        "tau": dmp.tau,
+        "used": [d.path for d in demos],
+        "rule": selection_rule(keep, len(given)),
+    }

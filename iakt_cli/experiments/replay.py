@@ -30,7 +30,7 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.controller import ControllerConfig, damping
+from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate, damping
 from iakt_cli.coupling import (
     commanded_lag,
     coupling_term,
@@ -55,6 +55,7 @@ from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
+from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.registry import make_task
 
@@ -94,9 +95,7 @@ class DMPHook(Hook):
         self.ip = [d.index(c) for c in ("x", "y", "z")]
         self.iq = [d.index(c) for c in ("qw", "qx", "qy", "qz")] if "qw" in d and not fixed else None
         self.ifz = d.index("fz") if "fz" in d else None
-        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
-        lin = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (3,))
-        self.k = np.concatenate([lin, rot])
+        self.k = self.stiffness(stiffness, fixed)
         self.k_now = self.k.copy()  # stiffness commanded on the last tick (z is 0 under force)
         self.coupling = coupling
         self.C_c = 0.0
@@ -110,6 +109,12 @@ class DMPHook(Hook):
         self.force_on = False
         self.touched = False  # the tool has been on the surface (the task has begun)
         self.lost_for = 0.0
+
+    @staticmethod
+    def stiffness(lin: float | np.ndarray, fixed: bool) -> np.ndarray:
+        """Commanded stiffness ``(6,)`` [N/m, Nm/rad]: translational ``lin``, paper B's angular."""
+        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
+        return np.concatenate([np.broadcast_to(np.asarray(lin, dtype=np.float64), (3,)), rot])
 
     def _perturbation(self, sim: Simulation) -> float:
         """The perturbation force [N] behind the current tracking error (iakt_cli.coupling)."""
@@ -252,6 +257,8 @@ def replay(
     cell = make_workcell(the_task, 0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
     dt = 1.0 / rate
     q0 = cell.q_start
+    k_start = DMPHook.stiffness(stiffness, fixed_orientation)
+    check_impedance_rate(k_start, _inertia_at(cell, q0), D_C, dt)  # before any file is written
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
@@ -333,6 +340,15 @@ def replay(
         **cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),
         "contact_fraction": float(contact.mean()),
     }
+
+
+def _inertia_at(cell: Any, q: np.ndarray) -> np.ndarray:
+    """Operational-space inertia ``(6, 6)`` at the TCP in the posture ``q (7,)`` [rad]."""
+    m = cell.scene.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q
+    mujoco.mj_forward(m, d)
+    return operational_inertia(m, d, site_jacobian(m, d, cell.tcp))
 
 
 class _TrackHook(Hook):
