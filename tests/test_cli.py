@@ -58,7 +58,7 @@ def one_line_error(code: int, err: str, expect: str) -> None:
         (["teach", "--demonstrator", "robot"], "valid choices: expert, novice"),
         (["teach", "--grasp", "elbow"], "valid choices: tool, wrist"),
         (["teach", "--path", "/nonexistent/path.csv"], "no such file"),
-        (["teach", "--rate", "300"], "not a whole multiple"),
+        (["teach", "--mode", "gravity", "--rate", "300"], "not a whole multiple"),
         (["nonsense"], "No such command"),
     ],
 )
