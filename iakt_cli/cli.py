@@ -266,9 +266,11 @@ def replay(
         "tracking_max_mm",
         "template_mean_mm",
         "template_max_mm",
+        "template_mean_drawing_mm",
+        "drawing_fraction",
     )
     # only what applies: no template columns for a replay that never touched the paper
-    keys = tuple(k for k in keys if not (isinstance(info[k], float) and info[k] != info[k]))
+    keys = tuple(k for k in keys if k in info and info[k] is not None and info[k] == info[k])
     for k in keys:
         t.add_column(k, justify="right")
     t.add_row(*(_fmt(info[k]) for k in keys))

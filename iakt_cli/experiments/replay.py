@@ -127,8 +127,9 @@ class DMPHook(Hook):
         Lam = (ls @ ls)[:3, :3]
         kt = k[:3]
         m = sim.model
-        tau_f = m.dof_frictionloss + m.dof_damping * np.abs(sim.data.qvel)
-        f_res = joint_friction_at_tcp(ctrl.J, tau_f) + F_TIP
+        n = m.nu  # the arm's joints (a tool's own passive joints are not the robot's)
+        tau_f = m.dof_frictionloss[:n] + m.dof_damping[:n] * np.abs(sim.data.qvel[:n])
+        f_res = joint_friction_at_tcp(ctrl.J[:, :n], tau_f) + F_TIP
         lag = commanded_lag(self.v_des, self.a_des, D, Lam, kt, f_res)
         pos = kt[kt > 0]
         if pos.size:
@@ -305,6 +306,10 @@ def replay(
         n_coupled[0] += dh.C_c > 0.0
         if not done_at and dh.runner.t_phase >= dmp.tau:
             done_at.append(s.t)
+        reason = cell.task.status(s)
+        if reason is not None:
+            failure.append(reason)
+            return True
         if dh.lost_for > CONTACT_LOST_MAX:
             failure.append(
                 f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it "
