@@ -1,4 +1,5 @@
-"""Reenactment of learned DMPs through the impedance controller (paper A and B's hybrid z)."""
+"""Reenactment of learned DMPs through the impedance controller (paper A and B's hybrid z), the
+phase coupling at real speed, and how a replay fails."""
 
 from __future__ import annotations
 
@@ -9,8 +10,9 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from iakt_cli.errors import RunFailed
 from iakt_cli.experiments.learn import learn_files
-from iakt_cli.experiments.replay import E_STOP, FORCE_THRESHOLD, replay
+from iakt_cli.experiments.replay import FORCE_RELEASE, FORCE_THRESHOLD, replay
 from iakt_cli.recordings import Demo, read_demo, write_csv
 from iakt_cli.tasks.square import square_template
 
@@ -88,42 +90,6 @@ def test_replay_at_4000_follows_the_model_within_the_controller_lag(square_model
     assert info["template_mean_mm"] < 1.0
 
 
-def test_coupling_stops_the_phase_while_held_and_resumes(square_model, monkeypatch):
-    tmp, model = square_model
-    import iakt_cli.experiments.replay as rp
-    from iakt_cli.sim import Hook
-
-    class Hold(Hook):
-        """Pushes the tool with 60 N against the motion from 1.0 to 2.5 s (a person stopping it)."""
-
-        def __init__(self, *a, **k):
-            self.tool = None
-
-        def before_step(self, sim):
-            d = sim.data
-            if self.tool is None:
-                self.tool = sim.model.body("tool").id
-            d.xfrc_applied[self.tool, :3] = [60.0, 0.0, 0.0] if 1.0 <= sim.t < 2.5 else 0.0
-
-    real = rp.Simulation
-
-    def sim_with_hold(model_, period, hooks):
-        return real(model_, period, [Hold(), *hooks])
-
-    monkeypatch.setattr(rp, "Simulation", sim_with_hold)
-    replay(model, tmp / "held.mcap", stiffness=4000.0)
-    des, tip, phase = dmp_and_tip(tmp / "held.mcap")
-    # while held, the error grows past E_SLOW, the phase slows, and it stops once e reaches E_STOP
-    i0, i1 = int(2.0 * 1000), int(2.45 * 1000)
-    assert np.ptp(phase[i0:i1]) == 0.0
-    assert np.linalg.norm(des[i1] - tip[i1]) >= E_STOP * 0.95
-    nominal = phase[1000] * (1 - np.exp(-1.1 * 1.5 / 6.0))  # phase drop over 1.5 s unhindered
-    assert phase[1000] - phase[2500] < 0.1 * nominal
-    assert phase[-1] < phase[i1] * 0.6  # resumed after release
-    T = square_template()
-    assert np.linalg.norm(tip[-1, :2] - T[0, :2]) < 0.005  # and got back to the goal
-
-
 def test_hybrid_z_presses_with_the_learned_force(tmp_path):
     demo = square_demo(tmp_path / "press.csv", fz=6.0, T_side=1.0)
     model = tmp_path / "m.json"
@@ -141,3 +107,221 @@ def test_hybrid_z_presses_with_the_learned_force(tmp_path):
     # force equals the commanded push. The sliding tip chatters (friction-induced, see README),
     # so single samples scatter; the LWR4+ itself is accurate to 1-3 N (paper B).
     assert np.mean(fz) == pytest.approx(6.0, abs=1.5)
+
+
+# --- a fast recorded motion: a minimum-jerk reach of 1 m in 3.6 s (peak 0.52 m/s) --------------
+# Above the table (z = 0.2 m), tool pointing down, across the front of the robot: 0.67 m from the
+# base at both ends, inside the LWR4+'s 0.79 m shoulder-to-wrist reach.
+REACH_A, REACH_B, REACH_T = np.array([0.45, -0.5, 0.2]), np.array([0.45, 0.5, 0.2]), 3.6
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def reach_csv(path: Path, a=REACH_A, b=REACH_B, T=REACH_T, hz=100.0) -> Path:
+    t = np.arange(int(round(T * hz)) + 1) / hz
+    s = t / T
+    P = a + (b - a) * (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    write_csv(path, Demo("reach", t, ["x", "y", "z"], P))
+    return path
+
+
+def replay_log(log: Path) -> dict[str, np.ndarray]:
+    out: dict[str, list] = {"t": [], "des": [], "phase": [], "C_c": [], "tip": [], "q": [], "qd": []}
+    with open(log, "rb") as fh:
+        topics = ["/dmp/state", "/tcp/pose", "/joint_states"]
+        for _s, ch, m in make_reader(fh).iter_messages(topics=topics):
+            d = json.loads(m.data)
+            if ch.topic == "/dmp/state":
+                out["t"].append(m.log_time * 1e-9)
+                out["des"].append(d["desired"][:3])
+                out["phase"].append(d["phase"])
+                out["C_c"].append(d["C_c"])
+            elif ch.topic == "/tcp/pose":
+                p = d["pose"]["position"]
+                out["tip"].append([p["x"], p["y"], p["z"]])
+            else:
+                out["q"].append(d["position"])
+                out["qd"].append(d["velocity"])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def status_of(log: Path) -> dict[str, str]:
+    with open(log, "rb") as fh:
+        for rec in make_reader(fh).iter_metadata():
+            if rec.name == "iakt.status":
+                return dict(rec.metadata)
+    raise AssertionError(f"{log} has no iakt.status")
+
+
+def friction_at_tcp_brute(q: np.ndarray, qd: np.ndarray) -> float:
+    """Largest TCP force [N] the joints' residual friction (Coulomb + viscous, either sign per
+    joint) holds in the posture ``q`` moving with ``qd``: brute force over the 2^7 signs."""
+    import itertools
+
+    import mujoco
+
+    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.tasks.registry import make_task
+
+    cell = friction_at_tcp_brute.__dict__.get("cell") or make_workcell(make_task("square"), 0.0, "tool")
+    friction_at_tcp_brute.cell = cell
+    m = cell.scene.model
+    d = mujoco.MjData(m)
+    d.qpos[:7] = q
+    mujoco.mj_forward(m, d)
+    J = np.zeros((6, m.nv))
+    mujoco.mj_jacSite(m, d, J[:3], J[3:], cell.tcp)
+    P = np.linalg.pinv(J[:, :7].T)[:3]
+    tau = m.dof_frictionloss[:7] + m.dof_damping[:7] * np.abs(qd)
+    S = np.array(list(itertools.product([-1.0, 1.0], repeat=7)))
+    return float(np.linalg.norm((S * tau) @ P.T, axis=1).max())
+
+
+@pytest.fixture(scope="module")
+def reach_model(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("reach")
+    model = tmp / "reach.json"
+    learn_files([reach_csv(tmp / "reach.csv")], model, 3, True, 100, 2000.0, 1.1, "amplitude", "x,y,z")
+    return tmp, model
+
+
+@pytest.mark.parametrize("k", [4000.0, 2000.0])
+def test_fast_reach_completes_with_the_coupling_quiet_and_the_error_inside_the_lag(reach_model, k):
+    tmp, model = reach_model
+    info = replay(model, tmp / f"reach_{k:.0f}.mcap", stiffness=k)
+    L = replay_log(tmp / f"reach_{k:.0f}.mcap")
+    # the phase reaches its end (x = exp(-alpha_x)) within 10 % of tau
+    assert REACH_T - 0.002 <= info["phase_end_s"] <= 1.1 * REACH_T
+    i_end = np.searchsorted(L["t"], 1.1 * REACH_T)
+    assert L["phase"][i_end] <= np.exp(-1.1) * (1 + 1e-6)
+    # the coupling stays quiet: the controller's own lag of centimetres is not a perturbation
+    stop = 1.1 * L["phase"]  # C_c that would stop the phase
+    assert np.mean(L["C_c"] > 0) < 0.01 and np.max(L["C_c"] / stop) < 0.05
+    # tracking error inside the lag the controller model predicts, (D v + m a + f) / k with upper
+    # values: m the largest apparent mass along the path (8 kg: test_robot), D = 2 d_c sqrt(k m),
+    # f the joints' residual friction at the TCP (brute force over signs, every 50 ms, maximum)
+    dt = 0.001
+    des, tip = L["des"], L["tip"]
+    err = np.linalg.norm(des - tip, axis=1)
+    m = 8.0
+    f = max(friction_at_tcp_brute(L["q"][i], L["qd"][i]) for i in range(0, len(L["q"]), 50))
+    v = np.linalg.norm(np.gradient(des, dt, axis=0), axis=1)
+    a = np.linalg.norm(np.gradient(np.gradient(des, dt, axis=0), dt, axis=0), axis=1)
+    lag = (2 * 0.7 * np.sqrt(k * m) * v + m * a + f) / k
+    from scipy.ndimage import maximum_filter1d
+
+    w = int(2.8 * np.sqrt(m / k) / dt)  # two damping time constants of the recent motion
+    lag = maximum_filter1d(lag, size=w, origin=(w - 1) // 2)
+    print(
+        f"k = {k:.0f} N/m: phase end at {info['phase_end_s']:.3f} s (tau {REACH_T} s), C_c > 0 in "
+        f"{np.mean(L['C_c'] > 0):.1%} of ticks; tracking error max {err.max() * 1e3:.1f} mm, "
+        f"rmse {np.sqrt(np.mean(err**2)) * 1e3:.1f} mm; max error / predicted lag "
+        f"{np.max(err / lag):.2f} (f = {f:.1f} N)"
+    )
+    assert err.max() > 0.02  # centimetres of lag: the old 5/10 mm coupling would have held it
+    assert np.all(err <= lag)
+    assert np.linalg.norm(tip[-1] - REACH_B) < 0.005  # and it got to the goal
+
+
+class Push:
+    """An external force [N] on the tool from t0 to t1 (xfrc_applied), e.g. a person holding it."""
+
+    def __init__(self, F, t0: float, t1: float) -> None:
+        self.F, self.t0, self.t1, self.tool = np.asarray(F, dtype=float), t0, t1, None
+
+    def initialize(self, sim) -> None:
+        self.tool = sim.model.body("tool").id
+
+    def before_step(self, sim) -> None:
+        # added to the task's process force on the tool (the task sets it first, every tick)
+        if self.t0 <= sim.t < self.t1:
+            sim.data.xfrc_applied[self.tool, :3] += self.F
+
+    def after_step(self, sim) -> None:
+        pass
+
+
+def with_push(monkeypatch, push: Push) -> None:
+    import iakt_cli.experiments.replay as rp
+
+    real = rp.Simulation
+    monkeypatch.setattr(rp, "Simulation", lambda model, period, hooks: real(model, period, [*hooks, push]))
+
+
+def test_a_held_push_stops_the_phase_and_the_reach_resumes_and_completes(reach_model, monkeypatch):
+    tmp, model = reach_model
+    # 60 N against the motion (-y) from 1.0 to 2.5 s: a person stopping the tool mid-reach
+    with_push(monkeypatch, Push([0.0, -60.0, 0.0], 1.0, 2.5))
+    info = replay(model, tmp / "held.mcap", stiffness=4000.0)
+    L = replay_log(tmp / "held.mcap")
+    t, ph = L["t"], L["phase"]
+    i1, i2, i3 = (np.searchsorted(t, s) for s in (1.0, 1.5, 2.49))
+    assert np.ptp(ph[i2:i3]) == 0.0  # stopped while held
+    assert np.all(L["C_c"][i2:i3] > 0)
+    nominal = ph[i1] * (1 - np.exp(-1.1 * 1.5 / REACH_T))  # the drop over 1.5 s unhindered
+    assert ph[i1] - ph[i3] < 0.1 * nominal
+    # released: it resumes and completes, 1.5 s late at most (the hold), at the goal
+    assert ph[-1] <= np.exp(-1.1) * (1 + 1e-6)
+    assert REACH_T + 1.0 < info["phase_end_s"] < REACH_T + 1.5 + 0.1 * REACH_T
+    assert np.linalg.norm(L["tip"][-1] - REACH_B) < 0.005
+
+
+def test_a_replay_that_hits_its_time_cap_fails_and_says_so(tmp_path, monkeypatch, cli):
+    # a short reach (0.1 m in 0.5 s) held for good: the phase never reaches its end
+    model = tmp_path / "short.json"
+    csv = reach_csv(tmp_path / "short.csv", REACH_A, REACH_A + [0.0, 0.1, 0.0], 0.5)
+    learn_files([csv], model, 3, True, 50, 2000.0, 1.1, "amplitude", "x,y,z")
+    with_push(monkeypatch, Push([0.0, -60.0, 0.0], 0.15, 1e9))
+    out = tmp_path / "r.mcap"
+    code, stdout, err = cli("replay", str(model), "--out", str(out))
+    assert code == 1, err
+    lines = [ln for ln in err.strip().splitlines() if ln]
+    assert len(lines) == 1 and "did not reach its end" in lines[0] and "time cap" in lines[0], err
+    assert not out.exists()  # no log that looks complete
+    st = status_of(tmp_path / "r.incomplete.mcap")
+    assert st["complete"] == "false" and "time cap" in st["reason"]
+    assert float(st["t"]) == pytest.approx(3 * 0.5 + 0.5, abs=0.01)  # 3 tau + settle
+    with pytest.raises(RunFailed):
+        replay(model, tmp_path / "r2.mcap")
+
+
+def test_issue12_item7_a_pull_is_not_force_controlled_and_leaving_the_paper_fails(tmp_path, cli):
+    # the reproduction: the example recordings' f_z turns negative (the hand below the sensor
+    # lifts), which the old |f_z| > 1 N switch commanded as an upward push with zero z stiffness
+    model = tmp_path / "m.json"
+    data = sorted((ROOT / "data").glob("*.csv"))
+    assert cli("learn", *map(str, data), "--out", str(model), "--n-weights", "100")[0] == 0
+    code, _, err = cli("replay", str(model), "--out", str(tmp_path / "r.mcap"))
+    log = tmp_path / "r.incomplete.mcap"
+    fz, kz, ffz = [], [], []
+    with open(log, "rb") as fh:
+        for _s, ch, m in make_reader(fh).iter_messages(topics=["/dmp/state", "/controller/state"]):
+            d = json.loads(m.data)
+            if ch.topic == "/dmp/state":
+                fz.append(d["desired"][-1])
+            else:
+                kz.append(d["stiffness"][2])
+                ffz.append(d["f_fwd"][2])
+    fz, kz, ffz = np.array(fz), np.array(kz), np.array(ffz)
+    assert fz.min() < -FORCE_THRESHOLD  # the learned pull is there
+    # z is force-controlled only while the learned force presses (one tick of delay for the log)
+    n = min(len(fz), len(kz))
+    forced = kz[1:n] == 0.0
+    assert np.all(fz[: n - 1][forced] > FORCE_RELEASE)
+    assert ffz.max() <= 0.0  # never a commanded push upwards
+    # the replay lifts off the paper for good (its recordings do for 0.5 s) and fails, saying why
+    assert code == 1 and "left the surface" in err and len(err.strip().splitlines()) == 1, err
+    st = status_of(log)
+    assert st["complete"] == "false" and "left the task" in st["reason"]
+
+
+def test_issue12_item8_unstable_control_rates_are_refused(tmp_path, cli, reach_model):
+    _, model = reach_model
+    # impedance at 125 Hz: the wrist's rotational mode (omega ~265 rad/s) gives d_c omega T ~1.5
+    code, _, err = cli("replay", str(model), "--out", str(tmp_path / "r.mcap"), "--rate", "125")
+    assert code == 2 and "d_c omega T" in err and len(err.strip().splitlines()) == 1, err
+    assert not any(tmp_path.iterdir())
+    # VTD at 250 Hz: the feedforward loop's pole is -1.50
+    out = tmp_path / "teach"
+    code, _, err = cli("teach", "--mode", "vtd", "--rate", "250", "--out", str(out))
+    assert code == 2 and "-1.50" in err and len(err.strip().splitlines()) == 1, err
+    assert not out.exists()

@@ -15,9 +15,11 @@ The DMP is integrated online, one step per control tick, inside the simulation l
   commanded motion slows and stops the phase (:mod:`iakt_cli.coupling`).
 - The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
   ``complete: false`` with the reason, :class:`RunFailed`) if the phase did not reach its end by
-  the time cap (3 tau + settle), or if the tool, once on the surface, leaves it for longer than
-  ``CONTACT_LOST_MAX``: the replay has left its task (a model learned in free space never
-  touches it and is not held to this).
+  the time cap (3 tau + settle), if the task's own status reports a failure, or if a model with a
+  contact force (``fz``: learned in contact), once on the surface, leaves it for longer than
+  ``CONTACT_LOST_MAX``: the replay has left its task. A position-only model is not held to this
+  (a free-space reach never touches the surface; whether a drawing left its paper is the task's
+  judgement).
 """
 
 from __future__ import annotations
@@ -76,7 +78,8 @@ class DMPHook(Hook):
     """Steps the DMP each tick and sets the controller's desired pose, stiffness and force.
 
     Keeps what the termination needs: ``f_u`` [N] (the perturbation force the coupling sees),
-    ``lost_for`` [s] (how long the tool has been off the surface since it last touched it).
+    ``lost_for`` [s] (how long the tool has been off the surface since it last touched it; only
+    for a model with a contact force ``fz``, i.e. learned in contact).
     """
 
     def __init__(
@@ -142,7 +145,7 @@ class DMPHook(Hook):
         ctrl = self.robot.ctrl
         p = self.dmp.params
         contact = bool(ctrl.state.contact)
-        self.touched |= contact
+        self.touched |= contact and self.ifz is not None  # a model with a contact force
         self.lost_for = 0.0 if contact or not self.touched else self.lost_for + self.dt
         self.f_u = self._perturbation(sim)
         if self.coupling:
