@@ -24,13 +24,16 @@ The rule used here (replay and planing alike):
    When the push is released ``F_u`` falls back and the phase resumes.
 
 The thresholds are forces so that the same push slows the phase whatever the stiffness. Values
-and reasons in docs/PARAMETERS.md ("Phase coupling").
+and reasons in docs/PARAMETERS.md ("Phase coupling"). :func:`perturbation_force` is the whole
+rule for one control tick (the replay's DMP hook and planing call it).
 """
 
 from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
+
+from iakt_cli.controller import damping
 
 # Friction at the tool tip the controller model does not hold: marker on paper, friction 0.3 x a
 # 2 N press (docs/PARAMETERS.md, tool and scene). The joints' residual friction is added from the
@@ -63,9 +66,7 @@ def commanded_lag(
     return float(np.linalg.norm(per_axis) + f_res / k[act].min())
 
 
-def joint_friction_at_tcp(
-    J: NDArray[np.float64], tau_f: NDArray[np.float64]
-) -> float:
+def joint_friction_at_tcp(J: NDArray[np.float64], tau_f: NDArray[np.float64]) -> float:
     """Largest TCP force [N] the joint friction torques ``tau_f (n,)`` [Nm] (each of either sign)
     can hold against the controller: ``sum_j |(J^T)^+_{:3, j}| tau_f_j`` (triangle inequality over
     the sign combinations), ``J (6, n)`` the TCP Jacobian."""
@@ -100,3 +101,36 @@ def coupling_term(
     """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
     alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D)."""
     return float(alpha_x * x * np.clip((f_u - f_slow) / (f_stop - f_slow), 0.0, 1.0))
+
+
+def perturbation_force(
+    e: NDArray[np.float64],
+    v: NDArray[np.float64],
+    a: NDArray[np.float64],
+    k: NDArray[np.float64],
+    lam_sqrt: NDArray[np.float64],
+    d_c: float,
+    J: NDArray[np.float64],
+    tau_f: NDArray[np.float64],
+    env_prev: float,
+    dt: float,
+) -> tuple[float, float]:
+    """One tick of the rule: ``(F_u [N], lag envelope [m])``.
+
+    ``e (3,)`` [m]: ``x_des - x``; ``v, a (3,)``: commanded velocity [m/s] and acceleration
+    [m/s^2]; ``k (6,)``: the stiffness commanded (translational ``k = 0``: force-controlled);
+    ``lam_sqrt (6, 6)``: the controller's square root of the operational inertia; ``d_c``:
+    normalized damping; ``J (6, n)``: TCP Jacobian of the arm's joints; ``tau_f (n,)`` [Nm]: their
+    friction torques now; ``env_prev`` [m]: the envelope of the last tick; ``dt`` [s]: the tick.
+    """
+    D = damping(k, lam_sqrt, d_c)[:3, :3]
+    Lam = (lam_sqrt @ lam_sqrt)[:3, :3]
+    kt = np.asarray(k[:3], dtype=np.float64)
+    pos = kt[kt > 0]
+    if not pos.size:
+        return 0.0, env_prev
+    f_res = joint_friction_at_tcp(J, tau_f) + F_TIP
+    lag = commanded_lag(v, a, D, Lam, kt, f_res)
+    t_dec = decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
+    env = lag_envelope(env_prev, lag, dt, t_dec)
+    return unexplained_force(e, env, kt), env

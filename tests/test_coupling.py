@@ -75,7 +75,9 @@ def test_held_lag_bounds_the_error_of_a_fast_minimum_jerk_reach(k):
     D = 2 * D_C * np.sqrt(k * m)
     env, bound = 0.0, []
     for s in t:
-        lag = commanded_lag(np.array([vd(s), 0, 0]), np.array([ad(s), 0, 0]), D * np.eye(3), m * np.eye(3), np.full(3, k), 0.0)
+        lag = commanded_lag(
+            np.array([vd(s), 0, 0]), np.array([ad(s), 0, 0]), D * np.eye(3), m * np.eye(3), np.full(3, k), 0.0
+        )
         env = lag_envelope(env, lag, dt, decay_time(k, m, D_C))
         bound.append(env)
     assert e.max() > 0.02  # a lag of centimetres, which the old 5/10 mm thresholds called a push
@@ -181,3 +183,24 @@ def test_impedance_sampling_margin_predicts_the_zoh_loops_stability():
         if margin >= 1.0:
             with pytest.raises(ConfigError, match="d_c omega T"):
                 check_impedance_rate(K, lam, D_C, T)
+
+
+def test_one_tick_of_the_rule_reads_a_held_push_as_its_force():
+    # tool at rest, held 15 mm off its set-point at 4000 N/m: the model explains only the tip
+    # friction (no joint friction here), so F_u = k e - F_TIP
+    from iakt_cli.coupling import F_TIP, perturbation_force
+
+    k = np.array([4000.0, 4000.0, 4000.0, 400.0, 400.0, 300.0])
+    lam_sqrt = np.diag(np.sqrt([5.0, 5.0, 5.0, 0.01, 0.01, 0.004]))
+    J = np.hstack([np.eye(6), np.zeros((6, 1))])
+    f_u, env = perturbation_force(
+        np.array([0.015, 0, 0]), np.zeros(3), np.zeros(3), k, lam_sqrt, D_C, J, np.zeros(7), 0.0, 1e-3
+    )
+    assert env == pytest.approx(F_TIP / 4000.0)
+    assert f_u == pytest.approx(60.0 - F_TIP)
+    # z force-controlled (k_z = 0): a z error is no perturbation
+    k[2] = 0.0
+    f_u, _ = perturbation_force(
+        np.array([0, 0, 0.05]), np.zeros(3), np.zeros(3), k, lam_sqrt, D_C, J, np.zeros(7), 0.0, 1e-3
+    )
+    assert f_u == 0.0

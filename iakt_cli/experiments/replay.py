@@ -32,16 +32,8 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate, damping
-from iakt_cli.coupling import (
-    commanded_lag,
-    coupling_term,
-    decay_time,
-    joint_friction_at_tcp,
-    F_TIP,
-    lag_envelope,
-    unexplained_force,
-)
+from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
+from iakt_cli.coupling import coupling_term, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -124,22 +116,23 @@ class DMPHook(Hook):
         ctrl = self.robot.ctrl
         if sim.tick == 0:
             return 0.0
-        k = self.k_now
-        ls = ctrl.lam_sqrt
-        D = damping(k, ls, ctrl.cfg.d_c)[:3, :3]
-        Lam = (ls @ ls)[:3, :3]
-        kt = k[:3]
         m = sim.model
         n = m.nu  # the arm's joints (a tool's own passive joints are not the robot's)
         tau_f = m.dof_frictionloss[:n] + m.dof_damping[:n] * np.abs(sim.data.qvel[:n])
-        f_res = joint_friction_at_tcp(ctrl.J[:, :n], tau_f) + F_TIP
-        lag = commanded_lag(self.v_des, self.a_des, D, Lam, kt, f_res)
-        pos = kt[kt > 0]
-        if pos.size:
-            t_dec = decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), ctrl.cfg.d_c)
-            self.lag = lag_envelope(self.lag, lag, self.dt, t_dec)
         e = ctrl.x_des - sim.data.site_xpos[ctrl.site]
-        return unexplained_force(e, self.lag, kt)
+        f_u, self.lag = perturbation_force(
+            e,
+            self.v_des,
+            self.a_des,
+            self.k_now,
+            ctrl.lam_sqrt,
+            ctrl.cfg.d_c,
+            ctrl.J[:, :n],
+            tau_f,
+            self.lag,
+            self.dt,
+        )
+        return f_u
 
     def before_step(self, sim: Simulation) -> None:
         ctrl = self.robot.ctrl
