@@ -232,9 +232,8 @@ class Push:
         self.tool = sim.model.body("tool").id
 
     def before_step(self, sim) -> None:
-        # added to the task's process force on the tool (the task sets it first, every tick)
-        if self.t0 <= sim.t < self.t1:
-            sim.data.xfrc_applied[self.tool, :3] += self.F
+        # the tool body's own applied force (the square task puts its nib force on the nib body)
+        sim.data.xfrc_applied[self.tool, :3] = self.F if self.t0 <= sim.t < self.t1 else 0.0
 
     def after_step(self, sim) -> None:
         pass
