@@ -17,7 +17,7 @@ from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from iakt_cli.errors import IaktError
+from iakt_cli.errors import IaktError, Interrupted
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -40,41 +40,55 @@ def _fmt(v: Any, nd: int = 2) -> str:
     return str(v)
 
 
+OVERWRITE_HELP = "replace the output of an earlier run (only the files this command writes)"
+
+
 @app.command()
 def teach(
-    mode: Annotated[str, typer.Option(help="gravity | vtd | iakt")] = "vtd",
-    demos: Annotated[int, typer.Option(help="number of demonstrations (>= 1)")] = 1,
-    demonstrator: Annotated[str, typer.Option(help="expert | novice")] = "expert",
+    mode: Annotated[str | None, typer.Option(help="gravity | vtd | iakt  [default: vtd]")] = None,
+    demos: Annotated[int | None, typer.Option(help="number of demonstrations (>= 1)  [default: 1]")] = None,
+    demonstrator: Annotated[str | None, typer.Option(help="expert | novice  [default: expert]")] = None,
     participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
-    grasp: Annotated[str, typer.Option(help="tool (below the F/T sensor) | wrist (above it)")] = "tool",
+    grasp: Annotated[
+        str | None, typer.Option(help="tool (below the F/T sensor) | wrist (above it)  [default: tool]")
+    ] = None,
     path: Annotated[
         Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")
     ] = None,
-    seed: Annotated[int, typer.Option(help="random seed (>= 0)")] = 0,
-    rate: Annotated[float | None, typer.Option(help="control rate [Hz], a divisor of 1000")] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed (>= 0)  [default: 0]")] = None,
+    rate: Annotated[
+        float | None, typer.Option(help="control rate [Hz], a divisor of 1000 in [10, 1000]  [default: 1000]")
+    ] = None,
     schedule: Annotated[
         str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")
     ] = None,
     learn: Annotated[
-        bool,
+        bool | None,
         typer.Option(
-            "--learn",
+            "--learn/--no-learn",
             help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m",
+            show_default=False,
         ),
-    ] = False,
+    ] = None,
     task: Annotated[str | None, typer.Option(help="the task: square (paper A)")] = None,
     assist_vtd: Annotated[
         bool | None,
         typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
     ] = None,
-    config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="TOML config ([teach], [sim], [human]); options given here override it"),
+    ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
+    from iakt_cli import outdir, signals
     from iakt_cli.config import load_teach_config, parse_schedule
     from iakt_cli.experiments.iakt import run_iakt
     from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
 
+    outdir.check_dir(out)
     cfg = load_teach_config(
         config,
         {
@@ -83,7 +97,7 @@ def teach(
             "seed": seed,
             "path": None if path is None else str(path),
             "schedule": None if schedule is None else parse_schedule(schedule),
-            "learn": learn or None,
+            "learn": learn,
             "task": task,
             "assist_vtd": assist_vtd,
             "human.demonstrator": demonstrator,
@@ -92,56 +106,56 @@ def teach(
             "sim.control_rate": rate,
         },
     )
-    session = prepare_teach(cfg)
-    table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
-    for c in (
-        "demo",
-        "k_xy [N/m]",
-        "duration [s]",
-        "mean dist [mm]",
-        "max dist [mm]",
-        "drawing [%]",
-        "peak F_h [N]",
-        "mean F_h [N]",
-        "work [J]",
-    ):
-        table.add_column(c, justify="right")
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
-    ) as prog:
-        task = prog.add_task("demo 1", total=1.0)
+    # the output directory is claimed (locked, checked for an earlier run's files) before any work
+    with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+        session = prepare_teach(cfg)
+        table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
+        for c in (
+            "demo",
+            "k_xy [N/m]",
+            "duration [s]",
+            "mean dist [mm]",
+            "max dist [mm]",
+            "drawing [%]",
+            "peak F_h [N]",
+            "mean F_h [N]",
+            "work [J]",
+        ):
+            table.add_column(c, justify="right")
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TimeRemainingColumn(),
+            console=err_console,
+            transient=True,
+        ) as prog:
+            bar = prog.add_task("demo 1", total=1.0)
 
-        def on_progress(i: int, t: float, total: float) -> None:
-            if int(t * 1000) % 100 == 0:
-                prog.update(
-                    task,
-                    description=f"demo {i}/{cfg.demos}",
-                    completed=((i - 1) + min(t / total, 1.0)) / cfg.demos,
+            def on_progress(i: int, t: float, total: float) -> None:
+                if int(t * 1000) % 100 == 0:
+                    prog.update(
+                        bar,
+                        description=f"demo {i}/{cfg.demos}",
+                        completed=((i - 1) + min(t / total, 1.0)) / cfg.demos,
+                    )
+
+            def on_demo(st: DemoStats) -> None:
+                k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
+                table.add_row(
+                    str(st.index),
+                    k,
+                    _fmt(st.duration),
+                    _fmt(st.metrics.get("template_mean_mm", "—")),
+                    _fmt(st.metrics.get("template_max_mm", "—")),
+                    _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
+                    _fmt(st.human_force_peak),
+                    _fmt(st.human_force_mean),
+                    _fmt(st.human_work_positive),
                 )
 
-        def on_demo(st: DemoStats) -> None:
-            k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
-            table.add_row(
-                str(st.index),
-                k,
-                _fmt(st.duration),
-                _fmt(st.metrics.get("template_mean_mm", "—")),
-                _fmt(st.metrics.get("template_max_mm", "—")),
-                _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
-                _fmt(st.human_force_peak),
-                _fmt(st.human_force_mean),
-                _fmt(st.human_work_positive),
-            )
-
-        command = " ".join(sys.argv)
-        if cfg.mode == "iakt" or cfg.learn:
-            summary = run_iakt(cfg, out, command, on_progress, on_demo, session)
-        else:
-            summary = run_teach(cfg, out, command, on_progress, on_demo, session)
+            command = " ".join(sys.argv)
+            run = run_iakt if cfg.mode == "iakt" or cfg.learn else run_teach
+            summary = run(cfg, out, command, on_progress, on_demo, session)
     out_console.print(table)
     rep = summary.get("replication")
     if rep:
@@ -167,11 +181,17 @@ def align(
     strict: Annotated[
         bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
     ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
+    from iakt_cli import outdir
     from iakt_cli.experiments.align import align_files
 
-    with _reading(strict):
+    names = outdir.align_outputs(out) if overwrite else ()
+    with (
+        _reading(strict),
+        outdir.claim_dir(out, (outdir.ALIGN_REPORT, f"{outdir.ALIGN_REPORT}.part"), overwrite, names),
+    ):
         report = align_files(demos, out, reference, window, not no_crosswarp)
     if as_json:
         print(json.dumps(report, indent=2))
@@ -214,11 +234,13 @@ def learn(
     strict: Annotated[
         bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
     ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing model file")] = False,
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
+    from iakt_cli import outdir
     from iakt_cli.experiments.learn import learn_files
 
-    with _reading(strict):
+    with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",)):
         info = learn_files(
             demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
         )
@@ -244,16 +266,24 @@ def replay(
     open_loop: Annotated[
         bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
     ] = False,
-    seed: Annotated[int, typer.Option(help="random seed (sensor noise)")] = 0,
+    seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="replace an existing log or rollout")
+    ] = False,
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
+    from iakt_cli import outdir, signals
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
-        info = rp.open_loop(model, out, " ".join(sys.argv))
+        with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap")):
+            info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
-    info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv))
+    with outdir.claim_file(out, overwrite, suffixes=(".mcap",)), signals.stop_at_tick_boundary():
+        info = rp.replay(
+            model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
+        )
     t = Table(title="iakt replay")
     keys = ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm")
     for k in keys:
@@ -286,14 +316,19 @@ def evaluate(
     strict: Annotated[
         bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
     ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --csv file")] = False,
 ) -> None:
     """The papers' metrics: template distance, RMSE after temporal alignment, group tests."""
+    from contextlib import nullcontext
+
+    from iakt_cli import outdir
     from iakt_cli.experiments import evaluate as ev
 
-    with _reading(strict):
+    claim = outdir.claim_file(csv, overwrite, "--csv") if csv is not None else nullcontext()
+    with _reading(strict), claim:
         res = ev.evaluate(list(logs or []), template, reference, group, paired)
-    if csv is not None:
-        ev.to_csv(res, csv)
+        if csv is not None:
+            ev.to_csv(res, csv)
     if as_json:
         print(ev.dumps(res))
         return
@@ -352,8 +387,8 @@ def main(argv: list[str] | None = None) -> None:
         _fail(str(exc), exc.exit_code)
     except KeyboardInterrupt:
         _fail("interrupted; the logs written so far are kept", 130)
-    except typer.Abort:
-        _fail("aborted", 130)
+    except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
+        _fail(Interrupted.MESSAGE, 130)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except _ClickException as exc:

@@ -15,6 +15,24 @@ MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
 
 
+# Bounds of the [sim] values (docs/PARAMETERS.md):
+RATE_MIN, RATE_MAX = 10.0, 1000.0  # [Hz] control rate: FRI cycle times 1-100 ms (est.); 1 ms physics
+PHYSICS_RATE = 1000.0  # [Hz] the physics step is 1 ms; the control period is a whole multiple of it
+SETTLE_MAX = 60.0  # [s] a hold after the plan longer than this is no settling any more (est.)
+
+
+def check_control_rate(rate: float, name: str = "sim.control_rate") -> float:
+    """``rate`` [Hz] in ``[RATE_MIN, RATE_MAX]`` and a divisor of the 1 kHz physics rate."""
+    ok = isinstance(rate, int | float) and not isinstance(rate, bool) and RATE_MIN <= rate <= RATE_MAX
+    if not ok or abs(PHYSICS_RATE / rate - round(PHYSICS_RATE / rate)) > 1e-9:
+        raise ConfigError(
+            f"{name} must be a divisor of {PHYSICS_RATE:g} Hz in [{RATE_MIN:g}, {RATE_MAX:g}] Hz "
+            f"(the control period is a whole multiple of the 1 ms physics step; it is not a whole "
+            f"multiple for {rate!r})"
+        )
+    return float(rate)
+
+
 @dataclass(frozen=True)
 class SimConfig:
     """``control_rate`` [Hz]: 1000 (paper A's 1 ms cycle) by default; paper B used 500 Hz."""
@@ -24,10 +42,13 @@ class SimConfig:
     tf_rate: float = 50.0  # [Hz] /tf decimation
 
     def __post_init__(self) -> None:
-        if not (self.control_rate > 0 and self.control_rate <= 1000.0):
-            raise ConfigError(f"sim.control_rate must be in (0, 1000] Hz, got {self.control_rate}")
-        if self.settle_time < 0:
-            raise ConfigError(f"sim.settle_time must be >= 0, got {self.settle_time}")
+        check_control_rate(self.control_rate)
+        if not (0 <= self.settle_time <= SETTLE_MAX):
+            raise ConfigError(f"sim.settle_time must be in [0, {SETTLE_MAX:g}] s, got {self.settle_time}")
+        if not (0 < self.tf_rate <= self.control_rate):
+            raise ConfigError(
+                f"sim.tf_rate must be in (0, control_rate = {self.control_rate:g}] Hz, got {self.tf_rate}"
+            )
 
 
 @dataclass(frozen=True)
@@ -107,35 +128,100 @@ def parse_schedule(text: str) -> tuple[float, ...]:
     return vals
 
 
-def _section(cls: type, data: dict[str, Any], name: str) -> Any:
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(data) - known)
+def _type_error(src: str, section: str, key: str, want: str, value: Any) -> ConfigError:
+    return ConfigError(f"{src}: [{section}] {key} must be {want}, got {value!r}")
+
+
+def _typed(src: str, section: str, key: str, annotation: str, value: Any) -> Any:
+    """``value`` from the TOML file checked against the field's annotation (a string)."""
+    base = annotation.removesuffix(" | None")
+    is_num = isinstance(value, int | float) and not isinstance(value, bool)
+    if base == "bool":
+        if not isinstance(value, bool):
+            raise _type_error(src, section, key, "true or false", value)
+    elif base == "int":
+        if not isinstance(value, int) or isinstance(value, bool):
+            raise _type_error(src, section, key, "an integer", value)
+    elif base == "float":
+        if not is_num:
+            raise _type_error(src, section, key, "a number", value)
+        return float(value)
+    elif base == "str":
+        if not isinstance(value, str):
+            raise _type_error(src, section, key, "a string", value)
+    elif base == "tuple[float, ...]":
+        if not isinstance(value, list) or not all(
+            isinstance(v, int | float) and not isinstance(v, bool) for v in value
+        ):
+            raise _type_error(src, section, key, "a list of numbers", value)
+        return tuple(float(v) for v in value)
+    return value
+
+
+SECTIONS: dict[str, type] = {"teach": TeachConfig, "sim": SimConfig, "human": HumanConfig}
+_NESTED = ("sim", "human")  # TeachConfig fields that are sections of their own
+
+
+def _section(cls: type, data: dict[str, Any], name: str, src: str) -> dict[str, Any]:
+    """The TOML table ``[name]`` as typed keyword arguments of ``cls`` (named errors)."""
+    ann = {f.name: str(f.type) for f in fields(cls) if f.name not in _NESTED}
+    unknown = sorted(set(data) - set(ann))
     if unknown:
         raise ConfigError(
-            f"unknown key(s) in [{name}]: {', '.join(unknown)}; valid: {', '.join(sorted(known))}"
+            f"{src}: unknown key(s) in [{name}]: {', '.join(unknown)}; valid: {', '.join(sorted(ann))}"
         )
+    return {k: _typed(src, name, k, ann[k], v) for k, v in data.items()}
+
+
+def read_config_file(path: Path) -> dict[str, dict[str, Any]]:
+    """The TOML file's tables, checked: only ``[teach]``, ``[sim]``, ``[human]`` with known keys
+    of the right types. :class:`ConfigError` names file, section and key."""
+    p = Path(path)
+    try:
+        raw_bytes = p.read_bytes()
+    except FileNotFoundError:
+        raise ConfigError(f"{p}: no such config file") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{p}: is a directory, not a TOML config file") from None
+    except OSError as exc:
+        raise ConfigError(f"{p}: cannot read the config file ({exc.strerror})") from None
+    try:
+        raw = tomllib.loads(raw_bytes.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ConfigError(f"{p}: not a text TOML config file (not UTF-8)") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: invalid TOML ({exc})") from None
+    unknown = sorted(set(raw) - set(SECTIONS))
+    if unknown:
+        raise ConfigError(
+            f"{p}: unknown section(s) or top-level key(s): {', '.join(unknown)}; "
+            f"valid sections: {', '.join(f'[{s}]' for s in SECTIONS)}"
+        )
+    out: dict[str, dict[str, Any]] = {}
+    for name, cls in SECTIONS.items():
+        table = raw.get(name, {})
+        if not isinstance(table, dict):
+            raise ConfigError(f"{p}: {name} must be a table [{name}], got {table!r}")
+        out[name] = _section(cls, table, name, str(p))
+    return out
+
+
+def _build(cls: type, data: dict[str, Any], name: str) -> Any:
     try:
         return cls(**data)
-    except TypeError as exc:
+    except TypeError as exc:  # a wrong type given programmatically
         raise ConfigError(f"[{name}]: {exc}") from None
 
 
 def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConfig:
-    """TOML file (sections ``[teach]``, ``[sim]``, ``[human]``), then non-None overrides.
+    """TOML file (sections ``[teach]``, ``[sim]``, ``[human]``), then the overrides that are not
+    ``None`` (the options the user gave on the command line); defaults from the dataclasses.
 
-    Override keys: ``mode, demos, seed, path`` and ``sim.<field>``, ``human.<field>``.
+    Override keys: ``mode, demos, seed, path, schedule, learn`` and ``sim.<field>``,
+    ``human.<field>``.
     """
-    raw: dict[str, Any] = {}
-    if path is not None:
-        try:
-            raw = tomllib.loads(Path(path).read_text())
-        except FileNotFoundError:
-            raise ConfigError(f"{path}: no such config file") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"{path}: invalid TOML ({exc})") from None
-    teach = dict(raw.get("teach", {}))
-    sim = dict(raw.get("sim", {}))
-    human = dict(raw.get("human", {}))
+    raw = read_config_file(path) if path is not None else {s: {} for s in SECTIONS}
+    teach, sim, human = dict(raw["teach"]), dict(raw["sim"]), dict(raw["human"])
     for k, v in overrides.items():
         if v is None:
             continue
@@ -145,13 +231,9 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
             human[k[6:]] = v
         else:
             teach[k] = v
-    cfg = _section(
+    cfg = _build(
         TeachConfig,
-        {
-            **teach,
-            "sim": _section(SimConfig, sim, "sim"),
-            "human": _section(HumanConfig, human, "human"),
-        },
+        {**teach, "sim": _build(SimConfig, sim, "sim"), "human": _build(HumanConfig, human, "human")},
         "teach",
     )
     return replace(cfg)

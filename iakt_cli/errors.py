@@ -1,6 +1,7 @@
 """One exception hierarchy. The CLI turns every :class:`IaktError` into a one-line message.
 
-``UsageError`` (and its subclasses) exit with code 2; a :class:`SimulationFault` exits with 1.
+``UsageError`` (and its subclasses) exit with code 2; a :class:`SimulationFault` exits with 1;
+:class:`Interrupted` (SIGINT, SIGTERM) with 130.
 """
 
 from __future__ import annotations
@@ -43,3 +44,18 @@ class ModelFileError(UsageError):
 
 class SimulationFault(IaktError):
     """The simulation became invalid (NaN, unstable contact). Names demo and time."""
+
+
+class OutputPathError(UsageError):
+    """An output path that cannot be written, is in use, or would mix with an earlier run."""
+
+
+class Interrupted(IaktError):
+    """SIGINT or SIGTERM: the run stopped at a tick boundary; its logs are closed and kept."""
+
+    exit_code = 130
+    MESSAGE = "interrupted; the logs written so far are kept"
+
+    def __init__(self, signal_name: str = "") -> None:
+        super().__init__(self.MESSAGE)
+        self.signal_name = signal_name

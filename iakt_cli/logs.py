@@ -248,17 +248,24 @@ class McapLog:
 
 
 def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON via a temporary file and an atomic rename."""
+    """Write JSON via a temporary file and an atomic rename; NaN and infinities become ``null``
+    (strict JSON has no literal for them)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(obj, indent=2, default=_json_default))
+    tmp.write_text(json.dumps(_strict(obj), indent=2, allow_nan=False))
     os.replace(tmp, path)
 
 
-def _json_default(o: Any) -> Any:
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, np.generic):
-        return o.item()
-    raise TypeError(type(o))
+def _strict(o: Any) -> Any:
+    """``o`` with numpy values as Python ones and every non-finite float as ``None``."""
+    if isinstance(o, dict):
+        return {k: _strict(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_strict(v) for v in o]
+    if isinstance(o, np.ndarray | np.generic):
+        return _strict(o.tolist())
+    if isinstance(o, float) and not np.isfinite(o):
+        return None
+    return o
+

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.dmp import DMP, DMPParams
+from iakt_cli.dmp import DMP, SCALINGS, DMPParams
 from iakt_cli.dmp_quat import QuatDMP
 from iakt_cli.errors import ModelFileError
 from iakt_cli.logs import write_json_atomic
@@ -56,7 +56,61 @@ def quat_block(q: QuatDMP) -> dict[str, Any]:
     }
 
 
-def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path) -> QuatDMP | None:
+def _positive(where: str, name: str, v: float) -> None:
+    if not (np.isfinite(v) and v > 0):
+        raise ModelFileError(f"{where}: {name} must be a finite number > 0, got {v!r}")
+
+
+def check_params(p: DMPParams, where: str) -> None:
+    """The hyper-parameters of a model: gains finite and positive, a known scaling."""
+    if p.n_weights < 2:
+        raise ModelFileError(f"{where}: params.n_weights must be >= 2, got {p.n_weights}")
+    for name in ("alpha_z", "alpha_x", "x0", "width_factor"):
+        _positive(where, f"params.{name}", getattr(p, name))
+    _positive(where, "params.beta_z", p.beta)
+    if p.scaling not in SCALINGS:
+        raise ModelFileError(
+            f"{where}: unknown params.scaling {p.scaling!r}; valid choices: {', '.join(SCALINGS)}"
+        )
+
+
+def check_dims(dims: tuple[str, ...] | list[str], where: str) -> None:
+    """Dimension names: at least one, none empty, none twice."""
+    if not dims:
+        raise ModelFileError(f"{where}: no dimensions (dims is empty)")
+    if any(not isinstance(d, str) or not d for d in dims):
+        raise ModelFileError(f"{where}: dims must be non-empty names, got {list(dims)}")
+    dup = sorted({d for d in dims if list(dims).count(d) > 1})
+    if dup:
+        raise ModelFileError(f"{where}: dimension(s) {', '.join(dup)} given more than once")
+
+
+def _check_arrays(where: str, arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]]) -> None:
+    for k, shp in shapes.items():
+        if arrays[k].shape != shp:
+            raise ModelFileError(f"{where}: {k} has shape {arrays[k].shape}, expected {shp}")
+        if not np.all(np.isfinite(arrays[k])):
+            raise ModelFileError(f"{where}: {k} has non-finite values")
+
+
+def check_dmp(dmp: DMP, where: str) -> None:
+    """Everything a rollout needs is there, finite and consistent (on write and on read)."""
+    check_params(dmp.params, where)
+    check_dims(dmp.dims, where)
+    nd, nw = len(dmp.dims), dmp.params.n_weights
+    arrays = {k: np.asarray(getattr(dmp, k)) for k in ("y0", "goal", "amplitude", "centres", "widths", "weights")}
+    _check_arrays(
+        where,
+        arrays,
+        {"y0": (nd,), "goal": (nd,), "amplitude": (nd,), "centres": (nw,), "widths": (nw,), "weights": (nw, nd)},
+    )
+    if not np.all(arrays["widths"] > 0):
+        raise ModelFileError(f"{where}: widths must be > 0, got min {arrays['widths'].min():.3g}")
+    _positive(where, "tau", dmp.tau)
+    _positive(where, "dt", dmp.dt)
+
+
+def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path | str) -> QuatDMP | None:
     blk = obj.get("quaternion_dmp")
     if blk is None:
         return None
@@ -79,8 +133,19 @@ def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path) -> QuatDMP | None
     except (KeyError, TypeError, ValueError) as exc:
         raise ModelFileError(f"{path}: malformed quaternion_dmp ({exc.__class__.__name__}: {exc})") from None
     nw = dmp.params.n_weights
-    if q.weights.shape != (nw, 3) or q.q0.shape != (4,) or q.goal.shape != (4,):
-        raise ModelFileError(f"{path}: quaternion_dmp has weights {q.weights.shape}, expected ({nw}, 3)")
+    where = f"{path}: quaternion_dmp"
+    _check_arrays(
+        where,
+        a,
+        {"weights": (nw, 3), "q0": (4,), "goal": (4,), "eta0": (3,), "centres": (nw,), "widths": (nw,)},
+    )
+    if not np.all(q.widths > 0):
+        raise ModelFileError(f"{where}: widths must be > 0")
+    for name, v in (("q0", q.q0), ("goal", q.goal)):
+        if abs(float(np.linalg.norm(v)) - 1.0) > 1e-3:
+            raise ModelFileError(f"{where}: {name} must be a unit quaternion, has norm {np.linalg.norm(v):.4g}")
+    _positive(where, "tau", q.tau)
+    _positive(where, "dt", q.dt)
     return q
 
 
@@ -115,6 +180,7 @@ def save_model(
         "sources": [{"path": s, "sha256": sha256(s)} for s in sources],
     }
     obj.update(extra or {})
+    parse_model(obj, Path(path))  # the same validation a reader applies: nothing broken is written
     write_json_atomic(path, obj)
 
 
@@ -122,69 +188,60 @@ def load_model(path: str | Path) -> tuple[DMP, dict[str, Any]]:
     """Read and validate a model file; :class:`ModelFileError` names what is wrong."""
     p = Path(path)
     try:
-        obj = json.loads(p.read_text())
+        obj = json.loads(p.read_text(), parse_constant=_reject_constant)
     except FileNotFoundError:
         raise ModelFileError(f"{p}: no such model file") from None
+    except IsADirectoryError:
+        raise ModelFileError(f"{p}: is a directory, not a model file") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise ModelFileError(f"{p}: not a JSON model file ({exc.__class__.__name__})") from None
+    except ValueError as exc:  # NaN / Infinity literals
+        raise ModelFileError(f"{p}: {exc}") from None
+    except OSError as exc:
+        raise ModelFileError(f"{p}: cannot read the model file ({exc.strerror})") from None
+    return parse_model(obj, p), obj
+
+
+def _reject_constant(name: str) -> float:
+    raise ValueError(f"not strict JSON: holds {name}")
+
+
+def parse_model(obj: Any, p: Path) -> DMP:
+    """The one validation of a model object (as read from JSON, or about to be written)."""
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         raise ModelFileError(f"{p}: not an iakt DMP model (format must be {FORMAT!r})")
     if obj.get("version") != VERSION:
         raise ModelFileError(
             f"{p}: unknown model version {obj.get('version')!r}; this iakt reads version {VERSION}"
         )
-    need = (
-        "dims",
-        "params",
-        "tau",
-        "dt",
-        "y0",
-        "goal",
-        "amplitude",
-        "centres",
-        "widths",
-        "weights",
-    )
+    need = ("dims", "params", "tau", "dt", "y0", "goal", "amplitude", "centres", "widths", "weights")
     missing = [k for k in need if k not in obj]
     if missing:
         raise ModelFileError(f"{p}: incomplete model, missing {', '.join(missing)}")
     try:
         pr = obj["params"]
         params = DMPParams(
-            n_weights=int(pr["n_weights"]),
+            n_weights=_int(pr["n_weights"]),
             alpha_z=float(pr["alpha_z"]),
             beta_z=float(pr["beta_z"]),
             alpha_x=float(pr["alpha_x"]),
             x0=float(pr["x0"]),
-            scaling=str(pr["scaling"]),
+            scaling=pr["scaling"] if isinstance(pr["scaling"], str) else repr(pr["scaling"]),
             width_factor=float(pr.get("width_factor", 1.0)),
         )
-        dims = tuple(str(d) for d in obj["dims"])
-        nd, nw = len(dims), params.n_weights
+        if not isinstance(obj["dims"], list | tuple):
+            raise TypeError("dims must be a list of names")
+        dims = tuple(obj["dims"])
         arr = {
             k: np.asarray(obj[k], dtype=np.float64)
             for k in ("y0", "goal", "amplitude", "centres", "widths", "weights")
         }
+        nd = len(dims)
         yd0 = np.asarray(obj.get("yd0", np.zeros(nd)), dtype=np.float64)
         tau, dt = float(obj["tau"]), float(obj["dt"])
-    except (KeyError, TypeError, ValueError) as exc:
+    except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise ModelFileError(f"{p}: malformed model ({exc.__class__.__name__}: {exc})") from None
-    shapes = {
-        "y0": (nd,),
-        "goal": (nd,),
-        "amplitude": (nd,),
-        "centres": (nw,),
-        "widths": (nw,),
-        "weights": (nw, nd),
-    }
-    for k, shp in shapes.items():
-        if arr[k].shape != shp:
-            raise ModelFileError(f"{p}: {k} has shape {arr[k].shape}, expected {shp}")
-        if not np.all(np.isfinite(arr[k])):
-            raise ModelFileError(f"{p}: {k} has non-finite values")
-    if not (tau > 0 and dt > 0):
-        raise ModelFileError(f"{p}: tau and dt must be positive, got tau={tau}, dt={dt}")
-    if yd0.shape != (nd,):
+    if yd0.shape != (nd,) or not np.all(np.isfinite(yd0)):
         yd0 = np.zeros(nd)
     dmp = DMP(
         params,
@@ -199,4 +256,12 @@ def load_model(path: str | Path) -> tuple[DMP, dict[str, Any]]:
         arr["widths"],
         yd0,
     )
-    return dmp, obj
+    check_dmp(dmp, str(p))
+    load_quat_block(obj, dmp, p)
+    return dmp
+
+
+def _int(v: Any) -> int:
+    if isinstance(v, bool) or not isinstance(v, int | float) or v != int(v):
+        raise ValueError(f"n_weights must be an integer, got {v!r}")
+    return int(v)

@@ -11,9 +11,16 @@ from __future__ import annotations
 import mujoco
 import numpy as np
 
+from iakt_cli import signals
 from iakt_cli.errors import ConfigError, SimulationFault
+from iakt_cli.robot.lwr4 import VEL_LIMIT_DEG
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond any LWR4+ joint's limit by 10x: the simulation blew up
+# Safety monitor, as the robot's own would stop the arm (LWR4+ specification, PHYSICAL.md):
+VEL_LIMIT = np.deg2rad(VEL_LIMIT_DEG)  # [rad/s] joint velocity limits, enforced
+VEL_PERSIST = 0.005  # [s] a joint above its velocity limit this long stops the run (est.)
+SAT_PERSIST = 0.050  # [s] a joint torque held at its limit this long stops the run (est.)
+SAT_TOL = 1e-9  # relative: a torque within this of the actuator's ctrlrange counts as saturated
 # MuJoCo's own instability warnings: it resets the data and goes on, which must not pass silently
 _BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
 
@@ -38,7 +45,11 @@ class Hook:
 class Simulation:
     """Holds model and data; ``run`` advances them by a duration in control ticks."""
 
-    def __init__(self, model: mujoco.MjModel, control_period: float, hooks: list[Hook]) -> None:
+    def __init__(
+        self, model: mujoco.MjModel, control_period: float, hooks: list[Hook], safety: bool = True
+    ) -> None:
+        """``safety=False`` switches the robot's safety monitor off (controller-law tests that
+        apply step forces beyond the robot's envelope); the blow-up checks stay."""
         dt = float(model.opt.timestep)
         ratio = control_period / dt
         if control_period <= 0 or abs(ratio - round(ratio)) > 1e-9 or round(ratio) < 1:
@@ -52,6 +63,11 @@ class Simulation:
         self.n_sub = int(round(ratio))
         self.hooks = hooks
         self.tick = 0
+        self.safety = safety
+        self.n_arm = len(VEL_LIMIT)
+        self._over = np.zeros(self.n_arm, dtype=np.int64)  # consecutive ticks above the limit
+        self._sat = np.zeros(self.n_arm, dtype=np.int64)  # consecutive ticks at the torque limit
+        self._tau_max = np.abs(model.actuator_ctrlrange[: self.n_arm]).max(axis=1) * (1.0 - SAT_TOL)
 
     @property
     def t(self) -> float:
@@ -67,6 +83,32 @@ class Simulation:
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
         self.tick = 0
+        self._over[:] = 0
+        self._sat[:] = 0
+
+    def monitor(self) -> None:
+        """The robot's safety monitor, once per tick: :class:`SimulationFault` naming joint,
+        value, limit and time when a joint exceeds its velocity limit for ``VEL_PERSIST`` or its
+        torque stays at the actuator limit for ``SAT_PERSIST``."""
+        d, n = self.data, self.n_arm
+        qd = np.abs(d.qvel[:n])
+        self._over = np.where(qd > VEL_LIMIT, self._over + 1, 0)
+        j = int(np.argmax(self._over))
+        if self._over[j] * self.control_period > VEL_PERSIST + 1e-12:
+            raise SimulationFault(
+                f"safety stop at t = {d.time:.3f} s: joint j{j + 1} at {qd[j]:.3g} rad/s beyond its "
+                f"velocity limit {VEL_LIMIT[j]:.3g} rad/s ({VEL_LIMIT_DEG[j]} deg/s) for "
+                f"{self._over[j] * self.control_period * 1e3:.0f} ms"
+            )
+        tau = np.abs(d.ctrl[:n])
+        self._sat = np.where(tau >= self._tau_max, self._sat + 1, 0)
+        j = int(np.argmax(self._sat))
+        if self._sat[j] * self.control_period > SAT_PERSIST + 1e-12:
+            raise SimulationFault(
+                f"safety stop at t = {d.time:.3f} s: joint j{j + 1} torque {d.ctrl[j]:.4g} Nm held at "
+                f"its limit {self._tau_max[j] / (1.0 - SAT_TOL):.4g} Nm for "
+                f"{self._sat[j] * self.control_period * 1e3:.0f} ms"
+            )
 
     def run(self, duration: float, on_tick: object = None, until: object = None) -> None:
         """Advance ``duration`` [s], or less if ``until(sim)`` becomes true after a tick.
@@ -78,6 +120,7 @@ class Simulation:
         n_ticks = int(round(duration / self.control_period))
         bad0 = _bad_count(d)
         for _ in range(n_ticks):
+            signals.check()
             t_tick = float(d.time)
             mujoco.mj_step1(m, d)
             for h in self.hooks:
@@ -86,11 +129,15 @@ class Simulation:
             for _ in range(self.n_sub - 1):
                 mujoco.mj_step(m, d)
             self.tick += 1
-            if _bad_count(d) > bad0 or not (np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED):
+            if _bad_count(d) > bad0 or not (
+                np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED
+            ):
                 t_fault = t_tick + self.control_period
                 raise SimulationFault(
                     f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
                 )
+            if self.safety:
+                self.monitor()
             for h in self.hooks:
                 h.after_step(self)
             if on_tick is not None:

@@ -128,7 +128,7 @@ def test_interrupt_keeps_finished_and_partial_logs(tmp_path):
     assert d.t[-1] == pytest.approx(0.5, abs=0.002)
     assert not list(tmp_path.glob("*.part")) and not (tmp_path / "demo_03.mcap").exists()
     s = json.loads((tmp_path / "summary.json").read_text())
-    assert s["status"].startswith("stopped") and len(s["demos"]) == 1
+    assert s["status"] == "interrupted" and len(s["demos"]) == 1
 
 
 def test_simulation_fault_names_demo_and_time(tmp_path, monkeypatch):

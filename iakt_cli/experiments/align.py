@@ -98,6 +98,8 @@ def align_files(
     names = [Path(d.path).name for d in demos]
     if len(set(names)) != len(names):
         names = [f"{i + 1:02d}_{n}" for i, n in enumerate(names)]
+    for row, n in zip(report["demos"], names, strict=True):
+        row["output"] = str(out_dir / n)
     out_dir.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".align-", dir=out_dir.parent))
     try:
@@ -113,6 +115,4 @@ def align_files(
             f.replace(out_dir / f.name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    for row, n in zip(report["demos"], names, strict=True):
-        row["output"] = str(out_dir / n)
     return report

@@ -38,6 +38,7 @@ from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import write_json_atomic
 from iakt_cli.model_file import load_model
+from iakt_cli.signals import run_status
 from iakt_cli.sim import Hook, Simulation
 
 K_BASE = 100.0  # [N/m] k_c = 2^(i-1) * 100 N/m (paper A, V)
@@ -198,7 +199,7 @@ def run_iakt(
         summary["replication"] = rep
         summary["status"] = "complete"
     except BaseException as exc:
-        summary["status"] = f"stopped: {exc.__class__.__name__}: {exc}"
+        summary["status"] = run_status(exc)
         write_json_atomic(out_dir / "summary.json", summary)
         raise
     write_json_atomic(out_dir / "summary.json", summary)

@@ -11,7 +11,7 @@ from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import continuous, fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
-from iakt_cli.model_file import quat_block, save_model
+from iakt_cli.model_file import check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
@@ -31,6 +31,7 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
     if dims == "auto":
         return [c for c in ALL_DIMS if c in demo.columns]
     want = [s.strip() for s in dims.split(",") if s.strip()]
+    check_dims(want, f"--dims {dims!r}")
     for w in want:
         if w not in ALL_DIMS:
             raise InvalidChoiceError("dimension", w, ALL_DIMS)
@@ -58,8 +59,8 @@ def learn_files(
         raise UsageError(f"--last must be >= 1, got {last}")
     if n_weights < 2:
         raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
-    if not (alpha_z > 0 and alpha_x > 0):
-        raise UsageError("--alpha-z and --alpha-x must be positive")
+    if not (np.isfinite([alpha_z, alpha_x]).all() and alpha_z > 0 and alpha_x > 0):
+        raise UsageError(f"--alpha-z and --alpha-x must be finite and positive, got {alpha_z}, {alpha_x}")
     demos = load_demos(paths)[-last:]
     if aligned and len(demos) >= 2:
         demos, _ = align_demos(demos, len(demos) - 1, None, True)

@@ -24,6 +24,7 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
+from iakt_cli.config import check_control_rate
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
@@ -158,10 +159,11 @@ def replay(
 
     ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates)."""
     the_task = make_task(task)  # unknown names: one line listing the registered tasks
-    if not (0 < stiffness <= 5000):
+    if not (0 < stiffness <= 5000):  # NaN fails too
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
-    if not (0 < rate <= 1000) or abs(1000 / rate - round(1000 / rate)) > 1e-9:
-        raise UsageError(f"--rate must divide 1000 Hz (physics step 1 ms), got {rate}")
+    check_control_rate(rate, "--rate")
+    if seed < 0:
+        raise UsageError(f"--seed must be >= 0, got {seed}")
     if out.suffix.lower() != ".mcap":
         raise UsageError(f"--out must end in .mcap for a simulated replay, got {out.name!r}")
     dmp, obj = load_model(model_path)

@@ -28,6 +28,7 @@ from iakt_cli.human.plans import Plan, read_path_csv
 from iakt_cli.human.profiles import HumanParams, demonstrator
 from iakt_cli.logs import McapLog, write_json_atomic
 from iakt_cli.robot.ft import FTSensor
+from iakt_cli.signals import run_status, stop_reason
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
@@ -146,11 +147,7 @@ def run_demo(
         raise SimulationFault(f"demo {index}: {exc}; log kept at {path}") from None
     except BaseException as exc:
         if log:
-            log.close(
-                False,
-                "interrupted" if isinstance(exc, KeyboardInterrupt) else f"{exc.__class__.__name__}: {exc}",
-                sim.t,
-            )
+            log.close(False, stop_reason(exc), sim.t)
         raise
     felt = hand.end_repetition()
     end = task_end() if task_end is not None else None
@@ -239,7 +236,7 @@ def run_teach(
             write_json_atomic(out_dir / "summary.json", summary)
         summary["status"] = "complete"
     except (IaktError, KeyboardInterrupt) as exc:
-        summary["status"] = f"stopped: {exc.__class__.__name__}: {exc}"
+        summary["status"] = run_status(exc)
         write_json_atomic(out_dir / "summary.json", summary)
         raise
     write_json_atomic(out_dir / "summary.json", summary)

@@ -1,0 +1,229 @@
+"""Output paths: validated before any work, claimed exclusively while a command writes them.
+
+- :func:`check_dir` / :func:`check_file` look at a path without changing anything: an existing
+  file where a directory is needed (or the reverse), a path below a file, a device such as
+  ``/dev/null``, a directory that cannot be written. Each is a one-line :class:`OutputPathError`.
+- :func:`claim_dir` / :func:`claim_file` create what is needed, take an exclusive ``flock`` on a
+  lock file (``DIR/.iakt.lock``; for a single output file ``.NAME.iakt.lock`` beside it) for the
+  whole run, and refuse an output that holds results unless ``overwrite`` is given. Overwriting
+  removes only the files the command itself writes (``patterns``), never foreign files.
+
+A second writer is refused with the holder's pid. The lock file is removed on release; a lock
+left by a killed run is stale (the kernel dropped its ``flock``) and is simply taken over.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import stat
+from collections.abc import Iterator
+from contextlib import contextmanager
+from fnmatch import fnmatchcase
+from pathlib import Path
+
+from iakt_cli.errors import OutputPathError
+
+LOCK_NAME = ".iakt.lock"
+
+# what each command writes into its output directory (glob patterns)
+TEACH_PATTERNS = (
+    "demo_*.mcap",
+    "demo_*.mcap.part",
+    "model_*.json",
+    "model_*.json.part",
+    "replication.mcap",
+    "replication.incomplete.mcap",
+    "replication.mcap.part",
+    "summary.json",
+    "summary.json.part",
+)
+ALIGN_REPORT = "align_report.json"
+
+
+def _nearest_existing(p: Path) -> Path:
+    q = p
+    while not q.exists() and not q.is_symlink():
+        if q.parent == q:
+            break
+        q = q.parent
+    return q
+
+
+def _check_parent_writable(p: Path, what: str) -> None:
+    """``p`` does not exist: its nearest existing ancestor must be a writable directory."""
+    anc = _nearest_existing(p.parent)
+    if not anc.is_dir():
+        raise OutputPathError(f"{what} {p}: {anc} is not a directory")
+    if not os.access(anc, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{what} {p}: {anc} is not writable")
+
+
+def check_dir(path: Path, what: str = "--out") -> Path:
+    """``path`` can serve as an output directory (existing or to be created)."""
+    p = Path(path)
+    if p.exists():
+        if not p.is_dir():
+            raise OutputPathError(f"{what} {p} exists and is not a directory")
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise OutputPathError(f"{what} {p}: directory is not writable")
+        return p
+    _check_parent_writable(p, what)
+    return p
+
+
+def check_file(path: Path, what: str = "--out", suffixes: tuple[str, ...] = ()) -> Path:
+    """``path`` can be written as a regular file (``suffixes``: allowed endings, lower case)."""
+    p = Path(path)
+    if suffixes and p.suffix.lower() not in suffixes:
+        raise OutputPathError(f"{what} must end in {' or '.join(suffixes)}, got {p.name!r}")
+    if p.exists():
+        mode = p.stat().st_mode
+        if stat.S_ISDIR(mode):
+            raise OutputPathError(f"{what} {p} is a directory; give a file name")
+        if not stat.S_ISREG(mode):
+            raise OutputPathError(f"{what} {p} is not a regular file")
+        if not os.access(p.parent, os.W_OK | os.X_OK):
+            raise OutputPathError(f"{what} {p}: directory {p.parent} is not writable")
+        return p
+    _check_parent_writable(p, what)
+    return p
+
+
+def _holder_pid(lock_path: Path) -> str:
+    try:
+        return lock_path.read_text().strip() or "unknown"
+    except OSError:
+        return "unknown"
+
+
+@contextmanager
+def _locked(lock_path: Path, target: Path) -> Iterator[None]:
+    """Exclusive non-blocking ``flock`` on ``lock_path``; removed again on release."""
+    while True:
+        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            raise OutputPathError(
+                f"{target} is in use by another iakt run (pid {_holder_pid(lock_path)}); "
+                "wait for it or choose another --out"
+            ) from None
+        try:  # the file may have been removed by its previous holder between open and flock
+            same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+        except FileNotFoundError:
+            same = False
+        if same:
+            break
+        os.close(fd)
+    try:
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        yield
+    finally:
+        try:
+            os.unlink(lock_path)
+        except FileNotFoundError:
+            pass
+        os.close(fd)
+
+
+@contextmanager
+def _made(p: Path) -> Iterator[None]:
+    """Create directory ``p`` (and parents); on an error in the block remove again those of
+    them this call created and that are still empty."""
+    created = []
+    q = p
+    while not q.exists():
+        created.append(q)
+        q = q.parent
+    p.mkdir(parents=True, exist_ok=True)
+    try:
+        yield
+    except BaseException:
+        for d in created:  # innermost first
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        raise
+
+
+def _matches(name: str, patterns: tuple[str, ...]) -> bool:
+    return any(fnmatchcase(name, pat) for pat in patterns)
+
+
+def _clear(directory: Path, patterns: tuple[str, ...], names: tuple[str, ...]) -> None:
+    for f in directory.iterdir():
+        if f.name == LOCK_NAME or f.is_dir():
+            continue
+        if f.name in names or _matches(f.name, patterns):
+            f.unlink()
+
+
+@contextmanager
+def claim_dir(
+    path: Path,
+    patterns: tuple[str, ...],
+    overwrite: bool,
+    names: tuple[str, ...] = (),
+    what: str = "--out",
+) -> Iterator[Path]:
+    """Create and lock the output directory ``path`` for the duration of the ``with`` block.
+
+    A directory holding anything but the lock file is refused unless ``overwrite``; then the
+    files matching ``patterns`` (or named in ``names``) are removed and all others are kept."""
+    p = check_dir(path, what)
+    with _made(p), _locked(p / LOCK_NAME, p):
+        present = sorted(f.name for f in p.iterdir() if f.name != LOCK_NAME)
+        if present and not overwrite:
+            shown = ", ".join(present[:3]) + (", ..." if len(present) > 3 else "")
+            raise OutputPathError(
+                f"{what} {p} is not empty ({len(present)} entries: {shown}); "
+                "give --overwrite to replace the output of an earlier run, or choose another --out"
+            )
+        if present:
+            _clear(p, patterns, names)
+        yield p
+
+
+def align_outputs(directory: Path) -> tuple[str, ...]:
+    """The file names an earlier ``iakt align`` wrote into ``directory`` (from its report)."""
+    import json
+
+    try:
+        rep = json.loads((Path(directory) / ALIGN_REPORT).read_text())
+        return tuple(Path(r["output"]).name for r in rep["demos"] if "output" in r)
+    except (OSError, ValueError, KeyError, TypeError):
+        return ()
+
+
+def related_files(path: Path) -> list[Path]:
+    """The files a command writing ``path`` leaves: itself, its ``.part`` and, for an MCAP log,
+    its ``.incomplete.mcap``."""
+    p = Path(path)
+    out = [p, p.with_name(p.name + ".part")]
+    if p.suffix.lower() == ".mcap":
+        out.append(p.with_name(p.name[: -len(".mcap")] + ".incomplete.mcap"))
+    return out
+
+
+@contextmanager
+def claim_file(path: Path, overwrite: bool, what: str = "--out", suffixes: tuple[str, ...] = ()) -> Iterator[Path]:
+    """Lock the output file ``path`` (via ``.NAME.iakt.lock`` beside it) for the ``with`` block.
+
+    An existing result (``path``, its ``.incomplete.mcap`` or a ``.part`` left by a killed run) is
+    refused unless ``overwrite``, which removes them before the command writes."""
+    p = check_file(path, what, suffixes)
+    with _made(p.parent), _locked(p.with_name(f".{p.name}.iakt.lock"), p):
+        existing = [f for f in related_files(p) if f.exists()]
+        if existing and not overwrite:
+            raise OutputPathError(
+                f"{what} {existing[0]} exists; give --overwrite to replace it, or choose another name"
+            )
+        for f in existing:
+            if f.is_dir():
+                raise OutputPathError(f"{what}: {f} is a directory")
+            f.unlink()
+        yield p

@@ -1,0 +1,75 @@
+"""SIGINT and SIGTERM end a simulating command at a control-tick boundary.
+
+Inside :func:`stop_at_tick_boundary` both signals only set a flag; the simulation loop calls
+:func:`check` once per tick, which raises :class:`~iakt_cli.errors.Interrupted` between two
+steps. Nothing is interrupted half-way (a numba kernel, a chunk being compressed, a rename), so
+the run closes its log as ``.incomplete.mcap`` with an ``iakt.status`` record, writes its summary
+with status ``"interrupted"`` and exits with 130. A second signal while the first is pending
+raises at once (the usual "press Ctrl-C twice"); SIGKILL cannot be caught.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
+from types import FrameType
+
+from iakt_cli.errors import Interrupted
+
+HANDLED = (signal.SIGINT, signal.SIGTERM)
+
+_pending: list[str] = []  # names of the signals received and not yet acted on
+
+
+def _handler(signum: int, frame: FrameType | None) -> None:
+    name = signal.Signals(signum).name
+    if _pending:  # a second signal: the user insists
+        raise Interrupted(name)
+    _pending.append(name)
+
+
+def check() -> None:
+    """Raise :class:`Interrupted` if SIGINT or SIGTERM arrived since the last check."""
+    if _pending:
+        name = _pending[0]
+        _pending.clear()
+        raise Interrupted(name)
+
+
+def pending() -> bool:
+    return bool(_pending)
+
+
+@contextmanager
+def stop_at_tick_boundary() -> Iterator[None]:
+    """Route SIGINT and SIGTERM to the flag for the ``with`` block (main thread only; elsewhere
+    the default handling stays)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in HANDLED}
+    _pending.clear()
+    for s in HANDLED:
+        signal.signal(s, _handler)
+    try:
+        yield
+    finally:
+        for s, h in old.items():
+            signal.signal(s, h)
+        _pending.clear()
+
+
+def stop_reason(exc: BaseException) -> str:
+    """The ``reason`` a log's ``iakt.status`` records for a run that ended with ``exc``."""
+    if isinstance(exc, Interrupted | KeyboardInterrupt):
+        return f"interrupted ({getattr(exc, 'signal_name', '') or 'SIGINT'})"
+    return f"{exc.__class__.__name__}: {exc}"
+
+
+def run_status(exc: BaseException) -> str:
+    """The ``status`` a summary records for a run that ended with ``exc``."""
+    if isinstance(exc, Interrupted | KeyboardInterrupt):
+        return "interrupted"
+    return f"stopped: {exc.__class__.__name__}: {exc}"
