@@ -24,11 +24,12 @@ SETTLE_MAX = 60.0  # [s] a hold after the plan longer than this is no settling a
 def check_control_rate(rate: float, name: str = "sim.control_rate") -> float:
     """``rate`` [Hz] in ``[RATE_MIN, RATE_MAX]`` and a divisor of the 1 kHz physics rate."""
     ok = isinstance(rate, int | float) and not isinstance(rate, bool) and RATE_MIN <= rate <= RATE_MAX
-    if not ok or abs(PHYSICS_RATE / rate - round(PHYSICS_RATE / rate)) > 1e-9:
+    if not ok:
+        raise ConfigError(f"{name} must be in [{RATE_MIN:g}, {RATE_MAX:g}] Hz, got {rate!r}")
+    if abs(PHYSICS_RATE / rate - round(PHYSICS_RATE / rate)) > 1e-9:
         raise ConfigError(
-            f"{name} must be a divisor of {PHYSICS_RATE:g} Hz in [{RATE_MIN:g}, {RATE_MAX:g}] Hz "
-            f"(the control period is a whole multiple of the 1 ms physics step; it is not a whole "
-            f"multiple for {rate!r})"
+            f"{name} {rate:g} Hz: its period is not a whole multiple of the 1 ms physics step "
+            f"(use a divisor of {PHYSICS_RATE:g} Hz such as 1000, 500, 250)"
         )
     return float(rate)
 
@@ -39,16 +40,14 @@ class SimConfig:
 
     control_rate: float = 1000.0
     settle_time: float = 0.5  # [s] simulated after the plan ends (the hand holds still)
-    tf_rate: float = 50.0  # [Hz] /tf decimation
+    tf_rate: float = 50.0  # [Hz] /tf decimation (at most one /tf per control tick)
 
     def __post_init__(self) -> None:
         check_control_rate(self.control_rate)
         if not (0 <= self.settle_time <= SETTLE_MAX):
             raise ConfigError(f"sim.settle_time must be in [0, {SETTLE_MAX:g}] s, got {self.settle_time}")
-        if not (0 < self.tf_rate <= self.control_rate):
-            raise ConfigError(
-                f"sim.tf_rate must be in (0, control_rate = {self.control_rate:g}] Hz, got {self.tf_rate}"
-            )
+        if not (0 < self.tf_rate <= RATE_MAX):  # logged at most once per control tick
+            raise ConfigError(f"sim.tf_rate must be in (0, {RATE_MAX:g}] Hz, got {self.tf_rate}")
 
 
 @dataclass(frozen=True)

@@ -98,11 +98,20 @@ def check_dmp(dmp: DMP, where: str) -> None:
     check_params(dmp.params, where)
     check_dims(dmp.dims, where)
     nd, nw = len(dmp.dims), dmp.params.n_weights
-    arrays = {k: np.asarray(getattr(dmp, k)) for k in ("y0", "goal", "amplitude", "centres", "widths", "weights")}
+    arrays = {
+        k: np.asarray(getattr(dmp, k)) for k in ("y0", "goal", "amplitude", "centres", "widths", "weights")
+    }
     _check_arrays(
         where,
         arrays,
-        {"y0": (nd,), "goal": (nd,), "amplitude": (nd,), "centres": (nw,), "widths": (nw,), "weights": (nw, nd)},
+        {
+            "y0": (nd,),
+            "goal": (nd,),
+            "amplitude": (nd,),
+            "centres": (nw,),
+            "widths": (nw,),
+            "weights": (nw, nd),
+        },
     )
     if not np.all(arrays["widths"] > 0):
         raise ModelFileError(f"{where}: widths must be > 0, got min {arrays['widths'].min():.3g}")
@@ -143,7 +152,9 @@ def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path | str) -> QuatDMP 
         raise ModelFileError(f"{where}: widths must be > 0")
     for name, v in (("q0", q.q0), ("goal", q.goal)):
         if abs(float(np.linalg.norm(v)) - 1.0) > 1e-3:
-            raise ModelFileError(f"{where}: {name} must be a unit quaternion, has norm {np.linalg.norm(v):.4g}")
+            raise ModelFileError(
+                f"{where}: {name} must be a unit quaternion, has norm {np.linalg.norm(v):.4g}"
+            )
     _positive(where, "tau", q.tau)
     _positive(where, "dt", q.dt)
     return q

@@ -210,7 +210,9 @@ def related_files(path: Path) -> list[Path]:
 
 
 @contextmanager
-def claim_file(path: Path, overwrite: bool, what: str = "--out", suffixes: tuple[str, ...] = ()) -> Iterator[Path]:
+def claim_file(
+    path: Path, overwrite: bool, what: str = "--out", suffixes: tuple[str, ...] = ()
+) -> Iterator[Path]:
     """Lock the output file ``path`` (via ``.NAME.iakt.lock`` beside it) for the ``with`` block.
 
     An existing result (``path``, its ``.incomplete.mcap`` or a ``.part`` left by a killed run) is

@@ -67,7 +67,9 @@ def run(cell, mode, hooks_before, duration, q0, stiffness=None, noise=False, rng
         FTSensor(cell.scene.model, cell.scene.tool, rng or np.random.default_rng(0), noise=noise),
     )
     rec = Rec(cell, robot)
-    sim = Simulation(cell.scene.model, 0.001, [*hooks_before, robot, rec])
+    # controller-law tests: step forces beyond the robot's envelope (the 100 N step whips j6 past
+    # its velocity limit for 9 ms), so the robot's safety monitor is off (tests/test_safety.py)
+    sim = Simulation(cell.scene.model, 0.001, [*hooks_before, robot, rec], safety=False)
     sim.reset(q0)
     sim.run(duration)
     return np.array(rec.x), np.array(rec.F), ctrl

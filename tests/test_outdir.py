@@ -1,0 +1,203 @@
+"""Output paths (issue 12, items 1, 6, 12, 13): validated before any work, locked while written,
+never mixed with an earlier run's files, nothing partial left behind."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from mcap.reader import make_reader
+from test_cli import one_line_error, write_demo_csv
+from test_teach import short_path
+
+from iakt_cli import outdir
+from iakt_cli.errors import OutputPathError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def tree(root: Path) -> set[str]:
+    """Every path below ``root`` (files and directories), relative."""
+    return {str(p.relative_to(root)) for p in root.rglob("*")}
+
+
+def fast_config(tmp_path: Path, settle: float = 0.0) -> Path:
+    cfg = tmp_path / "fast.toml"
+    cfg.write_text(f"[sim]\nsettle_time = {settle}\n")
+    return cfg
+
+
+def count_messages(path: Path) -> int:
+    with open(path, "rb") as fh:
+        return sum(1 for _ in make_reader(fh).iter_messages())
+
+
+def test_second_writer_is_refused_with_the_holders_pid(cli, tmp_path):
+    """Item 1: two teach runs into one --out. The second is refused naming the first's pid; the
+    first finishes with every log decodable."""
+    p = short_path(tmp_path)
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    first = subprocess.Popen(
+        [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", "2",
+         "--config", str(fast_config(tmp_path)), "--out", str(out)],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        deadline = time.monotonic() + 30
+        while not (out / "demo_01.mcap.part").exists() and time.monotonic() < deadline:
+            time.sleep(0.02)
+        assert (out / "demo_01.mcap.part").exists(), "first run never started writing"
+        code, _, err = cli("teach", "--path", str(p), "--out", str(out), "--overwrite")
+        one_line_error(code, err, f"pid {first.pid}")
+    finally:
+        _, ferr = first.communicate(timeout=60)
+    assert first.returncode == 0, ferr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "complete" and len(s["demos"]) == 2
+    # a 1.2 s demo at 1 kHz: 1200 ticks x 6 topics plus /tf every 20th tick, all decodable
+    for k in (1, 2):
+        assert count_messages(out / f"demo_{k:02d}.mcap") == 1200 * 6 + 1200 // 20
+    assert not (out / outdir.LOCK_NAME).exists()
+
+
+def test_lock_is_exclusive_and_released(tmp_path):
+    d = tmp_path / "o"
+    with outdir.claim_dir(d, outdir.TEACH_PATTERNS, False):
+        assert (d / outdir.LOCK_NAME).read_text().strip() == str(os.getpid())
+        with pytest.raises(OutputPathError, match=f"pid {os.getpid()}"):
+            with outdir.claim_dir(d, outdir.TEACH_PATTERNS, True):
+                pass
+    with outdir.claim_dir(d, outdir.TEACH_PATTERNS, False):  # released: free again
+        pass
+    assert tree(d) == set()
+
+
+def test_stale_files_are_refused_then_cleared_but_foreign_files_kept(cli, tmp_path):
+    """Item 6: an --out holding an earlier run's replication.mcap, model_*.json and demo_03.mcap."""
+    p = short_path(tmp_path)
+    out = tmp_path / "run"
+    out.mkdir()
+    stale = ["replication.mcap", "model_after_01.json", "model_final.json", "demo_03.mcap",
+             "demo_02.incomplete.mcap", "summary.json"]  # fmt: skip
+    for n in stale:
+        (out / n).write_text("old")
+    (out / "notes.txt").write_text("mine")
+    before = tree(out)
+    code, _, err = cli("teach", "--path", str(p), "--config", str(fast_config(tmp_path)), "--out", str(out))
+    one_line_error(code, err, "--overwrite")
+    assert tree(out) == before and (out / "summary.json").read_text() == "old"
+    code, _, err = cli(
+        "teach", "--path", str(p), "--config", str(fast_config(tmp_path)), "--out", str(out), "--overwrite"
+    )
+    assert code == 0, err
+    assert tree(out) == {"demo_01.mcap", "summary.json", "notes.txt"}
+    assert (out / "notes.txt").read_text() == "mine"
+    assert json.loads((out / "summary.json").read_text())["status"] == "complete"
+
+
+def test_single_output_files_need_overwrite(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 200, 1.0, 0)
+    m = tmp_path / "m.json"
+    assert cli("learn", str(a), "--out", str(m), "--n-weights", "20")[0] == 0
+    first = m.read_bytes()
+    one_line_error(*cli("learn", str(a), "--out", str(m), "--n-weights", "30")[::2], "--overwrite")
+    assert m.read_bytes() == first
+    assert cli("learn", str(a), "--out", str(m), "--n-weights", "30", "--overwrite")[0] == 0
+    assert json.loads(m.read_text())["params"]["n_weights"] == 30
+    r = tmp_path / "roll.csv"
+    assert cli("replay", str(m), "--open-loop", "--out", str(r))[0] == 0
+    one_line_error(*cli("replay", str(m), "--open-loop", "--out", str(r))[::2], "--overwrite")
+    assert cli("replay", str(m), "--open-loop", "--out", str(r), "--overwrite")[0] == 0
+    assert sorted(os.listdir(tmp_path)) == ["a.csv", "m.json", "roll.csv"]
+
+
+def bad_outputs(tmp_path: Path) -> list[tuple[list[str], str]]:
+    """Item 12: every bad --out/--csv (an existing file, a path under a file, a directory,
+    /dev/null) for every command, with what the message must name."""
+    f = tmp_path / "afile"
+    d = tmp_path / "adir.mcap"
+    dj = tmp_path / "adir.json"
+    dc = tmp_path / "adir.csv"
+    a, m = str(tmp_path / "a.csv"), str(tmp_path / "m.json")
+    return [
+        (["teach", "--out", str(f)], "not a directory"),
+        (["teach", "--out", str(f / "sub")], "afile is not a directory"),
+        (["teach", "--out", "/dev/null"], "not a directory"),
+        (["align", a, a, "--out", str(f)], "not a directory"),
+        (["align", a, a, "--out", str(f / "sub")], "afile is not a directory"),
+        (["learn", a, "--out", str(dj)], "is a directory"),
+        (["learn", a, "--out", str(f / "m.json")], "afile is not a directory"),
+        (["learn", a, "--out", "/dev/null"], ".json"),
+        (["replay", m, "--out", str(d)], "is a directory"),
+        (["replay", m, "--out", str(f / "r.mcap")], "afile is not a directory"),
+        (["replay", m, "--open-loop", "--out", str(dc)], "is a directory"),
+        (["evaluate", a, "--csv", str(dc)], "is a directory"),
+        (["evaluate", a, "--csv", str(f / "x.csv")], "afile is not a directory"),
+        (["evaluate", a, "--csv", "/dev/null"], "not a regular file"),
+    ]
+
+
+def test_bad_output_paths_exit_2_before_any_work(cli, tmp_path):
+    """Items 12, 13: one line, exit 2, and not a single new file or directory anywhere."""
+    write_demo_csv(tmp_path / "a.csv", 200, 1.0, 0)
+    assert (
+        cli("learn", str(tmp_path / "a.csv"), "--out", str(tmp_path / "m.json"), "--n-weights", "20")[0] == 0
+    )
+    (tmp_path / "afile").write_text("x")
+    for n in ("adir.mcap", "adir.json", "adir.csv"):
+        (tmp_path / n).mkdir()
+    before = tree(tmp_path)
+    for args, expect in bad_outputs(tmp_path):
+        code, _, err = cli(*args)
+        one_line_error(code, err, expect)
+        assert tree(tmp_path) == before, args
+
+
+@pytest.mark.parametrize("rate", ["3", "333"])
+def test_bad_rate_leaves_no_partial_log(cli, tmp_path, rate):
+    """Item 13: `teach --rate 3` (also 333) opened the log before it failed."""
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--rate", rate, "--out", str(out))[::2], "sim.control_rate")
+    assert not out.exists()
+
+
+def test_failed_align_removes_the_directory_it_created(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 200, 1.0, 0)
+    out = tmp_path / "x" / "aligned"
+    one_line_error(*cli("align", str(a), "--out", str(out))[::2], "at least 2")
+    assert not (tmp_path / "x").exists()
+
+
+def test_align_overwrite_clears_its_own_outputs_only(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 200, 1.0, 0)
+    b = write_demo_csv(tmp_path / "b.csv", 220, 1.1, 1)
+    c = write_demo_csv(tmp_path / "c.csv", 210, 0.9, 2)
+    out = tmp_path / "al"
+    assert cli("align", str(a), str(b), "--out", str(out))[0] == 0
+    (out / "notes.txt").write_text("mine")
+    one_line_error(*cli("align", str(a), str(c), "--out", str(out))[::2], "--overwrite")
+    assert cli("align", str(a), str(c), "--out", str(out), "--overwrite")[0] == 0
+    assert tree(out) == {"a.csv", "c.csv", "align_report.json", "notes.txt"}
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root may write anywhere")
+def test_unwritable_output_directory(cli, tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o500)
+    try:
+        one_line_error(*cli("teach", "--out", str(ro / "o"))[::2], "not writable")
+    finally:
+        ro.chmod(0o700)
+
+
+def test_check_functions_do_not_touch_the_file_system(tmp_path):
+    outdir.check_dir(tmp_path / "a" / "b")
+    outdir.check_file(tmp_path / "c" / "d.json", suffixes=(".json",))
+    assert tree(tmp_path) == set()

@@ -1,0 +1,119 @@
+"""SIGINT and SIGTERM (issue 12, items 2 and 4): taken at a tick boundary; every finished
+demonstration intact, the current one ``.incomplete.mcap`` and readable, ``summary.json`` says
+"interrupted", exit 130 with the documented message.
+
+The subprocess test runs 4 signals by default; ``pytest -m slow`` runs the issue's 20."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+from test_teach import short_path
+
+from iakt_cli import signals
+from iakt_cli.errors import Interrupted
+from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.recordings import read_demo
+from iakt_cli.sim import Hook, Simulation
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT_TICKS = 1200  # the 1.2 s stroke of short_path: 1.2 s / 1 ms ticks, no settle time
+
+
+class KillAt(Hook):
+    def __init__(self, tick: int, sig: int) -> None:
+        self.tick, self.sig = tick, sig
+
+    def after_step(self, sim: Simulation) -> None:
+        if sim.tick == self.tick:
+            os.kill(os.getpid(), self.sig)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_the_loop_at_the_next_tick_boundary(sig):
+    cell = make_workcell(0.0, "tool")
+    sim = Simulation(cell.scene.model, 1e-3, [KillAt(100, sig)])
+    sim.reset(cell.q_start)
+    before = signal.getsignal(sig)
+    with signals.stop_at_tick_boundary():
+        with pytest.raises(Interrupted) as e:
+            sim.run(1.0)
+    assert sim.tick == 100 and e.value.signal_name == signal.Signals(sig).name
+    assert e.value.exit_code == 130 and str(e.value) == "interrupted; the logs written so far are kept"
+    assert signal.getsignal(sig) is before  # the previous handler is back
+
+
+def tcp_messages(path: Path) -> int:
+    with open(path, "rb") as fh:
+        return sum(1 for _s, ch, _m in make_reader(fh).iter_messages(topics=["/tcp/pose"]))
+
+
+def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos: int) -> str:
+    """The contract after a signal; returns "interrupted" or "complete"."""
+    assert "Traceback" not in err and "internal error" not in err, err
+    assert not list(out.glob("*.part")), sorted(os.listdir(out))
+    s = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else None
+    finished = sorted(out.glob("demo_??.mcap"))
+    for f in finished:  # intact: every tick, marked complete
+        assert tcp_messages(f) == SHORT_TICKS, f
+        assert read_demo(f).metadata["status.complete"] == "true"
+    if code == 0:  # the signal came after the last tick: the run is complete
+        assert s is not None and s["status"] == "complete" and len(finished) == n_demos
+        return "complete"
+    assert code == 130, err
+    assert err.strip().splitlines()[-1] == "error: interrupted; the logs written so far are kept", err
+    assert s is not None and s["status"] == "interrupted", s
+    assert len(s["demos"]) == len(finished)
+    partial = sorted(out.glob("demo_*.incomplete.mcap"))
+    assert [p.name for p in partial] == [f"demo_{len(finished) + 1:02d}.incomplete.mcap"]
+    d = read_demo(partial[0])
+    assert d.metadata["status.complete"] == "false"
+    assert d.metadata["status.reason"] == f"interrupted ({sig_name})"
+    assert 0 <= tcp_messages(partial[0]) < SHORT_TICKS
+    return "interrupted"
+
+
+def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
+    rng = np.random.default_rng(seed)
+    p = short_path(tmp_path)
+    cfg = tmp_path / "fast.toml"
+    cfg.write_text("[sim]\nsettle_time = 0.0\n")
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    n_demos = 3
+    outcomes = []
+    for k in range(n_runs):
+        sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
+        out = tmp_path / f"run{k}"
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", str(n_demos),
+             "--config", str(cfg), "--out", str(out)],
+            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        )  # fmt: skip
+        deadline = time.monotonic() + 60
+        while not (out / "demo_01.mcap.part").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere in demos 1..3
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        outcomes.append(check_interrupted_run(out, proc.returncode, err, sig.name, n_demos))
+    return outcomes
+
+
+def test_signals_at_random_times_keep_every_log(tmp_path):
+    outcomes = signal_runs(tmp_path, 4, seed=12)
+    assert outcomes.count("interrupted") >= 3, outcomes
+
+
+@pytest.mark.slow
+def test_twenty_signals_at_random_times(tmp_path):
+    outcomes = signal_runs(tmp_path, 20, seed=20)
+    assert outcomes.count("interrupted") >= 15, outcomes
