@@ -79,8 +79,14 @@ def same_hemisphere(Q: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def continuous(Q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions ``(n, 4)`` with signs flipped into one hemisphere along the sequence."""
-    return same_hemisphere(Q / np.linalg.norm(Q, axis=1, keepdims=True))
+    """Unit quaternions ``(n, 4)`` with signs flipped into one hemisphere along the sequence.
+
+    :class:`ShapeError` for a zero quaternion (it is no orientation)."""
+    n = np.linalg.norm(Q, axis=1, keepdims=True)
+    if not np.all(n > 0):
+        i = int(np.argmin(n[:, 0] > 0))
+        raise ShapeError(f"orientation sample {i + 1} is a zero quaternion (qw = qx = qy = qz = 0)")
+    return same_hemisphere(Q / n)
 
 
 def fit_quat_dmp(demos: list[NDArray[np.float64]], dt: float, params: DMPParams = DMPParams()) -> QuatDMP:  # noqa: B008 (frozen)

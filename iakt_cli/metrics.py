@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.errors import ShapeError
+
 
 def polyline_distance(
     P: NDArray[np.float64], corners: NDArray[np.float64], closed: bool = True, planar: bool = True
@@ -21,7 +23,9 @@ def polyline_distance(
     A, B = C[:-1], C[1:]
     AB = B - A
     L2 = np.einsum("ij,ij->i", AB, AB)
-    s = np.clip(np.einsum("nij,ij->ni", P[:, None, :] - A[None], AB) / L2[None], 0.0, 1.0)
+    proj = np.einsum("nij,ij->ni", P[:, None, :] - A[None], AB)
+    # a zero-length segment (a repeated corner, a template closed by hand) is its point A
+    s = np.clip(np.divide(proj, L2[None], out=np.zeros_like(proj), where=L2[None] > 0), 0.0, 1.0)
     Q = A[None] + s[..., None] * AB[None]
     return np.linalg.norm(P[:, None, :] - Q, axis=2).min(axis=1)
 
@@ -45,8 +49,14 @@ def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
 
 
 def quat_angle(Q1: NDArray[np.float64], Q2: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant)."""
-    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / (np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1))
+    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant).
+
+    :class:`ShapeError` for a zero quaternion (it is no orientation)."""
+    n = np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1)
+    if not np.all(n > 0):
+        i = int(np.argmin(n > 0))
+        raise ShapeError(f"orientation sample {i + 1} is a zero quaternion (qw = qx = qy = qz = 0)")
+    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / n
     return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 

@@ -29,8 +29,10 @@ def good_model(tmp_path_factory) -> tuple[Path, Path, dict]:
 @pytest.mark.parametrize(
     "extra,expect",
     [
-        (["--alpha-z", "inf"], "--alpha-z and --alpha-x must be finite"),  # wrote NaN/Infinity
-        (["--alpha-x", "nan"], "--alpha-z and --alpha-x must be finite"),
+        (["--alpha-z", "inf"], "--alpha-z must be in (0, 1e+06]"),  # wrote NaN/Infinity
+        (["--alpha-z", "1e200"], "--alpha-z must be in (0, 1e+06]"),  # overflow warnings
+        (["--alpha-x", "nan"], "--alpha-x must be in [0.001, 50]"),
+        (["--alpha-x", "1e5"], "--alpha-x must be in [0.001, 50]"),  # divide-by-zero warnings
         (["--dims", ""], "no dimensions"),  # wrote an empty model
         (["--dims", "x,x,x"], "x given more than once"),  # reached 46.6 rad/s on replay
         (["--dims", " , "], "no dimensions"),
@@ -90,7 +92,8 @@ def test_the_same_validation_guards_the_writer(tmp_path):
     """A DMP whose fit produced NaN (alpha_z = inf) is refused by save_model: no file."""
     t = np.linspace(0, 1, 200)
     Y = np.column_stack([np.sin(t), np.cos(t)])
-    dmp = fit_dmp([Y], 0.005, DMPParams(n_weights=10, alpha_z=np.inf), ("x", "y"))
+    with np.errstate(all="ignore"):  # a deliberately broken fit
+        dmp = fit_dmp([Y], 0.005, DMPParams(n_weights=10, alpha_z=np.inf), ("x", "y"))
     with pytest.raises(ModelFileError, match="alpha_z"):
         save_model(tmp_path / "m.json", dmp, [], False)
     assert list(tmp_path.iterdir()) == []

@@ -41,6 +41,11 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
 
 
 ORIENTATIONS = ("components", "quaternion")
+# Bounds of the gains (docs/PARAMETERS.md; the papers use alpha_z = 2000, alpha_x = 1.1):
+ALPHA_Z_MAX = 1e6  # beyond, alpha_z * beta_z = alpha_z^2 / 4 overflows the fit's forcing targets
+# alpha_x spans the phase exp(-alpha_x) at the end of a demonstration: below ALPHA_X_MIN the basis
+# centres coincide in floating point, above ALPHA_X_MAX the last ones underflow to 0 (widths 0)
+ALPHA_X_MIN, ALPHA_X_MAX = 1e-3, 50.0
 
 
 def learn_files(
@@ -59,8 +64,10 @@ def learn_files(
         raise UsageError(f"--last must be >= 1, got {last}")
     if n_weights < 2:
         raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
-    if not (np.isfinite([alpha_z, alpha_x]).all() and alpha_z > 0 and alpha_x > 0):
-        raise UsageError(f"--alpha-z and --alpha-x must be finite and positive, got {alpha_z}, {alpha_x}")
+    if not (0 < alpha_z <= ALPHA_Z_MAX):  # NaN fails too
+        raise UsageError(f"--alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {alpha_z}")
+    if not (ALPHA_X_MIN <= alpha_x <= ALPHA_X_MAX):
+        raise UsageError(f"--alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {alpha_x}")
     demos = load_demos(paths)[-last:]
     if aligned and len(demos) >= 2:
         demos, _ = align_demos(demos, len(demos) - 1, None, True)
