@@ -33,6 +33,15 @@ from iakt_cli.logs import write_json_atomic
 FORMAT = "iakt.dmp"
 VERSION = 1
 
+# Bounds of a usable model (docs/PARAMETERS.md; the papers use alpha_z = 2000, alpha_x = 1.1):
+ALPHA_Z_MAX = 1e6  # beyond, alpha_z * beta_z = alpha_z^2 / 4 overflows the fit's forcing targets
+# alpha_x sets the phase exp(-alpha_x) at the end of a demonstration: below ALPHA_X_MIN the basis
+# centres coincide in floating point, above ALPHA_X_MAX the last ones underflow to 0 (widths 0)
+ALPHA_X_MIN, ALPHA_X_MAX = 1e-3, 50.0
+# A rollout evaluates (tau / dt + 1) x n_weights basis activations at once: at most this many
+# (160 MB; paper B's 500 weights over a 10 s demonstration at 1 kHz need 5e6)
+MAX_ROLLOUT_CELLS = 20_000_000
+
 
 def sha256(path: str | Path) -> str:
     h = hashlib.sha256()
@@ -68,6 +77,12 @@ def check_params(p: DMPParams, where: str) -> None:
     for name in ("alpha_z", "alpha_x", "x0", "width_factor"):
         _positive(where, f"params.{name}", getattr(p, name))
     _positive(where, "params.beta_z", p.beta)
+    if p.alpha_z > ALPHA_Z_MAX or p.beta > ALPHA_Z_MAX:
+        raise ModelFileError(f"{where}: params.alpha_z and beta_z must be <= {ALPHA_Z_MAX:g}")
+    if not ALPHA_X_MIN <= p.alpha_x <= ALPHA_X_MAX:
+        raise ModelFileError(
+            f"{where}: params.alpha_x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {p.alpha_x}"
+        )
     if p.scaling not in SCALINGS:
         raise ModelFileError(
             f"{where}: unknown params.scaling {p.scaling!r}; valid choices: {', '.join(SCALINGS)}"
@@ -117,6 +132,12 @@ def check_dmp(dmp: DMP, where: str) -> None:
         raise ModelFileError(f"{where}: widths must be > 0, got min {arrays['widths'].min():.3g}")
     _positive(where, "tau", dmp.tau)
     _positive(where, "dt", dmp.dt)
+    cells = (dmp.tau / dmp.dt + 1.0) * nw
+    if cells > MAX_ROLLOUT_CELLS:
+        raise ModelFileError(
+            f"{where}: tau / dt = {dmp.tau / dmp.dt:.3g} steps with {nw} weights is too long a rollout "
+            f"(at most {MAX_ROLLOUT_CELLS:.3g} steps x weights)"
+        )
 
 
 def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path | str) -> QuatDMP | None:

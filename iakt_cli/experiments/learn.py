@@ -11,7 +11,7 @@ from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import continuous, fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
-from iakt_cli.model_file import check_dims, quat_block, save_model
+from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX, check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
@@ -41,11 +41,6 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
 
 
 ORIENTATIONS = ("components", "quaternion")
-# Bounds of the gains (docs/PARAMETERS.md; the papers use alpha_z = 2000, alpha_x = 1.1):
-ALPHA_Z_MAX = 1e6  # beyond, alpha_z * beta_z = alpha_z^2 / 4 overflows the fit's forcing targets
-# alpha_x spans the phase exp(-alpha_x) at the end of a demonstration: below ALPHA_X_MIN the basis
-# centres coincide in floating point, above ALPHA_X_MAX the last ones underflow to 0 (widths 0)
-ALPHA_X_MIN, ALPHA_X_MAX = 1e-3, 50.0
 
 
 def learn_files(
