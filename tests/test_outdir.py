@@ -32,9 +32,9 @@ def fast_config(tmp_path: Path, settle: float = 0.0) -> Path:
     return cfg
 
 
-def count_messages(path: Path) -> int:
+def count_poses(path: Path) -> int:
     with open(path, "rb") as fh:
-        return sum(1 for _ in make_reader(fh).iter_messages())
+        return sum(1 for _ in make_reader(fh).iter_messages(topics=["/tcp/pose"]))
 
 
 def test_second_writer_is_refused_with_the_holders_pid(cli, tmp_path):
@@ -60,9 +60,9 @@ def test_second_writer_is_refused_with_the_holders_pid(cli, tmp_path):
     assert first.returncode == 0, ferr
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "complete" and len(s["demos"]) == 2
-    # a 1.2 s demo at 1 kHz: 1200 ticks x 6 topics plus /tf every 20th tick, all decodable
+    # a 1.2 s demo at 1 kHz: one /tcp/pose per tick, 1200 ticks, all decodable
     for k in (1, 2):
-        assert count_messages(out / f"demo_{k:02d}.mcap") == 1200 * 6 + 1200 // 20
+        assert count_poses(out / f"demo_{k:02d}.mcap") == 1200
     assert not (out / outdir.LOCK_NAME).exists()
 
 

@@ -14,11 +14,12 @@ from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.recordings import read_demo
 from iakt_cli.robot.lwr4 import TORQUE_LIMIT, VEL_LIMIT_DEG
 from iakt_cli.sim import SAT_PERSIST, VEL_PERSIST, Hook, Simulation
+from iakt_cli.tasks.square import SquareTask
 
 
 @pytest.fixture(scope="module")
 def cell():
-    return make_workcell(0.0, "tool")
+    return make_workcell(SquareTask(), 0.0, "tool")
 
 
 class Drive(Hook):

@@ -24,6 +24,7 @@ from iakt_cli.errors import Interrupted
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.recordings import read_demo
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.square import SquareTask
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_TICKS = 1200  # the 1.2 s stroke of short_path: 1.2 s / 1 ms ticks, no settle time
@@ -40,7 +41,7 @@ class KillAt(Hook):
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signal_stops_the_loop_at_the_next_tick_boundary(sig):
-    cell = make_workcell(0.0, "tool")
+    cell = make_workcell(SquareTask(), 0.0, "tool")
     sim = Simulation(cell.scene.model, 1e-3, [KillAt(100, sig)])
     sim.reset(cell.q_start)
     before = signal.getsignal(sig)
