@@ -58,6 +58,15 @@ def tcp_messages(path: Path) -> int:
         return sum(1 for _s, ch, _m in make_reader(fh).iter_messages(topics=["/tcp/pose"]))
 
 
+def status_of(path: Path) -> dict[str, str]:
+    """The ``iakt.status`` record, read with the mcap library (a log of 0 or 1 tick is a valid
+    MCAP file even where ``read_demo`` needs 2 samples to call it a demonstration)."""
+    with open(path, "rb") as fh:
+        recs = [m for m in make_reader(fh).iter_metadata() if m.name == "iakt.status"]
+    assert len(recs) == 1, path
+    return dict(recs[0].metadata)
+
+
 def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos: int) -> str:
     """The contract after a signal; returns "interrupted" or "complete"."""
     assert "Traceback" not in err and "internal error" not in err, err
@@ -67,6 +76,7 @@ def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos
     for f in finished:  # intact: every tick, marked complete
         assert tcp_messages(f) == SHORT_TICKS, f
         assert read_demo(f).metadata["status.complete"] == "true"
+        assert status_of(f)["complete"] == "true"
     if code == 0:  # the signal came after the last tick: the run is complete
         assert s is not None and s["status"] == "complete" and len(finished) == n_demos
         return "complete"
@@ -76,11 +86,41 @@ def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos
     assert len(s["demos"]) == len(finished)
     partial = sorted(out.glob("demo_*.incomplete.mcap"))
     assert [p.name for p in partial] == [f"demo_{len(finished) + 1:02d}.incomplete.mcap"]
-    d = read_demo(partial[0])
-    assert d.metadata["status.complete"] == "false"
-    assert d.metadata["status.reason"] == f"interrupted ({sig_name})"
-    assert 0 <= tcp_messages(partial[0]) < SHORT_TICKS
+    st = status_of(partial[0])
+    assert st["complete"] == "false" and st["reason"] == f"interrupted ({sig_name})", st
+    n = tcp_messages(partial[0])
+    assert 0 <= n < SHORT_TICKS
+    assert float(st["t"]) == pytest.approx(n * 1e-3, abs=1e-9)  # stopped at a tick boundary
     return "interrupted"
+
+
+def test_sigkill_leaves_a_part_file_iakt_reads(tmp_path):
+    """Item 2: SIGKILL cannot be caught; the ``.part`` holds every message up to its last flushed
+    chunk and ``iakt`` reads it (as a truncated log, with a note)."""
+    p = short_path(tmp_path)
+    cfg = tmp_path / "fast.toml"
+    cfg.write_text("[sim]\nsettle_time = 0.0\n")
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", "3",
+         "--config", str(cfg), "--out", str(out)],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    part = out / "demo_01.mcap.part"
+    deadline = time.monotonic() + 60
+    # past the header and at least one 256 kB chunk (compressed, so well over one chunk's messages)
+    while not (part.exists() and part.stat().st_size > 64 * 1024) and time.monotonic() < deadline:
+        time.sleep(0.005)
+    proc.kill()
+    proc.wait(timeout=30)
+    assert part.exists() and not (out / "demo_01.mcap").exists(), sorted(os.listdir(out))
+    notes: list[str] = []
+    d = read_demo(part, on_note=notes.append)
+    assert d.metadata["recovered"]["complete"] is False and len(notes) == 1, notes
+    n = len(d.t)
+    assert 0 < n < SHORT_TICKS
+    # what was recovered is the start of the demonstration, tick after tick
+    np.testing.assert_allclose(d.t - d.t[0], np.arange(n) * 1e-3, atol=1e-9)
 
 
 def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
