@@ -268,4 +268,3 @@ def _strict(o: Any) -> Any:
     if isinstance(o, float) and not np.isfinite(o):
         return None
     return o
-
