@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.errors import ShapeError
+
 STEP_M = 2e-4  # subdivision of path and template for integrals and maxima [m] (numerical, est.)
 COVER_RADIUS_M = 0.010  # issue 8: a template point counts as drawn within 10 mm of the drawn path
 TURN_DEG = 15.0  # issue 8: the turn onset is the first heading deviation beyond 15 deg
@@ -317,8 +319,14 @@ def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
 
 
 def quat_angle(Q1: NDArray[np.float64], Q2: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant)."""
-    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / (np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1))
+    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant).
+
+    :class:`ShapeError` for a zero quaternion (it is no orientation)."""
+    n = np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1)
+    if not np.all(n > 0):
+        i = int(np.argmin(n > 0))
+        raise ShapeError(f"orientation sample {i + 1} is a zero quaternion (qw = qx = qy = qz = 0)")
+    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / n
     return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
 
 

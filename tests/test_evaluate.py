@@ -220,7 +220,7 @@ def test_evaluate_cli_shows_only_what_applies(cli, tmp_path):
     code, out, err = cli("evaluate", str(log), "--reference", str(ref), "--workers", "1")
     assert code == 0, err
     assert "nan" not in out.lower() and "dist" not in out and "cover" not in out
-    assert "RMSE against" in out and "note:" in out and "no template" in out
+    assert "RMSE against" in out and "note:" in err and "no template" in err
     code, out, err = cli(
         "evaluate",
         str(square_log(tmp_path / "d.csv", gap_mm=20.0)),

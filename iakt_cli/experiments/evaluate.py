@@ -255,15 +255,6 @@ def evaluate(
     return out
 
 
-def check_csv_out(path: Path) -> None:
-    """Refuse a ``--csv`` path that cannot be written, before any work."""
-    p = Path(path)
-    if p.is_dir():
-        raise UsageError(f"--csv {p}: is a directory")
-    if not p.parent.is_dir():
-        raise UsageError(f"--csv {p}: directory {p.parent} does not exist")
-
-
 def to_csv(result: dict[str, Any], path: Path) -> None:
     """One row per log: path, every :data:`SCALARS` value (empty when missing), the notes."""
     import pandas as pd

@@ -15,7 +15,7 @@ from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import continuous, fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
-from iakt_cli.model_file import quat_block, save_model
+from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX, check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
@@ -35,6 +35,7 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
     if dims == "auto":
         return [c for c in ALL_DIMS if c in demo.columns]
     want = [s.strip() for s in dims.split(",") if s.strip()]
+    check_dims(want, f"--dims {dims!r}")
     for w in want:
         if w not in ALL_DIMS:
             raise InvalidChoiceError("dimension", w, ALL_DIMS)
@@ -88,8 +89,10 @@ def learn_files(
     keep = parse_last(last)
     if n_weights < 2:
         raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
-    if not (alpha_z > 0 and alpha_x > 0):
-        raise UsageError("--alpha-z and --alpha-x must be positive")
+    if not (0 < alpha_z <= ALPHA_Z_MAX):  # NaN fails too
+        raise UsageError(f"--alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {alpha_z}")
+    if not (ALPHA_X_MIN <= alpha_x <= ALPHA_X_MAX):
+        raise UsageError(f"--alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {alpha_x}")
     given = load_demos(paths)
     demos = given if keep is None else given[-keep:]
     if aligned and len(demos) >= 2:

@@ -48,6 +48,8 @@ def parse_template(spec: str) -> np.ndarray | None:
         C = np.array([[float(v) for v in r] for r in text_rows], dtype=np.float64)
     except ValueError:
         raise UsageError(f"--template {spec!r}: corner points must be numbers") from None
+    if C.ndim == 2 and C.shape[1] == 3 and len(C) > 3 and np.array_equal(C[0, :2], C[-1, :2]):
+        C = C[:-1]  # closed by hand: the template is closed anyway
     if not _template_ok(C):
         raise UsageError(
             f"--template {spec!r}: needs at least 3 finite points of x,y,z, neighbours apart in x-y, "
