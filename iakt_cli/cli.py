@@ -118,6 +118,8 @@ def teach(
             "mean dist [mm]",
             "max dist [mm]",
             "drawing [%]",
+            "coverage [%]",
+            "corner cut [mm]",
             "peak F_h [N]",
             "mean F_h [N]",
             "work [J]",
@@ -149,6 +151,8 @@ def teach(
                     _fmt(st.metrics.get("template_mean_mm", "—")),
                     _fmt(st.metrics.get("template_max_mm", "—")),
                     _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
+                    _fmt(100 * (st.metrics.get("coverage") or float("nan")), 1),
+                    _fmt(st.metrics.get("corner_cut_mean_mm") or "—"),
                     _fmt(st.human_force_peak),
                     _fmt(st.human_force_mean),
                     _fmt(st.human_work_positive),
@@ -164,7 +168,8 @@ def teach(
     if rep:
         out_console.print(
             f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
-            f"max {rep['template_max_mm']:.2f} mm; tracking RMSE {rep['tracking_rmse_mm']:.2f} mm"
+            f"max {rep['template_max_mm']:.2f} mm, coverage {100 * (rep.get('coverage') or 0.0):.1f} %; "
+            f"tracking RMSE {rep['tracking_rmse_mm']:.2f} mm"
         )
     out_console.print(f"logs and summary.json in {out}")
 
@@ -299,6 +304,8 @@ def replay(
         "tracking_max_mm",
         "template_mean_mm",
         "template_max_mm",
+        "coverage",
+        "corner_cut_mean_mm",
         "template_mean_drawing_mm",
         "drawing_fraction",
     )

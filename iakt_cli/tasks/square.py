@@ -30,7 +30,7 @@ from numpy.typing import NDArray
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, recorded_plan, square_plan
 from iakt_cli.human.profiles import HumanParams
-from iakt_cli.metrics import template_distance
+from iakt_cli.metrics import corner_metrics, coverage, hausdorff_mm, template_distance, template_distance_mm
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks.base import Task, TaskScene
@@ -223,12 +223,27 @@ class SquareTask(Task):
     def metrics(
         self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
     ) -> dict[str, Any]:
-        """Paper A's template distance of the whole drawn path and how much of it was drawn."""
-        whole = template_distance(tip, self.template)
+        """Paper A's metrics of the whole drawn path, with ``iakt evaluate``'s functions
+        (iakt_cli.metrics): the arc-length template distance (the headline), coverage by the
+        part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the old
+        in-contact time-weighted mean under its own name."""
+        whole = template_distance_mm(tip, self.template)
+        cov = coverage(tip, working, self.template)
+        corners = corner_metrics(tip, self.template, working)
+        cuts = [c["cut_mm"] for c in corners if c["cut_mm"] is not None]
+        onsets = [c["turn_onset_mm"] for c in corners if c["turn_onset_mm"] is not None]
         drawn = template_distance(tip[working], self.template) if working.any() else None
         return {
             "template_mean_mm": whole["mean"],
             "template_max_mm": whole["max"],
+            "coverage": cov["coverage"],
+            "not_drawn_mm": cov["not_drawn_mm"],
+            "largest_gap_mm": cov["largest_gap_mm"],
+            "lifted_mean_mm": cov["lifted_mean_mm"],
+            "hausdorff_mm": hausdorff_mm(tip, self.template)["hausdorff"],
+            "corner_cut_mean_mm": float(np.mean(cuts)) if cuts else None,
+            "turn_onset_mean_mm": float(np.mean(onsets)) if onsets else None,
+            "corners_measured": len(cuts),
             "template_mean_drawing_mm": None if drawn is None else drawn["mean"],
             "drawing_fraction": float(working.mean()) if working.size else 0.0,
             "samples": int(len(t)),
