@@ -33,7 +33,7 @@ import numpy as np
 
 from iakt_cli.dmp import DMPParams, fit_dmp, rollout
 from iakt_cli.dmp_quat import _sub_steps, fit_quat_dmp, rollout_quat
-from iakt_cli.metrics import quat_angle
+from iakt_cli.rotations import quat_angle
 
 T, DT, NW = 10.0, 0.001, 500
 ALPHA_Z = 2000.0

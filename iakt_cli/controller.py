@@ -32,7 +32,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
-from iakt_cli.robot.kinematics import operational_inertia, orientation_error, site_jacobian
+from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
+from iakt_cli.rotations import orientation_error
 
 MODES = ("gravity", "vtd", "impedance")
 

@@ -25,40 +25,7 @@ from numpy.typing import NDArray
 
 from iakt_cli.dmp import DMPParams, _psi, basis
 from iakt_cli.errors import ShapeError
-
-
-def qmul(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Hamilton product of ``(..., 4)`` quaternions ``(w, x, y, z)``."""
-    w1, x1, y1, z1 = np.moveaxis(a, -1, 0)
-    w2, x2, y2, z2 = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
-            w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-        ],
-        axis=-1,
-    )
-
-
-def qconj(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
-def qlog(q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``(..., 4)`` unit quaternions -> ``(..., 3)``; |result| = half the rotation angle."""
-    v = q[..., 1:]
-    n = np.linalg.norm(v, axis=-1, keepdims=True)
-    ang = np.arctan2(n, q[..., :1])
-    return np.where(n > 1e-12, v / np.where(n > 1e-12, n, 1.0) * ang, v)
-
-
-def qexp(r: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Inverse of :func:`qlog`: ``(..., 3)`` -> unit quaternions ``(..., 4)``."""
-    n = np.linalg.norm(r, axis=-1, keepdims=True)
-    s = np.where(n > 1e-12, np.sin(n) / np.where(n > 1e-12, n, 1.0), 1.0)
-    return np.concatenate([np.cos(n), r * s], axis=-1)
+from iakt_cli.rotations import continuous, qconj, qlog, qmul
 
 
 @dataclass(frozen=True)
@@ -74,23 +41,6 @@ class QuatDMP:
     dt: float
     centres: NDArray[np.float64]
     widths: NDArray[np.float64]
-
-
-def same_hemisphere(Q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Quaternions ``(n, 4)`` with signs flipped so each lies in its predecessor's hemisphere."""
-    dots = np.einsum("ij,ij->i", Q[1:], Q[:-1])
-    return Q * np.concatenate([[1.0], np.cumprod(np.where(dots < 0, -1.0, 1.0))])[:, None]
-
-
-def continuous(Q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions ``(n, 4)`` with signs flipped into one hemisphere along the sequence.
-
-    :class:`ShapeError` for a zero quaternion (it is no orientation)."""
-    n = np.linalg.norm(Q, axis=1, keepdims=True)
-    if not np.all(n > 0):
-        i = int(np.argmin(n[:, 0] > 0))
-        raise ShapeError(f"orientation sample {i + 1} is a zero quaternion (qw = qx = qy = qz = 0)")
-    return same_hemisphere(Q / n)
 
 
 def fit_quat_dmp(demos: list[NDArray[np.float64]], dt: float, params: DMPParams = DMPParams()) -> QuatDMP:  # noqa: B008 (frozen)

@@ -33,8 +33,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from iakt_cli.checks import check_trajectory
-from iakt_cli.dmp_quat import same_hemisphere
 from iakt_cli.errors import ShapeError
+from iakt_cli.rotations import same_hemisphere
 
 _DIAG, _UP, _LEFT = 0, 1, 2
 

@@ -24,7 +24,7 @@ from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STAT
 from iakt_cli.contract import TOPICS as CONTRACT_TOPICS
 from iakt_cli.mcap_writer import FastMcapWriter
 
-__all__ = ["DEFAULT_TOPICS", "McapLog", "SCHEMAS", "TOPICS", "write_json_atomic"]
+__all__ = ["DEFAULT_TOPICS", "McapLog", "SCHEMAS", "TOPICS"]
 
 TOPICS = CONTRACT_TOPICS  # every contract topic -> its schema name (the contract's table)
 
@@ -245,26 +245,3 @@ class McapLog:
         os.replace(self.part_path, target)
         self.final_path = target
         return target
-
-
-def write_json_atomic(path: Path, obj: Any) -> None:
-    """Write JSON via a temporary file and an atomic rename; NaN and infinities become ``null``
-    (strict JSON has no literal for them)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(_strict(obj), indent=2, allow_nan=False))
-    os.replace(tmp, path)
-
-
-def _strict(o: Any) -> Any:
-    """``o`` with numpy values as Python ones and every non-finite float as ``None``."""
-    if isinstance(o, dict):
-        return {k: _strict(v) for k, v in o.items()}
-    if isinstance(o, list | tuple):
-        return [_strict(v) for v in o]
-    if isinstance(o, np.ndarray | np.generic):
-        return _strict(o.tolist())
-    if isinstance(o, float) and not np.isfinite(o):
-        return None
-    return o

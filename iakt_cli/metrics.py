@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from iakt_cli.errors import ShapeError
+from iakt_cli.resample import resample
 
 STEP_M = 2e-4  # subdivision of path and template for integrals and maxima [m] (numerical, est.)
 COVER_RADIUS_M = 0.010  # issue 8: a template point counts as drawn within 10 mm of the drawn path
@@ -241,7 +241,7 @@ def _onset(
     if s[-1] <= 0.0:
         return float("nan"), "the path stands still near this corner"
     si = np.r_[np.arange(0.0, s[-1], step), s[-1]]
-    R = np.column_stack([np.interp(si, s, Q[:, 0]), np.interp(si, s, Q[:, 1])])
+    R = resample(s, Q[:, :2], si)
     ch = np.diff(R, axis=0)
     along = (ch @ u_in) / np.maximum(np.linalg.norm(ch, axis=1), 1e-300) >= np.cos(np.radians(turn_deg))
     i_c = int(np.argmin(np.linalg.norm(R - c, axis=1)))
@@ -316,22 +316,3 @@ def corner_metrics(
 def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
     """Root-mean-square of the row-wise Euclidean distance between ``A, B: (n, d)``."""
     return float(np.sqrt(np.mean(np.sum((A - B) ** 2, axis=1))))
-
-
-def quat_angle(Q1: NDArray[np.float64], Q2: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation angle [rad] between unit quaternions ``(n, 4)`` row by row (sign-invariant).
-
-    :class:`ShapeError` for a zero quaternion (it is no orientation)."""
-    n = np.linalg.norm(Q1, axis=1) * np.linalg.norm(Q2, axis=1)
-    if not np.all(n > 0):
-        i = int(np.argmin(n > 0))
-        raise ShapeError(f"orientation sample {i + 1} is a zero quaternion (qw = qx = qy = qz = 0)")
-    d = np.abs(np.einsum("ij,ij->i", Q1, Q2)) / n
-    return 2.0 * np.arccos(np.clip(d, 0.0, 1.0))
-
-
-def resample_by_time(
-    t_src: NDArray[np.float64], V: NDArray[np.float64], t_dst: NDArray[np.float64]
-) -> NDArray[np.float64]:
-    """Linear interpolation of ``V (n, c)`` from ``t_src`` onto ``t_dst`` (held at the ends)."""
-    return np.column_stack([np.interp(t_dst, t_src, V[:, j]) for j in range(V.shape[1])])

@@ -25,10 +25,10 @@ from typing import Any
 import numpy as np
 
 from iakt_cli import __version__
+from iakt_cli.atomic import write_json_atomic
 from iakt_cli.dmp import DMP, SCALINGS, DMPParams
 from iakt_cli.dmp_quat import QuatDMP
 from iakt_cli.errors import ModelFileError
-from iakt_cli.logs import write_json_atomic
 
 FORMAT = "iakt.dmp"
 VERSION = 1

@@ -4,7 +4,6 @@ evaluate on simulated and outside data alike."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -15,6 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.atomic import atomic_path
 from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
 
@@ -148,9 +148,8 @@ def write_csv(path: Path, demo: Demo) -> None:
 
     df = pd.DataFrame(demo.values, columns=demo.columns)
     df.insert(0, "t", demo.t)
-    tmp = Path(str(path) + ".part")
-    df.to_csv(tmp, index=False, float_format="%.17g")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        df.to_csv(tmp, index=False, float_format="%.17g")
 
 
 def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:

@@ -227,7 +227,7 @@ def test_static_rotational_stiffness(axis):
     sim = Simulation(cell.scene.model, 0.001, [Torque(), robot, R()])
     sim.reset(q0)
     sim.run(2.0)
-    from iakt_cli.robot.kinematics import orientation_error
+    from iakt_cli.rotations import orientation_error
 
     rot = -orientation_error(Rs[0], Rs[-1])  # rotation from start to end, world frame
     assert rot[axis] == pytest.approx(T / k_rot, rel=0.05), rot

@@ -7,7 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from iakt_cli.metrics import polyline_distance, quat_angle, template_distance
+from iakt_cli.metrics import polyline_distance, template_distance
+from iakt_cli.rotations import quat_angle
 
 SQ = np.array([[0.6, -0.05, 0.0], [0.5, -0.05, 0.0], [0.5, 0.05, 0.0], [0.6, 0.05, 0.0]])
 

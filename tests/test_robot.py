@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from iakt_cli.robot import lwr4
-from iakt_cli.robot.kinematics import operational_inertia, orientation_error, site_jacobian
+from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.robot.scene import build_scene
+from iakt_cli.rotations import orientation_error
 from iakt_cli.tasks.square import SquareTask
 
 

@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
+from iakt_cli.atomic import write_json_atomic
 from iakt_cli.dtw import crosswarp
 from iakt_cli.errors import InputFileError, ShapeError, UsageError
-from iakt_cli.logs import write_json_atomic
 from iakt_cli.recordings import POSE_COLS, Demo, read_demo, write_csv, write_demo_mcap
 
 

@@ -54,10 +54,10 @@ from typing import Any
 
 import numpy as np
 
+from iakt_cli.atomic import atomic_path, strict_json
 from iakt_cli.errors import InputFileError, InvalidChoiceError, UsageError
 from iakt_cli.experiments.compare import group_test, pair_key, resolve_groups
 from iakt_cli.experiments.log_metrics import (
-    finite_or_none,
     parse_template,
     pen_signal,
     rmse_against,
@@ -106,7 +106,7 @@ def evaluate_log(path: Path) -> dict[str, Any]:
             row["rmse"] = rmse_against(d, ref)
         except UsageError as exc:
             notes.append(f"no RMSE against the reference: {exc}")
-    return finite_or_none(row)
+    return strict_json(row)
 
 
 def _mean_of(key: str) -> Callable[[dict[str, Any]], float | None]:
@@ -260,9 +260,8 @@ def to_csv(result: dict[str, Any], path: Path) -> None:
     import pandas as pd
 
     flat = [{"path": r["path"], **scalars(r), "notes": "; ".join(r["notes"])} for r in result["logs"]]
-    tmp = Path(str(path) + ".part")
-    pd.DataFrame(flat).to_csv(tmp, index=False)
-    tmp.replace(path)
+    with atomic_path(path) as tmp:
+        pd.DataFrame(flat).to_csv(tmp, index=False)
 
 
 def dumps(result: dict[str, Any]) -> str:

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 
+from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams
@@ -36,7 +37,6 @@ from iakt_cli.experiments.teach import (
 )
 from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.logs import write_json_atomic
 from iakt_cli.model_file import load_model
 from iakt_cli.signals import run_status
 from iakt_cli.sim import Hook, Simulation

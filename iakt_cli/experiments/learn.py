@@ -12,23 +12,20 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.dmp import DMPParams, fit_dmp
-from iakt_cli.dmp_quat import continuous, fit_quat_dmp
+from iakt_cli.dmp_quat import fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
 from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX, check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
+from iakt_cli.resample import uniform_grid
+from iakt_cli.rotations import continuous
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
 
 
 def uniform(d: Demo) -> tuple[float, np.ndarray]:
     """Sampling step and values on a uniform time grid (linear resampling if needed)."""
-    dts = np.diff(d.t)
-    dt = float(np.median(dts))
-    if np.allclose(dts, dt, rtol=1e-3, atol=1e-9):
-        return dt, d.values
-    tg = np.arange(d.t[0], d.t[-1] + 0.5 * dt, dt)
-    return dt, np.column_stack([np.interp(tg, d.t, d.values[:, j]) for j in range(d.values.shape[1])])
+    return uniform_grid(d.t, d.values)
 
 
 def select_dims(demo: Demo, dims: str) -> list[str]:

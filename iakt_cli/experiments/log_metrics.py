@@ -4,7 +4,6 @@ Used by :mod:`iakt_cli.experiments.evaluate`."""
 
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -17,13 +16,13 @@ from iakt_cli.metrics import (
     corner_metrics,
     coverage,
     hausdorff_mm,
-    quat_angle,
-    resample_by_time,
     rmse,
     template_distance_contact_mm,
     template_distance_mm,
 )
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo
+from iakt_cli.resample import resample
+from iakt_cli.rotations import quat_angle
 
 
 def parse_template(spec: str) -> np.ndarray | None:
@@ -111,23 +110,12 @@ def rmse_against(demo: Demo, ref: Demo) -> dict[str, Any]:
     res = dtw_align(ref.positions, demo.positions, names=(ref.path, demo.path))
     qs = demo.quat_slice()
     W = warp_to_reference(res.path, demo.values, len(ref.t), qs)
-    U = resample_by_time(demo.t - demo.t[0], demo.values, ref.t - ref.t[0])
+    U = resample(demo.t - demo.t[0], demo.values, ref.t - ref.t[0])
     return {
         "reference": ref.path,
         "aligned": rmse_block(ref, W, demo.columns),
         "unaligned": rmse_block(ref, U, demo.columns),
     }
-
-
-def finite_or_none(obj: Any) -> Any:
-    """``obj`` with every non-finite float replaced by None (JSON has no NaN)."""
-    if isinstance(obj, dict):
-        return {k: finite_or_none(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [finite_or_none(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
 
 
 def template_metrics(d: Demo, C: np.ndarray, radius_m: float, notes: list[str]) -> dict[str, Any]:

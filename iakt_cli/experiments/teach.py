@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from iakt_cli import __version__
+from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.errors import IaktError, SimulationFault
@@ -26,7 +27,7 @@ from iakt_cli.experiments.workcell import (
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.plans import Plan, read_path_csv
 from iakt_cli.human.profiles import HumanParams, demonstrator
-from iakt_cli.logs import McapLog, write_json_atomic
+from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.signals import run_status, stop_reason
 from iakt_cli.sim import Hook, Simulation

@@ -21,6 +21,7 @@ from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian, solve_ik
 from iakt_cli.robot.scene import Scene, build_scene
+from iakt_cli.rotations import mat_to_quat
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
 
@@ -63,12 +64,6 @@ def make_workcell(
     J = site_jacobian(m, d, tcp)
     lam = operational_inertia(m, d, J)
     return Workcell(task, scene, tcp, hand, q0, float(np.mean(np.diag(lam)[:2])))
-
-
-def mat2quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    q = np.empty(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(-1))
-    return q
 
 
 @dataclass
@@ -195,7 +190,7 @@ class LogHook(Hook):
         q_tool = d.xquat[self.tool_body]  # the TCP site carries the tool body's orientation
         log.pose("/tcp/pose", tn, x, q_tool)
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
-        log.pose("/tcp/desired", tn, xd, mat2quat(ctrl.R_des))
+        log.pose("/tcp/desired", tn, xd, mat_to_quat(ctrl.R_des))
         log.wrench("/ft/wrench", tn, self.robot.F_ext)
         log.wrench("/human/wrench", tn, hand_F)
         log.joints(tn, JOINT_NAMES, d.qpos, d.qvel, self.robot.tau)

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import mujoco
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import UsageError
+from iakt_cli.rotations import orientation_error
 
 
 def site_pose(
@@ -24,50 +24,6 @@ def site_jacobian(
     J = np.zeros((6, model.nv)) if out is None else out
     mujoco.mj_jacSite(model, data, J[:3], J[3:], site)
     return J
-
-
-@numba.njit(cache=True)
-def mat_to_quat(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternion ``(w, x, y, z)`` of a rotation matrix ``(3, 3)`` (Shepperd's method)."""
-    q = np.empty(4)
-    tr = R[0, 0] + R[1, 1] + R[2, 2]
-    if tr > 0.0:
-        s = 2.0 * np.sqrt(tr + 1.0)
-        q[0] = 0.25 * s
-        q[1] = (R[2, 1] - R[1, 2]) / s
-        q[2] = (R[0, 2] - R[2, 0]) / s
-        q[3] = (R[1, 0] - R[0, 1]) / s
-    elif R[0, 0] > R[1, 1] and R[0, 0] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[0, 0] - R[1, 1] - R[2, 2])
-        q[0] = (R[2, 1] - R[1, 2]) / s
-        q[1] = 0.25 * s
-        q[2] = (R[0, 1] + R[1, 0]) / s
-        q[3] = (R[0, 2] + R[2, 0]) / s
-    elif R[1, 1] > R[2, 2]:
-        s = 2.0 * np.sqrt(1.0 + R[1, 1] - R[0, 0] - R[2, 2])
-        q[0] = (R[0, 2] - R[2, 0]) / s
-        q[1] = (R[0, 1] + R[1, 0]) / s
-        q[2] = 0.25 * s
-        q[3] = (R[1, 2] + R[2, 1]) / s
-    else:
-        s = 2.0 * np.sqrt(1.0 + R[2, 2] - R[0, 0] - R[1, 1])
-        q[0] = (R[1, 0] - R[0, 1]) / s
-        q[1] = (R[0, 2] + R[2, 0]) / s
-        q[2] = (R[1, 2] + R[2, 1]) / s
-        q[3] = 0.25 * s
-    return q / np.sqrt(np.sum(q * q))
-
-
-@numba.njit(cache=True)
-def orientation_error(R_des: NDArray[np.float64], R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation vector ``(3,)`` [rad] (world frame) that turns ``R`` into ``R_des``."""
-    q = mat_to_quat(R_des @ R.T)
-    if q[0] < 0.0:
-        q = -q
-    s = np.sqrt(q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    if s < 1e-12:
-        return 2.0 * q[1:]
-    return q[1:] / s * (2.0 * np.arctan2(s, q[0]))
 
 
 def solve_ik(
