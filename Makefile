@@ -25,8 +25,8 @@ bench: install
 	$(PY) benchmarks/run_all.py
 
 demo: install
-	$(VENV)/bin/iakt teach --mode iakt --demos 5 --demonstrator expert --seed 1 --out runs/demo/iakt
-	$(VENV)/bin/iakt teach --mode gravity --learn --demos 4 --demonstrator expert --seed 1 --out runs/demo/gravity
+	$(VENV)/bin/iakt teach --mode iakt --demos 5 --demonstrator expert --seed 1 --out runs/demo/iakt --overwrite
+	$(VENV)/bin/iakt teach --mode gravity --learn --demos 4 --demonstrator expert --seed 1 --out runs/demo/gravity --overwrite
 	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
 		--reference runs/demo/iakt/demo_05.mcap
 
