@@ -119,3 +119,13 @@ def orientation_error(R_des: NDArray[np.float64], R: NDArray[np.float64]) -> NDA
     if s < 1e-12:
         return 2.0 * q[1:]
     return q[1:] / s * (2.0 * np.arctan2(s, q[0]))
+
+
+@numba.njit(cache=True)
+def cross3(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x b`` of two ``(3,)`` vectors (``numpy.cross`` costs ~100 us per call on small vectors)."""
+    out = np.empty(3)
+    out[0] = a[1] * b[2] - a[2] * b[1]
+    out[1] = a[2] * b[0] - a[0] * b[2]
+    out[2] = a[0] * b[1] - a[1] * b[0]
+    return out

@@ -9,6 +9,7 @@ with the command held (zero-order hold), then every hook's ``after_step`` (loggi
 from __future__ import annotations
 
 import mujoco
+import numba
 import numpy as np
 
 from iakt_cli import signals
@@ -40,6 +41,30 @@ class Hook:
 
     def after_step(self, sim: Simulation) -> None:  # noqa: B027
         pass
+
+
+@numba.njit(cache=True)
+def _count_over(x: np.ndarray, limit: np.ndarray, count: np.ndarray) -> int:
+    """Per joint: ``count + 1`` where ``x > limit``, else 0 (in place); the joint with the
+    largest count (the first of equals)."""
+    best = 0
+    for i in range(x.size):
+        count[i] = count[i] + 1 if x[i] > limit[i] else 0
+        if count[i] > count[best]:
+            best = i
+    return best
+
+
+@numba.njit(cache=True)
+def _count_at_limit(tau: np.ndarray, limit: np.ndarray, count: np.ndarray) -> int:
+    """Per joint: ``count + 1`` where ``|tau| >= limit``, else 0 (in place); the joint with the
+    largest count (the first of equals)."""
+    best = 0
+    for i in range(tau.size):
+        count[i] = count[i] + 1 if abs(tau[i]) >= limit[i] else 0
+        if count[i] > count[best]:
+            best = i
+    return best
 
 
 class Simulation:
@@ -92,17 +117,14 @@ class Simulation:
         torque stays at the actuator limit for ``SAT_PERSIST``."""
         d, n = self.data, self.n_arm
         qd = np.abs(d.qvel[:n])
-        self._over = np.where(qd > VEL_LIMIT, self._over + 1, 0)
-        j = int(np.argmax(self._over))
+        j = _count_over(qd, VEL_LIMIT, self._over)
         if self._over[j] * self.control_period > VEL_PERSIST + 1e-12:
             raise SimulationFault(
                 f"safety stop at t = {d.time:.3f} s: joint j{j + 1} at {qd[j]:.3g} rad/s beyond its "
                 f"velocity limit {VEL_LIMIT[j]:.3g} rad/s ({VEL_LIMIT_DEG[j]} deg/s) for "
                 f"{self._over[j] * self.control_period * 1e3:.0f} ms"
             )
-        tau = np.abs(d.ctrl[:n])
-        self._sat = np.where(tau >= self._tau_max, self._sat + 1, 0)
-        j = int(np.argmax(self._sat))
+        j = _count_at_limit(d.ctrl[:n], self._tau_max, self._sat)
         if self._sat[j] * self.control_period > SAT_PERSIST + 1e-12:
             raise SimulationFault(
                 f"safety stop at t = {d.time:.3f} s: joint j{j + 1} torque {d.ctrl[j]:.4g} Nm held at "

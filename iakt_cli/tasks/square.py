@@ -32,6 +32,7 @@ from iakt_cli.human.plans import Plan, recorded_plan, square_plan
 from iakt_cli.human.profiles import HumanParams
 from iakt_cli.metrics import corner_metrics, coverage, hausdorff_mm, template_distance, template_distance_mm
 from iakt_cli.robot.lwr4 import ToolSpec
+from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks.base import Task, TaskScene
 
@@ -216,7 +217,7 @@ class SquareTask(Task):
         F = np.array([nf.tangential[0], nf.tangential[1], nf.normal])
         com = d.xipos[self._nib]
         d.xfrc_applied[self._nib, :3] = F
-        d.xfrc_applied[self._nib, 3:] = np.cross(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
+        d.xfrc_applied[self._nib, 3:] = cross3(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
         self.state.working = nf.normal > F_INK
         self.state.values = {"nib_force": nf.normal, "nib_compression": nf.compression}
 
