@@ -23,11 +23,26 @@ VEL_PERSIST = 0.005  # [s] a joint above its velocity limit this long stops the 
 SAT_PERSIST = 0.050  # [s] a joint torque held at its limit this long stops the run (est.)
 SAT_TOL = 1e-9  # relative: a torque within this of the actuator's ctrlrange counts as saturated
 # MuJoCo's own instability warnings: it resets the data and goes on, which must not pass silently
-_BAD = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL)
+_BAD = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+    ]
+)
 
 
 def _bad_count(d: mujoco.MjData) -> int:
-    return int(sum(d.warning[w].number for w in _BAD))
+    return int(d.warning.number[_BAD].sum())
+
+
+@numba.njit(cache=True)
+def _healthy(qvel: np.ndarray, max_speed: float) -> bool:
+    """Every joint speed finite and below ``max_speed`` (NaN fails the comparison)."""
+    for v in qvel:
+        if not abs(v) < max_speed:
+            return False
+    return True
 
 
 class Hook:
@@ -151,9 +166,7 @@ class Simulation:
             for _ in range(self.n_sub - 1):
                 mujoco.mj_step(m, d)
             self.tick += 1
-            if _bad_count(d) > bad0 or not (
-                np.isfinite(d.qvel).all() and np.abs(d.qvel).max() < MAX_JOINT_SPEED
-            ):
+            if _bad_count(d) > bad0 or not _healthy(d.qvel, MAX_JOINT_SPEED):
                 t_fault = t_tick + self.control_period
                 raise SimulationFault(
                     f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
