@@ -352,8 +352,9 @@ def evaluate(
     ] = False,
     overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --csv file")] = False,
 ) -> None:
-    """The papers' metrics: template distance, coverage, corners, RMSE after temporal alignment,
-    group tests. Each log gets what it supports; its notes say what could not be computed."""
+    """The papers' metrics: template distance, coverage, corners, RMSE, group tests.
+
+    Each log gets what it supports; its notes say what could not be computed."""
     from contextlib import nullcontext
 
     from iakt_cli import outdir
