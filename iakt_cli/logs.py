@@ -13,6 +13,8 @@ topic                schema                    content
 /controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
 /dmp/state           iakt.DMPState             phase, desired[], C_c (replay only)
 /tf                  foxglove.FrameTransforms  links and tool (decimated, 50 Hz)
+/task/state          iakt.TaskState            the task's visible result and values (tasks)
+/plane/cut           iakt.PlaneCut             planing: chip [m], forces [N], removed [m^3, kg]
 ==================== ========================= ===============================================
 
 Metadata record ``iakt``: version, command line, mode, task, seed, demo index, template (JSON),
@@ -102,6 +104,18 @@ SCHEMAS: dict[str, dict[str, Any]] = {
             "extra": {"type": "object", "additionalProperties": {"type": "number"}},
         },
     },
+    "iakt.PlaneCut": {
+        "type": "object",
+        "properties": {
+            "timestamp": _TIME,
+            "chip_thickness": {"type": "number"},
+            "f_parallel": {"type": "number"},
+            "f_normal": {"type": "number"},
+            "volume_removed": {"type": "number"},
+            "mass_removed": {"type": "number"},
+            "stall": {"type": "boolean"},
+        },
+    },
     "foxglove.FrameTransforms": {
         "type": "object",
         "properties": {
@@ -132,9 +146,10 @@ TOPICS: dict[str, str] = {
     "/dmp/state": "iakt.DMPState",
     "/tf": "foxglove.FrameTransforms",
     "/task/state": "iakt.TaskState",
+    "/plane/cut": "iakt.PlaneCut",
 }
 # written by default; tasks add theirs (``extra_topics``)
-DEFAULT_TOPICS = tuple(t for t in TOPICS if t != "/task/state")
+DEFAULT_TOPICS = tuple(t for t in TOPICS if t not in ("/task/state", "/plane/cut"))
 
 _POSE = (
     '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
@@ -272,6 +287,27 @@ class McapLog:
             t_ns,
             '{"timestamp":{"sec":%d,"nsec":%d},"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,'
             '"extra":{%s}}' % (s, n, "true" if drawing else "false", nib_force, nib_compression, ex),
+        )
+
+    def plane_cut(
+        self,
+        t_ns: int,
+        chip: float,
+        f_parallel: float,
+        f_normal: float,
+        volume: float,
+        mass: float,
+        stall: bool,
+    ) -> None:
+        """Planing: chip thickness [m], cutting forces along the plank and normal to its face
+        [N], wood removed so far [m^3, kg], stall flag."""
+        s, n = divmod(t_ns, 1_000_000_000)
+        self._add(
+            "/plane/cut",
+            t_ns,
+            '{"timestamp":{"sec":%d,"nsec":%d},"chip_thickness":%.9g,"f_parallel":%.9g,'
+            '"f_normal":%.9g,"volume_removed":%.9g,"mass_removed":%.9g,"stall":%s}'
+            % (s, n, chip, f_parallel, f_normal, volume, mass, "true" if stall else "false"),
         )
 
     def interval(self, start_ns: int, end_ns: int) -> None:

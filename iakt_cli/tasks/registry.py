@@ -31,9 +31,11 @@ def make_task(name: str, **options: Any) -> Task:
 
 
 def _register_builtin() -> None:
+    from iakt_cli.tasks.planing import PlaningTask
     from iakt_cli.tasks.square import SquareTask
 
     register("square", SquareTask)
+    register("planing", PlaningTask)
 
 
 _register_builtin()

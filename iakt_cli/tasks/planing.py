@@ -1,0 +1,428 @@
+"""Paper B's task: plane a pine plank with a small hand plane.
+
+Scene: the robot stands at the world origin; the plank (:mod:`iakt_cli.tasks.plank`) is clamped
+on edge along world x, its 1000 x 20 mm face up, its near end ``near`` (0.45 m, paper B) from the
+base's vertical axis; the arm reaches its first ~0.3 m, where the strokes run (away from the
+base, +x). Axes: longitudinal = x (along the plank, the cutting direction), transversal = y
+(across it), orthogonal = z (normal to the face).
+
+Tool (rigid, below the F/T sensor): an aluminium adapter and the plane; tool z points down,
+tool x along world -x, so the toe (front) is at world +x. The hand grasps the handles on a plate
+above the sensor (``grasp_above``): the sensor reads the tool-wood interaction, not the hand.
+The sole is a real MuJoCo contact with the plank's height field: four capsules across the sole
+(toe, just ahead of and behind the mouth, heel). MuJoCo resolves their normal force; their
+steel-on-wood friction is applied by the task from those normal forces (regularised Coulomb,
+:func:`iakt_cli.tasks.cutting.coulomb`, with last tick's normal forces). Reason: with MuJoCo's
+own friction a sliding sole chatters — a 6 kg box pushed over a plane at 0.5-2 m/s shows
+normal-force swings of 30-80 N around a 30 N load with pyramidal and elliptic cones alike
+(the pyramid's edges turn sliding speed into a spurious normal push), which would make a
+0.1 mm chip meaningless; a frictionless MuJoCo contact with the friction applied explicitly
+stays within a few newtons. The TCP is the middle of the blade's edge, on the tool axis.
+
+Per tick (:mod:`iakt_cli.tasks.cutting`): the chip thickness from the edge's pose against the
+surface ahead of it, the parallel and normal cutting forces applied at the edge
+(``xfrc_applied`` on the tool), the surface lowered where the edge passes forward, removed volume
+and mass integrated. Shavings come off (the task's ``working``, what the person sees) while the
+edge removes wood moving forward faster than ``V_STALL``. The stall flag is an observation: the
+edge is in the wood, the plane moves forward slower than ``V_STALL`` and the wood holds it with
+more than ``F_STALL`` for at least ``T_STALL`` — the physics decides whether that happens.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, Any
+
+import mujoco
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.errors import UsageError
+from iakt_cli.human.plans import Plan, stroke_plan
+from iakt_cli.human.profiles import HumanParams
+from iakt_cli.robot.lwr4 import ToolSpec
+from iakt_cli.sim import Simulation
+from iakt_cli.tasks.base import Task, TaskScene
+from iakt_cli.tasks.cutting import (
+    RHO_REF,
+    V_CUT,
+    chip_forces,
+    chip_thickness,
+    coulomb,
+    edge_rows,
+    regularisation,
+)
+from iakt_cli.tasks.plank import (
+    BASE_DEPTH,
+    ELEVATION,
+    NCOL,
+    NROW,
+    PLANK_DEPTH,
+    PLANK_LENGTH,
+    PLANK_WIDTH,
+    Plank,
+    lower_under_edge,
+    make_plank,
+)
+
+if TYPE_CHECKING:
+    from iakt_cli.logs import McapLog
+
+# --- the plane (PHYSICAL.md "Wood planing": a small plane of ~1.1 kg, sole 150-200 x 45-50 mm,
+# blade 35-45 mm bedded near 45 deg) ------------------------------------------------------------
+PLANE_MASS = 1.121  # [kg] paper B
+ADAPTER_MASS = 0.10  # [kg] aluminium adapter between sensor and plane (est.)
+ADAPTER_LEN = 0.02  # [m] (est.)
+SOLE_LENGTH = 0.18  # [m] PHYSICAL.md 150-200 mm, the middle
+SOLE_WIDTH = 0.048  # [m] PHYSICAL.md 45-50 mm
+BODY_HEIGHT = 0.045  # [m] the plane's body above the sole (est.)
+BLADE_WIDTH = 0.04  # [m] PHYSICAL.md 35-45 mm, the middle
+BLADE_ANGLE = 45.0  # [deg] bed angle (paper B: "close to 45 degrees"); drawn, and the reason
+#                     for NORMAL_RATIO's sign (PHYSICAL.md)
+PROJECTION = 0.0001  # [m] blade projection below the sole: 0.1 mm (PHYSICAL.md: smoothing
+#                      0.02-0.05 mm, jack 0.1-0.3 mm; a small plane set for a medium shaving, est.)
+MU_SOLE = 0.3  # steel sole on air-dry pine: PHYSICAL.md "use 0.25-0.4", the middle
+SOLE_BALL = 0.003  # [m] radius of the sole's contact capsules (est.: a rounded 3 mm sole edge)
+CONTACT_X = (0.087, 0.012, -0.012, -0.087)  # [m] capsule centres along the sole, world +x = toe
+GRASP_ABOVE = (0.0, 0.0, 0.05)  # [m] the handle plate in link 7's frame, above the sensor (est.)
+SOLE_Z = ADAPTER_LEN + BODY_HEIGHT  # [m] the sole below the sensor face
+EDGE_Z = SOLE_Z + PROJECTION  # [m] the blade's edge (TCP) below the sensor face
+N_FILTER = 0.02  # [s] low-pass of the sole's normal forces that load its friction (est.)
+R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])  # tool z down, tool x along world -x (as the square)
+
+# --- the set-up -----------------------------------------------------------------------------
+NEAR_END = 0.45  # [m] paper B: the plank's near end about 450 mm from the base axis
+Z_TOP = 0.0  # [m] the face's nominal height (the robot stands level with it, est.)
+# The stroke starts with the whole sole on the wood (heel 5 mm inside the near end: a heel over
+# the end would drop and strike the end grain) and ends where the arm still reaches (IK: 0.71 m
+# from the base axis with the tool down, 0.80 m is out of reach).
+STROKE_START = SOLE_LENGTH / 2 + 0.005  # [m] the edge past the near end at the stroke's start
+STROKE_LENGTH = 0.165  # [m] edge travel per stroke (est., IK)
+LIFT = 0.03  # [m] the plane lifted on the way back (est.)
+# Timing (est.): PHYSICAL.md hand stroke speed 0.3-0.8 m/s; a minimum-jerk stroke of 0.165 m in
+# 0.6 s peaks at 0.52 m/s.
+T_LOWER, T_STROKE, T_LIFT, T_RETURN = 0.4, 0.6, 0.3, 0.6  # [s]
+# Pressing (est.; PHYSICAL.md technique: front at the start, back at the end): 30 N down and a
+# 40 N forward push; the down force acts on the front knob at the start of a stroke and on the
+# rear handle at its end, D_PRESS ahead of / behind the grasp: a torque about the transversal
+# axis (y) of +-F_PRESS D_PRESS. The push acts at the handles above the sensor (its moment about
+# the sole is not compensated: no wrist model; tried, a full compensation tips the plane onto its
+# heel, see the README).
+F_PRESS = 30.0  # [N]
+F_PUSH = 40.0  # [N]
+D_PRESS = 0.06  # [m]
+# The robot's contact detector: the F/T's orthogonal force (hysteresis, est.)
+CONTACT_ON, CONTACT_OFF = 3.0, 1.5  # [N]
+# Observing a stall (module docstring; est.): a tenth of a slow stroke, a deliberate push
+V_STALL = 0.02  # [m/s]
+F_STALL = 10.0  # [N]
+T_STALL = 0.25  # [s]
+STROKE_GAP = 0.2  # [s] removal pauses longer than this separate strokes (metrics)
+
+
+def plane_tool() -> ToolSpec:
+    """The adapter and the plane in the tool frame (z down from the sensor face) [m, kg]."""
+    m_body = PLANE_MASS - 4 * 0.001
+    z_body = ADAPTER_LEN + BODY_HEIGHT / 2
+    zc = SOLE_Z - SOLE_BALL
+    caps = "\n".join(
+        f'<geom name="sole{k}" type="capsule" fromto="{-x} {-SOLE_WIDTH / 2 + SOLE_BALL} {zc} '
+        f'{-x} {SOLE_WIDTH / 2 - SOLE_BALL} {zc}" size="{SOLE_BALL}" mass="0.001" '
+        f'condim="1" rgba="0.3 0.3 0.32 1"/>'
+        for k, x in enumerate(CONTACT_X)
+    )
+    tb = np.tan(np.deg2rad(BLADE_ANGLE))
+    xml = f"""
+      <geom name="adapter" type="box" pos="0 0 {ADAPTER_LEN / 2}" size="0.025 0.025 {ADAPTER_LEN / 2}"
+            mass="{ADAPTER_MASS}" rgba="0.75 0.75 0.78 1" contype="0" conaffinity="0"/>
+      <geom name="plane_body" type="box" pos="0 0 {z_body}"
+            size="{SOLE_LENGTH / 2} {SOLE_WIDTH / 2} {BODY_HEIGHT / 2}" mass="{m_body}"
+            rgba="0.2 0.25 0.45 1" contype="0" conaffinity="0"/>
+      <geom name="blade" type="box" pos="{-0.5 * BODY_HEIGHT / tb} 0 {SOLE_Z - 0.5 * BODY_HEIGHT}"
+            euler="0 {-BLADE_ANGLE} 0" size="0.001 {BLADE_WIDTH / 2} {0.7 * BODY_HEIGHT}"
+            mass="0" rgba="0.8 0.8 0.85 1" contype="0" conaffinity="0"/>
+      {caps}
+      <site name="tcp" pos="0 0 {EDGE_Z}" size="0.003" rgba="1 0 0 1"/>"""
+    mass = ADAPTER_MASS + m_body + 4 * 0.001
+    com_z = (ADAPTER_MASS * ADAPTER_LEN / 2 + (m_body + 0.004) * z_body) / mass
+    return ToolSpec("plane", xml, mass, (0.0, 0.0, com_z), (0.0, 0.0, EDGE_Z), (0.0, 0.0, z_body))
+
+
+class PlaningTask(Task):
+    """Plane the plank: strokes away from the base along the plank, lifted on the way back."""
+
+    name = "planing"
+    extra_topics = ("/task/state", "/plane/cut")
+
+    def __init__(self, seed: int = 0, near: float = NEAR_END, strokes: int = 3) -> None:
+        super().__init__()
+        if strokes < 1:
+            raise UsageError(f"--strokes must be >= 1, got {strokes}")
+        if not (0.0 < near < 2.0):
+            raise UsageError(f"the plank's near end must be 0-2 m from the base axis, got {near} m")
+        self.seed, self.near, self.strokes = int(seed), float(near), int(strokes)
+        self._contact = False
+        self.plank = make_plank(self.seed, self.near, Z_TOP)
+        self._surface0 = self.plank.surface.copy()
+
+    # --- scene ---------------------------------------------------------------------------------
+    def scene(self) -> TaskScene:
+        cx = self.near + PLANK_LENGTH / 2
+        asset = (
+            f'<hfield name="plank" nrow="{NROW}" ncol="{NCOL}" '
+            f'size="{PLANK_LENGTH / 2} {PLANK_WIDTH / 2} {ELEVATION} {BASE_DEPTH}"/>'
+        )
+        zg = self.plank.z_geom
+        body_top = zg - BASE_DEPTH
+        world = f"""
+    <geom name="plank_face" type="hfield" hfield="plank" pos="{cx} 0 {zg}"
+          condim="1" rgba="0.85 0.7 0.45 1"/>
+    <geom name="plank_body" type="box" pos="{cx} 0 {body_top - (PLANK_DEPTH - BASE_DEPTH) / 2}"
+          size="{PLANK_LENGTH / 2} {PLANK_WIDTH / 2} {(PLANK_DEPTH - BASE_DEPTH) / 2}"
+          rgba="0.8 0.65 0.4 1" contype="0" conaffinity="0"/>
+    <geom name="clamp1" type="box" pos="{self.near + 0.35} 0 {body_top - 0.06}" size="0.03 0.03 0.04"
+          rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>
+    <geom name="clamp2" type="box" pos="{self.near + 0.85} 0 {body_top - 0.06}" size="0.03 0.03 0.04"
+          rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>"""
+        return TaskScene("planing", plane_tool(), world, asset, grasp_above=GRASP_ABOVE)
+
+    def bind(self, model: mujoco.MjModel) -> None:
+        self._model = model
+        self._tool = model.body("tool").id
+        self._tcp = model.site("tcp").id
+        hf = model.hfield("plank").id
+        self._adr = int(model.hfield_adr[hf])
+        self._jac = np.zeros((3, model.nv))
+        self._jp = np.zeros((3, model.nv))
+        self._face = model.geom("plank_face").id
+        self._soles = {model.geom(f"sole{k}").id: k for k in range(len(CONTACT_X))}
+
+    def start_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Above the stroke's start, the plane level and lifted (the person reaches the plank)."""
+        return self.stroke_point(STROKE_START, LIFT), R_TOOL_DOWN.copy()
+
+    def stroke_point(self, s: float, lift: float = 0.0) -> NDArray[np.float64]:
+        """The TCP with the sole on the nominal face, the edge ``s`` [m] past the near end,
+        raised by ``lift`` [m]."""
+        return np.array([self.near + s, 0.0, Z_TOP - PROJECTION + lift])
+
+    def reach_points(self) -> list[NDArray[np.float64]]:
+        """Points the plan visits (for the reach check)."""
+        return [self.stroke_point(s, z) for s in (STROKE_START, STROKE_LENGTH) for z in (0.0, LIFT)]
+
+    # --- the person ----------------------------------------------------------------------------
+    def plan(self, human: HumanParams, rng: np.random.Generator) -> Plan:
+        """Reach the plank, then ``strokes`` strokes pressing on the front at the start and on
+        the back at the end, lifting the plane on the way back (durations vary by the
+        demonstrator's CV)."""
+        up0, up1 = self.stroke_point(STROKE_START, LIFT), self.stroke_point(STROKE_LENGTH, LIFT)
+        dn0, dn1 = self.stroke_point(STROKE_START), self.stroke_point(STROKE_LENGTH)
+        front = np.array([F_PUSH, 0.0, -F_PRESS, 0.0, F_PRESS * D_PRESS, 0.0])
+        back = np.array([F_PUSH, 0.0, -F_PRESS, 0.0, -F_PRESS * D_PRESS, 0.0])
+        set_down = np.array([0.0, 0.0, -F_PRESS, 0.0, F_PRESS * D_PRESS, 0.0])
+        zero = np.zeros(6)
+        knots, T, p0, p1 = [up0], [], [], []
+        for k in range(self.strokes):
+            segs = [(dn0, T_LOWER, zero, set_down), (dn1, T_STROKE, front, back), (up1, T_LIFT, zero, zero)]
+            if k < self.strokes - 1:
+                segs.append((up0, T_RETURN, zero, zero))
+            for knot, dur, a, b in segs:
+                knots.append(knot)
+                T.append(dur * max(0.5, 1.0 + human.duration_cv * rng.standard_normal()))
+                p0.append(a)
+                p1.append(b)
+        return stroke_plan(np.array(knots), np.array(T), human.dwell, 0.0, np.array(p0), np.array(p1))
+
+    # --- the robot -----------------------------------------------------------------------------
+    def contact(self, tcp: NDArray[np.float64], F_ext: NDArray[np.float64]) -> bool:
+        fz = float(F_ext[2])
+        self._contact = fz > (CONTACT_OFF if self._contact else CONTACT_ON)
+        return self._contact
+
+    # --- lifecycle -----------------------------------------------------------------------------
+    def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
+        """A fresh plank (the same for every run of this seed) written into the height field."""
+        self.plank.surface[:] = self._surface0
+        self._write_hfield(sim.model)
+        self._contact = False
+        self._x_prev: float | None = None
+        self._t_slow = 0.0
+        self._stall = False
+        self.stall_count = 0
+        self.volume = 0.0
+        self.mass = 0.0
+        self.hist_volume: list[float] = []
+        self.hist_stall: list[bool] = []
+        self.hist_chip: list[float] = []
+        self._cut = (0.0, 0.0, 0.0)
+        self._sole_N = np.zeros(len(CONTACT_X))  # last tick's normal force per sole capsule [N]
+        self._sole_p = np.zeros((len(CONTACT_X), 3))  # ... and its centre of pressure [m]
+        self._sole_n = np.zeros((len(CONTACT_X), 3))  # ... and contact normal
+        self.state.working = False
+        self.state.values = {}
+
+    def _write_hfield(self, model: mujoco.MjModel) -> None:
+        n = NROW * NCOL
+        model.hfield_data[self._adr : self._adr + n] = self.plank.hfield_values()
+
+    def before_step(self, sim: Simulation) -> None:
+        d, pk = sim.data, self.plank
+        R = d.xmat[self._tool].reshape(3, 3)
+        e0 = d.site_xpos[self._tcp].copy()
+        x_r, z_r = edge_rows(e0, np.ascontiguousarray(R[:, 1]), BLADE_WIDTH / 2, pk.y_rows)
+        h, col = chip_thickness(pk.surface, pk.near, pk.dx, x_r, z_r)
+        rho_ratio = np.where(col >= 0, pk.rho[np.maximum(col, 0)] / RHO_REF, 1.0)
+        mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
+        v_x = float(self._jac[0] @ d.qvel)
+        wy = pk.wy
+        # one regularisation speed for the chip and the sole's friction: together they must stay
+        # a stable explicit damper on the tool's apparent mass (cutting.regularisation)
+        Fc = chip_forces(h, wy, rho_ratio, v_x)[0]
+        N_sole = float(self._sole_N.sum())
+        v_reg = V_CUT
+        if Fc + N_sole > 0.0:
+            v_reg = regularisation(Fc + MU_SOLE * N_sole, sim.control_period, self._mass_x(sim))
+        Fc, f_par, f_n = chip_forces(h, wy, rho_ratio, v_x, v_reg)
+        F = np.array([f_par, 0.0, f_n])
+        p = e0
+        if Fc > 0.0:
+            wgt = wy * h
+            p = np.array([np.nansum(wgt * x_r), float(wgt @ pk.y_rows), np.nansum(wgt * z_r)]) / wgt.sum()
+        com = d.xipos[self._tool]
+        T = np.cross(p - com, F)
+        for k in np.flatnonzero(self._sole_N > 0.0):
+            mujoco.mj_jac(sim.model, d, self._jp, None, self._sole_p[k], self._tool)
+            v = self._jp @ d.qvel
+            n = self._sole_n[k]
+            Ff = coulomb(v - (v @ n) * n, float(self._sole_N[k]), MU_SOLE, v_reg)
+            F = F + Ff
+            T = T + np.cross(self._sole_p[k] - com, Ff)
+        d.xfrc_applied[self._tool, :3] = F
+        d.xfrc_applied[self._tool, 3:] = T
+        # the wood the edge passed since the last tick, moving forward
+        dV = 0.0
+        if self._x_prev is not None and e0[0] > self._x_prev:
+            c_lo = int(np.floor((self._x_prev - pk.near) / pk.dx)) + 1
+            c_hi = int(np.floor((e0[0] - pk.near) / pk.dx))
+            if c_hi >= c_lo:
+                dV, dm = lower_under_edge(pk.surface, pk.rho, pk.wx, wy, c_lo, c_hi, z_r)
+                if dV > 0.0:
+                    self.volume += dV
+                    self.mass += dm
+                    lo, hi = max(c_lo, 0), min(c_hi, NCOL - 1)
+                    self._write_cols(sim.model, lo, hi)
+        self._x_prev = float(e0[0])
+        # observing: shavings, stall
+        self.state.working = dV > 0.0 and v_x > V_STALL
+        slow = Fc > 0.0 and v_x < V_STALL and abs(f_par) > F_STALL
+        self._t_slow = self._t_slow + sim.control_period if slow else 0.0
+        stall = self._t_slow >= T_STALL
+        if stall and not self._stall:
+            self.stall_count += 1
+        self._stall = stall
+        chip = float(wy @ h) / PLANK_WIDTH
+        self._cut = (chip, f_par, f_n)
+        self.hist_volume.append(self.volume)
+        self.hist_stall.append(stall)
+        self.hist_chip.append(chip)
+        self.state.values = {"chip_thickness": chip, "f_parallel": f_par, "f_normal": f_n, "volume": self.volume}
+
+    def after_step(self, sim: Simulation) -> None:
+        """The sole capsules' normal forces and centres of pressure of this step (for next
+        tick's friction)."""
+        d = sim.data
+        N_prev, p_prev, n_prev = self._sole_N.copy(), self._sole_p.copy(), self._sole_n.copy()
+        self._sole_N[:] = 0.0
+        self._sole_p[:] = 0.0
+        self._sole_n[:] = 0.0
+        f6 = np.zeros(6)
+        for i in range(d.ncon):
+            c = d.contact[i]
+            g = c.geom[0] if c.geom[1] == self._face else (c.geom[1] if c.geom[0] == self._face else -1)
+            k = self._soles.get(int(g), -1)
+            if k < 0:
+                continue
+            mujoco.mj_contactForce(sim.model, d, i, f6)
+            self._sole_N[k] += f6[0]
+            self._sole_p[k] += f6[0] * c.pos
+            self._sole_n[k] += f6[0] * c.frame[:3]
+        for k in np.flatnonzero(self._sole_N > 0.0):
+            self._sole_p[k] /= self._sole_N[k]
+            self._sole_n[k] /= np.linalg.norm(self._sole_n[k])
+        gone = self._sole_N <= 0.0  # keep where a capsule last touched
+        self._sole_p[gone] = p_prev[gone]
+        self._sole_n[gone] = n_prev[gone]
+        a = min(1.0, sim.control_period / N_FILTER)
+        self._sole_N[:] = N_prev + a * (self._sole_N - N_prev)
+
+    def _mass_x(self, sim: Simulation) -> float:
+        """The tool's apparent mass along the plank at the edge [kg]: ``1 / (J_x M^-1 J_x^T)``."""
+        Jx = np.ascontiguousarray(self._jac[:1])
+        X = np.zeros_like(Jx)
+        mujoco.mj_solveM(sim.model, sim.data, X, Jx)
+        return 1.0 / float(X[0] @ Jx[0])
+
+    def _write_cols(self, model: mujoco.MjModel, lo: int, hi: int) -> None:
+        pk = self.plank
+        vals = np.clip((pk.surface[:, lo : hi + 1] - pk.z_geom) / ELEVATION, 0.0, 1.0)
+        for r in range(NROW):
+            a = self._adr + r * NCOL
+            model.hfield_data[a + lo : a + hi + 1] = vals[r]
+
+    def log(self, log: McapLog, t_ns: int) -> None:
+        chip, f_par, f_n = self._cut
+        log.task_state(t_ns, self.state.working, 0.0, 0.0, self.state.values)
+        log.plane_cut(t_ns, chip, f_par, f_n, self.volume, self.mass, self._stall)
+
+    def status(self, sim: Simulation) -> str | None:
+        floor = self.plank.z_geom + 1e-6
+        if float(self.plank.surface.min()) <= floor:
+            return "the plank is planed down through the height field's modelled 2 mm of wood"
+        return None
+
+    def metadata(self) -> dict[str, Any]:
+        return {
+            "task": self.name,
+            "plank_seed": self.seed,
+            "plank_near_end_m": self.near,
+            "plank_mean_density": float(self.plank.rho.mean()),
+            "strokes_planned": self.strokes,
+        }
+
+    def metrics(
+        self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
+    ) -> dict[str, Any]:
+        """Wood removed (all, per stroke), stalls, chip; strokes are runs of removal separated
+        by pauses longer than ``STROKE_GAP``. Every tick of ``t`` is counted."""
+        n = len(t)
+        vol = np.array(self.hist_volume[:n])
+        stall = np.array(self.hist_stall[:n], dtype=bool)
+        chip = np.array(self.hist_chip[:n])
+        per = stroke_volumes(t[: len(vol)], vol, STROKE_GAP)
+        starts = int(np.sum(stall[1:] & ~stall[:-1]) + (stall[0] if len(stall) else 0))
+        dt = float(t[1] - t[0]) if n > 1 else 0.0
+        return {
+            "volume_removed_m3": float(vol[-1]) if len(vol) else 0.0,
+            "mass_removed_kg": self.mass,
+            "volume_per_stroke_m3": per,
+            "strokes_cutting": len(per),
+            "stalls": starts,
+            "stall_time_s": float(stall.sum() * dt),
+            "chip_mean_cutting_mm": float(chip[working[: len(chip)]].mean() * 1e3) if working.any() else 0.0,
+            "working_fraction": float(working.mean()) if n else 0.0,
+            "samples": int(n),
+        }
+
+
+def stroke_volumes(t: NDArray[np.float64], vol: NDArray[np.float64], gap: float) -> list[float]:
+    """Volume [m^3] removed in each run of removal of ``vol (n,)`` (cumulative) over ``t (n,)``
+    [s]; runs separated by more than ``gap`` [s] without removal."""
+    if len(vol) < 2:
+        return []
+    inc = np.diff(vol) > 0.0
+    idx = np.flatnonzero(inc) + 1
+    if not len(idx):
+        return []
+    breaks = np.flatnonzero(np.diff(t[idx]) > gap)
+    firsts = np.r_[idx[0], idx[breaks + 1]]
+    lasts = np.r_[idx[breaks], idx[-1]]
+    return [float(vol[b] - vol[a - 1]) for a, b in zip(firsts, lasts, strict=True)]
