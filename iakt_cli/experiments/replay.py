@@ -41,6 +41,7 @@ from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
 
 FORCE_THRESHOLD = 1.0  # [N] the LWR4+ exerts forces to about 1-3 N (paper B): below is "no force"
@@ -61,6 +62,7 @@ class DMPHook(Hook):
         fixed: bool,
         coupling: bool = True,
         quat: QuatDMP | None = None,
+        rot_stiffness: tuple[float, float, float] = ROT_STIFFNESS,
     ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
@@ -68,7 +70,7 @@ class DMPHook(Hook):
         self.ip = [d.index(c) for c in ("x", "y", "z")]
         self.iq = [d.index(c) for c in ("qw", "qx", "qy", "qz")] if "qw" in d and not fixed else None
         self.ifz = d.index("fz") if "fz" in d else None
-        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
+        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else rot_stiffness
         lin = np.broadcast_to(np.asarray(stiffness, dtype=np.float64), (3,))
         self.k = np.concatenate([lin, rot])
         self.coupling = coupling
@@ -148,7 +150,7 @@ def replay(
     stiffness: float = 4000.0,
     fixed_orientation: bool = False,
     rate: float = 1000.0,
-    task: str = "square",
+    task: str | Task = "square",
     seed: int = 0,
     settle: float = 0.5,
     metadata: dict[str, Any] | None = None,
@@ -156,8 +158,10 @@ def replay(
 ) -> dict[str, Any]:
     """Reenact the model on the simulated robot; returns tracking and template statistics.
 
-    ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates)."""
-    the_task = make_task(task)  # unknown names: one line listing the registered tasks
+    ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates).
+    ``task``: a registered task's name or a task instance (e.g. a planing task of a given plank
+    seed, whose final state the caller reads)."""
+    the_task = make_task(task) if isinstance(task, str) else task  # unknown names: one line
     if not (0 < stiffness <= 5000):
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
     if not (0 < rate <= 1000) or abs(1000 / rate - round(1000 / rate)) > 1e-9:
@@ -174,7 +178,11 @@ def replay(
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
-    dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation, quat=load_quat_block(obj, dmp, model_path))
+    # the task names its axes in the world frame (planing: the plank along x is longitudinal)
+    rot = getattr(the_task, "rot_stiffness", ROT_STIFFNESS)
+    dh = DMPHook(
+        dmp, robot, dt, stiffness, fixed_orientation, quat=load_quat_block(obj, dmp, model_path), rot_stiffness=rot
+    )
     rec = Recorder()
     md = {
         "version": __version__,
@@ -190,7 +198,7 @@ def replay(
             "stiffness": stiffness,
             "fixed_orientation": fixed_orientation,
             "rate": rate,
-            "task": task,
+            "task": the_task.name,
             "seed": seed,
             "model": str(model_path),
         },

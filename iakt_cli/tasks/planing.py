@@ -152,6 +152,9 @@ class PlaningTask(Task):
 
     name = "planing"
     extra_topics = ("/task/state", "/plane/cut")
+    #: paper B's reenactment stiffness about the world axes [Nm/rad]: 300 about the longitudinal
+    #: axis (the plank, x), 400 about the transversal (y) and orthogonal (z) axes
+    rot_stiffness = (300.0, 400.0, 400.0)
 
     def __init__(self, seed: int = 0, near: float = NEAR_END, strokes: int = 3) -> None:
         super().__init__()
