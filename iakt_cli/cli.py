@@ -16,8 +16,9 @@ import typer
 from rich.console import Console
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
+from rich.markup import escape
 
-from iakt_cli.errors import IaktError
+from iakt_cli.errors import IaktError, Interrupted
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -40,41 +41,55 @@ def _fmt(v: Any, nd: int = 2) -> str:
     return str(v)
 
 
+OVERWRITE_HELP = "replace the output of an earlier run (only the files this command writes)"
+
+
 @app.command()
 def teach(
-    mode: Annotated[str, typer.Option(help="gravity | vtd | iakt")] = "vtd",
-    demos: Annotated[int, typer.Option(help="number of demonstrations (>= 1)")] = 1,
-    demonstrator: Annotated[str, typer.Option(help="expert | novice")] = "expert",
+    mode: Annotated[str | None, typer.Option(help="gravity | vtd | iakt  [default: vtd]")] = None,
+    demos: Annotated[int | None, typer.Option(help="number of demonstrations (>= 1)  [default: 1]")] = None,
+    demonstrator: Annotated[str | None, typer.Option(help="expert | novice  [default: expert]")] = None,
     participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
-    grasp: Annotated[str, typer.Option(help="tool (below the F/T sensor) | wrist (above it)")] = "tool",
+    grasp: Annotated[
+        str | None, typer.Option(help="tool (below the F/T sensor) | wrist (above it)  [default: tool]")
+    ] = None,
     path: Annotated[
         Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")
     ] = None,
-    seed: Annotated[int, typer.Option(help="random seed (>= 0)")] = 0,
-    rate: Annotated[float | None, typer.Option(help="control rate [Hz], a divisor of 1000")] = None,
+    seed: Annotated[int | None, typer.Option(help="random seed (>= 0)  [default: 0]")] = None,
+    rate: Annotated[
+        float | None, typer.Option(help="control rate [Hz], a divisor of 1000 in [10, 1000]  [default: 1000]")
+    ] = None,
     schedule: Annotated[
         str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")
     ] = None,
     learn: Annotated[
-        bool,
+        bool | None,
         typer.Option(
-            "--learn",
+            "--learn/--no-learn",
             help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m",
+            show_default=False,
         ),
-    ] = False,
+    ] = None,
     task: Annotated[str | None, typer.Option(help="the task: square (paper A)")] = None,
     assist_vtd: Annotated[
         bool | None,
         typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
     ] = None,
-    config: Annotated[Path | None, typer.Option(help="TOML config ([teach], [sim], [human])")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="TOML config ([teach], [sim], [human]); options given here override it"),
+    ] = None,
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
+    from iakt_cli import outdir, signals
     from iakt_cli.config import load_teach_config, parse_schedule
     from iakt_cli.experiments.iakt import run_iakt
     from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
 
+    outdir.check_dir(out)
     cfg = load_teach_config(
         config,
         {
@@ -83,7 +98,7 @@ def teach(
             "seed": seed,
             "path": None if path is None else str(path),
             "schedule": None if schedule is None else parse_schedule(schedule),
-            "learn": learn or None,
+            "learn": learn,
             "task": task,
             "assist_vtd": assist_vtd,
             "human.demonstrator": demonstrator,
@@ -92,57 +107,59 @@ def teach(
             "sim.control_rate": rate,
         },
     )
-    session = prepare_teach(cfg)
-    table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
-    for c in (
-        "demo",
-        "k_xy [N/m]",
-        "duration [s]",
-        "mean dist [mm]",
-        "max dist [mm]",
-        "drawing [%]",
-        "peak F_h [N]",
-        "mean F_h [N]",
-        "work [J]",
-    ):
-        table.add_column(c, justify="right")
-    with Progress(
-        TextColumn("{task.description}"),
-        BarColumn(),
-        TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
-    ) as prog:
-        task = prog.add_task("demo 1", total=1.0)
+    # the output directory is claimed (locked, checked for an earlier run's files) before any work
+    with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+        session = prepare_teach(cfg)
+        table = Table(title=f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}")
+        for c in (
+            "demo",
+            "k_xy [N/m]",
+            "duration [s]",
+            "mean dist [mm]",
+            "max dist [mm]",
+            "drawing [%]",
+            "peak F_h [N]",
+            "mean F_h [N]",
+            "work [J]",
+        ):
+            table.add_column(c, justify="right")
+        with Progress(
+            TextColumn("{task.description}"),
+            BarColumn(),
+            TimeRemainingColumn(),
+            console=err_console,
+            transient=True,
+        ) as prog:
+            bar = prog.add_task("demo 1", total=1.0)
 
-        def on_progress(i: int, t: float, total: float) -> None:
-            if int(t * 1000) % 100 == 0:
-                prog.update(
-                    task,
-                    description=f"demo {i}/{cfg.demos}",
-                    completed=((i - 1) + min(t / total, 1.0)) / cfg.demos,
+            def on_progress(i: int, t: float, total: float) -> None:
+                if int(t * 1000) % 100 == 0:
+                    prog.update(
+                        bar,
+                        description=f"demo {i}/{cfg.demos}",
+                        completed=((i - 1) + min(t / total, 1.0)) / cfg.demos,
+                    )
+
+            def on_demo(st: DemoStats) -> None:
+                k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
+                table.add_row(
+                    str(st.index),
+                    k,
+                    _fmt(st.duration),
+                    _fmt(st.metrics.get("template_mean_mm", "—")),
+                    _fmt(st.metrics.get("template_max_mm", "—")),
+                    _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
+                    _fmt(st.human_force_peak),
+                    _fmt(st.human_force_mean),
+                    _fmt(st.human_work_positive),
                 )
 
-        def on_demo(st: DemoStats) -> None:
-            k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
-            table.add_row(
-                str(st.index),
-                k,
-                _fmt(st.duration),
-                _fmt(st.metrics.get("template_mean_mm", "—")),
-                _fmt(st.metrics.get("template_max_mm", "—")),
-                _fmt(100 * st.metrics.get("drawing_fraction", float("nan")), 0),
-                _fmt(st.human_force_peak),
-                _fmt(st.human_force_mean),
-                _fmt(st.human_work_positive),
-            )
-
-        command = " ".join(sys.argv)
-        if cfg.mode == "iakt" or cfg.learn:
-            summary = run_iakt(cfg, out, command, on_progress, on_demo, session)
-        else:
-            summary = run_teach(cfg, out, command, on_progress, on_demo, session)
+            command = " ".join(sys.argv)
+            run = run_iakt if cfg.mode == "iakt" or cfg.learn else run_teach
+            summary = run(cfg, out, command, on_progress, on_demo, session)
     out_console.print(table)
+    for note in summary.get("notes", []):
+        err_console.print(f"note: {escape(note)}")
     rep = summary.get("replication")
     if rep:
         out_console.print(
@@ -164,11 +181,21 @@ def align(
         bool, typer.Option("--no-crosswarp", help="single pass onto the reference")
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable report on stdout")] = False,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
+    from iakt_cli import outdir
     from iakt_cli.experiments.align import align_files
 
-    report = align_files(demos, out, reference, window, not no_crosswarp)
+    names = outdir.align_outputs(out) if overwrite else ()
+    with (
+        _reading(strict),
+        outdir.claim_dir(out, (outdir.ALIGN_REPORT, f"{outdir.ALIGN_REPORT}.part"), overwrite, names),
+    ):
+        report = align_files(demos, out, reference, window, not no_crosswarp)
     if as_json:
         print(json.dumps(report, indent=2))
         return
@@ -194,7 +221,9 @@ def align(
 def learn(
     demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap or .csv")],
     out: Annotated[Path, typer.Option(help="model file to write (.json)")],
-    last: Annotated[int, typer.Option(help="learn from the last K demonstrations (paper A: 3)")] = 3,
+    last: Annotated[
+        str, typer.Option(help="learn from the last K demonstrations (paper A: 3); 0 or 'all': every one")
+    ] = "3",
     no_align: Annotated[bool, typer.Option("--no-align", help="learn from unaligned trajectories")] = False,
     n_weights: Annotated[int, typer.Option(help="basis functions per dimension")] = 500,
     alpha_z: Annotated[float, typer.Option(help="transformation gain alpha_z")] = 2000.0,
@@ -207,16 +236,23 @@ def learn(
     orientation: Annotated[
         str, typer.Option(help="components (the papers: 4 independent dims) | quaternion (Ude et al. 2014)")
     ] = "components",
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing model file")] = False,
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
+    from iakt_cli import outdir
     from iakt_cli.experiments.learn import learn_files
 
-    info = learn_files(
-        demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
-    )
+    with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",)):
+        info = learn_files(
+            demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
+        )
     out_console.print(
         f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
-        f"demonstration(s), tau = {info['tau']:.3f} s, written to {out}"
+        f"demonstration(s) — {info['rule']}: {', '.join(info['used'])}; "
+        f"tau = {info['tau']:.3f} s, written to {out}"
     )
 
 
@@ -236,18 +272,38 @@ def replay(
     open_loop: Annotated[
         bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
     ] = False,
-    seed: Annotated[int, typer.Option(help="random seed (sensor noise)")] = 0,
+    seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
+    overwrite: Annotated[
+        bool, typer.Option("--overwrite", help="replace an existing log or rollout")
+    ] = False,
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
+    from iakt_cli import outdir, signals
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
-        info = rp.open_loop(model, out, " ".join(sys.argv))
+        with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap")):
+            info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
-    info = rp.replay(model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv))
+    with outdir.claim_file(out, overwrite, suffixes=(".mcap",)), signals.stop_at_tick_boundary():
+        info = rp.replay(
+            model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
+        )
     t = Table(title="iakt replay")
-    keys = ("duration", "tracking_rmse_mm", "tracking_max_mm", "template_mean_mm", "template_max_mm")
+    keys = (
+        "duration",
+        "phase_end_s",
+        "coupling_fraction",
+        "tracking_rmse_mm",
+        "tracking_max_mm",
+        "template_mean_mm",
+        "template_max_mm",
+        "template_mean_drawing_mm",
+        "drawing_fraction",
+    )
+    # only what applies: no template columns for a replay that never touched the paper
+    keys = tuple(k for k in keys if k in info and info[k] is not None and info[k] == info[k])
     for k in keys:
         t.add_column(k, justify="right")
     t.add_row(*(_fmt(info[k]) for k in keys))
@@ -263,7 +319,7 @@ def evaluate(
         typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'"),
     ] = "square",
     reference: Annotated[
-        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW)")
+        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW), any task")
     ] = None,
     group: Annotated[list[str] | None, typer.Option(help="NAME=GLOB; give two to compare them")] = None,
     paired: Annotated[
@@ -273,50 +329,95 @@ def evaluate(
             help="force the pairing (default: from the logs' seed/participant)",
         ),
     ] = None,
+    metric: Annotated[
+        str, typer.Option(help="per-log value the group test compares, e.g. coverage, hausdorff_mm")
+    ] = "template_distance_mm",
+    radius: Annotated[
+        float, typer.Option(help="coverage: a template point is drawn within this distance [mm]")
+    ] = 10.0,
+    workers: Annotated[
+        int | None, typer.Option(help="processes evaluating logs in parallel (default: all cores)")
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
     csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
+    strict: Annotated[
+        bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
+    ] = False,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="replace an existing --csv file")] = False,
 ) -> None:
-    """The papers' metrics: template distance, RMSE after temporal alignment, group tests."""
+    """The papers' metrics: template distance, coverage, corners, RMSE after temporal alignment,
+    group tests. Each log gets what it supports; its notes say what could not be computed."""
+    from contextlib import nullcontext
+
+
+    from iakt_cli import outdir
     from iakt_cli.experiments import evaluate as ev
 
-    res = ev.evaluate(list(logs or []), template, reference, group, paired)
-    if csv is not None:
-        ev.to_csv(res, csv)
+    claim = outdir.claim_file(csv, overwrite, "--csv") if csv is not None else nullcontext()
+    with _reading(strict), claim:
+        res = ev.evaluate(
+            list(logs or []), template, reference, group, paired, metric, workers, radius, strict
+        )
+        if csv is not None:
+            ev.to_csv(res, csv)
+    for row in res["logs"]:  # diagnostics on stderr, one line each, with --json too
+        for note in row["notes"]:
+            print(f"note: {row['path']}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
         print(ev.dumps(res))
         return
-    t = Table(title="iakt evaluate — template distance [mm] (tip in contact)")
-    for c in ("log", "mean", "sd", "max", "samples"):
-        t.add_column(c, justify="right")
-    for r in res["logs"]:
-        d = r["template_distance_mm"]
-        t.add_row(r["path"], _fmt(d["mean"]), _fmt(d["sd"]), _fmt(d["max"]), str(d["n"]))
-    out_console.print(t)
-    s = res["summary"]["template_distance_mm"]
-    out_console.print(f"over {s['n']} log(s): {s['mean']:.2f} ± {s['sd']:.2f} mm")
+    values = [ev.scalars(r) for r in res["logs"]]
+    shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
+    names = [Path(r["path"]).name for r in res["logs"]]
+    if len(set(names)) < len(names):
+        names = [r["path"] for r in res["logs"]]
+    if shown:
+        t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
+        t.add_column("log", overflow="fold")
+        for n in shown:
+            t.add_column(ev.TABLE_COLUMNS[n], justify="right")
+        for name, v in zip(names, values, strict=True):
+            cells = ("—" if v[n] is None else _fmt(v[n], 3 if n == "coverage" else 2) for n in shown)
+            t.add_row(escape(name), *cells)
+        out_console.print(t)
+        for n in ("template_distance_mm", "coverage"):
+            s = res["summary"].get(n)
+            if s is not None and s["n"] > 1:
+                out_console.print(
+                    f"{ev.SCALARS[n][0]} over {s['n']} log(s): {s['mean']:.3g} ± {s['sd']:.3g}"
+                    + (f" ({s['missing']} without)" if s["missing"] else ""),
+                    markup=False,
+                )
     if reference is not None:
-        r = Table(title=f"RMSE against {reference}")
+        r = Table(title=f"RMSE against {escape(str(reference))}")
         for c in ("log", "metric", "aligned (DTW)", "unaligned"):
             r.add_column(c, justify="right")
-        for row in res["logs"]:
-            for k, v in row["rmse"]["aligned"].items():
-                r.add_row(
-                    row["path"],
-                    k,
-                    f"{v:.4g}",
-                    f"{row['rmse']['unaligned'].get(k, float('nan')):.4g}",
-                )
+        for name, row in zip(names, res["logs"], strict=True):
+            rm = row.get("rmse")
+            for k, v in (rm["aligned"] if rm else {}).items():
+                u = rm["unaligned"].get(k)
+                r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
     if "groups" in res:
         g = res["groups"]
+        tt = g["test"]
+        label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():
             if n != "test":
-                out_console.print(f"group {n}: {v['mean']:.2f} ± {v['sd']:.2f} mm (n = {v['n']})")
-        tt = g["test"]
+                out_console.print(
+                    f"group {n}: {label} {v['mean']:.3g} ± {v['sd']:.3g} (n = {v['n']})", markup=False
+                )
         out_console.print(
-            f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}): "
+            f"{tt['name']} ({'paired' if tt['paired'] else 'independent'}) on {tt['metric']}: "
             f"statistic {tt['statistic']:.3g}, p = {tt['p_value']:.3g}"
         )
+
+
+def _reading(strict: bool) -> Any:
+    """Log reading for one command: truncated MCAP logs refused, or read with a note on stderr."""
+    from iakt_cli.recordings import read_policy
+
+    return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr))
 
 
 def _fail(message: str, code: int) -> None:
@@ -333,8 +434,8 @@ def main(argv: list[str] | None = None) -> None:
         _fail(str(exc), exc.exit_code)
     except KeyboardInterrupt:
         _fail("interrupted; the logs written so far are kept", 130)
-    except typer.Abort:
-        _fail("aborted", 130)
+    except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
+        _fail(Interrupted.MESSAGE, 130)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except _ClickException as exc:

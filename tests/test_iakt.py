@@ -37,7 +37,7 @@ def test_default_schedule_is_papers():
 def iakt_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("iakt")
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 3, "seed": 2})
-    return out, run_iakt(cfg, out, argv=["iakt"])
+    return out, run_iakt(cfg, out, command="iakt")
 
 
 def test_iakt_logs_the_schedule_and_z_handling(iakt_run):
@@ -78,10 +78,26 @@ def test_iakt_models_retain_the_last_three(iakt_run):
 
 def test_schedule_override_and_gravity_batch_learning(tmp_path):
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 3, "schedule": (150.0,)})
-    run_iakt(cfg, tmp_path / "s", argv=["x"])
+    run_iakt(cfg, tmp_path / "s", command="x")
     np.testing.assert_array_equal(logged_stiffness(tmp_path / "s/demo_02.mcap")[0, :3], [150, 150, 2000])
     cfg = load_teach_config(None, {"mode": "gravity", "demos": 2, "seed": 3, "learn": True})
-    s = run_iakt(cfg, tmp_path / "g", argv=["x"])
+    s = run_iakt(cfg, tmp_path / "g", command="x")
     assert all(not r["assisted"] for r in s["demos"])
     mf = json.loads((tmp_path / "g/model_final.json").read_text())
     assert len(mf["sources"]) == 2 and (tmp_path / "g/replication.mcap").exists()
+
+
+def test_iakt_learn_on_the_last_three_logs_reproduces_the_procedures_model(iakt_run, tmp_path, cli):
+    """One learning path: ``iakt learn`` on the procedure's logs gives its model exactly."""
+    out, _summary = iakt_run
+    logs = [str(out / f"demo_{i:02d}.mcap") for i in (1, 2, 3)]
+    code, _o, err = cli("learn", *logs, "--dims", "x,y,z", "--out", str(tmp_path / "m.json"))
+    assert code == 0, err
+    mine = json.loads((tmp_path / "m.json").read_text())
+    theirs = json.loads((out / "model_final.json").read_text())
+    assert mine["weights"] == theirs["weights"] and mine["tau"] == theirs["tau"]
+    # the model covers the demonstration's task interval, not the settle hold after it
+    from iakt_cli.recordings import read_demo
+
+    d = read_demo(out / "demo_03.mcap")
+    assert d.metadata["interval"][1] < d.t[-1]
