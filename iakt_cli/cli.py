@@ -14,9 +14,9 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
-from rich.markup import escape
 
 from iakt_cli.errors import IaktError, Interrupted
 
@@ -349,7 +349,6 @@ def evaluate(
     group tests. Each log gets what it supports; its notes say what could not be computed."""
     from contextlib import nullcontext
 
-
     from iakt_cli import outdir
     from iakt_cli.experiments import evaluate as ev
 
@@ -418,6 +417,78 @@ def _reading(strict: bool) -> Any:
     from iakt_cli.recordings import read_policy
 
     return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr))
+
+
+@app.command()
+def planing(
+    out: Annotated[Path, typer.Option(help="output directory")],
+    condition: Annotated[str, typer.Option(help="compliant | fixed | both")] = "both",
+    strokes: Annotated[int, typer.Option(help="strokes of the simulated demonstration (>= 1)")] = 3,
+    demo: Annotated[
+        Path | None,
+        typer.Option(help="recorded demonstration (CSV/MCAP with fx, fy, fz) instead of a simulated one"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="random seed: demonstrator noise and the plank (>= 0)")] = 0,
+    plank_distance: Annotated[
+        float | None, typer.Option(help="the plank's near end from the base axis [m] (paper B: 0.45)")
+    ] = None,
+    n_weights: Annotated[int, typer.Option(help="basis functions per DMP dimension (paper B: 500)")] = 500,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+) -> None:
+    """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
+    from iakt_cli import outdir, signals
+    from iakt_cli.experiments.planing import prepare_planing, run_planing
+
+    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights)
+    with outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+        with err_console.status("planing") as st:
+            res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))
+    t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
+    for c in (
+        "run",
+        "pos RMSE [mm]",
+        "F_orth RMSE [N]",
+        "F_long RMSE [N]",
+        "roll dev [deg]",
+        "removed [mm^3]",
+        "mass [mg]",
+        "strokes",
+        "stalls",
+        "C_c != 0 [%]",
+    ):
+        t.add_column(c, justify="right")
+    d = res["demonstration"]
+    if "removed" in d:
+        r = d["removed"]
+        t.add_row(
+            "demonstration",
+            "",
+            "",
+            "",
+            "",
+            _fmt(r["volume_removed_m3"] * 1e9, 1),
+            _fmt(r["mass_removed_kg"] * 1e6, 1),
+            str(r["strokes_cutting"]),
+            str(r["stalls"]),
+            "",
+        )
+    for cond, v in res["reenactments"].items():
+        a, r = v["rmse"]["aligned"], v["removed"]
+        dev = v["angular_deviation_longitudinal"].get("aligned_rms_difference_deg", float("nan"))
+        t.add_row(
+            cond,
+            _fmt(a["position_m"] * 1e3),
+            _fmt(a["orthogonal_force_N"]),
+            _fmt(a["longitudinal_force_N"]),
+            _fmt(dev, 3),
+            _fmt(r["volume_removed_m3"] * 1e9, 1),
+            _fmt(r["mass_removed_kg"] * 1e6, 1),
+            str(r["strokes_cutting"]),
+            str(r["stalls"]),
+            _fmt(100.0 * v["coupling_fraction"], 1),
+        )
+    out_console.print(t)
+    out_console.print(f"logs, model, height fields and summary.json in {out}")
 
 
 def _fail(message: str, code: int) -> None:

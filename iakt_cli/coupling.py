@@ -13,8 +13,10 @@ The rule used here (replay and planing alike):
    (``k_i > 0``), with the controller's own damping ``D`` and the apparent mass ``Lambda``
    (translational blocks) and ``f_res`` the friction the model does not hold: the joints'
    residual Coulomb and viscous friction mapped to the TCP (:func:`joint_friction_at_tcp`, up to
-   ~9 N where the arm reaches out) plus ``F_TIP``. This is what the controller predicts for the
-   commanded motion (:func:`commanded_lag`).
+   ~9 N where the arm reaches out) plus the resistance the task's tool meets in its normal work
+   (``f_tip``, the task's ``expected_tip_force``: ``F_TIP`` for a marker on paper; for the plane
+   the chip at the blade's projection and the sole's friction under the press). This is what the
+   controller predicts for the commanded motion (:func:`commanded_lag`).
 2. The error of a second-order loop decays with ``exp(-zeta omega t)`` after the motion that caused
    it; the bound is held with that decay (:func:`lag_envelope`), so a deceleration does not
    shrink the bound faster than the physical error can shrink.
@@ -35,9 +37,10 @@ from numpy.typing import NDArray
 
 from iakt_cli.controller import damping
 
-# Friction at the tool tip the controller model does not hold: marker on paper, friction 0.3 x a
-# 2 N press (docs/PARAMETERS.md, tool and scene). The joints' residual friction is added from the
-# robot's identified values through the Jacobian (:func:`joint_friction_at_tcp`).
+# Friction at the tool tip the controller model does not hold: marker on paper, friction 0.3 x a 2
+# N press (docs/PARAMETERS.md, tool and scene); the default of Task.expected_tip_force. The
+# joints' residual friction is added from the robot's identified values through the Jacobian
+# (:func:`joint_friction_at_tcp`).
 F_TIP = 0.6  # [N]
 # Perturbation forces: slow from 10 N, stop at 20 N (est.). Above the LWR4+'s force accuracy of
 # 1-3 N (paper B) and the model's residual, below a deliberate push by a person (tens of N).
@@ -114,6 +117,7 @@ def perturbation_force(
     tau_f: NDArray[np.float64],
     env_prev: float,
     dt: float,
+    f_tip: float = F_TIP,
 ) -> tuple[float, float]:
     """One tick of the rule: ``(F_u [N], lag envelope [m])``.
 
@@ -121,7 +125,8 @@ def perturbation_force(
     [m/s^2]; ``k (6,)``: the stiffness commanded (translational ``k = 0``: force-controlled);
     ``lam_sqrt (6, 6)``: the controller's square root of the operational inertia; ``d_c``:
     normalized damping; ``J (6, n)``: TCP Jacobian of the arm's joints; ``tau_f (n,)`` [Nm]: their
-    friction torques now; ``env_prev`` [m]: the envelope of the last tick; ``dt`` [s]: the tick.
+    friction torques now; ``env_prev`` [m]: the envelope of the last tick; ``dt`` [s]: the tick;
+    ``f_tip`` [N]: the resistance the task's tool meets in its normal work.
     """
     D = damping(k, lam_sqrt, d_c)[:3, :3]
     Lam = (lam_sqrt @ lam_sqrt)[:3, :3]
@@ -129,7 +134,7 @@ def perturbation_force(
     pos = kt[kt > 0]
     if not pos.size:
         return 0.0, env_prev
-    f_res = joint_friction_at_tcp(J, tau_f) + F_TIP
+    f_res = joint_friction_at_tcp(J, tau_f) + f_tip
     lag = commanded_lag(v, a, D, Lam, kt, f_res)
     t_dec = decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
     env = lag_envelope(env_prev, lag, dt, t_dec)

@@ -38,6 +38,21 @@ TEACH_PATTERNS = (
     "summary.json",
     "summary.json.part",
 )
+PLANING_PATTERNS = (
+    "demo.mcap",
+    "demo.mcap.part",
+    "demo.incomplete.mcap",
+    "demo.csv",
+    "model.json",
+    "model.json.part",
+    "reenact_*.mcap",
+    "reenact_*.mcap.part",
+    "reenact_*.incomplete.mcap",
+    "plank_*.npy",
+    "plank_*.npy.part",
+    "summary.json",
+    "summary.json.part",
+)
 ALIGN_REPORT = "align_report.json"
 
 

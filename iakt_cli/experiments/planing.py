@@ -11,10 +11,12 @@
    rotational stiffnesses of paper B, d_c 0.7, 200 N / 15 Nm, hybrid z force, coupling), on a
    fresh plank of the same seed: ``compliant`` (the DMP's orientation) and/or ``fixed`` (the
    orientation held parallel to the plank, maximally stiff).
-4. Summary: position and orthogonal (z) / longitudinal (x) force RMSE of each reenactment against
-   the demonstration after DTW alignment and without (:func:`iakt_cli.experiments.evaluate.
-   rmse_against`), the angular deviation about the longitudinal axis, the wood removed (volume,
-   mass, per stroke) and the stalls of every run; the planks' final height fields as ``.npy``.
+   4. Summary: position and orthogonal (z) / longitudinal (x) force RMSE of each reenactment
+   against the demonstration after DTW alignment and without, exactly as ``iakt evaluate LOG
+   --reference DEMO`` computes them (:func:`iakt_cli.experiments.log_metrics.rmse_against` on the
+   logs cut to their task intervals), the share of ticks with the phase coupling active, the
+   angular deviation about the longitudinal axis, the wood removed (volume, mass, per stroke) and
+   the stalls of every run; the planks' final height fields as ``.npy``.
 """
 
 from __future__ import annotations
@@ -35,14 +37,16 @@ from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InvalidChoiceError, UsageError
-from iakt_cli.experiments.evaluate import rmse_against
 from iakt_cli.experiments.learn import learn_files
+from iakt_cli.experiments.log_metrics import rmse_against, task_interval
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
 from iakt_cli.experiments.workcell import Workcell, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import write_json_atomic
+from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
+from iakt_cli.signals import run_status
 from iakt_cli.tasks.planing import NEAR_END, R_TOOL_DOWN, PlaningTask
 
 CONDITIONS = ("compliant", "fixed", "both")
@@ -82,10 +86,15 @@ def prepare_planing(
         raise UsageError(f"--strokes must be >= 1, got {strokes}")
     if seed < 0:
         raise UsageError(f"--seed must be >= 0, got {seed}")
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out} exists and is not a directory")
+    check_dir(out)
     task = PlaningTask(seed=seed, near=NEAR_END if near is None else near, strokes=strokes)
-    cell = make_workcell(task, 0.0, "tool")
+    try:
+        cell = make_workcell(task, 0.0, "tool")
+    except UsageError:
+        raise UsageError(
+            f"the plank (near end {task.near:.3f} m from the base axis) is out of the arm's reach: "
+            "the stroke's start has no IK solution with the tool down"
+        ) from None
     for p in task.reach_points():
         try:
             cell.ik(p)
@@ -101,13 +110,20 @@ def prepare_planing(
         missing = [c for c in (*FORCE_COLS,) if c not in recorded.columns]
         if missing:
             raise UsageError(
-                f"{demo}: a planing demonstration needs force columns fx, fy, fz (missing: {', '.join(missing)})"
+                f"{demo}: a planing demonstration needs force columns fx, fy, fz "
+                f"(missing: {', '.join(missing)})"
             )
         _check_reach(recorded, cell)
     else:
         cfg = load_teach_config(
             None,
-            {"mode": "gravity", "task": "planing", "seed": seed, "human.grasp": "wrist", "sim.control_rate": RATE},
+            {
+                "mode": "gravity",
+                "task": "planing",
+                "seed": seed,
+                "human.grasp": "wrist",
+                "sim.control_rate": RATE,
+            },
         )
         session = prepare_teach(cfg, task=task)
     conds = ("compliant", "fixed") if condition == "both" else (condition,)
@@ -121,7 +137,8 @@ def _check_reach(d: Demo, cell: Workcell) -> None:
             cell.ik(P[i])
         except UsageError:
             raise UsageError(
-                f"{d.path}: sample {i + 1} {np.round(P[i], 4).tolist()} is out of the arm's reach with the tool down"
+                f"{d.path}: sample {i + 1} {np.round(P[i], 4).tolist()} is out of the arm's reach "
+                "with the tool down"
             ) from None
 
 
@@ -145,6 +162,7 @@ def roll_about_longitudinal(Q: NDArray[np.float64]) -> NDArray[np.float64]:
 def angular_deviation(run: Demo, ref: Demo) -> dict[str, float]:
     """Deviation about the longitudinal axis [deg]: the run's own RMS and max, and its RMS
     difference from the reference after DTW alignment on positions."""
+    run, ref = task_interval(run)[0], task_interval(ref)[0]
     Qr, Qa = ref.cols(QUAT_COLS), run.cols(QUAT_COLS)
     if Qr is None or Qa is None:
         return {}
@@ -160,7 +178,10 @@ def angular_deviation(run: Demo, ref: Demo) -> dict[str, float]:
 
 
 def tracking(run: Demo, ref: Demo) -> dict[str, Any]:
-    """Paper B's RMSEs: position [m], orthogonal (f_z) and longitudinal (f_x) force [N]."""
+    """Paper B's RMSEs: position [m], orthogonal (f_z) and longitudinal (f_x) force [N]; the
+    logs as ``iakt evaluate LOG --reference DEMO`` reads them (cut to their task intervals),
+    through the same :func:`~iakt_cli.experiments.log_metrics.rmse_against`."""
+    run, ref = task_interval(run)[0], task_interval(ref)[0]
     r = rmse_against(run, ref)
     out: dict[str, Any] = {}
     for kind in ("aligned", "unaligned"):
@@ -169,13 +190,22 @@ def tracking(run: Demo, ref: Demo) -> dict[str, Any]:
             "position_m": b["position_m"],
             "orthogonal_force_N": b.get("fz_N"),
             "longitudinal_force_N": b.get("fx_N"),
+            "transversal_force_N": b.get("fy_N"),
+            "orientation_rad": b.get("orientation_rad"),
         }
     out["samples"] = {"run": int(len(run.t)), "reference": int(len(ref.t))}
     return out
 
 
 def _removal(metrics: dict[str, Any]) -> dict[str, Any]:
-    keys = ("volume_removed_m3", "mass_removed_kg", "volume_per_stroke_m3", "strokes_cutting", "stalls", "stall_time_s")
+    keys = (
+        "volume_removed_m3",
+        "mass_removed_kg",
+        "volume_per_stroke_m3",
+        "strokes_cutting",
+        "stalls",
+        "stall_time_s",
+    )
     return {k: metrics.get(k) for k in keys}
 
 
@@ -184,7 +214,9 @@ def run_planing(
     command: str = "iakt planing",
     on_stage: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
-    """Run the experiment into ``setup.out``; ``summary.json`` says how far it got."""
+    """Run the experiment into ``setup.out`` (claimed by the caller, :func:`iakt_cli.outdir.
+    claim_dir` with :data:`iakt_cli.outdir.PLANING_PATTERNS`); ``summary.json`` says how far it
+    got (``status``)."""
     out = setup.out
     out.mkdir(parents=True, exist_ok=True)
     say = on_stage or (lambda s: None)
@@ -239,6 +271,9 @@ def run_planing(
                 "log": str(log),
                 "height_field": str(out / f"plank_{cond}.npy"),
                 "duration_s": info["duration"],
+                "phase_end_s": info["phase_end_s"],
+                # the share of control ticks in which the phase coupling C_c was non-zero
+                "coupling_fraction": info["coupling_fraction"],
                 "tracking_rmse_mm": info["tracking_rmse_mm"],
                 "rmse": tracking(run, ref),
                 "angular_deviation_longitudinal": angular_deviation(run, ref),
@@ -247,7 +282,7 @@ def run_planing(
             write_json_atomic(out / "summary.json", summary)
         summary["status"] = "complete"
     except BaseException as exc:
-        summary["status"] = f"stopped: {exc.__class__.__name__}: {exc}"
+        summary["status"] = run_status(exc)
         write_json_atomic(out / "summary.json", summary)
         raise
     write_json_atomic(out / "summary.json", summary)
@@ -263,9 +298,23 @@ def _simulate_demo(setup: PlaningSetup, out: Path, command: str) -> tuple[Path, 
     hand = SimulatedHand(ses.human, rng, cell.apparent_mass, dt)
     plan = cell.task.plan(ses.human, rng)
     md = demo_metadata(cfg, ses.human, cell, 1, command, {"grasp": "wrist (handles above the F/T sensor)"})
-    st, path = run_demo(cell, hand, ControllerConfig(mode="gravity", control_period=dt), plan, out / "demo.mcap", md, cfg, rng, 1)
+    st, path = run_demo(
+        cell,
+        hand,
+        ControllerConfig(mode="gravity", control_period=dt),
+        plan,
+        out / "demo.mcap",
+        md,
+        cfg,
+        rng,
+        1,
+    )
     assert path is not None
     task = cell.task
     assert isinstance(task, PlaningTask)
     save_npy_atomic(out / "plank_demo.npy", task.plank.surface)
-    return path, {"height_field": str(out / "plank_demo.npy"), "duration_s": st.duration, "removed": _removal(st.metrics)}
+    return path, {
+        "height_field": str(out / "plank_demo.npy"),
+        "duration_s": st.duration,
+        "removed": _removal(st.metrics),
+    }

@@ -13,13 +13,15 @@ The DMP is integrated online, one step per control tick, inside the simulation l
   (a pull) is never force-controlled: with zero z stiffness it would lift the tool off.
 - Coupling (paper B, II-D): the tracking error beyond the lag the controller predicts for the
   commanded motion slows and stops the phase (:mod:`iakt_cli.coupling`).
-- The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
+  - The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
   ``complete: false`` with the reason, :class:`RunFailed`) if the phase did not reach its end by
   the time cap (3 tau + settle), if the task's own status reports a failure, or if a model with a
   contact force (``fz``: learned in contact), once on the surface, leaves it for longer than
-  ``CONTACT_LOST_MAX``: the replay has left its task. A position-only model is not held to this
-  (a free-space reach never touches the surface; whether a drawing left its paper is the task's
-  judgement).
+  ``CONTACT_LOST_MAX``: the replay has left its task. For a task whose demonstrations lift the
+  tool on purpose (``Task.lifts_between_strokes``: a plane lifted on the way back) only the time
+  off the surface while the learned ``f_z`` presses (z force-controlled) counts. A position-only
+  model is not held to this (a free-space reach never touches the surface; whether a drawing left
+  its paper is the task's judgement).
 """
 
 from __future__ import annotations
@@ -34,7 +36,7 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.config import check_control_rate
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
-from iakt_cli.coupling import coupling_term, perturbation_force
+from iakt_cli.coupling import F_TIP, coupling_term, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -72,8 +74,9 @@ class DMPHook(Hook):
     """Steps the DMP each tick and sets the controller's desired pose, stiffness and force.
 
     Keeps what the termination needs: ``f_u`` [N] (the perturbation force the coupling sees),
-    ``lost_for`` [s] (how long the tool has been off the surface since it last touched it; only
-    for a model with a contact force ``fz``, i.e. learned in contact).
+    ``lost_for`` [s] (how long the tool has been off the surface since it touched it; with
+    ``lost_while_pressing`` only while the learned force presses; only for a model with a contact
+    force ``fz``, i.e. learned in contact).
     """
 
     def __init__(
@@ -86,6 +89,8 @@ class DMPHook(Hook):
         coupling: bool = True,
         quat: QuatDMP | None = None,
         rot_stiffness: tuple[float, float, float] = ROT_STIFFNESS,
+        lost_while_pressing: bool = False,
+        f_tip: float = F_TIP,
     ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
@@ -107,6 +112,8 @@ class DMPHook(Hook):
         self.force_on = False
         self.touched = False  # the tool has been on the surface (the task has begun)
         self.lost_for = 0.0
+        self.lost_while_pressing = lost_while_pressing
+        self.f_tip = f_tip  # [N] the task's expected resistance at the tool tip (coupling)
 
     @staticmethod
     def stiffness(
@@ -138,6 +145,7 @@ class DMPHook(Hook):
             tau_f,
             self.lag,
             self.dt,
+            self.f_tip,
         )
         return f_u
 
@@ -146,7 +154,9 @@ class DMPHook(Hook):
         p = self.dmp.params
         contact = bool(ctrl.state.contact)
         self.touched |= contact and self.ifz is not None  # a model with a contact force
-        self.lost_for = 0.0 if contact or not self.touched else self.lost_for + self.dt
+        # off the surface (with lost_while_pressing: while the model pressed on the last tick)
+        off = self.touched and not contact and (self.force_on or not self.lost_while_pressing)
+        self.lost_for = self.lost_for + self.dt if off else 0.0
         self.f_u = self._perturbation(sim)
         if self.coupling:
             self.C_c = coupling_term(self.f_u, self.runner.x, p.alpha_x)
@@ -273,7 +283,17 @@ def replay(
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
     quat = load_quat_block(obj, dmp, model_path)
-    dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation, quat=quat, rot_stiffness=rot)
+    dh = DMPHook(
+        dmp,
+        robot,
+        dt,
+        stiffness,
+        fixed_orientation,
+        quat=quat,
+        rot_stiffness=rot,
+        lost_while_pressing=the_task.lifts_between_strokes,
+        f_tip=the_task.expected_tip_force(),
+    )
     rec = Recorder()
     md = {
         "version": __version__,
@@ -321,8 +341,9 @@ def replay(
             failure.append(reason)
             return True
         if dh.lost_for > CONTACT_LOST_MAX:
+            pressing = " while the learned force pressed" if dh.lost_while_pressing else ""
             failure.append(
-                f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it "
+                f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it{pressing} "
                 f"(t = {s.t:.2f} s, phase at {dh.runner.t_phase / dmp.tau:.0%} of tau): it left the task"
             )
             return True

@@ -41,6 +41,7 @@ def scene_xml(ts: TaskScene, hand_mass: float, grasp: str) -> str:
     {ts.worldbody_xml}
     {arm_xml(ts.tool, hand_mass, grasp, above)}
   </worldbody>
+  <tendon>{ts.tendon_xml}</tendon>
   <actuator>
     {actuators_xml()}
   </actuator>

@@ -47,7 +47,8 @@ class TaskScene:
     ``tool``: the rigid tool below the F/T sensor (its body XML may hold child bodies with their
     own joints, e.g. a compliant nib). ``worldbody_xml``: the workpiece and markings, world
     frame [m]. ``asset_xml``: assets they need (height fields). ``option_xml``: extra children of
-    ``<mujoco>`` (e.g. ``<default>`` classes). ``grasp_above``: the hand's grasp point in the
+    ``<mujoco>`` (e.g. ``<default>`` classes). ``tendon_xml``: tendons (e.g. planing's chip,
+    a spatial tendon whose friction holds the edge). ``grasp_above``: the hand's grasp point in the
     flange frame when the task grasps above the sensor (paper B's handles) [m], else None.
     """
 
@@ -55,6 +56,7 @@ class TaskScene:
     tool: ToolSpec
     worldbody_xml: str = ""
     asset_xml: str = ""
+    tendon_xml: str = ""
     grasp_above: tuple[float, float, float] | None = None
 
 
@@ -72,6 +74,9 @@ class Task(ABC):
     name: str = "task"
     #: contract topics the task writes beyond the default set (see iakt_cli.logs)
     extra_topics: tuple[str, ...] = ("/task/state",)
+    #: the task's demonstrations lift the tool off the surface on purpose (between strokes);
+    #: a replay then fails for lost contact only while its learned force presses
+    lifts_between_strokes: bool = False
 
     def __init__(self) -> None:
         self.state = TaskState()
@@ -129,6 +134,15 @@ class Task(ABC):
             float(v.get("nib_compression", 0.0)),
             {k: x for k, x in v.items() if k not in ("nib_force", "nib_compression")},
         )
+
+    def expected_tip_force(self) -> float:
+        """The resistance [N] the tool meets at its tip in the task's normal work, which the
+        controller model does not hold: the replay's phase coupling treats a tracking error it
+        explains as lag, not as a perturbation (:mod:`iakt_cli.coupling`). Default: a marker's
+        friction on paper (``coupling.F_TIP``)."""
+        from iakt_cli.coupling import F_TIP
+
+        return F_TIP
 
     def status(self, sim: Simulation) -> str | None:
         """``None`` while running normally; a reason string when the task has failed."""

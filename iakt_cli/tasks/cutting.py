@@ -8,16 +8,23 @@ With the sole's toe and heel on the wood that is the blade's projection below th
 sole lifts the edge out or rotates it in (PHYSICAL.md, "Cutting depth is geometric").
 
 Forces (PHYSICAL.md, "Wood planing"; Woodson 1979, Kato & Kawai): per metre of engaged edge the
-parallel (cutting) force is ``f0 + K_C h``, scaled by the local density over ``RHO_REF``; the
-normal force is ``NORMAL_RATIO`` of it and pulls the edge into the wood. ``f0`` (the edge's
-ploughing force) builds up over the first ``H_EDGE`` of chip, the size of a sharp edge's radius,
-so the force is continuous in ``h``. The parallel force resists the edge's motion along the
-plank; below a regularisation speed ``v_reg`` it falls linearly to zero (the regularised onset
-of cutting, as Coulomb friction is regularised), so a plane pushed with less than the chip needs
-creeps instead of cutting: a stall is what a deep chip does to the hand's push, not a rule.
-``v_reg`` is ``V_CUT`` unless the force is applied explicitly, once per control period ``dt``, to
-a tool of apparent mass ``m``: the linear part then acts as a damper ``F_c / v_reg`` that must
-stay below ``m / (2 dt)`` to be stable, so ``v_reg >= 2 F_c dt / m`` (:func:`regularisation`).
+chip needs the parallel (cutting) force ``f0 + K_C h``, scaled by the local density over
+``RHO_REF`` (:func:`chip_force`); the normal force is ``NORMAL_RATIO`` of the parallel force and
+pulls the edge into the wood (:func:`normal_force`). ``f0`` (the edge's ploughing force) builds
+up over the first ``H_EDGE`` of chip, the size of a sharp edge's radius, so the force is
+continuous in ``h``.
+
+The parallel force is a dry resistance, not a damper: the wood holds the edge with up to the
+chip's force and gives way (the edge cuts) only when pushed with more. The task makes it the
+friction of a MuJoCo spatial tendon along the plank (``frictionloss`` = the chip's force), which
+MuJoCo's solver resolves implicitly, stick included, and which the F/T sensor below the flange
+measures. A plane pushed with less than the chip needs stands still: a stall is what a deep chip
+does to the hand's push, not a rule. (An explicit force applied once per control period ``dt``
+would have to be regularised into a damper ``F_c / v_reg`` with ``v_reg >= 2 F_c dt / m`` to stay
+stable, and a 40 N push would then creep on at ``2 P dt / m``, some 5 cm/s, through any chip.)
+
+The sole's friction on the wood stays explicit (:func:`coulomb`, regularised with
+:func:`regularisation`): it is smaller (mu N, about 10 N) and two-dimensional.
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ K_C = 14.0e6  # [N/m^2] 14 N/mm^2: PHYSICAL.md k_c = 8-20 N/mm^2, the middle (es
 NORMAL_RATIO = 0.3  # PHYSICAL.md: normal = -(0.2-0.4) x parallel, into the wood; the middle
 RHO_REF = 500.0  # [kg/m^3] the density the f0, K_C values refer to: pine's 450-550, the middle
 H_EDGE = 1.0e-5  # [m] f0 ramps in over a sharp edge's radius, 10 um (est.)
-V_CUT = 0.005  # [m/s] below this speed the cutting force falls linearly to 0 (est.)
+V_CUT = 0.005  # [m/s] least regularisation speed of the sole's explicit friction (est.)
 
 
 @numba.njit(cache=True)
@@ -93,27 +100,24 @@ def coulomb(v_t: NDArray[np.float64], N: float, mu: float, v_reg: float) -> NDAr
     return -mu * max(N, 0.0) * v_t / max(speed, v_reg)
 
 
-def regularisation(Fc: float, dt: float, m: float) -> float:
-    """The regularisation speed [m/s] for a chip force ``Fc`` [N] applied every ``dt`` [s] to an
-    apparent mass ``m`` [kg] (module docstring)."""
-    return max(V_CUT, 2.0 * Fc * dt / m)
+def regularisation(F: float, dt: float, m: float) -> float:
+    """The regularisation speed [m/s] of a dry force ``F`` [N] applied explicitly every ``dt``
+    [s] to an apparent mass ``m`` [kg]: its linear part, a damper ``F / v_reg``, must stay below
+    ``m / (2 dt)`` to be stable, so ``v_reg >= 2 F dt / m`` (at least ``V_CUT``)."""
+    return max(V_CUT, 2.0 * F * dt / m)
 
 
 @numba.njit(cache=True)
-def chip_forces(
-    h: NDArray[np.float64],
-    wy: NDArray[np.float64],
-    rho_ratio: NDArray[np.float64],
-    v_along: float,
-    v_reg: float = V_CUT,
-) -> tuple[float, float, float]:
-    """``(F_c, f_parallel, f_normal)`` [N]: the force the chip needs, the parallel force on the
-    edge along the plank (against ``v_along`` [m/s], linear below ``v_reg`` [m/s]) and the
-    normal force (< 0: into the wood), for rows of chip ``h (n,)`` [m], row widths ``wy (n,)``
-    [m], relative densities ``(n,)``."""
+def chip_force(h: NDArray[np.float64], wy: NDArray[np.float64], rho_ratio: NDArray[np.float64]) -> float:
+    """The parallel force [N] the chip needs: rows of chip ``h (n,)`` [m], row widths ``wy (n,)``
+    [m], relative densities ``rho_ratio (n,)``; the most the wood can hold the edge with."""
     Fc = 0.0
     for r in range(h.shape[0]):
         Fc += wy[r] * force_per_width(h[r], rho_ratio[r])
-    s = min(1.0, max(-1.0, v_along / v_reg))
-    f_par = -Fc * s
-    return Fc, f_par, -NORMAL_RATIO * abs(f_par)
+    return Fc
+
+
+def normal_force(f_parallel: float) -> float:
+    """The normal force [N] on the edge for a parallel force ``f_parallel`` [N]: ``NORMAL_RATIO``
+    of its size, negative (into the wood; a 45 deg bed, PHYSICAL.md)."""
+    return -NORMAL_RATIO * abs(f_parallel)

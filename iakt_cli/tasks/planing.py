@@ -20,9 +20,14 @@ normal-force swings of 30-80 N around a 30 N load with pyramidal and elliptic co
 stays within a few newtons. The TCP is the middle of the blade's edge, on the tool axis.
 
 Per tick (:mod:`iakt_cli.tasks.cutting`): the chip thickness from the edge's pose against the
-surface ahead of it, the parallel and normal cutting forces applied at the edge
-(``xfrc_applied`` on the tool), the surface lowered where the edge passes forward, removed volume
-and mass integrated. Shavings come off (the task's ``working``, what the person sees) while the
+surface ahead of it; the force that chip needs becomes the friction (``frictionloss``) of a
+spatial tendon from the edge (TCP) to a site far ahead along the plank, so the wood holds the
+edge with up to that force, stick included, resolved by MuJoCo's solver and read by the F/T
+sensor; the normal force (a fraction of the parallel force the tendon carried last tick, into the
+wood) is applied at the engaged part of the edge (``xfrc_applied`` on the tool); the surface is
+lowered where the edge passes forward, removed volume and mass integrated. The tendon acts at
+the edge's middle (the TCP), along the plank: the yaw moment of an edge engaged off its middle
+is left out. Shavings come off (the task's ``working``, what the person sees) while the
 edge removes wood moving forward faster than ``V_STALL``. The stall flag is an observation: the
 edge is in the wood, the plane moves forward slower than ``V_STALL`` and the wood holds it with
 more than ``F_STALL`` for at least ``T_STALL`` — the physics decides whether that happens.
@@ -45,10 +50,11 @@ from iakt_cli.tasks.base import Task, TaskScene
 from iakt_cli.tasks.cutting import (
     RHO_REF,
     V_CUT,
-    chip_forces,
+    chip_force,
     chip_thickness,
     coulomb,
     edge_rows,
+    normal_force,
     regularisation,
 )
 from iakt_cli.tasks.plank import (
@@ -59,7 +65,6 @@ from iakt_cli.tasks.plank import (
     PLANK_DEPTH,
     PLANK_LENGTH,
     PLANK_WIDTH,
-    Plank,
     lower_under_edge,
     make_plank,
 )
@@ -87,6 +92,12 @@ GRASP_ABOVE = (0.0, 0.0, 0.05)  # [m] the handle plate in link 7's frame, above 
 SOLE_Z = ADAPTER_LEN + BODY_HEIGHT  # [m] the sole below the sensor face
 EDGE_Z = SOLE_Z + PROJECTION  # [m] the blade's edge (TCP) below the sensor face
 N_FILTER = 0.02  # [s] low-pass of the sole's normal forces that load its friction (est.)
+# The chip's tendon: its far end this far ahead of the plank's near end along x, so its direction
+# at the edge stays within 0.03 deg of the plank's axis over a 30 mm lift (est.); its friction's
+# soft-constraint time constant 2 ms, twice the physics step (PHYSICAL.md, MuJoCo notes): a
+# plane held by a 40 N chip creeps at about 1 mm/s under a 30 N push (a 1 kg slide, tested)
+CHIP_TENDON_FAR = 100.0  # [m]
+CHIP_SOLREF = (0.002, 1.0)  # [s], damping ratio
 R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])  # tool z down, tool x along world -x (as the square)
 
 # --- the set-up -----------------------------------------------------------------------------
@@ -152,6 +163,7 @@ class PlaningTask(Task):
 
     name = "planing"
     extra_topics = ("/task/state", "/plane/cut")
+    lifts_between_strokes = True  # the plane is lifted on the way back (PHYSICAL.md technique)
     #: paper B's reenactment stiffness about the world axes [Nm/rad]: 300 about the longitudinal
     #: axis (the plank, x), 400 about the transversal (y) and orthogonal (z) axes
     rot_stiffness = (300.0, 400.0, 400.0)
@@ -186,7 +198,16 @@ class PlaningTask(Task):
           rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>
     <geom name="clamp2" type="box" pos="{self.near + 0.85} 0 {body_top - 0.06}" size="0.03 0.03 0.04"
           rgba="0.3 0.3 0.35 1" contype="0" conaffinity="0"/>"""
-        return TaskScene("planing", plane_tool(), world, asset, grasp_above=GRASP_ABOVE)
+        world += (
+            f'\n    <site name="chip_far" pos="{self.near + CHIP_TENDON_FAR} 0 {Z_TOP - PROJECTION}" '
+            'size="0.001" rgba="0 0 0 0"/>'
+        )
+        tendon = (
+            f'<spatial name="chip" frictionloss="0" '
+            f'solreffriction="{CHIP_SOLREF[0]} {CHIP_SOLREF[1]}" width="0.0005" rgba="0 0 0 0">'
+            '<site site="tcp"/><site site="chip_far"/></spatial>'
+        )
+        return TaskScene("planing", plane_tool(), world, asset, tendon, grasp_above=GRASP_ABOVE)
 
     def bind(self, model: mujoco.MjModel) -> None:
         self._model = model
@@ -198,6 +219,8 @@ class PlaningTask(Task):
         self._jp = np.zeros((3, model.nv))
         self._face = model.geom("plank_face").id
         self._soles = {model.geom(f"sole{k}").id: k for k in range(len(CONTACT_X))}
+        self._chip = model.tendon("chip").id
+        self._far = model.site("chip_far").id
 
     def start_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Above the stroke's start, the plane level and lifted (the person reaches the plank)."""
@@ -257,6 +280,8 @@ class PlaningTask(Task):
         self.hist_stall: list[bool] = []
         self.hist_chip: list[float] = []
         self._cut = (0.0, 0.0, 0.0)
+        self._f_par = 0.0  # the chip tendon's force along the plank, last tick [N] (< 0: holds back)
+        sim.model.tendon_frictionloss[self._chip] = 0.0
         self._sole_N = np.zeros(len(CONTACT_X))  # last tick's normal force per sole capsule [N]
         self._sole_p = np.zeros((len(CONTACT_X), 3))  # ... and its centre of pressure [m]
         self._sole_n = np.zeros((len(CONTACT_X), 3))  # ... and contact normal
@@ -277,21 +302,23 @@ class PlaningTask(Task):
         mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
         v_x = float(self._jac[0] @ d.qvel)
         wy = pk.wy
-        # one regularisation speed for the chip and the sole's friction: together they must stay
-        # a stable explicit damper on the tool's apparent mass (cutting.regularisation)
-        Fc = chip_forces(h, wy, rho_ratio, v_x)[0]
-        N_sole = float(self._sole_N.sum())
-        v_reg = V_CUT
-        if Fc + N_sole > 0.0:
-            v_reg = regularisation(Fc + MU_SOLE * N_sole, sim.control_period, self._mass_x(sim))
-        Fc, f_par, f_n = chip_forces(h, wy, rho_ratio, v_x, v_reg)
-        F = np.array([f_par, 0.0, f_n])
+        Fc = chip_force(h, wy, rho_ratio)
+        # the wood holds the edge with up to the chip's force while it moves forward or stands;
+        # pulled back out of the cut it is free (a chip does not hold an edge going backwards)
+        sim.model.tendon_frictionloss[self._chip] = Fc if v_x > -V_CUT else 0.0
+        f_par = self._f_par if Fc > 0.0 else 0.0
+        f_n = normal_force(f_par)
+        F = np.array([0.0, 0.0, f_n])
         p = e0
         if Fc > 0.0:
             wgt = wy * h
             p = np.array([np.nansum(wgt * x_r), float(wgt @ pk.y_rows), np.nansum(wgt * z_r)]) / wgt.sum()
         com = d.xipos[self._tool]
         T = np.cross(p - com, F)
+        N_sole = float(self._sole_N.sum())
+        v_reg = (
+            regularisation(MU_SOLE * N_sole, sim.control_period, self._mass_x(sim)) if N_sole > 0 else V_CUT
+        )
         for k in np.flatnonzero(self._sole_N > 0.0):
             mujoco.mj_jac(sim.model, d, self._jp, None, self._sole_p[k], self._tool)
             v = self._jp @ d.qvel
@@ -327,12 +354,18 @@ class PlaningTask(Task):
         self.hist_volume.append(self.volume)
         self.hist_stall.append(stall)
         self.hist_chip.append(chip)
-        self.state.values = {"chip_thickness": chip, "f_parallel": f_par, "f_normal": f_n, "volume": self.volume}
+        self.state.values = {
+            "chip_thickness": chip,
+            "f_parallel": f_par,
+            "f_normal": f_n,
+            "volume": self.volume,
+        }
 
     def after_step(self, sim: Simulation) -> None:
         """The sole capsules' normal forces and centres of pressure of this step (for next
         tick's friction)."""
         d = sim.data
+        self._f_par = self.chip_tendon_force(d)
         N_prev, p_prev, n_prev = self._sole_N.copy(), self._sole_p.copy(), self._sole_n.copy()
         self._sole_N[:] = 0.0
         self._sole_p[:] = 0.0
@@ -348,14 +381,28 @@ class PlaningTask(Task):
             self._sole_N[k] += f6[0]
             self._sole_p[k] += f6[0] * c.pos
             self._sole_n[k] += f6[0] * c.frame[:3]
-        for k in np.flatnonzero(self._sole_N > 0.0):
-            self._sole_p[k] /= self._sole_N[k]
-            self._sole_n[k] /= np.linalg.norm(self._sole_n[k])
+        for j in np.flatnonzero(self._sole_N > 0.0):
+            self._sole_p[j] /= self._sole_N[j]
+            self._sole_n[j] /= np.linalg.norm(self._sole_n[j])
         gone = self._sole_N <= 0.0  # keep where a capsule last touched
         self._sole_p[gone] = p_prev[gone]
         self._sole_n[gone] = n_prev[gone]
         a = min(1.0, sim.control_period / N_FILTER)
         self._sole_N[:] = N_prev + a * (self._sole_N - N_prev)
+
+    def chip_tendon_force(self, d: mujoco.MjData) -> float:
+        """The force [N] along world x the chip's tendon exerts on the edge in the last physics
+        step (its friction's constraint force; < 0: the wood holds the plane back)."""
+        rows = np.flatnonzero(
+            (d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+            & (d.efc_id[: d.nefc] == self._chip)
+        )
+        if not len(rows):
+            return 0.0
+        # the tendon's length shortens as the edge moves along +x: a positive friction force on
+        # the tendon pulls the edge back (-x), scaled by the direction's x component
+        u = d.site_xpos[self._far] - d.site_xpos[self._tcp]
+        return -float(d.efc_force[rows].sum()) * float(u[0] / np.linalg.norm(u))
 
     def _mass_x(self, sim: Simulation) -> float:
         """The tool's apparent mass along the plank at the edge [kg]: ``1 / (J_x M^-1 J_x^T)``."""
@@ -375,6 +422,15 @@ class PlaningTask(Task):
         chip, f_par, f_n = self._cut
         log.task_state(t_ns, self.state.working, 0.0, 0.0, self.state.values)
         log.plane_cut(t_ns, chip, f_par, f_n, self.volume, self.mass, self._stall)
+
+    def expected_tip_force(self) -> float:
+        """What the plane meets in a normal stroke [N]: the chip of the blade's projection across
+        the face in the plank's densest wood, and the sole's friction under the planned press
+        and the tool's weight (the phase coupling's allowance, :mod:`iakt_cli.coupling`)."""
+        pk = self.plank
+        h = np.full(NROW, PROJECTION)
+        chip = chip_force(h, pk.wy, np.full(NROW, float(pk.rho.max()) / RHO_REF))
+        return float(chip + MU_SOLE * (F_PRESS + plane_tool().mass * 9.81))
 
     def status(self, sim: Simulation) -> str | None:
         floor = self.plank.z_geom + 1e-6

@@ -60,7 +60,7 @@ class Plank:
 
     @property
     def y_rows(self) -> NDArray[np.float64]:
-        return -PLANK_WIDTH / 2 + self.dy * np.arange(self.surface.shape[0])
+        return -PLANK_WIDTH / 2 + self.dy * np.arange(self.surface.shape[0], dtype=np.float64)
 
     @property
     def wy(self) -> NDArray[np.float64]:
@@ -103,7 +103,7 @@ def make_plank(seed: int, near: float, z_top: float) -> Plank:
     rng = np.random.default_rng([int(seed), 9])  # stream 9: the plank (independent of the run's)
     dx = PLANK_LENGTH / (NCOL - 1)
     dy = PLANK_WIDTH / (NROW - 1)
-    s = dx * np.arange(NCOL)  # along the plank from its near end [m]
+    s = dx * np.arange(NCOL, dtype=np.float64)  # along the plank from its near end [m]
     y = -PLANK_WIDTH / 2 + dy * np.arange(NROW)
     profile = UNEVEN_SD * _smooth_profile(s, UNEVEN_WAVELENGTHS, rng)
     twist = rng.uniform(-TWIST_MAX, TWIST_MAX)  # total twist over the length [rad]
@@ -144,7 +144,9 @@ def lower_under_edge(
     return dV, dm
 
 
-def removed_between(before: NDArray[np.float64], after: NDArray[np.float64], plank: Plank) -> tuple[float, float]:
+def removed_between(
+    before: NDArray[np.float64], after: NDArray[np.float64], plank: Plank
+) -> tuple[float, float]:
     """Volume [m^3] and mass [kg] of the wood between two surfaces ``(NROW, NCOL)`` (brute
     force over the grid, the check of :func:`lower_under_edge`'s running sums)."""
     d = np.maximum(before - after, 0.0) * plank.wy[:, None] * plank.wx[None, :]

@@ -1,0 +1,153 @@
+"""Paper B's planing task and procedure (iakt_cli.tasks.planing, iakt_cli.experiments.planing)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from iakt_cli.config import load_teach_config
+from iakt_cli.controller import ControllerConfig
+from iakt_cli.experiments.teach import prepare_teach, run_demo
+from iakt_cli.experiments.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.human.plans import stroke_plan
+from iakt_cli.recordings import read_demo
+from iakt_cli.robot.ft import FTSensor
+from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.planing import PROJECTION, PlaningTask
+from iakt_cli.tasks.plank import make_plank, removed_between
+
+RATE = 500.0
+
+
+class _Press(Hook):
+    """A constant hand wrench on the hand body (its weight carried)."""
+
+    def __init__(self, body: int, F: np.ndarray, m_hand: float) -> None:
+        self.body, self.F, self.m = body, F, m_hand
+
+    def before_step(self, sim: Simulation) -> None:
+        sim.data.xfrc_applied[self.body, :3] = self.F + [0.0, 0.0, 9.81 * self.m]
+
+
+@pytest.mark.parametrize("grasp", ["wrist", "tool"])
+def test_ft_reads_the_wood_not_the_hand(grasp):
+    # the plane held in the air by a stiff impedance; the hand pushes 20 N forward, 30 N down.
+    # Grasped on the handles above the sensor the F/T reads ~0 (tool weight tared); grasped on
+    # the tool below it, the F/T reads the hand's force (statics).
+    task = PlaningTask()
+    cell = make_workcell(task, 1.5, grasp)
+    m = cell.scene.model
+    ctrl = controller_for(
+        cell,
+        ControllerConfig(mode="impedance", control_period=1 / RATE, stiffness=(4000.0,) * 3 + (300.0,) * 3),
+        1.5,
+    )
+    robot = RobotHook(cell, ctrl, FTSensor(m, cell.scene.tool, None))
+    F_hand = np.array([20.0, 0.0, -30.0])
+    hooks = [TaskHook(task, np.random.default_rng(0)), _Press(cell.hand_body, F_hand, 1.5), robot]
+    sim = Simulation(m, 1 / RATE, hooks)
+    sim.reset(cell.q_start)
+    sim.run(1.0)
+    F = robot.F_ext[:3]
+    if grasp == "wrist":
+        assert np.linalg.norm(F) < 0.2
+    else:
+        assert np.allclose(F, F_hand, atol=0.2)  # F_ext: what acts on the tool from outside
+
+
+def _pressed_run(front: bool):
+    """The plane set down at the plank's near end, toe on the wood, heel over the end, edge just
+    before the end grain; the hand presses 100 N down, on the front knob or on the rear handle,
+    for 0.4 s, then pushes 40 N forward while following a 0.1 m stroke in 0.6 s."""
+    task = PlaningTask(seed=1)
+    cfg = load_teach_config(
+        None, {"mode": "gravity", "task": "planing", "human.grasp": "wrist", "sim.control_rate": RATE}
+    )
+    ses = prepare_teach(cfg, task=task)
+    cell = ses.cell
+    a = task.stroke_point(-0.005)
+    b = task.stroke_point(0.095)
+    cell.q_start = cell.ik(a)
+    Ty = 100.0 * 0.06 * (1.0 if front else -1.0)
+    press = np.array([0.0, 0.0, -100.0, 0.0, Ty, 0.0])
+    push = press + [40.0, 0, 0, 0, 0, 0]
+    plan = stroke_plan(
+        np.array([a, a, b]), np.array([0.4, 0.6]), 0.0, 0.0, np.array([press, push]), np.array([press, push])
+    )
+    rng = np.random.default_rng(0)
+    hand = SimulatedHand(ses.human, rng, cell.apparent_mass, 1 / RATE)
+    rec = Recorder()
+    st, _ = run_demo(
+        cell,
+        hand,
+        ControllerConfig(mode="gravity", control_period=1 / RATE),
+        plan,
+        None,
+        {},
+        cfg,
+        rng,
+        1,
+        recorder=rec,
+    )
+    tip = np.array(rec.tip)
+    return st.metrics, tip, np.array(task.hist_chip)
+
+
+def test_pressing_hard_on_the_back_before_pushing_stalls_the_plane():
+    # with the heel over the plank's end, a hard press on the back rotates the plane about its
+    # toe and the edge into the wood below the face (dig-in): the chip the push meets is far
+    # deeper than the blade's projection and needs more force than the hand gives -> stall.
+    # Pressed on the front, the same push cuts and travels.
+    back, tip_b, chip_b = _pressed_run(front=False)
+    front, tip_f, chip_f = _pressed_run(front=True)
+    assert back["stalls"] >= 1 and back["stall_time_s"] > 0.2
+    assert chip_b.max() > 3 * PROJECTION
+    assert front["stalls"] == 0
+    travel_b, travel_f = tip_b[-1, 0] - tip_b[0, 0], tip_f[-1, 0] - tip_f[0, 0]
+    assert travel_b < 0.3 * travel_f
+
+
+def test_both_conditions_end_to_end(tmp_path, cli):
+    out = tmp_path / "run"
+    code, _, err = cli("planing", "--strokes", "1", "--n-weights", "60", "--seed", "2", "--out", str(out))
+    assert code == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "complete"
+    fresh = make_plank(2, s["plank_near_end_m"], 0.0)
+    runs = {"demo": s["demonstration"]["removed"], **{c: v["removed"] for c, v in s["reenactments"].items()}}
+    assert set(runs) == {"demo", "compliant", "fixed"}
+    for name, rem in runs.items():
+        # what the run reports removed is what its final height field lacks (brute force)
+        V, mass = removed_between(fresh.surface, np.load(out / f"plank_{name}.npy"), fresh)
+        assert rem["volume_removed_m3"] == pytest.approx(V, rel=1e-9, abs=1e-15)
+        assert rem["mass_removed_kg"] == pytest.approx(mass, rel=1e-9, abs=1e-15)
+        assert sum(rem["volume_per_stroke_m3"]) == pytest.approx(V, rel=1e-9, abs=1e-15)
+    for cond in ("compliant", "fixed"):
+        r = s["reenactments"][cond]["rmse"]["aligned"]
+        assert np.isfinite(r["position_m"]) and np.isfinite(r["orthogonal_force_N"])
+        d = read_demo(out / f"reenact_{cond}.mcap")
+        assert d.metadata["condition"] == cond
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--strokes", "0"], "--strokes"),
+        (["--condition", "sideways"], "condition"),
+        (["--plank-distance", "1.6"], "reach"),
+        (["--demo", "NOFORCE"], "force columns"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, cli, args, words):
+    csv = tmp_path / "noforce.csv"
+    t = np.linspace(0, 1, 50)
+    csv.write_text("t,x,y,z\n" + "\n".join(f"{a},{0.6},{0.0},{0.02}" for a in t))
+    args = [str(csv) if a == "NOFORCE" else a for a in args]
+    out = tmp_path / "out"
+    code, _, err = cli("planing", *args, "--out", str(out))
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and words in err
+    assert not out.exists()
