@@ -11,11 +11,13 @@ import bench_dmp  # noqa: E402
 import bench_dtw  # noqa: E402
 import bench_evaluate  # noqa: E402
 import bench_logging  # noqa: E402
+import bench_planing  # noqa: E402
 import bench_teach  # noqa: E402
 
 if __name__ == "__main__":
     for name, mod in (
         ("teach", bench_teach),
+        ("planing", bench_planing),
         ("logging", bench_logging),
         ("dtw", bench_dtw),
         ("dmp", bench_dmp),

@@ -446,41 +446,47 @@ def planing(
     t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
     for c in (
         "run",
-        "pos RMSE [mm]",
-        "F_orth RMSE [N]",
-        "F_long RMSE [N]",
-        "roll dev [deg]",
-        "removed [mm^3]",
-        "mass [mg]",
-        "strokes",
+        "pos\nRMSE\n[mm]",
+        "F_orth\nRMSE\n[N]",
+        "F_long\nRMSE\n[N]",
+        "roll\ndev\n[deg]",
+        "pitch\non wood\n[deg]",
+        "removed\n[mm^3]",
+        "mass\n[mg]",
+        "cuts",
         "stalls",
-        "C_c != 0 [%]",
+        "C_c≠0\n[%]",
     ):
         t.add_column(c, justify="right")
-    d = res["demonstration"]
-    if "removed" in d:
-        r = d["removed"]
+    reen = res["reenactments"]
+    first: dict[str, Any] = next(iter(reen.values()), {})
+    r = res["demonstration"].get("removed")
+    if r is not None:
+        pd = first.get("angular_deviation_transversal", {}).get("reference_on_wood_rms_deg")
         t.add_row(
-            "demonstration",
+            "demo",
             "",
             "",
             "",
             "",
+            _fmt(pd, 3) if pd is not None else "",
             _fmt(r["volume_removed_m3"] * 1e9, 1),
             _fmt(r["mass_removed_kg"] * 1e6, 1),
             str(r["strokes_cutting"]),
             str(r["stalls"]),
             "",
         )
-    for cond, v in res["reenactments"].items():
+    for cond, v in reen.items():
         a, r = v["rmse"]["aligned"], v["removed"]
         dev = v["angular_deviation_longitudinal"].get("aligned_rms_difference_deg", float("nan"))
+        pitch = v["angular_deviation_transversal"].get("on_wood_rms_deg", float("nan"))
         t.add_row(
             cond,
             _fmt(a["position_m"] * 1e3),
             _fmt(a["orthogonal_force_N"]),
             _fmt(a["longitudinal_force_N"]),
             _fmt(dev, 3),
+            _fmt(pitch, 3),
             _fmt(r["volume_removed_m3"] * 1e9, 1),
             _fmt(r["mass_removed_kg"] * 1e6, 1),
             str(r["strokes_cutting"]),

@@ -16,6 +16,7 @@ from iakt_cli.human.plans import stroke_plan
 from iakt_cli.recordings import read_demo
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.cutting import RHO_REF
 from iakt_cli.tasks.planing import PROJECTION, PlaningTask
 from iakt_cli.tasks.plank import make_plank, removed_between
 
@@ -126,10 +127,27 @@ def test_both_conditions_end_to_end(tmp_path, cli):
         assert rem["mass_removed_kg"] == pytest.approx(mass, rel=1e-9, abs=1e-15)
         assert sum(rem["volume_per_stroke_m3"]) == pytest.approx(V, rel=1e-9, abs=1e-15)
     for cond in ("compliant", "fixed"):
-        r = s["reenactments"][cond]["rmse"]["aligned"]
-        assert np.isfinite(r["position_m"]) and np.isfinite(r["orthogonal_force_N"])
+        v = s["reenactments"][cond]
         d = read_demo(out / f"reenact_{cond}.mcap")
         assert d.metadata["condition"] == cond
+        # paper B: the coupling, though active, has negligible effect in normal execution
+        assert v["coupling_fraction"] < 0.01
+        # the summary's RMSEs are what `iakt evaluate LOG --reference DEMO` computes
+        code, js, err = cli(
+            "evaluate", v["log"], "--reference", s["demonstration"]["path"], "--json", "--workers", "1"
+        )
+        assert code == 0, err
+        ev = json.loads(js)["logs"][0]["rmse"]
+        for kind in ("aligned", "unaligned"):
+            mine, theirs = v["rmse"][kind], ev[kind]
+            assert mine["position_m"] == pytest.approx(theirs["position_m"], rel=1e-12)
+            assert mine["orthogonal_force_N"] == pytest.approx(theirs["fz_N"], rel=1e-12)
+            assert mine["longitudinal_force_N"] == pytest.approx(theirs["fx_N"], rel=1e-12)
+    # a second run into the same directory is refused without --overwrite, nothing touched
+    before = sorted(p.name for p in out.iterdir())
+    code, _, err = cli("planing", "--strokes", "1", "--n-weights", "60", "--seed", "2", "--out", str(out))
+    assert code == 2 and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == before
 
 
 @pytest.mark.parametrize(
@@ -139,6 +157,8 @@ def test_both_conditions_end_to_end(tmp_path, cli):
         (["--condition", "sideways"], "condition"),
         (["--plank-distance", "1.6"], "reach"),
         (["--demo", "NOFORCE"], "force columns"),
+        (["--n-weights", "1"], "--n-weights"),
+        (["--seed", "-1"], "--seed"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, cli, args, words):
@@ -151,3 +171,64 @@ def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, cli, args, words
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and words in err
     assert not out.exists()
+
+
+class _Watch(Hook):
+    """Per tick: the F/T the robot read (of the last step), and after the step the chip, the
+    chip tendon's force, the task's applied force (sole friction, chip normal) and the edge's x."""
+
+    def __init__(self, task: PlaningTask, robot: RobotHook) -> None:
+        self.task, self.robot = task, robot
+        self.ft, self.chip, self.f_par, self.f_app, self.x, self.Fc = [], [], [], [], [], []
+
+    def before_step(self, sim: Simulation) -> None:
+        self.ft.append(self.robot.F_ext[:3].copy())
+
+    def after_step(self, sim: Simulation) -> None:
+        t = self.task
+        self.chip.append(t.hist_chip[-1])
+        self.f_par.append(t.chip_tendon_force(sim.data))
+        self.Fc.append(float(sim.model.tendon_frictionloss[t._chip]))
+        self.f_app.append(sim.data.xfrc_applied[t._tool, :3].copy())
+        self.x.append(float(sim.data.site_xpos[t._tcp][0]))
+
+
+def test_a_sliding_edge_meets_the_chip_formula_and_the_ft_reads_it():
+    # a flat plank of the reference density, the sole flat on it: the chip is the blade's
+    # projection, 0.1 mm, and sliding forward the wood holds the edge with 20 mm x (0.4 N/mm +
+    # 14 N/mm^2 x 0.1 mm) = 36 N (hand calculation). The hand (on the handles above the sensor)
+    # presses 40 N down and pushes 56 N forward; the F/T reads the wood's forces: the chip, the
+    # sole's friction and the tool's inertia (statics, within 1.5 N).
+    task = PlaningTask(seed=1)
+    task.plank.surface[:] = task.plank.z_top
+    task._surface0[:] = task.plank.z_top
+    task.plank.rho[:] = RHO_REF
+    cell = make_workcell(task, 1.5, "wrist")
+    m = cell.scene.model
+    ctrl = controller_for(cell, ControllerConfig(mode="gravity", control_period=1 / RATE), 1.5)
+    robot = RobotHook(cell, ctrl, FTSensor(m, cell.scene.tool, None))
+    cell_q = cell.ik(task.stroke_point(0.12))
+    watch = _Watch(task, robot)
+    press = _Press(cell.hand_body, np.array([56.0, 0.0, -40.0]), 1.5)
+    sim = Simulation(m, 1 / RATE, [TaskHook(task, np.random.default_rng(0)), press, robot, watch])
+    sim.reset(cell_q)
+    sim.run(0.4)
+    chip, f_par, Fc, x = map(np.array, (watch.chip, watch.f_par, watch.Fc, watch.x))
+    v = np.gradient(x, 1 / RATE)
+    sliding = (v > 0.03) & (np.abs(chip - PROJECTION) < 0.15 * PROJECTION)
+    assert sliding.sum() > 100  # the plane cuts its way along at about the projection's chip
+    # the chip's force by the formula, per mm of the 20 mm face: 0.4 N/mm + 14 N/mm^2 x h
+    formula = 20.0 * (0.4 + 14.0 * chip * 1e3)
+    assert np.allclose(-f_par[sliding], formula[sliding], rtol=0.01)
+    assert np.allclose(-f_par[sliding], 36.0, rtol=0.15)  # the hand calculation at 0.1 mm
+    assert np.allclose(f_par[sliding], -Fc[sliding], rtol=1e-6)  # sliding: the friction is full
+    # the F/T (read at the next tick) against the wood's forces of the step, less the inertia;
+    # within 3 N at every tick (the first physics sub-step of a tick still carries the last
+    # tick's chip force) and 0.5 N typically
+    ft = np.array(watch.ft[1:])
+    wood = f_par[:-1] + np.array(watch.f_app)[:-1, 0]
+    a = np.gradient(v, 1 / RATE)[:-1]
+    m_tool = cell.scene.tool.mass
+    s = sliding[:-1]
+    err = np.abs(ft[s, 0] - (wood[s] - m_tool * a[s]))
+    assert err.max() < 3.0 and np.median(err) < 0.5

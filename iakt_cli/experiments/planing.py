@@ -37,7 +37,7 @@ from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InvalidChoiceError, UsageError
-from iakt_cli.experiments.learn import learn_files
+from iakt_cli.experiments.learn import learn_files, uniform
 from iakt_cli.experiments.log_metrics import rmse_against, task_interval
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
@@ -47,7 +47,7 @@ from iakt_cli.logs import write_json_atomic
 from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
 from iakt_cli.signals import run_status
-from iakt_cli.tasks.planing import NEAR_END, R_TOOL_DOWN, PlaningTask
+from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
 
 CONDITIONS = ("compliant", "fixed", "both")
 RATE = 500.0  # [Hz] paper B's control loop
@@ -86,6 +86,8 @@ def prepare_planing(
         raise UsageError(f"--strokes must be >= 1, got {strokes}")
     if seed < 0:
         raise UsageError(f"--seed must be >= 0, got {seed}")
+    if n_weights < 2:
+        raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
     check_dir(out)
     task = PlaningTask(seed=seed, near=NEAR_END if near is None else near, strokes=strokes)
     try:
@@ -114,6 +116,12 @@ def prepare_planing(
                 f"(missing: {', '.join(missing)})"
             )
         _check_reach(recorded, cell)
+        n = len(uniform(task_interval(recorded)[0])[1])
+        if n < n_weights:
+            raise UsageError(
+                f"{demo}: {n} samples are fewer than the {n_weights} basis functions; "
+                f"use --n-weights {n} or fewer"
+            )
     else:
         cfg = load_teach_config(
             None,
@@ -149,32 +157,41 @@ def save_npy_atomic(path: Path, A: NDArray[np.float64]) -> None:
     os.replace(tmp, path)
 
 
-def roll_about_longitudinal(Q: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Rotation [rad] about the plank's axis (world x) of tool orientations ``Q (n, 4)``
-    (w, x, y, z) relative to the task's tool-down orientation: the x component of the rotation
-    vector of ``R R0^T``."""
+AXES = {"longitudinal": 0, "transversal": 1}  # world x along the plank, y across it
+
+
+def tilt_about(Q: NDArray[np.float64], axis: int) -> NDArray[np.float64]:
+    """Rotation [rad] about world axis ``axis`` (0: the plank's longitudinal x, 1: transversal
+    y) of tool orientations ``Q (n, 4)`` (w, x, y, z) relative to the task's tool-down
+    orientation: that component of the rotation vector of ``R R0^T``."""
     from scipy.spatial.transform import Rotation
 
     R = Rotation.from_quat(Q[:, [1, 2, 3, 0]]) * Rotation.from_matrix(R_TOOL_DOWN).inv()
-    return np.asarray(R.as_rotvec()[:, 0], dtype=np.float64)
+    return np.asarray(R.as_rotvec()[:, axis], dtype=np.float64)
 
 
-def angular_deviation(run: Demo, ref: Demo) -> dict[str, float]:
-    """Deviation about the longitudinal axis [deg]: the run's own RMS and max, and its RMS
-    difference from the reference after DTW alignment on positions."""
+def angular_deviation(run: Demo, ref: Demo, axis: int = 0) -> dict[str, float]:
+    """Deviation about a world axis [deg] (default the longitudinal, paper B's measure): the
+    run's own RMS and max, the same with the sole on the wood (F/T orthogonal force above the
+    contact detector's ``CONTACT_ON``), and its RMS difference from the reference after DTW
+    alignment on positions. Both logs cut to their task intervals, as for the RMSEs."""
     run, ref = task_interval(run)[0], task_interval(ref)[0]
     Qr, Qa = ref.cols(QUAT_COLS), run.cols(QUAT_COLS)
     if Qr is None or Qa is None:
         return {}
-    ra, rr = roll_about_longitudinal(Qa), roll_about_longitudinal(Qr)
+    ra, rr = tilt_about(Qa, axis), tilt_about(Qr, axis)
     res = dtw_align(ref.positions, run.positions, names=(ref.path, run.path))
     w = warp_to_reference(res.path, ra[:, None], len(ref.t))[:, 0]
-    return {
+    out = {
         "rms_deg": float(np.degrees(np.sqrt(np.mean(ra**2)))),
         "max_deg": float(np.degrees(np.abs(ra).max())),
         "reference_rms_deg": float(np.degrees(np.sqrt(np.mean(rr**2)))),
         "aligned_rms_difference_deg": float(np.degrees(np.sqrt(np.mean((w - rr) ** 2)))),
     }
+    for name, d, a in (("on_wood_rms_deg", run, ra), ("reference_on_wood_rms_deg", ref, rr)):
+        on = d.col("fz") > CONTACT_ON if "fz" in d.columns else np.zeros(len(a), dtype=bool)
+        out[name] = float(np.degrees(np.sqrt(np.mean(a[on] ** 2)))) if on.any() else float("nan")
+    return out
 
 
 def tracking(run: Demo, ref: Demo) -> dict[str, Any]:
@@ -276,7 +293,7 @@ def run_planing(
                 "coupling_fraction": info["coupling_fraction"],
                 "tracking_rmse_mm": info["tracking_rmse_mm"],
                 "rmse": tracking(run, ref),
-                "angular_deviation_longitudinal": angular_deviation(run, ref),
+                **{f"angular_deviation_{k}": angular_deviation(run, ref, i) for k, i in AXES.items()},
                 "removed": _removal(info),
             }
             write_json_atomic(out / "summary.json", summary)

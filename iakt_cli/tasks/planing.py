@@ -108,6 +108,7 @@ Z_TOP = 0.0  # [m] the face's nominal height (the robot stands level with it, es
 # from the base axis with the tool down, 0.80 m is out of reach).
 STROKE_START = SOLE_LENGTH / 2 + 0.005  # [m] the edge past the near end at the stroke's start
 STROKE_LENGTH = 0.165  # [m] edge travel per stroke (est., IK)
+STROKE_END = STROKE_START + STROKE_LENGTH  # [m] the edge past the near end at the stroke's end
 LIFT = 0.03  # [m] the plane lifted on the way back (est.)
 # Timing (est.): PHYSICAL.md hand stroke speed 0.3-0.8 m/s; a minimum-jerk stroke of 0.165 m in
 # 0.6 s peaks at 0.52 m/s.
@@ -116,8 +117,8 @@ T_LOWER, T_STROKE, T_LIFT, T_RETURN = 0.4, 0.6, 0.3, 0.6  # [s]
 # 40 N forward push; the down force acts on the front knob at the start of a stroke and on the
 # rear handle at its end, D_PRESS ahead of / behind the grasp: a torque about the transversal
 # axis (y) of +-F_PRESS D_PRESS. The push acts at the handles above the sensor (its moment about
-# the sole is not compensated: no wrist model; tried, a full compensation tips the plane onto its
-# heel, see the README).
+# the sole is not compensated: no wrist model; a full compensation was tried and tipped the
+# plane onto its heel).
 F_PRESS = 30.0  # [N]
 F_PUSH = 40.0  # [N]
 D_PRESS = 0.06  # [m]
@@ -233,15 +234,15 @@ class PlaningTask(Task):
 
     def reach_points(self) -> list[NDArray[np.float64]]:
         """Points the plan visits (for the reach check)."""
-        return [self.stroke_point(s, z) for s in (STROKE_START, STROKE_LENGTH) for z in (0.0, LIFT)]
+        return [self.stroke_point(s, z) for s in (STROKE_START, STROKE_END) for z in (0.0, LIFT)]
 
     # --- the person ----------------------------------------------------------------------------
     def plan(self, human: HumanParams, rng: np.random.Generator) -> Plan:
         """Reach the plank, then ``strokes`` strokes pressing on the front at the start and on
         the back at the end, lifting the plane on the way back (durations vary by the
         demonstrator's CV)."""
-        up0, up1 = self.stroke_point(STROKE_START, LIFT), self.stroke_point(STROKE_LENGTH, LIFT)
-        dn0, dn1 = self.stroke_point(STROKE_START), self.stroke_point(STROKE_LENGTH)
+        up0, up1 = self.stroke_point(STROKE_START, LIFT), self.stroke_point(STROKE_END, LIFT)
+        dn0, dn1 = self.stroke_point(STROKE_START), self.stroke_point(STROKE_END)
         front = np.array([F_PUSH, 0.0, -F_PRESS, 0.0, F_PRESS * D_PRESS, 0.0])
         back = np.array([F_PUSH, 0.0, -F_PRESS, 0.0, -F_PRESS * D_PRESS, 0.0])
         set_down = np.array([0.0, 0.0, -F_PRESS, 0.0, F_PRESS * D_PRESS, 0.0])
@@ -314,7 +315,7 @@ class PlaningTask(Task):
             wgt = wy * h
             p = np.array([np.nansum(wgt * x_r), float(wgt @ pk.y_rows), np.nansum(wgt * z_r)]) / wgt.sum()
         com = d.xipos[self._tool]
-        T = np.cross(p - com, F)
+        T = _cross(p - com, F)
         N_sole = float(self._sole_N.sum())
         v_reg = (
             regularisation(MU_SOLE * N_sole, sim.control_period, self._mass_x(sim)) if N_sole > 0 else V_CUT
@@ -325,7 +326,7 @@ class PlaningTask(Task):
             n = self._sole_n[k]
             Ff = coulomb(v - (v @ n) * n, float(self._sole_N[k]), MU_SOLE, v_reg)
             F = F + Ff
-            T = T + np.cross(self._sole_p[k] - com, Ff)
+            T = T + _cross(self._sole_p[k] - com, Ff)
         d.xfrc_applied[self._tool, :3] = F
         d.xfrc_applied[self._tool, 3:] = T
         # the wood the edge passed since the last tick, moving forward
@@ -470,6 +471,11 @@ class PlaningTask(Task):
             "working_fraction": float(working.mean()) if n else 0.0,
             "samples": int(n),
         }
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x b`` of two ``(3,)`` vectors (np.cross costs ~60 us a call, twice per tick here)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def stroke_volumes(t: NDArray[np.float64], vol: NDArray[np.float64], gap: float) -> list[float]:

@@ -1,0 +1,70 @@
+"""Real-time factor of a planing reenactment at 500 Hz (paper B) vs bare ``mj_step`` on the same
+model.
+
+The demonstration and the model come from one ``iakt planing --condition compliant`` run (not
+timed); then the compliant reenactment (cutting model, chip tendon, coupling, hybrid z force,
+logging to MCAP) is timed, best of ``repeats`` after a warm-up run.
+
+Run: ``make bench`` (or ``.venv/bin/python benchmarks/bench_planing.py``).
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
+from iakt_cli.experiments.replay import replay
+from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.tasks.planing import PlaningTask
+
+SEED = 1
+
+
+def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
+        setup = prepare_planing("compliant", strokes, None, SEED, out)
+        run_planing(setup, "bench_planing")
+        model = out / "model.json"
+        best, sim_t = float("inf"), 0.0
+        for r in range(repeats + 1):  # the first run warms up numba's cache
+            task = PlaningTask(seed=SEED, strokes=strokes)
+            t0 = time.perf_counter()
+            info = replay(model, Path(tmp) / f"r{r}.mcap", stiffness=K_LIN, rate=RATE, task=task, seed=SEED)
+            wall = time.perf_counter() - t0
+            if r > 0:
+                best = min(best, wall)
+                sim_t = float(info["duration"])
+    cell = make_workcell(PlaningTask(seed=SEED, strokes=strokes), 0.0, "tool")
+    m = cell.scene.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = cell.q_start
+    n = int(round(sim_t / m.opt.timestep))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(m, d)
+    bare = time.perf_counter() - t0
+    return {
+        "sim_time_s": sim_t,
+        "replay_wall_s": best,
+        "replay_rtf": sim_t / best,
+        "bare_wall_s": bare,
+        "bare_rtf": sim_t / bare,
+    }
+
+
+def main() -> None:
+    r = bench()
+    print("planing reenactment (compliant, 500 Hz control, 1 kHz physics, logging to MCAP) vs bare mj_step:")
+    print(f"  simulated {r['sim_time_s']:.2f} s")
+    print(f"  reenactment : {r['replay_wall_s']:.3f} s wall -> {r['replay_rtf']:.1f}x real time")
+    print(f"  bare mj_step: {r['bare_wall_s']:.3f} s wall -> {r['bare_rtf']:.1f}x real time")
+    print(f"  ratio reenactment/bare: {r['bare_rtf'] / r['replay_rtf']:.2f}x slower")
+
+
+if __name__ == "__main__":
+    main()
