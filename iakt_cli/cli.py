@@ -457,7 +457,7 @@ def planing(
         "stalls",
         "C_c≠0\n[%]",
     ):
-        t.add_column(c, justify="right")
+        t.add_column(escape(c), justify="right")
     reen = res["reenactments"]
     first: dict[str, Any] = next(iter(reen.values()), {})
     r = res["demonstration"].get("removed")

@@ -143,6 +143,17 @@ def test_both_conditions_end_to_end(tmp_path, cli):
             assert mine["position_m"] == pytest.approx(theirs["position_m"], rel=1e-12)
             assert mine["orthogonal_force_N"] == pytest.approx(theirs["fz_N"], rel=1e-12)
             assert mine["longitudinal_force_N"] == pytest.approx(theirs["fx_N"], rel=1e-12)
+    # the recorded demonstration given back (--demo) learns the same model and reenacts it the same
+    out2 = tmp_path / "again"
+    code, _, err = cli(
+        "planing", "--demo", s["demonstration"]["path"], "--condition", "fixed", "--n-weights", "60",
+        "--seed", "2", "--out", str(out2),
+    )  # fmt: skip
+    assert code == 0, err
+    s2 = json.loads((out2 / "summary.json").read_text())
+    assert s2["status"] == "complete" and s2["demonstration"]["simulated"] is False
+    assert s2["reenactments"]["fixed"]["rmse"] == s["reenactments"]["fixed"]["rmse"]
+    assert s2["reenactments"]["fixed"]["removed"] == s["reenactments"]["fixed"]["removed"]
     # a second run into the same directory is refused without --overwrite, nothing touched
     before = sorted(p.name for p in out.iterdir())
     code, _, err = cli("planing", "--strokes", "1", "--n-weights", "60", "--seed", "2", "--out", str(out))
