@@ -15,8 +15,8 @@ The rule used here (replay and planing alike):
    residual Coulomb and viscous friction mapped to the TCP (:func:`joint_friction_at_tcp`, up to
    ~9 N where the arm reaches out) plus the resistance the task's tool meets in its normal work
    (``f_tip``, the task's ``expected_tip_force``: ``F_TIP`` for a marker on paper; for the plane
-   the chip at the blade's projection and the sole's friction under the press). This is what the
-   controller predicts for the commanded motion (:func:`commanded_lag`).
+   the chip at the blade's projection and the sole's friction under the press, on the wood). This
+   is what the controller predicts for the commanded motion (:func:`commanded_lag`).
 2. The error of a second-order loop decays with ``exp(-zeta omega t)`` after the motion that caused
    it; the bound is held with that decay (:func:`lag_envelope`), so a deceleration does not
    shrink the bound faster than the physical error can shrink.

@@ -9,6 +9,7 @@ import pytest
 
 from iakt_cli.config import load_teach_config
 from iakt_cli.controller import ControllerConfig
+from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import prepare_teach, run_demo
 from iakt_cli.experiments.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
 from iakt_cli.human.hand import SimulatedHand
@@ -243,3 +244,46 @@ def test_a_sliding_edge_meets_the_chip_formula_and_the_ft_reads_it():
     s = sliding[:-1]
     err = np.abs(ft[s, 0] - (wood[s] - m_tool * a[s]))
     assert err.max() < 3.0 and np.median(err) < 0.5
+
+
+class _HoldDown:
+    """A person's hand holding the plane down [N] (added to the task's own forces on the tool)
+    from t0 to t1."""
+
+    def __init__(self, F: float, t0: float, t1: float) -> None:
+        self.F, self.t0, self.t1, self.tool = F, t0, t1, -1
+
+    def initialize(self, sim: Simulation) -> None:
+        self.tool = sim.model.body("tool").id
+
+    def before_step(self, sim: Simulation) -> None:
+        if self.t0 <= sim.t < self.t1:
+            sim.data.xfrc_applied[self.tool, 2] -= self.F
+
+    def after_step(self, sim: Simulation) -> None:
+        pass
+
+
+def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
+    # one stroke learned, then reenacted with a hand holding the plane down with 60 N for 0.6 s
+    # as it lifts off the wood: off the wood the coupling allows nothing for the cut, so the
+    # phase stops while held, resumes and completes when released (issue 13's rule, planing)
+    import iakt_cli.experiments.replay as rp
+    from iakt_cli.experiments.planing import K_LIN, prepare_planing, run_planing
+
+    s = run_planing(prepare_planing("compliant", 1, None, 3, tmp_path / "run", n_weights=60))
+    demo = read_demo(s["demonstration"]["path"])
+    z = demo.positions[:, 2]
+    on = np.flatnonzero(demo.col("fz") > 5.0)
+    t_lift = demo.t[on[-1] + np.argmax(z[on[-1] :] > 0.002)] - demo.t[0]  # leaving the wood
+    hold = _HoldDown(60.0, t_lift, t_lift + 0.6)
+    real = rp.Simulation
+    monkeypatch.setattr(rp, "Simulation", lambda m, p, hooks: real(m, p, [*hooks, hold]))
+    info = replay(
+        tmp_path / "run" / "model.json", tmp_path / "held.mcap", stiffness=K_LIN, rate=RATE,
+        task=PlaningTask(seed=3, strokes=1), seed=3,
+    )  # fmt: skip
+    free = s["reenactments"]["compliant"]
+    assert info["coupling_fraction"] > 0.05  # active while held ...
+    assert info["phase_end_s"] > free["phase_end_s"] + 0.3  # ... and the phase waited
+    assert free["coupling_fraction"] < 0.01

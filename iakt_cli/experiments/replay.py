@@ -26,6 +26,7 @@ The DMP is integrated online, one step per control tick, inside the simulation l
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -90,7 +91,7 @@ class DMPHook(Hook):
         quat: QuatDMP | None = None,
         rot_stiffness: tuple[float, float, float] = ROT_STIFFNESS,
         lost_while_pressing: bool = False,
-        f_tip: float = F_TIP,
+        f_tip: Callable[[bool], float] | None = None,
     ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
@@ -113,7 +114,8 @@ class DMPHook(Hook):
         self.touched = False  # the tool has been on the surface (the task has begun)
         self.lost_for = 0.0
         self.lost_while_pressing = lost_while_pressing
-        self.f_tip = f_tip  # [N] the task's expected resistance at the tool tip (coupling)
+        # [N] the resistance the task expects at the tool tip, on the surface or off it (coupling)
+        self.f_tip = f_tip if f_tip is not None else (lambda contact: F_TIP)
 
     @staticmethod
     def stiffness(
@@ -145,7 +147,7 @@ class DMPHook(Hook):
             tau_f,
             self.lag,
             self.dt,
-            self.f_tip,
+            self.f_tip(bool(ctrl.state.contact)),
         )
         return f_u
 
@@ -292,7 +294,7 @@ def replay(
         quat=quat,
         rot_stiffness=rot,
         lost_while_pressing=the_task.lifts_between_strokes,
-        f_tip=the_task.expected_tip_force(),
+        f_tip=the_task.expected_tip_force,
     )
     rec = Recorder()
     md = {

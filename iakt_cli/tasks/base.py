@@ -135,11 +135,12 @@ class Task(ABC):
             {k: x for k, x in v.items() if k not in ("nib_force", "nib_compression")},
         )
 
-    def expected_tip_force(self) -> float:
+    def expected_tip_force(self, contact: bool) -> float:
         """The resistance [N] the tool meets at its tip in the task's normal work, which the
-        controller model does not hold: the replay's phase coupling treats a tracking error it
-        explains as lag, not as a perturbation (:mod:`iakt_cli.coupling`). Default: a marker's
-        friction on paper (``coupling.F_TIP``)."""
+        controller model does not hold, with the robot's contact detector on (``contact``) or
+        off: the replay's phase coupling treats a tracking error it explains as lag, not as a
+        perturbation (:mod:`iakt_cli.coupling`). Default: a marker's friction on paper
+        (``coupling.F_TIP``) either way."""
         from iakt_cli.coupling import F_TIP
 
         return F_TIP

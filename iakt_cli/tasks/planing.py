@@ -424,10 +424,13 @@ class PlaningTask(Task):
         log.task_state(t_ns, self.state.working, 0.0, 0.0, self.state.values)
         log.plane_cut(t_ns, chip, f_par, f_n, self.volume, self.mass, self._stall)
 
-    def expected_tip_force(self) -> float:
-        """What the plane meets in a normal stroke [N]: the chip of the blade's projection across
-        the face in the plank's densest wood, and the sole's friction under the planned press
-        and the tool's weight (the phase coupling's allowance, :mod:`iakt_cli.coupling`)."""
+    def expected_tip_force(self, contact: bool) -> float:
+        """What the plane meets in a normal stroke [N], on the wood (``contact``, the robot's
+        detector): the chip of the blade's projection across the face in the plank's densest
+        wood, and the sole's friction under the planned press and the tool's weight; off the
+        wood nothing (the phase coupling's allowance, :mod:`iakt_cli.coupling`)."""
+        if not contact:
+            return 0.0
         pk = self.plank
         h = np.full(NROW, PROJECTION)
         chip = chip_force(h, pk.wy, np.full(NROW, float(pk.rho.max()) / RHO_REF))
