@@ -21,7 +21,6 @@
 
 from __future__ import annotations
 
-import os
 import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -32,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli import __version__
+from iakt_cli.atomic import atomic_path, write_json_atomic
 from iakt_cli.config import load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
@@ -43,9 +43,9 @@ from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
 from iakt_cli.experiments.workcell import Workcell, make_workcell
 from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.logs import write_json_atomic
 from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
+from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import run_status
 from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
 
@@ -151,10 +151,9 @@ def _check_reach(d: Demo, cell: Workcell) -> None:
 
 
 def save_npy_atomic(path: Path, A: NDArray[np.float64]) -> None:
-    tmp = path.with_name(path.name + ".part")
-    with open(tmp, "wb") as fh:
+    """``A`` as ``.npy`` into ``path`` through :func:`iakt_cli.atomic.atomic_path`."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as fh:
         np.save(fh, A)
-    os.replace(tmp, path)
 
 
 AXES = {"longitudinal": 0, "transversal": 1}  # world x along the plank, y across it
@@ -164,10 +163,9 @@ def tilt_about(Q: NDArray[np.float64], axis: int) -> NDArray[np.float64]:
     """Rotation [rad] about world axis ``axis`` (0: the plank's longitudinal x, 1: transversal
     y) of tool orientations ``Q (n, 4)`` (w, x, y, z) relative to the task's tool-down
     orientation: that component of the rotation vector of ``R R0^T``."""
-    from scipy.spatial.transform import Rotation
-
-    R = Rotation.from_quat(Q[:, [1, 2, 3, 0]]) * Rotation.from_matrix(R_TOOL_DOWN).inv()
-    return np.asarray(R.as_rotvec()[:, axis], dtype=np.float64)
+    q = qmul(np.asarray(Q, dtype=np.float64), qconj(mat_to_quat(np.ascontiguousarray(R_TOOL_DOWN))))
+    q = q * np.where(q[:, :1] < 0.0, -1.0, 1.0)  # the shorter way round
+    return np.asarray(2.0 * qlog(q)[:, axis], dtype=np.float64)
 
 
 def angular_deviation(run: Demo, ref: Demo, axis: int = 0) -> dict[str, float]:

@@ -45,6 +45,7 @@ from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, stroke_plan
 from iakt_cli.human.profiles import HumanParams
 from iakt_cli.robot.lwr4 import ToolSpec
+from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks.base import Task, TaskScene
 from iakt_cli.tasks.cutting import (
@@ -315,7 +316,7 @@ class PlaningTask(Task):
             wgt = wy * h
             p = np.array([np.nansum(wgt * x_r), float(wgt @ pk.y_rows), np.nansum(wgt * z_r)]) / wgt.sum()
         com = d.xipos[self._tool]
-        T = _cross(p - com, F)
+        T = cross3(p - com, F)
         N_sole = float(self._sole_N.sum())
         v_reg = (
             regularisation(MU_SOLE * N_sole, sim.control_period, self._mass_x(sim)) if N_sole > 0 else V_CUT
@@ -326,7 +327,7 @@ class PlaningTask(Task):
             n = self._sole_n[k]
             Ff = coulomb(v - (v @ n) * n, float(self._sole_N[k]), MU_SOLE, v_reg)
             F = F + Ff
-            T = T + _cross(self._sole_p[k] - com, Ff)
+            T = T + cross3(self._sole_p[k] - com, Ff)
         d.xfrc_applied[self._tool, :3] = F
         d.xfrc_applied[self._tool, 3:] = T
         # the wood the edge passed since the last tick, moving forward
@@ -474,11 +475,6 @@ class PlaningTask(Task):
             "working_fraction": float(working.mean()) if n else 0.0,
             "samples": int(n),
         }
-
-
-def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``a x b`` of two ``(3,)`` vectors (np.cross costs ~60 us a call, twice per tick here)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def stroke_volumes(t: NDArray[np.float64], vol: NDArray[np.float64], gap: float) -> list[float]:
