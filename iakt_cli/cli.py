@@ -440,13 +440,19 @@ def planing(
         float | None, typer.Option(help="the plank's near end from the base axis [m] (paper B: 0.45)")
     ] = None,
     n_weights: Annotated[int, typer.Option(help="basis functions per DMP dimension (paper B: 500)")] = 500,
+    orientation: Annotated[
+        str,
+        typer.Option(
+            help="components (paper B: qw..qz as four DMP dimensions) | quaternion (Ude et al. 2014)"
+        ),
+    ] = "components",
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
     from iakt_cli import outdir, signals
     from iakt_cli.experiments.planing import prepare_planing, run_planing
 
-    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights)
+    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights, orientation)
     with outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite), signals.stop_at_tick_boundary():
         with err_console.status("planing") as st:
             res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))

@@ -37,7 +37,7 @@ from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InvalidChoiceError, UsageError
-from iakt_cli.experiments.learn import learn_files, uniform
+from iakt_cli.experiments.learn import ORIENTATIONS, learn_files, uniform
 from iakt_cli.experiments.log_metrics import rmse_against, task_interval
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
@@ -68,6 +68,7 @@ class PlaningSetup:
     demo: Demo | None  # a recorded demonstration, else None (simulate one)
     n_weights: int
     session: TeachSession | None
+    orientation: str = "components"  # paper B's four quaternion dimensions, or "quaternion" (Ude)
 
 
 def prepare_planing(
@@ -78,6 +79,7 @@ def prepare_planing(
     out: Path,
     near: float | None = None,
     n_weights: int = DMPParams().n_weights,
+    orientation: str = "components",
 ) -> PlaningSetup:
     """Check every input (one-line errors) and build the demonstration's workcell."""
     if condition not in CONDITIONS:
@@ -88,6 +90,8 @@ def prepare_planing(
         raise UsageError(f"--seed must be >= 0, got {seed}")
     if n_weights < 2:
         raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
+    if orientation not in ORIENTATIONS:
+        raise InvalidChoiceError("orientation", orientation, ORIENTATIONS)
     check_dir(out)
     task = PlaningTask(seed=seed, near=NEAR_END if near is None else near, strokes=strokes)
     try:
@@ -135,7 +139,7 @@ def prepare_planing(
         )
         session = prepare_teach(cfg, task=task)
     conds = ("compliant", "fixed") if condition == "both" else (condition,)
-    return PlaningSetup(conds, strokes, seed, task.near, out, recorded, n_weights, session)
+    return PlaningSetup(conds, strokes, seed, task.near, out, recorded, n_weights, session, orientation)
 
 
 def _check_reach(d: Demo, cell: Workcell) -> None:
@@ -261,7 +265,16 @@ def run_planing(
         summary["model"] = {
             "path": str(model),
             **learn_files(
-                [demo_path], model, 1, False, setup.n_weights, p.alpha_z, p.alpha_x, "amplitude", dims
+                [demo_path],
+                model,
+                1,
+                False,
+                setup.n_weights,
+                p.alpha_z,
+                p.alpha_x,
+                "amplitude",
+                dims,
+                setup.orientation,
             ),
         }
         summary["reenactments"] = {}
