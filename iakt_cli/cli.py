@@ -427,6 +427,90 @@ def _reading(strict: bool) -> Any:
     return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr))
 
 
+@app.command()
+def planing(
+    out: Annotated[Path, typer.Option(help="output directory")],
+    condition: Annotated[str, typer.Option(help="compliant | fixed | both")] = "both",
+    strokes: Annotated[int, typer.Option(help="strokes of the simulated demonstration (>= 1)")] = 3,
+    demo: Annotated[
+        Path | None,
+        typer.Option(help="recorded demonstration (CSV/MCAP with fx, fy, fz) instead of a simulated one"),
+    ] = None,
+    seed: Annotated[int, typer.Option(help="random seed: demonstrator noise and the plank (>= 0)")] = 0,
+    plank_distance: Annotated[
+        float | None, typer.Option(help="the plank's near end from the base axis [m] (paper B: 0.45)")
+    ] = None,
+    n_weights: Annotated[int, typer.Option(help="basis functions per DMP dimension (paper B: 500)")] = 500,
+    orientation: Annotated[
+        str,
+        typer.Option(
+            help="components (paper B: qw..qz as four DMP dimensions) | quaternion (Ude et al. 2014)"
+        ),
+    ] = "components",
+    overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
+) -> None:
+    """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
+    from iakt_cli import outdir, signals
+    from iakt_cli.experiments.planing import prepare_planing, run_planing
+
+    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights, orientation)
+    with outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+        with err_console.status("planing") as st:
+            res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))
+    t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
+    for c in (
+        "run",
+        "pos\nRMSE\n[mm]",
+        "F_orth\nRMSE\n[N]",
+        "F_long\nRMSE\n[N]",
+        "roll\ndev\n[deg]",
+        "pitch\non wood\n[deg]",
+        "removed\n[mm^3]",
+        "mass\n[mg]",
+        "cuts",
+        "stalls",
+        "C_c≠0\n[%]",
+    ):
+        t.add_column(escape(c), justify="right")
+    reen = res["reenactments"]
+    first: dict[str, Any] = next(iter(reen.values()), {})
+    r = res["demonstration"].get("removed")
+    if r is not None:
+        pd = first.get("angular_deviation_transversal", {}).get("reference_on_wood_rms_deg")
+        t.add_row(
+            "demo",
+            "",
+            "",
+            "",
+            "",
+            _fmt(pd, 3) if pd is not None else "",
+            _fmt(r["volume_removed_m3"] * 1e9, 1),
+            _fmt(r["mass_removed_kg"] * 1e6, 1),
+            str(r["strokes_cutting"]),
+            str(r["stalls"]),
+            "",
+        )
+    for cond, v in reen.items():
+        a, r = v["rmse"]["aligned"], v["removed"]
+        dev = v["angular_deviation_longitudinal"].get("aligned_rms_difference_deg", float("nan"))
+        pitch = v["angular_deviation_transversal"].get("on_wood_rms_deg", float("nan"))
+        t.add_row(
+            cond,
+            _fmt(a["position_m"] * 1e3),
+            _fmt(a["orthogonal_force_N"]),
+            _fmt(a["longitudinal_force_N"]),
+            _fmt(dev, 3),
+            _fmt(pitch, 3),
+            _fmt(r["volume_removed_m3"] * 1e9, 1),
+            _fmt(r["mass_removed_kg"] * 1e6, 1),
+            str(r["strokes_cutting"]),
+            str(r["stalls"]),
+            _fmt(100.0 * v["coupling_fraction"], 1),
+        )
+    out_console.print(t)
+    out_console.print(f"logs, model, height fields and summary.json in {out}")
+
+
 def _fail(message: str, code: int) -> None:
     """One line on stderr, then exit with ``code``."""
     print("error: " + " ".join(message.split()), file=sys.stderr)

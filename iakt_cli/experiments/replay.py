@@ -13,17 +13,20 @@ The DMP is integrated online, one step per control tick, inside the simulation l
   (a pull) is never force-controlled: with zero z stiffness it would lift the tool off.
 - Coupling (paper B, II-D): the tracking error beyond the lag the controller predicts for the
   commanded motion slows and stops the phase (:mod:`iakt_cli.coupling`).
-- The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
+  - The run ends when the DMP's own clock has covered tau, plus a settle time. It has failed (log
   ``complete: false`` with the reason, :class:`RunFailed`) if the phase did not reach its end by
   the time cap (3 tau + settle), if the task's own status reports a failure, or if a model with a
   contact force (``fz``: learned in contact), once on the surface, leaves it for longer than
-  ``CONTACT_LOST_MAX``: the replay has left its task. A position-only model is not held to this
-  (a free-space reach never touches the surface; whether a drawing left its paper is the task's
-  judgement).
+  ``CONTACT_LOST_MAX``: the replay has left its task. For a task whose demonstrations lift the
+  tool on purpose (``Task.lifts_between_strokes``: a plane lifted on the way back) only the time
+  off the surface while the learned ``f_z`` presses (z force-controlled) counts. A position-only
+  model is not held to this (a free-space reach never touches the surface; whether a drawing left
+  its paper is the task's judgement).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -34,7 +37,7 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.config import check_control_rate
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
-from iakt_cli.coupling import coupling_term, perturbation_force
+from iakt_cli.coupling import F_TIP, coupling_term, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -52,6 +55,7 @@ from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
 
 FORCE_THRESHOLD = 1.0  # [N] the LWR4+ exerts forces to about 1-3 N (paper B): below is "no force"
@@ -71,8 +75,9 @@ class DMPHook(Hook):
     """Steps the DMP each tick and sets the controller's desired pose, stiffness and force.
 
     Keeps what the termination needs: ``f_u`` [N] (the perturbation force the coupling sees),
-    ``lost_for`` [s] (how long the tool has been off the surface since it last touched it; only
-    for a model with a contact force ``fz``, i.e. learned in contact).
+    ``lost_for`` [s] (how long the tool has been off the surface since it touched it; with
+    ``lost_while_pressing`` only while the learned force presses; only for a model with a contact
+    force ``fz``, i.e. learned in contact).
     """
 
     def __init__(
@@ -84,6 +89,9 @@ class DMPHook(Hook):
         fixed: bool,
         coupling: bool = True,
         quat: QuatDMP | None = None,
+        rot_stiffness: tuple[float, float, float] = ROT_STIFFNESS,
+        lost_while_pressing: bool = False,
+        f_tip: Callable[[bool], float] | None = None,
     ) -> None:
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
@@ -91,7 +99,7 @@ class DMPHook(Hook):
         self.ip = [d.index(c) for c in ("x", "y", "z")]
         self.iq = [d.index(c) for c in ("qw", "qx", "qy", "qz")] if "qw" in d and not fixed else None
         self.ifz = d.index("fz") if "fz" in d else None
-        self.k = self.stiffness(stiffness, fixed)
+        self.k = self.stiffness(stiffness, fixed, rot_stiffness)
         self.k_now = self.k.copy()  # stiffness commanded on the last tick (z is 0 under force)
         self.coupling = coupling
         self.C_c = 0.0
@@ -105,11 +113,18 @@ class DMPHook(Hook):
         self.force_on = False
         self.touched = False  # the tool has been on the surface (the task has begun)
         self.lost_for = 0.0
+        self.lost_while_pressing = lost_while_pressing
+        # [N] the resistance the task expects at the tool tip, on the surface or off it (coupling)
+        self.f_tip = f_tip if f_tip is not None else (lambda contact: F_TIP)
 
     @staticmethod
-    def stiffness(lin: float | np.ndarray, fixed: bool) -> np.ndarray:
-        """Commanded stiffness ``(6,)`` [N/m, Nm/rad]: translational ``lin``, paper B's angular."""
-        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else ROT_STIFFNESS
+    def stiffness(
+        lin: float | np.ndarray, fixed: bool, rot_stiffness: tuple[float, float, float] = ROT_STIFFNESS
+    ) -> np.ndarray:
+        """Commanded stiffness ``(6,)`` [N/m, Nm/rad]: translational ``lin``, angular
+        ``rot_stiffness`` about world x, y, z (paper B's values; a task may name its own axes),
+        all at paper B's highest with ``fixed``."""
+        rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else rot_stiffness
         return np.concatenate([np.broadcast_to(np.asarray(lin, dtype=np.float64), (3,)), rot])
 
     def _perturbation(self, sim: Simulation) -> float:
@@ -132,6 +147,7 @@ class DMPHook(Hook):
             tau_f,
             self.lag,
             self.dt,
+            self.f_tip(bool(ctrl.state.contact)),
         )
         return f_u
 
@@ -140,7 +156,9 @@ class DMPHook(Hook):
         p = self.dmp.params
         contact = bool(ctrl.state.contact)
         self.touched |= contact and self.ifz is not None  # a model with a contact force
-        self.lost_for = 0.0 if contact or not self.touched else self.lost_for + self.dt
+        # off the surface (with lost_while_pressing: while the model pressed on the last tick)
+        off = self.touched and not contact and (self.force_on or not self.lost_while_pressing)
+        self.lost_for = self.lost_for + self.dt if off else 0.0
         self.f_u = self._perturbation(sim)
         if self.coupling:
             self.C_c = coupling_term(self.f_u, self.runner.x, p.alpha_x)
@@ -232,7 +250,7 @@ def replay(
     stiffness: float = 4000.0,
     fixed_orientation: bool = False,
     rate: float = 1000.0,
-    task: str = "square",
+    task: str | Task = "square",
     seed: int = 0,
     settle: float = 0.5,
     metadata: dict[str, Any] | None = None,
@@ -240,8 +258,11 @@ def replay(
 ) -> dict[str, Any]:
     """Reenact the model on the simulated robot; returns tracking and template statistics.
 
-    ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates)."""
-    the_task = make_task(task)  # unknown names: one line listing the registered tasks
+    ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates).
+    ``task``: a registered task's name (unknown names: one line listing the registered tasks) or
+    a task instance (e.g. a planing task on a plank of a given seed, whose final state the caller
+    reads)."""
+    the_task = make_task(task) if isinstance(task, str) else task
     if not (0 < stiffness <= 5000):  # NaN fails too
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
     check_control_rate(rate, "--rate")
@@ -256,12 +277,25 @@ def replay(
     cell = make_workcell(the_task, 0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
     dt = 1.0 / rate
     q0 = cell.q_start
-    k_start = DMPHook.stiffness(stiffness, fixed_orientation)
+    # the task names its axes in the world frame (planing: the plank along x is longitudinal)
+    rot = getattr(the_task, "rot_stiffness", ROT_STIFFNESS)
+    k_start = DMPHook.stiffness(stiffness, fixed_orientation, rot)
     check_impedance_rate(k_start, _inertia_at(cell, q0), D_C, dt)  # before any file is written
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
-    dh = DMPHook(dmp, robot, dt, stiffness, fixed_orientation, quat=load_quat_block(obj, dmp, model_path))
+    quat = load_quat_block(obj, dmp, model_path)
+    dh = DMPHook(
+        dmp,
+        robot,
+        dt,
+        stiffness,
+        fixed_orientation,
+        quat=quat,
+        rot_stiffness=rot,
+        lost_while_pressing=the_task.lifts_between_strokes,
+        f_tip=the_task.expected_tip_force,
+    )
     rec = Recorder()
     md = {
         "version": __version__,
@@ -277,7 +311,7 @@ def replay(
             "stiffness": stiffness,
             "fixed_orientation": fixed_orientation,
             "rate": rate,
-            "task": task,
+            "task": the_task.name,
             "seed": seed,
             "model": str(model_path),
         },
@@ -309,8 +343,9 @@ def replay(
             failure.append(reason)
             return True
         if dh.lost_for > CONTACT_LOST_MAX:
+            pressing = " while the learned force pressed" if dh.lost_while_pressing else ""
             failure.append(
-                f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it "
+                f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it{pressing} "
                 f"(t = {s.t:.2f} s, phase at {dh.runner.t_phase / dmp.tau:.0%} of tau): it left the task"
             )
             return True

@@ -1,0 +1,289 @@
+"""Paper B's planing task and procedure (iakt_cli.tasks.planing, iakt_cli.experiments.planing)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from iakt_cli.config import load_teach_config
+from iakt_cli.controller import ControllerConfig
+from iakt_cli.experiments.replay import replay
+from iakt_cli.experiments.teach import prepare_teach, run_demo
+from iakt_cli.experiments.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.human.plans import stroke_plan
+from iakt_cli.recordings import read_demo
+from iakt_cli.robot.ft import FTSensor
+from iakt_cli.sim import Hook, Simulation
+from iakt_cli.tasks.cutting import RHO_REF
+from iakt_cli.tasks.planing import PROJECTION, PlaningTask
+from iakt_cli.tasks.plank import make_plank, removed_between
+
+RATE = 500.0
+
+
+class _Press(Hook):
+    """A constant hand wrench on the hand body (its weight carried)."""
+
+    def __init__(self, body: int, F: np.ndarray, m_hand: float) -> None:
+        self.body, self.F, self.m = body, F, m_hand
+
+    def before_step(self, sim: Simulation) -> None:
+        sim.data.xfrc_applied[self.body, :3] = self.F + [0.0, 0.0, 9.81 * self.m]
+
+
+@pytest.mark.parametrize("grasp", ["wrist", "tool"])
+def test_ft_reads_the_wood_not_the_hand(grasp):
+    # the plane held in the air by a stiff impedance; the hand pushes 20 N forward, 30 N down.
+    # Grasped on the handles above the sensor the F/T reads ~0 (tool weight tared); grasped on
+    # the tool below it, the F/T reads the hand's force (statics).
+    task = PlaningTask()
+    cell = make_workcell(task, 1.5, grasp)
+    m = cell.scene.model
+    ctrl = controller_for(
+        cell,
+        ControllerConfig(mode="impedance", control_period=1 / RATE, stiffness=(4000.0,) * 3 + (300.0,) * 3),
+        1.5,
+    )
+    robot = RobotHook(cell, ctrl, FTSensor(m, cell.scene.tool, None))
+    F_hand = np.array([20.0, 0.0, -30.0])
+    hooks = [TaskHook(task, np.random.default_rng(0)), _Press(cell.hand_body, F_hand, 1.5), robot]
+    sim = Simulation(m, 1 / RATE, hooks)
+    sim.reset(cell.q_start)
+    sim.run(1.0)
+    F = robot.F_ext[:3]
+    if grasp == "wrist":
+        assert np.linalg.norm(F) < 0.2
+    else:
+        assert np.allclose(F, F_hand, atol=0.2)  # F_ext: what acts on the tool from outside
+
+
+def _pressed_run(front: bool):
+    """The plane set down at the plank's near end, toe on the wood, heel over the end, edge just
+    before the end grain; the hand presses 100 N down, on the front knob or on the rear handle,
+    for 0.4 s, then pushes 40 N forward while following a 0.1 m stroke in 0.6 s."""
+    task = PlaningTask(seed=1)
+    cfg = load_teach_config(
+        None, {"mode": "gravity", "task": "planing", "human.grasp": "wrist", "sim.control_rate": RATE}
+    )
+    ses = prepare_teach(cfg, task=task)
+    cell = ses.cell
+    a = task.stroke_point(-0.005)
+    b = task.stroke_point(0.095)
+    cell.q_start = cell.ik(a)
+    Ty = 100.0 * 0.06 * (1.0 if front else -1.0)
+    press = np.array([0.0, 0.0, -100.0, 0.0, Ty, 0.0])
+    push = press + [40.0, 0, 0, 0, 0, 0]
+    plan = stroke_plan(
+        np.array([a, a, b]), np.array([0.4, 0.6]), 0.0, 0.0, np.array([press, push]), np.array([press, push])
+    )
+    rng = np.random.default_rng(0)
+    hand = SimulatedHand(ses.human, rng, cell.apparent_mass, 1 / RATE)
+    rec = Recorder()
+    st, _ = run_demo(
+        cell,
+        hand,
+        ControllerConfig(mode="gravity", control_period=1 / RATE),
+        plan,
+        None,
+        {},
+        cfg,
+        rng,
+        1,
+        recorder=rec,
+    )
+    tip = np.array(rec.tip)
+    return st.metrics, tip, np.array(task.hist_chip)
+
+
+def test_pressing_hard_on_the_back_before_pushing_stalls_the_plane():
+    # with the heel over the plank's end, a hard press on the back rotates the plane about its
+    # toe and the edge into the wood below the face (dig-in): the chip the push meets is far
+    # deeper than the blade's projection and needs more force than the hand gives -> stall.
+    # Pressed on the front, the same push cuts and travels.
+    back, tip_b, chip_b = _pressed_run(front=False)
+    front, tip_f, chip_f = _pressed_run(front=True)
+    assert back["stalls"] >= 1 and back["stall_time_s"] > 0.2
+    assert chip_b.max() > 3 * PROJECTION
+    assert front["stalls"] == 0
+    travel_b, travel_f = tip_b[-1, 0] - tip_b[0, 0], tip_f[-1, 0] - tip_f[0, 0]
+    assert travel_b < 0.3 * travel_f
+
+
+def test_both_conditions_end_to_end(tmp_path, cli):
+    out = tmp_path / "run"
+    code, _, err = cli("planing", "--strokes", "1", "--n-weights", "60", "--seed", "2", "--out", str(out))
+    assert code == 0, err
+    s = json.loads((out / "summary.json").read_text())
+    assert s["status"] == "complete"
+    fresh = make_plank(2, s["plank_near_end_m"], 0.0)
+    runs = {"demo": s["demonstration"]["removed"], **{c: v["removed"] for c, v in s["reenactments"].items()}}
+    assert set(runs) == {"demo", "compliant", "fixed"}
+    for name, rem in runs.items():
+        # what the run reports removed is what its final height field lacks (brute force)
+        V, mass = removed_between(fresh.surface, np.load(out / f"plank_{name}.npy"), fresh)
+        assert rem["volume_removed_m3"] == pytest.approx(V, rel=1e-9, abs=1e-15)
+        assert rem["mass_removed_kg"] == pytest.approx(mass, rel=1e-9, abs=1e-15)
+        assert sum(rem["volume_per_stroke_m3"]) == pytest.approx(V, rel=1e-9, abs=1e-15)
+    for cond in ("compliant", "fixed"):
+        v = s["reenactments"][cond]
+        d = read_demo(out / f"reenact_{cond}.mcap")
+        assert d.metadata["condition"] == cond
+        # paper B: the coupling, though active, has negligible effect in normal execution
+        assert v["coupling_fraction"] < 0.01
+        # the summary's RMSEs are what `iakt evaluate LOG --reference DEMO` computes
+        code, js, err = cli(
+            "evaluate", v["log"], "--reference", s["demonstration"]["path"], "--json", "--workers", "1"
+        )
+        assert code == 0, err
+        ev = json.loads(js)["logs"][0]["rmse"]
+        for kind in ("aligned", "unaligned"):
+            mine, theirs = v["rmse"][kind], ev[kind]
+            assert mine["position_m"] == pytest.approx(theirs["position_m"], rel=1e-12)
+            assert mine["orthogonal_force_N"] == pytest.approx(theirs["fz_N"], rel=1e-12)
+            assert mine["longitudinal_force_N"] == pytest.approx(theirs["fx_N"], rel=1e-12)
+    # the recorded demonstration given back (--demo) learns the same model and reenacts it the same
+    out2 = tmp_path / "again"
+    code, _, err = cli(
+        "planing", "--demo", s["demonstration"]["path"], "--condition", "fixed", "--n-weights", "60",
+        "--seed", "2", "--out", str(out2),
+    )  # fmt: skip
+    assert code == 0, err
+    s2 = json.loads((out2 / "summary.json").read_text())
+    assert s2["status"] == "complete" and s2["demonstration"]["simulated"] is False
+    assert s2["reenactments"]["fixed"]["rmse"] == s["reenactments"]["fixed"]["rmse"]
+    assert s2["reenactments"]["fixed"]["removed"] == s["reenactments"]["fixed"]["removed"]
+    # a second run into the same directory is refused without --overwrite, nothing touched
+    before = sorted(p.name for p in out.iterdir())
+    code, _, err = cli("planing", "--strokes", "1", "--n-weights", "60", "--seed", "2", "--out", str(out))
+    assert code == 2 and "--overwrite" in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.name for p in out.iterdir()) == before
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--strokes", "0"], "--strokes"),
+        (["--condition", "sideways"], "condition"),
+        (["--plank-distance", "1.6"], "reach"),
+        (["--demo", "NOFORCE"], "force columns"),
+        (["--n-weights", "1"], "--n-weights"),
+        (["--seed", "-1"], "--seed"),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, cli, args, words):
+    csv = tmp_path / "noforce.csv"
+    t = np.linspace(0, 1, 50)
+    csv.write_text("t,x,y,z\n" + "\n".join(f"{a},{0.6},{0.0},{0.02}" for a in t))
+    args = [str(csv) if a == "NOFORCE" else a for a in args]
+    out = tmp_path / "out"
+    code, _, err = cli("planing", *args, "--out", str(out))
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and words in err
+    assert not out.exists()
+
+
+class _Watch(Hook):
+    """Per tick: the F/T the robot read (of the last step), and after the step the chip, the
+    chip tendon's force, the task's applied force (sole friction, chip normal) and the edge's x."""
+
+    def __init__(self, task: PlaningTask, robot: RobotHook) -> None:
+        self.task, self.robot = task, robot
+        self.ft, self.chip, self.f_par, self.f_app, self.x, self.Fc = [], [], [], [], [], []
+
+    def before_step(self, sim: Simulation) -> None:
+        self.ft.append(self.robot.F_ext[:3].copy())
+
+    def after_step(self, sim: Simulation) -> None:
+        t = self.task
+        self.chip.append(t.hist_chip[-1])
+        self.f_par.append(t.chip_tendon_force(sim.data))
+        self.Fc.append(float(sim.model.tendon_frictionloss[t._chip]))
+        self.f_app.append(sim.data.xfrc_applied[t._tool, :3].copy())
+        self.x.append(float(sim.data.site_xpos[t._tcp][0]))
+
+
+def test_a_sliding_edge_meets_the_chip_formula_and_the_ft_reads_it():
+    # a flat plank of the reference density, the sole flat on it: the chip is the blade's
+    # projection, 0.1 mm, and sliding forward the wood holds the edge with 20 mm x (0.4 N/mm +
+    # 14 N/mm^2 x 0.1 mm) = 36 N (hand calculation). The hand (on the handles above the sensor)
+    # presses 40 N down and pushes 56 N forward; the F/T reads the wood's forces: the chip, the
+    # sole's friction and the tool's inertia (statics, within 1.5 N).
+    task = PlaningTask(seed=1)
+    task.plank.surface[:] = task.plank.z_top
+    task._surface0[:] = task.plank.z_top
+    task.plank.rho[:] = RHO_REF
+    cell = make_workcell(task, 1.5, "wrist")
+    m = cell.scene.model
+    ctrl = controller_for(cell, ControllerConfig(mode="gravity", control_period=1 / RATE), 1.5)
+    robot = RobotHook(cell, ctrl, FTSensor(m, cell.scene.tool, None))
+    cell_q = cell.ik(task.stroke_point(0.12))
+    watch = _Watch(task, robot)
+    press = _Press(cell.hand_body, np.array([56.0, 0.0, -40.0]), 1.5)
+    sim = Simulation(m, 1 / RATE, [TaskHook(task, np.random.default_rng(0)), press, robot, watch])
+    sim.reset(cell_q)
+    sim.run(0.4)
+    chip, f_par, Fc, x = map(np.array, (watch.chip, watch.f_par, watch.Fc, watch.x))
+    v = np.gradient(x, 1 / RATE)
+    sliding = (v > 0.03) & (np.abs(chip - PROJECTION) < 0.15 * PROJECTION)
+    assert sliding.sum() > 100  # the plane cuts its way along at about the projection's chip
+    # the chip's force by the formula, per mm of the 20 mm face: 0.4 N/mm + 14 N/mm^2 x h
+    formula = 20.0 * (0.4 + 14.0 * chip * 1e3)
+    assert np.allclose(-f_par[sliding], formula[sliding], rtol=0.01)
+    assert np.allclose(-f_par[sliding], 36.0, rtol=0.15)  # the hand calculation at 0.1 mm
+    assert np.allclose(f_par[sliding], -Fc[sliding], rtol=1e-6)  # sliding: the friction is full
+    # the F/T (read at the next tick) against the wood's forces of the step, less the inertia;
+    # within 3 N at every tick (the first physics sub-step of a tick still carries the last
+    # tick's chip force) and 0.5 N typically
+    ft = np.array(watch.ft[1:])
+    wood = f_par[:-1] + np.array(watch.f_app)[:-1, 0]
+    a = np.gradient(v, 1 / RATE)[:-1]
+    m_tool = cell.scene.tool.mass
+    s = sliding[:-1]
+    err = np.abs(ft[s, 0] - (wood[s] - m_tool * a[s]))
+    assert err.max() < 3.0 and np.median(err) < 0.5
+
+
+class _HoldDown:
+    """A person's hand holding the plane down [N] (added to the task's own forces on the tool)
+    from t0 to t1."""
+
+    def __init__(self, F: float, t0: float, t1: float) -> None:
+        self.F, self.t0, self.t1, self.tool = F, t0, t1, -1
+
+    def initialize(self, sim: Simulation) -> None:
+        self.tool = sim.model.body("tool").id
+
+    def before_step(self, sim: Simulation) -> None:
+        if self.t0 <= sim.t < self.t1:
+            sim.data.xfrc_applied[self.tool, 2] -= self.F
+
+    def after_step(self, sim: Simulation) -> None:
+        pass
+
+
+def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
+    # one stroke learned, then reenacted with a hand holding the plane down with 60 N for 0.6 s
+    # as it lifts off the wood: off the wood the coupling allows nothing for the cut, so the
+    # phase stops while held, resumes and completes when released (issue 13's rule, planing)
+    import iakt_cli.experiments.replay as rp
+    from iakt_cli.experiments.planing import K_LIN, prepare_planing, run_planing
+
+    s = run_planing(prepare_planing("compliant", 1, None, 3, tmp_path / "run", n_weights=60))
+    demo = read_demo(s["demonstration"]["path"])
+    z = demo.positions[:, 2]
+    on = np.flatnonzero(demo.col("fz") > 5.0)
+    t_lift = demo.t[on[-1] + np.argmax(z[on[-1] :] > 0.002)] - demo.t[0]  # leaving the wood
+    hold = _HoldDown(60.0, t_lift, t_lift + 0.6)
+    real = rp.Simulation
+    monkeypatch.setattr(rp, "Simulation", lambda m, p, hooks: real(m, p, [*hooks, hold]))
+    info = replay(
+        tmp_path / "run" / "model.json", tmp_path / "held.mcap", stiffness=K_LIN, rate=RATE,
+        task=PlaningTask(seed=3, strokes=1), seed=3,
+    )  # fmt: skip
+    free = s["reenactments"]["compliant"]
+    assert info["coupling_fraction"] > 0.05  # active while held ...
+    assert info["phase_end_s"] > free["phase_end_s"] + 0.3  # ... and the phase waited
+    assert free["coupling_fraction"] < 0.01
