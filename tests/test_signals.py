@@ -77,8 +77,11 @@ def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos
         assert tcp_messages(f) == SHORT_TICKS, f
         assert read_demo(f).metadata["status.complete"] == "true"
         assert status_of(f)["complete"] == "true"
-    if code == 0:  # the signal came after the last tick: the run is complete
+    if code == 0 or (s is not None and s["status"] == "complete"):
+        # the signal came after the last tick: the run is complete, whatever the signal did to
+        # the exiting process afterwards (the default SIGTERM action once the handler is gone)
         assert s is not None and s["status"] == "complete" and len(finished) == n_demos
+        assert code in (0, 130, -signal.Signals[sig_name].value), (code, err)
         return "complete"
     assert code == 130, err
     assert err.strip().splitlines()[-1] == "error: interrupted; the logs written so far are kept", err
