@@ -18,7 +18,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
-from iakt_cli.errors import IaktError, Interrupted
+from iakt_cli.errors import IaktError, Interrupted, UsageError
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -131,6 +131,7 @@ def teach(
             TimeRemainingColumn(),
             console=err_console,
             transient=True,
+            disable=not err_console.is_terminal,  # no live display (nor its blank line) in pipes
         ) as prog:
             bar = prog.add_task("demo 1", total=1.0)
 
@@ -198,7 +199,9 @@ def align(
     names = outdir.align_outputs(out) if overwrite else ()
     with (
         _reading(strict),
-        outdir.claim_dir(out, (outdir.ALIGN_REPORT, f"{outdir.ALIGN_REPORT}.part"), overwrite, names),
+        outdir.claim_dir(
+            out, (outdir.ALIGN_REPORT, f"{outdir.ALIGN_REPORT}.part"), overwrite, names, inputs=tuple(demos)
+        ),
     ):
         report = align_files(demos, out, reference, window, not no_crosswarp)
     if as_json:
@@ -250,7 +253,7 @@ def learn(
     from iakt_cli import outdir
     from iakt_cli.experiments.learn import learn_files
 
-    with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",)):
+    with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",), inputs=tuple(demos)):
         info = learn_files(
             demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
         )
@@ -287,11 +290,23 @@ def replay(
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
-        with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap")):
+        given = [
+            n
+            for n, v, d in (("--stiffness", stiffness, 4000.0), ("--rate", rate, 1000.0), ("--seed", seed, 0))
+            if v != d
+        ]
+        if fixed_orientation:
+            given.append("--fixed-orientation")
+        if given:
+            raise UsageError(f"{', '.join(given)}: only for a simulated replay, not with --open-loop")
+        with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap"), inputs=(model,)):
             info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
-    with outdir.claim_file(out, overwrite, suffixes=(".mcap",)), signals.stop_at_tick_boundary():
+    with (
+        outdir.claim_file(out, overwrite, suffixes=(".mcap",), inputs=(model,)),
+        signals.stop_at_tick_boundary(),
+    ):
         info = rp.replay(
             model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
         )
@@ -360,7 +375,8 @@ def evaluate(
     from iakt_cli import outdir
     from iakt_cli.experiments import evaluate as ev
 
-    claim = outdir.claim_file(csv, overwrite, "--csv") if csv is not None else nullcontext()
+    read = (*(logs or []), *([reference] if reference is not None else []), Path(template))
+    claim = outdir.claim_file(csv, overwrite, "--csv", inputs=read) if csv is not None else nullcontext()
     with _reading(strict), claim:
         res = ev.evaluate(
             list(logs or []), template, reference, group, paired, metric, workers, radius, strict
@@ -369,7 +385,8 @@ def evaluate(
             ev.to_csv(res, csv)
     for row in res["logs"]:  # diagnostics on stderr, one line each, with --json too
         for note in row["notes"]:
-            print(f"note: {row['path']}: {' '.join(note.split())}", file=sys.stderr)
+            where = "" if note.startswith(row["path"]) else f"{row['path']}: "
+            print(f"note: {where}{' '.join(note.split())}", file=sys.stderr)
     if as_json:
         print(ev.dumps(res))
         return
@@ -454,7 +471,10 @@ def planing(
     from iakt_cli.experiments.planing import prepare_planing, run_planing
 
     setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights, orientation)
-    with outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+    with (
+        outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite, inputs=(demo,) if demo is not None else ()),
+        signals.stop_at_tick_boundary(),
+    ):
         with err_console.status("planing") as st:
             res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))
     t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
@@ -517,8 +537,32 @@ def _fail(message: str, code: int) -> None:
     sys.exit(code)
 
 
+_SIMULATING = ("teach", "replay", "planing")
+
+
+def _import_simulation() -> None:
+    """Import MuJoCo and the compiled kernels before a simulating command starts, with SIGINT and
+    SIGTERM held: a signal during an extension's start-up would otherwise surface as an
+    ImportError ("initialization failed") instead of an interruption."""
+    from iakt_cli import signals
+
+    with signals.stop_at_tick_boundary():
+        import mujoco  # noqa: F401
+
+        import iakt_cli.controller  # noqa: F401
+        import iakt_cli.experiments.workcell  # noqa: F401
+
+        if signals.pending():
+            _fail(Interrupted.MESSAGE, 130)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point with the one-line error policy (exit 2 for usage errors)."""
+    args = sys.argv[1:] if argv is None else argv
+    if not args:
+        _fail("no command given; valid: teach, align, learn, replay, evaluate, planing (iakt --help)", 2)
+    if args[0] in _SIMULATING:
+        _import_simulation()
     try:
         rv = app(args=argv, standalone_mode=False)
     except IaktError as exc:

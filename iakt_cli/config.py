@@ -34,6 +34,8 @@ def check_control_rate(rate: float, name: str = "sim.control_rate") -> float:
     return float(rate)
 
 
+MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB of log)
+
 @dataclass(frozen=True)
 class SimConfig:
     """``control_rate`` [Hz]: 1000 (paper A's 1 ms cycle) by default; paper B used 500 Hz."""
@@ -81,8 +83,8 @@ class TeachConfig:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise InvalidChoiceError("mode", self.mode, MODES)
-        if self.demos < 1:
-            raise ConfigError(f"teach.demos must be >= 1, got {self.demos}")
+        if not 1 <= self.demos <= MAX_DEMOS:
+            raise ConfigError(f"teach.demos must be in [1, {MAX_DEMOS}], got {self.demos}")
         if self.seed < 0:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
         if self.schedule is not None:

@@ -32,6 +32,8 @@ _READ = (POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC)
 _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "demo_index")
 
 
+_EXPECTED = "_expected_counts"  # the summary's message counts per read topic (internal)
+
 def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None) -> Demo:
     """Read ``p``; a truncated file is recovered (or, ``strict``, refused). Named errors only."""
     try:
@@ -71,7 +73,18 @@ def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None)
             f"{p}: truncated MCAP; its complete chunks hold {len(rows[POSE_TOPIC])} /tcp/pose "
             "message(s), at least 2 are needed"
         )
+    expected = meta.pop(_EXPECTED, {})
+    short = {t: (len(rows[t]), n) for t, n in expected.items() if len(rows[t]) < n}
+    if short:  # a damaged chunk the reader skipped: never a silently shorter recording
+        t, (got, n) = next(iter(short.items()))
+        what = f"its summary lists {n} {t} messages, {got} could be read (a damaged chunk)"
+        if strict:
+            raise InputFileError(f"{p}: corrupt MCAP: {what}; refused in strict mode")
+        if on_note is not None:
+            on_note(f"{p}: corrupt MCAP: {what}; using what was read")
     demo = _to_demo(p, rows, meta)
+    if short:
+        demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}
     if not complete:
         demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}
         if on_note is not None:
@@ -90,6 +103,12 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
         reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
         for meta_rec in reader.iter_metadata():
             _add_meta(meta, meta_rec.name, meta_rec.metadata)
+        summary = reader.get_summary()
+        if summary is not None and summary.statistics is not None:
+            counts = summary.statistics.channel_message_counts
+            meta[_EXPECTED] = {
+                ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items() if ch.topic in _READ
+            }
         yield from reader.iter_messages(topics=list(_READ), log_time_order=False)
         return
     end = _last_complete_record_end(raw)
@@ -185,8 +204,12 @@ def _field(obj: Any, key: str) -> Any:
     return getattr(obj, key) if obj.HasField(key) else None
 
 
-def _num(obj: Any, key: str, default: float) -> float:
+def _num(obj: Any, key: str, default: float | None) -> float:
+    """A number of a JSON object (``default`` when absent; None: it must be there) or of a
+    protobuf message (proto3: an absent number is 0)."""
     if isinstance(obj, dict):
+        if key not in obj and default is None:
+            raise KeyError(key)
         v = obj.get(key, default)
         if not isinstance(v, int | float) or isinstance(v, bool):
             raise TypeError(f"{key} is not a number")
@@ -203,7 +226,7 @@ def _extract(topic: str, d: Any) -> list[float]:
             raise KeyError("position")
         o = _field(pose, "orientation")
         q = [1.0, 0.0, 0.0, 0.0] if o is None else [_num(o, k, 1.0 if k == "w" else 0.0) for k in "wxyz"]
-        return [_num(pos, "x", 0.0), _num(pos, "y", 0.0), _num(pos, "z", 0.0), *q]
+        return [_num(pos, "x", None), _num(pos, "y", None), _num(pos, "z", None), *q]
     if topic == WRENCH_TOPIC:
         f, tq = d["force"], d["torque"]
         return [_num(f, k, 0.0) for k in "xyz"] + [_num(tq, k, 0.0) for k in "xyz"]

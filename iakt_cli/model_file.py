@@ -43,6 +43,10 @@ ALPHA_X_MIN, ALPHA_X_MAX = 1e-3, 50.0
 MAX_ROLLOUT_CELLS = 20_000_000
 
 
+# every dimension a model may hold: the recordings' columns
+MODEL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fx", "fy", "fz", "tx", "ty", "tz")
+
+
 def sha256(path: str | Path) -> str:
     h = hashlib.sha256()
     with open(path, "rb") as fh:
@@ -98,6 +102,54 @@ def check_dims(dims: tuple[str, ...] | list[str], where: str) -> None:
     dup = sorted({d for d in dims if list(dims).count(d) > 1})
     if dup:
         raise ModelFileError(f"{where}: dimension(s) {', '.join(dup)} given more than once")
+    unknown = [d for d in dims if d not in MODEL_DIMS]
+    if unknown:
+        raise ModelFileError(
+            f"{where}: unknown dimension(s) {', '.join(map(str, unknown))}; valid choices: {', '.join(MODEL_DIMS)}"
+        )
+
+
+def check_rollout(dmp: DMP, where: str) -> None:
+    """The model's own open-loop rollout stays finite and within what any recording may hold
+    (recordings.POSITION_MAX_M, FORCE_MAX_N, TORQUE_MAX_NM), and its quaternion end points are
+    orientations: a model that would fling the robot is refused before anything moves."""
+    from iakt_cli.dmp import rollout
+    from iakt_cli.recordings import (
+        FORCE_COLS,
+        FORCE_MAX_N,
+        POSE_COLS,
+        POSITION_MAX_M,
+        QUAT_COLS,
+        TORQUE_COLS,
+        TORQUE_MAX_NM,
+    )
+
+    dims = list(dmp.dims)
+    q = [dims.index(c) for c in QUAT_COLS if c in dims]
+    if len(q) == 4:
+        for name, v in (("y0", dmp.y0), ("goal", dmp.goal)):
+            n = float(np.linalg.norm(np.asarray(v)[q]))
+            if not 0.5 < n < 2.0:
+                raise ModelFileError(
+                    f"{where}: {name}'s quaternion (qw, qx, qy, qz) has norm {n:.3g}, not an orientation"
+                )
+    with np.errstate(all="ignore"):
+        _t, Y, _x = rollout(dmp)
+    for cols, bound, unit in (
+        (POSE_COLS, POSITION_MAX_M, "m"),
+        (FORCE_COLS, FORCE_MAX_N, "N"),
+        (TORQUE_COLS, TORQUE_MAX_NM, "Nm"),
+    ):
+        for c in cols:
+            if c in dims:
+                v = Y[:, dims.index(c)]
+                if not (np.all(np.isfinite(v)) and np.abs(v).max() <= bound):
+                    worst = float(np.nanmax(np.abs(v))) if np.any(np.isfinite(v)) else float("inf")
+                    raise ModelFileError(
+                        f"{where}: the model's rollout reaches |{c}| = {worst:.3g} {unit} "
+                        f"(at most {bound:g}); "
+                        "its weights or gains are broken"
+                    )
 
 
 def _check_arrays(where: str, arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]]) -> None:
@@ -270,6 +322,9 @@ def parse_model(obj: Any, p: Path) -> DMP:
         }
         nd = len(dims)
         yd0 = np.asarray(obj.get("yd0", np.zeros(nd)), dtype=np.float64)
+        for k in ("tau", "dt"):
+            if isinstance(obj[k], bool) or not isinstance(obj[k], int | float):
+                raise TypeError(f"{k} must be a number, got {obj[k]!r}")
         tau, dt = float(obj["tau"]), float(obj["dt"])
     except (KeyError, TypeError, ValueError, OverflowError) as exc:
         raise ModelFileError(f"{p}: malformed model ({exc.__class__.__name__}: {exc})") from None
@@ -289,6 +344,7 @@ def parse_model(obj: Any, p: Path) -> DMP:
         yd0,
     )
     check_dmp(dmp, str(p))
+    check_rollout(dmp, str(p))
     load_quat_block(obj, dmp, p)
     return dmp
 

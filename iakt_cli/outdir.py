@@ -6,7 +6,12 @@
 - :func:`claim_dir` / :func:`claim_file` create what is needed, take an exclusive ``flock`` on a
   lock file (``DIR/.iakt.lock``; for a single output file ``.NAME.iakt.lock`` beside it) for the
   whole run, and refuse an output that holds results unless ``overwrite`` is given. Overwriting
-  removes only the files the command itself writes (``patterns``), never foreign files.
+  concerns only the files the command itself writes (``patterns``), never foreign files: they are
+  set aside when the run starts (``DIR/.iakt-previous/``, ``.NAME.iakt-previous``), deleted
+  when it succeeds, and put back when it fails before writing anything (bad input found late,
+  an interrupt during start-up), so a failed run never costs an earlier result for nothing.
+- An output that is also an input (``--csv`` naming a recording, an ``--out`` directory holding
+  the recordings given) is refused: nothing is ever written over what is being read.
 
 A second writer is refused with the holder's pid. The lock file is removed on release; a lock
 left by a killed run is stale (the kernel dropped its ``flock``) and is simply taken over.
@@ -25,6 +30,7 @@ from pathlib import Path
 from iakt_cli.errors import OutputPathError
 
 LOCK_NAME = ".iakt.lock"
+PREVIOUS = ".iakt-previous"  # where an overwritten run's files wait until the new one succeeds
 
 # what each command writes into its output directory (glob patterns)
 TEACH_PATTERNS = (
@@ -153,7 +159,10 @@ def _made(p: Path) -> Iterator[None]:
     while not q.exists():
         created.append(q)
         q = q.parent
-    p.mkdir(parents=True, exist_ok=True)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"cannot create {p} ({exc.strerror or exc.__class__.__name__})") from None
     try:
         yield
     except BaseException:
@@ -169,12 +178,68 @@ def _matches(name: str, patterns: tuple[str, ...]) -> bool:
     return any(fnmatchcase(name, pat) for pat in patterns)
 
 
-def _clear(directory: Path, patterns: tuple[str, ...], names: tuple[str, ...]) -> None:
-    for f in directory.iterdir():
-        if f.name == LOCK_NAME or f.is_dir():
+def _outputs(directory: Path, patterns: tuple[str, ...], names: tuple[str, ...]) -> list[Path]:
+    return [
+        f
+        for f in directory.iterdir()
+        if f.name != LOCK_NAME and not f.is_dir() and (f.name in names or _matches(f.name, patterns))
+    ]
+
+
+def _remove_tree(d: Path) -> None:
+    import shutil
+
+    shutil.rmtree(d, ignore_errors=True)
+
+
+@contextmanager
+def _set_aside(moves: list[tuple[Path, Path]], wrote_any: object) -> Iterator[None]:
+    """Rename each ``(src, dst)`` for the block; on success delete the ``dst``s, on failure put
+    them back if ``wrote_any()`` is false (the new run wrote nothing), else delete them."""
+    for src, dst in moves:
+        os.replace(src, dst)
+    try:
+        yield
+    except BaseException:
+        if not wrote_any():  # type: ignore[operator]
+            for src, dst in moves:
+                if dst.exists() and not src.exists():
+                    os.replace(dst, src)
+        _discard([d for _s, d in moves])
+        raise
+    _discard([d for _s, d in moves])
+
+
+def _discard(paths: list[Path]) -> None:
+    for d in paths:
+        try:
+            d.unlink()
+        except FileNotFoundError:
+            pass
+
+
+def _inside(child: Path, parent: Path) -> bool:
+    try:
+        child.resolve().relative_to(parent.resolve())
+        return True
+    except ValueError:
+        return False
+
+
+def check_not_an_input(out: Path, inputs: tuple[Path, ...], what: str, directory: bool) -> None:
+    """Refuse an output that is (or, for a directory, holds) one of the ``inputs``."""
+    o = Path(out)
+    for i in inputs:
+        i = Path(i)
+        if not i.exists():
             continue
-        if f.name in names or _matches(f.name, patterns):
-            f.unlink()
+        clash = _inside(i, o) if directory else (o.exists() and os.path.samefile(i, o))
+        if clash:
+            where = "holds" if directory else "is"
+            raise OutputPathError(
+                f"{what} {o} {where} the input {i}; choose another {what} (an output never replaces "
+                "what is being read)"
+            )
 
 
 @contextmanager
@@ -184,23 +249,35 @@ def claim_dir(
     overwrite: bool,
     names: tuple[str, ...] = (),
     what: str = "--out",
+    inputs: tuple[Path, ...] = (),
 ) -> Iterator[Path]:
     """Create and lock the output directory ``path`` for the duration of the ``with`` block.
 
     A directory holding anything but the lock file is refused unless ``overwrite``; then the
-    files matching ``patterns`` (or named in ``names``) are removed and all others are kept."""
+    files matching ``patterns`` (or named in ``names``) are set aside until the block succeeds
+    (put back if it fails before writing any), all others are kept. A directory holding one of
+    ``inputs`` is refused."""
     p = check_dir(path, what)
+    check_not_an_input(p, inputs, what, directory=True)
     with _made(p), _locked(p / LOCK_NAME, p):
-        present = sorted(f.name for f in p.iterdir() if f.name != LOCK_NAME)
+        present = sorted(f.name for f in p.iterdir() if f.name not in (LOCK_NAME, PREVIOUS))
         if present and not overwrite:
             shown = ", ".join(present[:3]) + (", ..." if len(present) > 3 else "")
             raise OutputPathError(
                 f"{what} {p} is not empty ({len(present)} entries: {shown}); "
                 "give --overwrite to replace the output of an earlier run, or choose another --out"
             )
-        if present:
-            _clear(p, patterns, names)
-        yield p
+        prev = p / PREVIOUS
+        _remove_tree(prev)  # left by a run that was killed
+        old = _outputs(p, patterns, names)
+        if old:
+            prev.mkdir()
+        moves = [(f, prev / f.name) for f in old]
+        try:
+            with _set_aside(moves, lambda: bool(_outputs(p, patterns, names))):
+                yield p
+        finally:
+            _remove_tree(prev)
 
 
 def align_outputs(directory: Path) -> tuple[str, ...]:
@@ -226,13 +303,20 @@ def related_files(path: Path) -> list[Path]:
 
 @contextmanager
 def claim_file(
-    path: Path, overwrite: bool, what: str = "--out", suffixes: tuple[str, ...] = ()
+    path: Path,
+    overwrite: bool,
+    what: str = "--out",
+    suffixes: tuple[str, ...] = (),
+    inputs: tuple[Path, ...] = (),
 ) -> Iterator[Path]:
     """Lock the output file ``path`` (via ``.NAME.iakt.lock`` beside it) for the ``with`` block.
 
     An existing result (``path``, its ``.incomplete.mcap`` or a ``.part`` left by a killed run) is
-    refused unless ``overwrite``, which removes them before the command writes."""
+    refused unless ``overwrite``; then it is set aside until the block succeeds (put back if the
+    block fails before writing). An output that is one of ``inputs`` is refused."""
     p = check_file(path, what, suffixes)
+    for f in related_files(p):
+        check_not_an_input(f, inputs, what, directory=False)
     with _made(p.parent), _locked(p.with_name(f".{p.name}.iakt.lock"), p):
         existing = [f for f in related_files(p) if f.exists()]
         if existing and not overwrite:
@@ -242,5 +326,6 @@ def claim_file(
         for f in existing:
             if f.is_dir():
                 raise OutputPathError(f"{what}: {f} is a directory")
-            f.unlink()
-        yield p
+        moves = [(f, f.with_name(f".{f.name}{PREVIOUS}")) for f in existing]
+        with _set_aside(moves, lambda: any(f.exists() for f in related_files(p))):
+            yield p

@@ -108,10 +108,37 @@ def read_demo(
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
         from iakt_cli.mcap_read import read_mcap_demo
 
-        return read_mcap_demo(p, strict, on_note)
+        return _plausible(read_mcap_demo(p, strict, on_note))
     if p.suffix.lower() == ".csv":
-        return _read_csv(p)
+        return _plausible(_read_csv(p))
     raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .mcap.part, .csv")
+
+
+# Bounds no recording of a robot arm's tool reaches (est.): a value beyond them is a unit or
+# export error, and arithmetic on it overflows.
+POSITION_MAX_M = 100.0
+FORCE_MAX_N = 1e5
+TORQUE_MAX_NM = 1e4
+
+
+def _plausible(d: Demo) -> Demo:
+    """``d``, or :class:`InputFileError` naming the first column and time beyond its bound."""
+    for cols, bound, unit in (
+        (POSE_COLS, POSITION_MAX_M, "m"),
+        (FORCE_COLS, FORCE_MAX_N, "N"),
+        (TORQUE_COLS, TORQUE_MAX_NM, "Nm"),
+    ):
+        for c in cols:
+            if c not in d.columns:
+                continue
+            v = np.abs(d.col(c))
+            if v.max() > bound:
+                i = int(np.argmax(v > bound))
+                raise InputFileError(
+                    f"{d.path}: {c} = {d.col(c)[i]:.3g} {unit} at t = {d.t[i]:.6g} s is beyond any "
+                    f"arm's reach ({bound:g} {unit}); check the file's units"
+                )
+    return d
 
 
 def _read_csv(p: Path) -> Demo:

@@ -53,7 +53,7 @@ def one_line_error(code: int, err: str, expect: str) -> None:
     "args,expect",
     [
         (["teach", "--mode", "fly"], "valid choices: gravity, vtd"),
-        (["teach", "--demos", "0"], "demos must be >= 1"),
+        (["teach", "--demos", "0"], "demos must be in [1, 1000]"),
         (["teach", "--demos", "two"], "--demos"),
         (["teach", "--demonstrator", "robot"], "valid choices: expert, novice"),
         (["teach", "--grasp", "elbow"], "valid choices: tool, wrist"),

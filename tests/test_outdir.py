@@ -201,3 +201,43 @@ def test_check_functions_do_not_touch_the_file_system(tmp_path):
     outdir.check_dir(tmp_path / "a" / "b")
     outdir.check_file(tmp_path / "c" / "d.json", suffixes=(".json",))
     assert tree(tmp_path) == set()
+
+
+def test_an_output_that_is_an_input_is_refused_and_the_input_kept(cli, tmp_path):
+    """Hostile pass: ``--csv`` naming the recording, ``align --out`` the recordings' directory."""
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    before = a.read_bytes()
+    tmpl = "0.6,-0.05,0;0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0"
+    one_line_error(*cli("evaluate", str(a), "--template", tmpl, "--csv", str(a), "--overwrite")[::2], "is the input")
+    d = tmp_path / "in"
+    d.mkdir()
+    b, c = write_demo_csv(d / "b.csv", 300, 1.0, 1), write_demo_csv(d / "c.csv", 300, 1.0, 2)
+    kept = (b.read_bytes(), c.read_bytes())
+    one_line_error(*cli("align", str(b), str(c), "--out", str(d), "--overwrite")[::2], "holds the input")
+    assert a.read_bytes() == before and (b.read_bytes(), c.read_bytes()) == kept
+
+
+def test_overwrite_keeps_the_earlier_result_when_the_new_run_fails_before_writing(cli, tmp_path):
+    """Hostile pass: ``--overwrite`` with an input found bad only inside the run."""
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    code, _o, err = cli("learn", str(a), "--n-weights", "20", "--out", str(m))
+    assert code == 0, err
+    good = m.read_bytes()
+    short = write_demo_csv(tmp_path / "short.csv", 10, 0.1, 1)
+    one_line_error(*cli("learn", str(short), "--n-weights", "50", "--out", str(m), "--overwrite")[::2], "n-weights")
+    assert m.read_bytes() == good and not list(tmp_path.glob(".*iakt-previous"))
+    # a directory: the earlier files come back, nothing of the set-aside folder is left
+    out = tmp_path / "dir"
+    out.mkdir()
+    (out / "summary.json").write_text('{"status": "complete"}')
+    (out / "demo_01.mcap").write_bytes(b"old log")
+    with pytest.raises(RuntimeError), outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):
+        assert not (out / "summary.json").exists()  # set aside while the run works
+        raise RuntimeError("bad input found late")
+    assert (out / "demo_01.mcap").read_bytes() == b"old log" and tree(out) == {"summary.json", "demo_01.mcap"}
+    # a run that wrote something replaces the earlier result
+    with pytest.raises(RuntimeError), outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):
+        (out / "demo_01.incomplete.mcap").write_bytes(b"new partial log")
+        raise RuntimeError("interrupted")
+    assert tree(out) == {"demo_01.incomplete.mcap"}

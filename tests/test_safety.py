@@ -84,15 +84,22 @@ def test_torque_at_the_limit_for_less_than_the_persistence_runs(cell):
     assert sim.tick == 300
 
 
-def test_runaway_replay_is_a_fault_with_the_reason_in_the_log(cli, tmp_path):
-    """The reproduction: weights x 1e9 reached 34 rad/s and exited 0."""
+@pytest.mark.parametrize("factor", [1e9, 30.0])
+def test_runaway_replay_is_a_fault_with_the_reason_in_the_log(cli, tmp_path, factor):
+    """The reproduction: weights x 1e9 reached 34 rad/s and exited 0. Now a model whose own
+    rollout leaves any workspace is refused on reading; one within it that moves faster than the
+    arm can (x 30) is stopped by the safety monitor."""
     a = write_demo_csv(tmp_path / "a.csv", 600, 1.0, 0)
     m = tmp_path / "m.json"
     assert cli("learn", str(a), "--out", str(m), "--n-weights", "30", "--dims", "x,y,z")[0] == 0
     obj = json.loads(m.read_text())
-    obj["weights"] = (np.asarray(obj["weights"]) * 1e9).tolist()
+    obj["weights"] = (np.asarray(obj["weights"]) * factor).tolist()
     m.write_text(json.dumps(obj))
     code, _, err = cli("replay", str(m), "--out", str(tmp_path / "r.mcap"))
+    if factor > 1e6:
+        assert code == 2 and "rollout reaches" in err and len(err.strip().splitlines()) == 1, err
+        assert not list(tmp_path.glob("r*.mcap*"))
+        return
     assert code == 1 and "safety stop" in err and len(err.strip().splitlines()) == 1, err
     log = read_demo(tmp_path / "r.incomplete.mcap")
     assert log.metadata["status.complete"] == "false"

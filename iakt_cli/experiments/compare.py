@@ -71,7 +71,9 @@ def resolve_groups(group_specs: list[str]) -> dict[str, list[Path]]:
         if "=" not in spec:
             raise UsageError(f"--group must be NAME=GLOB, got {spec!r}")
         name, pattern = spec.split("=", 1)
-        members = sorted(Path(p) for p in globmod.glob(pattern))
+        if name in groups:
+            raise UsageError(f"--group {name!r} is given twice; name each group once")
+        members = sorted(Path(p) for p in globmod.glob(pattern) if Path(p).is_file())
         if len(members) < 2:
             raise UsageError(
                 f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2"

@@ -213,6 +213,10 @@ def evaluate(
     if not all_paths:
         raise UsageError("no logs given")
     for p in all_paths:
+        if Path(p).is_dir():
+            raise InputFileError(
+                f"{p}: is a directory, not a log (give its files, e.g. {Path(p) / '*.mcap'})"
+            )
         if not Path(p).is_file():
             raise InputFileError(f"{p}: no such file")
     ctx = {

@@ -30,10 +30,20 @@ def parse_template(spec: str) -> np.ndarray | None:
     ``"x,y,z;x,y,z;..."``. Returns ``(k, 3)`` [m]."""
     if spec == "square":
         return None
+    if not spec.strip():
+        raise UsageError("--template is empty; give 'square', a file, or 'x,y,z;x,y,z;...'")
     p = Path(spec)
+    if p.is_dir():
+        raise UsageError(f"--template {spec}: is a directory; give a file of x,y,z rows")
     if p.exists():
+        try:
+            text = p.read_text()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise UsageError(
+                f"--template {spec}: not a readable text file ({exc.__class__.__name__})"
+            ) from None
         rows = []
-        for line in p.read_text().splitlines():
+        for line in text.splitlines():
             line = line.strip()
             if not line or line.startswith("#") or line[0].isalpha():
                 continue

@@ -54,6 +54,7 @@ F_INK = 0.1  # [N] least nib force that leaves a line (est.: felt tips mark at a
 # the paper at the start and knows that height; contact within CONTACT_ON of it, released above
 # CONTACT_OFF (hysteresis, est.).
 CONTACT_ON, CONTACT_OFF = 0.0005, 0.0015  # [m]
+PATH_SPEED_MAX = 3.0  # [m/s] faster than any hand draws (est.: fast arm movements peak ~2 m/s)
 PATH_Z_TOL = 0.005  # [m] a recorded path must stay this close to the paper surface
 # Tool pointing down (flange z along world -z), tool x along world -x: a rotation of pi about y,
 # reachable without running into J7's +-170 deg limit.
@@ -255,7 +256,18 @@ class SquareTask(Task):
 
     # --- input checks --------------------------------------------------------------------------
     def _check_path(self, A: NDArray[np.float64], source: str) -> None:
-        """A recorded path ``(n, 4)`` (t, x, y, z) must lie on the sheet and on its surface."""
+        """A recorded path ``(n, 4)`` (t, x, y, z) must lie on the sheet and on its surface, and be
+        drawable by a hand (no faster than ``PATH_SPEED_MAX``)."""
+        seg = np.linalg.norm(np.diff(A[:, 1:4], axis=0), axis=1)
+        dt = np.diff(A[:, 0])
+        speed = seg / np.where(dt > 0, dt, np.inf)
+        if speed.size and speed.max() > PATH_SPEED_MAX:
+            i = int(np.argmax(speed))
+            raise UsageError(
+                f"{source}: the path moves at {speed[i]:.3g} m/s between points {i + 1} and {i + 2} "
+                f"(t = {A[i, 0]:.6g} s); a hand draws at most {PATH_SPEED_MAX:g} m/s — is the time "
+                "column in seconds?"
+            )
         cx, cy = SQUARE_CENTRE
         off = np.abs(A[:, 1:3] - [cx, cy]) > PAPER_HALF
         if off.any():

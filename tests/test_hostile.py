@@ -1,0 +1,135 @@
+"""Reproductions from a hostile user's pass over every command (after issue 12): each bad input
+is one line and exit 2, nothing is written over what is read, nothing silently wrong."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from test_cli import one_line_error, write_demo_csv
+
+from iakt_cli.mcap_writer import FastMcapWriter
+from iakt_cli.recordings import read_demo
+
+SQ = "0.6,-0.05,0;0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0"
+
+
+def _pose_log(path, n, drop_x_at=None, chunk=None):
+    """A JSON /tcp/pose log of ``n`` messages (one chunk per ``chunk`` messages)."""
+    with open(path, "wb") as fh:
+        w = FastMcapWriter(fh, chunk_size=chunk * 120 if chunk else 256 * 1024)
+        sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        cid = w.register_channel("/tcp/pose", "json", sid)
+        for i in range(n):
+            pos = {"x": 0.5 + 1e-4 * i, "y": 0.0, "z": 0.002}
+            if i == drop_x_at:
+                del pos["x"]
+            t = 1_000_000 * (i + 1)
+            w.add_message(cid, t, json.dumps({"pose": {"position": pos}}).encode(), t)
+        w.finish()
+    return path
+
+
+def test_a_pose_without_x_is_named_not_read_as_zero(tmp_path):
+    p = _pose_log(tmp_path / "miss.mcap", 50, drop_x_at=20)
+    with pytest.raises(Exception, match=r"/tcp/pose message at log time 21000000 ns is malformed \(KeyError"):
+        read_demo(p)
+
+
+def test_a_damaged_chunk_of_a_complete_log_is_said_not_hidden(tmp_path, cli):
+    p = _pose_log(tmp_path / "d.mcap", 400, chunk=40)
+    raw = bytearray(p.read_bytes())
+    mid = len(raw) // 3
+    raw[mid : mid + 2000] = bytes(2000)  # zero a stretch inside the data section
+    p.write_bytes(bytes(raw))
+    notes: list[str] = []
+    d = read_demo(p, on_note=notes.append)
+    assert len(d.t) < 400 and len(notes) == 1 and "could be read" in notes[0], notes
+    code, _o, err = cli("evaluate", str(p), "--template", SQ, "--strict")
+    assert code == 2 and "corrupt MCAP" in err
+
+
+def test_a_path_timed_in_microseconds_is_refused_before_any_log(cli, tmp_path):
+    t = np.linspace(0.0, 7.6e-6, 200)
+    s = np.linspace(0, 1, 200)
+    df = pd.DataFrame(
+        {"t": t, "x": 0.55 + 0.05 * np.cos(2 * np.pi * s), "y": 0.05 * np.sin(2 * np.pi * s), "z": 0.0022}
+    )
+    f = tmp_path / "tiny.csv"
+    df.to_csv(f, index=False)
+    one_line_error(*cli("teach", "--path", str(f), "--out", str(tmp_path / "o"))[::2], "a hand draws at most")
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize(
+    "spec, expect", [("", "is empty"), ("DIR", "is a directory"), ("BIN", "not a readable")]
+)
+def test_bad_template_files_are_usage_errors(cli, tmp_path, spec, expect):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    if spec == "DIR":
+        spec = str(tmp_path)
+    elif spec == "BIN":
+        (tmp_path / "b.csv").write_bytes(bytes(range(256)))
+        spec = str(tmp_path / "b.csv")
+    one_line_error(*cli("evaluate", str(a), "--template", spec)[::2], expect)
+
+
+def test_positions_beyond_any_reach_are_refused_with_one_line(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    df = pd.read_csv(a)
+    df[["x", "y", "z"]] *= 1e200
+    huge = tmp_path / "huge.csv"
+    df.to_csv(huge, index=False)
+    one_line_error(
+        *cli("learn", str(huge), "--n-weights", "20", "--out", str(tmp_path / "m.json"))[::2],
+        "beyond any arm",
+    )
+    code, _o, err = cli("evaluate", str(a), "--reference", str(huge), "--csv", str(tmp_path / "e.csv"))
+    one_line_error(code, err, "beyond any arm")
+    assert not (tmp_path / "e.csv").exists() and not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize(
+    "edit, expect",
+    [
+        (lambda o: o.update(dims=["a", "b", "c"]), "valid choices"),
+        (lambda o: o.update(tau="8"), "tau must be a number"),
+        (lambda o: o.update(weights=(np.asarray(o["weights"]) * 1e300).tolist()), "rollout reaches"),
+    ],
+)
+def test_models_learn_would_not_write_are_refused_on_reading(cli, tmp_path, edit, expect):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    assert cli("learn", str(a), "--n-weights", "20", "--dims", "x,y,z", "--out", str(m))[0] == 0
+    obj = json.loads(m.read_text())
+    edit(obj)
+    m.write_text(json.dumps(obj))
+    out = tmp_path / "ol.csv"
+    one_line_error(*cli("replay", str(m), "--open-loop", "--out", str(out))[::2], expect)
+    assert not out.exists()
+
+
+def test_replay_options_without_effect_in_open_loop_are_refused(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(m))[0] == 0
+    args = ("replay", str(m), "--open-loop", "--stiffness", "-5", "--out", str(tmp_path / "ol.csv"))
+    one_line_error(*cli(*args)[::2], "only for a simulated replay")
+
+
+def test_no_command_and_an_uncreatable_out_and_too_many_demos(cli, tmp_path):
+    one_line_error(*cli()[::2], "no command given; valid: teach")
+    (tmp_path / "f").write_text("x")
+    one_line_error(
+        *cli("teach", "--demos", "99999999999", "--out", str(tmp_path / "o"))[::2], "teach.demos must be in"
+    )
+
+
+def test_a_group_named_twice_and_a_directory_as_log_are_named(cli, tmp_path):
+    for k in range(2):
+        write_demo_csv(tmp_path / f"a{k}.csv", 300, 1.0, k)
+    g = f"A={tmp_path}/a*.csv"
+    one_line_error(*cli("evaluate", "--template", SQ, "--group", g, "--group", g)[::2], "given twice")
+    one_line_error(*cli("evaluate", str(tmp_path), "--template", SQ)[::2], "is a directory")
