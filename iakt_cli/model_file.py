@@ -105,7 +105,8 @@ def check_dims(dims: tuple[str, ...] | list[str], where: str) -> None:
     unknown = [d for d in dims if d not in MODEL_DIMS]
     if unknown:
         raise ModelFileError(
-            f"{where}: unknown dimension(s) {', '.join(map(str, unknown))}; valid choices: {', '.join(MODEL_DIMS)}"
+            f"{where}: unknown dimension(s) {', '.join(map(str, unknown))}; "
+            f"valid choices: {', '.join(MODEL_DIMS)}"
         )
 
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -209,3 +209,16 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
         log.close(False, "interrupted while writing")
         raise
     log.close(True)
+
+
+def task_interval(d: Demo) -> tuple[Demo, list[float] | None]:
+    """``d`` cut to the task interval its log marks (``metadata["interval"]``, [s] on ``d.t``),
+    and that interval; ``d`` itself and None when it marks none or one holding < 2 samples."""
+    iv = d.metadata.get("interval")
+    if iv is None:
+        return d, None
+    a, b = float(iv[0]), float(iv[1])
+    keep = (d.t >= a - 1e-9) & (d.t <= b + 1e-9)
+    if keep.sum() < 2:
+        return d, None
+    return replace(d, t=d.t[keep], values=d.values[keep]), [a, b]

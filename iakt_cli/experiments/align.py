@@ -13,28 +13,27 @@ import numpy as np
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.dtw import crosswarp
 from iakt_cli.errors import InputFileError, ShapeError, UsageError
-from iakt_cli.recordings import POSE_COLS, Demo, read_demo, write_csv, write_demo_mcap
+from iakt_cli.recordings import POSE_COLS, Demo, read_demo, task_interval, write_csv, write_demo_mcap
 
 
-def task_interval(d: Demo) -> Demo:
-    """The part of a demonstration inside the task interval its log marks (``iakt.interval``:
-    the demonstration itself, without the hold that follows); the whole recording otherwise."""
-    iv = d.metadata.get("interval")
+def cut_to_interval(d: Demo) -> Demo:
+    """The demonstration inside its log's task interval (:func:`recordings.task_interval`),
+    its time starting at 0; the whole recording when it marks none."""
+    cut, iv = task_interval(d)
     if iv is None:
+        if "interval" in d.metadata:
+            raise InputFileError(
+                f"{d.path}: its task interval {d.metadata['interval']} holds fewer than 2 samples"
+            )
         return d
-    eps = 1e-6
-    keep = (d.t >= iv[0] - eps) & (d.t <= iv[1] + eps)
-    if keep.sum() < 2:
-        raise InputFileError(f"{d.path}: its task interval {iv} holds fewer than 2 samples")
-    t0 = d.t[keep][0]
-    md = {**d.metadata, "cut_to_interval": [float(iv[0]), float(iv[1])]}
-    return Demo(d.path, d.t[keep] - t0, d.columns, d.values[keep], md, d.source)
+    md = {**d.metadata, "cut_to_interval": iv}
+    return Demo(d.path, cut.t - cut.t[0], cut.columns, cut.values, md, d.source)
 
 
 def load_demos(paths: list[Path]) -> list[Demo]:
-    """Read every file, cut to its task interval (:func:`task_interval`), with x, y, z first and
+    """Read every file, cut to its task interval (:func:`cut_to_interval`), with x, y, z first and
     identical column sets (named errors)."""
-    demos = [task_interval(read_demo(p)) for p in paths]
+    demos = [cut_to_interval(read_demo(p)) for p in paths]
     for d in demos:
         order = list(POSE_COLS) + [c for c in d.columns if c not in POSE_COLS]
         idx = [d.columns.index(c) for c in order]

@@ -61,12 +61,11 @@ from iakt_cli.experiments.log_metrics import (
     parse_template,
     pen_signal,
     rmse_against,
-    task_interval,
     template_metrics,
     template_of,
 )
 from iakt_cli.metrics import COVER_RADIUS_M
-from iakt_cli.recordings import read_demo
+from iakt_cli.recordings import read_demo, task_interval
 
 _CTX: dict[str, Any] = {}
 

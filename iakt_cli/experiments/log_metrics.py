@@ -4,7 +4,6 @@ Used by :mod:`iakt_cli.experiments.evaluate`."""
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -156,16 +155,3 @@ def template_metrics(d: Demo, C: np.ndarray, radius_m: float, notes: list[str]) 
             notes.append(f"the marker never draws ({pen} is 0 throughout): coverage 0")
     out["corners"] = corner_metrics(P, C, mask)
     return out
-
-
-def task_interval(d: Demo) -> tuple[Demo, list[float] | None]:
-    """``d`` cut to the task interval its log marks (``metadata["interval"]``, [s] on ``d.t``),
-    and that interval; ``d`` itself and None when it marks none or one holding < 2 samples."""
-    iv = d.metadata.get("interval")
-    if iv is None:
-        return d, None
-    a, b = float(iv[0]), float(iv[1])
-    keep = (d.t >= a - 1e-9) & (d.t <= b + 1e-9)
-    if keep.sum() < 2:
-        return d, None
-    return replace(d, t=d.t[keep], values=d.values[keep]), [a, b]

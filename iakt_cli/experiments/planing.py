@@ -38,13 +38,13 @@ from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InvalidChoiceError, UsageError
 from iakt_cli.experiments.learn import ORIENTATIONS, learn_files, uniform
-from iakt_cli.experiments.log_metrics import rmse_against, task_interval
+from iakt_cli.experiments.log_metrics import rmse_against
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
 from iakt_cli.experiments.workcell import Workcell, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.outdir import check_dir
-from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo
+from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_interval
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import run_status
 from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
