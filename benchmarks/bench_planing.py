@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-import mujoco
+from rtf import bare_step_seconds, report
 
 from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
 from iakt_cli.experiments.replay import replay
@@ -40,14 +40,7 @@ def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
                 best = min(best, wall)
                 sim_t = float(info["duration"])
     cell = make_workcell(PlaningTask(seed=SEED, strokes=strokes), 0.0, "tool")
-    m = cell.scene.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = cell.q_start
-    n = int(round(sim_t / m.opt.timestep))
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    bare = time.perf_counter() - t0
+    bare = bare_step_seconds(cell.scene.model, cell.q_start, sim_t)
     return {
         "sim_time_s": sim_t,
         "replay_wall_s": best,
@@ -59,11 +52,8 @@ def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
 
 def main() -> None:
     r = bench()
-    print("planing reenactment (compliant, 500 Hz control, 1 kHz physics, logging to MCAP) vs bare mj_step:")
-    print(f"  simulated {r['sim_time_s']:.2f} s")
-    print(f"  reenactment : {r['replay_wall_s']:.3f} s wall -> {r['replay_rtf']:.1f}x real time")
-    print(f"  bare mj_step: {r['bare_wall_s']:.3f} s wall -> {r['bare_rtf']:.1f}x real time")
-    print(f"  ratio reenactment/bare: {r['bare_rtf'] / r['replay_rtf']:.2f}x slower")
+    report("planing reenactment (compliant, 500 Hz control, 1 kHz physics, logging to MCAP) vs bare mj_step",
+           "reenactment", r["sim_time_s"], r["replay_wall_s"], r["bare_wall_s"])  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -9,8 +9,8 @@ import tempfile
 import time
 from pathlib import Path
 
-import mujoco
 import numpy as np
+from rtf import bare_step_seconds, report
 
 from iakt_cli.config import load_teach_config
 from iakt_cli.controller import ControllerConfig
@@ -39,14 +39,7 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
             if r > 0:
                 best = min(best, wall)
                 sim_t = st.duration
-    m = cell.scene.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = cell.q_start
-    n = int(round(sim_t / m.opt.timestep))
-    t0 = time.perf_counter()
-    for _ in range(n):
-        mujoco.mj_step(m, d)
-    bare = time.perf_counter() - t0
+    bare = bare_step_seconds(cell.scene.model, cell.q_start, sim_t)
     return {
         "sim_time_s": sim_t,
         "teach_wall_s": best,
@@ -56,15 +49,43 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
     }
 
 
+def bench_replay(stiffness: float = 4000.0, repeats: int = 3) -> dict[str, float]:
+    """A replay at ``stiffness`` of the DMP learned from one teach demonstration."""
+    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.experiments.replay import replay
+
+    cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 0})
+    cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
+    rng = np.random.default_rng(0)
+    hand = SimulatedHand(EXPERT, rng, cell.apparent_mass, 1e-3)
+    with tempfile.TemporaryDirectory() as tmp:
+        demo = Path(tmp) / "demo.mcap"
+        run_demo(cell, hand, ControllerConfig(mode="vtd"), cell.task.plan(EXPERT, rng), demo,
+                 demo_metadata(cfg, EXPERT, cell, 1, "bench"), cfg, rng, 1)  # fmt: skip
+        model = Path(tmp) / "m.json"
+        learn_files([demo], model, 1, False, 500, 2000.0, 1.1, "amplitude", "x,y,z")
+        best, sim_t = np.inf, 0.0
+        for r in range(repeats + 1):  # the first run warms up numba's cache
+            t0 = time.perf_counter()
+            info = replay(model, Path(tmp) / f"r{r}.mcap", stiffness=stiffness)
+            wall = time.perf_counter() - t0
+            if r > 0:
+                best, sim_t = min(best, wall), float(info["duration"])
+        rcell = make_workcell(SquareTask(), 0.0, "tool")
+    return {
+        "sim_time_s": sim_t,
+        "wall_s": best,
+        "bare_wall_s": bare_step_seconds(rcell.scene.model, rcell.q_start, sim_t),
+    }
+
+
 def main() -> None:
     r = bench()
-    print("teach demonstration (vtd, expert, logging to MCAP) vs bare mj_step, same model:")
-    print(f"  simulated {r['sim_time_s']:.2f} s")
-    print(f"  teach + logging : {r['teach_wall_s']:.3f} s wall -> {r['teach_rtf']:.1f}x real time")
-    print(f"  bare mj_step    : {r['bare_wall_s']:.3f} s wall -> {r['bare_rtf']:.1f}x real time")
-    print(
-        f"  ratio teach/bare: {r['bare_rtf'] / r['teach_rtf']:.2f}x slower  (target: teach >= 40x real time)"
-    )
+    report("teach demonstration (vtd, expert, logging to MCAP) vs bare mj_step, same model", "teach",
+           r["sim_time_s"], r["teach_wall_s"], r["bare_wall_s"])  # fmt: skip
+    r = bench_replay()
+    report("replay at 4000 N/m (square, logging to MCAP) vs bare mj_step, same model", "replay",
+           r["sim_time_s"], r["wall_s"], r["bare_wall_s"])  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -1,0 +1,32 @@
+"""Real-time factors side by side: a procedure's best wall time against bare ``mj_step`` on the
+same model for the same simulated time (shared by bench_teach and bench_planing)."""
+
+from __future__ import annotations
+
+import time
+
+import mujoco
+import numpy as np
+
+
+def bare_step_seconds(model: mujoco.MjModel, q0: np.ndarray, sim_t: float) -> float:
+    """Wall time [s] of ``sim_t`` simulated seconds of plain ``mj_step`` from ``q0``."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = q0
+    n = int(round(sim_t / model.opt.timestep))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        mujoco.mj_step(model, d)
+    return time.perf_counter() - t0
+
+
+def report(
+    title: str, label: str, sim_t: float, wall: float, bare: float, target: float | None = 40.0
+) -> None:
+    """Print the procedure's and bare mj_step's real-time factors and their ratio."""
+    print(f"{title}:")
+    print(f"  simulated {sim_t:.2f} s")
+    print(f"  {label:<16}: {wall:.3f} s wall -> {sim_t / wall:.1f}x real time")
+    print(f"  {'bare mj_step':<16}: {bare:.3f} s wall -> {sim_t / bare:.1f}x real time")
+    goal = f"  (target: >= {target:g}x real time)" if target else ""
+    print(f"  ratio {label}/bare: {wall / bare:.2f}x slower{goal}")
