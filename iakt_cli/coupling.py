@@ -32,6 +32,7 @@ rule for one control tick (the replay's DMP hook and planing call it).
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -69,12 +70,16 @@ def commanded_lag(
     return float(np.linalg.norm(per_axis) + f_res / k[act].min())
 
 
+@numba.njit(cache=True)
 def joint_friction_at_tcp(J: NDArray[np.float64], tau_f: NDArray[np.float64]) -> float:
     """Largest TCP force [N] the joint friction torques ``tau_f (n,)`` [Nm] (each of either sign)
     can hold against the controller: ``sum_j |(J^T)^+_{:3, j}| tau_f_j`` (triangle inequality over
-    the sign combinations), ``J (6, n)`` the TCP Jacobian."""
-    P = np.linalg.pinv(J.T)[:3]  # (3, n): joint torques -> TCP force
-    return float(np.linalg.norm(P, axis=0) @ np.abs(tau_f))
+    the sign combinations), ``J (6, n)`` the TCP Jacobian (compiled: it runs every tick)."""
+    P = np.linalg.pinv(np.ascontiguousarray(J.T))[:3]  # (3, n): joint torques -> TCP force
+    total = 0.0
+    for j in range(P.shape[1]):
+        total += np.sqrt(P[0, j] ** 2 + P[1, j] ** 2 + P[2, j] ** 2) * abs(tau_f[j])
+    return total
 
 
 def decay_time(k: float, m: float, d_c: float) -> float:
