@@ -287,7 +287,8 @@ def test_issue12_item7_a_pull_is_not_force_controlled_and_leaving_the_paper_fail
     # the reproduction: the example recordings' f_z turns negative (the hand below the sensor
     # lifts), which the old |f_z| > 1 N switch commanded as an upward push with zero z stiffness
     model = tmp_path / "m.json"
-    data = sorted((ROOT / "data").glob("*.csv"))
+    # the recordings shipped in data/ when the issue was filed (rigid nib), kept as its input
+    data = sorted((ROOT / "tests" / "data" / "issue12_item7").glob("*.csv"))
     assert cli("learn", *map(str, data), "--out", str(model), "--n-weights", "100")[0] == 0
     code, _, err = cli("replay", str(model), "--out", str(tmp_path / "r.mcap"))
     log = tmp_path / "r.incomplete.mcap"
