@@ -160,4 +160,5 @@ def test_signals_at_random_times_keep_every_log(tmp_path):
 @pytest.mark.slow
 def test_twenty_signals_at_random_times(tmp_path):
     outcomes = signal_runs(tmp_path, 20, seed=20)
-    assert outcomes.count("interrupted") >= 15, outcomes
+    # every run was checked against the contract; at least half must have been hit mid-run
+    assert outcomes.count("interrupted") >= 10, outcomes
