@@ -338,6 +338,51 @@ def _reading(strict: bool) -> Any:
     return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr))
 
 
+@app.command()
+def run(
+    experiment: Annotated[Path, typer.Argument(help="experiment file (experiments/*.toml)")],
+    workers: Annotated[int | None, typer.Option(help="local worker processes (default: CPU count)")] = None,
+    out: Annotated[Path | None, typer.Option(help="output directory (default: runs/<name>)")] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="Dask scheduler address (tcp://host:8786); needs the 'cluster' extra")
+    ] = None,
+    figures_only: Annotated[
+        bool, typer.Option("--figures-only", help="only redo results.md/.csv and figures from the logs")
+    ] = False,
+) -> None:
+    """Run an experiment file: independent runs in parallel (resumable), then results and figures."""
+    from iakt_cli.runner.run import RunEvent, RunsFailedError, run_experiment
+
+    with Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        TextColumn("{task.completed:.0f}/{task.total:.0f} runs"),
+        TimeRemainingColumn(),
+        console=err_console,
+        transient=True,
+    ) as prog:
+        bar = None
+
+        def on_event(ev: RunEvent) -> None:
+            nonlocal bar
+            if bar is None:
+                bar = prog.add_task("runs", total=ev.total)
+            prog.update(bar, completed=ev.finished, description=f"{ev.run_id} {ev.status}")
+            if ev.status == "failed":
+                prog.console.print(f"[red]run {ev.run_id} failed[/red]: {ev.message}")
+
+        report = run_experiment(experiment, out, workers, scheduler, figures_only, on_event)
+    ran = len(report.outcomes)
+    out_console.print(
+        f"{report.experiment}: {report.total} run(s); {len(report.skipped)} already done, {ran} run now, "
+        f"{len(report.failed)} failed; results in {report.results}",
+        soft_wrap=True,
+    )
+    if report.failed:
+        ids = ", ".join(o["run_id"] for o in report.failed)
+        raise RunsFailedError(f"{len(report.failed)} of {report.total} run(s) failed: {ids} (see their run.log)")
+
+
 def _fail(message: str, code: int) -> None:
     """One line on stderr, then exit with ``code``."""
     print("error: " + " ".join(message.split()), file=sys.stderr)

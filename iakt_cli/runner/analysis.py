@@ -1,0 +1,267 @@
+"""The analysis step: ``results.md``, ``results.csv`` and PNG figures from the runs' logs.
+
+Every metric comes from ``iakt evaluate``'s code: :func:`iakt_cli.experiments.evaluate.evaluate`
+on each log (all numeric fields it returns, flattened as ``template_distance_mm.mean``, ...) and
+:func:`~iakt_cli.experiments.evaluate.group_test` for the comparisons (Wilcoxon signed-rank when
+the groups pair one to one by (seed, participant), else Mann-Whitney U). A log evaluate rejects
+is listed with its message, never dropped silently. Nothing here reads a clock: the same runs
+give the same bytes.
+
+An analysis is registered under the name an experiment file's ``analysis`` key gives, with a
+``check`` (does the experiment have the steps it reads?) and a ``run`` building
+:class:`Section` s and figures; ``summary`` (below) fits any experiment.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from iakt_cli.errors import IaktError, UsageError
+from iakt_cli.runner.execute import read_done, run_dir
+from iakt_cli.runner.expand import RunSpec
+from iakt_cli.runner.params import fail
+from iakt_cli.runner.procedures import REGISTRY
+from iakt_cli.runner.schema import Experiment
+
+
+@dataclass(frozen=True)
+class Member:
+    """One log of one finished run, with evaluate's per-log result."""
+
+    run_id: str
+    key: tuple[int, int | None]  # (seed, participant): the pairing key
+    path: Path
+    metrics: dict[str, float]  # flattened numeric fields of evaluate's per-log result
+    error: str = ""  # evaluate's message when it rejected the log
+
+
+@dataclass
+class Section:
+    title: str
+    lines: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Results:
+    sections: list[Section] = field(default_factory=list)
+    rows: list[dict[str, Any]] = field(default_factory=list)  # results.csv, one per (run, log)
+    figures: dict[str, Any] = field(default_factory=dict)  # file name -> matplotlib figure
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Analysis:
+    name: str
+    check: Callable[[Experiment], None]
+    run: Callable[[Experiment, list[RunSpec], Path], Results]
+
+
+ANALYSES: dict[str, Analysis] = {}
+
+
+def register_analysis(a: Analysis) -> None:
+    ANALYSES[a.name] = a
+
+
+def flatten(d: Any, prefix: str = "") -> dict[str, float]:
+    """Numeric leaves of a nested dict / list as ``a.b.0.c``; strings and None are left out."""
+    out: dict[str, float] = {}
+    if isinstance(d, dict):
+        for k, v in d.items():
+            out.update(flatten(v, f"{prefix}{k}."))
+    elif isinstance(d, list | tuple):
+        for i, v in enumerate(d):
+            out.update(flatten(v, f"{prefix}{i}."))
+    elif isinstance(d, bool):
+        out[prefix[:-1]] = float(d)
+    elif isinstance(d, int | float | np.number):
+        out[prefix[:-1]] = float(d)
+    return out
+
+
+def member(spec: RunSpec, path: Path) -> Member:
+    """Evaluate one log with ``iakt evaluate``'s code."""
+    from iakt_cli.experiments.evaluate import evaluate
+
+    key = (spec.config["seed"], spec.config["participant"])
+    try:
+        row = evaluate([path])["logs"][0]
+    except IaktError as exc:
+        return Member(spec.run_id, key, path, {}, " ".join(str(exc).split()))
+    row = {k: v for k, v in row.items() if k not in ("path", "rmse")}
+    return Member(spec.run_id, key, path, flatten(row))
+
+
+def step_output(out: Path, spec: RunSpec, condition: str, step: str) -> Path:
+    """Where step ``condition/step`` of run ``spec`` wrote its output."""
+    kind = next(s["kind"] for s in spec.config["steps"] if s["condition"] == condition and s["name"] == step)
+    proc = REGISTRY[kind]
+    base = run_dir(out, spec.run_id) / condition
+    return base / step if proc.output == "dir" else base / f"{step}.{proc.output}"
+
+
+def result_log(out: Path, spec: RunSpec, condition: str, step: str) -> Path:
+    """A step's result log: its ``.mcap``, or in a teach directory the replication if there is
+    one, else the last demonstration."""
+    p = step_output(out, spec, condition, step)
+    if p.suffix == ".mcap":
+        return p
+    if (p / "replication.mcap").exists():
+        return p / "replication.mcap"
+    demos = sorted(p.glob("demo_[0-9][0-9].mcap"))
+    return demos[-1] if demos else p / "replication.mcap"
+
+
+def _fmt(v: float, nd: int = 3) -> str:
+    return "—" if not np.isfinite(v) else f"{v:.{nd}g}" if abs(v) < 1e-3 or abs(v) >= 1e4 else f"{v:.{nd}f}"
+
+
+def compare(
+    title: str,
+    groups: dict[str, list[Member]],
+    paired: bool | None,
+    out: Path,
+    extra: dict[str, dict[str, float]] | None = None,
+    only: tuple[str, ...] | None = None,
+) -> Section:
+    """Mean ± SD of every metric (or those in ``only``) per group and, for two groups,
+    evaluate's test per metric (``paired=None``: paired when the keys match one to one).
+
+    ``extra``: further per-run values (``{run_id: {name: value}}``, e.g. effort from summaries)."""
+    from iakt_cli.experiments.evaluate import group_test
+
+    extra = extra or {}
+    sec = Section(title)
+    names = list(groups)
+    vals: dict[str, dict[str, list[tuple[Member, float]]]] = {}
+    for g, ms in groups.items():
+        for m in ms:
+            for k, v in {**m.metrics, **extra.get(m.run_id, {})}.items():
+                vals.setdefault(k, {n: [] for n in names}).setdefault(g, []).append((m, v))
+    counts = ", ".join(f"{g}: {sum(not m.error for m in ms)} of {len(ms)} logs" for g, ms in groups.items())
+    sec.lines.append(f"Logs evaluated — {counts}.")
+    for ms in groups.values():
+        for m in ms:
+            if m.error:
+                sec.lines.append(f"- not evaluated: `{m.path.relative_to(out)}` — {m.error}")
+    two = len(names) == 2
+    head = "| metric | " + " | ".join(f"{g} (mean ± SD, n)" for g in names) + (" | test | p |" if two else " |")
+    sec.lines += ["", head, "|" + "---|" * (len(names) + 1 + 2 * two)]
+    for k in sorted(vals):
+        if only is not None and k not in only:
+            continue
+        cells = []
+        for g in names:
+            v = np.array([x for _, x in vals[k][g]])
+            sd = float(v.std(ddof=1)) if len(v) > 1 else float("nan")
+            cells.append(f"{_fmt(float(v.mean()))} ± {_fmt(sd)} ({len(v)})" if len(v) else "— (0)")
+        row = f"| {k} | " + " | ".join(cells) + " |"
+        if two:
+            a, b = (vals[k][g] for g in names)
+            if len(a) >= 2 and len(b) >= 2:
+                mem = {g: [{"path": str(m.path), "key": m.key, "value": x} for m, x in vals[k][g]] for g in names}
+                t = group_test(mem, paired)
+                row += f" {t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])} |"
+            else:
+                row += " — | — |"
+        sec.lines.append(row)
+    return sec
+
+
+def rows_of(groups: dict[str, list[Member]], out: Path, extra: dict[str, dict[str, float]] | None = None) -> list[dict[str, Any]]:
+    rows = []
+    for g, ms in groups.items():
+        for m in ms:
+            base = {"group": g, "run": m.run_id, "seed": m.key[0], "participant": m.key[1],
+                    "log": str(m.path.relative_to(out)), "error": m.error}
+            rows.append({**base, **m.metrics, **(extra or {}).get(m.run_id, {})})
+    return rows
+
+
+def presence_notes(groups: dict[str, list[Member]]) -> list[str]:
+    """Say which of the task-layer metrics evaluate did not return for these logs."""
+    keys = {k for ms in groups.values() for m in ms for k in m.metrics}
+    notes = []
+    for word, what in (("coverage", "coverage"), ("corner", "corner cut"), ("onset", "turn onset")):
+        if not any(word in k for k in keys):
+            notes.append(f"`iakt evaluate` returned no {what} metric for these logs; not reported.")
+    return notes
+
+
+def _save(fig: Any, path: Path) -> None:
+    tmp = path.with_name(path.stem + ".part.png")
+    fig.savefig(tmp, dpi=120, metadata={"Software": None})
+    os.replace(tmp, path)
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list[str]]:
+    """Run the experiment's analysis over its finished runs; write results.md/.csv and figures."""
+    try:
+        import matplotlib
+    except ImportError:
+        raise UsageError("figures need matplotlib, an optional extra: pip install 'iakt_cli[figures]'") from None
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    done = [r for r in runs if read_done(run_dir(out, r.run_id)) is not None]
+    missing = [r.run_id for r in runs if r not in done]
+    if not done:
+        raise IaktError(f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse")
+    res = ANALYSES[exp.analysis].run(exp, done, out)
+    md = [f"# {exp.name}", "", exp.description, "", f"Runs finished: {len(done)} of {len(runs)}."]
+    if missing:
+        md.append(f"**Incomplete**: not finished (failed or not run): {', '.join(missing)}.")
+    for s in res.sections:
+        md += ["", f"## {s.title}", "", *s.lines]
+    if res.notes:
+        md += ["", "## Notes", "", *[f"- {n}" for n in res.notes]]
+    if res.figures:
+        md += ["", "## Figures", "", *[f"- `{n}`" for n in sorted(res.figures)]]
+    for name, fig in res.figures.items():
+        _save(fig, out / name)
+        plt.close(fig)
+    tmp = out / "results.csv.part"
+    pd.DataFrame(res.rows).to_csv(tmp, index=False)
+    os.replace(tmp, out / "results.csv")
+    _write_atomic(out / "results.md", "\n".join(md) + "\n")
+    return out / "results.md", res.notes
+
+
+# --- the generic analysis: the last step of every condition, conditions compared -------------
+
+
+def any_experiment(exp: Experiment) -> None:
+    """The check of an analysis that reads whatever the experiment has."""
+
+
+def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
+    from iakt_cli.runner.figures import paths_figure
+
+    groups: dict[str, list[Member]] = {}
+    for cond, steps in exp.conditions.items():
+        last = steps[-1].name
+        groups[cond] = [member(r, result_log(out, r, cond, last)) for r in done if cond in r.config["order"]]
+    res = Results()
+    res.sections.append(compare("Per condition (last step's log)", groups, None, out))
+    res.rows = rows_of(groups, out)
+    res.notes = presence_notes(groups)
+    res.figures["paths.png"] = paths_figure({g: [m.path for m in ms if not m.error] for g, ms in groups.items()})
+    return res
+
+
+register_analysis(Analysis("summary", any_experiment, _summary))
+
+from iakt_cli.runner import paper_a  # noqa: E402,F401  (registers paper A's analyses)

@@ -1,0 +1,92 @@
+"""Where runs execute: local worker processes (default) or a Dask distributed scheduler.
+
+Both take the same jobs (plain dicts for :func:`~iakt_cli.runner.execute.execute_run`) and call
+``on_done(outcome)`` as each run finishes, in completion order. Local workers are started with
+``forkserver`` (``spawn`` where it does not exist), never ``fork``: MuJoCo, numba and rich's
+threads are not fork-safe. Dask is an optional extra (``pip install 'iakt_cli[cluster]'``),
+imported only when ``--scheduler`` is given; its workers must see the same output directory
+(a shared file system) and have this package installed.
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
+from typing import Any
+
+from iakt_cli.errors import UsageError
+from iakt_cli.runner.execute import execute_run
+
+Outcome = dict[str, Any]
+OnDone = Callable[[Outcome], None]
+PRELOAD = ["iakt_cli.runner.execute", "iakt_cli.experiments.iakt", "iakt_cli.experiments.learn"]
+
+
+def _lost(job: dict[str, Any], why: str) -> Outcome:
+    return {"run_id": job["run_id"], "status": "failed", "message": why, "seconds": 0.0}
+
+
+def _context() -> Any:
+    if "forkserver" in mp.get_all_start_methods():
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(PRELOAD)  # workers fork from a server that imported these
+        return ctx
+    return mp.get_context("spawn")
+
+
+def run_local(jobs: list[dict[str, Any]], workers: int, on_done: OnDone) -> list[Outcome]:
+    """Run ``jobs`` in ``workers`` local processes."""
+    if not jobs:
+        return []
+    outcomes: list[Outcome] = []
+    ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=_context())
+    try:
+        futs: dict[Future[Outcome], dict[str, Any]] = {ex.submit(execute_run, j): j for j in jobs}
+        pending = set(futs)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for f in done:
+                try:
+                    res = f.result()
+                except BrokenProcessPool:
+                    res = _lost(futs[f], "its worker process died (killed or out of memory)")
+                except Exception as exc:  # e.g. the job could not be sent to the worker
+                    res = _lost(futs[f], f"worker error {exc.__class__.__name__}: {exc}")
+                outcomes.append(res)
+                on_done(res)
+    except BaseException:
+        ex.shutdown(wait=False, cancel_futures=True)
+        raise
+    ex.shutdown(wait=True)
+    return outcomes
+
+
+def run_dask(jobs: list[dict[str, Any]], address: str, on_done: OnDone) -> list[Outcome]:
+    """Submit ``jobs`` to the Dask scheduler at ``address`` and wait for all of them."""
+    try:
+        from distributed import Client, as_completed
+    except ImportError:
+        raise UsageError(
+            "--scheduler needs Dask distributed, an optional extra: pip install 'iakt_cli[cluster]'"
+        ) from None
+    try:
+        client = Client(address, timeout="10s", set_as_default=False)
+    except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
+        raise UsageError(f"--scheduler {address}: cannot connect ({exc.__class__.__name__}: {exc})") from None
+    outcomes: list[Outcome] = []
+    try:
+        if not jobs:
+            return []
+        futs = {client.submit(execute_run, j, pure=False): j for j in jobs}
+        for f in as_completed(list(futs)):
+            try:
+                res = f.result()
+            except Exception as exc:  # the worker died (KilledWorker) or the task could not run
+                res = _lost(futs[f], f"Dask: {exc.__class__.__name__}: {exc}")
+            outcomes.append(res)
+            on_done(res)
+    finally:
+        client.close()
+    return outcomes

@@ -1,0 +1,97 @@
+"""An :class:`~iakt_cli.runner.schema.Experiment` as a list of independent runs.
+
+A run's config (written as ``config.json`` before anything else) holds everything needed to
+redo it: the seed, the person, the variant and the fully resolved steps. Its id names its
+directory ``runs/<id>`` below the output directory:
+
+- ``CONDITION-sSEED-PERSON[-vK]`` without a session,
+- ``sSEED-PERSON[-vK]`` with one (its conditions in the run's counterbalanced ``order``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from iakt_cli.errors import UsageError
+from iakt_cli.runner.params import fail
+from iakt_cli.runner.procedures import REGISTRY, RunContext
+from iakt_cli.runner.schema import Experiment, Person, Step
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    run_id: str
+    config: dict[str, Any]
+
+    @property
+    def context(self) -> RunContext:
+        return RunContext.of_run(self.config)
+
+
+def _with_variant(step: Step, variant: dict[str, Any]) -> dict[str, Any]:
+    params = dict(step.params)
+    for k, v in variant.items():
+        sname, _, pname = k.partition(".")
+        if sname == step.name:
+            params[pname] = v
+    return {"condition": step.condition, "name": step.name, "kind": step.kind, "params": params}
+
+
+def orders(exp: Experiment) -> list[tuple[str, ...]]:
+    """The order of the session's conditions for each person (in the order of ``exp.people``):
+    group g of ``counterbalance`` starts with condition g and runs the rest in rotation."""
+    assert exp.session is not None and exp.counterbalance is not None
+    names = list(exp.session)
+    out: list[tuple[str, ...]] = []
+    for g, size in enumerate(exp.counterbalance):
+        out += [tuple(names[g:] + names[:g])] * size
+    return out
+
+
+def _spec(
+    exp: Experiment, run_id: str, seed: int, person: Person, vi: int, conds: tuple[str, ...]
+) -> RunSpec:
+    variant = exp.variants[vi]
+    config = {
+        "experiment": exp.name,
+        "run": run_id,
+        "seed": seed,
+        "demonstrator": person.demonstrator,
+        "participant": person.participant,
+        "variant": variant,
+        "order": list(conds),
+        "steps": [_with_variant(s, variant) for c in conds for s in exp.conditions[c]],
+    }
+    spec = RunSpec(run_id, config)
+    for st in config["steps"]:
+        check = REGISTRY[st["kind"]].check
+        if check is None:
+            continue
+        try:
+            check(st["params"], spec.context)
+        except UsageError as exc:
+            k = [s.name for s in exp.conditions[st["condition"]]].index(st["name"])
+            where = f"conditions.{st['condition']}[{k}] (step {st['name']!r}, run {run_id})"
+            raise fail(exp.source, where, str(exc)) from None
+    return spec
+
+
+def expand(exp: Experiment) -> list[RunSpec]:
+    """Every run of the experiment, each validated by its procedures' checks."""
+    runs: list[RunSpec] = []
+    multi = len(exp.variants) > 1
+    for vi in range(len(exp.variants)):
+        vtag = f"-v{vi + 1:02d}" if multi else ""
+        if exp.session is None:
+            for cond in exp.conditions:
+                for person in exp.people:
+                    for seed in exp.seeds:
+                        rid = f"{cond}-s{seed}-{person.tag}{vtag}"
+                        runs.append(_spec(exp, rid, seed, person, vi, (cond,)))
+        else:
+            for person, order in zip(exp.people, orders(exp), strict=True):
+                for seed in exp.seeds:
+                    rid = f"s{seed}-{person.tag}{vtag}"
+                    runs.append(_spec(exp, rid, seed, person, vi, order))
+    return runs

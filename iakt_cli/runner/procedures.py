@@ -1,0 +1,243 @@
+"""The thin adapter between the runner and today's procedures.
+
+A step of a run names a *kind*; each kind is a :class:`Procedure`: its parameter table (what an
+experiment file may set), where its output goes inside the run directory, a cheap ``check`` run
+when the file is validated (before anything is simulated), and ``run``, which calls the
+procedure. The runner supplies per run the seed, the demonstrator and participant, and the
+command line recorded in the logs (:class:`RunContext`); a step sets none of these.
+
+Registered today:
+
+=========  ==========================================================  ==============
+kind       calls                                                       output
+=========  ==========================================================  ==============
+teach      ``experiments.teach.run_teach`` (gravity / vtd demos)       directory
+iakt       ``experiments.iakt.run_iakt`` (mode iakt, or gravity/vtd    directory
+           with ``learn = true``: batch learning and a replication)
+learn      ``experiments.learn.learn_files``                           ``NAME.json``
+replay     ``experiments.replay.replay``                               ``NAME.mcap``
+evaluate   ``experiments.evaluate.evaluate``                           ``NAME.json``
+=========  ==========================================================  ==============
+
+Adding a procedure (e.g. ``planing`` once ``iakt_cli.experiments.planing`` exists) is one call,
+here or in the procedure's own module imported before the experiment file is read::
+
+    register(Procedure("planing", {"strokes": Param("int", 3, minimum=1), ...}, "dir", run_fn))
+
+where ``run_fn(params, out, ctx) -> dict`` builds the procedure's config from ``params`` (the
+checked table, ``@STEP`` references already resolved to paths) and ``ctx``, runs it into
+``out`` and returns a small JSON-able summary. Nothing else in the runner changes.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from iakt_cli.config import GRASPS, MODES, TeachConfig
+from iakt_cli.dmp import DMPParams
+from iakt_cli.errors import UsageError
+from iakt_cli.runner.params import Param
+
+OUTPUTS = ("dir", "json", "mcap")
+
+
+@dataclass(frozen=True)
+class RunContext:
+    """What the runner, not the step, decides: the run's seed [>= 0], who demonstrates, and the
+    command line the logs record (stable, so that the same run gives the same bytes)."""
+
+    seed: int
+    demonstrator: str
+    participant: int | None
+    argv: tuple[str, ...]
+
+    @classmethod
+    def of_run(cls, config: dict[str, Any]) -> RunContext:
+        """The context of a run from its config (see :mod:`iakt_cli.runner.expand`)."""
+        c = config
+        return cls(c["seed"], c["demonstrator"], c["participant"], ("iakt", "run", c["experiment"], c["run"]))
+
+
+RunFn = Callable[[dict[str, Any], Path, RunContext], dict[str, Any]]
+CheckFn = Callable[[dict[str, Any], RunContext], None]
+
+
+@dataclass(frozen=True)
+class Procedure:
+    kind: str
+    params: dict[str, Param]
+    output: str  # one of OUTPUTS
+    run: RunFn
+    check: CheckFn | None = None
+
+
+REGISTRY: dict[str, Procedure] = {}
+
+
+def register(proc: Procedure) -> None:
+    """Make ``proc.kind`` usable as a step kind in experiment files."""
+    if proc.output not in OUTPUTS:
+        raise ValueError(f"procedure {proc.kind!r}: output must be one of {OUTPUTS}, got {proc.output!r}")
+    REGISTRY[proc.kind] = proc
+
+
+def output_path(proc: Procedure, base: Path, name: str) -> Path:
+    """Where step ``name`` of kind ``proc`` writes inside ``base`` (a directory or one file)."""
+    return base / name if proc.output == "dir" else base / f"{name}.{proc.output}"
+
+
+@contextmanager
+def recorded_argv(argv: tuple[str, ...]) -> Iterator[None]:
+    """``replay`` still records ``sys.argv`` in its log; give it the run's stable command line
+    for the duration of the call (a worker's own command line would differ between local
+    processes and Dask workers). Not thread-safe: one run per worker thread."""
+    old = sys.argv
+    sys.argv = list(argv)
+    try:
+        yield
+    finally:
+        sys.argv = old
+
+
+# --- teach and iakt: one TeachConfig, built as the CLI builds it -----------------------------
+
+TEACH_PARAMS = {
+    "mode": Param("str", None, choices=MODES, help="gravity | vtd | iakt"),
+    "demos": Param("int", None, minimum=1, help="number of demonstrations"),
+    "grasp": Param("str", None, choices=GRASPS),
+    "path": Param("input", None, help="recorded path CSV (t,x,y,z) instead of the square"),
+    "rate": Param("float", None, help="control rate [Hz], a divisor of 1000"),
+    "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
+    "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
+}
+
+
+def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> TeachConfig:
+    from iakt_cli.config import load_teach_config
+
+    mode = params["mode"] or default_mode
+    return load_teach_config(
+        None,
+        {
+            "mode": mode,
+            "demos": params["demos"],
+            "seed": ctx.seed,
+            "path": params["path"],
+            "schedule": None if params["schedule"] is None else tuple(params["schedule"]),
+            "learn": params["learn"],
+            "human.demonstrator": ctx.demonstrator,
+            "human.participant": ctx.participant,
+            "human.grasp": params["grasp"],
+            "sim.control_rate": params["rate"],
+        },
+    )
+
+
+def _check_teach(params: dict[str, Any], ctx: RunContext) -> None:
+    cfg = teach_config(params, ctx, "vtd")
+    if cfg.mode == "iakt" or cfg.learn:
+        raise UsageError("kind 'teach' runs gravity/vtd demonstrations only; use kind 'iakt' for mode "
+                         "iakt or learn = true")
+
+
+def _check_iakt(params: dict[str, Any], ctx: RunContext) -> None:
+    cfg = teach_config(params, ctx, "iakt")
+    if cfg.mode != "iakt" and not cfg.learn:
+        raise UsageError(f"kind 'iakt' with mode {cfg.mode!r} needs learn = true (else use kind 'teach')")
+
+
+def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
+    return {"status": s["status"], "demos": len(s["demos"]), "replication": s.get("replication")}
+
+
+def _run_teach(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.teach import run_teach
+
+    return _teach_summary(run_teach(teach_config(params, ctx, "vtd"), out, list(ctx.argv)))
+
+
+def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.iakt import run_iakt
+
+    with recorded_argv(ctx.argv):  # its replication is written by replay()
+        return _teach_summary(run_iakt(teach_config(params, ctx, "iakt"), out, list(ctx.argv)))
+
+
+# --- learn, replay, evaluate -----------------------------------------------------------------
+
+_DMP = DMPParams()
+LEARN_PARAMS = {
+    "demos": Param("inputs", help="demonstrations (.mcap/.csv or @STEP/FILE)"),
+    "last": Param("int", 3, minimum=1, help="learn from the last K demonstrations (paper A: 3)"),
+    "align": Param("bool", True, help="crosswarp (DTW) before learning"),
+    "n_weights": Param("int", _DMP.n_weights, minimum=2),
+    "alpha_z": Param("float", _DMP.alpha_z),
+    "alpha_x": Param("float", _DMP.alpha_x),
+    "scaling": Param("str", _DMP.scaling, choices=("amplitude", "goal")),
+    "dims": Param("str", "auto", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto"),
+    "orientation": Param("str", "components", choices=("components", "quaternion")),
+}
+
+
+def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.learn import learn_files
+
+    p = params
+    return learn_files(
+        [Path(d) for d in p["demos"]], out, p["last"], p["align"], p["n_weights"], p["alpha_z"],
+        p["alpha_x"], p["scaling"], p["dims"], p["orientation"],
+    )
+
+
+REPLAY_PARAMS = {
+    "model": Param("input", help="model file (@STEP of a learn step, or a file)"),
+    "stiffness": Param("float", None, help="translational stiffness k_c [N/m]"),
+    "fixed_orientation": Param("bool", None),
+    "rate": Param("float", None, help="control rate [Hz]"),
+    "task": Param("str", None, help="square | planing"),
+    "settle": Param("float", None, minimum=0, help="hold after the primitive ends [s]"),
+    "replicates": Param("step", None, help="teach/iakt step whose config the log names (pairing)"),
+}
+
+
+def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    import json
+
+    from iakt_cli.experiments.replay import replay
+
+    kw = {k: params[k] for k in ("stiffness", "fixed_orientation", "rate", "task", "settle") if params[k] is not None}
+    meta: dict[str, Any] = {}
+    if params["replicates"] is not None:  # resolved to the teach step's directory
+        summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
+        meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
+    with recorded_argv(ctx.argv):
+        return replay(Path(params["model"]), out, seed=ctx.seed, metadata=meta, **kw)
+
+
+EVALUATE_PARAMS = {
+    "logs": Param("inputs", help="logs (.mcap/.csv or @STEP/FILE)"),
+    "template": Param("str", "square"),
+    "reference": Param("input", None, help="demonstration to compare against (RMSE after DTW)"),
+}
+
+
+def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.evaluate import evaluate
+    from iakt_cli.logs import write_json_atomic
+
+    ref = None if params["reference"] is None else Path(params["reference"])
+    res = evaluate([Path(p) for p in params["logs"]], params["template"], ref)
+    write_json_atomic(out, res)
+    return {"out": str(out), "summary": res["summary"]}
+
+
+register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
+register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
+register(Procedure("learn", LEARN_PARAMS, "json", _run_learn))
+register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay))
+register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))

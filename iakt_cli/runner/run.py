@@ -1,0 +1,135 @@
+"""``iakt run``: validate, lock the output directory, run what is not done, then analyse.
+
+Resume: a run whose directory holds a ``done.json`` with the same config is skipped; any other
+directory of a run is cleared and the run redone from scratch. Two runners on one output
+directory: the second refuses (an ``fcntl.flock`` on ``OUT/.lock``, released by the kernel if
+the first one dies). A failed run does not stop the others; :func:`run_experiment` reports it
+and the caller exits non-zero at the end.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from iakt_cli.errors import IaktError, UsageError
+from iakt_cli.runner.execute import is_done, run_dir
+
+LOCK = ".lock"
+
+
+class OutputLockedError(UsageError):
+    """Another runner holds the output directory."""
+
+
+class RunsFailedError(IaktError):
+    """Some runs failed (the others finished); exit code 1."""
+
+
+@dataclass(frozen=True)
+class RunEvent:
+    """A run finished (``complete`` / ``failed``) or was found done (``skipped``)."""
+
+    run_id: str
+    status: str
+    message: str
+    finished: int  # runs accounted for so far, skipped ones included
+    total: int
+
+
+@dataclass
+class RunReport:
+    experiment: str
+    out: Path
+    total: int
+    skipped: list[str] = field(default_factory=list)
+    outcomes: list[dict[str, Any]] = field(default_factory=list)
+    results: Path | None = None
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def failed(self) -> list[dict[str, Any]]:
+        return [o for o in self.outcomes if o["status"] != "complete"]
+
+
+def check_out(out: Path) -> None:
+    """The output directory exists or can be made, and is writable; before any work."""
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out {out}: exists and is not a directory")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {out}: cannot create it ({exc.strerror})") from None
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise UsageError(f"--out {out}: not writable")
+
+
+@contextmanager
+def output_lock(out: Path) -> Iterator[None]:
+    """Hold an exclusive, non-blocking lock on ``out`` for the duration."""
+    fh = open(out / LOCK, "a+")
+    try:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        fh.close()
+        raise OutputLockedError(
+            f"--out {out}: another iakt run is using it (lock {out / LOCK}); refusing to write into it"
+        ) from None
+    try:
+        yield
+    finally:
+        fcntl.flock(fh, fcntl.LOCK_UN)
+        fh.close()
+
+
+def run_experiment(
+    path: Path,
+    out: Path | None = None,
+    workers: int | None = None,
+    scheduler: str | None = None,
+    figures_only: bool = False,
+    progress: Callable[[RunEvent], None] | None = None,
+) -> RunReport:
+    """Run the experiment file ``path`` into ``out`` (default ``runs/<name>``) and analyse it."""
+    from iakt_cli.runner import analysis
+    from iakt_cli.runner.dispatch import run_dask, run_local
+    from iakt_cli.runner.expand import expand
+    from iakt_cli.runner.schema import load_experiment
+
+    if workers is not None and workers < 1:
+        raise UsageError(f"--workers must be >= 1, got {workers}")
+    if figures_only and (scheduler is not None or workers is not None):
+        raise UsageError("--figures-only runs nothing; --workers and --scheduler do not apply")
+    exp = load_experiment(path)
+    runs = expand(exp)
+    out = Path("runs") / exp.name if out is None else out
+    check_out(out)
+    report = RunReport(exp.name, out, len(runs))
+    with output_lock(out):
+        if not figures_only:
+            jobs = []
+            for r in runs:
+                if is_done(run_dir(out, r.run_id), r.config):
+                    report.skipped.append(r.run_id)
+                    if progress:
+                        progress(RunEvent(r.run_id, "skipped", "", len(report.skipped), len(runs)))
+                else:
+                    jobs.append({"run_id": r.run_id, "dir": str(run_dir(out, r.run_id)), "config": r.config})
+
+            def on_done(o: dict[str, Any]) -> None:
+                report.outcomes.append(o)
+                if progress:
+                    n = len(report.skipped) + len(report.outcomes)
+                    progress(RunEvent(o["run_id"], o["status"], o["message"], n, len(runs)))
+
+            if scheduler is not None:
+                run_dask(jobs, scheduler, on_done)
+            else:
+                run_local(jobs, workers or os.cpu_count() or 1, on_done)
+        report.results, report.notes = analysis.analyse(exp, runs, out)
+    return report
