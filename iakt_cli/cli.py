@@ -380,7 +380,9 @@ def run(
     )
     if report.failed:
         ids = ", ".join(o["run_id"] for o in report.failed)
-        raise RunsFailedError(f"{len(report.failed)} of {report.total} run(s) failed: {ids} (see their run.log)")
+        raise RunsFailedError(
+            f"{len(report.failed)} of {report.total} run(s) failed: {ids} (see their run.log)"
+        )
 
 
 def _fail(message: str, code: int) -> None:

@@ -25,7 +25,6 @@ import numpy as np
 from iakt_cli.errors import IaktError, UsageError
 from iakt_cli.runner.execute import read_done, run_dir
 from iakt_cli.runner.expand import RunSpec
-from iakt_cli.runner.params import fail
 from iakt_cli.runner.procedures import REGISTRY
 from iakt_cli.runner.schema import Experiment
 
@@ -151,21 +150,25 @@ def compare(
             if m.error:
                 sec.lines.append(f"- not evaluated: `{m.path.relative_to(out)}` — {m.error}")
     two = len(names) == 2
-    head = "| metric | " + " | ".join(f"{g} (mean ± SD, n)" for g in names) + (" | test | p |" if two else " |")
+    head = (
+        "| metric | " + " | ".join(f"{g} (mean ± SD, n)" for g in names) + (" | test | p |" if two else " |")
+    )
     sec.lines += ["", head, "|" + "---|" * (len(names) + 1 + 2 * two)]
     for k in sorted(vals):
         if only is not None and k not in only:
             continue
         cells = []
         for g in names:
-            v = np.array([x for _, x in vals[k][g]])
-            sd = float(v.std(ddof=1)) if len(v) > 1 else float("nan")
-            cells.append(f"{_fmt(float(v.mean()))} ± {_fmt(sd)} ({len(v)})" if len(v) else "— (0)")
+            arr = np.array([x for _, x in vals[k][g]])
+            sd = float(arr.std(ddof=1)) if len(arr) > 1 else float("nan")
+            cells.append(f"{_fmt(float(arr.mean()))} ± {_fmt(sd)} ({len(arr)})" if len(arr) else "— (0)")
         row = f"| {k} | " + " | ".join(cells) + " |"
         if two:
             a, b = (vals[k][g] for g in names)
-            if len(a) >= 2 and len(b) >= 2:
-                mem = {g: [{"path": str(m.path), "key": m.key, "value": x} for m, x in vals[k][g]] for g in names}
+            if len(a) >= 2 and len(b) >= 2 and not k.endswith(".n"):  # no test on sample counts
+                mem = {
+                    g: [{"path": str(m.path), "key": m.key, "value": x} for m, x in vals[k][g]] for g in names
+                }
                 t = group_test(mem, paired)
                 row += f" {t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])} |"
             else:
@@ -174,12 +177,20 @@ def compare(
     return sec
 
 
-def rows_of(groups: dict[str, list[Member]], out: Path, extra: dict[str, dict[str, float]] | None = None) -> list[dict[str, Any]]:
+def rows_of(
+    groups: dict[str, list[Member]], out: Path, extra: dict[str, dict[str, float]] | None = None
+) -> list[dict[str, Any]]:
     rows = []
     for g, ms in groups.items():
         for m in ms:
-            base = {"group": g, "run": m.run_id, "seed": m.key[0], "participant": m.key[1],
-                    "log": str(m.path.relative_to(out)), "error": m.error}
+            base = {
+                "group": g,
+                "run": m.run_id,
+                "seed": m.key[0],
+                "participant": m.key[1],
+                "log": str(m.path.relative_to(out)),
+                "error": m.error,
+            }
             rows.append({**base, **m.metrics, **(extra or {}).get(m.run_id, {})})
     return rows
 
@@ -211,7 +222,9 @@ def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list
     try:
         import matplotlib
     except ImportError:
-        raise UsageError("figures need matplotlib, an optional extra: pip install 'iakt_cli[figures]'") from None
+        raise UsageError(
+            "figures need matplotlib, an optional extra: pip install 'iakt_cli[figures]'"
+        ) from None
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import pandas as pd
@@ -219,7 +232,9 @@ def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list
     done = [r for r in runs if read_done(run_dir(out, r.run_id)) is not None]
     missing = [r.run_id for r in runs if r not in done]
     if not done:
-        raise IaktError(f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse")
+        raise IaktError(
+            f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse"
+        )
     res = ANALYSES[exp.analysis].run(exp, done, out)
     md = [f"# {exp.name}", "", exp.description, "", f"Runs finished: {len(done)} of {len(runs)}."]
     if missing:
@@ -258,7 +273,9 @@ def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res.sections.append(compare("Per condition (last step's log)", groups, None, out))
     res.rows = rows_of(groups, out)
     res.notes = presence_notes(groups)
-    res.figures["paths.png"] = paths_figure({g: [m.path for m in ms if not m.error] for g, ms in groups.items()})
+    res.figures["paths.png"] = paths_figure(
+        {g: [m.path for m in ms if not m.error] for g, ms in groups.items()}
+    )
     return res
 
 

@@ -93,7 +93,10 @@ def execute_run(job: dict[str, Any]) -> dict[str, Any]:
                     _resolve(step["kind"], step["params"], mine), out, ctx
                 )
                 mine[step["name"]] = out
-                _note(log, f"step {step['condition']}/{step['name']} finished in {time.perf_counter() - s0:.1f} s")
+                _note(
+                    log,
+                    f"step {step['condition']}/{step['name']} finished in {time.perf_counter() - s0:.1f} s",
+                )
         except Exception as exc:
             where = f"step {step.get('condition')}/{step.get('name')} ({step.get('kind')})"
             if isinstance(exc, IaktError):

@@ -53,7 +53,8 @@ def _spec(
     exp: Experiment, run_id: str, seed: int, person: Person, vi: int, conds: tuple[str, ...]
 ) -> RunSpec:
     variant = exp.variants[vi]
-    config = {
+    steps = [_with_variant(s, variant) for c in conds for s in exp.conditions[c]]
+    config: dict[str, Any] = {
         "experiment": exp.name,
         "run": run_id,
         "seed": seed,
@@ -61,10 +62,10 @@ def _spec(
         "participant": person.participant,
         "variant": variant,
         "order": list(conds),
-        "steps": [_with_variant(s, variant) for c in conds for s in exp.conditions[c]],
+        "steps": steps,
     }
     spec = RunSpec(run_id, config)
-    for st in config["steps"]:
+    for st in steps:
         check = REGISTRY[st["kind"]].check
         if check is None:
             continue

@@ -35,11 +35,19 @@ def _require(exp: Experiment, conds: tuple[str, ...], steps: dict[str, str]) -> 
     """Every condition of ``conds`` exists and has the steps ``{name: kind}``."""
     for c in conds:
         if c not in exp.conditions:
-            raise fail(exp.source, "analysis", f"{exp.analysis!r} needs a condition {c!r}; defined: {', '.join(exp.conditions)}")
+            raise fail(
+                exp.source,
+                "analysis",
+                f"{exp.analysis!r} needs a condition {c!r}; defined: {', '.join(exp.conditions)}",
+            )
         have = {s.name: s.kind for s in exp.conditions[c]}
         for name, kind in steps.items():
             if have.get(name) != kind:
-                raise fail(exp.source, f"conditions.{c}", f"analysis {exp.analysis!r} needs a step {name!r} of kind {kind!r}")
+                raise fail(
+                    exp.source,
+                    f"conditions.{c}",
+                    f"analysis {exp.analysis!r} needs a step {name!r} of kind {kind!r}",
+                )
 
 
 def _values(groups: dict[str, list[Member]], key: str) -> dict[str, dict[Any, float]]:
@@ -65,20 +73,32 @@ def _dtw(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
             "DTW": [member(r, result_log(out, r, cond, "replay_dtw")) for r in runs],
             "no DTW": [member(r, result_log(out, r, cond, "replay_raw")) for r in runs],
         }
-        res.sections.append(compare(f"{cond}: replications at 4000 N/m, learned with vs without DTW", groups, None, out))
+        res.sections.append(
+            compare(f"{cond}: replications at 4000 N/m, learned with vs without DTW", groups, None, out)
+        )
         res.rows += [{"condition": cond, **row} for row in rows_of(groups, out)]
         res.notes += presence_notes(groups)
         panels = [
-            (r.run_id, {"DTW": result_log(out, r, cond, "replay_dtw"), "no DTW": result_log(out, r, cond, "replay_raw")})
+            (
+                r.run_id,
+                {
+                    "DTW": result_log(out, r, cond, "replay_dtw"),
+                    "no DTW": result_log(out, r, cond, "replay_raw"),
+                },
+            )
             for r in runs[:MAX_PANELS]
             if all(not m.error for g in groups.values() for m in g if m.run_id == r.run_id)
         ]
-        res.figures[f"dtw_{cond}_overlay.png"] = overlay_figure(panels, "A1: primitive from the last three demonstrations")
+        res.figures[f"dtw_{cond}_overlay.png"] = overlay_figure(
+            panels, "A1: primitive from the last three demonstrations"
+        )
         res.figures[f"dtw_{cond}_distance.png"] = paired_figure(
             _values(groups, DISTANCE), "template distance [mm]", "A1: DTW vs no DTW (paired by run)"
         )
-    res.notes.append("Both primitives are learned by `iakt learn` (the same code as the procedure) from the "
-                     "last three IAKT demonstrations; 'no DTW' skips the crosswarping.")
+    res.notes.append(
+        "Both primitives are learned by `iakt learn` (the same code as the procedure) from the "
+        "last three IAKT demonstrations; 'no DTW' skips the crosswarping."
+    )
     return res
 
 
@@ -101,9 +121,13 @@ def _expert(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res.notes += presence_notes(groups)
     for c, ms in groups.items():
         res.figures[f"expert_{c}.png"] = paths_figure({c: _ok(ms)}, f"A2: the expert's replications, {c}")
-    res.figures["expert_distance.png"] = paired_figure(_values(groups, DISTANCE), "template distance [mm]", "A2: expert")
-    res.notes.append("Trials are independent runs (one seed each): what the simulated person learns does "
-                     "not carry over from trial to trial (no procedure support yet); the test is unpaired.")
+    res.figures["expert_distance.png"] = paired_figure(
+        _values(groups, DISTANCE), "template distance [mm]", "A2: expert"
+    )
+    res.notes.append(
+        "Trials are independent runs (one seed each): what the simulated person learns does "
+        "not carry over from trial to trial (no procedure support yet); the test is unpaired."
+    )
     return res
 
 
@@ -134,26 +158,50 @@ def effort(summary_path: Path) -> dict[str, float]:
 def _users(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res = Results()
     groups = {c: [member(r, result_log(out, r, c, "teach")) for r in done] for c in ("A", "B")}
-    extra = {f"{c}/{r.run_id}": effort(step_output(out, r, c, "teach") / "summary.json") for c in ("A", "B") for r in done}
+    extra = {
+        f"{c}/{r.run_id}": effort(step_output(out, r, c, "teach") / "summary.json")
+        for c in ("A", "B")
+        for r in done
+    }
     # compare() looks extra values up by run id; a run holds both cases, so key them per case
     per_case = {
-        c: [Member(f"{c}/{m.run_id}", m.key, m.path, m.metrics, m.error) for m in ms] for c, ms in groups.items()
+        c: [Member(f"{c}/{m.run_id}", m.key, m.path, m.metrics, m.error) for m in ms]
+        for c, ms in groups.items()
     }
-    res.sections.append(compare("Case A (gravity, batch) vs case B (IAKT 200/400/800 N/m), paired by participant",
-                                per_case, None, out, extra))
+    res.sections.append(
+        compare(
+            "Case A (gravity, batch) vs case B (IAKT 200/400/800 N/m), paired by participant",
+            per_case,
+            None,
+            out,
+            extra,
+        )
+    )
     order = {r.run_id: "A first" if r.config["order"][0] == "A" else "B first" for r in done}
-    by_order = {f"{c}, {o}": [m for m in ms if order[m.run_id] == o] for c, ms in groups.items() for o in ("A first", "B first")}
+    by_order = {
+        f"{c}, {o}": [m for m in ms if order[m.run_id] == o]
+        for c, ms in groups.items()
+        for o in ("A first", "B first")
+    }
     by_order = {k: v for k, v in by_order.items() if v}
-    res.sections.append(compare("Template distance by case and order", by_order, False, out, only=(DISTANCE,)))
+    res.sections.append(
+        compare("Template distance by case and order", by_order, False, out, only=(DISTANCE,))
+    )
     res.rows = rows_of(per_case, out, extra)
     res.notes += presence_notes(groups)
-    res.figures["users_paths.png"] = paths_figure({c: _ok(ms) for c, ms in groups.items()}, "A3: learned trajectories")
-    res.figures["users_distance.png"] = paired_figure(_values(groups, DISTANCE), "template distance [mm]", "A3: novices")
+    res.figures["users_paths.png"] = paths_figure(
+        {c: _ok(ms) for c, ms in groups.items()}, "A3: learned trajectories"
+    )
+    res.figures["users_distance.png"] = paired_figure(
+        _values(groups, DISTANCE), "template distance [mm]", "A3: novices"
+    )
     work = {c: {m.key: extra[m.run_id]["effort.work_positive_J"] for m in ms} for c, ms in per_case.items()}
     res.figures["users_effort.png"] = paired_figure(work, "positive hand work [J]", "A3: effort per case")
-    res.notes.append("Counterbalancing is recorded (each run's `order`), but learning does not carry over between "
-                     "the cases and the warm-ups are not run: the procedures cannot pass the simulated person "
-                     "on yet, so the order cannot matter here.")
+    res.notes.append(
+        "Counterbalancing is recorded (each run's `order`), but learning does not carry over between "
+        "the cases and the warm-ups are not run: the procedures cannot pass the simulated person "
+        "on yet, so the order cannot matter here."
+    )
     return res
 
 

@@ -69,7 +69,11 @@ def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
     k = p.kind
     if k in ("int", "float"):
         if not _number(v, k):
-            raise fail(source, key, f"expected {'an integer' if k == 'int' else 'a number'}, got {_type_name(v)} {v!r}")
+            raise fail(
+                source,
+                key,
+                f"expected {'an integer' if k == 'int' else 'a number'}, got {_type_name(v)} {v!r}",
+            )
         if p.minimum is not None and v < p.minimum:
             raise fail(source, key, f"must be >= {p.minimum:g}, got {v}")
         return int(v) if k == "int" else float(v)
@@ -79,7 +83,11 @@ def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
         return v
     if k in ("str", "step"):
         if not isinstance(v, str) or (k == "step" and not v):
-            raise fail(source, key, f"expected a {'step name' if k == 'step' else 'string'}, got {_type_name(v)} {v!r}")
+            raise fail(
+                source,
+                key,
+                f"expected a {'step name' if k == 'step' else 'string'}, got {_type_name(v)} {v!r}",
+            )
         if p.choices is not None and v not in p.choices:
             raise fail(source, key, f"unknown value {v!r}; valid: {', '.join(p.choices)}")
         return "@" + v if k == "step" else v
@@ -101,9 +109,7 @@ def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
     raise AssertionError(f"parameter kind {k!r} not in {KINDS}")
 
 
-def check_table(
-    table: dict[str, Any], spec: dict[str, Param], source: Path, where: str
-) -> dict[str, Any]:
+def check_table(table: dict[str, Any], spec: dict[str, Param], source: Path, where: str) -> dict[str, Any]:
     """Every key of ``table`` known and typed; defaults filled in; required keys present."""
     unknown = sorted(set(table) - set(spec))
     if unknown:

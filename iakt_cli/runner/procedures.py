@@ -141,8 +141,9 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
 def _check_teach(params: dict[str, Any], ctx: RunContext) -> None:
     cfg = teach_config(params, ctx, "vtd")
     if cfg.mode == "iakt" or cfg.learn:
-        raise UsageError("kind 'teach' runs gravity/vtd demonstrations only; use kind 'iakt' for mode "
-                         "iakt or learn = true")
+        raise UsageError(
+            "kind 'teach' runs gravity/vtd demonstrations only; use kind 'iakt' for mode iakt or learn = true"
+        )
 
 
 def _check_iakt(params: dict[str, Any], ctx: RunContext) -> None:
@@ -189,8 +190,16 @@ def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, 
 
     p = params
     return learn_files(
-        [Path(d) for d in p["demos"]], out, p["last"], p["align"], p["n_weights"], p["alpha_z"],
-        p["alpha_x"], p["scaling"], p["dims"], p["orientation"],
+        [Path(d) for d in p["demos"]],
+        out,
+        p["last"],
+        p["align"],
+        p["n_weights"],
+        p["alpha_z"],
+        p["alpha_x"],
+        p["scaling"],
+        p["dims"],
+        p["orientation"],
     )
 
 
@@ -210,7 +219,11 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
 
     from iakt_cli.experiments.replay import replay
 
-    kw = {k: params[k] for k in ("stiffness", "fixed_orientation", "rate", "task", "settle") if params[k] is not None}
+    kw = {
+        k: params[k]
+        for k in ("stiffness", "fixed_orientation", "rate", "task", "settle")
+        if params[k] is not None
+    }
     meta: dict[str, Any] = {}
     if params["replicates"] is not None:  # resolved to the teach step's directory
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())

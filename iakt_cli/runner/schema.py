@@ -37,11 +37,29 @@ from pathlib import Path
 from typing import Any
 
 from iakt_cli.human.profiles import DEMONSTRATORS
-from iakt_cli.runner.params import ExperimentFileError, Param, check_table, check_value, fail, ref_step, refs_of
+from iakt_cli.runner.params import (
+    ExperimentFileError,
+    Param,
+    check_table,
+    check_value,
+    fail,
+    ref_step,
+    refs_of,
+)
 from iakt_cli.runner.procedures import REGISTRY
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
-TOP_KEYS = ("name", "description", "analysis", "seeds", "participants", "conditions", "session", "grid", "list")
+TOP_KEYS = (
+    "name",
+    "description",
+    "analysis",
+    "seeds",
+    "participants",
+    "conditions",
+    "session",
+    "grid",
+    "list",
+)
 
 
 @dataclass(frozen=True)
@@ -131,12 +149,16 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
     outputs: dict[str, str] = {}
     for i, t in enumerate(v):
         where = f"{key}[{i}]."
-        kind = check_value(Param("str", choices=tuple(sorted(REGISTRY))), t.get("kind"), source, where + "kind")
+        kind = check_value(
+            Param("str", choices=tuple(sorted(REGISTRY))), t.get("kind"), source, where + "kind"
+        )
         name = _name(t.get("name", kind), source, where + "name")
         if name in outputs:
             raise fail(source, where + "name", f"step name {name!r} used twice in condition {cond!r}")
         proc = REGISTRY[kind]
-        params = check_table({k: x for k, x in t.items() if k not in ("kind", "name")}, proc.params, source, where)
+        params = check_table(
+            {k: x for k, x in t.items() if k not in ("kind", "name")}, proc.params, source, where
+        )
         for pkey, ref in refs_of(proc.params, params):
             step = ref_step(ref)
             if step not in outputs:
@@ -148,7 +170,9 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
     return tuple(steps)
 
 
-def _variants(raw: dict[str, Any], conds: dict[str, tuple[Step, ...]], source: Path) -> tuple[dict[str, Any], ...]:
+def _variants(
+    raw: dict[str, Any], conds: dict[str, tuple[Step, ...]], source: Path
+) -> tuple[dict[str, Any], ...]:
     if "grid" in raw and "list" in raw:
         raise fail(source, "grid", "give either [grid] or [[list]], not both")
     steps = {s.name: s for ss in conds.values() for s in ss}
@@ -159,7 +183,9 @@ def _variants(raw: dict[str, Any], conds: dict[str, tuple[Step, ...]], source: P
             raise fail(source, where, f"expected 'STEP.PARAM' with STEP among {', '.join(sorted(steps))}")
         spec = REGISTRY[steps[sname].kind].params
         if pname not in spec:
-            raise fail(source, where, f"step {sname!r} has no parameter {pname!r}; valid: {', '.join(sorted(spec))}")
+            raise fail(
+                source, where, f"step {sname!r} has no parameter {pname!r}; valid: {', '.join(sorted(spec))}"
+            )
         return check_value(spec[pname], v, source, where)
 
     if "grid" in raw:
@@ -180,7 +206,9 @@ def _variants(raw: dict[str, Any], conds: dict[str, tuple[Step, ...]], source: P
     return ({},)
 
 
-def _session(v: Any, conds: dict[str, Any], n_people: int, source: Path) -> tuple[tuple[str, ...], tuple[int, ...]]:
+def _session(
+    v: Any, conds: dict[str, Any], n_people: int, source: Path
+) -> tuple[tuple[str, ...], tuple[int, ...]]:
     if not isinstance(v, dict):
         raise fail(source, "session", "expected a table {conditions, counterbalance}")
     unknown = sorted(set(v) - {"conditions", "counterbalance"})
@@ -193,13 +221,26 @@ def _session(v: Any, conds: dict[str, Any], n_people: int, source: Path) -> tupl
         if n not in conds:
             raise fail(source, "session.conditions", f"no condition {n!r}; defined: {', '.join(conds)}")
     if set(names) != set(conds):
-        raise fail(source, "session.conditions", f"a session runs every condition; defined: {', '.join(conds)}")
+        raise fail(
+            source, "session.conditions", f"a session runs every condition; defined: {', '.join(conds)}"
+        )
     cb = v.get("counterbalance", [n_people] + [0] * (len(names) - 1))
     if not isinstance(cb, list) or len(cb) != len(names):
-        raise fail(source, "session.counterbalance", f"expected {len(names)} group sizes (one per starting condition)")
-    sizes = tuple(check_value(Param("int", minimum=0), x, source, f"session.counterbalance[{i}]") for i, x in enumerate(cb))
+        raise fail(
+            source,
+            "session.counterbalance",
+            f"expected {len(names)} group sizes (one per starting condition)",
+        )
+    sizes = tuple(
+        check_value(Param("int", minimum=0), x, source, f"session.counterbalance[{i}]")
+        for i, x in enumerate(cb)
+    )
     if sum(sizes) != n_people:
-        raise fail(source, "session.counterbalance", f"group sizes {list(sizes)} sum to {sum(sizes)}, not to the {n_people} participants")
+        raise fail(
+            source,
+            "session.counterbalance",
+            f"group sizes {list(sizes)} sum to {sum(sizes)}, not to the {n_people} participants",
+        )
     return tuple(names), sizes
 
 
@@ -231,6 +272,8 @@ def load_experiment(path: Path) -> Experiment:
         raise fail(source, "conditions", "expected at least one [[conditions.NAME]] step")
     conds = {_name(c, source, f"conditions.{c}"): _steps(c, v, source) for c, v in raw["conditions"].items()}
     session, cb = _session(raw["session"], conds, len(people), source) if "session" in raw else (None, None)
-    exp = Experiment(source, name, description, analysis, seeds, people, conds, session, cb, _variants(raw, conds, source))
+    exp = Experiment(
+        source, name, description, analysis, seeds, people, conds, session, cb, _variants(raw, conds, source)
+    )
     ANALYSES[analysis].check(exp)
     return exp

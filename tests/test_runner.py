@@ -1,0 +1,279 @@
+"""``iakt run``: experiment files, expansion, resume, lock, failures, Dask dispatch, results.
+
+One smoke experiment (two short VTD teach runs) is run once per module; the other tests copy
+its output directory and work on the copy.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import itertools
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from iakt_cli.recordings import Demo, read_demo, write_demo_mcap
+from iakt_cli.runner.expand import expand
+from iakt_cli.runner.schema import load_experiment
+
+ROOT = Path(__file__).resolve().parents[1]
+SMOKE = ROOT / "experiments" / "smoke.toml"
+STROKE = ROOT / "experiments" / "data" / "smoke_stroke.csv"
+RUNS = ("vtd-s1-expert", "vtd-s2-expert")
+
+
+@pytest.fixture(scope="module")
+def smoke_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("smoke") / "out"
+    from iakt_cli.cli import main
+
+    try:
+        main(["run", str(SMOKE), "--out", str(out), "--workers", "2"])
+    except SystemExit as exc:
+        assert exc.code in (0, None), f"smoke run exited {exc.code}"
+    return out
+
+
+def _copy(src: Path, dst: Path) -> Path:
+    shutil.copytree(src, dst, copy_function=shutil.copy2)
+    (dst / ".lock").unlink(missing_ok=True)
+    return dst
+
+
+def _write(tmp_path: Path, text: str, name: str = "x.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+STEP = f"""
+[[conditions.vtd]]
+name = "teach"
+kind = "teach"
+mode = "vtd"
+demos = 1
+path = "{STROKE}"
+"""
+
+
+# --- expansion -------------------------------------------------------------------------------
+
+
+def test_expansion_is_the_product_of_seeds_people_conditions_and_grid(tmp_path):
+    text = f"""
+name = "exp"
+analysis = "summary"
+seeds = {{ start = 3, count = 2 }}
+participants = [{{ demonstrator = "expert" }}, {{ demonstrator = "novice", count = 3 }}]
+{STEP}
+[[conditions.gravity]]
+name = "teach"
+kind = "teach"
+mode = "gravity"
+demos = 2
+
+[grid]
+"teach.demos" = [1, 2]
+"teach.grasp" = ["tool", "wrist", "tool"]
+"""
+    runs = expand(load_experiment(_write(tmp_path, text)))
+    # 2 conditions x 4 people x 2 seeds x (2 x 3) grid points
+    assert len(runs) == 2 * 4 * 2 * 6
+    assert len({r.run_id for r in runs}) == len(runs)
+    assert {r.config["seed"] for r in runs} == {3, 4}
+    people = {(r.config["demonstrator"], r.config["participant"]) for r in runs}
+    assert people == {("expert", None), ("novice", 1), ("novice", 2), ("novice", 3)}
+    for cond in ("vtd", "gravity"):
+        combos = sorted(
+            (r.config["steps"][0]["params"]["demos"], r.config["steps"][0]["params"]["grasp"])
+            for r in runs
+            if r.config["order"] == [cond] and r.config["seed"] == 3 and r.config["participant"] == 2
+        )
+        assert combos == sorted(itertools.product([1, 2], ["tool", "wrist", "tool"]))
+
+
+def test_session_counterbalances_in_the_given_group_sizes(tmp_path):
+    text = f"""
+name = "cb"
+analysis = "summary"
+seeds = [7]
+participants = {{ demonstrator = "novice", count = 5 }}
+[session]
+conditions = ["A", "B"]
+counterbalance = [2, 3]
+{STEP.replace("conditions.vtd", "conditions.A")}
+{STEP.replace("conditions.vtd", "conditions.B")}
+"""
+    runs = expand(load_experiment(_write(tmp_path, text)))
+    assert len(runs) == 5
+    orders = {r.config["participant"]: r.config["order"] for r in runs}
+    assert orders == {1: ["A", "B"], 2: ["A", "B"], 3: ["B", "A"], 4: ["B", "A"], 5: ["B", "A"]}
+    assert all([s["condition"] for s in r.config["steps"]] == r.config["order"] for r in runs)
+
+
+def test_the_paper_a_experiment_files_expand():
+    n = {p.stem: len(expand(load_experiment(p))) for p in (ROOT / "experiments").glob("*.toml")}
+    assert n["users"] == 25 and n["expert"] == 20 and n["dtw"] == 6 and n["smoke"] == 2
+
+
+# --- bad experiment files: one line naming the file and the key, exit 2, nothing written ----
+
+GOOD_HEAD = 'name = "bad"\nanalysis = "summary"\nseeds = [1]\n'
+BAD = {
+    "unknown top key": (GOOD_HEAD + "colour = 1\n" + STEP, "colour"),
+    "unknown step key": (GOOD_HEAD + STEP + "demoz = 3\n", "conditions.vtd[0].demoz"),
+    "wrong type": (GOOD_HEAD + STEP.replace("demos = 1", 'demos = "1"'), "conditions.vtd[0].demos"),
+    "negative count": (
+        GOOD_HEAD + 'participants = { demonstrator = "novice", count = -2 }\n' + STEP,
+        "participants.count",
+    ),
+    "negative seed": (GOOD_HEAD.replace("[1]", "[1, -1]") + STEP, "seeds[1]"),
+    "missing file": (GOOD_HEAD + STEP.replace(str(STROKE), "nowhere.csv"), "conditions.vtd[0].path"),
+    "reference to no step": (
+        GOOD_HEAD + STEP + '[[conditions.vtd]]\nkind = "learn"\ndemos = ["@teech/demo_01.mcap"]\n',
+        "conditions.vtd[1].demos[0]",
+    ),
+    "procedure's own check": (
+        GOOD_HEAD
+        + STEP.replace('kind = "teach"', 'kind = "iakt"')
+        .replace('mode = "vtd"', 'mode = "iakt"')
+        .replace("demos = 1", "demos = 3")
+        .replace(f'path = "{STROKE}"', "schedule = [200.0]"),
+        "teach.schedule",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_experiment_file_is_one_line_naming_key_and_file(tmp_path, cli, case):
+    text, key = BAD[case]
+    f = _write(tmp_path, text)
+    out = tmp_path / "out"
+    code, stdout, err = cli("run", str(f), "--out", str(out))
+    assert code == 2
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, err
+    assert str(f) in lines[0] and key in lines[0], lines[0]
+    assert not out.exists()
+
+
+def test_missing_dask_is_one_line(tmp_path, cli, monkeypatch, smoke_out):
+    import sys
+
+    out = _copy(smoke_out, tmp_path / "out")
+    (out / "runs" / RUNS[0] / "done.json").unlink()  # something to dispatch
+    monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
+    code, _, err = cli("run", str(SMOKE), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1")
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "cluster" in err
+
+
+# --- resume, lock, failures -------------------------------------------------------------------
+
+
+def test_resume_skips_finished_runs_and_redoes_interrupted_ones(tmp_path, cli, smoke_out):
+    out = _copy(smoke_out, tmp_path / "out")
+    done0 = out / "runs" / RUNS[0] / "done.json"
+    mtime0 = done0.stat().st_mtime_ns
+    log0 = out / "runs" / RUNS[0] / "vtd/teach/demo_01.mcap"
+    log0_mtime = log0.stat().st_mtime_ns
+    r1 = out / "runs" / RUNS[1]
+    original = (r1 / "vtd/teach/demo_01.mcap").read_bytes()
+    (r1 / "done.json").unlink()  # as if killed before it finished
+    (r1 / "vtd/teach/demo_01.mcap").rename(r1 / "vtd/teach/demo_01.mcap.part")
+    code, stdout, _ = cli("run", str(SMOKE), "--out", str(out), "--workers", "1")
+    assert code == 0
+    assert "1 already done, 1 run now, 0 failed" in stdout
+    assert done0.stat().st_mtime_ns == mtime0 and log0.stat().st_mtime_ns == log0_mtime
+    assert not (r1 / "vtd/teach/demo_01.mcap.part").exists()  # cleared, then redone
+    assert json.loads((r1 / "done.json").read_text())["status"] == "complete"
+    assert (r1 / "vtd/teach/demo_01.mcap").read_bytes() == original  # same seed, same bytes
+
+
+def test_second_runner_on_the_same_out_refuses(tmp_path, cli):
+    out = tmp_path / "out"
+    out.mkdir()
+    with open(out / ".lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another runner holds it
+        code, _, err = cli("run", str(SMOKE), "--out", str(out))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "lock" in err
+    assert sorted(p.name for p in out.iterdir()) == [".lock"]  # nothing run, nothing written
+
+
+def test_failed_run_is_reported_after_the_others_finished(tmp_path, cli):
+    off = tmp_path / "off_paper.csv"
+    off.write_text("t,x,y,z\n0,0.9,0.3,0.0022\n0.5,0.9,0.35,0.0022\n")  # well off the sheet
+    text = GOOD_HEAD + STEP + STEP.replace("conditions.vtd", "conditions.off").replace(str(STROKE), str(off))
+    out = tmp_path / "out"
+    code, stdout, err = cli("run", str(_write(tmp_path, text)), "--out", str(out), "--workers", "2")
+    assert code == 1
+    assert "1 of 2 run(s) failed: off-s1-expert" in err.strip().splitlines()[-1]
+    good, bad = out / "runs" / "vtd-s1-expert", out / "runs" / "off-s1-expert"
+    assert json.loads((good / "done.json").read_text())["status"] == "complete"
+    assert not (bad / "done.json").exists()
+    failed = json.loads((bad / "failed.json").read_text())
+    assert failed["status"] == "failed" and "off_paper.csv" in failed["message"]
+    md = (out / "results.md").read_text()
+    assert "Runs finished: 1 of 2." in md and "off-s1-expert" in md
+
+
+# --- Dask ------------------------------------------------------------------------------------
+
+
+def test_dask_local_cluster_gives_the_same_results_as_local(tmp_path, cli, smoke_out):
+    distributed = pytest.importorskip("distributed")
+    out = tmp_path / "dask"
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
+    ) as cluster:
+        code, stdout, _ = cli("run", str(SMOKE), "--out", str(out), "--scheduler", cluster.scheduler_address)
+    assert code == 0 and "2 run now, 0 failed" in stdout
+    for r in RUNS:
+        log = f"runs/{r}/vtd/teach/demo_01.mcap"
+        assert (out / log).read_bytes() == (smoke_out / log).read_bytes()
+    a = pd.read_csv(out / "results.csv").drop(columns=["log"])
+    b = pd.read_csv(smoke_out / "results.csv").drop(columns=["log"])
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+
+
+# --- results from the logs ----------------------------------------------------------------------
+
+
+def _offset_stroke(template: np.ndarray, offset: float) -> np.ndarray:
+    """Points (n, 3) [m] on the middle 60 % of the template's first side, ``offset`` [m] inside
+    the square: every point is exactly ``offset`` from the template."""
+    a, b = template[0], template[1]
+    inward = template.mean(axis=0) - (a + b) / 2
+    inward -= inward @ (b - a) / ((b - a) @ (b - a)) * (b - a)
+    inward /= np.linalg.norm(inward)
+    s = np.linspace(0.2, 0.8, 200)[:, None]
+    return a + s * (b - a) + offset * inward
+
+
+def test_results_are_computed_from_the_runs_logs(tmp_path, cli, smoke_out):
+    out = _copy(smoke_out, tmp_path / "out")
+    for run, offset_mm in zip(RUNS, (1.0, 3.0), strict=True):
+        log = out / "runs" / run / "vtd/teach/demo_01.mcap"
+        d = read_demo(log)
+        template = np.asarray(d.metadata["template"])
+        P = _offset_stroke(template, offset_mm * 1e-3)
+        t = np.arange(len(P)) * 0.01
+        vals = np.column_stack([P, np.ones(len(P))])
+        log.unlink()
+        write_demo_mcap(
+            log,
+            Demo(str(log), t, ["x", "y", "z", "contact"], vals),
+            {"template": json.dumps(template.tolist())},
+        )
+    code, _, _ = cli("run", str(SMOKE), "--out", str(out), "--figures-only")
+    assert code == 0
+    df = pd.read_csv(out / "results.csv").set_index("run")
+    assert df.loc[RUNS[0], "template_distance_mm.mean"] == pytest.approx(1.0, abs=1e-6)
+    assert df.loc[RUNS[1], "template_distance_mm.mean"] == pytest.approx(3.0, abs=1e-6)
+    md = (out / "results.md").read_text()
+    # mean 2 mm, sample SD of {1, 3} = sqrt(2)
+    assert "| template_distance_mm.mean | 2.000 ± 1.414 (2) |" in md
+    assert (out / "paths.png").stat().st_size > 0
