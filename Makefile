@@ -30,9 +30,19 @@ demo: install
 	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
 		--reference runs/demo/iakt/demo_05.mcap
 
+# paper A's experiment files (experiments/*.toml); each into runs/figures/NAME (resumable: a rerun
+# redoes only unfinished runs), all results into runs/results.md, the wall time printed at the end
+EXPERIMENTS := dtw expert users
+
 reproduce-figures: install
 	$(VENV)/bin/pip install -q -e '.[figures]'
-	$(PY) experiments/reproduce_figures.py
+	@start=$$(date +%s); \
+	for x in $(EXPERIMENTS); do \
+		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x || exit $$?; \
+	done; \
+	cat $(foreach x,$(EXPERIMENTS),runs/figures/$(x)/results.md) > runs/results.md.part && \
+	mv runs/results.md.part runs/results.md; \
+	echo "reproduce-figures: runs/figures/*/ and runs/results.md in $$(( $$(date +%s) - start )) s wall time"
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
