@@ -351,6 +351,8 @@ def run(
     ] = False,
 ) -> None:
     """Run an experiment file: independent runs in parallel (resumable), then results and figures."""
+    from rich.markup import escape
+
     from iakt_cli.runner.run import RunEvent, RunsFailedError, run_experiment
 
     with Progress(
@@ -367,9 +369,10 @@ def run(
             nonlocal bar
             if bar is None:
                 bar = prog.add_task("runs", total=ev.total)
-            prog.update(bar, completed=ev.finished, description=f"{ev.run_id} {ev.status}")
+            what = ev.message if ev.status == "start" else f"{ev.run_id} {ev.status}"
+            prog.update(bar, completed=ev.finished, description=what)
             if ev.status == "failed":
-                prog.console.print(f"[red]run {ev.run_id} failed[/red]: {ev.message}")
+                prog.console.print(f"[red]run {ev.run_id} failed[/red]: {escape(ev.message)}", soft_wrap=True)
 
         report = run_experiment(experiment, out, workers, scheduler, figures_only, on_event)
     ran = len(report.outcomes)

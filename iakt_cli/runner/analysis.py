@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.errors import IaktError, UsageError
-from iakt_cli.runner.execute import read_done, run_dir
+from iakt_cli.runner.execute import is_done, run_dir
 from iakt_cli.runner.expand import RunSpec
 from iakt_cli.runner.procedures import REGISTRY
 from iakt_cli.runner.schema import Experiment
@@ -229,7 +229,7 @@ def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    done = [r for r in runs if read_done(run_dir(out, r.run_id)) is not None]
+    done = [r for r in runs if is_done(run_dir(out, r.run_id), r.config)]  # stale configs excluded
     missing = [r.run_id for r in runs if r not in done]
     if not done:
         raise IaktError(

@@ -80,7 +80,7 @@ def run_dask(jobs: list[dict[str, Any]], address: str, on_done: OnDone) -> list[
         if not jobs:
             return []
         futs = {client.submit(execute_run, j, pure=False): j for j in jobs}
-        for f in as_completed(list(futs)):
+        for f in as_completed(list(futs), loop=client.loop):
             try:
                 res = f.result()
             except Exception as exc:  # the worker died (KilledWorker) or the task could not run

@@ -33,7 +33,8 @@ class RunsFailedError(IaktError):
 
 @dataclass(frozen=True)
 class RunEvent:
-    """A run finished (``complete`` / ``failed``) or was found done (``skipped``)."""
+    """A run finished (``complete`` / ``failed``) or was found done (``skipped``); ``start``
+    (no run id) when the runs to do are known and dispatched."""
 
     run_id: str
     status: str
@@ -107,7 +108,7 @@ def run_experiment(
         raise UsageError("--figures-only runs nothing; --workers and --scheduler do not apply")
     exp = load_experiment(path)
     runs = expand(exp)
-    out = Path("runs") / exp.name if out is None else out
+    out = (Path("runs") / exp.name if out is None else out).absolute()  # workers may have another cwd
     check_out(out)
     report = RunReport(exp.name, out, len(runs))
     with output_lock(out):
@@ -120,6 +121,9 @@ def run_experiment(
                         progress(RunEvent(r.run_id, "skipped", "", len(report.skipped), len(runs)))
                 else:
                     jobs.append({"run_id": r.run_id, "dir": str(run_dir(out, r.run_id)), "config": r.config})
+
+            if progress:
+                progress(RunEvent("", "start", f"{len(jobs)} to run", len(report.skipped), len(runs)))
 
             def on_done(o: dict[str, Any]) -> None:
                 report.outcomes.append(o)
