@@ -31,9 +31,7 @@ checked table, ``@STEP`` references already resolved to paths) and ``ctx``, runs
 
 from __future__ import annotations
 
-import sys
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,6 +53,10 @@ class RunContext:
     demonstrator: str
     participant: int | None
     argv: tuple[str, ...]
+
+    @property
+    def command(self) -> str:
+        return " ".join(self.argv)
 
     @classmethod
     def of_run(cls, config: dict[str, Any]) -> RunContext:
@@ -91,29 +93,18 @@ def output_path(proc: Procedure, base: Path, name: str) -> Path:
     return base / name if proc.output == "dir" else base / f"{name}.{proc.output}"
 
 
-@contextmanager
-def recorded_argv(argv: tuple[str, ...]) -> Iterator[None]:
-    """``replay`` still records ``sys.argv`` in its log; give it the run's stable command line
-    for the duration of the call (a worker's own command line would differ between local
-    processes and Dask workers). Not thread-safe: one run per worker thread."""
-    old = sys.argv
-    sys.argv = list(argv)
-    try:
-        yield
-    finally:
-        sys.argv = old
-
-
 # --- teach and iakt: one TeachConfig, built as the CLI builds it -----------------------------
 
 TEACH_PARAMS = {
     "mode": Param("str", None, choices=MODES, help="gravity | vtd | iakt"),
+    "task": Param("str", None, help="a registered task (iakt_cli.tasks.registry)"),
     "demos": Param("int", None, minimum=1, help="number of demonstrations"),
     "grasp": Param("str", None, choices=GRASPS),
     "path": Param("input", None, help="recorded path CSV (t,x,y,z) instead of the square"),
     "rate": Param("float", None, help="control rate [Hz], a divisor of 1000"),
     "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
     "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
+    "assist_vtd": Param("bool", None, help="iakt: VTD on in the assisted demonstrations"),
 }
 
 
@@ -130,6 +121,8 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
             "path": params["path"],
             "schedule": None if params["schedule"] is None else tuple(params["schedule"]),
             "learn": params["learn"],
+            "task": params["task"],
+            "assist_vtd": params["assist_vtd"],
             "human.demonstrator": ctx.demonstrator,
             "human.participant": ctx.participant,
             "human.grasp": params["grasp"],
@@ -159,14 +152,13 @@ def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
 def _run_teach(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.experiments.teach import run_teach
 
-    return _teach_summary(run_teach(teach_config(params, ctx, "vtd"), out, list(ctx.argv)))
+    return _teach_summary(run_teach(teach_config(params, ctx, "vtd"), out, ctx.command))
 
 
 def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.experiments.iakt import run_iakt
 
-    with recorded_argv(ctx.argv):  # its replication is written by replay()
-        return _teach_summary(run_iakt(teach_config(params, ctx, "iakt"), out, list(ctx.argv)))
+    return _teach_summary(run_iakt(teach_config(params, ctx, "iakt"), out, ctx.command))
 
 
 # --- learn, replay, evaluate -----------------------------------------------------------------
@@ -228,8 +220,7 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
     if params["replicates"] is not None:  # resolved to the teach step's directory
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
         meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
-    with recorded_argv(ctx.argv):
-        return replay(Path(params["model"]), out, seed=ctx.seed, metadata=meta, **kw)
+    return replay(Path(params["model"]), out, seed=ctx.seed, metadata=meta, command=ctx.command, **kw)
 
 
 EVALUATE_PARAMS = {
