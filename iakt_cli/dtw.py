@@ -14,8 +14,13 @@ The band (Sakoe-Chiba, ``window`` as a fraction of the longer series) admits the
 ``i - j`` in ``[min(0, n - m) - r, max(0, n - m) + r]``, ``r = ceil(window * max(n, m))``, so a
 path from ``(0, 0)`` to ``(n-1, m-1)`` always exists even when the lengths differ.
 
-Memory: the traceback keeps one byte per cell of the band (``(n, m)`` uint8 without a band), the
-accumulated costs only two rows of float64, so 10,000 x 9,500 needs about 95 MB.
+Computation: the dynamic programme runs over anti-diagonals ``i + j = s``, whose cells are
+independent of each other, so each diagonal is one vectorized loop (a row-wise sweep waits for the
+left neighbour at every cell); the rows are taken in strips of 512 so that a diagonal's buffers stay
+in the L1 cache. Distances and paths are those of the row-wise recursion, bit for bit.
+
+Memory: the traceback keeps one byte per cell of the band (``n * m`` bytes without a band), the
+accumulated costs only three anti-diagonals of float64, so 10,000 x 9,500 needs about 95 MB.
 """
 
 from __future__ import annotations
@@ -56,77 +61,157 @@ def band_radius(n: int, m: int, window: float | None) -> int:
     return int(math.ceil(window * max(n, m)))
 
 
+def _band_limits(n: int, m: int, r: int) -> tuple[int, int]:
+    """The admitted ``lo <= i - j <= hi`` for band radius ``r`` (``r < 0``: every cell)."""
+    return (-m, n) if r < 0 else (min(0, n - m) - r, max(0, n - m) + r)
+
+
+_STRIP = 512  # rows per strip: a strip's anti-diagonals (<= 512 cells) stay in the L1 cache
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
+def _rows(s: int, i0: int, i1: int, m: int, lo: int, hi: int) -> tuple[int, int]:  # pragma: no cover
+    """First and last row of anti-diagonal ``s = i + j`` inside rows ``[i0, i1]``, columns
+    ``[0, m)`` and the band ``lo <= i - j <= hi`` (empty when first > last). Both move by at most
+    one row from one diagonal to the next."""
+    return max(i0, s - m + 1, -((-(s + lo)) // 2)), min(i1, s, (s + hi) // 2)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _layout(
+    n: int, m: int, lo: int, hi: int, H: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover
+    """Where each (strip, diagonal) keeps its traceback bytes: diagonal ``s`` of strip ``k``
+    (rows ``[kH, kH + H)``) is entry ``k * (H + m - 1) + s - kH`` of ``first`` (its first row)
+    and ``offset``; ``s_lo[k]``, ``s_hi[k]`` are the strip's first and last diagonal that meets the
+    band."""
+    K = (n + H - 1) // H
+    per = H + m - 1
+    first = np.zeros(K * per, dtype=np.int64)
+    offset = np.zeros(K * per + 1, dtype=np.int64)
+    s_lo = np.empty(K, dtype=np.int64)
+    s_hi = np.empty(K, dtype=np.int64)
+    total = 0
+    for k in range(K):
+        i0 = k * H
+        i1 = min(n, i0 + H) - 1
+        s_lo[k] = i0 + max(0, i0 - hi)
+        s_hi[k] = i1 + min(m - 1, i1 - lo)
+        for q in range(per):
+            offset[k * per + q] = total
+            s = i0 + q
+            if s_lo[k] <= s <= s_hi[k]:
+                a, b = _rows(s, i0, i1, m, lo, hi)
+                first[k * per + q] = a
+                total += max(0, b - a + 1)
+    offset[K * per] = total
+    return first, offset, s_lo, s_hi
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _local_costs(
-    A: np.ndarray, BT: np.ndarray, i: int, jlo: int, jhi: int, out: np.ndarray
+    AT: np.ndarray, BR: np.ndarray, a: int, jr: int, out: np.ndarray
 ) -> None:  # pragma: no cover
-    d = A.shape[1]
-    for j in range(jlo, jhi + 1):
-        out[j] = 0.0
-    for k in range(d):
-        a = A[i, k]
-        for j in range(jlo, jhi + 1):
-            out[j] += abs(a - BT[k, j])
+    """``out[t] = sum_k |A[a + t, k] - B[m - 1 - jr - t, k]|``, summed in the order k = 0, 1, ...
+    Loops run from 0 over slices (no negative-index handling), so they vectorize."""
+    L = out.shape[0]
+    if AT.shape[0] == 3:  # positions: one pass
+        a0, a1, a2 = AT[0, a : a + L], AT[1, a : a + L], AT[2, a : a + L]
+        b0, b1, b2 = BR[0, jr : jr + L], BR[1, jr : jr + L], BR[2, jr : jr + L]
+        for t in range(L):
+            out[t] = abs(a0[t] - b0[t]) + abs(a1[t] - b1[t]) + abs(a2[t] - b2[t])
+    else:
+        out[:] = 0.0
+        for k in range(AT.shape[0]):
+            av = AT[k, a : a + L]
+            bv = BR[k, jr : jr + L]
+            for t in range(L):
+                out[t] += abs(av[t] - bv[t])
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarray]:  # pragma: no cover
-    """Row-by-row DP. ``prev``/``cur`` are shifted by one: index ``j + 1`` holds column ``j`` and
-    index 0 is an inf sentinel, so the first column needs no branch."""
-    n = A.shape[0]
-    m = BT.shape[1]
+def _dtw_kernel(
+    AT: np.ndarray, BR: np.ndarray, lo: int, hi: int, H: int
+) -> tuple[float, np.ndarray]:  # pragma: no cover
+    """Exact DP over anti-diagonals: ``AT: (d, n)`` is ``A`` transposed, ``BR: (d, m)`` is ``B``
+    reversed in time and transposed, cells with ``lo <= i - j <= hi`` are admitted.
+
+    The cells of one anti-diagonal ``s = i + j`` depend only on diagonals ``s - 1`` and ``s - 2``,
+    so each diagonal is one branch-free loop over contiguous memory that the compiler vectorizes
+    (along a row every cell waits for its left neighbour). The rows are cut into strips of ``H``
+    so that a diagonal stays short enough for the L1 cache; a strip's last row is handed to the
+    next strip in ``row``. Diagonal buffers are indexed by ``i + 1``: the cell above a strip's
+    first row and the cells just outside a diagonal's rows hold ``row``'s value or inf, so the
+    borders need no branch. The traceback keeps one byte per admitted cell. Ties resolve as the
+    row-wise recursion: diagonal over vertical over horizontal, a later one only when smaller.
+    """
+    n = AT.shape[1]
+    m = BR.shape[1]
+    per = H + m - 1
+    first, offset, s_lo, s_hi = _layout(n, m, lo, hi, H)
+    back = np.empty(offset[-1], dtype=np.uint8)
     inf = np.inf
-    prev = np.full(m + 1, inf)
-    cur = np.full(m + 1, inf)
-    cost = np.empty(m)
-    if r < 0:
-        lo_off = -m
-        hi_off = n
-        width = m
-    else:
-        lo_off = min(0, n - m) - r  # i - j >= lo_off  ->  j <= i - lo_off
-        hi_off = max(0, n - m) + r  # i - j <= hi_off  ->  j >= i - hi_off
-        width = min(m, hi_off - lo_off + 1)
-    # the traceback keeps one byte per cell of the band: row i stores column j at j - base(i)
-    back = np.empty((n, width), dtype=np.uint8)
-    banded = r >= 0 and width < m
-    # row 0: only horizontal steps
-    jhi = min(m - 1, 0 - lo_off)
-    _local_costs(A, BT, 0, 0, jhi, cost)
-    acc = 0.0
-    for j in range(0, jhi + 1):
-        acc += cost[j]
-        prev[j + 1] = acc
-        back[0, j - (max(0, 0 - hi_off) if banded else 0)] = 2
-    back[0, 0] = 0
-    for i in range(1, n):
-        jlo = max(0, i - hi_off)
-        jhi = min(m - 1, i - lo_off)
-        base = jlo if banded else 0
-        _local_costs(A, BT, i, jlo, jhi, cost)
-        # guards: the bands of consecutive rows shift by at most one cell, so these are the only
-        # cells outside row i's band that row i + 1 reads
-        cur[jlo] = inf
-        if jhi + 2 <= m:
-            cur[jhi + 2] = inf
-        left = inf
-        for j in range(jlo, jhi + 1):
-            # min(diagonal, vertical) does not depend on this row, so the serial chain through
-            # ``left`` is one compare and one add per cell
-            dg = prev[j]
-            up = prev[j + 1]
-            du = up if up < dg else dg
-            code = np.uint8(1) if up < dg else np.uint8(0)
-            if left < du:
-                du = left
-                code = np.uint8(2)
-            left = cost[j] + du
-            cur[j + 1] = left
-            back[i, j - base] = code
-        tmp = prev
-        prev = cur
-        cur = tmp
-    dist = prev[m]
+    # D[i0 - 1, j], the last row of the strip above (none: inf). The band's columns only move
+    # right from row to row, so a strip reads it only where the row above wrote it or at columns
+    # right of every row so far (still inf); no reset between strips.
+    row = np.full(m, inf)
+    pp = np.full(n + 2, inf)  # diagonal s - 2
+    p = np.full(n + 2, inf)  # diagonal s - 1
+    cur = np.full(n + 2, inf)
+    cost = np.empty(H)
+    for k in range(s_lo.shape[0]):
+        i0 = k * H
+        i1 = min(n, i0 + H) - 1
+        top = min(i1 + 2, n + 1)
+        pp[i0 : top + 1] = inf
+        p[i0 : top + 1] = inf
+        cur[i0 : top + 1] = inf
+        s0, s1 = s_lo[k], s_hi[k]
+        if k == 0:
+            pp[0] = 0.0 if s0 == 0 else inf  # the virtual cell (-1, -1) that (0, 0) steps from
+        elif 0 <= s0 - i0 - 1 < m:
+            pp[i0] = row[s0 - i0 - 1]
+        for s in range(s0, s1 + 1):
+            j_top = s - i0  # column of this diagonal's cell in row i0 - 1 (its diagonal: s - 1)
+            p[i0] = row[j_top] if k > 0 and j_top < m else inf
+            a, b = _rows(s, i0, i1, m, lo, hi)
+            L = b - a + 1
+            if L > 0:
+                c = cost[:L]
+                _local_costs(AT, BR, a, m - 1 - s + a, c)
+                dgv = pp[a : a + L]  # D[i-1, j-1]
+                upv = p[a : a + L]  # D[i-1, j]
+                lfv = p[a + 1 : a + 1 + L]  # D[i, j-1]
+                cv = cur[a + 1 : a + 1 + L]
+                o = offset[k * per + s - i0]
+                bk = back[o : o + L]
+                for t in range(L):
+                    dg = dgv[t]
+                    up = upv[t]
+                    lf = lfv[t]
+                    du = up if up < dg else dg
+                    code = np.uint8(_UP) if up < dg else np.uint8(_DIAG)
+                    best = lf if lf < du else du
+                    code = np.uint8(_LEFT) if lf < du else code
+                    cv[t] = c[t] + best
+                    bk[t] = code
+                if b == i1:
+                    row[s - i1] = cur[i1 + 1]
+            # guards: diagonals s + 1 and s + 2 read this one only within one cell of its rows
+            cur[a] = inf
+            cur[min(b + 2, n + 1)] = inf
+            for idx in range(b + 1, a + 1):  # an empty diagonal: everything between the guards
+                cur[idx] = inf
+            pp, p, cur = p, cur, pp
+    return row[m - 1], _traceback(back, first, offset, n, m, H)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _traceback(
+    back: np.ndarray, first: np.ndarray, offset: np.ndarray, n: int, m: int, H: int
+) -> np.ndarray:  # pragma: no cover
+    """The path ``(L, 2)`` from ``(0, 0)`` to ``(n-1, m-1)`` by the stored step codes."""
+    per = H + m - 1
     path = np.empty((n + m, 2), dtype=np.int64)
     i = n - 1
     j = m - 1
@@ -137,15 +222,16 @@ def _dtw_kernel(A: np.ndarray, BT: np.ndarray, r: int) -> tuple[float, np.ndarra
         L += 1
         if i == 0 and j == 0:
             break
-        code = back[i, j - (max(0, i - hi_off) if banded else 0)]
-        if code == 0:
+        q = (i // H) * per + i + j - (i // H) * H
+        code = back[offset[q] + i - first[q]]
+        if code == _DIAG:
             i -= 1
             j -= 1
-        elif code == 1:
+        elif code == _UP:
             i -= 1
         else:
             j -= 1
-    return float(dist), path[:L][::-1].copy()
+    return path[:L][::-1].copy()
 
 
 def dtw_align(
@@ -160,8 +246,8 @@ def dtw_align(
     b = check_trajectory(B, names[1])
     if a.shape[1] != b.shape[1]:
         raise ShapeError(f"{names[0]} has {a.shape[1]} dimensions but {names[1]} has {b.shape[1]}")
-    r = band_radius(a.shape[0], b.shape[0], window)
-    dist, path = _dtw_kernel(np.ascontiguousarray(a), np.ascontiguousarray(b.T), r)
+    lo, hi = _band_limits(a.shape[0], b.shape[0], band_radius(a.shape[0], b.shape[0], window))
+    dist, path = _dtw_kernel(np.ascontiguousarray(a.T), np.ascontiguousarray(b[::-1].T), lo, hi, _STRIP)
     return DTWResult(distance=float(dist), path=path)
 
 

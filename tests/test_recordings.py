@@ -222,7 +222,7 @@ def test_cli_strict_refuses_and_default_notes_one_line(full_log, tmp_path, capsy
     notes = [ln for ln in captured.err.splitlines() if ln.startswith("note:")]
     assert len(notes) == 1 and "recovered" in notes[0]
     n_pose = _complete_chunks(full_log[: len(full_log) // 2])[1]
-    assert json.loads(captured.out)["logs"][0]["template_distance_mm"]["n"] == n_pose
+    assert json.loads(captured.out)["logs"][0]["samples"] == n_pose
 
 
 def test_truncated_before_the_first_chunk_is_a_named_error(full_log, tmp_path):

@@ -28,9 +28,12 @@ Force applied at the grasp point each control step (world frame) [N]::
 When the robot moves on its own (an assisted IAKT demonstration) the person keeps their own
 timing plan but goes with the robot: they feel the robot's pull as the force their own hand
 exerts on the tool (the only signal a person has; nothing of the controller's state is read).
-Their plan's clock runs at ``1 + f_t / F_FOLLOW`` (at least 0, at most ``FOLLOW_RATE_MAX``)
+Their plan's clock runs at ``1 + f_t / F_FOLLOW`` (at least ``FOLLOW_RATE_MIN``, at most
+``FOLLOW_RATE_MAX``)
 where ``f_t`` is the component of the hand's force on the tool *against* the intended stroke
-direction: a robot pulling ahead makes them hurry, a robot lagging makes them wait. No inertial
+direction: a robot pulling ahead makes them hurry, a robot lagging or pulling back slows them,
+but a person does not wait for the robot indefinitely: their own pace never drops below
+``FOLLOW_RATE_MIN`` of the plan's. No inertial
 feedforward is used then.
 
 Nothing here knows the outcome: what is drawn is what this force and the robot produce.
@@ -63,6 +66,9 @@ PRESS_RELAX_TIME = 1.0  # [s]
 # person's pace (est.: the force of a light guiding touch), at most three times their own pace.
 F_FOLLOW = 2.0  # [N]
 FOLLOW_RATE_MAX = 3.0
+# ... and held back they slow to half their pace at most (est.): a teacher leads; with a floor of 0
+# a robot holding its goal while the person is mid-square deadlocked the two (seed 3, 150 N/m).
+FOLLOW_RATE_MIN = 0.5
 
 
 @numba.njit(cache=True)
@@ -163,7 +169,7 @@ class SimulatedHand:
             u = plan.knots[k + 1] - plan.knots[k]
             L = float(np.linalg.norm(u[:2]))
             f_t = -float(self._F[:2] @ u[:2]) / L if L > 1e-9 else 0.0
-            rate = min(max(1.0 + f_t / F_FOLLOW, 0.0), FOLLOW_RATE_MAX)
+            rate = min(max(1.0 + f_t / F_FOLLOW, FOLLOW_RATE_MIN), FOLLOW_RATE_MAX)
             self._clock += rate * dt
             pd, vd, _ = plan.sample(self._clock)
             vd = rate * vd
