@@ -8,6 +8,8 @@ from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from iakt_cli.errors import ConfigError, InvalidChoiceError
 from iakt_cli.human.profiles import DEMONSTRATORS
 
@@ -50,11 +52,32 @@ class SimConfig:
             raise ConfigError(f"sim.tf_rate must be in (0, {RATE_MAX:g}] Hz, got {self.tf_rate}")
 
 
+# Demonstrator parameters a config may set instead of the profile's value (a sensitivity study
+# moves one across its plausible range, docs/PARAMETERS.md), with their bounds: unit, min, max.
+HAND_OVERRIDES: dict[str, tuple[str, float, float]] = {
+    "stiffness": ("N/m", 50.0, 2000.0),
+    "visual_delay": ("s", 0.0, 0.5),
+    "correction_gain": ("1/s", 0.0, 20.0),
+    "press_force": ("N", 0.0, 20.0),
+}
+INTERNAL_MODEL_MAX = 50.0  # [kg] an internal model of the tool's inertia beyond this is no model (est.)
+
+
 @dataclass(frozen=True)
 class HumanConfig:
+    """Who demonstrates. ``internal_model_kg``: the person's internal model of the felt inertia at
+    the start (None: the profile's ``model_fraction0`` x the apparent mass); a series of trials by
+    one person passes on what the previous trial ended with. ``stiffness`` .. ``press_force``:
+    override the profile's value (None: the profile's)."""
+
     demonstrator: str = "expert"
     participant: int | None = None
     grasp: str = "tool"
+    internal_model_kg: float | None = None
+    stiffness: float | None = None
+    visual_delay: float | None = None
+    correction_gain: float | None = None
+    press_force: float | None = None
 
     def __post_init__(self) -> None:
         if self.demonstrator not in DEMONSTRATORS:
@@ -63,6 +86,17 @@ class HumanConfig:
             raise InvalidChoiceError("grasp", self.grasp, GRASPS)
         if self.participant is not None and self.participant < 1:
             raise ConfigError(f"human.participant must be >= 1, got {self.participant}")
+        m = self.internal_model_kg
+        if m is not None and not (0.0 <= m <= INTERNAL_MODEL_MAX):
+            raise ConfigError(f"human.internal_model_kg must be in [0, {INTERNAL_MODEL_MAX:g}] kg, got {m}")
+        for name, (unit, lo, hi) in HAND_OVERRIDES.items():
+            v = getattr(self, name)
+            if v is not None and not (lo <= v <= hi):
+                raise ConfigError(f"human.{name} must be in [{lo:g}, {hi:g}] {unit}, got {v}")
+
+    def overrides(self) -> dict[str, float]:
+        """The profile values this config replaces."""
+        return {k: float(v) for k in HAND_OVERRIDES if (v := getattr(self, k)) is not None}
 
 
 @dataclass(frozen=True)
@@ -75,6 +109,9 @@ class TeachConfig:
     schedule: tuple[float, ...] | None = None  # stiffness [N/m] of demonstrations 2..N (iakt)
     learn: bool = False  # gravity/vtd: batch-learn one DMP from all demos and replicate it
     assist_vtd: bool = True  # iakt: VTD on in the assisted demonstrations (paper A eq. 4)
+    # 0: one session, random stream default_rng(seed); k >= 1: trial k of a series by the same
+    # person (the person is still drawn from seed), stream default_rng([seed, k])
+    trial: int = 0
     sim: SimConfig = field(default_factory=SimConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
 
@@ -85,6 +122,8 @@ class TeachConfig:
             raise ConfigError(f"teach.demos must be >= 1, got {self.demos}")
         if self.seed < 0:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
+        if self.trial < 0:
+            raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
         if self.schedule is not None:
             if self.mode != "iakt":
                 raise ConfigError("teach.schedule applies to mode 'iakt' only")
@@ -114,6 +153,10 @@ class TeachConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
+
+    def rng(self) -> np.random.Generator:
+        """The run's random stream (see ``trial``)."""
+        return np.random.default_rng(self.seed if self.trial == 0 else [self.seed, self.trial])
 
 
 def parse_schedule(text: str) -> tuple[float, ...]:

@@ -188,6 +188,16 @@ def claim_dir(
         yield p
 
 
+@contextmanager
+def lock_dir(path: Path, what: str = "--out") -> Iterator[Path]:
+    """Create the directory ``path`` if needed and hold its lock for the ``with`` block, without
+    :func:`claim_dir`'s check for earlier output: for a command that resumes into its own
+    earlier output and keeps what is finished (``iakt run``)."""
+    p = check_dir(path, what)
+    with _made(p), _locked(p / LOCK_NAME, p):
+        yield p
+
+
 def align_outputs(directory: Path) -> tuple[str, ...]:
     """The file names an earlier ``iakt align`` wrote into ``directory`` (from its report)."""
     import json

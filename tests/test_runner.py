@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from iakt_cli.outdir import LOCK_NAME
 from iakt_cli.recordings import Demo, read_demo, write_demo_mcap
 from iakt_cli.runner.expand import expand
 from iakt_cli.runner.schema import load_experiment
@@ -40,7 +41,7 @@ def smoke_out(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 def _copy(src: Path, dst: Path) -> Path:
     shutil.copytree(src, dst, copy_function=shutil.copy2)
-    (dst / ".lock").unlink(missing_ok=True)
+    (dst / LOCK_NAME).unlink(missing_ok=True)
     return dst
 
 
@@ -117,7 +118,9 @@ counterbalance = [2, 3]
 
 def test_the_paper_a_experiment_files_expand():
     n = {p.stem: len(expand(load_experiment(p))) for p in (ROOT / "experiments").glob("*.toml")}
-    assert n["users"] == 25 and n["expert"] == 20 and n["dtw"] == 6 and n["smoke"] == 2
+    assert (
+        n["users"] == 25 and n["expert"] == 2 and n["dtw"] == 8 and n["sensitivity"] == 36 and n["smoke"] == 2
+    )
 
 
 # --- bad experiment files: one line naming the file and the key, exit 2, nothing written ----
@@ -196,11 +199,11 @@ def test_resume_skips_finished_runs_and_redoes_interrupted_ones(tmp_path, cli, s
 def test_second_runner_on_the_same_out_refuses(tmp_path, cli):
     out = tmp_path / "out"
     out.mkdir()
-    with open(out / ".lock", "a+") as fh:
+    with open(out / LOCK_NAME, "a+") as fh:
         fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)  # another runner holds it
         code, _, err = cli("run", str(SMOKE), "--out", str(out))
-    assert code == 2 and len(err.strip().splitlines()) == 1 and "lock" in err
-    assert sorted(p.name for p in out.iterdir()) == [".lock"]  # nothing run, nothing written
+    assert code == 2 and len(err.strip().splitlines()) == 1 and "in use by another iakt run" in err
+    assert sorted(p.name for p in out.iterdir()) == [LOCK_NAME]  # nothing run, nothing written
 
 
 def test_failed_run_is_reported_after_the_others_finished(tmp_path, cli):
@@ -271,9 +274,99 @@ def test_results_are_computed_from_the_runs_logs(tmp_path, cli, smoke_out):
     code, _, _ = cli("run", str(SMOKE), "--out", str(out), "--figures-only")
     assert code == 0
     df = pd.read_csv(out / "results.csv").set_index("run")
-    assert df.loc[RUNS[0], "template_distance_mm.mean"] == pytest.approx(1.0, abs=1e-6)
-    assert df.loc[RUNS[1], "template_distance_mm.mean"] == pytest.approx(3.0, abs=1e-6)
+    assert df.loc[RUNS[0], "template_distance_mm"] == pytest.approx(1.0, abs=1e-6)
+    assert df.loc[RUNS[1], "template_distance_mm"] == pytest.approx(3.0, abs=1e-6)
     md = (out / "results.md").read_text()
     # mean 2 mm, sample SD of {1, 3} = sqrt(2)
-    assert "| template_distance_mm.mean | 2.000 ± 1.414 (2) |" in md
+    assert "| template_distance_mm | 2.000 ± 1.414 (2) |" in md
     assert (out / "paths.png").stat().st_size > 0
+
+
+# --- a series of trials by one person: learning carries over ----------------------------------
+
+
+def test_repeated_trials_carry_the_internal_model_over(tmp_path, cli):
+    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.runner.procedures import TEACH_PARAMS, RunContext, teach_config
+
+    text = GOOD_HEAD + STEP.replace("demos = 1", "demos = 1\nrepeat = 2")
+    out = tmp_path / "out"
+    code, _, err = cli("run", str(_write(tmp_path, text)), "--out", str(out), "--workers", "1")
+    assert code == 0, err
+    run = out / "runs" / "vtd-s1-expert"
+    steps = json.loads((run / "done.json").read_text())["steps"]
+    one, two = steps["vtd/teach_01"], steps["vtd/teach_02"]
+    assert (one["trial"], two["trial"]) == (1, 2)
+    # trial 1 starts from the profile: model_fraction0 (0.8 for the expert) x the apparent mass
+    params = {k: p.default for k, p in TEACH_PARAMS.items()}
+    ses = prepare_teach(teach_config(params, RunContext(1, "expert", None, ("t",)), "vtd"))
+    assert one["internal_model_kg"]["start"] == pytest.approx(0.8 * ses.cell.apparent_mass, rel=1e-12)
+    # trial 2 starts from exactly what trial 1 ended with, and the person adapted in between
+    assert two["internal_model_kg"]["start"] == one["internal_model_kg"]["end"]
+    assert one["internal_model_kg"]["end"] != one["internal_model_kg"]["start"]
+    md = [read_demo(run / f"vtd/teach_0{k}/demo_01.mcap").metadata for k in (1, 2)]
+    assert md[1]["config"]["human"]["internal_model_kg"] == one["internal_model_kg"]["end"]
+    assert float(md[1]["internal_model_kg"]) == one["internal_model_kg"]["end"]
+    # each trial has its own random stream: the two recordings differ
+    a, b = (read_demo(run / f"vtd/teach_0{k}/demo_01.mcap").positions for k in (1, 2))
+    n = min(len(a), len(b))
+    assert np.abs(a[:n] - b[:n]).max() > 1e-6
+
+
+def test_a_single_teaching_step_is_trial_0_with_the_profiles_model(smoke_out):
+    steps = json.loads((smoke_out / "runs" / RUNS[0] / "done.json").read_text())["steps"]
+    assert steps["vtd/teach"]["trial"] == 0  # the same random stream as `iakt teach --seed 1`
+
+
+@pytest.mark.parametrize(
+    ("text", "key"),
+    [
+        (GOOD_HEAD + STEP + "repeat = 0\n", "conditions.vtd[0].repeat"),
+        (GOOD_HEAD + STEP + 'repeat = "2"\n', "conditions.vtd[0].repeat"),
+        (
+            GOOD_HEAD
+            + STEP
+            + '[[conditions.vtd]]\nkind = "learn"\nrepeat = 2\ndemos = ["@teach/demo_01.mcap"]\n',
+            "conditions.vtd[1].repeat",
+        ),
+        (GOOD_HEAD + STEP + "hand_stiffness = 5.0\n", "teach.human.stiffness"),
+        (GOOD_HEAD + STEP + "[[list]]\n[[list]]\n", "list"),
+    ],
+)
+def test_bad_repeat_overrides_and_lists_are_named(tmp_path, cli, text, key):
+    f = _write(tmp_path, text)
+    code, _, err = cli("run", str(f), "--out", str(tmp_path / "out"))
+    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert str(f) in err and key.split(".")[-1] in err, err
+
+
+def test_missing_experiment_file_is_one_line(tmp_path, cli):
+    f = tmp_path / "nowhere.toml"
+    code, _, err = cli("run", str(f), "--out", str(tmp_path / "out"))
+    assert code == 2 and len(err.strip().splitlines()) == 1 and str(f) in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_hand_overrides_replace_the_profiles_values():
+    from iakt_cli.config import load_teach_config
+    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.human.profiles import EXPERT
+
+    cfg = load_teach_config(None, {"human.stiffness": 250.0, "human.visual_delay": 0.2, "path": str(STROKE)})
+    h = prepare_teach(cfg).human
+    assert (h.stiffness, h.visual_delay) == (250.0, 0.2)
+    assert (h.correction_gain, h.press_force) == (EXPERT.correction_gain, EXPERT.press_force)
+
+
+def test_sensitivity_list_expands_one_parameter_per_variant():
+    exp = load_experiment(ROOT / "experiments" / "sensitivity.toml")
+    assert exp.variants[0] == {} and all(len(v) == 1 for v in exp.variants[1:])
+    runs = expand(exp)
+    assert len(runs) == len(exp.variants) * len(exp.seeds) * 2
+    moved = {k for v in exp.variants for k in v}
+    assert moved == {
+        "teach.hand_stiffness",
+        "teach.visual_delay",
+        "teach.correction_gain",
+        "teach.press_force",
+    }

@@ -30,6 +30,7 @@ from iakt_cli.experiments.teach import (
     DemoStats,
     TeachSession,
     demo_metadata,
+    person_hand,
     prepare_teach,
     run_demo,
     summary_header,
@@ -115,13 +116,13 @@ def run_iakt(
     ses = prepare_teach(cfg) if session is None else session
     human, cell = ses.human, ses.cell
     dt = 1.0 / cfg.sim.control_rate
-    rng = np.random.default_rng(cfg.seed)
-    hand = SimulatedHand(human, rng, cell.apparent_mass, dt)
+    rng, hand = person_hand(cfg, ses)
     schedule = stiffness_schedule(cfg.demos, cfg.schedule) if cfg.mode == "iakt" else []
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     summary = summary_header(cfg, ses, rows)
     summary.update({"models": [], "replication": None})
+    summary["internal_model_kg"]["start"] = hand.m_hat
     logs: list[Path] = []
     dmp: DMP | None = None
     try:
@@ -188,6 +189,7 @@ def run_iakt(
                 summary["models"].append(str(mpath))
             if on_demo is not None:
                 on_demo(st)
+            summary["internal_model_kg"]["end"] = hand.m_hat
             write_json_atomic(out_dir / "summary.json", summary)
         final = out_dir / "model_final.json"
         # IAKT: the last three; batch learning (case A): all N demonstrations

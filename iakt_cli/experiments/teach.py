@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -177,7 +177,9 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
 
     ``task``: a task instance (e.g. one defined outside the package); default: the registered
     task ``cfg.task``, given the recorded path ``cfg.path`` if any."""
-    human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
+    human = replace(
+        demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant), **cfg.human.overrides()
+    )
     if task is None:
         options: dict[str, Any] = {}
         if cfg.path is not None:
@@ -191,8 +193,19 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
     return TeachSession(cfg, human, cell)
 
 
+def person_hand(cfg: TeachConfig, ses: TeachSession) -> tuple[np.random.Generator, SimulatedHand]:
+    """The run's random stream and the person's hand, starting from the internal model the
+    config gives (a trial of a series carries on from the previous one) or the profile's."""
+    rng = cfg.rng()
+    hand = SimulatedHand(ses.human, rng, ses.cell.apparent_mass, 1.0 / cfg.sim.control_rate)
+    if cfg.human.internal_model_kg is not None:
+        hand.m_hat = cfg.human.internal_model_kg
+    return rng, hand
+
+
 def summary_header(cfg: TeachConfig, ses: TeachSession, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The part of ``summary.json`` every teach run shares; ``rows`` fills in as demos finish."""
+    """The part of ``summary.json`` every teach run shares; ``rows`` fills in as demos finish.
+    ``internal_model_kg``: the person's internal model at the start and (when done) the end."""
     return {
         "version": __version__,
         "config": cfg.to_dict(),
@@ -201,6 +214,7 @@ def summary_header(cfg: TeachConfig, ses: TeachSession, rows: list[dict[str, Any
         **ses.cell.task.metadata(),
         "apparent_mass_kg": ses.cell.apparent_mass,
         "demos": rows,
+        "internal_model_kg": {"start": None, "end": None},
         "status": "running",
     }
 
@@ -218,12 +232,12 @@ def run_teach(
     ``command``: the command line recorded in the logs' metadata."""
     ses = prepare_teach(cfg) if session is None else session
     human, cell = ses.human, ses.cell
-    rng = np.random.default_rng(cfg.seed)
-    hand = SimulatedHand(human, rng, cell.apparent_mass, 1.0 / cfg.sim.control_rate)
+    rng, hand = person_hand(cfg, ses)
     ctrl_cfg = ControllerConfig(mode=cfg.mode, control_period=1.0 / cfg.sim.control_rate)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     summary = summary_header(cfg, ses, rows)
+    summary["internal_model_kg"]["start"] = hand.m_hat
     try:
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
@@ -236,6 +250,7 @@ def run_teach(
             rows.append(st.row())
             if on_demo is not None:
                 on_demo(st)
+            summary["internal_model_kg"]["end"] = hand.m_hat
             write_json_atomic(out_dir / "summary.json", summary)
         summary["status"] = "complete"
     except (IaktError, KeyboardInterrupt) as exc:

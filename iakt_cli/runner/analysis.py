@@ -1,7 +1,8 @@
 """The analysis step: ``results.md``, ``results.csv`` and PNG figures from the runs' logs.
 
 Every metric comes from ``iakt evaluate``'s code: :func:`iakt_cli.experiments.evaluate.evaluate`
-on each log (all numeric fields it returns, flattened as ``template_distance_mm.mean``, ...) and
+on each log (the per-log numbers it prints, :data:`~iakt_cli.experiments.evaluate.SCALARS`, and
+the per-corner cut and turn onset, see :func:`log_metrics`) and
 :func:`~iakt_cli.experiments.evaluate.group_test` for the comparisons (Wilcoxon signed-rank when
 the groups pair one to one by (seed, participant), else Mann-Whitney U). A log evaluate rejects
 is listed with its message, never dropped silently. Nothing here reads a clock: the same runs
@@ -36,8 +37,9 @@ class Member:
     run_id: str
     key: tuple[int, int | None]  # (seed, participant): the pairing key
     path: Path
-    metrics: dict[str, float]  # flattened numeric fields of evaluate's per-log result
+    metrics: dict[str, float]  # evaluate's numbers for the log (see log_metrics)
     error: str = ""  # evaluate's message when it rejected the log
+    notes: tuple[str, ...] = ()  # evaluate's notes: what it could not compute and why
 
 
 @dataclass
@@ -68,33 +70,30 @@ def register_analysis(a: Analysis) -> None:
     ANALYSES[a.name] = a
 
 
-def flatten(d: Any, prefix: str = "") -> dict[str, float]:
-    """Numeric leaves of a nested dict / list as ``a.b.0.c``; strings and None are left out."""
-    out: dict[str, float] = {}
-    if isinstance(d, dict):
-        for k, v in d.items():
-            out.update(flatten(v, f"{prefix}{k}."))
-    elif isinstance(d, list | tuple):
-        for i, v in enumerate(d):
-            out.update(flatten(v, f"{prefix}{i}."))
-    elif isinstance(d, bool):
-        out[prefix[:-1]] = float(d)
-    elif isinstance(d, int | float | np.number):
-        out[prefix[:-1]] = float(d)
+def log_metrics(row: dict[str, Any]) -> dict[str, float]:
+    """The numbers of one of evaluate's per-log rows: every :data:`SCALARS` value it has (the
+    names ``iakt evaluate`` prints), then corner K's cut and turn onset as ``corner_K.cut_mm``,
+    ``corner_K.turn_onset_mm`` (K from 1, the template's order)."""
+    from iakt_cli.experiments.evaluate import scalars
+
+    out = {k: float(v) for k, v in scalars(row).items() if v is not None}
+    for c in row.get("corners", []):
+        for k in ("cut_mm", "turn_onset_mm"):
+            if c[k] is not None:
+                out[f"corner_{c['index'] + 1}.{k}"] = float(c[k])
     return out
 
 
 def member(spec: RunSpec, path: Path) -> Member:
-    """Evaluate one log with ``iakt evaluate``'s code."""
+    """Evaluate one log with ``iakt evaluate``'s code (one process: the runner is the pool)."""
     from iakt_cli.experiments.evaluate import evaluate
 
     key = (spec.config["seed"], spec.config["participant"])
     try:
-        row = evaluate([path])["logs"][0]
+        row = evaluate([path], workers=1)["logs"][0]
     except IaktError as exc:
         return Member(spec.run_id, key, path, {}, " ".join(str(exc).split()))
-    row = {k: v for k, v in row.items() if k not in ("path", "rmse")}
-    return Member(spec.run_id, key, path, flatten(row))
+    return Member(spec.run_id, key, path, log_metrics(row), notes=tuple(row["notes"]))
 
 
 def step_output(out: Path, spec: RunSpec, condition: str, step: str) -> Path:
@@ -145,10 +144,14 @@ def compare(
                 vals.setdefault(k, {n: [] for n in names}).setdefault(g, []).append((m, v))
     counts = ", ".join(f"{g}: {sum(not m.error for m in ms)} of {len(ms)} logs" for g, ms in groups.items())
     sec.lines.append(f"Logs evaluated — {counts}.")
+    notes: dict[str, int] = {}
     for ms in groups.values():
         for m in ms:
             if m.error:
                 sec.lines.append(f"- not evaluated: `{m.path.relative_to(out)}` — {m.error}")
+            for n in m.notes:
+                notes[n] = notes.get(n, 0) + 1
+    sec.lines += [f"- `iakt evaluate` noted on {c} log(s): {n}" for n, c in sorted(notes.items())]
     two = len(names) == 2
     head = (
         "| metric | " + " | ".join(f"{g} (mean ± SD, n)" for g in names) + (" | test | p |" if two else " |")

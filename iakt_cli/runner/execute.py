@@ -9,6 +9,13 @@ Directory ``OUT/runs/<run id>/``::
     failed.json           instead of done.json when a step raised (status, message)
 
 A directory without ``done.json`` is an interrupted or failed run: it is cleared and redone.
+
+A run is one person's session. When it holds more than one teaching step (kinds
+:data:`~iakt_cli.runner.procedures.PERSON_KINDS`: repeated trials, warm-ups, the cases of a
+within-subject study) they are a series of trials by the same person: teaching step k is trial k
+(its own random stream, the person unchanged) and starts from the internal model of the tool's
+inertia that trial k - 1 ended with (``internal_model_kg`` in its ``summary.json``), so what the
+person learned carries over, in the run's order of conditions.
 :func:`execute_run` is what a local worker process or a Dask worker calls; it takes and
 returns plain dicts and never raises for a failing step (the outcome says so).
 """
@@ -19,13 +26,14 @@ import json
 import shutil
 import time
 import traceback
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from iakt_cli.errors import IaktError
 from iakt_cli.logs import write_json_atomic
 from iakt_cli.runner.params import resolve_ref
-from iakt_cli.runner.procedures import REGISTRY, RunContext, output_path
+from iakt_cli.runner.procedures import PERSON_KINDS, REGISTRY, RunContext, output_path
 
 CONFIG, DONE, FAILED, LOG = "config.json", "done.json", "failed.json", "run.log"
 FILE_KINDS = ("input", "inputs", "step")
@@ -75,7 +83,9 @@ def execute_run(job: dict[str, Any]) -> dict[str, Any]:
         shutil.rmtree(d)
     d.mkdir(parents=True)
     write_json_atomic(d / CONFIG, config)
-    ctx = RunContext.of_run(config)
+    base_ctx = RunContext.of_run(config)
+    series = sum(s["kind"] in PERSON_KINDS for s in config["steps"]) > 1
+    trial, model = 0, None  # the person's trial count and internal model [kg] so far
     outputs: dict[str, dict[str, Path]] = {}
     summaries: dict[str, Any] = {}
     with open(d / LOG, "w") as log:
@@ -89,9 +99,14 @@ def execute_run(job: dict[str, Any]) -> dict[str, Any]:
                 out = output_path(proc, base, step["name"])
                 _note(log, f"step {step['condition']}/{step['name']} ({step['kind']}) started")
                 s0 = time.perf_counter()
-                summaries[f"{step['condition']}/{step['name']}"] = proc.run(
-                    _resolve(step["kind"], step["params"], mine), out, ctx
-                )
+                ctx = base_ctx
+                if series and step["kind"] in PERSON_KINDS:
+                    trial += 1
+                    ctx = replace(base_ctx, trial=trial, internal_model_kg=model)
+                res = proc.run(_resolve(step["kind"], step["params"], mine), out, ctx)
+                if step["kind"] in PERSON_KINDS:
+                    model = res["internal_model_kg"]["end"]
+                summaries[f"{step['condition']}/{step['name']}"] = res
                 mine[step["name"]] = out
                 _note(
                     log,

@@ -92,3 +92,38 @@ def paired_figure(values: dict[str, dict[Any, float]], ylabel: str, title: str) 
     ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return fig
+
+
+def trials_figure(series: dict[str, list[tuple[int, float]]], ylabel: str, title: str) -> Any:
+    """One line per group: the value of each trial ``(k, value)`` against the trial number."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    for g, pts in series.items():
+        pts = sorted(pts)
+        ax.plot([k for k, _ in pts], [v for _, v in pts], "o-", label=g, ms=4)
+    ax.set_xlabel("trial")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def sensitivity_figure(points: list[tuple[float, dict[str, list[float]]]], param: str, ylabel: str) -> Any:
+    """Mean ± SD per group against the parameter's value (``points``: value -> group -> values)."""
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    groups = sorted({g for _, v in points for g in v})
+    for g in groups:
+        xs = [x for x, v in points if v.get(g)]
+        ms = [float(np.mean(v[g])) for _, v in points if v.get(g)]
+        sd = [float(np.std(v[g], ddof=1)) if len(v[g]) > 1 else 0.0 for _, v in points if v.get(g)]
+        ax.errorbar(xs, ms, yerr=sd, marker="o", capsize=3, label=g)
+    ax.set_xlabel(param)
+    ax.set_ylabel(ylabel)
+    ax.set_title(f"sensitivity: {param}", fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig

@@ -1,4 +1,5 @@
-"""Paper A's analyses (METHODS.md, "Experiment set-ups"): A1 ``dtw``, A2 ``expert``, A3 ``users``.
+"""Paper A's analyses (METHODS.md, "Experiment set-ups"): A1 ``dtw``, A2 ``expert``, A3
+``users``, and ``sensitivity`` (A2's comparison as one estimated parameter moves).
 
 Each reads the replication logs of its runs through ``iakt evaluate``'s code (see
 :mod:`iakt_cli.runner.analysis`) and draws the paper's figure in kind from the logs.
@@ -10,10 +11,14 @@ import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from iakt_cli.runner.analysis import (
     Analysis,
     Member,
     Results,
+    Section,
+    _fmt,
     compare,
     member,
     presence_notes,
@@ -27,7 +32,8 @@ from iakt_cli.runner.figures import overlay_figure, paired_figure, paths_figure
 from iakt_cli.runner.params import fail
 from iakt_cli.runner.schema import Experiment
 
-DISTANCE = "template_distance_mm.mean"
+DISTANCE = "template_distance_mm"
+COVERAGE = "coverage"
 MAX_PANELS = 6
 
 
@@ -105,28 +111,72 @@ def _dtw(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
 # --- A2: the expert ---------------------------------------------------------------------------
 
 
+def _trial_steps(exp: Experiment, cond: str) -> list[str]:
+    """The teaching steps of ``cond`` named ``teach`` or ``teach_NN`` (a repeated trial)."""
+    return [
+        s.name
+        for s in exp.conditions[cond]
+        if s.kind in ("teach", "iakt") and (s.name == "teach" or s.name.startswith("teach_"))
+    ]
+
+
 def _check_expert(exp: Experiment) -> None:
-    _require(exp, ("gravity", "iakt"), {"teach": "iakt"})
+    for c in ("gravity", "iakt"):
+        if c not in exp.conditions:
+            raise fail(
+                exp.source,
+                "analysis",
+                f"'expert' needs a condition {c!r}; defined: {', '.join(exp.conditions)}",
+            )
+        steps = {s.name: s.kind for s in exp.conditions[c]}
+        if not _trial_steps(exp, c) or any(steps[n] != "iakt" for n in _trial_steps(exp, c)):
+            raise fail(
+                exp.source, f"conditions.{c}", "analysis 'expert' needs teaching steps 'teach' of kind 'iakt'"
+            )
 
 
 def _expert(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
+    from iakt_cli.runner.figures import trials_figure
+
     res = Results()
-    groups = {
-        c: [member(r, result_log(out, r, c, "teach")) for r in done if c in r.config["order"]]
-        for c in ("gravity", "iakt")
-    }
-    # the trials are separate teaching sessions: compared as independent samples
-    res.sections.append(compare("Replication at 4000 N/m: gravity compensation vs IAKT", groups, False, out))
-    res.rows = rows_of(groups, out)
+    groups: dict[str, list[Member]] = {}
+    trial_of: dict[str, int] = {}
+    for c in ("gravity", "iakt"):
+        groups[c] = []
+        for r in done:
+            if c not in r.config["order"]:
+                continue
+            for k, name in enumerate(_trial_steps(exp, c), 1):
+                m = member(r, result_log(out, r, c, name))
+                m = Member(f"{r.run_id}/{name}", m.key, m.path, m.metrics, m.error, m.notes)
+                trial_of[m.run_id] = k
+                groups[c].append(m)
+    # the trials are separate teaching sessions of one person: compared as independent samples
+    res.sections.append(
+        compare(
+            "Replication at 4000 N/m: gravity compensation vs IAKT (one row per trial)", groups, False, out
+        )
+    )
+    extra = {m.run_id: {"trial": float(trial_of[m.run_id])} for ms in groups.values() for m in ms}
+    res.rows = rows_of(groups, out, extra)
     res.notes += presence_notes(groups)
     for c, ms in groups.items():
-        res.figures[f"expert_{c}.png"] = paths_figure({c: _ok(ms)}, f"A2: the expert's replications, {c}")
-    res.figures["expert_distance.png"] = paired_figure(
-        _values(groups, DISTANCE), "template distance [mm]", "A2: expert"
+        how = "gravity compensation" if c == "gravity" else "IAKT"
+        title = f"A2: the expert's replications at 4000 N/m, {how}"
+        res.figures[f"expert_{c}.png"] = paths_figure({c: _ok(ms)}, title)
+    res.figures["expert_trials.png"] = trials_figure(
+        {
+            c: [(trial_of[m.run_id], m.metrics[DISTANCE]) for m in ms if DISTANCE in m.metrics]
+            for c, ms in groups.items()
+        },
+        "template distance [mm]",
+        "A2: the expert, trial by trial (learning carried over)",
     )
     res.notes.append(
-        "Trials are independent runs (one seed each): what the simulated person learns does "
-        "not carry over from trial to trial (no procedure support yet); the test is unpaired."
+        "Each condition is one series of trials by the expert: trial k starts from the internal "
+        "model of the tool's inertia that trial k - 1 ended with (the only thing the simulated "
+        "person learns) and has its own random stream; the test treats the trials as independent "
+        "samples (Mann-Whitney U)."
     )
     return res
 
@@ -165,7 +215,7 @@ def _users(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     }
     # compare() looks extra values up by run id; a run holds both cases, so key them per case
     per_case = {
-        c: [Member(f"{c}/{m.run_id}", m.key, m.path, m.metrics, m.error) for m in ms]
+        c: [Member(f"{c}/{m.run_id}", m.key, m.path, m.metrics, m.error, m.notes) for m in ms]
         for c, ms in groups.items()
     }
     res.sections.append(
@@ -185,22 +235,120 @@ def _users(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     }
     by_order = {k: v for k, v in by_order.items() if v}
     res.sections.append(
-        compare("Template distance by case and order", by_order, False, out, only=(DISTANCE,))
+        compare("Template distance by case and order", by_order, False, out, only=(DISTANCE, COVERAGE))
     )
     res.rows = rows_of(per_case, out, extra)
     res.notes += presence_notes(groups)
     res.figures["users_paths.png"] = paths_figure(
-        {c: _ok(ms) for c, ms in groups.items()}, "A3: learned trajectories"
+        {f"case {c}": _ok(ms) for c, ms in groups.items()}, "A3: all participants' learned trajectories"
     )
     res.figures["users_distance.png"] = paired_figure(
         _values(groups, DISTANCE), "template distance [mm]", "A3: novices"
     )
     work = {c: {m.key: extra[m.run_id]["effort.work_positive_J"] for m in ms} for c, ms in per_case.items()}
     res.figures["users_effort.png"] = paired_figure(work, "positive hand work [J]", "A3: effort per case")
+    warm = {c: [s.name for s in exp.conditions[c] if s.name != "teach"] for c in ("A", "B")}
     res.notes.append(
-        "Counterbalancing is recorded (each run's `order`), but learning does not carry over between "
-        "the cases and the warm-ups are not run: the procedures cannot pass the simulated person "
-        "on yet, so the order cannot matter here."
+        "Each participant is one run: the cases in the counterbalanced order (each run's `order`), "
+        f"each with its warm-up ({'; '.join(f'{c}: ' + (', '.join(w) or 'none') for c, w in warm.items())}) "
+        "before the teaching trial; every teaching step is a trial of the same person, starting "
+        "from the internal model the previous one ended with, so learning carries over between "
+        "the cases. Effort: the teaching trial's hand work and force, from its summary.json."
+    )
+    return res
+
+
+# --- sensitivity: A2's comparison as one estimated parameter moves ---------------------------
+
+HAND_FIELD = {"hand_stiffness": "stiffness"}  # runner parameter -> HumanParams field
+
+
+def _check_sensitivity(exp: Experiment) -> None:
+    _require(exp, ("gravity", "iakt"), {"teach": "iakt"})
+    for i, v in enumerate(exp.variants):
+        if len(v) > 1:
+            raise fail(
+                exp.source, f"list[{i}]", "a sensitivity variant moves one parameter (or none: the baseline)"
+            )
+
+
+def _profile_value(out: Path, r: RunSpec, param: str) -> float | None:
+    """The value the person had for ``param`` in run ``r`` (its summary's demonstrator)."""
+    s = json.loads((step_output(out, r, r.config["order"][0], "teach") / "summary.json").read_text())
+    v = s["demonstrator"].get(HAND_FIELD.get(param, param))
+    return None if v is None else float(v)
+
+
+def _sd(v: list[float]) -> float:
+    return float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
+
+
+def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
+    from iakt_cli.experiments.evaluate import group_test
+    from iakt_cli.runner.figures import sensitivity_figure
+
+    res = Results()
+    by_variant: dict[int, list[RunSpec]] = {}
+    for r in done:
+        by_variant.setdefault(exp.variants.index(r.config["variant"]), []).append(r)
+    points: dict[str, list[tuple[float, dict[str, list[float]]]]] = {}
+    baseline: dict[str, list[float]] | None = None
+    base_runs: list[RunSpec] = []
+    table = ["| parameter | value | gravity (mean ± SD, n) | IAKT (mean ± SD, n) | IAKT − gravity [mm] |"]
+    table[0] += " test | p |"
+    table.append("|---|---|---|---|---|---|---|")
+    for vi in sorted(by_variant):
+        runs = by_variant[vi]
+        groups = {c: [member(r, result_log(out, r, c, "teach")) for r in runs] for c in ("gravity", "iakt")}
+        res.rows += [{"variant": vi + 1, **row} for row in rows_of(groups, out)]
+        vals = {c: [m.metrics[DISTANCE] for m in ms if DISTANCE in m.metrics] for c, ms in groups.items()}
+        ((key, value),) = exp.variants[vi].items() if exp.variants[vi] else (("baseline", float("nan")),)
+        members = {
+            c: [
+                {"path": str(m.path), "key": m.key, "value": m.metrics[DISTANCE]}
+                for m in ms
+                if DISTANCE in m.metrics
+            ]
+            for c, ms in groups.items()
+        }
+        cells = [
+            f"{_fmt(float(np.mean(v)))} ± {_fmt(_sd(v))} ({len(v)})" if v else "— (0)" for v in vals.values()
+        ]
+        if all(len(v) >= 2 for v in vals.values()):
+            t = group_test(members, None)
+            diff = float(np.mean(vals["iakt"]) - np.mean(vals["gravity"]))
+            test = f"{t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])}"
+        else:
+            diff, test = float("nan"), "— | —"
+        shown = "profile" if key == "baseline" else f"{value:g}"
+        table.append(f"| {key} | {shown} | {cells[0]} | {cells[1]} | {diff:+.3f} | {test} |")
+        if not exp.variants[vi]:
+            baseline, base_runs = vals, runs
+        else:
+            points.setdefault(key, []).append((float(value), vals))
+    sec = Section("Template distance of the replication per variant (one parameter moved at a time)")
+    sec.lines = table
+    res.sections.append(sec)
+    verdicts = Section("Does the comparison flip inside a parameter's range?")
+    for key, pts in points.items():
+        param = key.partition(".")[2]
+        if baseline is not None and base_runs:
+            v0 = _profile_value(out, base_runs[0], param)
+            if v0 is not None:
+                pts = [*pts, (v0, baseline)]
+        pts.sort(key=lambda p: p[0])
+        signs = {
+            float(np.sign(np.mean(v["iakt"]) - np.mean(v["gravity"]))) for _, v in pts if all(v.values())
+        }
+        word = "**flips**" if len(signs - {0.0}) > 1 else "does not flip"
+        span = f"{pts[0][0]:g} .. {pts[-1][0]:g}"
+        verdicts.lines.append(f"- {param} over {span}: IAKT − gravity {word} ({len(pts)} values)")
+        res.figures[f"sensitivity_{param}.png"] = sensitivity_figure(pts, param, "template distance [mm]")
+    res.sections.append(verdicts)
+    res.notes.append(
+        "Each variant moves one of the demonstrator's estimated parameters (docs/PARAMETERS.md) away "
+        "from the profile; the baseline row is the profile itself. With few seeds per variant the "
+        "p-values are only indicative."
     )
     return res
 
@@ -208,3 +356,4 @@ def _users(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
 register_analysis(Analysis("dtw", _check_dtw, _dtw))
 register_analysis(Analysis("expert", _check_expert, _expert))
 register_analysis(Analysis("users", _check_users, _users))
+register_analysis(Analysis("sensitivity", _check_sensitivity, _sensitivity))

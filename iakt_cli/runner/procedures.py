@@ -46,13 +46,17 @@ OUTPUTS = ("dir", "json", "mcap")
 
 @dataclass(frozen=True)
 class RunContext:
-    """What the runner, not the step, decides: the run's seed [>= 0], who demonstrates, and the
-    command line the logs record (stable, so that the same run gives the same bytes)."""
+    """What the runner, not the step, decides: the run's seed [>= 0], who demonstrates, the
+    command line the logs record (stable, so that the same run gives the same bytes), and for a
+    run holding several teaching steps (a series of trials by one person, see
+    :mod:`iakt_cli.runner.execute`) the trial number and the internal model it starts from."""
 
     seed: int
     demonstrator: str
     participant: int | None
     argv: tuple[str, ...]
+    trial: int = 0
+    internal_model_kg: float | None = None
 
     @property
     def command(self) -> str:
@@ -105,7 +109,13 @@ TEACH_PARAMS = {
     "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
     "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
     "assist_vtd": Param("bool", None, help="iakt: VTD on in the assisted demonstrations"),
+    # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
+    "hand_stiffness": Param("float", None, help="hand endpoint stiffness [N/m]"),
+    "visual_delay": Param("float", None, help="visual feedback delay [s]"),
+    "correction_gain": Param("float", None, help="visual correction gain [1/s]"),
+    "press_force": Param("float", None, help="pressing force [N]"),
 }
+PERSON_KINDS = ("teach", "iakt")  # the steps where the person demonstrates (a trial)
 
 
 def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> TeachConfig:
@@ -123,9 +133,15 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
             "learn": params["learn"],
             "task": params["task"],
             "assist_vtd": params["assist_vtd"],
+            "trial": ctx.trial,
             "human.demonstrator": ctx.demonstrator,
             "human.participant": ctx.participant,
             "human.grasp": params["grasp"],
+            "human.internal_model_kg": ctx.internal_model_kg,
+            "human.stiffness": params["hand_stiffness"],
+            "human.visual_delay": params["visual_delay"],
+            "human.correction_gain": params["correction_gain"],
+            "human.press_force": params["press_force"],
             "sim.control_rate": params["rate"],
         },
     )
@@ -146,7 +162,13 @@ def _check_iakt(params: dict[str, Any], ctx: RunContext) -> None:
 
 
 def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
-    return {"status": s["status"], "demos": len(s["demos"]), "replication": s.get("replication")}
+    return {
+        "status": s["status"],
+        "demos": len(s["demos"]),
+        "replication": s.get("replication"),
+        "trial": s["config"]["trial"],
+        "internal_model_kg": s["internal_model_kg"],
+    }
 
 
 def _run_teach(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:

@@ -2,29 +2,22 @@
 
 Resume: a run whose directory holds a ``done.json`` with the same config is skipped; any other
 directory of a run is cleared and the run redone from scratch. Two runners on one output
-directory: the second refuses (an ``fcntl.flock`` on ``OUT/.lock``, released by the kernel if
-the first one dies). A failed run does not stop the others; :func:`run_experiment` reports it
-and the caller exits non-zero at the end.
+directory: the second refuses (the output lock of :func:`iakt_cli.outdir.lock_dir`, an
+``fcntl.flock`` released by the kernel if the first one dies). A failed run does not stop the
+others; :func:`run_experiment` reports it and the caller exits non-zero at the end.
 """
 
 from __future__ import annotations
 
-import fcntl
 import os
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from iakt_cli import outdir
 from iakt_cli.errors import IaktError, UsageError
 from iakt_cli.runner.execute import is_done, run_dir
-
-LOCK = ".lock"
-
-
-class OutputLockedError(UsageError):
-    """Another runner holds the output directory."""
 
 
 class RunsFailedError(IaktError):
@@ -58,36 +51,6 @@ class RunReport:
         return [o for o in self.outcomes if o["status"] != "complete"]
 
 
-def check_out(out: Path) -> None:
-    """The output directory exists or can be made, and is writable; before any work."""
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out {out}: exists and is not a directory")
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise UsageError(f"--out {out}: cannot create it ({exc.strerror})") from None
-    if not os.access(out, os.W_OK | os.X_OK):
-        raise UsageError(f"--out {out}: not writable")
-
-
-@contextmanager
-def output_lock(out: Path) -> Iterator[None]:
-    """Hold an exclusive, non-blocking lock on ``out`` for the duration."""
-    fh = open(out / LOCK, "a+")
-    try:
-        fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        fh.close()
-        raise OutputLockedError(
-            f"--out {out}: another iakt run is using it (lock {out / LOCK}); refusing to write into it"
-        ) from None
-    try:
-        yield
-    finally:
-        fcntl.flock(fh, fcntl.LOCK_UN)
-        fh.close()
-
-
 def run_experiment(
     path: Path,
     out: Path | None = None,
@@ -109,9 +72,9 @@ def run_experiment(
     exp = load_experiment(path)
     runs = expand(exp)
     out = (Path("runs") / exp.name if out is None else out).absolute()  # workers may have another cwd
-    check_out(out)
+    outdir.check_dir(out)
     report = RunReport(exp.name, out, len(runs))
-    with output_lock(out):
+    with outdir.lock_dir(out):
         if not figures_only:
             jobs = []
             for r in runs:

@@ -13,6 +13,8 @@ file is one :class:`~iakt_cli.runner.params.ExperimentFileError` naming the key 
     [[conditions.NAME]]               # a condition is a pipeline of steps, run in order
     name = "teach"                    # the step's name: its output is NAME/ or NAME.json|.mcap
     kind = "iakt"                     # a registered procedure (iakt_cli.runner.procedures)
+    repeat = 10                       # optional, teaching kinds: 10 steps NAME_01 .. NAME_10,
+                                      # trials in a row by one person (iakt_cli.runner.execute)
     demos = 5                         # the procedure's parameters; files relative to this file,
                                       # or "@STEP" / "@STEP/FILE" for an earlier step's output
 
@@ -21,7 +23,8 @@ file is one :class:`~iakt_cli.runner.params.ExperimentFileError` naming the key 
     counterbalance = [12, 13]         # the first 12 people run A then B, the next 13 B then A
 
     [grid]                            # optional: "STEP.PARAM" = [values]; the runs are repeated
-    "replay.stiffness" = [2000, 4000] # for every combination (or [[list]]: one table per variant)
+    "replay.stiffness" = [2000, 4000] # for every combination (or [[list]]: one table per variant,
+                                      # an empty one: the file's values unchanged)
 
 Without ``[session]`` a run is one (condition, seed, person, variant); with it one (seed, person,
 variant) running its conditions in the counterbalanced order.
@@ -46,7 +49,7 @@ from iakt_cli.runner.params import (
     ref_step,
     refs_of,
 )
-from iakt_cli.runner.procedures import REGISTRY
+from iakt_cli.runner.procedures import PERSON_KINDS, REGISTRY
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
 TOP_KEYS = (
@@ -153,11 +156,18 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
             Param("str", choices=tuple(sorted(REGISTRY))), t.get("kind"), source, where + "kind"
         )
         name = _name(t.get("name", kind), source, where + "name")
-        if name in outputs:
-            raise fail(source, where + "name", f"step name {name!r} used twice in condition {cond!r}")
+        repeat = check_value(Param("int", minimum=1), t.get("repeat", 1), source, where + "repeat")
+        if repeat > 1 and kind not in PERSON_KINDS:
+            raise fail(
+                source, where + "repeat", f"only teaching steps ({', '.join(PERSON_KINDS)}) repeat as trials"
+            )
+        names = [name] if repeat == 1 else [f"{name}_{k:02d}" for k in range(1, repeat + 1)]
+        for n in names:
+            if n in outputs:
+                raise fail(source, where + "name", f"step name {n!r} used twice in condition {cond!r}")
         proc = REGISTRY[kind]
         params = check_table(
-            {k: x for k, x in t.items() if k not in ("kind", "name")}, proc.params, source, where
+            {k: x for k, x in t.items() if k not in ("kind", "name", "repeat")}, proc.params, source, where
         )
         for pkey, ref in refs_of(proc.params, params):
             step = ref_step(ref)
@@ -165,8 +175,9 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
                 raise fail(source, where + pkey, f"{ref!r} names no earlier step of condition {cond!r}")
             if "/" in ref and outputs[step] != "dir":
                 raise fail(source, where + pkey, f"step {step!r} writes one file; refer to it as '@{step}'")
-        outputs[name] = proc.output
-        steps.append(Step(cond, name, kind, params))
+        for n in names:
+            outputs[n] = proc.output
+            steps.append(Step(cond, n, kind, params))
     return tuple(steps)
 
 
@@ -200,8 +211,10 @@ def _variants(
         return tuple(dict(c) for c in itertools.product(*axes))
     if "list" in raw:
         items = raw["list"]
-        if not isinstance(items, list) or not items or not all(isinstance(t, dict) and t for t in items):
+        if not isinstance(items, list) or not items or not all(isinstance(t, dict) for t in items):
             raise fail(source, "list", "expected an array of tables ([[list]]) of 'STEP.PARAM' = value")
+        if sum(not t for t in items) > 1:
+            raise fail(source, "list", "at most one empty [[list]] table (the unchanged baseline)")
         return tuple({k: checked(k, x, f"list[{i}].{k}") for k, x in t.items()} for i, t in enumerate(items))
     return ({},)
 
