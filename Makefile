@@ -30,18 +30,23 @@ demo: install
 	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
 		--reference runs/demo/iakt/demo_05.mcap
 
-# paper A's experiment files (experiments/*.toml); each into runs/figures/NAME (resumable: a rerun
-# redoes only unfinished runs), all results into runs/results.md, the wall time printed at the end
-EXPERIMENTS := dtw expert users
+# the experiment files (experiments/*.toml; paper B's planing.toml is not written yet), each run by
+# `iakt run` into runs/figures/NAME (resumable: a rerun redoes only unfinished runs); all results
+# into runs/results.md; the wall time of each and of the whole printed at the end.
+# WORKERS: local worker processes (the machine's cores by default).
+EXPERIMENTS := dtw expert users sensitivity
+WORKERS ?= $(shell nproc)
 
 reproduce-figures: install
-	$(VENV)/bin/pip install -q -e '.[figures]'
-	@start=$$(date +%s); \
+	@start=$$(date +%s); times=""; \
 	for x in $(EXPERIMENTS); do \
-		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x || exit $$?; \
+		t0=$$(date +%s); \
+		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x --workers $(WORKERS) || exit $$?; \
+		times="$$times $$x $$(( $$(date +%s) - t0 )) s;"; \
 	done; \
 	cat $(foreach x,$(EXPERIMENTS),runs/figures/$(x)/results.md) > runs/results.md.part && \
 	mv runs/results.md.part runs/results.md; \
+	echo "reproduce-figures:$$times"; \
 	echo "reproduce-figures: runs/figures/*/ and runs/results.md in $$(( $$(date +%s) - start )) s wall time"
 
 clean:

@@ -93,7 +93,22 @@ def member(spec: RunSpec, path: Path) -> Member:
         row = evaluate([path], workers=1)["logs"][0]
     except IaktError as exc:
         return Member(spec.run_id, key, path, {}, " ".join(str(exc).split()))
-    return Member(spec.run_id, key, path, log_metrics(row), notes=tuple(row["notes"]))
+    notes = [
+        *row["notes"],
+        *(f"corner {c['index'] + 1}: {c['note']}" for c in row.get("corners", []) if c.get("note")),
+    ]
+    return Member(spec.run_id, key, path, log_metrics(row), notes=tuple(notes))
+
+
+def metric_order(name: str) -> tuple[int, str]:
+    """evaluate's scalars in its order (the headline first), then the per-corner values, then
+    anything else (e.g. effort)."""
+    from iakt_cli.experiments.evaluate import SCALARS
+
+    names = list(SCALARS)
+    if name in names:
+        return (names.index(name), "")
+    return (len(names) + (0 if name.startswith("corner_") else 1), name)
 
 
 def step_output(out: Path, spec: RunSpec, condition: str, step: str) -> Path:
@@ -157,7 +172,7 @@ def compare(
         "| metric | " + " | ".join(f"{g} (mean ± SD, n)" for g in names) + (" | test | p |" if two else " |")
     )
     sec.lines += ["", head, "|" + "---|" * (len(names) + 1 + 2 * two)]
-    for k in sorted(vals):
+    for k in sorted(vals, key=metric_order):
         if only is not None and k not in only:
             continue
         cells = []
@@ -220,6 +235,14 @@ def _write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
+def _shown(p: Path) -> str:
+    """``p`` relative to the working directory when it lies below it."""
+    try:
+        return str(Path(p).absolute().relative_to(Path.cwd()))
+    except ValueError:
+        return str(p)
+
+
 def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list[str]]:
     """Run the experiment's analysis over its finished runs; write results.md/.csv and figures."""
     try:
@@ -239,7 +262,14 @@ def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list
             f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse"
         )
     res = ANALYSES[exp.analysis].run(exp, done, out)
-    md = [f"# {exp.name}", "", exp.description, "", f"Runs finished: {len(done)} of {len(runs)}."]
+    md = [
+        f"# {exp.name}",
+        "",
+        exp.description,
+        "",
+        f"Command: `iakt run {_shown(exp.source)} --out {_shown(out)}`.",
+    ]
+    md += ["", f"Runs finished: {len(done)} of {len(runs)}."]
     if missing:
         md.append(f"**Incomplete**: not finished (failed or not run): {', '.join(missing)}.")
     for s in res.sections:

@@ -162,7 +162,7 @@ def _expert(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res.notes += presence_notes(groups)
     for c, ms in groups.items():
         how = "gravity compensation" if c == "gravity" else "IAKT"
-        title = f"A2: the expert's replications at 4000 N/m, {how}"
+        title = f"A2: the expert's replications at 4000 N/m\n{how}"
         res.figures[f"expert_{c}.png"] = paths_figure({c: _ok(ms)}, title)
     res.figures["expert_trials.png"] = trials_figure(
         {
