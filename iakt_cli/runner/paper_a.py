@@ -299,7 +299,10 @@ def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     table.append("|---|---|---|---|---|---|---|")
     for vi in sorted(by_variant):
         runs = by_variant[vi]
-        groups = {c: [member(r, result_log(out, r, c, "teach")) for r in runs] for c in ("gravity", "iakt")}
+        groups = {
+            c: [member(r, result_log(out, r, c, "teach")) for r in runs if c in r.config["order"]]
+            for c in ("gravity", "iakt")
+        }
         res.rows += [{"variant": vi + 1, **row} for row in rows_of(groups, out)]
         vals = {c: [m.metrics[DISTANCE] for m in ms if DISTANCE in m.metrics] for c, ms in groups.items()}
         ((key, value),) = exp.variants[vi].items() if exp.variants[vi] else (("baseline", float("nan")),)
@@ -314,12 +317,11 @@ def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
         cells = [
             f"{_fmt(float(np.mean(v)))} ± {_fmt(_sd(v))} ({len(v)})" if v else "— (0)" for v in vals.values()
         ]
+        diff = float(np.mean(vals["iakt"]) - np.mean(vals["gravity"])) if all(vals.values()) else float("nan")
+        test = "— | —"
         if all(len(v) >= 2 for v in vals.values()):
             t = group_test(members, None)
-            diff = float(np.mean(vals["iakt"]) - np.mean(vals["gravity"]))
             test = f"{t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])}"
-        else:
-            diff, test = float("nan"), "— | —"
         shown = "profile" if key == "baseline" else f"{value:g}"
         table.append(f"| {key} | {shown} | {cells[0]} | {cells[1]} | {diff:+.3f} | {test} |")
         if not exp.variants[vi]:
