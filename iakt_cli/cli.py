@@ -14,9 +14,9 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
-from rich.markup import escape
 
 from iakt_cli.errors import IaktError, Interrupted
 
@@ -348,7 +348,6 @@ def evaluate(
     """The papers' metrics: template distance, coverage, corners, RMSE after temporal alignment,
     group tests. Each log gets what it supports; its notes say what could not be computed."""
     from contextlib import nullcontext
-
 
     from iakt_cli import outdir
     from iakt_cli.experiments import evaluate as ev
