@@ -7,6 +7,7 @@ its output directory and work on the copy.
 from __future__ import annotations
 
 import fcntl
+import importlib.util
 import itertools
 import json
 import shutil
@@ -226,8 +227,13 @@ def test_failed_run_is_reported_after_the_others_finished(tmp_path, cli):
 # --- Dask ------------------------------------------------------------------------------------
 
 
+@pytest.mark.skipif(
+    importlib.util.find_spec("distributed") is None,
+    reason="Dask distributed is an optional extra (pip install 'iakt_cli[cluster]')",
+)
 def test_dask_local_cluster_gives_the_same_results_as_local(tmp_path, cli, smoke_out):
-    distributed = pytest.importorskip("distributed")
+    import distributed
+
     out = tmp_path / "dask"
     with distributed.LocalCluster(
         n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None
