@@ -1,7 +1,8 @@
 """Figures of the analysis step (matplotlib, Agg backend: the caller selects it), from logs.
 
 Paths are drawn as paper A's figures 4 and 5: the paper seen from above, x [mm] up and y [mm]
-to the left, the template square dashed.
+to the left, the template square dashed; the drawn line solid, the tool's path while the marker
+is lifted dotted.
 """
 
 from __future__ import annotations
@@ -36,8 +37,19 @@ def _square_axes(ax: Any, template: np.ndarray | None, title: str) -> None:
 
 
 def _draw(ax: Any, path: Path, label: str | None, **kw: Any) -> None:
-    P = read_demo(path).positions * 1e3
-    ax.plot(P[:, 1], P[:, 0], lw=0.8, label=label, **kw)
+    """The drawn line solid; where the log says the marker was lifted (its pen-down signal) the
+    tool's path is dotted, so a figure never shows a line that is not on the paper."""
+    from iakt_cli.experiments.log_metrics import pen_signal
+
+    d = read_demo(path)
+    P = d.positions * 1e3
+    _name, down = pen_signal(d)
+    if down is None:  # no pen signal: the path as it is
+        ax.plot(P[:, 1], P[:, 0], lw=0.8, label=label, **kw)
+        return
+    (line,) = ax.plot(P[:, 1], P[:, 0], lw=0.5, ls=":", **kw)
+    drawn = np.where(down[:, None], P, np.nan)
+    ax.plot(drawn[:, 1], drawn[:, 0], lw=0.9, label=label, color=line.get_color(), **kw)
 
 
 def paths_figure(groups: dict[str, list[Path]], suptitle: str = "") -> Any:
