@@ -149,6 +149,11 @@ BAD = {
         .replace(f'path = "{STROKE}"', "schedule = [200.0]"),
         "teach.schedule",
     ),
+    "unknown planing key": (
+        'name = "bad"\nanalysis = "planing"\nseeds = [1]\n'
+        + '[[conditions.planing]]\nkind = "planing"\nstrokez = 1\n',
+        "conditions.planing[0].strokez",
+    ),
 }
 
 
@@ -376,3 +381,60 @@ def test_sensitivity_list_expands_one_parameter_per_variant():
         "teach.correction_gain",
         "teach.press_force",
     }
+
+
+# --- paper B: a planing experiment through `iakt run` ------------------------------------------
+
+PLANING_TINY = """
+name = "planing_tiny"
+analysis = "planing"
+seeds = [1]
+[[conditions.planing]]
+name = "planing"
+kind = "planing"
+condition = "both"
+strokes = 1
+"""
+
+
+def test_planing_experiment_reports_the_planing_commands_rmses(tmp_path, cli):
+    """results.md and results.csv hold, per reenactment, the RMSEs and the roll deviation that
+    `iakt planing` itself wrote into the step's summary.json (the analysis recomputes them from
+    the logs with `iakt evaluate --reference`'s code), and the wood removed from the summary."""
+    f = _write(tmp_path, PLANING_TINY)
+    out = tmp_path / "out"
+    code, _, err = cli("run", str(f), "--out", str(out), "--workers", "1")
+    assert code == 0, err
+    s = json.loads((out / "runs" / "planing-s1-expert" / "planing" / "planing" / "summary.json").read_text())
+    assert s["status"] == "complete" and s["conditions"] == ["compliant", "fixed"]
+    md = (out / "results.md").read_text()
+    table = {
+        cells[1]: [float(c) for c in cells[2:]]
+        for line in md.splitlines()
+        if line.startswith("| planing-s1-expert |")
+        for cells in [[c.strip() for c in line.strip("|").split("|")]]
+    }
+    csv = pd.read_csv(out / "results.csv").set_index("group")
+    for cond in ("compliant", "fixed"):
+        r = s["reenactments"][cond]
+        a = r["rmse"]["aligned"]
+        truth = [
+            a["position_m"] * 1e3,
+            a["orthogonal_force_N"],
+            a["longitudinal_force_N"],
+            r["angular_deviation_longitudinal"]["aligned_rms_difference_deg"],
+        ]
+        assert table[cond] == pytest.approx(truth, rel=1e-5), cond  # printed to 6 digits
+        row = csv.loc[cond]
+        got = [row[k] for k in ("position_rmse_mm", "orthogonal_force_rmse_N", "longitudinal_force_rmse_N")]
+        assert got == pytest.approx(truth[:3], rel=1e-12), cond
+        assert row["position_rmse_mm_unaligned"] == pytest.approx(
+            r["rmse"]["unaligned"]["position_m"] * 1e3, rel=1e-12
+        )
+        assert row["volume_removed_mm3"] == pytest.approx(r["removed"]["volume_removed_m3"] * 1e9, rel=1e-12)
+        assert row["stalls"] == r["removed"]["stalls"]
+    assert csv.loc["demonstration", "mass_removed_mg"] == pytest.approx(
+        s["demonstration"]["removed"]["mass_removed_kg"] * 1e6, rel=1e-12
+    )
+    for fig in ("planing_motion_planing-s1-expert.png", "planing_forces_planing-s1-expert.png"):
+        assert (out / fig).stat().st_size > 0

@@ -306,4 +306,4 @@ def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
 
 register_analysis(Analysis("summary", any_experiment, _summary))
 
-from iakt_cli.runner import paper_a  # noqa: E402,F401  (registers paper A's analyses)
+from iakt_cli.runner import paper_a, paper_b  # noqa: E402,F401  (register papers A's and B's analyses)

@@ -17,10 +17,12 @@ iakt       ``experiments.iakt.run_iakt`` (mode iakt, or gravity/vtd    directory
 learn      ``experiments.learn.learn_files``                           ``NAME.json``
 replay     ``experiments.replay.replay``                               ``NAME.mcap``
 evaluate   ``experiments.evaluate.evaluate``                           ``NAME.json``
+planing    ``experiments.planing.prepare_planing`` + ``run_planing``   directory
+           (paper B: demonstration, 8-D DMP, reenactments, summary)
 =========  ==========================================================  ==============
 
-Adding a procedure (e.g. ``planing`` once ``iakt_cli.experiments.planing`` exists) is one call,
-here or in the procedure's own module imported before the experiment file is read::
+Adding a procedure is one call, here or in the procedure's own module imported before the
+experiment file is read::
 
     register(Procedure("planing", {"strokes": Param("int", 3, minimum=1), ...}, "dir", run_fn))
 
@@ -262,8 +264,52 @@ def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[st
     return {"out": str(out), "summary": res["summary"]}
 
 
+# --- planing: paper B, the same setup the CLI's ``iakt planing`` builds ------------------------
+
+PLANING_PARAMS = {
+    "condition": Param("str", "both", choices=("compliant", "fixed", "both")),
+    "strokes": Param("int", 3, minimum=1, help="strokes of the simulated demonstration"),
+    "demo": Param("input", None, help="recorded demonstration (CSV/MCAP with fx, fy, fz)"),
+    "plank_distance": Param("float", None, minimum=0, help="the plank's near end from the base axis [m]"),
+    "n_weights": Param("int", _DMP.n_weights, minimum=2, help="basis functions per DMP dimension"),
+    "orientation": Param("str", "components", choices=("components", "quaternion")),
+}
+
+
+def _check_planing(params: dict[str, Any], ctx: RunContext) -> None:
+    # iakt planing simulates the expert's demonstration (it takes no demonstrator)
+    if ctx.demonstrator != "expert" or ctx.participant is not None:
+        raise UsageError(
+            f"kind 'planing' simulates the expert's demonstration; participants must be the expert, "
+            f"got {ctx.demonstrator}{'' if ctx.participant is None else f' {ctx.participant}'}"
+        )
+
+
+def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.planing import prepare_planing, run_planing
+
+    p = params
+    setup = prepare_planing(
+        p["condition"],
+        p["strokes"],
+        None if p["demo"] is None else Path(p["demo"]),
+        ctx.seed,
+        out,
+        p["plank_distance"],
+        p["n_weights"],
+        p["orientation"],
+    )
+    s = run_planing(setup, ctx.command)
+    return {
+        "status": s["status"],
+        "conditions": s["conditions"],
+        "rmse_aligned": {c: v["rmse"]["aligned"] for c, v in s["reenactments"].items()},
+    }
+
+
 register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
 register(Procedure("learn", LEARN_PARAMS, "json", _run_learn))
 register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay))
 register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
+register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))
