@@ -30,11 +30,11 @@ demo: install
 	$(VENV)/bin/iakt evaluate runs/demo/iakt/replication.mcap runs/demo/gravity/replication.mcap \
 		--reference runs/demo/iakt/demo_05.mcap
 
-# the experiment files (experiments/*.toml; paper B's planing.toml is not written yet), each run by
+# the experiment files (experiments/*.toml), each run by
 # `iakt run` into runs/figures/NAME (resumable: a rerun redoes only unfinished runs); all results
 # into runs/results.md; the wall time of each and of the whole printed at the end.
 # WORKERS: local worker processes (the machine's cores by default).
-EXPERIMENTS := dtw expert users sensitivity
+EXPERIMENTS := dtw expert users sensitivity planing
 WORKERS ?= $(shell nproc)
 
 reproduce-figures: install
