@@ -11,8 +11,8 @@ import pytest
 from test_cli import one_line_error
 
 import iakt_cli.experiments.teach as teach_mod
-from iakt_cli.config import RATE_MIN, SETTLE_MAX, load_teach_config
 from iakt_cli.atomic import write_json_atomic
+from iakt_cli.config import RATE_MIN, SETTLE_MAX, load_teach_config
 
 
 @pytest.fixture

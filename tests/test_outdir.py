@@ -208,7 +208,9 @@ def test_an_output_that_is_an_input_is_refused_and_the_input_kept(cli, tmp_path)
     a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
     before = a.read_bytes()
     tmpl = "0.6,-0.05,0;0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0"
-    one_line_error(*cli("evaluate", str(a), "--template", tmpl, "--csv", str(a), "--overwrite")[::2], "is the input")
+    one_line_error(
+        *cli("evaluate", str(a), "--template", tmpl, "--csv", str(a), "--overwrite")[::2], "is the input"
+    )
     d = tmp_path / "in"
     d.mkdir()
     b, c = write_demo_csv(d / "b.csv", 300, 1.0, 1), write_demo_csv(d / "c.csv", 300, 1.0, 2)
@@ -225,7 +227,9 @@ def test_overwrite_keeps_the_earlier_result_when_the_new_run_fails_before_writin
     assert code == 0, err
     good = m.read_bytes()
     short = write_demo_csv(tmp_path / "short.csv", 10, 0.1, 1)
-    one_line_error(*cli("learn", str(short), "--n-weights", "50", "--out", str(m), "--overwrite")[::2], "n-weights")
+    one_line_error(
+        *cli("learn", str(short), "--n-weights", "50", "--out", str(m), "--overwrite")[::2], "n-weights"
+    )
     assert m.read_bytes() == good and not list(tmp_path.glob(".*iakt-previous"))
     # a directory: the earlier files come back, nothing of the set-aside folder is left
     out = tmp_path / "dir"

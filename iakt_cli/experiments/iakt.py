@@ -138,7 +138,10 @@ def run_iakt(
                 assert dmp is not None
                 k_lin = schedule[i - 2]
                 ctrl_cfg = ControllerConfig(mode="impedance", control_period=dt, impedance_vtd=cfg.assist_vtd)
-                driver = lambda robot, dmp=dmp, k_lin=k_lin: AssistHook(dmp, robot, dt, k_lin)
+
+                def driver(robot: RobotHook, dmp: DMP = dmp, k_lin: np.ndarray = k_lin) -> Hook:
+                    return AssistHook(dmp, robot, dt, k_lin)
+
                 # the demonstration lasts until the person has drawn the square back to the end
                 # point and the primitive has run its course (at most MAX_STRETCH x its tau)
                 duration = MAX_STRETCH * dmp.tau
@@ -166,7 +169,7 @@ def run_iakt(
                 duration,
                 rec,
                 until,
-                (lambda: done_at[0] if done_at else None) if assisted else None,
+                (lambda done_at=done_at: done_at[0] if done_at else None) if assisted else None,
             )
             st.stiffness = stiff
             if assisted:
