@@ -23,7 +23,7 @@ from iakt_cli.errors import IaktError, Interrupted, UsageError
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
 except ImportError:  # pragma: no cover - older typer on click
-    from click.exceptions import ClickException as _ClickException  # type: ignore[no-redef]
+    from click.exceptions import ClickException as _ClickException  # type: ignore[no-redef,assignment]
 
 app = typer.Typer(
     add_completion=False,
@@ -325,10 +325,10 @@ def replay(
         "drawing_fraction",
     )
     # only what applies: no template columns for a replay that never touched the paper
-    keys = tuple(k for k in keys if k in info and info[k] is not None and info[k] == info[k])
-    for k in keys:
+    shown = tuple(k for k in keys if k in info and info[k] is not None and info[k] == info[k])
+    for k in shown:
         t.add_column(k, justify="right")
-    t.add_row(*(_fmt(info[k]) for k in keys))
+    t.add_row(*(_fmt(info[k]) for k in shown))
     out_console.print(t)
     out_console.print(f"log: {info['out']}")
 

@@ -16,6 +16,7 @@ same function as ``iakt learn`` (one learning path), cut to each log's task inte
 from __future__ import annotations
 
 from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -84,6 +85,11 @@ def _finished_when_drawn(
         return bool(done_at) and sim.t >= done_at[0] + settle
 
     return until
+
+
+def _first(xs: list[float]) -> float | None:
+    """The first recorded time, or None (the task never ended)."""
+    return xs[0] if xs else None
 
 
 def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> dict[str, Any]:
@@ -169,7 +175,7 @@ def run_iakt(
                 duration,
                 rec,
                 until,
-                (lambda done_at=done_at: done_at[0] if done_at else None) if assisted else None,
+                partial(_first, done_at) if assisted else None,
             )
             st.stiffness = stiff
             if assisted:
@@ -181,7 +187,8 @@ def run_iakt(
             if not row["task_drawn"]:
                 summary.setdefault("notes", []).append(
                     f"demo {i}: the person had not finished the task after {MAX_STRETCH:g} tau "
-                    f"({MAX_STRETCH * dmp.tau:.2f} s); its whole recording is its interval"
+                    f"({MAX_STRETCH * dmp.tau if dmp is not None else float('nan'):.2f} s); "
+                    "its whole recording is its interval"
                 )
             assert path is not None
             logs.append(path)

@@ -232,8 +232,8 @@ class SquareTask(Task):
         whole = template_distance_mm(tip, self.template)
         cov = coverage(tip, working, self.template)
         corners = corner_metrics(tip, self.template, working)
-        cuts = [c["cut_mm"] for c in corners if c["cut_mm"] is not None]
-        onsets = [c["turn_onset_mm"] for c in corners if c["turn_onset_mm"] is not None]
+        cuts = [float(c["cut_mm"]) for c in corners if c["cut_mm"] is not None]  # type: ignore[arg-type]
+        onsets = [float(c["turn_onset_mm"]) for c in corners if c["turn_onset_mm"] is not None]  # type: ignore[arg-type]
         drawn = template_distance(tip[working], self.template) if working.any() else None
         return {
             "template_mean_mm": whole["mean"],
