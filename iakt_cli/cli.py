@@ -385,8 +385,7 @@ def evaluate(
             ev.to_csv(res, csv)
     for row in res["logs"]:  # diagnostics on stderr, one line each, with --json too
         for note in row["notes"]:
-            where = "" if note.startswith(row["path"]) else f"{row['path']}: "
-            print(f"note: {where}{' '.join(note.split())}", file=sys.stderr)
+            print(f"note: {row['path']}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
         print(ev.dumps(res))
         return
@@ -610,7 +609,8 @@ def main(argv: list[str] | None = None) -> None:
     """Console entry point with the one-line error policy (exit 2 for usage errors)."""
     args = sys.argv[1:] if argv is None else argv
     if not args:
-        _fail("no command given; valid: teach, align, learn, replay, evaluate, planing, run (iakt --help)", 2)
+        names = ", ".join(c.name or c.callback.__name__ for c in app.registered_commands if c.callback)
+        _fail(f"no command given; valid: {names} (iakt --help)", 2)
     if args[0] in _SIMULATING:
         _import_simulation()
     try:

@@ -112,18 +112,10 @@ def check_dims(dims: tuple[str, ...] | list[str], where: str) -> None:
 
 def check_rollout(dmp: DMP, where: str) -> None:
     """The model's own open-loop rollout stays finite and within what any recording may hold
-    (recordings.POSITION_MAX_M, FORCE_MAX_N, TORQUE_MAX_NM), and its quaternion end points are
-    orientations: a model that would fling the robot is refused before anything moves."""
+    (recordings.VALUE_BOUNDS), and its quaternion end points are orientations: a model that would
+    fling the robot is refused before anything moves."""
     from iakt_cli.dmp import rollout
-    from iakt_cli.recordings import (
-        FORCE_COLS,
-        FORCE_MAX_N,
-        POSE_COLS,
-        POSITION_MAX_M,
-        QUAT_COLS,
-        TORQUE_COLS,
-        TORQUE_MAX_NM,
-    )
+    from iakt_cli.recordings import QUAT_COLS, VALUE_BOUNDS, beyond_bounds
 
     dims = list(dmp.dims)
     q = [dims.index(c) for c in QUAT_COLS if c in dims]
@@ -136,21 +128,16 @@ def check_rollout(dmp: DMP, where: str) -> None:
                 )
     with np.errstate(all="ignore"):
         _t, Y, _x = rollout(dmp)
-    for cols, bound, unit in (
-        (POSE_COLS, POSITION_MAX_M, "m"),
-        (FORCE_COLS, FORCE_MAX_N, "N"),
-        (TORQUE_COLS, TORQUE_MAX_NM, "Nm"),
-    ):
-        for c in cols:
-            if c in dims:
-                v = Y[:, dims.index(c)]
-                if not (np.all(np.isfinite(v)) and np.abs(v).max() <= bound):
-                    worst = float(np.nanmax(np.abs(v))) if np.any(np.isfinite(v)) else float("inf")
-                    raise ModelFileError(
-                        f"{where}: the model's rollout reaches |{c}| = {worst:.3g} {unit} "
-                        f"(at most {bound:g}); "
-                        "its weights or gains are broken"
-                    )
+    bad = beyond_bounds(dims, Y)
+    if bad is not None:
+        c, _i = bad
+        bound, unit = VALUE_BOUNDS[c]
+        v = Y[:, dims.index(c)]
+        worst = float(np.nanmax(np.abs(v))) if np.any(np.isfinite(v)) else float("inf")
+        raise ModelFileError(
+            f"{where}: the model's rollout reaches |{c}| = {worst:.3g} {unit} (at most {bound:g}); "
+            "its weights or gains are broken"
+        )
 
 
 def _check_arrays(where: str, arrays: dict[str, np.ndarray], shapes: dict[str, tuple[int, ...]]) -> None:

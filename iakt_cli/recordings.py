@@ -121,23 +121,34 @@ FORCE_MAX_N = 1e5
 TORQUE_MAX_NM = 1e4
 
 
+VALUE_BOUNDS: dict[str, tuple[float, str]] = {
+    **{c: (POSITION_MAX_M, "m") for c in POSE_COLS},
+    **{c: (FORCE_MAX_N, "N") for c in FORCE_COLS},
+    **{c: (TORQUE_MAX_NM, "Nm") for c in TORQUE_COLS},
+}
+
+
+def beyond_bounds(columns: list[str] | tuple[str, ...], V: NDArray[np.float64]) -> tuple[str, int] | None:
+    """The first column of ``V (n, c)`` named in :data:`VALUE_BOUNDS` with a value beyond its
+    bound or not finite, and that value's row; None when all are within."""
+    for c, (bound, _unit) in VALUE_BOUNDS.items():
+        if c in columns:
+            ok = np.abs(V[:, list(columns).index(c)]) <= bound  # NaN fails too
+            if not ok.all():
+                return c, int(np.argmin(ok))
+    return None
+
+
 def _plausible(d: Demo) -> Demo:
     """``d``, or :class:`InputFileError` naming the first column and time beyond its bound."""
-    for cols, bound, unit in (
-        (POSE_COLS, POSITION_MAX_M, "m"),
-        (FORCE_COLS, FORCE_MAX_N, "N"),
-        (TORQUE_COLS, TORQUE_MAX_NM, "Nm"),
-    ):
-        for c in cols:
-            if c not in d.columns:
-                continue
-            v = np.abs(d.col(c))
-            if v.max() > bound:
-                i = int(np.argmax(v > bound))
-                raise InputFileError(
-                    f"{d.path}: {c} = {d.col(c)[i]:.3g} {unit} at t = {d.t[i]:.6g} s is beyond any "
-                    f"arm's reach ({bound:g} {unit}); check the file's units"
-                )
+    bad = beyond_bounds(d.columns, d.values)
+    if bad is not None:
+        c, i = bad
+        bound, unit = VALUE_BOUNDS[c]
+        raise InputFileError(
+            f"{d.path}: {c} = {d.col(c)[i]:.3g} {unit} at t = {d.t[i]:.6g} s is beyond any "
+            f"arm's reach ({bound:g} {unit}); check the file's units"
+        )
     return d
 
 

@@ -14,7 +14,9 @@ import signal
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
+from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from iakt_cli.errors import Interrupted
 
@@ -73,3 +75,21 @@ def run_status(exc: BaseException) -> str:
     if isinstance(exc, Interrupted | KeyboardInterrupt):
         return "interrupted"
     return f"stopped: {exc.__class__.__name__}: {exc}"
+
+
+@contextmanager
+def summary_status(
+    path: Path, summary: dict[str, Any], catch: tuple[type[BaseException], ...] = (BaseException,)
+) -> Iterator[None]:
+    """Write ``summary`` (a run's ``summary.json``) when the block ends: ``status`` is
+    ``"complete"``, or :func:`run_status` of an exception in ``catch``, which is re-raised."""
+    from iakt_cli.atomic import write_json_atomic
+
+    try:
+        yield
+    except catch as exc:
+        summary["status"] = run_status(exc)
+        write_json_atomic(path, summary)
+        raise
+    summary["status"] = "complete"
+    write_json_atomic(path, summary)

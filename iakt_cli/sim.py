@@ -59,24 +59,14 @@ class Hook:
 
 
 @numba.njit(cache=True)
-def _count_over(x: np.ndarray, limit: np.ndarray, count: np.ndarray) -> int:
-    """Per joint: ``count + 1`` where ``x > limit``, else 0 (in place); the joint with the
-    largest count (the first of equals)."""
+def _count_beyond(x: np.ndarray, limit: np.ndarray, count: np.ndarray, at: bool) -> int:
+    """Per joint: ``count + 1`` where ``|x| > limit`` (``at``: ``>=``), else 0 (in place); the
+    joint with the largest count (the first of equals). Consecutive ticks beyond a limit."""
     best = 0
     for i in range(x.size):
-        count[i] = count[i] + 1 if x[i] > limit[i] else 0
-        if count[i] > count[best]:
-            best = i
-    return best
-
-
-@numba.njit(cache=True)
-def _count_at_limit(tau: np.ndarray, limit: np.ndarray, count: np.ndarray) -> int:
-    """Per joint: ``count + 1`` where ``|tau| >= limit``, else 0 (in place); the joint with the
-    largest count (the first of equals)."""
-    best = 0
-    for i in range(tau.size):
-        count[i] = count[i] + 1 if abs(tau[i]) >= limit[i] else 0
+        a = abs(x[i])
+        hit = a >= limit[i] if at else a > limit[i]
+        count[i] = count[i] + 1 if hit else 0
         if count[i] > count[best]:
             best = i
     return best
@@ -132,14 +122,14 @@ class Simulation:
         torque stays at the actuator limit for ``SAT_PERSIST``."""
         d, n = self.data, self.n_arm
         qd = np.abs(d.qvel[:n])
-        j = _count_over(qd, VEL_LIMIT, self._over)
+        j = _count_beyond(qd, VEL_LIMIT, self._over, False)
         if self._over[j] * self.control_period > VEL_PERSIST + 1e-12:
             raise SimulationFault(
                 f"safety stop at t = {d.time:.3f} s: joint j{j + 1} at {qd[j]:.3g} rad/s beyond its "
                 f"velocity limit {VEL_LIMIT[j]:.3g} rad/s ({VEL_LIMIT_DEG[j]} deg/s) for "
                 f"{self._over[j] * self.control_period * 1e3:.0f} ms"
             )
-        j = _count_at_limit(d.ctrl[:n], self._tau_max, self._sat)
+        j = _count_beyond(d.ctrl[:n], self._tau_max, self._sat, True)
         if self._sat[j] * self.control_period > SAT_PERSIST + 1e-12:
             raise SimulationFault(
                 f"safety stop at t = {d.time:.3f} s: joint j{j + 1} torque {d.ctrl[j]:.4g} Nm held at "

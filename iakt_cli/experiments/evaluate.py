@@ -79,7 +79,8 @@ def evaluate_log(path: Path) -> dict[str, Any]:
     """The metrics of one log (template, reference, radius and read policy from
     :func:`_init_worker`); what it cannot compute goes into the row's ``notes``."""
     notes: list[str] = []
-    whole = read_demo(path, _CTX.get("strict"), notes.append)
+    # the row belongs to ``path``: its notes do not repeat it
+    whole = read_demo(path, _CTX.get("strict"), lambda n: notes.append(n.removeprefix(f"{path}: ")))
     d, interval = task_interval(whole)
     if interval is None and "interval" in whole.metadata:
         notes.append("its task interval holds fewer than 2 samples: the whole log is used")

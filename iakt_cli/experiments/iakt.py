@@ -40,7 +40,7 @@ from iakt_cli.experiments.teach import (
 from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.model_file import load_model
-from iakt_cli.signals import run_status
+from iakt_cli.signals import summary_status
 from iakt_cli.sim import Hook, Simulation
 
 K_BASE = 100.0  # [N/m] k_c = 2^(i-1) * 100 N/m (paper A, V)
@@ -131,7 +131,7 @@ def run_iakt(
     summary["internal_model_kg"]["start"] = hand.m_hat
     logs: list[Path] = []
     dmp: DMP | None = None
-    try:
+    with summary_status(out_dir / "summary.json", summary):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             assisted = cfg.mode == "iakt" and i >= 2
@@ -214,10 +214,4 @@ def run_iakt(
             metadata={"teach_config": cfg.to_dict(), "demonstrator": human.to_dict()},
         )
         summary["replication"] = rep
-        summary["status"] = "complete"
-    except BaseException as exc:
-        summary["status"] = run_status(exc)
-        write_json_atomic(out_dir / "summary.json", summary)
-        raise
-    write_json_atomic(out_dir / "summary.json", summary)
     return summary

@@ -46,7 +46,7 @@ from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_interval
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
-from iakt_cli.signals import run_status
+from iakt_cli.signals import summary_status
 from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
 
 CONDITIONS = ("compliant", "fixed", "both")
@@ -248,7 +248,7 @@ def run_planing(
         "conditions": list(setup.conditions),
         "status": "running",
     }
-    try:
+    with summary_status(out / "summary.json", summary):
         if setup.demo is None:
             say("demonstration")
             demo_path, demo_removed = _simulate_demo(setup, out, command)
@@ -308,12 +308,6 @@ def run_planing(
                 "removed": _removal(info),
             }
             write_json_atomic(out / "summary.json", summary)
-        summary["status"] = "complete"
-    except BaseException as exc:
-        summary["status"] = run_status(exc)
-        write_json_atomic(out / "summary.json", summary)
-        raise
-    write_json_atomic(out / "summary.json", summary)
     return summary
 
 

@@ -29,7 +29,7 @@ from iakt_cli.human.plans import Plan, read_path_csv
 from iakt_cli.human.profiles import HumanParams, demonstrator
 from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
-from iakt_cli.signals import run_status, stop_reason
+from iakt_cli.signals import stop_reason, summary_status
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
@@ -239,7 +239,7 @@ def run_teach(
     rows: list[dict[str, Any]] = []
     summary = summary_header(cfg, ses, rows)
     summary["internal_model_kg"]["start"] = hand.m_hat
-    try:
+    with summary_status(out_dir / "summary.json", summary, (IaktError, KeyboardInterrupt)):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             total = plan.duration + cfg.sim.settle_time
@@ -253,10 +253,4 @@ def run_teach(
                 on_demo(st)
             summary["internal_model_kg"]["end"] = hand.m_hat
             write_json_atomic(out_dir / "summary.json", summary)
-        summary["status"] = "complete"
-    except (IaktError, KeyboardInterrupt) as exc:
-        summary["status"] = run_status(exc)
-        write_json_atomic(out_dir / "summary.json", summary)
-        raise
-    write_json_atomic(out_dir / "summary.json", summary)
     return summary
