@@ -41,6 +41,12 @@ def _fmt(v: Any, nd: int = 2) -> str:
     return str(v)
 
 
+def _progress(*columns: Any) -> Progress:
+    """A transient progress display on stderr; none (nor its blank line) when stderr is not a
+    terminal, so piped output keeps one line per error."""
+    return Progress(*columns, console=err_console, transient=True, disable=not err_console.is_terminal)
+
+
 OVERWRITE_HELP = "replace the output of an earlier run (only the files this command writes)"
 
 
@@ -125,14 +131,7 @@ def teach(
             "work [J]",
         ):
             table.add_column(c, justify="right")
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            TimeRemainingColumn(),
-            console=err_console,
-            transient=True,
-            disable=not err_console.is_terminal,  # no live display (nor its blank line) in pipes
-        ) as prog:
+        with _progress(TextColumn("{task.description}"), BarColumn(), TimeRemainingColumn()) as prog:
             bar = prog.add_task("demo 1", total=1.0)
 
             def on_progress(i: int, t: float, total: float) -> None:
@@ -547,13 +546,11 @@ def run(
 
     from iakt_cli.runner.run import RunEvent, RunsFailedError, run_experiment
 
-    with Progress(
+    with _progress(
         TextColumn("{task.description}"),
         BarColumn(),
         TextColumn("{task.completed:.0f}/{task.total:.0f} runs"),
         TimeRemainingColumn(),
-        console=err_console,
-        transient=True,
     ) as prog:
         bar = None
 
