@@ -16,8 +16,9 @@ Force applied at the grasp point each control step (world frame) [N]::
   (a line appearing) ``visual_delay`` late; while they intend to press and see no result they
   press harder (``PRESS_RAISE_RATE``, up to ``PRESS_EXTRA_MAX``), and relax back
   (``PRESS_RELAX_TIME``) once it appears.
-- ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; the lateral
-  deviation from the intended polyline beyond a dead-band is integrated with
+- ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; its deviation
+  from the line the stroke under way aims at (:meth:`Plan.aim`: that side of the square, so a tip
+  left short of a corner is off the next side and is pulled to it) beyond a dead-band is integrated with
   ``correction_gain`` into an offset of the target. The offset belongs to the line being drawn:
   it starts from zero on every stroke (an offset learned on one side of the square would push
   the opposite side the wrong way).
@@ -193,7 +194,7 @@ class SimulatedHand:
         if stroke != self._stroke:
             self._stroke = stroke
             self.c[:] = 0.0
-        near = nearest_on_polyline(plan.knots, seen)
+        near = nearest_on_polyline(plan.aim(stroke), seen)
         ex, ey = seen[0] - near[0], seen[1] - near[1]
         ne = math.hypot(ex, ey)
         if ne > p.deadband:

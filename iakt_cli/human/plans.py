@@ -42,6 +42,14 @@ class Plan:
         """Index of the stroke under way (or next) at time ``t``, the last one after the end."""
         return min(int(np.searchsorted(self.t_end, t, side="left")), len(self.t_end) - 1)
 
+    def aim(self, k: int) -> NDArray[np.float64]:
+        """The knots ``(m, 3)`` of the line the person aims at during stroke ``k``: that stroke's
+        own segment, so a tip short of a corner is seen as off the next side (not as on the side
+        just drawn); a recorded path (``kind='linear'``, one stroke per sample) is aimed at whole."""
+        if self.kind == "linear":
+            return self.knots
+        return self.knots[k : k + 2]
+
     def press_at(self, t: float) -> NDArray[np.float64]:
         """The intended pressing wrench ``(6,)`` [N, Nm] at time ``t``."""
         if self.press_start is None or self.press_end is None:
