@@ -17,11 +17,12 @@ Force applied at the grasp point each control step (world frame) [N]::
   press harder (``PRESS_RAISE_RATE``, up to ``PRESS_EXTRA_MAX``), and relax back
   (``PRESS_RELAX_TIME``) once it appears.
 - ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; its deviation
-  from the line the stroke under way aims at (:meth:`Plan.aim`: that side of the square, so a tip
-  left short of a corner is off the next side and is pulled to it) beyond a dead-band is integrated with
-  ``correction_gain`` into an offset of the target. The offset belongs to the line being drawn:
-  it starts from zero on every stroke (an offset learned on one side of the square would push
-  the opposite side the wrong way).
+  across the line the stroke under way aims at (:meth:`Plan.aim_error`: that side of the square,
+  so a tip left short of a corner is off the next side and is pulled to it; a direction
+  correction, Saunders & Knill 2005) beyond a dead-band is integrated with ``correction_gain``
+  into an offset of the target. The offset belongs to the line being drawn: it starts from zero
+  on every stroke (an offset learned on one side of the square would push the opposite side the
+  wrong way).
 - ``n``: signal-dependent motor noise, SD ``cv |F| + floor``, band-limited (first-order, 5 Hz).
 - The hand's own weight is carried by the human (an upward force ``-m_h g`` on the hand body);
   its inertia rides with the tool.
@@ -47,7 +48,7 @@ import math
 import numba
 import numpy as np
 
-from iakt_cli.human.plans import Plan, nearest_on_polyline
+from iakt_cli.human.plans import Plan
 from iakt_cli.human.profiles import HumanParams
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
@@ -194,8 +195,7 @@ class SimulatedHand:
         if stroke != self._stroke:
             self._stroke = stroke
             self.c[:] = 0.0
-        near = nearest_on_polyline(plan.aim(stroke), seen)
-        ex, ey = seen[0] - near[0], seen[1] - near[1]
+        ex, ey = plan.aim_error(stroke, seen)
         ne = math.hypot(ex, ey)
         if ne > p.deadband:
             gain = dt * p.correction_gain * (1.0 - p.deadband / ne)

@@ -42,13 +42,16 @@ class Plan:
         """Index of the stroke under way (or next) at time ``t``, the last one after the end."""
         return min(int(np.searchsorted(self.t_end, t, side="left")), len(self.t_end) - 1)
 
-    def aim(self, k: int) -> NDArray[np.float64]:
-        """The knots ``(m, 3)`` of the line the person aims at during stroke ``k``: that stroke's
-        own segment, so a tip short of a corner is seen as off the next side (not as on the side
-        just drawn); a recorded path (``kind='linear'``, one stroke per sample) is aimed at whole."""
+    def aim_error(self, k: int, p: NDArray[np.float64]) -> tuple[float, float]:
+        """Planar deviation ``(ex, ey)`` [m] of the seen tip ``p (3,)`` from the line the person
+        aims at during stroke ``k``: across the line through that stroke (a tip left short of a
+        corner is off the next side and is pulled to it; lagging along a stroke is not a
+        deviation, and a stroke without planar extent, a lift, has none); a recorded path
+        (``kind='linear'``, one stroke per sample) is aimed at whole, from its nearest point."""
         if self.kind == "linear":
-            return self.knots
-        return self.knots[k : k + 2]
+            q = nearest_on_polyline(self.knots, p)
+            return float(p[0] - q[0]), float(p[1] - q[1])
+        return across_line(self.knots[k], self.knots[k + 1], p)
 
     def press_at(self, t: float) -> NDArray[np.float64]:
         """The intended pressing wrench ``(6,)`` [N, Nm] at time ``t``."""
@@ -108,6 +111,22 @@ def nearest_on_polyline(knots: NDArray[np.float64], p: NDArray[np.float64]) -> N
             bd = d
             best[:] = q
     return best
+
+
+@numba.njit(cache=True)
+def across_line(
+    a: NDArray[np.float64], b: NDArray[np.float64], p: NDArray[np.float64]
+) -> tuple[float, float]:
+    """Planar component ``(ex, ey)`` [m] of ``p - a`` across the line through ``a`` and ``b``
+    ``(3,)`` [m] (x, y only); ``(0, 0)`` when ``a`` and ``b`` coincide in the plane."""
+    ux, uy = b[0] - a[0], b[1] - a[1]
+    L = np.sqrt(ux * ux + uy * uy)
+    if L < 1e-9:
+        return 0.0, 0.0
+    ux, uy = ux / L, uy / L
+    dx, dy = p[0] - a[0], p[1] - a[1]
+    s = dx * ux + dy * uy
+    return dx - s * ux, dy - s * uy
 
 
 def square_plan(
