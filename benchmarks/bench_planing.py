@@ -16,6 +16,7 @@ from pathlib import Path
 
 from rtf import bare_step_seconds, report
 
+from iakt_cli.config import ReplayConfig
 from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.workcell import make_workcell
@@ -34,11 +35,12 @@ def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
         for r in range(repeats + 1):  # the first run warms up numba's cache
             task = PlaningTask(seed=SEED, strokes=strokes)
             t0 = time.perf_counter()
-            info = replay(model, Path(tmp) / f"r{r}.mcap", stiffness=K_LIN, rate=RATE, task=task, seed=SEED)
+            cfg = ReplayConfig(model, stiffness=K_LIN, rate=RATE, task="planing", seed=SEED)
+            info = replay(cfg, Path(tmp) / f"r{r}.mcap", task=task)
             wall = time.perf_counter() - t0
             if r > 0:
                 best = min(best, wall)
-                sim_t = float(info["duration"])
+                sim_t = info.duration
     cell = make_workcell(PlaningTask(seed=SEED, strokes=strokes), 0.0, "tool")
     bare = bare_step_seconds(cell.scene.model, cell.q_start, sim_t)
     return {

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from rtf import bare_step_seconds, report
 
-from iakt_cli.config import load_teach_config
+from iakt_cli.config import LearnConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.experiments.teach import demo_metadata, run_demo
 from iakt_cli.experiments.workcell import make_workcell
@@ -63,14 +63,14 @@ def bench_replay(stiffness: float = 4000.0, repeats: int = 3) -> dict[str, float
         run_demo(cell, hand, ControllerConfig(mode="vtd"), cell.task.plan(EXPERT, rng), demo,
                  demo_metadata(cfg, EXPERT, cell, 1, "bench"), cfg, rng, 1)  # fmt: skip
         model = Path(tmp) / "m.json"
-        learn_files([demo], model, 1, False, 500, 2000.0, 1.1, "amplitude", "x,y,z")
+        learn_files(LearnConfig((demo,), 1, False, 500, 2000.0, 1.1, "amplitude", "x,y,z"), model)
         best, sim_t = np.inf, 0.0
         for r in range(repeats + 1):  # the first run warms up numba's cache
             t0 = time.perf_counter()
-            info = replay(model, Path(tmp) / f"r{r}.mcap", stiffness=stiffness)
+            info = replay(ReplayConfig(model, stiffness=stiffness), Path(tmp) / f"r{r}.mcap")
             wall = time.perf_counter() - t0
             if r > 0:
-                best, sim_t = min(best, wall), float(info["duration"])
+                best, sim_t = min(best, wall), info.duration
         rcell = make_workcell(SquareTask(), 0.0, "tool")
     return {
         "sim_time_s": sim_t,

@@ -250,16 +250,18 @@ def learn(
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli import outdir
-    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.config import LearnConfig
+    from iakt_cli.experiments.learn import learn_files, parse_last
 
+    cfg = LearnConfig(
+        tuple(demos), parse_last(last), not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
+    )
     with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",), inputs=tuple(demos)):
-        info = learn_files(
-            demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
-        )
+        info = learn_files(cfg, out)
     out_console.print(
-        f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
-        f"demonstration(s) — {info['rule']}: {', '.join(info['used'])}; "
-        f"tau = {info['tau']:.3f} s, written to {out}"
+        f"model with dimensions {', '.join(info.dims)} from {info.n_demos} "
+        f"demonstration(s) — {info.rule}: {', '.join(info.used)}; "
+        f"tau = {info.tau:.3f} s, written to {out}"
     )
 
 
@@ -286,6 +288,7 @@ def replay(
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
     from iakt_cli import outdir, signals
+    from iakt_cli.config import ReplayConfig
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
@@ -302,13 +305,12 @@ def replay(
             info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
+    cfg = ReplayConfig(model, stiffness, fixed_orientation, rate, task, seed)
     with (
         outdir.claim_file(out, overwrite, suffixes=(".mcap",), inputs=(model,)),
         signals.stop_at_tick_boundary(),
     ):
-        info = rp.replay(
-            model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
-        )
+        info = rp.replay(cfg, out, command=" ".join(sys.argv)).to_dict()
     t = Table(title="iakt replay")
     keys = (
         "duration",

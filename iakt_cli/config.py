@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from iakt_cli.errors import ConfigError, InvalidChoiceError
+from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
 
 MODES = ("gravity", "vtd", "iakt")
@@ -281,3 +281,78 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
         "teach",
     )
     return replace(cfg)
+
+
+# --- learn and replay: one typed config each (the CLI and the runner build them) -------------
+ORIENTATIONS = ("components", "quaternion")
+STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """``iakt learn``: a DMP from ``demos`` (paths, in order). ``last``: learn from the last K
+    (paper A: 3; None: every one); ``aligned``: crosswarp them first (DTW); ``n_weights``,
+    ``alpha_z``, ``alpha_x``, ``scaling``: the DMP's (paper B's by default); ``dims``: a comma
+    list or ``'auto'``; ``orientation``: ``components`` (the papers) or ``quaternion``."""
+
+    demos: tuple[Path, ...]
+    last: int | None = 3
+    aligned: bool = True
+    n_weights: int = 500
+    alpha_z: float = 2000.0
+    alpha_x: float = 1.1
+    scaling: str = "amplitude"
+    dims: str = "auto"
+    orientation: str = "components"
+
+    def __post_init__(self) -> None:
+        from iakt_cli.dmp import SCALINGS
+        from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX
+
+        if not self.demos:
+            raise UsageError("learn needs at least one demonstration")
+        if self.last is not None and self.last < 1:
+            raise UsageError(f"--last must be >= 1 (or 0/'all' for every one), got {self.last}")
+        if self.n_weights < 2:
+            raise UsageError(f"--n-weights must be >= 2, got {self.n_weights}")
+        if not (0 < self.alpha_z <= ALPHA_Z_MAX):  # NaN fails too
+            raise UsageError(f"--alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
+        if not (ALPHA_X_MIN <= self.alpha_x <= ALPHA_X_MAX):
+            raise UsageError(f"--alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {self.alpha_x}")
+        if self.scaling not in SCALINGS:
+            raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
+        if self.orientation not in ORIENTATIONS:
+            raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "demos": [str(p) for p in self.demos]}
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """``iakt replay``: reenact ``model`` (a file of ``iakt learn``) at translational stiffness
+    ``stiffness`` [N/m] (paper A's final reproduction: 4000), the orientation held maximally stiff
+    with ``fixed_orientation``, at ``rate`` [Hz] on the registered ``task``; ``seed`` drives the
+    sensor noise; ``settle`` [s] is simulated after the primitive's phase has run out."""
+
+    model: Path
+    stiffness: float = 4000.0
+    fixed_orientation: bool = False
+    rate: float = 1000.0
+    task: str = "square"
+    seed: int = 0
+    settle: float = 0.5
+
+    def __post_init__(self) -> None:
+        if not (0 < self.stiffness <= STIFFNESS_MAX):  # NaN fails too
+            raise UsageError(
+                f"--stiffness must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), got {self.stiffness}"
+            )
+        check_control_rate(self.rate, "--rate")
+        if self.seed < 0:
+            raise UsageError(f"--seed must be >= 0, got {self.seed}")
+        if not (0 <= self.settle <= SETTLE_MAX):
+            raise UsageError(f"settle must be in [0, {SETTLE_MAX:g}] s, got {self.settle}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "model": str(self.model)}

@@ -154,3 +154,42 @@ def test_learn_and_replay_bad_input(cli, tmp_path):
         "valid choices: " + ", ".join(registry.names()),
     )
     one_line_error(*cli("replay", str(model), "--out", str(tmp_path / "r.txt"))[::2], ".mcap")
+
+
+def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path, monkeypatch):
+    """The CLI is thin: the options become one typed config, handed to the procedure the runner
+    calls too (mocked here: nothing is simulated), and the printout is the procedure's result."""
+    import iakt_cli.experiments.learn as lm
+    import iakt_cli.experiments.replay as rm
+    from iakt_cli.config import LearnConfig, ReplayConfig
+
+    seen: list[object] = []
+
+    def fake_learn(cfg: LearnConfig, out: Path) -> lm.LearnResult:
+        seen.append(cfg)
+        out.write_text("{}")
+        return lm.LearnResult(["x", "y"], 2, 1.25, [str(p) for p in cfg.demos], "rule")
+
+    def fake_replay(cfg: ReplayConfig, out: Path, **kw: object) -> rm.ReplayResult:
+        seen.append(cfg)
+        out.write_bytes(b"log")
+        return rm.ReplayResult(str(out), 2.0, 1.5, 0.0, 0.25, 0.5, 1.0, {})
+
+    monkeypatch.setattr(lm, "learn_files", fake_learn)
+    monkeypatch.setattr(rm, "replay", fake_replay)
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    a.write_text("t,x\n")
+    b.write_text("t,x\n")
+    code, out, _ = cli("learn", str(a), str(b), "--out", str(tmp_path / "m.json"), "--last", "all",
+                       "--no-align", "--n-weights", "40", "--dims", "x,y")  # fmt: skip
+    assert code == 0 and "tau = 1.250" in out
+    assert seen[-1] == LearnConfig((a, b), None, False, 40, dims="x,y")
+    code, out, _ = cli("replay", str(tmp_path / "m.json"), "--out", str(tmp_path / "r.mcap"),
+                       "--stiffness", "2000", "--rate", "500", "--seed", "4")  # fmt: skip
+    assert code == 0 and "r.mcap" in out.replace("\n", "")
+    assert seen[-1] == ReplayConfig(tmp_path / "m.json", 2000.0, False, 500.0, "square", 4)
+    # a bad value is refused by the config before any file is claimed or any work is done
+    n = len(seen)
+    bad = ("--out", str(tmp_path / "s.mcap"), "--stiffness", "-1")
+    code, _, err = cli("replay", str(tmp_path / "m.json"), *bad)
+    assert code == 2 and "--stiffness" in err and len(seen) == n and not (tmp_path / "s.mcap").exists()

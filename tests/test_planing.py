@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from iakt_cli.config import load_teach_config
+from iakt_cli.config import ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import prepare_teach, run_demo
@@ -279,10 +279,8 @@ def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
     hold = _HoldDown(60.0, t_lift, t_lift + 0.6)
     real = rp.Simulation
     monkeypatch.setattr(rp, "Simulation", lambda m, p, hooks: real(m, p, [*hooks, hold]))
-    info = replay(
-        tmp_path / "run" / "model.json", tmp_path / "held.mcap", stiffness=K_LIN, rate=RATE,
-        task=PlaningTask(seed=3, strokes=1), seed=3,
-    )  # fmt: skip
+    cfg = ReplayConfig(tmp_path / "run" / "model.json", stiffness=K_LIN, rate=RATE, task="planing", seed=3)
+    info = replay(cfg, tmp_path / "held.mcap", task=PlaningTask(seed=3, strokes=1)).to_dict()
     free = s["reenactments"]["compliant"]
     assert info["coupling_fraction"] > 0.05  # active while held ...
     assert info["phase_end_s"] > free["phase_end_s"] + 0.3  # ... and the phase waited

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from iakt_cli.config import LearnConfig, ReplayConfig
 from iakt_cli.errors import RunFailed
 from iakt_cli.experiments.learn import learn_files
 from iakt_cli.experiments.replay import FORCE_RELEASE, FORCE_THRESHOLD, replay
@@ -59,13 +60,13 @@ def square_model(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("sq")
     demo = square_demo(tmp / "square.csv")
     model = tmp / "model.json"
-    learn_files([demo], model, 3, True, 300, 2000.0, 1.1, "amplitude", "x,y,z")
+    learn_files(LearnConfig((demo,), 3, True, 300, 2000.0, 1.1, "amplitude", "x,y,z"), model)
     return tmp, model
 
 
 def test_replay_at_4000_follows_the_model_within_the_controller_lag(square_model):
     tmp, model = square_model
-    info = replay(model, tmp / "replay.mcap", stiffness=4000.0)
+    info = replay(ReplayConfig(model, stiffness=4000.0), tmp / "replay.mcap").to_dict()
     des, tip, _ = dmp_and_tip(tmp / "replay.mcap")
     err = np.linalg.norm(des[:, :2] - tip[:, :2], axis=1)
     # The controller's lag: the impedance damps the measured velocity, so a tip following a moving
@@ -93,8 +94,8 @@ def test_replay_at_4000_follows_the_model_within_the_controller_lag(square_model
 def test_hybrid_z_presses_with_the_learned_force(tmp_path):
     demo = square_demo(tmp_path / "press.csv", fz=6.0, T_side=1.0)
     model = tmp_path / "m.json"
-    learn_files([demo], model, 3, True, 200, 2000.0, 1.1, "amplitude", "x,y,z,fz")
-    replay(model, tmp_path / "press.mcap", stiffness=2000.0)
+    learn_files(LearnConfig((demo,), 3, True, 200, 2000.0, 1.1, "amplitude", "x,y,z,fz"), model)
+    replay(ReplayConfig(model, stiffness=2000.0), tmp_path / "press.mcap")
     d = read_demo(tmp_path / "press.mcap")
     k = []
     with open(tmp_path / "press.mcap", "rb") as fh:
@@ -180,14 +181,15 @@ def friction_at_tcp_brute(q: np.ndarray, qd: np.ndarray) -> float:
 def reach_model(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("reach")
     model = tmp / "reach.json"
-    learn_files([reach_csv(tmp / "reach.csv")], model, 3, True, 100, 2000.0, 1.1, "amplitude", "x,y,z")
+    cfg = LearnConfig((reach_csv(tmp / "reach.csv"),), 3, True, 100, 2000.0, 1.1, "amplitude", "x,y,z")
+    learn_files(cfg, model)
     return tmp, model
 
 
 @pytest.mark.parametrize("k", [4000.0, 2000.0])
 def test_fast_reach_completes_with_the_coupling_quiet_and_the_error_inside_the_lag(reach_model, k):
     tmp, model = reach_model
-    info = replay(model, tmp / f"reach_{k:.0f}.mcap", stiffness=k)
+    info = replay(ReplayConfig(model, stiffness=k), tmp / f"reach_{k:.0f}.mcap").to_dict()
     L = replay_log(tmp / f"reach_{k:.0f}.mcap")
     # the phase reaches its end (x = exp(-alpha_x)) within 10 % of tau
     assert REACH_T - 0.002 <= info["phase_end_s"] <= 1.1 * REACH_T
@@ -250,7 +252,7 @@ def test_a_held_push_stops_the_phase_and_the_reach_resumes_and_completes(reach_m
     tmp, model = reach_model
     # 60 N against the motion (-y) from 1.0 to 2.5 s: a person stopping the tool mid-reach
     with_push(monkeypatch, Push([0.0, -60.0, 0.0], 1.0, 2.5))
-    info = replay(model, tmp / "held.mcap", stiffness=4000.0)
+    info = replay(ReplayConfig(model, stiffness=4000.0), tmp / "held.mcap").to_dict()
     L = replay_log(tmp / "held.mcap")
     t, ph = L["t"], L["phase"]
     i1, i2, i3 = (np.searchsorted(t, s) for s in (1.0, 1.5, 2.49))
@@ -268,7 +270,7 @@ def test_a_replay_that_hits_its_time_cap_fails_and_says_so(tmp_path, monkeypatch
     # a short reach (0.1 m in 0.5 s) held for good: the phase never reaches its end
     model = tmp_path / "short.json"
     csv = reach_csv(tmp_path / "short.csv", REACH_A, REACH_A + [0.0, 0.1, 0.0], 0.5)
-    learn_files([csv], model, 3, True, 50, 2000.0, 1.1, "amplitude", "x,y,z")
+    learn_files(LearnConfig((csv,), 3, True, 50, 2000.0, 1.1, "amplitude", "x,y,z"), model)
     with_push(monkeypatch, Push([0.0, -60.0, 0.0], 0.15, 1e9))
     out = tmp_path / "r.mcap"
     code, stdout, err = cli("replay", str(model), "--out", str(out))
@@ -280,7 +282,7 @@ def test_a_replay_that_hits_its_time_cap_fails_and_says_so(tmp_path, monkeypatch
     assert st["complete"] == "false" and "time cap" in st["reason"]
     assert float(st["t"]) == pytest.approx(3 * 0.5 + 0.5, abs=0.01)  # 3 tau + settle
     with pytest.raises(RunFailed):
-        replay(model, tmp_path / "r2.mcap")
+        replay(ReplayConfig(model), tmp_path / "r2.mcap")
 
 
 def test_issue12_item7_a_pull_is_not_force_controlled_and_leaving_the_paper_fails(tmp_path, cli):

@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.atomic import write_json_atomic
-from iakt_cli.config import TeachConfig
+from iakt_cli.config import LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams
-from iakt_cli.experiments.learn import learn_files
+from iakt_cli.experiments.learn import LearnResult, learn_files
 from iakt_cli.experiments.replay import DMPHook, replay
 from iakt_cli.experiments.teach import (
     DemoStats,
@@ -92,21 +92,22 @@ def _first(xs: list[float]) -> float | None:
     return xs[0] if xs else None
 
 
-def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> dict[str, Any]:
+def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> LearnResult:
     """The procedure's learning step: ``iakt learn`` on the last ``retain`` logs (all with
     None), x, y, z, crosswarped, paper B's DMP parameters (the CLI's defaults)."""
     use = paths if retain is None else paths[-retain:]
-    return learn_files(
-        use,
-        out,
+    p = DMPParams()
+    cfg = LearnConfig(
+        tuple(use),
         last=len(use),
         aligned=True,
-        n_weights=DMPParams().n_weights,
-        alpha_z=DMPParams().alpha_z,
-        alpha_x=DMPParams().alpha_x,
-        scaling=DMPParams().scaling,
+        n_weights=p.n_weights,
+        alpha_z=p.alpha_z,
+        alpha_x=p.alpha_x,
+        scaling=p.scaling,
         dims=",".join(DIMS),
     )
+    return learn_files(cfg, out)
 
 
 def run_iakt(
@@ -206,12 +207,9 @@ def run_iakt(
         learn_logs(logs, final, RETAIN if cfg.mode == "iakt" else None)
         summary["models"].append(str(final))
         rep = replay(
-            final,
+            ReplayConfig(final, stiffness=K_REPLICATION, rate=cfg.sim.control_rate, seed=cfg.seed),
             out_dir / "replication.mcap",
-            stiffness=K_REPLICATION,
-            rate=cfg.sim.control_rate,
-            seed=cfg.seed,
             metadata={"teach_config": cfg.to_dict(), "demonstrator": human.to_dict()},
         )
-        summary["replication"] = rep
+        summary["replication"] = rep.to_dict()
     return summary

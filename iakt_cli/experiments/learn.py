@@ -6,16 +6,18 @@ retention rule), or every one (``--last 0`` or ``--last all``). The result names
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from iakt_cli.config import LearnConfig
 from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
 from iakt_cli.experiments.align import align_demos, load_demos
-from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX, check_dims, quat_block, save_model
+from iakt_cli.model_file import check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import continuous
@@ -41,7 +43,6 @@ def select_dims(demo: Demo, dims: str) -> list[str]:
     return want
 
 
-ORIENTATIONS = ("components", "quaternion")
 RETAIN_DEFAULT = 3  # paper A: the last three demonstrations feed the model
 
 
@@ -71,32 +72,29 @@ def selection_rule(last: int | None, n_given: int) -> str:
     return f"the last {last} of {n_given} in the order given (--last {last}{why}; --last all for every one)"
 
 
-def learn_files(
-    paths: list[Path],
-    out: Path,
-    last: int | str | None,
-    aligned: bool,
-    n_weights: int,
-    alpha_z: float,
-    alpha_x: float,
-    scaling: str,
-    dims: str,
-    orientation: str = "components",
-) -> dict[str, Any]:
-    keep = parse_last(last)
-    if n_weights < 2:
-        raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
-    if not (0 < alpha_z <= ALPHA_Z_MAX):  # NaN fails too
-        raise UsageError(f"--alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {alpha_z}")
-    if not (ALPHA_X_MIN <= alpha_x <= ALPHA_X_MAX):
-        raise UsageError(f"--alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {alpha_x}")
-    given = load_demos(paths)
+@dataclass(frozen=True)
+class LearnResult:
+    """What ``iakt learn`` learned: the model's ``dims``, the ``n_demos`` demonstrations ``used``
+    (paths) by the selection ``rule``, and the primitive's duration ``tau`` [s]."""
+
+    dims: list[str]
+    n_demos: int
+    tau: float
+    used: list[str]
+    rule: str
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
+    """Learn the DMP ``cfg`` describes and write it to ``out`` (.json)."""
+    keep, aligned, n_weights, orientation = cfg.last, cfg.aligned, cfg.n_weights, cfg.orientation
+    given = load_demos(list(cfg.demos))
     demos = given if keep is None else given[-keep:]
     if aligned and len(demos) >= 2:
         demos, _ = align_demos(demos, len(demos) - 1, None, True)
-    if orientation not in ORIENTATIONS:
-        raise InvalidChoiceError("orientation", orientation, ORIENTATIONS)
-    names = select_dims(demos[0], dims)
+    names = select_dims(demos[0], cfg.dims)
     quats: list[np.ndarray] = []
     if orientation == "quaternion":
         if not all(c in names for c in ("qw", "qx", "qy", "qz")):
@@ -127,7 +125,7 @@ def learn_files(
         dmp = fit_dmp(
             arrays,
             dt,
-            DMPParams(n_weights=n_weights, alpha_z=alpha_z, alpha_x=alpha_x, scaling=scaling),
+            DMPParams(n_weights=n_weights, alpha_z=cfg.alpha_z, alpha_x=cfg.alpha_x, scaling=cfg.scaling),
             tuple(names),
         )
         qdmp = fit_quat_dmp(quats, dt, dmp.params) if quats else None
@@ -137,10 +135,10 @@ def learn_files(
     if qdmp is not None:
         extra["quaternion_dmp"] = quat_block(qdmp)
     save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)
-    return {
-        "dims": names,
-        "n_demos": len(demos),
-        "tau": dmp.tau,
-        "used": [d.path for d in demos],
-        "rule": selection_rule(keep, len(given)),
-    }
+    return LearnResult(
+        dims=names,
+        n_demos=len(demos),
+        tau=float(dmp.tau),
+        used=[d.path for d in demos],
+        rule=selection_rule(keep, len(given)),
+    )

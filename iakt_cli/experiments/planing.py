@@ -32,12 +32,12 @@ from numpy.typing import NDArray
 
 from iakt_cli import __version__
 from iakt_cli.atomic import atomic_path, write_json_atomic
-from iakt_cli.config import load_teach_config
+from iakt_cli.config import ORIENTATIONS, LearnConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InvalidChoiceError, UsageError
-from iakt_cli.experiments.learn import ORIENTATIONS, learn_files, uniform
+from iakt_cli.experiments.learn import learn_files, uniform
 from iakt_cli.experiments.log_metrics import rmse_against
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
@@ -265,17 +265,12 @@ def run_planing(
         summary["model"] = {
             "path": str(model),
             **learn_files(
-                [demo_path],
+                LearnConfig(
+                    (demo_path,), 1, False, setup.n_weights, p.alpha_z, p.alpha_x, "amplitude", dims,
+                    setup.orientation,
+                ),
                 model,
-                1,
-                False,
-                setup.n_weights,
-                p.alpha_z,
-                p.alpha_x,
-                "amplitude",
-                dims,
-                setup.orientation,
-            ),
+            ).to_dict(),
         }
         summary["reenactments"] = {}
         for cond in setup.conditions:
@@ -283,16 +278,15 @@ def run_planing(
             task = PlaningTask(seed=setup.seed, near=setup.near, strokes=setup.strokes)
             log = out / f"reenact_{cond}.mcap"
             info = replay(
-                model,
+                ReplayConfig(
+                    model, stiffness=K_LIN, fixed_orientation=cond == "fixed", rate=RATE, task=task.name,
+                    seed=setup.seed,
+                ),
                 log,
-                stiffness=K_LIN,
-                fixed_orientation=cond == "fixed",
-                rate=RATE,
                 task=task,
-                seed=setup.seed,
                 metadata={"condition": cond, "demonstration": str(demo_path)},
                 command=command,
-            )
+            ).to_dict()
             save_npy_atomic(out / f"plank_{cond}.npy", task.plank.surface)
             run = read_demo(log)
             summary["reenactments"][cond] = {

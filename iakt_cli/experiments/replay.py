@@ -27,7 +27,7 @@ The DMP is integrated online, one step per control tick, inside the simulation l
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.config import check_control_rate
+from iakt_cli.config import ReplayConfig
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.coupling import F_TIP, coupling_term, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
@@ -244,30 +244,50 @@ def open_loop(model_path: Path, out: Path, command: str = "iakt replay --open-lo
     return {"samples": len(t), "duration": float(t[-1]), "out": str(out)}
 
 
+@dataclass(frozen=True)
+class ReplayResult:
+    """A finished reenactment: the log ``out``; its ``duration`` [s] and when the phase ran out
+    (``phase_end_s``); the share of control ticks with the phase coupling on
+    (``coupling_fraction``); the tracking error of the tip against the DMP's desired point
+    (``tracking_rmse_mm``, ``tracking_max_mm``); the share of ticks the controller saw contact;
+    and the task's own metrics (:meth:`iakt_cli.tasks.base.Task.metrics`, e.g. the square's
+    template distance and coverage)."""
+
+    out: str
+    duration: float
+    phase_end_s: float
+    coupling_fraction: float
+    tracking_rmse_mm: float
+    tracking_max_mm: float
+    contact_fraction: float
+    task_metrics: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Flat, as the summaries and ``iakt replay``'s table show it."""
+        head = {k: getattr(self, k) for k in ("out", "duration", "phase_end_s", "coupling_fraction")}
+        track = {"tracking_rmse_mm": self.tracking_rmse_mm, "tracking_max_mm": self.tracking_max_mm}
+        return {**head, **track, **self.task_metrics, "contact_fraction": self.contact_fraction}
+
+
 def replay(
-    model_path: Path,
+    cfg: ReplayConfig,
     out: Path,
-    stiffness: float = 4000.0,
-    fixed_orientation: bool = False,
-    rate: float = 1000.0,
-    task: str | Task = "square",
-    seed: int = 0,
-    settle: float = 0.5,
+    *,
+    task: Task | None = None,
     metadata: dict[str, Any] | None = None,
     command: str = "iakt replay",
-) -> dict[str, Any]:
-    """Reenact the model on the simulated robot; returns tracking and template statistics.
+) -> ReplayResult:
+    """Reenact ``cfg.model`` on the simulated robot into the log ``out`` (.mcap).
 
     ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates).
-    ``task``: a registered task's name (unknown names: one line listing the registered tasks) or
-    a task instance (e.g. a planing task on a plank of a given seed, whose final state the caller
-    reads)."""
-    the_task = make_task(task) if isinstance(task, str) else task
-    if not (0 < stiffness <= 5000):  # NaN fails too
-        raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
-    check_control_rate(rate, "--rate")
-    if seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {seed}")
+    ``task``: an instance of ``cfg.task`` to work on (e.g. a planing task on a plank of a given
+    seed, whose final state the caller reads); by default a fresh one of the registered name
+    (unknown names: one line listing the registered tasks)."""
+    model_path, stiffness, fixed_orientation = cfg.model, cfg.stiffness, cfg.fixed_orientation
+    rate, seed, settle = cfg.rate, cfg.seed, cfg.settle
+    the_task = make_task(cfg.task) if task is None else task
+    if the_task.name != cfg.task:
+        raise UsageError(f"replay: the task given is {the_task.name!r} but the config names {cfg.task!r}")
     if out.suffix.lower() != ".mcap":
         raise UsageError(f"--out must end in .mcap for a simulated replay, got {out.name!r}")
     dmp, obj = load_model(model_path)
@@ -307,14 +327,7 @@ def replay(
         "stiffness": stiffness,
         "fixed_orientation": fixed_orientation,
         "control_rate": rate,
-        "config": {
-            "stiffness": stiffness,
-            "fixed_orientation": fixed_orientation,
-            "rate": rate,
-            "task": the_task.name,
-            "seed": seed,
-            "model": str(model_path),
-        },
+        "config": cfg.to_dict(),
     }
     if obj.get("template"):
         md["template"] = obj["template"]
@@ -368,16 +381,16 @@ def replay(
     path = log.close(True)
     contact = np.array(rec.contact, dtype=bool)
     tr = np.array(track)
-    return {
-        "out": str(path),
-        "duration": float(rec.t[-1]),
-        "phase_end_s": done_at[0],
-        "coupling_fraction": n_coupled[0] / max(sim.tick, 1),
-        "tracking_rmse_mm": float(np.sqrt(np.mean(tr**2)) * 1e3),
-        "tracking_max_mm": float(tr.max() * 1e3),
-        **cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),
-        "contact_fraction": float(contact.mean()),
-    }
+    return ReplayResult(
+        out=str(path),
+        duration=float(rec.t[-1]),
+        phase_end_s=float(done_at[0]),
+        coupling_fraction=n_coupled[0] / max(sim.tick, 1),
+        tracking_rmse_mm=float(np.sqrt(np.mean(tr**2)) * 1e3),
+        tracking_max_mm=float(tr.max() * 1e3),
+        contact_fraction=float(contact.mean()),
+        task_metrics=cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),
+    )
 
 
 def _inertia_at(cell: Any, q: np.ndarray) -> np.ndarray:

@@ -202,13 +202,13 @@ LEARN_PARAMS = {
 
 
 def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.config import LearnConfig
+    from iakt_cli.experiments.learn import learn_files, parse_last
 
     p = params
-    return learn_files(
-        [Path(d) for d in p["demos"]],
-        out,
-        p["last"],
+    cfg = LearnConfig(
+        tuple(Path(d) for d in p["demos"]),
+        parse_last(p["last"]),
         p["align"],
         p["n_weights"],
         p["alpha_z"],
@@ -217,6 +217,7 @@ def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, 
         p["dims"],
         p["orientation"],
     )
+    return learn_files(cfg, out).to_dict()
 
 
 REPLAY_PARAMS = {
@@ -233,6 +234,7 @@ REPLAY_PARAMS = {
 def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     import json
 
+    from iakt_cli.config import ReplayConfig
     from iakt_cli.experiments.replay import replay
 
     kw = {
@@ -240,11 +242,12 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
         for k in ("stiffness", "fixed_orientation", "rate", "task", "settle")
         if params[k] is not None
     }
+    cfg = ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
     meta: dict[str, Any] = {}
     if params["replicates"] is not None:  # resolved to the teach step's directory
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
         meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
-    return replay(Path(params["model"]), out, seed=ctx.seed, metadata=meta, command=ctx.command, **kw)
+    return replay(cfg, out, metadata=meta, command=ctx.command).to_dict()
 
 
 EVALUATE_PARAMS = {
