@@ -20,6 +20,7 @@ from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian, solve_ik
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.robot.scene import Scene, build_scene
 from iakt_cli.rotations import mat_to_quat
 from iakt_cli.sim import Hook, Simulation
@@ -45,11 +46,16 @@ class Workcell:
 
 
 def make_workcell(
-    task: Task, hand_mass: float, grasp: str, start: NDArray[np.float64] | None = None
+    task: Task,
+    hand_mass: float,
+    grasp: str,
+    start: NDArray[np.float64] | None = None,
+    friction_fraction: float = RESIDUAL_FRACTION,
 ) -> Workcell:
-    """Compile ``task``'s scene with the arm; the start posture puts the TCP at the task's start
-    pose (or at ``start (3,)`` [m] with the task's start orientation)."""
-    scene = build_scene(task.scene(), hand_mass=hand_mass, grasp=grasp)
+    """Compile ``task``'s scene with the arm (joints' residual friction at ``friction_fraction``
+    of the identified values); the start posture puts the TCP at the task's start pose (or at
+    ``start (3,)`` [m] with the task's start orientation)."""
+    scene = build_scene(task.scene(), hand_mass=hand_mass, grasp=grasp, friction_fraction=friction_fraction)
     m = scene.model
     task.bind(m)
     tcp = m.site("tcp").id

@@ -46,13 +46,27 @@ LINK_LENGTH = (0.2005, 0.20, 0.20, 0.20, 0.19, 0.078, 0.02)
 # Identified motor-side friction (Jubien, Gautier, Janot, IFAC 2014): Coulomb 11.9, 11.5, 8.98,
 # 8.35, 8.31, 4.72, 6.04 Nm; viscous 14.4, 15.3, 6.55, 11, 4.29, 2.26, 1.6 Nm s/rad. The joint
 # torque loop hides most of it; the residual a user feels is about 0.5-2 Nm per joint (est.).
-# We take 10 % of each identified value, floored at 0.5 Nm for the Coulomb part, which puts all
-# seven inside that residual range.
-_COULOMB_ID = (11.9, 11.5, 8.98, 8.35, 8.31, 4.72, 6.04)
-_VISCOUS_ID = (14.4, 15.3, 6.55, 11.0, 4.29, 2.26, 1.6)
-RESIDUAL_FRACTION = 0.10
-FRICTIONLOSS = tuple(max(0.5, RESIDUAL_FRACTION * c) for c in _COULOMB_ID)  # [Nm]
-DAMPING = tuple(RESIDUAL_FRACTION * v for v in _VISCOUS_ID)  # [Nm s/rad]
+# The residual is a fraction f of each identified value (default 10 %, the config's
+# teach.joint_friction_fraction). The Coulomb part is floored at the identified-equivalent
+# COULOMB_FLOOR_ID: at the default that is 0.5 Nm (J6's 0.47 Nm raised), which puts all seven
+# inside the residual range. The floor scales with f, so f means "the default residual x f / 0.10"
+# on every joint and f = 0 is the frictionless arm (no floor): 0.05 gives 0.25-0.60 Nm, 0.20 gives
+# 1.0-2.38 Nm Coulomb per joint.
+_COULOMB_ID = (11.9, 11.5, 8.98, 8.35, 8.31, 4.72, 6.04)  # [Nm]
+_VISCOUS_ID = (14.4, 15.3, 6.55, 11.0, 4.29, 2.26, 1.6)  # [Nm s/rad]
+RESIDUAL_FRACTION = 0.10  # default f (est.)
+RESIDUAL_FRACTION_MAX = 1.0  # the whole identified friction: a torque loop that hides none of it
+COULOMB_FLOOR_ID = 5.0  # [Nm] identified-equivalent floor: 0.5 Nm at the default f = 0.10
+
+
+def residual_friction(fraction: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """The residual joint friction at fraction ``fraction`` of the identified values (checked by
+    the caller's config, in ``[0, RESIDUAL_FRACTION_MAX]``): ``(frictionloss (7,) [Nm],
+    damping (7,) [Nm s/rad])``, Coulomb ``f max(c, COULOMB_FLOOR_ID)``, viscous ``f v``."""
+    coulomb = tuple(fraction * max(c, COULOMB_FLOOR_ID) for c in _COULOMB_ID)
+    return coulomb, tuple(fraction * v for v in _VISCOUS_ID)
+
+
 # Reflected rotor inertia as seen through the torque loop (est.): harmonic-drive LWR joints with
 # gear ratio ~160; the torque controller scales the felt motor inertia down (Albu-Schaeffer et
 # al. 2007). These values put the apparent tool mass in the 2-7 kg range quoted in PHYSICAL.md
@@ -86,7 +100,9 @@ def cylinder_inertia(m: float, r: float, L: float) -> tuple[float, float, float]
     return (ixx, ixx, 0.5 * m * r * r)
 
 
-def _link_xml(i: int, inner: str) -> str:
+def _link_xml(i: int, inner: str, frictionloss: float, damping: float) -> str:
+    """Link ``i`` (0-based) around ``inner``; its joint's ``frictionloss`` [Nm] and ``damping``
+    [Nm s/rad]."""
     m = LINK_MASS[i]
     r, L = LINK_RADIUS[i], LINK_LENGTH[i]
     ixx, iyy, izz = cylinder_inertia(m, r, L)
@@ -98,8 +114,8 @@ def _link_xml(i: int, inner: str) -> str:
     return f"""
     <body name="link{i + 1}" pos="0 0 {pos}">
       <inertial pos="{com[0]} {com[1]} {com[2]}" mass="{m}" diaginertia="{ixx:.6g} {iyy:.6g} {izz:.6g}"/>
-      <joint name="j{i + 1}" axis="{ax}" range="{lo} {hi}" damping="{DAMPING[i]:.4g}"
-             frictionloss="{FRICTIONLOSS[i]:.4g}" armature="{ARMATURE[i]}"/>
+      <joint name="j{i + 1}" axis="{ax}" range="{lo} {hi}" damping="{damping:.4g}"
+             frictionloss="{frictionloss:.4g}" armature="{ARMATURE[i]}"/>
       <geom type="capsule" fromto="0 0 0 0 0 {L}" size="{r * 0.9}" rgba="{shade}"
             contype="0" conaffinity="0" mass="0"/>{inner}
     </body>"""
@@ -113,13 +129,15 @@ def arm_xml(
     hand_mass: float,
     grasp: str,
     grasp_above: tuple[float, float, float] = WRIST_GRASP,
+    friction_fraction: float = RESIDUAL_FRACTION,
 ) -> str:
     """The arm from the base up: links, flange, F/T sensor, tool and (optionally) the hand body.
 
     ``grasp``: ``"tool"`` (hand below the sensor, on the tool) or ``"wrist"`` (above the sensor,
     at ``grasp_above`` in link 7's frame: on the wrist, or on handles mounted on the flange). The
     hand is a welded point mass ``hand_mass`` [kg]: the effective mass of hand and forearm that
-    rides with the tool (Selen et al. 2009: 1-2 kg).
+    rides with the tool (Selen et al. 2009: 1-2 kg). ``friction_fraction``: the joints' residual
+    friction as a fraction of the identified values (:func:`residual_friction`).
     """
     hand = (
         f'<body name="hand" pos="{{pos}}"><inertial pos="0 0 0" mass="{hand_mass}" '
@@ -140,8 +158,9 @@ def arm_xml(
         {tool_hand}
       </body>"""
     inner = tool_xml
+    coulomb, viscous = residual_friction(friction_fraction)
     for i in reversed(range(7)):
-        inner = _link_xml(i, inner)
+        inner = _link_xml(i, inner, coulomb[i], viscous[i])
     return f"""
   <body name="base" pos="0 0 0">
     <geom type="cylinder" pos="0 0 0.055" size="0.07 0.055" mass="{BASE_MASS}" rgba="0.3 0.3 0.3 1"

@@ -10,7 +10,14 @@ from dataclasses import dataclass
 
 import mujoco
 
-from iakt_cli.robot.lwr4 import WRIST_GRASP, ToolSpec, actuators_xml, arm_xml, sensors_xml
+from iakt_cli.robot.lwr4 import (
+    RESIDUAL_FRACTION,
+    WRIST_GRASP,
+    ToolSpec,
+    actuators_xml,
+    arm_xml,
+    sensors_xml,
+)
 from iakt_cli.tasks.base import TaskScene
 
 TIMESTEP = 0.001  # [s] physics step (MuJoCo notes, PHYSICAL.md)
@@ -18,16 +25,20 @@ TIMESTEP = 0.001  # [s] physics step (MuJoCo notes, PHYSICAL.md)
 
 @dataclass(frozen=True)
 class Scene:
-    """A compiled workcell: the model, its tool, the grasp and the hand's mass."""
+    """A compiled workcell: the model, its tool, the grasp, the hand's mass and the joints'
+    residual friction fraction it was built with."""
 
     model: mujoco.MjModel
     tool: ToolSpec
     grasp: str
     hand_mass: float
     task: str
+    friction_fraction: float = RESIDUAL_FRACTION
 
 
-def scene_xml(ts: TaskScene, hand_mass: float, grasp: str) -> str:
+def scene_xml(
+    ts: TaskScene, hand_mass: float, grasp: str, friction_fraction: float = RESIDUAL_FRACTION
+) -> str:
     above = WRIST_GRASP if ts.grasp_above is None else ts.grasp_above
     return f"""
 <mujoco model="iakt_{ts.name}">
@@ -39,7 +50,7 @@ def scene_xml(ts: TaskScene, hand_mass: float, grasp: str) -> str:
   <worldbody>
     <light pos="0.5 0 2" dir="0 0 -1"/>
     {ts.worldbody_xml}
-    {arm_xml(ts.tool, hand_mass, grasp, above)}
+    {arm_xml(ts.tool, hand_mass, grasp, above, friction_fraction)}
   </worldbody>
   <tendon>{ts.tendon_xml}</tendon>
   <actuator>
@@ -51,7 +62,11 @@ def scene_xml(ts: TaskScene, hand_mass: float, grasp: str) -> str:
 </mujoco>"""
 
 
-def build_scene(ts: TaskScene, hand_mass: float = 1.5, grasp: str = "tool") -> Scene:
-    """Compile the workcell of a task. ``hand_mass`` 0 removes the hand's inertia."""
-    model = mujoco.MjModel.from_xml_string(scene_xml(ts, max(hand_mass, 1e-6), grasp))
-    return Scene(model, ts.tool, grasp, hand_mass, ts.name)
+def build_scene(
+    ts: TaskScene, hand_mass: float = 1.5, grasp: str = "tool", friction_fraction: float = RESIDUAL_FRACTION
+) -> Scene:
+    """Compile the workcell of a task. ``hand_mass`` 0 removes the hand's inertia;
+    ``friction_fraction``: the joints' residual friction (:func:`iakt_cli.robot.lwr4.residual_friction`,
+    validated by the caller's config)."""
+    model = mujoco.MjModel.from_xml_string(scene_xml(ts, max(hand_mass, 1e-6), grasp, friction_fraction))
+    return Scene(model, ts.tool, grasp, hand_mass, ts.name, friction_fraction)
