@@ -19,6 +19,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from iakt_cli.errors import IaktError, Interrupted, UsageError
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -82,6 +83,16 @@ def teach(
         bool | None,
         typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
     ] = None,
+    joint_friction: Annotated[
+        float | None,
+        typer.Option(
+            help="the joints' residual friction as a fraction of the identified values, in [0, 1] "
+            "(0: frictionless)  [default: 0.1]"
+        ),
+    ] = None,
+    alpha: Annotated[
+        float | None, typer.Option(help="VTD's force-feedforward gain (vtd, iakt)  [default: 2.5]")
+    ] = None,
     config: Annotated[
         Path | None,
         typer.Option(help="TOML config ([teach], [sim], [human]); options given here override it"),
@@ -107,6 +118,8 @@ def teach(
             "learn": learn,
             "task": task,
             "assist_vtd": assist_vtd,
+            "joint_friction_fraction": joint_friction,
+            "alpha": alpha,
             "human.demonstrator": demonstrator,
             "human.participant": participant,
             "human.grasp": grasp,
@@ -280,6 +293,13 @@ def replay(
         bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
     ] = False,
     seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
+    joint_friction: Annotated[
+        float,
+        typer.Option(
+            help="the joints' residual friction as a fraction of the identified values, in [0, 1]: "
+            "the teaching run's (its config's joint_friction_fraction)"
+        ),
+    ] = RESIDUAL_FRACTION,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="replace an existing log or rollout")
     ] = False,
@@ -291,7 +311,12 @@ def replay(
     if open_loop:
         given = [
             n
-            for n, v, d in (("--stiffness", stiffness, 4000.0), ("--rate", rate, 1000.0), ("--seed", seed, 0))
+            for n, v, d in (
+                ("--stiffness", stiffness, 4000.0),
+                ("--rate", rate, 1000.0),
+                ("--seed", seed, 0),
+                ("--joint-friction", joint_friction, RESIDUAL_FRACTION),
+            )
             if v != d
         ]
         if fixed_orientation:
@@ -307,7 +332,15 @@ def replay(
         signals.stop_at_tick_boundary(),
     ):
         info = rp.replay(
-            model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
+            model,
+            out,
+            stiffness,
+            fixed_orientation,
+            rate,
+            task,
+            seed,
+            command=" ".join(sys.argv),
+            joint_friction_fraction=joint_friction,
         )
     t = Table(title="iakt replay")
     keys = (

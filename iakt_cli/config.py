@@ -10,8 +10,10 @@ from typing import Any
 
 import numpy as np
 
+from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError
 from iakt_cli.human.profiles import DEMONSTRATORS
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
 
 MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
@@ -34,6 +36,34 @@ def check_control_rate(rate: float, name: str = "sim.control_rate") -> float:
             f"(use a divisor of {PHYSICS_RATE:g} Hz such as 1000, 500, 250)"
         )
     return float(rate)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def check_joint_friction(f: float, name: str = "teach.joint_friction_fraction (--joint-friction)") -> float:
+    """The joints' residual friction as a fraction of the identified values (robot/lwr4.py), in
+    ``[0, RESIDUAL_FRACTION_MAX]``: 0 is the frictionless arm, 1 a torque loop hiding none."""
+    if not (_is_number(f) and 0.0 <= f <= RESIDUAL_FRACTION_MAX):  # NaN fails too
+        raise ConfigError(f"{name} must be in [0, {RESIDUAL_FRACTION_MAX:g}], got {f!r}")
+    return float(f)
+
+
+# VTD's gain: beyond this the sampled VTD loop (feedforward filter VTD_FILTER_HZ) is unstable even
+# at the fastest control rate (controller.vtd_pole); slower rates are refused earlier by the
+# controller's own rate check when the run starts.
+ALPHA_MAX = vtd_alpha_limit(VTD_FILTER_HZ, 1.0 / RATE_MAX)
+
+
+def check_alpha(alpha: float, name: str = "teach.alpha (--alpha)") -> float:
+    """VTD's force-feedforward gain in ``[0, ALPHA_MAX)`` (0: no feedforward)."""
+    if not (_is_number(alpha) and 0.0 <= alpha < ALPHA_MAX):
+        raise ConfigError(
+            f"{name} must be in [0, {ALPHA_MAX:.2f}) (VTD is unstable beyond, even at "
+            f"{RATE_MAX:g} Hz), got {alpha!r}"
+        )
+    return float(alpha)
 
 
 MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB of log)
@@ -114,6 +144,10 @@ class TeachConfig:
     # 0: one session, random stream default_rng(seed); k >= 1: trial k of a series by the same
     # person (the person is still drawn from seed), stream default_rng([seed, k])
     trial: int = 0
+    # the joints' residual friction as a fraction of the identified values (robot/lwr4.py): the
+    # teaching robot's and its replication's
+    joint_friction_fraction: float = RESIDUAL_FRACTION
+    alpha: float = ALPHA_VTD  # VTD's force-feedforward gain (paper A: 2.5); gravity mode has no VTD
     sim: SimConfig = field(default_factory=SimConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
 
@@ -126,6 +160,8 @@ class TeachConfig:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
         if self.trial < 0:
             raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
+        check_joint_friction(self.joint_friction_fraction)
+        check_alpha(self.alpha)
         if self.schedule is not None:
             if self.mode != "iakt":
                 raise ConfigError("teach.schedule applies to mode 'iakt' only")

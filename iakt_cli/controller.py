@@ -137,6 +137,13 @@ def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
     return b - (1.0 - b) * alpha
 
 
+def vtd_alpha_limit(filter_hz: float, period: float) -> float:
+    """The gain at which :func:`vtd_pole` reaches -1: ``(1 + b) / (1 - b)``; the sampled VTD
+    loop is stable for ``0 <= alpha`` below it."""
+    b = float(np.exp(-2.0 * np.pi * filter_hz * period))
+    return (1.0 + b) / (1.0 - b)
+
+
 def check_vtd_rate(alpha: float, filter_hz: float, period: float) -> None:
     """Refuse a control period at which the VTD loop is unstable (``|vtd_pole| >= 1``)."""
     pole = vtd_pole(alpha, filter_hz, period)

@@ -143,7 +143,9 @@ def run_iakt(
             if assisted:
                 assert dmp is not None
                 k_lin = schedule[i - 2]
-                ctrl_cfg = ControllerConfig(mode="impedance", control_period=dt, impedance_vtd=cfg.assist_vtd)
+                ctrl_cfg = ControllerConfig(
+                    mode="impedance", alpha=cfg.alpha, control_period=dt, impedance_vtd=cfg.assist_vtd
+                )
 
                 def driver(robot: RobotHook, dmp: DMP = dmp, k_lin: np.ndarray = k_lin) -> Hook:
                     return AssistHook(dmp, robot, dt, k_lin)
@@ -154,7 +156,9 @@ def run_iakt(
                 until = _finished_when_drawn(hand, cell.tcp, dmp.tau, cfg.sim.settle_time, done_at)
                 stiff = k_lin.tolist()
             else:
-                ctrl_cfg = ControllerConfig(mode="vtd" if cfg.mode == "iakt" else cfg.mode, control_period=dt)
+                ctrl_cfg = ControllerConfig(
+                    mode="vtd" if cfg.mode == "iakt" else cfg.mode, alpha=cfg.alpha, control_period=dt
+                )
                 stiff = [0.0, 0.0, 0.0]
             md = demo_metadata(cfg, human, cell, i, command, {"assisted": assisted, "stiffness": stiff})
             rec = Recorder()
@@ -211,6 +215,7 @@ def run_iakt(
             stiffness=K_REPLICATION,
             rate=cfg.sim.control_rate,
             seed=cfg.seed,
+            joint_friction_fraction=cfg.joint_friction_fraction,  # the robot the demonstrations had
             metadata={"teach_config": cfg.to_dict(), "demonstrator": human.to_dict()},
         )
         summary["replication"] = rep

@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.config import check_control_rate
+from iakt_cli.config import check_control_rate, check_joint_friction
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.coupling import F_TIP, coupling_term, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
@@ -54,6 +54,7 @@ from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
@@ -255,8 +256,12 @@ def replay(
     settle: float = 0.5,
     metadata: dict[str, Any] | None = None,
     command: str = "iakt replay",
+    joint_friction_fraction: float = RESIDUAL_FRACTION,
 ) -> dict[str, Any]:
     """Reenact the model on the simulated robot; returns tracking and template statistics.
+
+    ``joint_friction_fraction``: the robot's residual joint friction (robot/lwr4.py); a
+    replication simulates the robot its demonstrations had (``iakt teach`` passes its own).
 
     ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates).
     ``task``: a registered task's name (unknown names: one line listing the registered tasks) or
@@ -266,6 +271,7 @@ def replay(
     if not (0 < stiffness <= 5000):  # NaN fails too
         raise UsageError(f"--stiffness must be in (0, 5000] N/m (the LWR4+'s range), got {stiffness}")
     check_control_rate(rate, "--rate")
+    check_joint_friction(joint_friction_fraction, "--joint-friction")
     if seed < 0:
         raise UsageError(f"--seed must be >= 0, got {seed}")
     if out.suffix.lower() != ".mcap":
@@ -274,7 +280,8 @@ def replay(
     for c in ("x", "y", "z"):
         if c not in dmp.dims:
             raise UsageError(f"{model_path}: the model holds no {c!r} dimension; replay needs x, y, z")
-    cell = make_workcell(the_task, 0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
+    start = dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]]
+    cell = make_workcell(the_task, 0.0, "tool", start, friction_fraction=joint_friction_fraction)
     dt = 1.0 / rate
     q0 = cell.q_start
     # the task names its axes in the world frame (planing: the plank along x is longitudinal)
@@ -314,6 +321,7 @@ def replay(
             "task": the_task.name,
             "seed": seed,
             "model": str(model_path),
+            "joint_friction_fraction": joint_friction_fraction,
         },
     }
     if obj.get("template"):

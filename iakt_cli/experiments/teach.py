@@ -186,7 +186,9 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
         if cfg.path is not None:
             options = {"path": read_path_csv(Path(cfg.path)), "source": str(cfg.path)}
         task = make_task(cfg.task, **options)
-    cell = make_workcell(task, human.hand_mass, cfg.human.grasp)
+    cell = make_workcell(
+        task, human.hand_mass, cfg.human.grasp, friction_fraction=cfg.joint_friction_fraction
+    )
     path = getattr(task, "path", None)
     if path is not None:  # every part of a recorded path must be reachable with the tool down
         for i in np.linspace(0, len(path) - 1, min(len(path), 12)).astype(int):
@@ -234,7 +236,7 @@ def run_teach(
     ses = prepare_teach(cfg) if session is None else session
     human, cell = ses.human, ses.cell
     rng, hand = person_hand(cfg, ses)
-    ctrl_cfg = ControllerConfig(mode=cfg.mode, control_period=1.0 / cfg.sim.control_rate)
+    ctrl_cfg = ControllerConfig(mode=cfg.mode, alpha=cfg.alpha, control_period=1.0 / cfg.sim.control_rate)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows: list[dict[str, Any]] = []
     summary = summary_header(cfg, ses, rows)
