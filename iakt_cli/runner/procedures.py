@@ -111,6 +111,11 @@ TEACH_PARAMS = {
     "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
     "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
     "assist_vtd": Param("bool", None, help="iakt: VTD on in the assisted demonstrations"),
+    # the robot (a sensitivity study; docs/PARAMETERS.md): its replication simulates the same arm
+    "joint_friction_fraction": Param(
+        "float", None, help="joints' residual friction, fraction of the identified values [0, 1]"
+    ),
+    "alpha": Param("float", None, help="VTD's force-feedforward gain (vtd, iakt)"),
     # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
     "hand_stiffness": Param("float", None, help="hand endpoint stiffness [N/m]"),
     "visual_delay": Param("float", None, help="visual feedback delay [s]"),
@@ -135,6 +140,8 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
             "learn": params["learn"],
             "task": params["task"],
             "assist_vtd": params["assist_vtd"],
+            "joint_friction_fraction": params["joint_friction_fraction"],
+            "alpha": params["alpha"],
             "trial": ctx.trial,
             "human.demonstrator": ctx.demonstrator,
             "human.participant": ctx.participant,
@@ -227,7 +234,17 @@ REPLAY_PARAMS = {
     "task": Param("str", None, help="square | planing"),
     "settle": Param("float", None, minimum=0, help="hold after the primitive ends [s]"),
     "replicates": Param("step", None, help="teach/iakt step whose config the log names (pairing)"),
+    "joint_friction_fraction": Param(
+        "float", None, help="joints' residual friction [0, 1] (default: the replicated step's, else 0.1)"
+    ),
 }
+
+
+def _check_replay(params: dict[str, Any], ctx: RunContext) -> None:
+    from iakt_cli.config import check_joint_friction
+
+    if params["joint_friction_fraction"] is not None:
+        check_joint_friction(params["joint_friction_fraction"], "joint_friction_fraction")
 
 
 def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
@@ -241,9 +258,20 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
         if params[k] is not None
     }
     meta: dict[str, Any] = {}
+    friction = params["joint_friction_fraction"]
     if params["replicates"] is not None:  # resolved to the teach step's directory
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
         meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
+        # the replication simulates the robot the demonstrations had
+        taught = summary["config"]["joint_friction_fraction"]
+        if friction is not None and friction != taught:
+            raise UsageError(
+                f"joint_friction_fraction {friction:g} differs from the replicated step's {taught:g}: "
+                "a replication simulates the robot its demonstrations had"
+            )
+        friction = taught
+    if friction is not None:
+        kw["joint_friction_fraction"] = friction
     return replay(Path(params["model"]), out, seed=ctx.seed, metadata=meta, command=ctx.command, **kw)
 
 
@@ -310,6 +338,6 @@ def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str
 register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
 register(Procedure("learn", LEARN_PARAMS, "json", _run_learn))
-register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay))
+register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay, _check_replay))
 register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
 register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))
