@@ -122,20 +122,23 @@ def trials_figure(series: dict[str, list[tuple[int, float]]], ylabel: str, title
     return fig
 
 
-def sensitivity_figure(points: list[tuple[float, dict[str, list[float]]]], param: str, ylabel: str) -> Any:
-    """Mean ± SD per group against the parameter's value (``points``: value -> group -> values)."""
+def sensitivity_figure(panels: dict[str, list[tuple[float, dict[str, list[float]]]]], param: str) -> Any:
+    """One panel per metric (``panels``: y label -> points), each the mean ± SD per group against
+    the parameter's value (a point: value -> group -> values)."""
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
-    groups = sorted({g for _, v in points for g in v})
-    for g in groups:
-        xs = [x for x, v in points if v.get(g)]
-        ms = [float(np.mean(v[g])) for _, v in points if v.get(g)]
-        sd = [float(np.std(v[g], ddof=1)) if len(v[g]) > 1 else 0.0 for _, v in points if v.get(g)]
-        ax.errorbar(xs, ms, yerr=sd, marker="o", capsize=3, label=g)
-    ax.set_xlabel(param)
-    ax.set_ylabel(ylabel)
-    ax.set_title(f"sensitivity: {param}", fontsize=9)
-    ax.legend(fontsize=8)
+    n = max(1, len(panels))
+    fig, axs = plt.subplots(1, n, figsize=(5.5 * n, 3.8), squeeze=False)
+    for ax, (ylabel, points) in zip(axs[0], panels.items(), strict=False):
+        groups = sorted({g for _, v in points for g in v})
+        for g in groups:
+            xs = [x for x, v in points if v.get(g)]
+            ms = [float(np.mean(v[g])) for _, v in points if v.get(g)]
+            sd = [float(np.std(v[g], ddof=1)) if len(v[g]) > 1 else 0.0 for _, v in points if v.get(g)]
+            ax.errorbar(xs, ms, yerr=sd, marker="o", capsize=3, label=g)
+        ax.set_xlabel(param)
+        ax.set_ylabel(ylabel)
+        ax.set_title(f"sensitivity: {param}", fontsize=9)
+        ax.legend(fontsize=8)
     fig.tight_layout()
     return fig

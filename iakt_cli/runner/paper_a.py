@@ -273,9 +273,12 @@ def _check_sensitivity(exp: Experiment) -> None:
 
 
 def _profile_value(out: Path, r: RunSpec, param: str) -> float | None:
-    """The value the person had for ``param`` in run ``r`` (its summary's demonstrator)."""
+    """The value ``param`` had in run ``r``: a teach config's own value (the robot's, e.g. its
+    joint friction or VTD's alpha) from its summary's config, else the person's from its
+    demonstrator."""
     s = json.loads((step_output(out, r, r.config["order"][0], "teach") / "summary.json").read_text())
-    v = s["demonstrator"].get(HAND_FIELD.get(param, param))
+    own = s["config"].get(param)
+    v = own if isinstance(own, int | float) else s["demonstrator"].get(HAND_FIELD.get(param, param))
     return None if v is None else float(v)
 
 
@@ -283,20 +286,42 @@ def _sd(v: list[float]) -> float:
     return float(np.std(v, ddof=1)) if len(v) > 1 else float("nan")
 
 
-def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
+SENSITIVITY_METRICS = ((DISTANCE, "template distance [mm]"), (COVERAGE, "coverage"))
+
+
+def _variant_row(
+    key: str, value: float, vals: dict[str, list[float]], members: dict[str, list[dict[str, Any]]]
+) -> str:
+    """One table row: the variant, mean ± SD per condition, IAKT − gravity and the test."""
     from iakt_cli.experiments.evaluate import group_test
+
+    cells = [
+        f"{_fmt(float(np.mean(v)))} ± {_fmt(_sd(v))} ({len(v)})" if v else "— (0)" for v in vals.values()
+    ]
+    diff = float(np.mean(vals["iakt"]) - np.mean(vals["gravity"])) if all(vals.values()) else float("nan")
+    test = "— | —"
+    if all(len(v) >= 2 for v in vals.values()):
+        t = group_test(members, None)
+        test = f"{t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])}"
+    shown = "profile" if key == "baseline" else f"{value:g}"
+    return f"| {key} | {shown} | {cells[0]} | {cells[1]} | {diff:+.3f} | {test} |"
+
+
+def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     from iakt_cli.runner.figures import sensitivity_figure
 
     res = Results()
     by_variant: dict[int, list[RunSpec]] = {}
     for r in done:
         by_variant.setdefault(exp.variants.index(r.config["variant"]), []).append(r)
-    points: dict[str, list[tuple[float, dict[str, list[float]]]]] = {}
-    baseline: dict[str, list[float]] | None = None
+    # metric -> parameter -> [(value, condition -> values)]
+    points: dict[str, dict[str, list[tuple[float, dict[str, list[float]]]]]] = {
+        k: {} for k, _ in SENSITIVITY_METRICS
+    }
+    baseline: dict[str, dict[str, list[float]]] = {}
     base_runs: list[RunSpec] = []
-    table = ["| parameter | value | gravity (mean ± SD, n) | IAKT (mean ± SD, n) | IAKT − gravity [mm] |"]
-    table[0] += " test | p |"
-    table.append("|---|---|---|---|---|---|---|")
+    head = "| parameter | value | gravity (mean ± SD, n) | IAKT (mean ± SD, n) | IAKT − gravity | test | p |"
+    tables = {k: [head, "|---|---|---|---|---|---|---|"] for k, _ in SENSITIVITY_METRICS}
     for vi in sorted(by_variant):
         runs = by_variant[vi]
         groups = {
@@ -304,53 +329,54 @@ def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
             for c in ("gravity", "iakt")
         }
         res.rows += [{"variant": vi + 1, **row} for row in rows_of(groups, out)]
-        vals = {c: [m.metrics[DISTANCE] for m in ms if DISTANCE in m.metrics] for c, ms in groups.items()}
         ((key, value),) = exp.variants[vi].items() if exp.variants[vi] else (("baseline", float("nan")),)
-        members = {
-            c: [
-                {"path": str(m.path), "key": m.key, "value": m.metrics[DISTANCE]}
-                for m in ms
-                if DISTANCE in m.metrics
-            ]
-            for c, ms in groups.items()
-        }
-        cells = [
-            f"{_fmt(float(np.mean(v)))} ± {_fmt(_sd(v))} ({len(v)})" if v else "— (0)" for v in vals.values()
-        ]
-        diff = float(np.mean(vals["iakt"]) - np.mean(vals["gravity"])) if all(vals.values()) else float("nan")
-        test = "— | —"
-        if all(len(v) >= 2 for v in vals.values()):
-            t = group_test(members, None)
-            test = f"{t['name']}{' (paired)' if t['paired'] else ''} | {_fmt(t['p_value'])}"
-        shown = "profile" if key == "baseline" else f"{value:g}"
-        table.append(f"| {key} | {shown} | {cells[0]} | {cells[1]} | {diff:+.3f} | {test} |")
+        for metric, _ in SENSITIVITY_METRICS:
+            vals = {c: [m.metrics[metric] for m in ms if metric in m.metrics] for c, ms in groups.items()}
+            members = {
+                c: [
+                    {"path": str(m.path), "key": m.key, "value": m.metrics[metric]}
+                    for m in ms
+                    if metric in m.metrics
+                ]
+                for c, ms in groups.items()
+            }
+            tables[metric].append(_variant_row(key, value, vals, members))
+            if not exp.variants[vi]:
+                baseline[metric] = vals
+            else:
+                points[metric].setdefault(key, []).append((float(value), vals))
         if not exp.variants[vi]:
-            baseline, base_runs = vals, runs
-        else:
-            points.setdefault(key, []).append((float(value), vals))
-    sec = Section("Template distance of the replication per variant (one parameter moved at a time)")
-    sec.lines = table
-    res.sections.append(sec)
+            base_runs = runs
+    for metric, label in SENSITIVITY_METRICS:
+        sec = Section(f"Replication's {label} per variant (one parameter moved at a time)")
+        sec.lines = tables[metric]
+        res.sections.append(sec)
     verdicts = Section("Does the comparison flip inside a parameter's range?")
-    for key, pts in points.items():
-        param = key.partition(".")[2]
-        if baseline is not None and base_runs:
-            v0 = _profile_value(out, base_runs[0], param)
-            if v0 is not None:
-                pts = [*pts, (v0, baseline)]
-        pts.sort(key=lambda p: p[0])
-        signs = {
-            float(np.sign(np.mean(v["iakt"]) - np.mean(v["gravity"]))) for _, v in pts if all(v.values())
-        }
-        word = "**flips**" if len(signs - {0.0}) > 1 else "does not flip"
-        span = f"{pts[0][0]:g} .. {pts[-1][0]:g}"
-        verdicts.lines.append(f"- {param} over {span}: IAKT − gravity {word} ({len(pts)} values)")
-        res.figures[f"sensitivity_{param}.png"] = sensitivity_figure(pts, param, "template distance [mm]")
+    panels: dict[str, dict[str, list[tuple[float, dict[str, list[float]]]]]] = {}
+    for metric, label in SENSITIVITY_METRICS:
+        for key, pts in points[metric].items():
+            param = key.partition(".")[2]
+            if metric in baseline and base_runs:
+                v0 = _profile_value(out, base_runs[0], param)
+                if v0 is not None:
+                    pts = [*pts, (v0, baseline[metric])]
+            pts.sort(key=lambda p: p[0])
+            signs = {
+                float(np.sign(np.mean(v["iakt"]) - np.mean(v["gravity"]))) for _, v in pts if all(v.values())
+            }
+            word = "**flips**" if len(signs - {0.0}) > 1 else "does not flip"
+            span = f"{pts[0][0]:g} .. {pts[-1][0]:g}"
+            verdicts.lines.append(
+                f"- {param} over {span}: IAKT − gravity in {label} {word} ({len(pts)} values)"
+            )
+            panels.setdefault(param, {})[label] = pts
     res.sections.append(verdicts)
+    for param, by_label in panels.items():  # one figure per parameter, a panel per metric
+        res.figures[f"sensitivity_{param}.png"] = sensitivity_figure(by_label, param)
     res.notes.append(
-        "Each variant moves one of the demonstrator's estimated parameters (docs/PARAMETERS.md) away "
-        "from the profile; the baseline row is the profile itself. With few seeds per variant the "
-        "p-values are only indicative."
+        "Each variant moves one estimated parameter (the demonstrator's or the robot's, "
+        "docs/PARAMETERS.md) away from the profile and the robot's defaults; the baseline row is "
+        "those themselves. With few seeds per variant the p-values are only indicative."
     )
     return res
 
