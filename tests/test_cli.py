@@ -67,6 +67,35 @@ def test_teach_bad_input(cli, args, expect, tmp_path):
     one_line_error(code, err, expect)
 
 
+@pytest.mark.parametrize(
+    "args,expect",
+    [
+        (["--joint-friction", "-1"], "--joint-friction"),
+        (["--joint-friction", "1.5"], "--joint-friction"),
+        (["--joint-friction", "nan"], "--joint-friction"),
+        (["--alpha", "-0.5"], "--alpha"),
+        (["--alpha", "7"], "--alpha"),  # the VTD loop is unstable from 6.42 even at 1 kHz
+        (["--alpha", "x"], "--alpha"),
+    ],
+)
+def test_robot_options_are_checked_before_anything_is_written(cli, tmp_path, args, expect):
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", *args, "--out", str(out))[::2], expect)
+    assert not out.exists()
+
+
+def test_replay_joint_friction_is_checked(cli, tmp_path):
+    r = tmp_path / "r.mcap"
+    code, _, err = cli("replay", "m.json", "--joint-friction", "-1", "--out", str(r))
+    one_line_error(code, err, "--joint-friction must be in [0, 1], got -1")
+    roll = str(tmp_path / "roll.csv")
+    one_line_error(
+        *cli("replay", "m.json", "--open-loop", "--joint-friction", "0.2", "--out", roll)[::2],
+        "--joint-friction: only for a simulated replay",
+    )
+    assert not r.exists()
+
+
 def test_teach_bad_path_files(cli, tmp_path):
     (tmp_path / "cols.csv").write_text("t,x,y\n0,0.6,0\n1,0.6,0.01\n")
     one_line_error(*cli("teach", "--path", str(tmp_path / "cols.csv"))[::2], "missing column")

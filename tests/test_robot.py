@@ -117,3 +117,97 @@ def test_apparent_mass_in_published_range():
     assert 2.0 <= plane.min() and plane.max() <= 7.0, plane
     w = np.linalg.eigvalsh(lam[:3, :3])
     assert 2.0 <= w.max() / w.min() <= 3.0, w
+
+
+# PHYSICAL.md: Jubien, Gautier, Janot 2014's identified motor-side friction, typed in again here
+# (independent of lwr4.py's copy); the residual at the default fraction 0.10 is 10 % of it with
+# the Coulomb part floored at 0.5 Nm (the low end of the 0.5-2 Nm a user feels, est.).
+COULOMB_PUBLISHED = (11.9, 11.5, 8.98, 8.35, 8.31, 4.72, 6.04)  # [Nm]
+VISCOUS_PUBLISHED = (14.4, 15.3, 6.55, 11.0, 4.29, 2.26, 1.6)  # [Nm s/rad]
+
+
+@pytest.mark.parametrize("f", [0.0, 0.05, 0.10, 0.20, 1.0])
+def test_residual_friction_is_the_fraction_of_the_identified_values(f):
+    """dof_frictionloss = max(floor, f x Coulomb) with the floor 0.5 Nm at f = 0.10, scaled with
+    f (0 at f = 0: the frictionless arm); dof_damping = f x viscous. The MJCF writes 4
+    significant digits: rel 5e-4."""
+    m = build_scene(SquareTask().scene(), hand_mass=0.0, friction_fraction=f).model
+    floor = 0.5 * f / 0.10
+    want = [max(floor, f * c) for c in COULOMB_PUBLISHED]
+    np.testing.assert_allclose(m.dof_frictionloss[:7], want, rtol=5e-4, atol=0.0)
+    np.testing.assert_allclose(m.dof_damping[:7], [f * v for v in VISCOUS_PUBLISHED], rtol=5e-4, atol=0.0)
+    if f == 0.0:
+        assert not m.dof_frictionloss[:7].any() and not m.dof_damping[:7].any()
+
+
+def test_the_default_model_is_the_fraction_010_model():
+    """The default arm is unchanged by making the fraction a parameter: same compiled XML."""
+    from iakt_cli.robot.scene import scene_xml
+
+    ts = SquareTask().scene()
+    assert scene_xml(ts, 1.0, "tool") == scene_xml(ts, 1.0, "tool", 0.10)
+    assert 'frictionloss="0.5"' in scene_xml(ts, 1.0, "tool")  # J6: 0.472 Nm floored
+
+
+@pytest.mark.parametrize("axis", [0, 1, 2])
+def test_friction_holds_a_push_below_its_threshold_and_frictionless_does_not(axis):
+    """Gravity compensation, tool in the air, a constant push F along ``axis`` at the TCP of half
+    the threshold below which the default's joint friction holds it statically: every joint's
+    load |(J_v^T F)_j| below its frictionloss (the J^T relation; at most what the coupling's
+    allowance ``joint_friction_at_tcp`` says friction can hold, by the triangle inequality).
+
+    Frictionless (fraction 0) the push accelerates the tool (F / Lambda: tens of mm in 1 s). With
+    the default MuJoCo's dry friction is soft: below the threshold a joint creeps at a speed
+    proportional to its load instead of sticking (here 0.4-5 mm/s), so the claim is that it holds
+    the tool at least 10x better than the frictionless arm, at a creep, not an acceleration."""
+    from iakt_cli.controller import ControllerConfig
+    from iakt_cli.coupling import joint_friction_at_tcp
+    from iakt_cli.experiments.workcell import RobotHook, controller_for, make_workcell
+    from iakt_cli.robot.ft import FTSensor
+    from iakt_cli.sim import Hook, Simulation
+
+    def push(cell, F, q0):
+        class Push(Hook):
+            def before_step(self, sim):
+                d = sim.data
+                tool = sim.model.body("tool").id
+                d.xfrc_applied[:] = 0.0
+                d.xfrc_applied[tool, :3] = F
+                d.xfrc_applied[tool, 3:] = np.cross(d.site_xpos[cell.tcp] - d.xipos[tool], F)
+
+        xs = []
+
+        class Rec(Hook):
+            def after_step(self, sim):
+                xs.append(sim.data.site_xpos[cell.tcp].copy())
+
+        m = cell.scene.model
+        ctrl = controller_for(cell, ControllerConfig(mode="gravity"), 0.0)
+        robot = RobotHook(cell, ctrl, FTSensor(m, cell.scene.tool, None, noise=False))
+        sim = Simulation(m, 0.001, [Push(), robot, Rec()])
+        sim.reset(q0)
+        sim.run(1.0)
+        return np.array(xs)
+
+    default = make_workcell(SquareTask(), 0.0, "tool")
+    free = make_workcell(SquareTask(), 0.0, "tool", friction_fraction=0.0)
+    q0 = default.ik(default.task.surface_point(default.task.template[0, :2]) + np.array([0.0, 0.0, 0.08]))
+    m = default.scene.model
+    d = mujoco.MjData(m)
+    d.qpos[:] = q0
+    mujoco.mj_forward(m, d)
+    J = site_jacobian(m, d, default.tcp)[:, :7]
+    fl = m.dof_frictionloss[:7].copy()
+    u = np.eye(3)[axis]
+    load = np.abs(J[:3].T @ u)  # joint torques per newton along u
+    F_hold = float(np.min(fl[load > 0] / load[load > 0]))
+    assert 0.0 < F_hold <= joint_friction_at_tcp(np.ascontiguousarray(J), fl) + 1e-9
+    F = 0.5 * F_hold * u
+    x_free = push(free, F, q0)
+    x_def = push(default, F, q0)
+    moved_free = (x_free[-1] - x_free[0]) @ u
+    moved_def = abs((x_def[-1] - x_def[0]) @ u)
+    assert moved_free > 0.03, moved_free  # > 30 mm along the push
+    assert moved_def < 0.1 * moved_free, (moved_def, moved_free)
+    v_end = np.linalg.norm(x_def[-1] - x_def[-101]) / 0.1  # [m/s] over the last 0.1 s
+    assert v_end < 0.01, v_end  # creeping (< 10 mm/s), not accelerating

@@ -120,7 +120,7 @@ counterbalance = [2, 3]
 def test_the_paper_a_experiment_files_expand():
     n = {p.stem: len(expand(load_experiment(p))) for p in (ROOT / "experiments").glob("*.toml")}
     assert (
-        n["users"] == 25 and n["expert"] == 2 and n["dtw"] == 8 and n["sensitivity"] == 36 and n["smoke"] == 2
+        n["users"] == 25 and n["expert"] == 2 and n["dtw"] == 8 and n["sensitivity"] == 52 and n["smoke"] == 2
     )
 
 
@@ -148,6 +148,15 @@ BAD = {
         .replace("demos = 1", "demos = 3")
         .replace(f'path = "{STROKE}"', "schedule = [200.0]"),
         "teach.schedule",
+    ),
+    "a variant's value of the wrong type": (
+        GOOD_HEAD + STEP + '[[list]]\n"teach.alpha" = "x"\n',
+        "list[0].teach.alpha",
+    ),
+    "a replay step's friction out of range": (
+        GOOD_HEAD + STEP + '[[conditions.vtd]]\nkind = "replay"\nmodel = "@teach/model.json"\n'
+        "joint_friction_fraction = -0.1\n",
+        "joint_friction_fraction",
     ),
     "unknown planing key": (
         'name = "bad"\nanalysis = "planing"\nseeds = [1]\n'
@@ -341,6 +350,8 @@ def test_a_single_teaching_step_is_trial_0_with_the_profiles_model(smoke_out):
             "conditions.vtd[1].repeat",
         ),
         (GOOD_HEAD + STEP + "hand_stiffness = 5.0\n", "teach.human.stiffness"),
+        (GOOD_HEAD + STEP + "joint_friction_fraction = -1.0\n", "teach.joint_friction_fraction"),
+        (GOOD_HEAD + STEP + "alpha = 7.0\n", "teach.alpha"),
         (GOOD_HEAD + STEP + "[[list]]\n[[list]]\n", "list"),
     ],
 )
@@ -380,6 +391,8 @@ def test_sensitivity_list_expands_one_parameter_per_variant():
         "teach.visual_delay",
         "teach.correction_gain",
         "teach.press_force",
+        "teach.joint_friction_fraction",
+        "teach.alpha",
     }
 
 
