@@ -91,7 +91,27 @@ BAD_FILES = [
     ('[sim]\ntf_rate = "fast"\n', "[sim] tf_rate must be a number"),
     ('[teach]\nschedule = [200, "x"]\n', "schedule must be a list of numbers"),
     ("[teach\n", "invalid TOML"),
+    ('[teach]\nalpha = "x"\n', "[teach] alpha must be a number"),
+    ("[teach]\njoint_friction_fraction = [0.1]\n", "[teach] joint_friction_fraction must be a number"),
 ]
+
+
+def test_robot_values_from_the_file_and_the_command_line(cli, tmp_path, captured):
+    """The file's joint friction fraction and alpha hold unless an option is given; the full
+    config (every log's metadata) lists them."""
+    f = tmp_path / "c.toml"
+    f.write_text("[teach]\njoint_friction_fraction = 0.2\nalpha = 1\n")
+    assert cli("teach", "--config", str(f), "--out", str(tmp_path / "o"))[0] == 0
+    c = captured["cfg"]
+    assert (c.joint_friction_fraction, c.alpha) == (0.2, 1.0)
+    args = ("--alpha", "4", "--joint-friction", "0", "--out", str(tmp_path / "p"))
+    assert cli("teach", "--config", str(f), *args)[0] == 0
+    c = captured["cfg"]
+    assert (c.joint_friction_fraction, c.alpha) == (0.0, 4.0)
+    assert {"joint_friction_fraction": 0.0, "alpha": 4.0}.items() <= c.to_dict().items()
+    f.write_text("[teach]\njoint_friction_fraction = 2\n")
+    code, _, err = cli("teach", "--config", str(f), "--out", str(tmp_path / "q"))
+    one_line_error(code, err, "teach.joint_friction_fraction (--joint-friction) must be in [0, 1], got 2.0")
 
 
 @pytest.mark.parametrize("text,expect", BAD_FILES)
