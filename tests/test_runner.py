@@ -396,6 +396,33 @@ def test_sensitivity_list_expands_one_parameter_per_variant():
     }
 
 
+def test_a_replay_step_simulates_the_replicated_steps_robot(tmp_path, monkeypatch):
+    """A replay step that replicates a teach step takes its joint friction fraction (from its
+    summary's config) and refuses a different one; without either the replay's default holds."""
+    import iakt_cli.experiments.replay as rp
+    from iakt_cli.errors import UsageError
+    from iakt_cli.runner.procedures import REGISTRY, RunContext
+
+    seen = {}
+    monkeypatch.setattr(rp, "replay", lambda model, out, **kw: seen.update(kw) or {})
+    teach = tmp_path / "teach"
+    teach.mkdir()
+    (teach / "summary.json").write_text(
+        json.dumps({"config": {"joint_friction_fraction": 0.2}, "demonstrator": {}})
+    )
+    proc = REGISTRY["replay"]
+    out = tmp_path / "r.mcap"
+    base = {k: p.default for k, p in proc.params.items()} | {"model": "m.json"}
+    ctx = RunContext(1, "expert", None, ("iakt", "run"))
+    proc.run({**base, "replicates": str(teach)}, out, ctx)
+    assert seen["joint_friction_fraction"] == 0.2
+    seen.clear()
+    proc.run(base, out, ctx)
+    assert "joint_friction_fraction" not in seen
+    with pytest.raises(UsageError, match="differs from the replicated step's 0.2"):
+        proc.run({**base, "replicates": str(teach), "joint_friction_fraction": 0.05}, out, ctx)
+
+
 # --- paper B: a planing experiment through `iakt run` ------------------------------------------
 
 PLANING_TINY = """

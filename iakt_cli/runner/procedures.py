@@ -41,6 +41,7 @@ from typing import Any
 from iakt_cli.config import GRASPS, MODES, TeachConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param
 
 OUTPUTS = ("dir", "json", "mcap")
@@ -263,7 +264,8 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
         meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
         # the replication simulates the robot the demonstrations had
-        taught = summary["config"]["joint_friction_fraction"]
+        # (a summary without the key was written before the fraction was a config value: 0.10)
+        taught = summary["config"].get("joint_friction_fraction", RESIDUAL_FRACTION)
         if friction is not None and friction != taught:
             raise UsageError(
                 f"joint_friction_fraction {friction:g} differs from the replicated step's {taught:g}: "
