@@ -284,7 +284,7 @@ def replay(
     seed, whose final state the caller reads); by default a fresh one of the registered name
     (unknown names: one line listing the registered tasks)."""
     model_path, stiffness, fixed_orientation = cfg.model, cfg.stiffness, cfg.fixed_orientation
-    rate, seed, settle = cfg.rate, cfg.seed, cfg.settle
+    rate, seed, settle, joint_friction_fraction = cfg.rate, cfg.seed, cfg.settle, cfg.joint_friction_fraction
     the_task = make_task(cfg.task) if task is None else task
     if the_task.name != cfg.task:
         raise UsageError(f"replay: the task given is {the_task.name!r} but the config names {cfg.task!r}")
@@ -294,7 +294,8 @@ def replay(
     for c in ("x", "y", "z"):
         if c not in dmp.dims:
             raise UsageError(f"{model_path}: the model holds no {c!r} dimension; replay needs x, y, z")
-    cell = make_workcell(the_task, 0.0, "tool", dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]])
+    start = dmp.y0[[list(dmp.dims).index(c) for c in "xyz"]]
+    cell = make_workcell(the_task, 0.0, "tool", start, friction_fraction=joint_friction_fraction)
     dt = 1.0 / rate
     q0 = cell.q_start
     # the task names its axes in the world frame (planing: the plank along x is longitudinal)

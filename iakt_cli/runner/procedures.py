@@ -41,6 +41,7 @@ from typing import Any
 from iakt_cli.config import GRASPS, MODES, TeachConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param
 
 OUTPUTS = ("dir", "json", "mcap")
@@ -111,6 +112,11 @@ TEACH_PARAMS = {
     "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
     "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
     "assist_vtd": Param("bool", None, help="iakt: VTD on in the assisted demonstrations"),
+    # the robot (a sensitivity study; docs/PARAMETERS.md): its replication simulates the same arm
+    "joint_friction_fraction": Param(
+        "float", None, help="joints' residual friction, fraction of the identified values [0, 1]"
+    ),
+    "alpha": Param("float", None, help="VTD's force-feedforward gain (vtd, iakt)"),
     # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
     "hand_stiffness": Param("float", None, help="hand endpoint stiffness [N/m]"),
     "visual_delay": Param("float", None, help="visual feedback delay [s]"),
@@ -135,6 +141,8 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
             "learn": params["learn"],
             "task": params["task"],
             "assist_vtd": params["assist_vtd"],
+            "joint_friction_fraction": params["joint_friction_fraction"],
+            "alpha": params["alpha"],
             "trial": ctx.trial,
             "human.demonstrator": ctx.demonstrator,
             "human.participant": ctx.participant,
@@ -228,7 +236,17 @@ REPLAY_PARAMS = {
     "task": Param("str", None, help="square | planing"),
     "settle": Param("float", None, minimum=0, help="hold after the primitive ends [s]"),
     "replicates": Param("step", None, help="teach/iakt step whose config the log names (pairing)"),
+    "joint_friction_fraction": Param(
+        "float", None, help="joints' residual friction [0, 1] (default: the replicated step's, else 0.1)"
+    ),
 }
+
+
+def _check_replay(params: dict[str, Any], ctx: RunContext) -> None:
+    from iakt_cli.config import check_joint_friction
+
+    if params["joint_friction_fraction"] is not None:
+        check_joint_friction(params["joint_friction_fraction"], "joint_friction_fraction")
 
 
 def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
@@ -242,11 +260,23 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
         for k in ("stiffness", "fixed_orientation", "rate", "task", "settle")
         if params[k] is not None
     }
-    cfg = ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
     meta: dict[str, Any] = {}
+    friction = params["joint_friction_fraction"]
     if params["replicates"] is not None:  # resolved to the teach step's directory
         summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
         meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
+        # the replication simulates the robot the demonstrations had
+        # (a summary without the key was written before the fraction was a config value: 0.10)
+        taught = summary["config"].get("joint_friction_fraction", RESIDUAL_FRACTION)
+        if friction is not None and friction != taught:
+            raise UsageError(
+                f"joint_friction_fraction {friction:g} differs from the replicated step's {taught:g}: "
+                "a replication simulates the robot its demonstrations had"
+            )
+        friction = taught
+    if friction is not None:
+        kw["joint_friction_fraction"] = friction
+    cfg = ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
     return replay(cfg, out, metadata=meta, command=ctx.command).to_dict()
 
 
@@ -313,6 +343,6 @@ def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str
 register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
 register(Procedure("learn", LEARN_PARAMS, "json", _run_learn))
-register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay))
+register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay, _check_replay))
 register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
 register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))
