@@ -38,16 +38,19 @@ EXPERIMENTS := dtw expert users sensitivity planing
 WORKERS ?= $(shell nproc)
 
 reproduce-figures: install
-	@start=$$(date +%s); times=""; \
+	@start=$$(date +%s); times=""; failed=""; \
 	for x in $(EXPERIMENTS); do \
 		t0=$$(date +%s); \
-		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x --workers $(WORKERS) || exit $$?; \
+		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x --workers $(WORKERS); rc=$$?; \
+		if [ $$rc -eq 2 ] || [ $$rc -ge 128 ]; then exit $$rc; fi; \
+		if [ $$rc -ne 0 ]; then failed="$$failed $$x"; fi; \
 		times="$$times $$x $$(( $$(date +%s) - t0 )) s;"; \
 	done; \
 	cat $(foreach x,$(EXPERIMENTS),runs/figures/$(x)/results.md) > runs/results.md.part && \
 	mv runs/results.md.part runs/results.md; \
 	echo "reproduce-figures:$$times"; \
-	echo "reproduce-figures: runs/figures/*/ and runs/results.md in $$(( $$(date +%s) - start )) s wall time"
+	echo "reproduce-figures: runs/figures/*/ and runs/results.md in $$(( $$(date +%s) - start )) s wall time"; \
+	if [ -n "$$failed" ]; then echo "reproduce-figures: runs failed in:$$failed (see their results.md)" >&2; exit 1; fi
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
