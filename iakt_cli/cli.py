@@ -126,6 +126,8 @@ def teach(
             "sim.control_rate": rate,
         },
     )
+    if alpha is not None and cfg.mode == "gravity":  # an option without effect is refused
+        raise UsageError("--alpha is VTD's gain: it applies to modes vtd and iakt, gravity mode has no VTD")
     # the output directory is claimed (locked, checked for an earlier run's files) before any work
     with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
         session = prepare_teach(cfg)
@@ -319,6 +321,7 @@ def replay(
                 ("--rate", rate, 1000.0),
                 ("--seed", seed, 0),
                 ("--joint-friction", joint_friction, RESIDUAL_FRACTION),
+                ("--task", task, "square"),
             )
             if v != d
         ]
@@ -606,6 +609,13 @@ def run(
         )
 
 
+def _with_notes(message: str, exc: BaseException) -> str:
+    """The message and the notes attached to the exception (e.g. where an overwritten earlier
+    result was kept), on one line."""
+    notes = getattr(exc, "__notes__", None) or []
+    return "; ".join([message, *notes])
+
+
 def _fail(message: str, code: int) -> None:
     """One line on stderr, then exit with ``code``."""
     print("error: " + " ".join(message.split()), file=sys.stderr)
@@ -642,9 +652,9 @@ def main(argv: list[str] | None = None) -> None:
     try:
         rv = app(args=argv, standalone_mode=False)
     except IaktError as exc:
-        _fail(str(exc), exc.exit_code)
-    except KeyboardInterrupt:
-        _fail("interrupted; the logs written so far are kept", 130)
+        _fail(_with_notes(str(exc), exc), exc.exit_code)
+    except KeyboardInterrupt as exc:
+        _fail(_with_notes("interrupted; the logs written so far are kept", exc), 130)
     except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
         _fail(Interrupted.MESSAGE, 130)
     except typer.Exit as exc:

@@ -359,6 +359,9 @@ class LearnConfig:
             raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
         if self.orientation not in ORIENTATIONS:
             raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
+        from iakt_cli.experiments.learn import parse_dims
+
+        parse_dims(self.dims)
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "demos": [str(p) for p in self.demos]}

@@ -83,6 +83,14 @@ def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None)
         if on_note is not None:
             on_note(f"{p}: corrupt MCAP: {what}; using what was read")
     demo = _to_demo(p, rows, meta)
+    if demo.metadata.get("status.complete") == "false":  # the run that wrote it said it failed
+        reason = demo.metadata.get("status.reason") or "no reason recorded"
+        at = demo.metadata.get("status.t")
+        what = f"the log is marked incomplete ({reason}{f' at t = {at} s' if at else ''})"
+        if strict:
+            raise InputFileError(f"{p}: {what}; refused in strict mode")
+        if on_note is not None:
+            on_note(f"{p}: {what}; using what it holds")
     if short:
         demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}
     if not complete:

@@ -8,8 +8,10 @@
   whole run, and refuse an output that holds results unless ``overwrite`` is given. Overwriting
   concerns only the files the command itself writes (``patterns``), never foreign files: they are
   set aside when the run starts (``DIR/.iakt-previous/``, ``.NAME.iakt-previous``), deleted
-  when it succeeds, and put back when it fails before writing anything (bad input found late,
-  an interrupt during start-up), so a failed run never costs an earlier result for nothing.
+  when it succeeds, put back when it fails before writing anything (bad input found late, an
+  interrupt during start-up), and kept in view beside what the failed run wrote when it fails
+  later (``DIR/previous-run/``, ``NAME.previous.mcap``; the error names where): a failed run
+  never costs an earlier result, and the two are never mixed under the same names.
 - An output that is also an input (``--csv`` naming a recording, an ``--out`` directory holding
   the recordings given) is refused: nothing is ever written over what is being read.
 
@@ -22,7 +24,7 @@ from __future__ import annotations
 import fcntl
 import os
 import stat
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from fnmatch import fnmatchcase
 from pathlib import Path
@@ -31,6 +33,7 @@ from iakt_cli.errors import OutputPathError
 
 LOCK_NAME = ".iakt.lock"
 PREVIOUS = ".iakt-previous"  # where an overwritten run's files wait until the new one succeeds
+KEPT_DIR = "previous-run"  # ... and where they are kept in view if the new one fails after writing
 
 # what each command writes into its output directory (glob patterns)
 TEACH_PATTERNS = (
@@ -122,7 +125,12 @@ def _holder_pid(lock_path: Path) -> str:
 def _locked(lock_path: Path, target: Path) -> Iterator[None]:
     """Exclusive non-blocking ``flock`` on ``lock_path``; removed again on release."""
     while True:
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as exc:  # a read-only mount, /sys, /proc: os.access says yes to root
+            raise OutputPathError(
+                f"cannot write to {lock_path.parent} ({exc.strerror or exc.__class__.__name__})"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -192,19 +200,42 @@ def _remove_tree(d: Path) -> None:
     shutil.rmtree(d, ignore_errors=True)
 
 
+def free_name(p: Path) -> Path:
+    """``p`` itself if nothing is there, else the first free ``STEM.1.SUFFIXES``, ``.2``, ..."""
+    if not p.exists() and not p.is_symlink():
+        return p
+    stem, dot, rest = p.name.partition(".")
+    k = 1
+    while True:
+        q = p.with_name(f"{stem}.{k}{dot}{rest}")
+        if not q.exists() and not q.is_symlink():
+            return q
+        k += 1
+
+
+def _note(exc: BaseException, text: str) -> None:
+    """Attach ``text`` to ``exc`` (PEP 678 notes; the CLI prints them on the error's line)."""
+    exc.add_note(text)
+
+
 @contextmanager
-def _set_aside(moves: list[tuple[Path, Path]], wrote_any: object) -> Iterator[None]:
-    """Rename each ``(src, dst)`` for the block; on success delete the ``dst``s, on failure put
-    them back if ``wrote_any()`` is false (the new run wrote nothing), else delete them."""
+def _set_aside(
+    moves: list[tuple[Path, Path]], wrote_any: Callable[[], bool], keep: Callable[[], Path]
+) -> Iterator[None]:
+    """Rename each ``(src, dst)`` for the block; on success delete the ``dst``s. On failure put
+    them back if ``wrote_any()`` is false (the new run wrote nothing); else move them into view
+    with ``keep()`` (it moves them and returns where they are now) and say so on the error."""
     for src, dst in moves:
         os.replace(src, dst)
     try:
         yield
-    except BaseException:
-        if not wrote_any():  # type: ignore[operator]
+    except BaseException as exc:
+        if moves and not wrote_any():
             for src, dst in moves:
                 if dst.exists() and not src.exists():
                     os.replace(dst, src)
+        elif moves:
+            _note(exc, f"the earlier result is kept as {keep()}")
         _discard([d for _s, d in moves])
         raise
     _discard([d for _s, d in moves])
@@ -273,8 +304,14 @@ def claim_dir(
         if old:
             prev.mkdir()
         moves = [(f, prev / f.name) for f in old]
+
+        def keep() -> Path:
+            where = free_name(p / KEPT_DIR)
+            os.replace(prev, where)
+            return where
+
         try:
-            with _set_aside(moves, lambda: bool(_outputs(p, patterns, names))):
+            with _set_aside(moves, lambda: bool(_outputs(p, patterns, names)), keep):
                 yield p
         finally:
             _remove_tree(prev)
@@ -337,5 +374,16 @@ def claim_file(
             if f.is_dir():
                 raise OutputPathError(f"{what}: {f} is a directory")
         moves = [(f, f.with_name(f".{f.name}{PREVIOUS}")) for f in existing]
-        with _set_aside(moves, lambda: any(f.exists() for f in related_files(p))):
+
+        def keep() -> Path:
+            first = None
+            for src, dst in moves:
+                stem, dot, rest = src.name.partition(".")
+                where = free_name(src.with_name(f"{stem}.previous{dot}{rest}"))
+                os.replace(dst, where)
+                first = first or where
+            assert first is not None
+            return first
+
+        with _set_aside(moves, lambda: any(f.exists() for f in related_files(p)), keep):
             yield p

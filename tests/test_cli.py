@@ -222,3 +222,56 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
     bad = ("--out", str(tmp_path / "s.mcap"), "--stiffness", "-1")
     code, _, err = cli("replay", str(tmp_path / "m.json"), *bad)
     assert code == 2 and "--stiffness" in err and len(seen) == n and not (tmp_path / "s.mcap").exists()
+
+
+def test_a_log_marked_incomplete_is_noted_and_refused_when_strict(cli, tmp_path):
+    """A log whose run failed says so in its ``iakt.status`` record: ``evaluate`` and ``learn``
+    use what it holds with a note naming the reason, ``--strict`` refuses it (hostile pass)."""
+    from iakt_cli.logs import McapLog
+
+    log = McapLog(tmp_path / "r.mcap", {"mode": "replay"})
+    for k in range(300):
+        x = np.array([0.6 - 1e-4 * k, -0.05, 0.002])
+        log.pose("/tcp/pose", k * 1_000_000, x, np.array([0.0, 1.0, 0.0, 0.0]))
+    path = log.close(False, "the tool left the surface", 0.299)
+    assert path.name == "r.incomplete.mcap"
+    sq = "0.6,-0.05,0;0.5,-0.05,0;0.5,0.05,0;0.6,0.05,0"
+    code, _o, err = cli("evaluate", str(path), "--template", sq)
+    assert code == 0 and "marked incomplete (the tool left the surface at t = 0.299" in err, err
+    one_line_error(*cli("evaluate", str(path), "--template", sq, "--strict")[::2], "marked incomplete")
+    one_line_error(*cli("learn", str(path), "--strict", "--out", str(tmp_path / "m.json"))[::2], "incomplete")
+    code, _o, err = cli("learn", str(path), "--n-weights", "20", "--out", str(tmp_path / "m.json"))
+    assert code == 0 and "marked incomplete" in err, err
+
+
+@pytest.mark.parametrize(
+    "dims,expect",
+    [
+        ("x,qw,y,z", "whole quaternion"),
+        ("qw,fz", "whole quaternion"),
+        ("qx,qy,qz,qw", "whole quaternion"),
+        ("x,,y", "empty dimension name"),
+        ("fx", "valid choices: x, y, z, qw, qx, qy, qz, fz"),
+        ("x,x", "more than once"),
+    ],
+)
+def test_learn_dims_that_would_corrupt_the_model_are_refused(cli, tmp_path, dims, expect):
+    """A partial or reordered quaternion was learned as if it were qw..qz and normalised as one
+    (hostile pass: y = -0.999 in the rollout); now refused before the output is claimed."""
+    from iakt_cli.experiments.learn import parse_dims
+
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    one_line_error(*cli("learn", str(a), "--dims", dims, "--out", str(tmp_path / "m.json"))[::2], expect)
+    assert not (tmp_path / "m.json").exists()
+    assert parse_dims("x,y,z,qw,qx,qy,qz,fz") == ["x", "y", "z", "qw", "qx", "qy", "qz", "fz"]
+    assert parse_dims(" auto ") is None
+
+
+def test_options_without_effect_are_refused(cli, tmp_path):
+    one_line_error(*cli("teach", "--mode", "gravity", "--alpha", "3", "--out", str(tmp_path / "t"))[::2],
+                   "gravity mode has no VTD")  # fmt: skip
+    assert not (tmp_path / "t").exists()
+    m = tmp_path / "m.json"
+    m.write_text("{}")
+    args = ("replay", str(m), "--open-loop", "--task", "planing", "--out", str(tmp_path / "r.csv"))
+    one_line_error(*cli(*args)[::2], "--task: only for a simulated replay")

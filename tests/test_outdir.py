@@ -240,8 +240,59 @@ def test_overwrite_keeps_the_earlier_result_when_the_new_run_fails_before_writin
         assert not (out / "summary.json").exists()  # set aside while the run works
         raise RuntimeError("bad input found late")
     assert (out / "demo_01.mcap").read_bytes() == b"old log" and tree(out) == {"summary.json", "demo_01.mcap"}
-    # a run that wrote something replaces the earlier result
-    with pytest.raises(RuntimeError), outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):
+    # a run that wrote something and failed: its partial log stays, the earlier result is kept
+    # in view under previous-run/ (never mixed with the new files), and the error says where
+    with pytest.raises(RuntimeError) as info, outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):
         (out / "demo_01.incomplete.mcap").write_bytes(b"new partial log")
         raise RuntimeError("interrupted")
-    assert tree(out) == {"demo_01.incomplete.mcap"}
+    assert tree(out) == {
+        "demo_01.incomplete.mcap", "previous-run", "previous-run/demo_01.mcap", "previous-run/summary.json"
+    }  # fmt: skip
+    assert (out / "previous-run/demo_01.mcap").read_bytes() == b"old log"
+    assert info.value.__notes__ == [f"the earlier result is kept as {out / 'previous-run'}"]
+    # ... and a successful rerun with --overwrite keeps that folder (it is not its own output)
+    with outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):
+        (out / "demo_01.mcap").write_bytes(b"newer log")
+    kept = {"previous-run", "previous-run/demo_01.mcap", "previous-run/summary.json"}
+    assert tree(out) == {"demo_01.mcap", *kept}
+
+
+def test_a_single_output_overwritten_by_a_run_that_fails_late_is_kept(cli, tmp_path, monkeypatch):
+    """``iakt replay --overwrite`` whose new run writes its log and then fails (a replay that
+    leaves the paper): the earlier log survives byte for byte as ``NAME.previous.mcap`` beside
+    the new ``NAME.incomplete.mcap``, and the one-line error names it."""
+    import iakt_cli.experiments.replay as rm
+    from iakt_cli.errors import RunFailed
+
+    model, out = tmp_path / "m.json", tmp_path / "r.mcap"
+    model.write_text("{}")
+    out.write_bytes(b"the good earlier replay")
+
+    def failing(cfg, path, **kw):
+        path.with_name("r.incomplete.mcap").write_bytes(b"partial")
+        raise RunFailed("replay failed: the tool left the surface")
+
+    monkeypatch.setattr(rm, "replay", failing)
+    code, _o, err = cli("replay", str(model), "--out", str(out), "--overwrite")
+    kept = tmp_path / "r.previous.mcap"
+    lines = err.strip().splitlines()
+    assert code == 1 and len(lines) == 1 and f"the earlier result is kept as {kept}" in lines[0], err
+    assert kept.read_bytes() == b"the good earlier replay"
+    assert (tmp_path / "r.incomplete.mcap").read_bytes() == b"partial" and not out.exists()
+    assert not list(tmp_path.glob(".*iakt-previous"))
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux /proc")
+def test_a_directory_no_file_can_be_created_in_is_one_line(cli, tmp_path):
+    """``os.access`` says yes to root for /proc (and read-only mounts); the lock file beside a
+    single output is where the refusal comes: one line, exit 2, before any work."""
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    model = tmp_path / "m.json"
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(model))[0] == 0
+    for args in (
+        ("learn", str(a), "--out", "/proc/l.json"),
+        ("replay", str(model), "--out", "/proc/r.mcap"),
+        ("replay", str(model), "--open-loop", "--out", "/proc/r.csv"),
+        ("evaluate", str(a), "--csv", "/proc/e.csv"),
+    ):
+        one_line_error(*cli(*args)[::2], "cannot write to /proc")

@@ -30,14 +30,38 @@ def uniform(d: Demo) -> tuple[float, np.ndarray]:
     return uniform_grid(d.t, d.values)
 
 
-def select_dims(demo: Demo, dims: str) -> list[str]:
-    if dims == "auto":
-        return [c for c in ALL_DIMS if c in demo.columns]
-    want = [s.strip() for s in dims.split(",") if s.strip()]
-    check_dims(want, f"--dims {dims!r}")
+QUAT = ("qw", "qx", "qy", "qz")
+
+
+def parse_dims(dims: str) -> list[str] | None:
+    """``--dims``: ``'auto'`` (None: every dimension a demonstration has) or a comma list of
+    :data:`ALL_DIMS`, none empty or twice; the orientation is a unit quaternion, learned whole:
+    ``qw, qx, qy, qz`` all four, in that order, one after the other, or none of them."""
+    if dims.strip() == "auto":
+        return None
+    want = [s.strip() for s in dims.split(",")]
+    if any(not w for w in want):
+        raise UsageError(f"--dims {dims!r}: an empty dimension name; give a comma list such as x,y,z")
     for w in want:
         if w not in ALL_DIMS:
             raise InvalidChoiceError("dimension", w, ALL_DIMS)
+    check_dims(want, f"--dims {dims!r}")
+    q = [w for w in want if w in QUAT]
+    if q:
+        i = want.index(q[0])
+        if tuple(want[i : i + 4]) != QUAT:
+            raise UsageError(
+                f"--dims {dims!r}: the orientation is learned as a whole quaternion; give qw,qx,qy,qz "
+                "together and in that order, or none of them"
+            )
+    return want
+
+
+def select_dims(demo: Demo, dims: str) -> list[str]:
+    want = parse_dims(dims)
+    if want is None:
+        return [c for c in ALL_DIMS if c in demo.columns]
+    for w in want:
         if w not in demo.columns:
             raise UsageError(f"{demo.path}: has no column {w!r} for dimension {w}")
     return want
