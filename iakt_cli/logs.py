@@ -23,34 +23,45 @@ from numpy.typing import NDArray
 from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STATUS, SCHEMAS, schema_bytes
 from iakt_cli.contract import TOPICS as CONTRACT_TOPICS
 from iakt_cli.mcap_writer import FastMcapWriter
+from iakt_cli.msgfmt import MSG_HEADER, OP_LIT, compile_template, encode, field
 
 __all__ = ["DEFAULT_TOPICS", "McapLog", "SCHEMAS", "TOPICS"]
 
 TOPICS = CONTRACT_TOPICS  # every contract topic -> its schema name (the contract's table)
 
+
+def _arr(first: int, n: int, precision: int = 9) -> str:
+    """A JSON array template of values ``first .. first + n - 1``."""
+    return "[" + ",".join(field("f", first + i, precision) for i in range(n)) + "]"
+
+
+_STAMP = '{"timestamp":{"sec":' + field("sec") + ',"nsec":' + field("nsec") + "}"
+# values: x, y, z, qw, qx, qy, qz (the orientation printed x, y, z, w)
 _POSE = (
-    '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","pose":{"position":'
-    '{"x":%.9g,"y":%.9g,"z":%.9g},"orientation":{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}'
+    _STAMP + ',"frame_id":"world","pose":{"position":{"x":%s,"y":%s,"z":%s},"orientation":'
+    '{"x":%s,"y":%s,"z":%s,"w":%s}}}' % tuple(field("f", i, 9) for i in (0, 1, 2, 4, 5, 6, 3))
 )
 _WRENCH = (
-    '{"timestamp":{"sec":%d,"nsec":%d},"frame_id":"world","force":{"x":%.6g,"y":%.6g,'
-    '"z":%.6g},"torque":{"x":%.6g,"y":%.6g,"z":%.6g}}'
+    _STAMP
+    + ',"frame_id":"world","force":{"x":%s,"y":%s,"z":%s},"torque":{"x":%s,"y":%s,"z":%s}}'
+    % tuple(field("f", i, 6) for i in range(6))
 )
-
-
-_ARR_FMT: dict[int, str] = {}
-
-
-def _fmt_arr(a: NDArray[np.float64]) -> str:
-    n = len(a)
-    f = _ARR_FMT.get(n)
-    if f is None:
-        f = _ARR_FMT[n] = "[" + ",".join(["%.9g"] * n) + "]"
-    return f % tuple(a.tolist())
+_PLANE_CUT = (
+    _STAMP + ',"chip_thickness":%s,"f_parallel":%s,"f_normal":%s,"volume_removed":%s,'
+    '"mass_removed":%s,"stall":%s}' % (*(field("f", i, 9) for i in range(5)), field("b", 5))
+)
+# messages held before they are encoded (one call for all): with the chunk being filled, an
+# abrupt kill loses at most this many messages plus one chunk (256 KiB) of the newest data
+PENDING = 512
 
 
 class McapLog:
-    """Writes one run's log. Use as a context manager or call :meth:`close` in a ``finally``."""
+    """Writes one run's log. Use as a context manager or call :meth:`close` in a ``finally``.
+
+    Each message call (:meth:`pose`, :meth:`wrench`, ...) only appends its numbers to a buffer;
+    every :data:`PENDING` messages, before a metadata record and at :meth:`close` the buffer is
+    encoded to JSON in bulk (:func:`iakt_cli.msgfmt.encode`, the same bytes as ``%`` formatting
+    gives) into chunks of the same size and order as writing each message at once."""
 
     def __init__(
         self,
@@ -69,8 +80,9 @@ class McapLog:
         self.part_path = self.final_path.with_name(self.final_path.name + ".part")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
         self._fh: IO[bytes] = open(self.part_path, "wb")
-        # small chunks: an abrupt kill loses at most ~0.25 MB of the newest data
-        self.w = FastMcapWriter(self._fh, chunk_size=256 * 1024)
+        # small chunks: an abrupt kill loses at most ~0.25 MB of the newest data (+ PENDING)
+        self.chunk_size = 256 * 1024
+        self.w = FastMcapWriter(self._fh, chunk_size=self.chunk_size)
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
         for topic in chosen:
@@ -87,6 +99,23 @@ class McapLog:
         )
         self._seq = 0
         self.closed = False
+        # templates: key -> id; their ops, literals, channel, value count, longest message
+        self._tid: dict[tuple[Any, ...], int] = {}
+        self._ops: list[tuple[int, int, int]] = []
+        self._lit = bytearray()
+        self._t_start: list[int] = []
+        self._t_len: list[int] = []
+        self._t_chan: list[int] = []
+        self._t_nvals: list[int] = []
+        self._t_longest: list[int] = []
+        self._tables: tuple[NDArray[Any], ...] | None = None
+        # pending messages: (template, t_ns) pairs and their values, in call order
+        self._mt: list[int] = []
+        self._v: list[float] = []
+        # the chunk being filled: its records and each message's (channel, log time, offset)
+        self._out = np.empty(self.chunk_size + 64 * 1024, dtype=np.uint8)
+        self._pos = 0
+        self._ix: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]] = []
 
     def __enter__(self) -> McapLog:
         return self
@@ -98,21 +127,121 @@ class McapLog:
         else:
             self.close(False, f"stopped by {getattr(exc_type, '__name__', 'an exception')}")
 
-    def _add(self, topic: str, t_ns: int, payload: str) -> None:
-        self._seq += 1
-        self.w.add_message(self._ch[topic], t_ns, payload.encode(), t_ns, self._seq)
+    # --- templates and the pending buffer ----------------------------------------------------
+    def _template(self, key: tuple[Any, ...], topic: str, text: str) -> int:
+        """The id of the template ``text`` (:func:`iakt_cli.msgfmt.field` placeholders) on
+        ``topic``, registered under ``key``."""
+        ops, lit, n_vals, longest = compile_template(text)
+        base = len(self._lit)
+        tid = len(self._t_start)
+        self._t_start.append(len(self._ops))
+        self._t_len.append(len(ops))
+        self._ops += [(op, a + base if op == OP_LIT else a, b) for op, a, b in ops]
+        self._lit += lit
+        self._t_chan.append(self._ch[topic])
+        self._t_nvals.append(n_vals)
+        self._t_longest.append(longest)
+        need = self.chunk_size + MSG_HEADER + longest
+        if need > len(self._out):
+            out = np.empty(need, dtype=np.uint8)
+            out[: self._pos] = self._out[: self._pos]
+            self._out = out
+        self._tables = None
+        self._tid[key] = tid
+        return tid
 
+    def _push(self, tid: int, t_ns: int) -> None:
+        mt = self._mt
+        mt += (tid, t_ns)
+        if len(mt) >= 2 * PENDING:
+            self._encode()
+
+    def _encode(self) -> None:
+        """Encode the pending messages into the chunk being filled, writing every full chunk."""
+        n = len(self._mt) // 2
+        if not n:
+            return
+        if self._tables is None:
+            self._tables = (
+                np.array(self._ops, dtype=np.int64).reshape(-1, 3),
+                np.frombuffer(bytes(self._lit) or b"\0", dtype=np.uint8),
+                np.array(self._t_start, dtype=np.int64),
+                np.array(self._t_len, dtype=np.int64),
+                np.array(self._t_chan, dtype=np.int64),
+                np.array(self._t_longest, dtype=np.int64),
+                np.array(self._t_nvals, dtype=np.int64),
+            )
+        ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = self._tables
+        M = np.array(self._mt, dtype=np.int64).reshape(n, 2)
+        tm, tt = np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1])
+        vals = np.array(self._v, dtype=np.float64)
+        self._mt, self._v = [], []
+        voff = np.zeros(n, dtype=np.int64)
+        np.cumsum(t_nvals[tm][:-1], out=voff[1:])
+        off = np.zeros(n, dtype=np.int64)
+        seq0 = self._seq + 1
+        self._seq += n
+        overrides: dict[int, bytes] = {}
+        ovr = (np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.uint8))
+        start = 0
+        while start < n:
+            nxt, pos, amb, prec = encode(
+                ops, lit, t_start, t_len, t_chan, t_longest, tm, tt, voff, vals, *ovr,
+                start, n, seq0, self._out, self._pos, self.chunk_size, off,
+            )  # fmt: skip
+            if nxt > start:
+                self._ix.append((t_chan[tm[start:nxt]], tt[start:nxt], off[start:nxt]))
+            self._pos = pos
+            start = nxt
+            if amb >= 0:  # a value at a rounding boundary: Python's own %-formatting decides
+                overrides[amb] = ("%.*g" % (prec, float(vals[amb]))).encode()
+                keys = sorted(overrides)
+                texts = [overrides[k] for k in keys]
+                ovr = (
+                    np.array(keys, dtype=np.int64),
+                    np.concatenate([[0], np.cumsum([len(b) for b in texts])]).astype(np.int64),
+                    np.frombuffer(b"".join(texts) + b"\0", dtype=np.uint8),
+                )
+                continue
+            if self._pos >= self.chunk_size or start < n:
+                self._write_chunk()
+
+    def _write_chunk(self) -> None:
+        if not self._ix:
+            return
+        ch = np.concatenate([c for c, _, _ in self._ix])
+        t = np.concatenate([x for _, x, _ in self._ix])
+        off = np.concatenate([o for _, _, o in self._ix])
+        uniq, first = np.unique(ch, return_index=True)
+        index = {}
+        for c in uniq[np.argsort(first)]:
+            sel = ch == c
+            index[int(c)] = (t[sel], off[sel])
+        self.w.write_chunk(self._out[: self._pos].tobytes(), index)
+        self._pos = 0
+        self._ix = []
+
+    def flush(self) -> None:
+        """Encode and write everything logged so far (the partial chunk too)."""
+        self._encode()
+        self._write_chunk()
+
+    # --- the topics ------------------------------------------------------------------------
     def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(
-            topic,
-            t_ns,
-            _POSE % (s, n, x[0], x[1], x[2], quat_wxyz[1], quat_wxyz[2], quat_wxyz[3], quat_wxyz[0]),
-        )
+        tid = self._tid.get(("pose", topic))
+        if tid is None:
+            tid = self._template(("pose", topic), topic, _POSE)
+        v = self._v
+        v += x.tolist()
+        v += quat_wxyz.tolist()
+        self._push(tid, t_ns)
 
     def wrench(self, topic: str, t_ns: int, F: NDArray[np.float64]) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(topic, t_ns, _WRENCH % (s, n, F[0], F[1], F[2], F[3], F[4], F[5]))
+        tid = self._tid.get(("wrench", topic))
+        if tid is None:
+            tid = self._template(("wrench", topic), topic, _WRENCH)
+        self._v += F.tolist()
+        self._push(tid, t_ns)
 
     def joints(
         self,
@@ -122,13 +251,22 @@ class McapLog:
         qd: NDArray[np.float64],
         tau: NDArray[np.float64],
     ) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(
-            "/joint_states",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"name":%s,"position":%s,"velocity":%s,'
-            '"effort":%s}' % (s, n, names, _fmt_arr(q), _fmt_arr(qd), _fmt_arr(tau)),
-        )
+        key = ("joints", names, len(q), len(qd), len(tau))
+        tid = self._tid.get(key)
+        if tid is None:
+            a, b = len(q), len(q) + len(qd)
+            text = _STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
+                names,
+                _arr(0, len(q)),
+                _arr(a, len(qd)),
+                _arr(b, len(tau)),
+            )
+            tid = self._template(key, "/joint_states", text)
+        v = self._v
+        v += q.tolist()
+        v += qd.tolist()
+        v += tau.tolist()
+        self._push(tid, t_ns)
 
     def controller(
         self,
@@ -139,41 +277,62 @@ class McapLog:
         f_fwd: NDArray[np.float64],
         contact: bool,
     ) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(
-            "/controller/state",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"mode":"%s","stiffness":%s,"damping":%s,'
-            '"f_fwd":%s,"contact":%s}'
-            % (
-                s,
-                n,
+        key = ("controller", mode, len(k), len(D), len(f_fwd))
+        tid = self._tid.get(key)
+        if tid is None:
+            a, b = len(k), len(k) + len(D)
+            c = b + len(f_fwd)
+            text = _STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
                 mode,
-                _fmt_arr(k),
-                _fmt_arr(D),
-                _fmt_arr(f_fwd),
-                "true" if contact else "false",
-            ),
-        )
+                _arr(0, len(k)),
+                _arr(a, len(D)),
+                _arr(b, len(f_fwd)),
+                field("b", c),
+            )
+            tid = self._template(key, "/controller/state", text)
+        v = self._v
+        v += k.tolist()
+        v += D.tolist()
+        v += f_fwd.tolist()
+        v.append(1.0 if contact else 0.0)
+        self._push(tid, t_ns)
 
     def dmp(self, t_ns: int, phase: float, desired: NDArray[np.float64], dims: str, C_c: float) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(
-            "/dmp/state",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"phase":%.9g,"desired":%s,"dims":%s,'
-            '"C_c":%.9g}' % (s, n, phase, _fmt_arr(desired), dims, C_c),
-        )
+        key = ("dmp", dims, len(desired))
+        tid = self._tid.get(key)
+        if tid is None:
+            n = len(desired)
+            text = _STAMP + ',"phase":%s,"desired":%s,"dims":%s,"C_c":%s}' % (
+                field("f", 0),
+                _arr(1, n),
+                dims,
+                field("f", n + 1),
+            )
+            tid = self._template(key, "/dmp/state", text)
+        v = self._v
+        v.append(phase)
+        v += desired.tolist()
+        v.append(C_c)
+        self._push(tid, t_ns)
 
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
-        s, n = divmod(t_ns, 1_000_000_000)
-        items = [
-            '{"timestamp":{"sec":%d,"nsec":%d},"parent_frame_id":"%s","child_frame_id":"%s",'
-            '"translation":{"x":%.7g,"y":%.7g,"z":%.7g},"rotation":{"x":%.7g,"y":%.7g,"z":%.7g,'
-            '"w":%.7g}}' % (s, n, par, ch, p[0], p[1], p[2], q[1], q[2], q[3], q[0])
-            for par, ch, p, q in frames
-        ]
-        self._add("/tf", t_ns, '{"transforms":[' + ",".join(items) + "]}")
+        key = ("tf", *((par, ch) for par, ch, _, _ in frames))
+        tid = self._tid.get(key)
+        if tid is None:
+            items = []
+            for j, (par, ch, _, _) in enumerate(frames):
+                o = 7 * j
+                items.append(
+                    _STAMP + ',"parent_frame_id":"%s","child_frame_id":"%s","translation":'
+                    '{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,"w":%s}}'
+                    % (par, ch, *(field("f", o + i, 7) for i in (0, 1, 2, 4, 5, 6, 3)))
+                )
+            tid = self._template(key, "/tf", '{"transforms":[' + ",".join(items) + "]}")
+        v = self._v
+        for _, _, p, q in frames:
+            v += p.tolist()
+            v += q.tolist()
+        self._push(tid, t_ns)
 
     def task_state(
         self,
@@ -184,15 +343,23 @@ class McapLog:
         extra: dict[str, float] | None = None,
     ) -> None:
         """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
-        s, n = divmod(t_ns, 1_000_000_000)
-        ex = ",".join("%s:%.9g" % (json.dumps(k), v) for k, v in extra.items()) if extra else ""
-        self._add(
-            "/task/state",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"drawing":%s,"nib_force":%.9g,'
-            '"nib_compression":%.9g,"extra":{%s}}'
-            % (s, n, "true" if drawing else "false", nib_force, nib_compression, ex),
-        )
+        names = tuple(extra) if extra else ()
+        key = ("task_state", *names)
+        tid = self._tid.get(key)
+        if tid is None:
+            ex = ",".join("%s:%s" % (json.dumps(k), field("f", 3 + i)) for i, k in enumerate(names))
+            text = _STAMP + ',"drawing":%s,"nib_force":%s,"nib_compression":%s,"extra":{%s}}' % (
+                field("b", 0),
+                field("f", 1),
+                field("f", 2),
+                ex,
+            )
+            tid = self._template(key, "/task/state", text)
+        v = self._v
+        v += (1.0 if drawing else 0.0, nib_force, nib_compression)
+        if extra:
+            v += extra.values()
+        self._push(tid, t_ns)
 
     def plane_cut(
         self,
@@ -205,25 +372,24 @@ class McapLog:
         stall: bool,
     ) -> None:
         """``/plane/cut``: chip thickness [m], cutting forces [N], removed volume [m^3] and mass [kg]."""
-        s, n = divmod(t_ns, 1_000_000_000)
-        self._add(
-            "/plane/cut",
-            t_ns,
-            '{"timestamp":{"sec":%d,"nsec":%d},"chip_thickness":%.9g,"f_parallel":%.9g,'
-            '"f_normal":%.9g,"volume_removed":%.9g,"mass_removed":%.9g,"stall":%s}'
-            % (s, n, chip_thickness, f_parallel, f_normal, volume, mass, "true" if stall else "false"),
-        )
+        tid = self._tid.get(("plane_cut",))
+        if tid is None:
+            tid = self._template(("plane_cut",), "/plane/cut", _PLANE_CUT)
+        self._v += (chip_thickness, f_parallel, f_normal, volume, mass, 1.0 if stall else 0.0)
+        self._push(tid, t_ns)
 
     def interval(self, start_ns: int, end_ns: int) -> None:
         """Metadata record ``iakt.interval``: the demonstration's task interval in log time [ns]."""
         if not 0 <= start_ns <= end_ns:
             raise ValueError(f"interval needs 0 <= start_ns <= end_ns, got {start_ns}, {end_ns}")
+        self.flush()
         self.w.add_metadata(META_INTERVAL, {"start_ns": str(int(start_ns)), "end_ns": str(int(end_ns))})
 
     def close(self, complete: bool, reason: str = "", t: float | None = None) -> Path:
         """Finish the file (always a valid MCAP) and move it to its final name."""
         if self.closed:
             return self.final_path
+        self.flush()
         self.w.add_metadata(
             META_STATUS,
             {

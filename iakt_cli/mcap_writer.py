@@ -17,7 +17,10 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Mapping, Sequence
 from typing import IO
+
+import numpy as np
 
 MAGIC = b"\x89MCAP0\r\n"
 _REC = struct.Struct("<BQ")
@@ -68,8 +71,6 @@ class FastMcapWriter:
         self.channels: list[bytes] = []
         self._chunk = bytearray()
         self._index: dict[int, list[int]] = {}
-        self._t0 = -1
-        self._t1 = 0
         self._chunk_indexes: list[bytes] = []
         self._meta_indexes: list[bytes] = []
         self._counts: dict[int, int] = {}
@@ -120,19 +121,33 @@ class FastMcapWriter:
         """Write the current chunk and its message indexes (makes them durable on disk)."""
         if not self._chunk:
             return
-        for cid, vals in self._index.items():
-            times = vals[0::2]
-            lo, hi = min(times), max(times)
-            self._t0 = lo if self._t0 < 0 else min(self._t0, lo)
-            self._t1 = max(self._t1, hi)
+        index = {cid: (vals[0::2], vals[1::2]) for cid, vals in self._index.items()}
+        raw = bytes(self._chunk)
+        self._chunk = bytearray()
+        self._index = {}
+        self.write_chunk(raw, index)
+
+    def write_chunk(self, raw: bytes, index: Mapping[int, tuple[Sequence[int], Sequence[int]]]) -> None:
+        """Write ``raw`` (Message records) as one chunk with its message indexes: ``index``
+        maps each channel, in the order of its first message in the chunk, to its messages'
+        (log times, record offsets in ``raw``), in record order. Pending :meth:`add_message`
+        records are flushed first."""
+        if self._chunk:
+            self.flush_chunk()
+        if not raw:
+            return
+        t0, t1 = -1, 0
+        for cid, (times, _) in index.items():
+            lo, hi = int(min(times)), int(max(times))
+            t0 = lo if t0 < 0 else min(t0, lo)
+            t1 = max(t1, hi)
             self._counts[cid] += len(times)
             self._n += len(times)
-        raw = bytes(self._chunk)
         comp, name = (self._zstd.compress(raw), "zstd") if self._zstd is not None else (raw, "")
         chunk_start = self._pos
         body = (
-            _U64.pack(self._t0)
-            + _U64.pack(self._t1)
+            _U64.pack(t0)
+            + _U64.pack(t1)
             + _U64.pack(len(raw))
             + _U32.pack(zlib.crc32(raw))
             + _s(name)
@@ -143,10 +158,12 @@ class FastMcapWriter:
         chunk_len = self._pos - chunk_start
         idx_start = self._pos
         offsets = []
-        for cid, vals in self._index.items():
+        for cid, (times, offs) in index.items():
             off = self._pos
-            pairs = struct.pack(f"<{len(vals)}Q", *vals)
-            self._write(_record(0x07, _U16.pack(cid) + _b32(pairs)))
+            pairs = np.empty((len(times), 2), dtype="<u8")
+            pairs[:, 0] = times
+            pairs[:, 1] = offs
+            self._write(_record(0x07, _U16.pack(cid) + _b32(pairs.tobytes())))
             offsets.append(_U16.pack(cid) + _U64.pack(off))
         idx_len = self._pos - idx_start
         off_map = b"".join(offsets)
@@ -154,8 +171,8 @@ class FastMcapWriter:
             _record(
                 0x08,
                 (
-                    _U64.pack(self._t0)
-                    + _U64.pack(self._t1)
+                    _U64.pack(t0)
+                    + _U64.pack(t1)
                     + _U64.pack(chunk_start)
                     + _U64.pack(chunk_len)
                     + _U32.pack(len(off_map))
@@ -167,13 +184,10 @@ class FastMcapWriter:
                 ),
             )
         )
-        if self._tmin < 0 or self._t0 < self._tmin:
-            self._tmin = self._t0
-        self._tmax = max(self._tmax, self._t1)
+        if self._tmin < 0 or t0 < self._tmin:
+            self._tmin = t0
+        self._tmax = max(self._tmax, t1)
         self._n_chunks += 1
-        self._chunk = bytearray()
-        self._index = {}
-        self._t0, self._t1 = -1, 0
         self.f.flush()
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:

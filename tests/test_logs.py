@@ -179,3 +179,60 @@ def test_log_as_context_manager_is_incomplete_when_the_block_raises(tmp_path):
         for i in range(3):
             log.pose("/tcp/pose", i, np.zeros(3), np.array([1.0, 0, 0, 0]))
     assert read_demo(tmp_path / "ok.mcap").metadata["status.complete"] == "true"
+
+
+def test_bulk_formatting_gives_python_percent_g_bytes():
+    """The compiled %.Pg (iakt_cli.msgfmt) against Python's own % on edge cases and random
+    values; an ambiguous value (a tie, NaN, inf, beyond 1e+-300) is left to Python."""
+    from iakt_cli.msgfmt import format_g
+
+    out = np.zeros(64, dtype=np.uint8)
+    rng = np.random.default_rng(3)
+    edge = [0.0, -0.0, 1.0, -1.0, 0.1, 1e-4, 1e-5, 9.99999999995e-5, 123456789.0, 999999999.4,
+            1e9, 1e16, 1e22, 1e100, 1e-100, 4000.0, 2.5, 0.5, 1.5e-7, 5e-324, 1e300, 1e-300]  # fmt: skip
+    values = edge + list(rng.standard_normal(3000) * 10.0 ** rng.integers(-25, 25, 3000))
+    values += list(rng.integers(0, 2**63, 3000, dtype=np.int64).view(np.float64))
+    decided = 0
+    for x in values:
+        for p in (6, 7, 9):
+            n = format_g(float(x), p, out, 0)
+            if n >= 0:
+                decided += 1
+                assert bytes(out[:n]).decode() == "%.*g" % (p, x), (x, p)
+    assert decided > 0.9 * 3 * len(values)
+    for x, p in ((1234567895.0, 9), (float("nan"), 9), (float("inf"), 6), (2e-301, 9)):
+        assert format_g(x, p, out, 0) == -1  # a tie (half-even), NaN, inf, tiny: Python decides
+
+
+def test_log_messages_are_the_percent_formatted_json(tmp_path):
+    """Messages read back are byte for byte the JSON %-formatting gives, ambiguous values too."""
+    log = McapLog(tmp_path / "b.mcap", {}, ["/tcp/pose", "/ft/wrench"], extra_topics=["/task/state"])
+    rng = np.random.default_rng(8)
+    want = []
+    for i in range(1500):
+        t = 1_000_000 * i + 7
+        x = rng.normal(size=3) * 10.0 ** rng.integers(-6, 6)
+        q = np.array([1.0, 0.0, -0.0, 1234567895.0]) if i == 700 else rng.normal(size=4)
+        F = np.array([np.nan, np.inf, -np.inf, 2.5e-301, 0.0, 1e305]) if i == 900 else rng.normal(size=6)
+        log.pose("/tcp/pose", t, x, q)
+        log.wrench("/ft/wrench", t, F)
+        log.task_state(t, i % 3 == 0, float(x[0]), 1e-4, {"ink": float(x[1]), "k": 2})
+        s, n = divmod(t, 1_000_000_000)
+        stamp = '{"timestamp":{"sec":%d,"nsec":%d}' % (s, n)
+        want.append(
+            stamp + ',"frame_id":"world","pose":{"position":{"x":%.9g,"y":%.9g,"z":%.9g},"orientation":'
+            '{"x":%.9g,"y":%.9g,"z":%.9g,"w":%.9g}}}' % (*x, q[1], q[2], q[3], q[0])
+        )
+        want.append(
+            stamp + ',"frame_id":"world","force":{"x":%.6g,"y":%.6g,"z":%.6g},"torque":'
+            '{"x":%.6g,"y":%.6g,"z":%.6g}}' % tuple(F)
+        )
+        want.append(
+            stamp + ',"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,"extra":{"ink":%.9g,"k":%.9g}}'
+            % ("true" if i % 3 == 0 else "false", x[0], 1e-4, x[1], 2)
+        )
+    raw = log.close(True).read_bytes()
+    got = [m.data.decode() for _, _, m in SeekingReader(io.BytesIO(raw)).iter_messages(log_time_order=False)]
+    assert got == want
+    seqs = [m.sequence for _, _, m in SeekingReader(io.BytesIO(raw)).iter_messages(log_time_order=False)]
+    assert seqs == list(range(1, len(want) + 1))

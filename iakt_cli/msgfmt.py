@@ -1,0 +1,299 @@
+"""Bulk encoding of log messages: rows of numbers -> MCAP message records, compiled.
+
+A message is a *template* (literal bytes with fields: a float printed as C's / Python's
+``%.Pg``, the ``sec`` / ``nsec`` of the message's time, a JSON boolean) and its row of values.
+:func:`encode` formats a run of messages into MCAP Message records (opcode 0x05) in one call, so
+a simulation tick only appends numbers to a buffer (:class:`iakt_cli.logs.McapLog`).
+
+``%.Pg`` is reproduced byte for byte: the value is scaled to ``P`` significant digits in floating
+point, where the scaling's error (a few ulps, < 3e-7 of a unit in the last printed digit) is far
+below the margin :data:`AMBIGUOUS` that is checked; a value that lands within that margin of a
+rounding boundary (or is non-finite, or beyond 1e+-300) is *ambiguous*: :func:`encode` stops and
+names it, the caller formats it with Python's own ``%`` and hands the text back (an override).
+tests/test_logs.py checks the formatting against Python's ``%`` on edge cases and random values.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+# op codes of a template: (op, a, b) rows
+OP_LIT = 0  # literal bytes lit[a : a + b]
+OP_FLOAT = 1  # value a of the row as %.{b}g
+OP_SEC = 2  # the message time's seconds (%d)
+OP_NSEC = 3  # ... and nanoseconds (%d)
+OP_BOOL = 4  # value a of the row: true / false
+AMBIGUOUS = 1e-5  # [units of the last printed digit] margin around a rounding boundary
+POW10 = np.array([float(f"1e{k}") for k in range(0, 320)])  # correctly rounded powers of ten
+MSG_HEADER = 31  # opcode, length, channel, sequence, log_time, publish_time
+FLOAT_MAX_LEN = 24  # the longest %.Pg for P <= 17 ("-1.2345678901234567e-300")
+
+_FIELD = re.compile("\x00([a-z]+)([0-9]*),?([0-9]*)\x00")
+
+
+def field(kind: str, index: int = 0, precision: int = 9) -> str:
+    """A placeholder in a template string: ``field("f", 3, 9)`` is value 3 as ``%.9g``;
+    ``field("sec")``, ``field("nsec")`` the time; ``field("b", 2)`` value 2 as a JSON boolean."""
+    if kind == "f":
+        return f"\x00f{index},{precision}\x00"
+    if kind == "b":
+        return f"\x00b{index}\x00"
+    return f"\x00{kind}\x00"
+
+
+def compile_template(text: str) -> tuple[list[tuple[int, int, int]], bytes, int, int]:
+    """``text`` with :func:`field` placeholders -> (ops, literal bytes, number of values, the
+    longest message it can give [bytes])."""
+    ops: list[tuple[int, int, int]] = []
+    lit = bytearray()
+    n_vals = 0
+    longest = 0
+    pos = 0
+    for m in _FIELD.finditer(text):
+        if m.start() > pos:
+            b = text[pos : m.start()].encode()
+            ops.append((OP_LIT, len(lit), len(b)))
+            lit += b
+            longest += len(b)
+        kind = m.group(1)
+        if kind == "f":
+            i, p = int(m.group(2)), int(m.group(3))
+            ops.append((OP_FLOAT, i, p))
+            n_vals = max(n_vals, i + 1)
+            longest += FLOAT_MAX_LEN
+        elif kind == "b":
+            i = int(m.group(2))
+            ops.append((OP_BOOL, i, 0))
+            n_vals = max(n_vals, i + 1)
+            longest += 5
+        elif kind in ("sec", "nsec"):
+            ops.append((OP_SEC if kind == "sec" else OP_NSEC, 0, 0))
+            longest += 20
+        else:
+            raise ValueError(f"unknown template field {kind!r}")
+        pos = m.end()
+    if pos < len(text):
+        b = text[pos:].encode()
+        ops.append((OP_LIT, len(lit), len(b)))
+        lit += b
+        longest += len(b)
+    return ops, bytes(lit), n_vals, longest
+
+
+@numba.njit(cache=True)
+def _put_uint(out: NDArray[np.uint8], pos: int, v: int) -> int:
+    """Decimal digits of ``v >= 0`` at ``out[pos:]``; the new position."""
+    if v == 0:
+        out[pos] = 48
+        return pos + 1
+    n = 0
+    w = v
+    while w > 0:
+        w //= 10
+        n += 1
+    for i in range(n - 1, -1, -1):
+        out[pos + i] = 48 + v % 10
+        v //= 10
+    return pos + n
+
+
+@numba.njit(cache=True)
+def _put_int(out: NDArray[np.uint8], pos: int, v: int) -> int:
+    if v < 0:
+        out[pos] = 45
+        return _put_uint(out, pos + 1, -v)
+    return _put_uint(out, pos, v)
+
+
+@numba.njit(cache=True)
+def format_g(x: float, P: int, out: NDArray[np.uint8], pos: int) -> int:
+    """``'%.{P}g' % x`` written at ``out[pos:]`` (1 <= P <= 15); the new position, or -1 when
+    ``x`` is ambiguous (module docstring) and nothing was written."""
+    if x == 0.0:
+        if np.signbit(x):
+            out[pos] = 45
+            out[pos + 1] = 48
+            return pos + 2
+        out[pos] = 48
+        return pos + 1
+    a = abs(x)
+    if not (a >= 1e-300 and a <= 1e300):  # NaN, inf, and values beyond the table
+        return -1
+    lo = POW10[P - 1]
+    hi = POW10[P]
+    k = int(np.floor(np.log10(a)))
+    y = 0.0
+    found = False
+    for _ in range(3):
+        s = P - 1 - k
+        y = a * POW10[s] if s >= 0 else a / POW10[-s]
+        if y < lo:
+            k -= 1
+        elif y >= hi:
+            k += 1
+        else:
+            found = True
+            break
+    if not found:
+        return -1
+    # (near lo or hi the choice of k does not change the digits: the scaling's error is far
+    # below the 0.5 either side needs to round differently)
+    n = np.floor(y)
+    f = y - n  # exact
+    if abs(f - 0.5) < AMBIGUOUS:
+        return -1
+    m = int(n) + (1 if f > 0.5 else 0)
+    if m >= int(hi):
+        m //= 10
+        k += 1
+    # m has P digits; drop its trailing zeros: nd significant digits remain
+    nd = P
+    while nd > 1 and m % 10 == 0:
+        m //= 10
+        nd -= 1
+    if x < 0:
+        out[pos] = 45
+        pos += 1
+    if -4 <= k < P:  # fixed notation
+        if k >= 0:
+            if nd <= k + 1:  # an integer: its digits, then zeros
+                _put_digits(out, pos, m, nd)
+                pos += nd
+                for _ in range(k + 1 - nd):
+                    out[pos] = 48
+                    pos += 1
+                return pos
+            # integer part, point, fraction
+            _put_digits(out, pos + k + 2, m % int(POW10[nd - k - 1]), nd - k - 1)
+            _put_digits(out, pos, m // int(POW10[nd - k - 1]), k + 1)
+            out[pos + k + 1] = 46
+            return pos + nd + 1
+        out[pos] = 48
+        out[pos + 1] = 46
+        pos += 2
+        for _ in range(-k - 1):
+            out[pos] = 48
+            pos += 1
+        _put_digits(out, pos, m, nd)
+        return pos + nd
+    if nd > 1:
+        _put_digits(out, pos + 2, m % int(POW10[nd - 1]), nd - 1)
+        out[pos] = 48 + m // int(POW10[nd - 1])
+        out[pos + 1] = 46
+        pos += nd + 1
+    else:
+        out[pos] = 48 + m
+        pos += 1
+    out[pos] = 101
+    out[pos + 1] = 43 if k >= 0 else 45
+    pos += 2
+    e = abs(k)
+    if e < 10:
+        out[pos] = 48
+        pos += 1
+    return _put_uint(out, pos, e)
+
+
+@numba.njit(cache=True)
+def _put_digits(out: NDArray[np.uint8], pos: int, v: int, n: int) -> None:
+    """The ``n`` lowest decimal digits of ``v >= 0`` (leading zeros kept) at ``out[pos:pos+n]``."""
+    for i in range(n - 1, -1, -1):
+        out[pos + i] = 48 + v % 10
+        v //= 10
+
+
+@numba.njit(cache=True)
+def _put_le(out: NDArray[np.uint8], pos: int, v: int, n: int) -> None:
+    for i in range(n):
+        out[pos + i] = (v >> (8 * i)) & 0xFF
+
+
+@numba.njit(cache=True)
+def encode(
+    ops: NDArray[np.int64],
+    lit: NDArray[np.uint8],
+    t_start: NDArray[np.int64],
+    t_len: NDArray[np.int64],
+    t_chan: NDArray[np.int64],
+    t_longest: NDArray[np.int64],
+    m_tmpl: NDArray[np.int64],
+    m_time: NDArray[np.int64],
+    m_voff: NDArray[np.int64],
+    vals: NDArray[np.float64],
+    ovr_at: NDArray[np.int64],
+    ovr_start: NDArray[np.int64],
+    ovr_bytes: NDArray[np.uint8],
+    start: int,
+    stop: int,
+    seq0: int,
+    out: NDArray[np.uint8],
+    pos: int,
+    chunk_size: int,
+    m_off: NDArray[np.int64],
+) -> tuple[int, int, int, int]:
+    """MCAP Message records of messages ``start .. stop - 1`` appended to ``out[pos:]``.
+
+    Message ``i`` is template ``m_tmpl[i]`` (ops rows ``t_start .. + t_len``, channel ``t_chan``)
+    at time ``m_time[i]`` [ns] with its values from ``vals[m_voff[i]:]``; sequence ``seq0 + i``.
+    Overrides: value index ``ovr_at[j]`` (sorted) is printed as ``ovr_bytes[ovr_start[j] :
+    ovr_start[j + 1]]``. Stops after the message that brings ``pos`` to ``chunk_size`` (a chunk is
+    full) or before one that might not fit into ``out``. Writes each message's record offset into
+    ``m_off[i]``. Returns ``(next message, pos, ambiguous value index or -1, its precision)``."""
+    cap = out.shape[0]
+    n_ovr = ovr_at.shape[0]
+    i = start
+    while i < stop:
+        tm = m_tmpl[i]
+        if pos + MSG_HEADER + t_longest[tm] > cap:
+            break
+        rec = pos
+        t = m_time[i]
+        out[pos] = 5
+        _put_le(out, pos + 9, t_chan[tm], 2)
+        _put_le(out, pos + 11, (seq0 + i) & 0xFFFFFFFF, 4)
+        _put_le(out, pos + 15, t, 8)
+        _put_le(out, pos + 23, t, 8)
+        pos += MSG_HEADER
+        base = m_voff[i]
+        for r in range(t_start[tm], t_start[tm] + t_len[tm]):
+            op = ops[r, 0]
+            if op == OP_LIT:
+                a = ops[r, 1]
+                for j in range(ops[r, 2]):
+                    out[pos + j] = lit[a + j]
+                pos += ops[r, 2]
+            elif op == OP_FLOAT:
+                vi = base + ops[r, 1]
+                q = format_g(vals[vi], ops[r, 2], out, pos)
+                if q < 0:
+                    j = np.searchsorted(ovr_at, vi)
+                    if j >= n_ovr or ovr_at[j] != vi:
+                        return i, rec, vi, ops[r, 2]
+                    for b in range(ovr_start[j], ovr_start[j + 1]):
+                        out[pos] = ovr_bytes[b]
+                        pos += 1
+                else:
+                    pos = q
+            elif op == OP_SEC:
+                pos = _put_int(out, pos, t // 1_000_000_000)
+            elif op == OP_NSEC:
+                pos = _put_int(out, pos, t % 1_000_000_000)
+            else:
+                if vals[base + ops[r, 1]] != 0.0:
+                    for j, c in enumerate((116, 114, 117, 101)):
+                        out[pos + j] = c
+                    pos += 4
+                else:
+                    for j, c in enumerate((102, 97, 108, 115, 101)):
+                        out[pos + j] = c
+                    pos += 5
+        _put_le(out, rec + 1, pos - rec - 9, 8)
+        m_off[i] = rec
+        i += 1
+        if pos >= chunk_size:
+            break
+    return i, pos, -1, 0
