@@ -257,6 +257,8 @@ class CartesianImpedance:
         self.F_filt = np.zeros(6)
         self._beta = float(np.exp(-2 * np.pi * cfg.vtd_filter_hz * cfg.control_period))
         self._hi = np.ascontiguousarray(model.actuator_ctrlrange[:, 1], dtype=np.float64)
+        self._k_cfg = np.asarray(cfg.stiffness, dtype=np.float64)
+        self._w_hand = hand_mass * np.asarray(model.opt.gravity)  # the hand's weight [N]
 
     def initialize(self, data: mujoco.MjData) -> None:
         """Lock the current pose as the desired pose (start of a demonstration)."""
@@ -274,13 +276,10 @@ class CartesianImpedance:
         if self.hand_body < 0 or self.hand_mass <= 0.0:
             return data.qfrc_bias.copy()
         mujoco.mj_jacBodyCom(self.m, data, self.Jh, None, self.hand_body)
-        return data.qfrc_bias + self.Jh.T @ (self.hand_mass * self.m.opt.gravity)
+        return data.qfrc_bias + self.Jh.T @ self._w_hand
 
     def stiffness_now(self) -> NDArray[np.float64]:
-        k = np.asarray(self.cfg.stiffness, dtype=np.float64).copy()
-        if self.k_override is not None:
-            k = self.k_override.copy()
-        return k
+        return (self._k_cfg if self.k_override is None else self.k_override).copy()
 
     def compute(
         self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False

@@ -36,6 +36,13 @@ def _bad_count(d: mujoco.MjData) -> int:
     return int(d.warning.number[_BAD].sum())
 
 
+def _bad_counter(d: mujoco.MjData) -> object:
+    """A cheap ``_bad_count(d)`` for the loop: the warning counters' live view, read per tick."""
+    num = d.warning.number  # a view into d's memory
+    a, b, c = (int(i) for i in _BAD)
+    return lambda: int(num[a]) + int(num[b]) + int(num[c])
+
+
 @numba.njit(cache=True)
 def _healthy(qvel: np.ndarray, max_speed: float) -> bool:
     """Every joint speed finite and below ``max_speed`` (NaN fails the comparison)."""
@@ -70,6 +77,32 @@ def _count_beyond(x: np.ndarray, limit: np.ndarray, count: np.ndarray, at: bool)
         if count[i] > count[best]:
             best = i
     return best
+
+
+@numba.njit(cache=True)
+def _monitor_counts(
+    qvel: np.ndarray,
+    ctrl: np.ndarray,
+    n: int,
+    vel_limit: np.ndarray,
+    over: np.ndarray,
+    tau_max: np.ndarray,
+    sat: np.ndarray,
+    period: float,
+    vel_persist: float,
+    sat_persist: float,
+) -> tuple[int, int, int]:
+    """One tick of the safety monitor's counters over the first ``n`` joints (in place): the
+    joint with the longest run above its velocity limit, the one longest at its torque limit,
+    and the fault (0 none, 1 velocity run beyond ``vel_persist`` [s], 2 torque beyond
+    ``sat_persist``, the velocity checked first)."""
+    jv = _count_beyond(qvel[:n], vel_limit, over, False)
+    if over[jv] * period > vel_persist:
+        return jv, 0, 1
+    js = _count_beyond(ctrl[:n], tau_max, sat, True)
+    if sat[js] * period > sat_persist:
+        return jv, js, 2
+    return jv, js, 0
 
 
 class Simulation:
@@ -121,16 +154,20 @@ class Simulation:
         value, limit and time when a joint exceeds its velocity limit for ``VEL_PERSIST`` or its
         torque stays at the actuator limit for ``SAT_PERSIST``."""
         d, n = self.data, self.n_arm
-        qd = np.abs(d.qvel[:n])
-        j = _count_beyond(qd, VEL_LIMIT, self._over, False)
-        if self._over[j] * self.control_period > VEL_PERSIST + 1e-12:
+        jv, js, fault = _monitor_counts(
+            d.qvel, d.ctrl, n, VEL_LIMIT, self._over, self._tau_max, self._sat,
+            self.control_period, VEL_PERSIST + 1e-12, SAT_PERSIST + 1e-12,
+        )  # fmt: skip
+        if fault == 1:
+            j = jv
+            qd = abs(d.qvel[j])
             raise SimulationFault(
-                f"safety stop at t = {d.time:.3f} s: joint j{j + 1} at {qd[j]:.3g} rad/s beyond its "
+                f"safety stop at t = {d.time:.3f} s: joint j{j + 1} at {qd:.3g} rad/s beyond its "
                 f"velocity limit {VEL_LIMIT[j]:.3g} rad/s ({VEL_LIMIT_DEG[j]} deg/s) for "
                 f"{self._over[j] * self.control_period * 1e3:.0f} ms"
             )
-        j = _count_beyond(d.ctrl[:n], self._tau_max, self._sat, True)
-        if self._sat[j] * self.control_period > SAT_PERSIST + 1e-12:
+        if fault == 2:
+            j = js
             raise SimulationFault(
                 f"safety stop at t = {d.time:.3f} s: joint j{j + 1} torque {d.ctrl[j]:.4g} Nm held at "
                 f"its limit {self._tau_max[j] / (1.0 - SAT_TOL):.4g} Nm for "
@@ -145,25 +182,28 @@ class Simulation:
         for h in self.hooks:
             h.initialize(self)
         n_ticks = int(round(duration / self.control_period))
-        bad0 = _bad_count(d)
+        bad_count = _bad_counter(d)
+        bad0 = bad_count()
+        hooks = self.hooks
+        n_sub = self.n_sub
         for _ in range(n_ticks):
             signals.check()
             t_tick = float(d.time)
             mujoco.mj_step1(m, d)
-            for h in self.hooks:
+            for h in hooks:
                 h.before_step(self)
             mujoco.mj_step2(m, d)
-            for _ in range(self.n_sub - 1):
+            for _ in range(n_sub - 1):
                 mujoco.mj_step(m, d)
             self.tick += 1
-            if _bad_count(d) > bad0 or not _healthy(d.qvel, MAX_JOINT_SPEED):
+            if bad_count() > bad0 or not _healthy(d.qvel, MAX_JOINT_SPEED):
                 t_fault = t_tick + self.control_period
                 raise SimulationFault(
                     f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
                 )
             if self.safety:
                 self.monitor()
-            for h in self.hooks:
+            for h in hooks:
                 h.after_step(self)
             if on_tick is not None:
                 on_tick(self)  # type: ignore[operator]

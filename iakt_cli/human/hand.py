@@ -168,7 +168,7 @@ class SimulatedHand:
         if self.follow:
             k = plan.stroke(self._clock)
             u = plan.knots[k + 1] - plan.knots[k]
-            L = float(np.linalg.norm(u[:2]))
+            L = math.sqrt(u[:2].dot(u[:2]))
             f_t = -float(self._F[:2] @ u[:2]) / L if L > 1e-9 else 0.0
             rate = min(max(1.0 + f_t / F_FOLLOW, FOLLOW_RATE_MIN), FOLLOW_RATE_MAX)
             self._clock += rate * dt
@@ -180,7 +180,8 @@ class SimulatedHand:
             self._clock = t
             pd, vd, ad = plan.sample(t)
             m_hat = self.m_hat
-        self._speed = float(np.linalg.norm(tip_vel[:2]))
+        vxy = tip_vel[:2]
+        self._speed = math.sqrt(vxy.dot(vxy))  # np.linalg.norm's own arithmetic, without its checks
         # what the eye sees now happened visual_delay ago
         i = self._k % self._n_delay
         full = self._k >= self._n_delay
@@ -203,12 +204,13 @@ class SimulatedHand:
             self.c[1] -= gain * ey
         # pressing, harder while the result is seen to fail
         W = plan.press_at(self._clock)
-        Pn = float(np.linalg.norm(W[:3]))
+        W3 = W[:3]
+        Pn = math.sqrt(W3.dot(W3))
         if Pn > 0.0 and not seen_ok:
             self.extra_press = min(self.extra_press + PRESS_RAISE_RATE * dt, PRESS_EXTRA_MAX)
         else:
             self.extra_press -= self.extra_press * dt / PRESS_RELAX_TIME
-        press = W[:3] * (1.0 + self.extra_press / Pn) if Pn > 0.0 else W[:3]
+        press = W3 * (1.0 + self.extra_press / Pn) if Pn > 0.0 else W3
         F, pw, fa, aa = _hand_kernel(
             pd,
             vd,

@@ -9,7 +9,9 @@ The square: clockwise from the upper-right point back to it, one minimum-jerk st
 
 from __future__ import annotations
 
+from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numba
@@ -38,9 +40,19 @@ class Plan:
     def duration(self) -> float:
         return float(self.t_end[-1])
 
+    @cached_property
+    def _ends(self) -> list[float]:
+        """``t_end`` as a list: :func:`bisect.bisect_left` on it is ``np.searchsorted(t_end, t)``
+        at a tenth of the cost (it runs several times per control tick)."""
+        return [float(x) for x in self.t_end]
+
+    @cached_property
+    def _starts(self) -> list[float]:
+        return [float(x) for x in self.t_start]
+
     def stroke(self, t: float) -> int:
         """Index of the stroke under way (or next) at time ``t``, the last one after the end."""
-        return min(int(np.searchsorted(self.t_end, t, side="left")), len(self.t_end) - 1)
+        return min(bisect_left(self._ends, t), len(self.t_end) - 1)
 
     def aim(self, k: int) -> NDArray[np.float64]:
         """The knots ``(m, 3)`` of the line the person aims at during stroke ``k``: that stroke's
@@ -63,7 +75,7 @@ class Plan:
         """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``."""
         if self.kind == "linear":
             return self._sample_linear(t)
-        k = int(np.searchsorted(self.t_end, t, side="left"))
+        k = bisect_left(self._ends, t)
         if k >= len(self.t_end):
             return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
         t0, t1 = self.t_start[k], self.t_end[k]
@@ -86,7 +98,7 @@ class Plan:
             return self.knots[0].copy(), np.zeros(3), np.zeros(3)
         if t >= ts[-1]:
             return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
-        k = int(np.searchsorted(ts, t, side="right")) - 1
+        k = bisect_right(self._starts, t) - 1
         w = (t - ts[k]) / (ts[k + 1] - ts[k])
         v = (self.knots[k + 1] - self.knots[k]) / (ts[k + 1] - ts[k])
         return self.knots[k] + w * (self.knots[k + 1] - self.knots[k]), v, np.zeros(3)
