@@ -8,6 +8,8 @@ with the command held (zero-order hold), then every hook's ``after_step`` (loggi
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import mujoco
 import numba
 import numpy as np
@@ -36,7 +38,7 @@ def _bad_count(d: mujoco.MjData) -> int:
     return int(d.warning.number[_BAD].sum())
 
 
-def _bad_counter(d: mujoco.MjData) -> object:
+def _bad_counter(d: mujoco.MjData) -> Callable[[], int]:
     """A cheap ``_bad_count(d)`` for the loop: the warning counters' live view, read per tick."""
     num = d.warning.number  # a view into d's memory
     a, b, c = (int(i) for i in _BAD)
