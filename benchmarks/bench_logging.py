@@ -5,7 +5,8 @@ The payloads are the messages of a teach-like log (every default topic at 1 kHz,
 as :class:`iakt_cli.logs.McapLog` formats them; each writer gets the same bytes, the same chunk
 size (256 KiB uncompressed), zstd, CRCs on, and writes a file in the same temporary directory.
 Each file is read back with the official reader and must hold every message.
-A second line prices McapLog as the simulation uses it: formatting the JSON plus writing.
+A second line prices McapLog as the simulation uses it: buffering the numbers, encoding them to
+JSON in bulk and writing (McapLog compresses at zstd level 1, the writers above at zstd's default 3).
 
 Run: ``make bench`` (or ``.venv/bin/python benchmarks/bench_logging.py``).
 """

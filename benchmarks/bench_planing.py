@@ -13,35 +13,60 @@ from __future__ import annotations
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 from rtf import bare_step_seconds, report
 
+from iakt_cli.contract import META_STATUS
+from iakt_cli.errors import RunFailed, SimulationFault
 from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.tasks.planing import PlaningTask
 
-SEED = 1
+SEED = 0  # on main at 7fe29b9 seeds 1-4 stop in the demonstration itself (safety stop, j4)
 
 
-def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
+def _stopped_at(log: Path) -> float:
+    """The simulated time [s] a stopped run's log records in its ``iakt.status``."""
+    from mcap.reader import make_reader
+
+    with open(log, "rb") as fh:
+        for rec in make_reader(fh).iter_metadata():
+            if rec.name == META_STATUS:
+                return float(rec.metadata["t"])
+    raise RuntimeError(f"{log}: no iakt.status record")
+
+
+def bench(strokes: int = 3, repeats: int = 3) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
         setup = prepare_planing("compliant", strokes, None, SEED, out)
-        run_planing(setup, "bench_planing")
+        try:
+            run_planing(setup, "bench_planing")
+        except (SimulationFault, RunFailed):  # a reenactment that stops: the model is written
+            pass
         model = out / "model.json"
         best, sim_t = float("inf"), 0.0
+        stopped = ""
         for r in range(repeats + 1):  # the first run warms up numba's cache
             task = PlaningTask(seed=SEED, strokes=strokes)
             t0 = time.perf_counter()
-            info = replay(model, Path(tmp) / f"r{r}.mcap", stiffness=K_LIN, rate=RATE, task=task, seed=SEED)
+            try:
+                log = Path(tmp) / f"r{r}.mcap"
+                info = replay(model, log, stiffness=K_LIN, rate=RATE, task=task, seed=SEED)
+                t_run = float(info["duration"])
+            except (SimulationFault, RunFailed) as exc:  # timed up to where it stopped
+                t_run = _stopped_at(Path(tmp) / f"r{r}.incomplete.mcap")
+                stopped = str(exc).split(";")[0]
             wall = time.perf_counter() - t0
             if r > 0:
                 best = min(best, wall)
-                sim_t = float(info["duration"])
+                sim_t = t_run
     cell = make_workcell(PlaningTask(seed=SEED, strokes=strokes), 0.0, "tool")
     bare = bare_step_seconds(cell.scene.model, cell.q_start, sim_t)
     return {
+        "stopped": stopped,
         "sim_time_s": sim_t,
         "replay_wall_s": best,
         "replay_rtf": sim_t / best,
@@ -52,6 +77,8 @@ def bench(strokes: int = 3, repeats: int = 3) -> dict[str, float]:
 
 def main() -> None:
     r = bench()
+    if r["stopped"]:
+        print(f"note: the reenactment stopped ({r['stopped']}); timed up to there")
     report("planing reenactment (compliant, 500 Hz control, 1 kHz physics, logging to MCAP) vs bare mj_step",
            "reenactment", r["sim_time_s"], r["replay_wall_s"], r["bare_wall_s"])  # fmt: skip
 

@@ -55,14 +55,16 @@ class FastMcapWriter:
         chunk_size: int = 256 * 1024,
         library: str = "iakt",
         compress: bool = True,
+        level: int = 3,
     ) -> None:
+        """``level``: zstd's compression level (3 is zstd's default)."""
         self.f = stream
         self.chunk_size = chunk_size
         self._zstd = None
         if compress:
             import zstandard
 
-            self._zstd = zstandard.ZstdCompressor(level=3)
+            self._zstd = zstandard.ZstdCompressor(level=level)
         self.f.write(MAGIC)
         self._pos = len(MAGIC)
         self._crc = zlib.crc32(MAGIC)  # running CRC of the section being written
