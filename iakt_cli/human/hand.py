@@ -114,6 +114,100 @@ def _hand_kernel(
     return F, pw, fa, aa
 
 
+@numba.njit(cache=True)
+def _hand_seen(
+    tip: np.ndarray,
+    tip_vel: np.ndarray,
+    visible: bool,
+    seen: np.ndarray,
+    seen_ok: np.ndarray,
+    aim: np.ndarray,
+    stroke: int,
+    c: np.ndarray,
+    st: np.ndarray,
+    ist: np.ndarray,
+) -> tuple[float, float]:  # pragma: no cover
+    """What the eye sees this step (module docstring), in place: the tip speed ``st[5]``, the
+    ring buffer ``seen (n, 3)`` / ``seen_ok (n,)`` of the delayed view, whether a result was seen
+    ``st[9]``, the tick ``ist[0]``; a new stroke ``ist[1]`` resets the correction ``c``. Returns
+    the seen tip's deviation (x, y) [m] from the line aimed at, ``aim (m, 3)``."""
+    vxy = tip_vel[:2].copy()
+    st[5] = np.sqrt(vxy.dot(vxy))
+    n = seen.shape[0]
+    i = ist[0] % n
+    s = np.empty(3)
+    if ist[0] >= n:
+        s[:] = seen[i]
+        st[9] = 1.0 if seen_ok[i] else 0.0
+    else:
+        s[:] = tip
+        st[9] = 1.0
+    seen[i] = tip
+    seen_ok[i] = visible
+    ist[0] += 1
+    if stroke != ist[1]:
+        ist[1] = stroke
+        c[:] = 0.0
+    near = nearest_on_polyline(aim, s)
+    return s[0] - near[0], s[1] - near[1]
+
+
+@numba.njit(cache=True)
+def _hand_press(
+    pd: np.ndarray,
+    vd: np.ndarray,
+    ad: np.ndarray,
+    tip: np.ndarray,
+    tip_vel: np.ndarray,
+    tip_acc: np.ndarray,
+    ex: float,
+    ey: float,
+    ne: float,
+    p_start: np.ndarray,
+    p_end: np.ndarray,
+    w: float,
+    xi: np.ndarray,
+    par: np.ndarray,
+    m_hat: float,
+    c: np.ndarray,
+    noise: np.ndarray,
+    acc: np.ndarray,
+    st: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover
+    """The rest of the step (module docstring), in place: the correction ``c`` from the
+    deviation ``(ex, ey)`` of norm ``ne`` [m]; the pressing wrench ``(1 - w) p_start + w p_end``,
+    raised while no result is seen (``st[9]``; extra press ``st[0]``); the force law
+    (:func:`_hand_kernel`); ``st[1:5]`` += F.a, a.a, work, positive work; ``st[6:9]`` = F; the hand
+    wrench into ``out (6,)``. ``par`` = (K, B, noise cv, noise floor, rho, dt, dead-band,
+    correction gain)."""
+    dt = par[5]
+    db = par[6]
+    if ne > db:
+        gain = dt * par[7] * (1.0 - db / ne)
+        c[0] -= gain * ex
+        c[1] -= gain * ey
+    W = (1.0 - w) * p_start + w * p_end
+    W3 = W[:3].copy()
+    Pn = np.sqrt(W3.dot(W3))
+    if Pn > 0.0 and st[9] == 0.0:
+        st[0] = min(st[0] + PRESS_RAISE_RATE * dt, PRESS_EXTRA_MAX)
+    else:
+        st[0] -= st[0] * dt / PRESS_RELAX_TIME
+    press = W3 * (1.0 + st[0] / Pn) if Pn > 0.0 else W3
+    F, pw, fa, aa = _hand_kernel(
+        pd, vd, ad, c, press, tip, tip_vel, tip_acc, par[0], par[1], m_hat, par[2], par[3], par[4],
+        noise, acc, xi, dt,
+    )  # fmt: skip
+    st[6:9] = F
+    st[1] += fa
+    st[2] += aa
+    st[3] += pw
+    st[4] += max(pw, 0.0)
+    out[:3] = F
+    out[3:] = W[3:]
+
+
 class SimulatedHand:
     """State of one demonstrator across repetitions; ``force`` is called every control step."""
 
@@ -135,18 +229,55 @@ class SimulatedHand:
         self._n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
         self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw: the tip
         self._seen_ok = np.ones(self._n_delay, dtype=bool)  # ... and whether a result appeared
-        self._k = 0
         self.c = np.zeros(3)
-        self._stroke = 0
         self._noise = np.zeros(3)
         self._acc = np.zeros(3)  # sensed (low-passed) tool acceleration
-        self._fa = 0.0  # sum F.a along the path
-        self._aa = 0.0  # sum a.a
-        self._F = np.zeros(3)
-        self._speed = 0.0
-        self.extra_press = 0.0  # [N] pressing added after seeing the result fail
-        self.work = 0.0  # mechanical work done by the hand on the tool [J]
-        self.work_positive = 0.0
+        # (extra press [N], sum F.a, sum a.a, work [J], positive work [J], tip speed [m/s],
+        # F (3) [N], a result seen) and (tick, stroke): the compiled steps update them in place
+        self._st = np.zeros(10)
+        self._ist = np.zeros(2, dtype=np.int64)
+        self._F = self._st[6:9]
+        p = self.p
+        self._par = np.array(
+            [
+                p.stiffness,
+                p.damping_ratio_s * p.stiffness,
+                p.noise_cv,
+                p.noise_floor,
+                self._rho,
+                self.dt,
+                p.deadband,
+                p.correction_gain,
+            ]
+        )
+        self._out = np.zeros(6)
+        self._zero6 = np.zeros(6)
+
+    @property
+    def extra_press(self) -> float:
+        """[N] pressing added after seeing the result fail."""
+        return float(self._st[0])
+
+    @property
+    def work(self) -> float:
+        """Mechanical work done by the hand on the tool [J]."""
+        return float(self._st[3])
+
+    @property
+    def work_positive(self) -> float:
+        return float(self._st[4])
+
+    @property
+    def _fa(self) -> float:  # sum F.a along the path
+        return float(self._st[1])
+
+    @property
+    def _aa(self) -> float:  # sum a.a
+        return float(self._st[2])
+
+    @property
+    def _speed(self) -> float:
+        return float(self._st[5])
 
     def use_plan(self, plan: Plan) -> None:
         """Start a repetition with this plan (the task's, see Task.plan)."""
@@ -164,7 +295,7 @@ class SimulatedHand:
         """Hand wrench ``(6,)`` [N, Nm] on the grasp point at time ``t`` (without weight
         support). ``visible``: the task's visible result now (the eye sees it after its delay)."""
         assert self.plan is not None
-        p, plan, dt = self.p, self.plan, self.dt
+        plan, dt = self.plan, self.dt
         if self.follow:
             k = plan.stroke(self._clock)
             u = plan.knots[k + 1] - plan.knots[k]
@@ -180,65 +311,28 @@ class SimulatedHand:
             self._clock = t
             pd, vd, ad = plan.sample(t)
             m_hat = self.m_hat
-        vxy = tip_vel[:2]
-        self._speed = math.sqrt(vxy.dot(vxy))  # np.linalg.norm's own arithmetic, without its checks
-        # what the eye sees now happened visual_delay ago
-        i = self._k % self._n_delay
-        full = self._k >= self._n_delay
-        seen = self._seen[i].copy() if full else tip
-        seen_ok = bool(self._seen_ok[i]) if full else True
-        self._seen[i] = tip
-        self._seen_ok[i] = visible
-        self._k += 1
-        # delayed visual correction of the lateral deviation from the intended path
+        # what the eye sees (delayed), its deviation from the line aimed at, the correction
         stroke = plan.stroke(self._clock)
-        if stroke != self._stroke:
-            self._stroke = stroke
-            self.c[:] = 0.0
-        near = nearest_on_polyline(plan.aim(stroke), seen)
-        ex, ey = seen[0] - near[0], seen[1] - near[1]
-        ne = math.hypot(ex, ey)
-        if ne > p.deadband:
-            gain = dt * p.correction_gain * (1.0 - p.deadband / ne)
-            self.c[0] -= gain * ex
-            self.c[1] -= gain * ey
-        # pressing, harder while the result is seen to fail
-        W = plan.press_at(self._clock)
-        W3 = W[:3]
-        Pn = math.sqrt(W3.dot(W3))
-        if Pn > 0.0 and not seen_ok:
-            self.extra_press = min(self.extra_press + PRESS_RAISE_RATE * dt, PRESS_EXTRA_MAX)
+        ex, ey = _hand_seen(
+            tip, tip_vel, visible, self._seen, self._seen_ok, plan.aim(stroke), stroke, self.c,
+            self._st, self._ist,
+        )  # fmt: skip
+        ne = math.hypot(ex, ey)  # Python's own hypot (the compiled one may round differently)
+        # pressing (Plan.press_at's law), harder while the result is seen to fail; the force law
+        if plan.press_start is None or plan.press_end is None:
+            p_start = p_end = self._zero6
+            w = 0.0
         else:
-            self.extra_press -= self.extra_press * dt / PRESS_RELAX_TIME
-        press = W3 * (1.0 + self.extra_press / Pn) if Pn > 0.0 else W3
-        F, pw, fa, aa = _hand_kernel(
-            pd,
-            vd,
-            ad,
-            self.c,
-            press,
-            tip,
-            tip_vel,
-            tip_acc,
-            p.stiffness,
-            p.damping_ratio_s * p.stiffness,
-            m_hat,
-            p.noise_cv,
-            p.noise_floor,
-            self._rho,
-            self._noise,
-            self._acc,
-            self.rng.standard_normal(3),
-            dt,
-        )
-        self._F = F
-        self._fa += fa
-        self._aa += aa
-        self.work += pw
-        self.work_positive += max(pw, 0.0)
+            p_start, p_end = plan.press_start[stroke], plan.press_end[stroke]
+            t0, t1 = plan.t_start[stroke], plan.t_end[stroke]
+            c = self._clock
+            w = 0.0 if c <= t0 else (1.0 if c >= t1 else (c - t0) / (t1 - t0))
         out = np.empty(6)
-        out[:3] = F
-        out[3:] = W[3:]
+        _hand_press(
+            pd, vd, ad, tip, tip_vel, tip_acc, ex, ey, ne, p_start, p_end, float(w),
+            self.rng.standard_normal(3), self._par, m_hat, self.c, self._noise, self._acc, self._st,
+            out,
+        )  # fmt: skip
         return out
 
     def at_end(self, tip: np.ndarray) -> bool:
