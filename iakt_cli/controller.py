@@ -96,6 +96,7 @@ def saturate_wrench(F: NDArray[np.float64], f_max: float, t_max: float) -> NDArr
     return out
 
 
+@numba.njit(cache=True)
 def vtd_feedforward(F_ext_tcp: NDArray[np.float64], alpha: float) -> NDArray[np.float64]:
     """``F_fwd = alpha F_ext`` ``(6,)`` (wrench at the TCP, world frame)."""
     return alpha * F_ext_tcp
@@ -127,6 +128,56 @@ def control_torques(
     F = saturate_wrench(impedance_wrench(e, v, k, D, f_fwd), f_max, t_max)
     tau = np.minimum(np.maximum(J.T @ F + bias, -hi), hi)
     return tau, np.diag(D).copy()
+
+
+@numba.njit(cache=True)
+def _control_step(
+    J: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    x: NDArray[np.float64],
+    R: NDArray[np.float64],
+    x_des0: NDArray[np.float64],
+    R_des: NDArray[np.float64],
+    k0: NDArray[np.float64],
+    lam_sqrt: NDArray[np.float64],
+    f_des: NDArray[np.float64],
+    F_filt: NDArray[np.float64],
+    F_ext_tcp: NDArray[np.float64],
+    par: NDArray[np.float64],
+    free: bool,
+    vtd: bool,
+    hold_z: bool,
+    qfrc_bias: NDArray[np.float64],
+    Jh: NDArray[np.float64],
+    w_hand: NDArray[np.float64],
+    use_hand: bool,
+    hi: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """One step of :meth:`CartesianImpedance.compute` after the Jacobians: ``(tau, diag(D), k,
+    f_fwd)``. ``free``: translation free (gravity, VTD); ``vtd``: the filtered feedforward (the
+    filter state ``F_filt`` in place); ``hold_z``: z held stiff at the contact height. The bias
+    ``f_dyn`` is gravity, Coriolis and centrifugal torques of the robot and tool only: MuJoCo's
+    ``qfrc_bias`` also holds the hand's weight, which the human carries; with ``use_hand`` its
+    share ``J_h^T w_hand`` (``J_h`` the hand's COM Jacobian) is taken out so the robot does not
+    compensate the human's arm. ``par`` = (beta, alpha, d_c, f_max,
+    t_max, z contact stiffness, contact height)."""
+    k = k0.copy()
+    x_des = x.copy() if free else x_des0.copy()
+    if free:
+        k[:3] = 0.0
+    f_fwd = f_des.copy()
+    if vtd:
+        b = par[0]
+        F_filt[:] = b * F_filt + (1.0 - b) * F_ext_tcp
+        f_fwd = f_fwd + vtd_feedforward(F_filt, par[1])
+        if hold_z:
+            k[2] = par[5]
+            x_des[2] = par[6]
+    bias = qfrc_bias + Jh.T @ w_hand if use_hand else qfrc_bias.copy()
+    tau, Dd = control_torques(
+        J, qvel, x, R, x_des, R_des, k, lam_sqrt, par[2], f_fwd, par[3], par[4], bias, hi
+    )
+    return tau, Dd, k, f_fwd
 
 
 def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
@@ -258,6 +309,13 @@ class CartesianImpedance:
         self._beta = float(np.exp(-2 * np.pi * cfg.vtd_filter_hz * cfg.control_period))
         self._hi = np.ascontiguousarray(model.actuator_ctrlrange[:, 1], dtype=np.float64)
         self._k_cfg = np.asarray(cfg.stiffness, dtype=np.float64)
+        # the mode's switches and numbers for the compiled step (_control_step)
+        self._free = cfg.mode in ("gravity", "vtd")
+        self._vtd = cfg.mode == "vtd" or (cfg.mode == "impedance" and cfg.impedance_vtd)
+        self._vtd_hold = cfg.mode == "vtd"
+        self._par = np.array(
+            [self._beta, cfg.alpha, cfg.d_c, cfg.f_max, cfg.t_max, cfg.z_contact_stiffness, 0.0]
+        )
         self._w_hand = hand_mass * np.asarray(model.opt.gravity)  # the hand's weight [N]
 
     def initialize(self, data: mujoco.MjData) -> None:
@@ -266,20 +324,6 @@ class CartesianImpedance:
         self.R_des = data.site_xmat[self.site].reshape(3, 3).copy()  # a copy, not a live view
         self._n = 0
         self.F_filt[:] = 0.0
-
-    def robot_bias(self, data: mujoco.MjData) -> NDArray[np.float64]:
-        """``f_dyn``: gravity, Coriolis and centrifugal torques of the robot and tool only.
-
-        MuJoCo's ``qfrc_bias`` also holds the hand's weight, which the human carries; its share
-        ``J_h^T m_h g`` is taken out so the robot does not compensate the human's arm.
-        """
-        if self.hand_body < 0 or self.hand_mass <= 0.0:
-            return data.qfrc_bias.copy()
-        mujoco.mj_jacBodyCom(self.m, data, self.Jh, None, self.hand_body)
-        return data.qfrc_bias + self.Jh.T @ self._w_hand
-
-    def stiffness_now(self) -> NDArray[np.float64]:
-        return (self._k_cfg if self.k_override is None else self.k_override).copy()
 
     def compute(
         self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False
@@ -291,39 +335,18 @@ class CartesianImpedance:
         if self._n % cfg.lambda_every == 0:
             self.lam_sqrt = sqrtm_spd(operational_inertia(m, data, self.J))
         self._n += 1
-        x = data.site_xpos[self.site]
-        R = data.site_xmat[self.site].reshape(3, 3)
-        k = self.stiffness_now()
-        x_des = self.x_des.copy()
         self.state.contact = contact
-        f_fwd = self.f_des.copy()
-        if cfg.mode in ("gravity", "vtd"):
-            k[:3] = 0.0
-            x_des = x.copy()
-        if cfg.mode == "vtd" or (cfg.mode == "impedance" and cfg.impedance_vtd):
-            b = self._beta
-            self.F_filt = b * self.F_filt + (1.0 - b) * F_ext_tcp
-            f_fwd = f_fwd + vtd_feedforward(self.F_filt, cfg.alpha)
-            if cfg.mode == "vtd" and contact and self.contact_z is not None:
-                # paper A: stiff along the tool axis while the tip touches the paper
-                k[2] = cfg.z_contact_stiffness
-                x_des[2] = self.contact_z
-        tau, Dd = control_torques(
-            self.J,
-            data.qvel,
-            x,
-            R,
-            x_des,
-            self.R_des,
-            k,
-            self.lam_sqrt,
-            cfg.d_c,
-            f_fwd,
-            cfg.f_max,
-            cfg.t_max,
-            self.robot_bias(data),
-            self._hi,
-        )
+        use_hand = self.hand_body >= 0 and self.hand_mass > 0.0
+        if use_hand:
+            mujoco.mj_jacBodyCom(self.m, data, self.Jh, None, self.hand_body)
+        self._par[6] = 0.0 if self.contact_z is None else self.contact_z
+        tau, Dd, k, f_fwd = _control_step(
+            self.J, data.qvel, data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3),
+            self.x_des, self.R_des, self._k_cfg if self.k_override is None else self.k_override,
+            self.lam_sqrt, self.f_des, self.F_filt, F_ext_tcp, self._par, self._free, self._vtd,
+            self._vtd_hold and contact and self.contact_z is not None, data.qfrc_bias, self.Jh,
+            self._w_hand, use_hand, self._hi,
+        )  # fmt: skip
         self.state.stiffness = k
         self.state.damping = Dd
         self.state.f_fwd = f_fwd

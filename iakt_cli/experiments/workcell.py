@@ -107,9 +107,8 @@ class RobotHook(Hook):
 
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
-        self.F_ext = self.ft.read(d)
         x = d.site_xpos[self.cell.tcp]
-        F_tcp = FTSensor.to_point(self.F_ext, d.site_xpos[self.ft.site], x)
+        self.F_ext, F_tcp = self.ft.read_at(d, x)
         self.tau = self.ctrl.compute(d, F_tcp, self.cell.task.contact(x, self.F_ext))
         d.ctrl[:] = self.tau
 

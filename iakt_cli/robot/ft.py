@@ -52,6 +52,28 @@ def shift_wrench(
     return out
 
 
+@numba.njit(cache=True)
+def _read_kernel(
+    R: NDArray[np.float64],
+    f_site: NDArray[np.float64],
+    t_site: NDArray[np.float64],
+    m_tool: float,
+    g: NDArray[np.float64],
+    com_local: NDArray[np.float64],
+    sd: NDArray[np.float64],
+    xi: NDArray[np.float64],
+    noise: bool,
+    p_from: NDArray[np.float64],
+    p_to: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """``F_ext (6,)`` (:func:`wrench_from_reading`, plus ``sd * xi`` with ``noise``) and the same
+    wrench about ``p_to`` (:func:`shift_wrench`)."""
+    F = wrench_from_reading(R, f_site, t_site, m_tool, g, com_local)
+    if noise:
+        F += sd * xi
+    return F, shift_wrench(F, p_from, p_to)
+
+
 class FTSensor:
     """Reads the simulated sensor and returns ``F_ext`` ``(6,)`` [N, Nm] in the world frame,
     torque about the sensor origin, tool weight removed, noise drawn from ``rng``."""
@@ -74,18 +96,27 @@ class FTSensor:
         self._sd = np.array([FT_NOISE_FORCE] * 3 + [FT_NOISE_TORQUE] * 3)
 
     def read(self, data: mujoco.MjData) -> NDArray[np.float64]:
+        return self.read_at(data, data.site_xpos[self.site])[0]
+
+    def read_at(
+        self, data: mujoco.MjData, p: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``F_ext (6,)`` as :meth:`read`, and the same wrench with its torque about ``p (3,)``
+        [m] (world), in one compiled call."""
         sd = data.sensordata
-        F = wrench_from_reading(
+        xi = self.rng.standard_normal(6) if self.noise and self.rng is not None else self._sd
+        return _read_kernel(
             data.site_xmat[self.site].reshape(3, 3),
             sd[self.adr_f : self.adr_f + 3],
             sd[self.adr_t : self.adr_t + 3],
             self.m_tool,
             self.g,
             self.com_local,
+            self._sd,
+            xi,
+            self.noise,
+            data.site_xpos[self.site],
+            p,
         )
-        if self.noise:
-            assert self.rng is not None
-            F += self._sd * self.rng.standard_normal(6)
-        return F
 
     to_point = staticmethod(shift_wrench)
