@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -119,18 +120,55 @@ class NibForce:
     compression: float
 
 
-def nib_force(compression: float, compression_rate: float, v_tangential: NDArray[np.float64]) -> NibForce:
-    """The nib's force for a compression [m] (> 0 pressed), its rate [m/s] and the tip's sliding
-    velocity ``(2,)`` [m/s] (module docstring)."""
+@numba.njit(cache=True)
+def _nib(
+    compression: float, compression_rate: float, vx: float, vy: float
+) -> tuple[float, float, float, float]:
+    """:func:`nib_force` as numbers: normal [N], tangential x, y [N], compression [m] (Python's
+    ``max`` semantics spelled out)."""
     if compression <= 0.0:
-        return NibForce(0.0, np.zeros(2), max(compression, 0.0))
+        return 0.0, 0.0, 0.0, (0.0 if 0.0 > compression else compression)
     Fn = K_NIB * compression + B_NIB * compression_rate
     if compression > NIB_TRAVEL:
         Fn += K_STOP * (compression - NIB_TRAVEL)
-    Fn = max(Fn, 0.0)
-    speed = float(np.hypot(v_tangential[0], v_tangential[1]))
-    Ft = -MU_TIP * Fn * v_tangential / max(speed, V_STICK)
-    return NibForce(Fn, Ft, compression)
+    Fn = 0.0 if 0.0 > Fn else Fn
+    speed = np.hypot(vx, vy)
+    m = V_STICK if V_STICK > speed else speed
+    a = -MU_TIP * Fn
+    return Fn, a * vx / m, a * vy / m, compression
+
+
+def nib_force(compression: float, compression_rate: float, v_tangential: NDArray[np.float64]) -> NibForce:
+    """The nib's force for a compression [m] (> 0 pressed), its rate [m/s] and the tip's sliding
+    velocity ``(2,)`` [m/s] (module docstring)."""
+    Fn, fx, fy, c = _nib(compression, compression_rate, float(v_tangential[0]), float(v_tangential[1]))
+    return NibForce(Fn, np.array([fx, fy]), c)
+
+
+@numba.njit(cache=True)
+def _nib_step(
+    jac: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    tip: NDArray[np.float64],
+    com: NDArray[np.float64],
+    surface: float,
+    xfrc: NDArray[np.float64],
+    nib: int,
+) -> tuple[float, float]:
+    """One tick of the nib (module docstring): its force and moment on the nib body into
+    ``xfrc[nib]``; returns the normal force [N] and the compression [m]. ``jac (3, nv)``: the
+    TCP's translational Jacobian; ``tip``, ``com`` (3,) [m]: the TCP and the nib body's COM."""
+    v = jac @ qvel
+    Fn, fx, fy, c = _nib(surface - tip[2], -v[2], v[0], v[1])
+    F = np.empty(3)
+    F[0], F[1], F[2] = fx, fy, Fn
+    xfrc[nib, :3] = F
+    r = np.empty(3)
+    r[0] = tip[0] - 0.0 - com[0]
+    r[1] = tip[1] - 0.0 - com[1]
+    r[2] = tip[2] - TIP_RADIUS - com[2]
+    xfrc[nib, 3:] = cross3(r, F)
+    return Fn, c
 
 
 class SquareTask(Task):
@@ -210,17 +248,18 @@ class SquareTask(Task):
 
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
-        tip = d.site_xpos[self._tcp]
         mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
-        v = self._jac @ d.qvel
-        c = self.surface - float(tip[2])
-        nf = nib_force(c, -float(v[2]), v[:2])
-        F = np.array([nf.tangential[0], nf.tangential[1], nf.normal])
-        com = d.xipos[self._nib]
-        d.xfrc_applied[self._nib, :3] = F
-        d.xfrc_applied[self._nib, 3:] = cross3(tip - np.array([0.0, 0.0, TIP_RADIUS]) - com, F)
-        self.state.working = nf.normal > F_INK
-        self.state.values = {"nib_force": nf.normal, "nib_compression": nf.compression}
+        Fn, c = _nib_step(
+            self._jac,
+            d.qvel,
+            d.site_xpos[self._tcp],
+            d.xipos[self._nib],
+            self.surface,
+            d.xfrc_applied,
+            self._nib,
+        )
+        self.state.working = Fn > F_INK
+        self.state.values = {"nib_force": Fn, "nib_compression": c}
 
     def metrics(
         self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
