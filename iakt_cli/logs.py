@@ -50,6 +50,58 @@ _PLANE_CUT = (
     _STAMP + ',"chip_thickness":%s,"f_parallel":%s,"f_normal":%s,"volume_removed":%s,'
     '"mass_removed":%s,"stall":%s}' % (*(field("f", i, 9) for i in range(5)), field("b", 5))
 )
+
+
+def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
+    """The topic and template text (:func:`iakt_cli.msgfmt.field` placeholders) of a message
+    kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, nq, nqd, ntau)``,
+    ``("controller", mode, nk, nD, nf)``, ``("dmp", dims, n)``, ``("tf", (parent, child), ...)``,
+    ``("task_state", *extra names)``, ``("plane_cut",)``; the values in the order of the
+    corresponding :class:`McapLog` method's arguments."""
+    kind = key[0]
+    if kind == "pose":
+        return key[1], _POSE
+    if kind == "wrench":
+        return key[1], _WRENCH
+    if kind == "joints":
+        _, names, nq, nqd, ntau = key
+        text = _STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
+            names, _arr(0, nq), _arr(nq, nqd), _arr(nq + nqd, ntau)
+        )  # fmt: skip
+        return "/joint_states", text
+    if kind == "controller":
+        _, mode, nk, nD, nf = key
+        text = _STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
+            mode, _arr(0, nk), _arr(nk, nD), _arr(nk + nD, nf), field("b", nk + nD + nf)
+        )  # fmt: skip
+        return "/controller/state", text
+    if kind == "dmp":
+        _, dims, n = key
+        text = _STAMP + ',"phase":%s,"desired":%s,"dims":%s,"C_c":%s}' % (
+            field("f", 0), _arr(1, n), dims, field("f", n + 1)
+        )  # fmt: skip
+        return "/dmp/state", text
+    if kind == "tf":
+        items = []
+        for j, (par, ch) in enumerate(key[1:]):
+            o = 7 * j
+            items.append(
+                _STAMP + ',"parent_frame_id":"%s","child_frame_id":"%s","translation":'
+                '{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,"w":%s}}'
+                % (par, ch, *(field("f", o + i, 7) for i in (0, 1, 2, 4, 5, 6, 3)))
+            )
+        return "/tf", '{"transforms":[' + ",".join(items) + "]}"
+    if kind == "task_state":
+        ex = ",".join("%s:%s" % (json.dumps(k), field("f", 3 + i)) for i, k in enumerate(key[1:]))
+        text = _STAMP + ',"drawing":%s,"nib_force":%s,"nib_compression":%s,"extra":{%s}}' % (
+            field("b", 0), field("f", 1), field("f", 2), ex
+        )  # fmt: skip
+        return "/task/state", text
+    if kind == "plane_cut":
+        return "/plane/cut", _PLANE_CUT
+    raise ValueError(f"unknown message kind {kind!r}")
+
+
 # messages held before they are encoded (one call for all): with the chunk being filled, an
 # abrupt kill loses at most this many messages plus one chunk (256 KiB) of the newest data
 PENDING = 512
@@ -115,6 +167,9 @@ class McapLog:
         # pending messages: (template, t_ns) pairs and their values, in call order
         self._mt: list[int] = []
         self._v: list[float] = []
+        self._n = 0  # pending messages
+        self._groups: list[list[int]] = []
+        self._g_tables: tuple[NDArray[np.int64], ...] | None = None
         # the chunk being filled: its records and each message's (channel, log time, offset)
         self._out = np.empty(self.chunk_size + 64 * 1024, dtype=np.uint8)
         self._pos = 0
@@ -131,9 +186,13 @@ class McapLog:
             self.close(False, f"stopped by {getattr(exc_type, '__name__', 'an exception')}")
 
     # --- templates and the pending buffer ----------------------------------------------------
-    def _template(self, key: tuple[Any, ...], topic: str, text: str) -> int:
-        """The id of the template ``text`` (:func:`iakt_cli.msgfmt.field` placeholders) on
-        ``topic``, registered under ``key``."""
+    def _id(self, key: tuple[Any, ...]) -> int:
+        """The template id of the message kind ``key`` (:func:`_template_text`)."""
+        tid = self._tid.get(key)
+        return self._template(key) if tid is None else tid
+
+    def _template(self, key: tuple[Any, ...]) -> int:
+        topic, text = _template_text(key)
         ops, lit, n_vals, longest = compile_template(text)
         base = len(self._lit)
         tid = len(self._t_start)
@@ -154,14 +213,54 @@ class McapLog:
         return tid
 
     def _push(self, tid: int, t_ns: int) -> None:
-        mt = self._mt
-        mt += (tid, t_ns)
-        if len(mt) >= 2 * PENDING:
+        self._mt += (tid, t_ns)
+        self._n += 1
+        if self._n >= PENDING:
             self._encode()
+
+    def group(self, keys: list[tuple[Any, ...]]) -> int:
+        """A group of message kinds (:func:`_template_text` keys) written together by
+        :meth:`row`: one call per tick for all of them."""
+        tids = [self._id(k) for k in keys]
+        self._groups.append(tids)
+        self._g_tables = None
+        return -len(self._groups)
+
+    def row(
+        self, group: int, t_ns: int, arrays: tuple[NDArray[np.float64], ...], tail: tuple[float, ...]
+    ) -> None:
+        """The messages of ``group`` at ``t_ns``: their values, in the order of the kinds and of
+        each kind's method arguments, are ``arrays`` then ``tail``."""
+        v = self._v
+        for a in arrays:
+            v += a.tolist()
+        v += tail
+        self._mt += (group, t_ns)
+        self._n += len(self._groups[-group - 1])
+        if self._n >= PENDING:
+            self._encode()
+
+    def _expand(
+        self, codes: NDArray[np.int64], times: NDArray[np.int64]
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Template ids and times of the messages behind ``codes`` (template ids, groups < 0)."""
+        if not len(self._groups) or codes.min() >= 0:
+            return codes, times
+        if self._g_tables is None:
+            lens = np.array([len(g) for g in self._groups], dtype=np.int64)
+            self._g_tables = (lens, np.cumsum(lens) - lens, np.array(sum(self._groups, []), dtype=np.int64))
+        g_len, g_off, g_flat = self._g_tables
+        grp = codes < 0
+        gi = np.where(grp, -codes - 1, 0)
+        lens = np.where(grp, g_len[gi], 1)
+        idx = np.repeat(np.arange(len(codes)), lens)
+        within = np.arange(int(lens.sum())) - np.repeat(np.cumsum(lens) - lens, lens)
+        tm = np.where(grp[idx], g_flat[g_off[gi[idx]] + within], codes[idx])
+        return np.ascontiguousarray(tm), np.ascontiguousarray(times[idx])
 
     def _encode(self) -> None:
         """Encode the pending messages into the chunk being filled, writing every full chunk."""
-        n = len(self._mt) // 2
+        n = self._n
         if not n:
             return
         if self._tables is None:
@@ -175,10 +274,10 @@ class McapLog:
                 np.array(self._t_nvals, dtype=np.int64),
             )
         ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = self._tables
-        M = np.array(self._mt, dtype=np.int64).reshape(n, 2)
-        tm, tt = np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1])
+        M = np.array(self._mt, dtype=np.int64).reshape(-1, 2)
+        tm, tt = self._expand(np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1]))
         vals = np.array(self._v, dtype=np.float64)
-        self._mt, self._v = [], []
+        self._mt, self._v, self._n = [], [], 0
         voff = np.zeros(n, dtype=np.int64)
         np.cumsum(t_nvals[tm][:-1], out=voff[1:])
         off = np.zeros(n, dtype=np.int64)
@@ -231,20 +330,14 @@ class McapLog:
 
     # --- the topics ------------------------------------------------------------------------
     def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
-        tid = self._tid.get(("pose", topic))
-        if tid is None:
-            tid = self._template(("pose", topic), topic, _POSE)
         v = self._v
         v += x.tolist()
         v += quat_wxyz.tolist()
-        self._push(tid, t_ns)
+        self._push(self._id(("pose", topic)), t_ns)
 
     def wrench(self, topic: str, t_ns: int, F: NDArray[np.float64]) -> None:
-        tid = self._tid.get(("wrench", topic))
-        if tid is None:
-            tid = self._template(("wrench", topic), topic, _WRENCH)
         self._v += F.tolist()
-        self._push(tid, t_ns)
+        self._push(self._id(("wrench", topic)), t_ns)
 
     def joints(
         self,
@@ -254,22 +347,11 @@ class McapLog:
         qd: NDArray[np.float64],
         tau: NDArray[np.float64],
     ) -> None:
-        key = ("joints", names, len(q), len(qd), len(tau))
-        tid = self._tid.get(key)
-        if tid is None:
-            a, b = len(q), len(q) + len(qd)
-            text = _STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
-                names,
-                _arr(0, len(q)),
-                _arr(a, len(qd)),
-                _arr(b, len(tau)),
-            )
-            tid = self._template(key, "/joint_states", text)
         v = self._v
         v += q.tolist()
         v += qd.tolist()
         v += tau.tolist()
-        self._push(tid, t_ns)
+        self._push(self._id(("joints", names, len(q), len(qd), len(tau))), t_ns)
 
     def controller(
         self,
@@ -280,62 +362,26 @@ class McapLog:
         f_fwd: NDArray[np.float64],
         contact: bool,
     ) -> None:
-        key = ("controller", mode, len(k), len(D), len(f_fwd))
-        tid = self._tid.get(key)
-        if tid is None:
-            a, b = len(k), len(k) + len(D)
-            c = b + len(f_fwd)
-            text = _STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
-                mode,
-                _arr(0, len(k)),
-                _arr(a, len(D)),
-                _arr(b, len(f_fwd)),
-                field("b", c),
-            )
-            tid = self._template(key, "/controller/state", text)
         v = self._v
         v += k.tolist()
         v += D.tolist()
         v += f_fwd.tolist()
         v.append(1.0 if contact else 0.0)
-        self._push(tid, t_ns)
+        self._push(self._id(("controller", mode, len(k), len(D), len(f_fwd))), t_ns)
 
     def dmp(self, t_ns: int, phase: float, desired: NDArray[np.float64], dims: str, C_c: float) -> None:
-        key = ("dmp", dims, len(desired))
-        tid = self._tid.get(key)
-        if tid is None:
-            n = len(desired)
-            text = _STAMP + ',"phase":%s,"desired":%s,"dims":%s,"C_c":%s}' % (
-                field("f", 0),
-                _arr(1, n),
-                dims,
-                field("f", n + 1),
-            )
-            tid = self._template(key, "/dmp/state", text)
         v = self._v
         v.append(phase)
         v += desired.tolist()
         v.append(C_c)
-        self._push(tid, t_ns)
+        self._push(self._id(("dmp", dims, len(desired))), t_ns)
 
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
-        key = ("tf", *((par, ch) for par, ch, _, _ in frames))
-        tid = self._tid.get(key)
-        if tid is None:
-            items = []
-            for j, (par, ch, _, _) in enumerate(frames):
-                o = 7 * j
-                items.append(
-                    _STAMP + ',"parent_frame_id":"%s","child_frame_id":"%s","translation":'
-                    '{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,"w":%s}}'
-                    % (par, ch, *(field("f", o + i, 7) for i in (0, 1, 2, 4, 5, 6, 3)))
-                )
-            tid = self._template(key, "/tf", '{"transforms":[' + ",".join(items) + "]}")
         v = self._v
         for _, _, p, q in frames:
             v += p.tolist()
             v += q.tolist()
-        self._push(tid, t_ns)
+        self._push(self._id(("tf", *((par, ch) for par, ch, _, _ in frames))), t_ns)
 
     def task_state(
         self,
@@ -346,23 +392,13 @@ class McapLog:
         extra: dict[str, float] | None = None,
     ) -> None:
         """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
-        names = tuple(extra) if extra else ()
-        key = ("task_state", *names)
-        tid = self._tid.get(key)
-        if tid is None:
-            ex = ",".join("%s:%s" % (json.dumps(k), field("f", 3 + i)) for i, k in enumerate(names))
-            text = _STAMP + ',"drawing":%s,"nib_force":%s,"nib_compression":%s,"extra":{%s}}' % (
-                field("b", 0),
-                field("f", 1),
-                field("f", 2),
-                ex,
-            )
-            tid = self._template(key, "/task/state", text)
         v = self._v
         v += (1.0 if drawing else 0.0, nib_force, nib_compression)
         if extra:
             v += extra.values()
-        self._push(tid, t_ns)
+            self._push(self._id(("task_state", *extra)), t_ns)
+        else:
+            self._push(self._id(("task_state",)), t_ns)
 
     def plane_cut(
         self,
@@ -375,11 +411,8 @@ class McapLog:
         stall: bool,
     ) -> None:
         """``/plane/cut``: chip thickness [m], cutting forces [N], removed volume [m^3] and mass [kg]."""
-        tid = self._tid.get(("plane_cut",))
-        if tid is None:
-            tid = self._template(("plane_cut",), "/plane/cut", _PLANE_CUT)
         self._v += (chip_thickness, f_parallel, f_normal, volume, mass, 1.0 if stall else 0.0)
-        self._push(tid, t_ns)
+        self._push(self._id(("plane_cut",)), t_ns)
 
     def interval(self, start_ns: int, end_ns: int) -> None:
         """Metadata record ``iakt.interval``: the demonstration's task interval in log time [ns]."""

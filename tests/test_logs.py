@@ -236,3 +236,30 @@ def test_log_messages_are_the_percent_formatted_json(tmp_path):
     assert got == want
     seqs = [m.sequence for _, _, m in SeekingReader(io.BytesIO(raw)).iter_messages(log_time_order=False)]
     assert seqs == list(range(1, len(want) + 1))
+
+
+def test_a_row_of_a_group_writes_what_the_single_calls_write(tmp_path):
+    """McapLog.row (one call per tick for a group of topics) against the per-topic methods."""
+    rng = np.random.default_rng(4)
+    ticks = [(1_000_000 * i, rng.normal(size=3), rng.normal(size=4), rng.normal(size=6), rng.normal(size=7))
+             for i in range(700)]  # fmt: skip
+
+    def read(path):
+        with open(path, "rb") as fh:
+            r = SeekingReader(fh)
+            return [(c.topic, m.log_time, m.sequence, m.data) for _, c, m in r.iter_messages(log_time_order=False)]
+
+    a = McapLog(tmp_path / "a.mcap", {}, ["/tcp/pose", "/ft/wrench", "/joint_states"])
+    for t, x, q, F, j in ticks:
+        a.pose("/tcp/pose", t, x, q)
+        a.wrench("/ft/wrench", t, F)
+        a.joints(t, '["a"]', j, j, j)
+        if t % 7 == 0:
+            a.wrench("/ft/wrench", t, -F)
+    b = McapLog(tmp_path / "b.mcap", {}, ["/tcp/pose", "/ft/wrench", "/joint_states"])
+    g = b.group([("pose", "/tcp/pose"), ("wrench", "/ft/wrench"), ("joints", '["a"]', 7, 7, 7)])
+    for t, x, q, F, j in ticks:
+        b.row(g, t, (x, q, F, j, j), tuple(j.tolist()))
+        if t % 7 == 0:
+            b.wrench("/ft/wrench", t, -F)
+    assert read(a.close(True)) == read(b.close(True))

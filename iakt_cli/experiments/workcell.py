@@ -167,33 +167,48 @@ class LogHook(Hook):
 
     def initialize(self, sim: Simulation) -> None:
         self.tf_every = max(1, int(round(1.0 / (self.tf_rate * sim.control_period))))
+        self._group: int | None = None  # the log's group of this hook's per-tick topics
+        self._zero6 = np.zeros(6)
 
     def after_step(self, sim: Simulation) -> None:
         d = sim.data
-        tcp = self.cell.tcp
-        x = d.site_xpos[tcp].copy()
+        x = d.site_xpos[self.cell.tcp].copy()
         ctrl = self.robot.ctrl
         st = ctrl.state
-        hand_F = self.hh.F if self.hh is not None else np.zeros(6)
+        hand_F = self.hh.F if self.hh is not None else self._zero6
         task = self.cell.task
-        self.rec.t.append(sim.t)
-        self.rec.tip.append(x)
-        self.rec.contact.append(st.contact)
-        self.rec.working.append(task.state.working)
-        self.rec.hand.append(hand_F[:3].copy())
-        self.rec.f_ext.append(self.robot.F_ext.copy())
+        rec = self.rec
+        rec.t.append(float(d.time))
+        rec.tip.append(x)
+        rec.contact.append(st.contact)
+        rec.working.append(task.state.working)
+        rec.hand.append(hand_F[:3].copy())
+        rec.f_ext.append(self.robot.F_ext.copy())
         log = self.log
         if log is None:
             return
         tn = sim.t_ns
-        q_tool = d.xquat[self.tool_body]  # the TCP site carries the tool body's orientation
-        log.pose("/tcp/pose", tn, x, q_tool)
+        tau = self.robot.tau
+        if self._group is None:
+            self._group = log.group(
+                [
+                    ("pose", "/tcp/pose"),
+                    ("pose", "/tcp/desired"),
+                    ("wrench", "/ft/wrench"),
+                    ("wrench", "/human/wrench"),
+                    ("joints", JOINT_NAMES, len(d.qpos), len(d.qvel), len(tau)),
+                    ("controller", self.mode, len(st.stiffness), len(st.damping), len(st.f_fwd)),
+                ]
+            )
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
-        log.pose("/tcp/desired", tn, xd, mat_to_quat(ctrl.R_des))
-        log.wrench("/ft/wrench", tn, self.robot.F_ext)
-        log.wrench("/human/wrench", tn, hand_F)
-        log.joints(tn, JOINT_NAMES, d.qpos, d.qvel, self.robot.tau)
-        log.controller(tn, self.mode, st.stiffness, st.damping, st.f_fwd, st.contact)
+        # the TCP site carries the tool body's orientation
+        parts = (x, d.xquat[self.tool_body], xd, mat_to_quat(ctrl.R_des), self.robot.F_ext, hand_F, d.qpos)
+        log.row(
+            self._group,
+            tn,
+            (*parts, d.qvel, tau, st.stiffness, st.damping, st.f_fwd),
+            (1.0 if st.contact else 0.0,),
+        )
         task.log(log, tn)
         if self.extra is not None:
             self.extra(sim, log)
