@@ -246,8 +246,8 @@ def test_a_row_of_a_group_writes_what_the_single_calls_write(tmp_path):
 
     def read(path):
         with open(path, "rb") as fh:
-            r = SeekingReader(fh)
-            return [(c.topic, m.log_time, m.sequence, m.data) for _, c, m in r.iter_messages(log_time_order=False)]
+            msgs = SeekingReader(fh).iter_messages(log_time_order=False)
+            return [(c.topic, m.log_time, m.sequence, m.data) for _, c, m in msgs]
 
     a = McapLog(tmp_path / "a.mcap", {}, ["/tcp/pose", "/ft/wrench", "/joint_states"])
     for t, x, q, F, j in ticks:
