@@ -12,6 +12,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import mujoco
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -130,16 +131,32 @@ class HandHook(Hook):
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
         mujoco.mj_jacSite(sim.model, d, self._Jp, None, self.cell.tcp)
-        v = self._Jp @ d.qvel
-        a = (v - self._v_prev) / sim.control_period
+        v, a = _tip_motion(self._Jp, d.qvel, self._v_prev, sim.control_period)
         self._v_prev = v
         if self.active:
             seen = self.cell.task.visible_result()
-            self.F = self.hand.force(sim.t, d.site_xpos[self.cell.tcp], v, a, seen)
+            self.F = self.hand.force(float(d.time), d.site_xpos[self.cell.tcp], v, a, seen)
         else:
             self.F = np.zeros(6)
-        d.xfrc_applied[self.cell.hand_body, :3] = self.F[:3] + self.support
-        d.xfrc_applied[self.cell.hand_body, 3:] = self.F[3:]
+        _apply_hand(d.xfrc_applied, self.cell.hand_body, self.F, self.support)
+
+
+@numba.njit(cache=True)
+def _tip_motion(
+    Jp: NDArray[np.float64], qvel: NDArray[np.float64], v_prev: NDArray[np.float64], dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The tip's velocity ``Jp qvel`` (3,) [m/s] and its change per tick over ``dt`` [m/s^2]."""
+    v = Jp @ qvel
+    return v, (v - v_prev) / dt
+
+
+@numba.njit(cache=True)
+def _apply_hand(
+    xfrc: NDArray[np.float64], body: int, F: NDArray[np.float64], support: NDArray[np.float64]
+) -> None:
+    """The hand's wrench ``F (6,)`` plus the support of its weight ``support (3,)`` on ``body``."""
+    xfrc[body, :3] = F[:3] + support
+    xfrc[body, 3:] = F[3:]
 
 
 class LogHook(Hook):
