@@ -48,6 +48,7 @@ F_TIP = 0.6  # [N]
 F_SLOW, F_STOP = 10.0, 20.0  # [N]
 
 
+@numba.njit(cache=True)
 def commanded_lag(
     v: NDArray[np.float64],
     a: NDArray[np.float64],
@@ -65,9 +66,10 @@ def commanded_lag(
     """
     act = k > 0
     if not act.any():
-        return float("inf")
+        return np.inf
     per_axis = (np.abs(D @ v) + np.abs(Lam @ a))[act] / k[act]
-    return float(np.linalg.norm(per_axis) + f_res / k[act].min())
+    # |per_axis| as np.linalg.norm computes it (compiled: it runs every tick)
+    return np.sqrt(per_axis.dot(per_axis)) + f_res / k[act].min()
 
 
 @numba.njit(cache=True)
@@ -93,14 +95,17 @@ def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
     return max(lag, prev * float(np.exp(-dt / t_decay)))
 
 
+@numba.njit(cache=True)
 def unexplained_force(e: NDArray[np.float64], lag: float, k: NDArray[np.float64]) -> float:
     """``F_u = k_min max(0, |e| - lag)`` [N]: the part of the tracking error ``e (3,)`` [m] beyond
     the predicted lag, as a force. Force-controlled axes (``k = 0``) are left out."""
     act = k > 0
     if not act.any():
         return 0.0
-    excess = max(0.0, float(np.linalg.norm(e[act])) - lag)
-    return float(k[act].min() * excess)
+    ea = e[act]
+    d = np.sqrt(ea.dot(ea)) - lag
+    excess = d if d > 0.0 else 0.0  # Python's max(0.0, d)
+    return k[act].min() * excess
 
 
 def coupling_term(
@@ -108,7 +113,24 @@ def coupling_term(
 ) -> float:
     """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
     alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D)."""
-    return float(alpha_x * x * np.clip((f_u - f_slow) / (f_stop - f_slow), 0.0, 1.0))
+    w = (f_u - f_slow) / (f_stop - f_slow)
+    return float(alpha_x * x * min(max(w, 0.0), 1.0))  # np.clip's value, without its overhead
+
+
+def loop_model(
+    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float | None]:
+    """What :func:`perturbation_force` needs of the controller's loop: translational damping
+    ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (None: no axis is
+    position-controlled). It changes only with ``k (6,)`` and ``lam_sqrt (6, 6)`` (refreshed
+    every few control steps), so a caller may keep it between ticks."""
+    D = damping(k, lam_sqrt, d_c)[:3, :3]
+    Lam = (lam_sqrt @ lam_sqrt)[:3, :3]
+    kt = np.asarray(k[:3], dtype=np.float64)
+    pos = kt[kt > 0]
+    if not pos.size:
+        return D, Lam, None
+    return D, Lam, decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
 
 
 def perturbation_force(
@@ -123,6 +145,7 @@ def perturbation_force(
     env_prev: float,
     dt: float,
     f_tip: float = F_TIP,
+    model: tuple[NDArray[np.float64], NDArray[np.float64], float | None] | None = None,
 ) -> tuple[float, float]:
     """One tick of the rule: ``(F_u [N], lag envelope [m])``.
 
@@ -131,16 +154,14 @@ def perturbation_force(
     ``lam_sqrt (6, 6)``: the controller's square root of the operational inertia; ``d_c``:
     normalized damping; ``J (6, n)``: TCP Jacobian of the arm's joints; ``tau_f (n,)`` [Nm]: their
     friction torques now; ``env_prev`` [m]: the envelope of the last tick; ``dt`` [s]: the tick;
-    ``f_tip`` [N]: the resistance the task's tool meets in its normal work.
+    ``f_tip`` [N]: the resistance the task's tool meets in its normal work; ``model``:
+    :func:`loop_model` of ``k``, ``lam_sqrt``, ``d_c`` if the caller kept it.
     """
-    D = damping(k, lam_sqrt, d_c)[:3, :3]
-    Lam = (lam_sqrt @ lam_sqrt)[:3, :3]
-    kt = np.asarray(k[:3], dtype=np.float64)
-    pos = kt[kt > 0]
-    if not pos.size:
+    D, Lam, t_dec = loop_model(k, lam_sqrt, d_c) if model is None else model
+    if t_dec is None:
         return 0.0, env_prev
+    kt = np.asarray(k[:3], dtype=np.float64)
     f_res = joint_friction_at_tcp(J, tau_f) + f_tip
     lag = commanded_lag(v, a, D, Lam, kt, f_res)
-    t_dec = decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
     env = lag_envelope(env_prev, lag, dt, t_dec)
     return unexplained_force(e, env, kt), env

@@ -302,7 +302,7 @@ class DMPRunner:
     def step(self, C_c: float = 0.0) -> NDArray[np.float64]:
         p = self.dmp.params
         nominal = p.alpha_x * max(self.x, 1e-300)
-        s = float(np.clip(1.0 - C_c / nominal, 0.0, 1.0))
+        s = min(max(1.0 - C_c / nominal, 0.0), 1.0)  # np.clip's value, without its overhead
         if s <= 0.005:
             return self.y.copy()
         x_new = phase_step(self.x, C_c, p.alpha_x, self.tau, self.dt)

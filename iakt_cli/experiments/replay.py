@@ -37,7 +37,7 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.config import check_control_rate
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
-from iakt_cli.coupling import F_TIP, coupling_term, perturbation_force
+from iakt_cli.coupling import F_TIP, coupling_term, loop_model, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -116,6 +116,9 @@ class DMPHook(Hook):
         self.lost_while_pressing = lost_while_pressing
         # [N] the resistance the task expects at the tool tip, on the surface or off it (coupling)
         self.f_tip = f_tip if f_tip is not None else (lambda contact: F_TIP)
+        # the coupling's loop model, kept while the controller's Lambda and k stay the same
+        self._model_at: tuple[Any, Any] = (None, None)
+        self._model: Any = None
 
     @staticmethod
     def stiffness(
@@ -136,6 +139,10 @@ class DMPHook(Hook):
         n = m.nu  # the arm's joints (a tool's own passive joints are not the robot's)
         tau_f = m.dof_frictionloss[:n] + m.dof_damping[:n] * np.abs(sim.data.qvel[:n])
         e = ctrl.x_des - sim.data.site_xpos[ctrl.site]
+        key = self.k_now.tolist()
+        if ctrl.lam_sqrt is not self._model_at[0] or key != self._model_at[1]:  # a new Lambda or k
+            self._model = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
+            self._model_at = (ctrl.lam_sqrt, key)
         f_u, self.lag = perturbation_force(
             e,
             self.v_des,
@@ -148,6 +155,7 @@ class DMPHook(Hook):
             self.lag,
             self.dt,
             self.f_tip(bool(ctrl.state.contact)),
+            self._model,
         )
         return f_u
 
@@ -162,7 +170,7 @@ class DMPHook(Hook):
         self.f_u = self._perturbation(sim)
         if self.coupling:
             self.C_c = coupling_term(self.f_u, self.runner.x, p.alpha_x)
-        s = float(np.clip(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0, 1.0))
+        s = min(max(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0), 1.0)  # as np.clip
         vn_prev = self.runner.z[self.ip] / self.runner.tau  # nominal velocity (DMP clock) [m/s]
         self.y = self.runner.step(self.C_c)
         vn = self.runner.z[self.ip] / self.runner.tau
