@@ -140,7 +140,10 @@ class FastMcapWriter:
             return
         t0, t1 = -1, 0
         for cid, (times, _) in index.items():
-            lo, hi = int(min(times)), int(max(times))
+            if isinstance(times, np.ndarray):
+                lo, hi = int(times.min()), int(times.max())
+            else:
+                lo, hi = int(min(times)), int(max(times))
             t0 = lo if t0 < 0 else min(t0, lo)
             t1 = max(t1, hi)
             self._counts[cid] += len(times)

@@ -38,6 +38,7 @@ if TYPE_CHECKING:
 # Where the hand can grasp: on the tool below the F/T sensor (measured by it) or above the sensor
 # (on the wrist, or on handles on a plate mounted on the flange: not measured).
 GRASPS = ("tool", "wrist")
+_NIB_KEYS = frozenset(("nib_force", "nib_compression"))  # /task/state's own fields
 
 
 @dataclass(frozen=True)
@@ -132,7 +133,7 @@ class Task(ABC):
             self.state.working,
             float(v.get("nib_force", 0.0)),
             float(v.get("nib_compression", 0.0)),
-            {k: x for k, x in v.items() if k not in ("nib_force", "nib_compression")},
+            None if v.keys() <= _NIB_KEYS else {k: x for k, x in v.items() if k not in _NIB_KEYS},
         )
 
     def expected_tip_force(self, contact: bool) -> float:
