@@ -46,6 +46,28 @@ def _fill(log: McapLog, n_ticks: int) -> None:
             log.tf(t, [(f"link{k}", f"link{k + 1}", x, q) for k in range(8)])
 
 
+def _fill_rows(log: McapLog, n_ticks: int) -> None:
+    """The same messages as :func:`_fill`, written as the log hook does: one
+    :meth:`McapLog.row` per tick for the six per-tick topics."""
+    rng = np.random.default_rng(0)
+    names = json.dumps([f"lwr_joint_{i}" for i in range(1, 8)])
+    q = np.array([0.0, 1.0, 0.0, 0.0])
+    group = log.group(
+        [("pose", "/tcp/pose"), ("pose", "/tcp/desired"), ("wrench", "/ft/wrench"),
+         ("wrench", "/human/wrench"), ("joints", names, 7, 7, 7), ("controller", "vtd", 6, 6, 6)]
+    )  # fmt: skip
+    k, D = np.full(6, 4000.0), np.full(6, 40.0)
+    for i in range(n_ticks):
+        t = 1_000_000 * i
+        x = np.array([0.5 + 1e-5 * i, 0.05 * np.sin(1e-3 * i), 0.002])
+        arrays = (x + rng.normal(0, 1e-5, 3), q, x, q, rng.normal(0, 1, 6), rng.normal(0, 1, 6),
+                  rng.normal(0, 1, 7), rng.normal(0, 0.1, 7), rng.normal(0, 5, 7), k, D,
+                  rng.normal(0, 1, 6))  # fmt: skip
+        log.row(group, t, arrays, (1.0,))
+        if i % 20 == 0:
+            log.tf(t, [(f"link{k}", f"link{k + 1}", x, q) for k in range(8)])
+
+
 def payloads(tmp: Path, n_ticks: int) -> tuple[list[tuple[str, str, bytes]], list[tuple[str, int, bytes]]]:
     """((topic, schema name, schema bytes) per channel, (topic, log time, data) per message)."""
     from mcap.reader import make_reader
@@ -164,6 +186,15 @@ def bench(n_ticks: int = N_TICKS, repeats: int = 5) -> dict[str, Any]:
             _fill(log, n_ticks)
             log.close(True)
             t_log = min(t_log, time.perf_counter() - t0)
+        t_rows = np.inf
+        for r in range(repeats):
+            t0 = time.perf_counter()
+            log = McapLog(tmp / f"rows{r}.mcap", {})
+            _fill_rows(log, n_ticks)
+            log.close(True)
+            t_rows = min(t_rows, time.perf_counter() - t0)
+            if r == 0 and _count(tmp / f"rows{r}.mcap") != len(msgs):
+                raise RuntimeError("McapLog.row wrote a different number of messages")
         rng_cost = np.inf
         for _ in range(repeats):  # the payload generation alone (random numbers), to subtract
             t0 = time.perf_counter()
@@ -176,6 +207,7 @@ def bench(n_ticks: int = N_TICKS, repeats: int = 5) -> dict[str, Any]:
         "us_per_msg": {k: 1e6 * v / n for k, v in best.items()},
         "file_bytes": sizes,
         "mcaplog_us_per_msg": 1e6 * (t_log - rng_cost) / n,
+        "rows_us_per_msg": 1e6 * (t_rows - rng_cost) / n,
     }
 
 
@@ -206,8 +238,9 @@ def main() -> None:
     verdict = "iakt's writer is the fastest" if fastest == "iakt FastMcapWriter" else f"fastest: {fastest}"
     print(f"  {verdict}")
     print(
-        f"  McapLog (format JSON + write), as the simulation calls it: "
-        f"{r['mcaplog_us_per_msg']:.3f} us/message"
+        f"  McapLog (buffer, bulk JSON, zstd 1, write), one call per message: "
+        f"{r['mcaplog_us_per_msg']:.3f} us/message; with one McapLog.row per tick (the log hook): "
+        f"{r['rows_us_per_msg']:.3f} us/message"
     )
 
 
