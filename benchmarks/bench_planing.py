@@ -17,6 +17,7 @@ from typing import Any
 
 from rtf import bare_step_seconds, report
 
+from iakt_cli.config import ReplayConfig
 from iakt_cli.contract import META_STATUS
 from iakt_cli.errors import RunFailed, SimulationFault
 from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
@@ -24,7 +25,7 @@ from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.tasks.planing import PlaningTask
 
-SEED = 0  # on main at 7fe29b9 seeds 1-4 stop in the demonstration itself (safety stop, j4)
+SEED = 1
 
 
 def _stopped_at(log: Path) -> float:
@@ -53,9 +54,8 @@ def bench(strokes: int = 3, repeats: int = 3) -> dict[str, Any]:
             task = PlaningTask(seed=SEED, strokes=strokes)
             t0 = time.perf_counter()
             try:
-                log = Path(tmp) / f"r{r}.mcap"
-                info = replay(model, log, stiffness=K_LIN, rate=RATE, task=task, seed=SEED)
-                t_run = float(info["duration"])
+                cfg = ReplayConfig(model, stiffness=K_LIN, rate=RATE, task="planing", seed=SEED)
+                t_run = replay(cfg, Path(tmp) / f"r{r}.mcap", task=task).duration
             except (SimulationFault, RunFailed) as exc:  # timed up to where it stopped
                 t_run = _stopped_at(Path(tmp) / f"r{r}.incomplete.mcap")
                 stopped = str(exc).split(";")[0]

@@ -19,6 +19,7 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from iakt_cli.errors import IaktError, Interrupted, UsageError
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -82,6 +83,16 @@ def teach(
         bool | None,
         typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
     ] = None,
+    joint_friction: Annotated[
+        float | None,
+        typer.Option(
+            help="the joints' residual friction as a fraction of the identified values, in [0, 1] "
+            "(0: frictionless)  [default: 0.1]"
+        ),
+    ] = None,
+    alpha: Annotated[
+        float | None, typer.Option(help="VTD's force-feedforward gain (vtd, iakt)  [default: 2.5]")
+    ] = None,
     config: Annotated[
         Path | None,
         typer.Option(help="TOML config ([teach], [sim], [human]); options given here override it"),
@@ -107,6 +118,8 @@ def teach(
             "learn": learn,
             "task": task,
             "assist_vtd": assist_vtd,
+            "joint_friction_fraction": joint_friction,
+            "alpha": alpha,
             "human.demonstrator": demonstrator,
             "human.participant": participant,
             "human.grasp": grasp,
@@ -250,16 +263,18 @@ def learn(
 ) -> None:
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli import outdir
-    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.config import LearnConfig
+    from iakt_cli.experiments.learn import learn_files, parse_last
 
+    cfg = LearnConfig(
+        tuple(demos), parse_last(last), not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
+    )
     with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",), inputs=tuple(demos)):
-        info = learn_files(
-            demos, out, last, not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
-        )
+        info = learn_files(cfg, out)
     out_console.print(
-        f"model with dimensions {', '.join(info['dims'])} from {info['n_demos']} "
-        f"demonstration(s) — {info['rule']}: {', '.join(info['used'])}; "
-        f"tau = {info['tau']:.3f} s, written to {out}"
+        f"model with dimensions {', '.join(info.dims)} from {info.n_demos} "
+        f"demonstration(s) — {info.rule}: {', '.join(info.used)}; "
+        f"tau = {info.tau:.3f} s, written to {out}"
     )
 
 
@@ -280,18 +295,31 @@ def replay(
         bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
     ] = False,
     seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
+    joint_friction: Annotated[
+        float,
+        typer.Option(
+            help="the joints' residual friction as a fraction of the identified values, in [0, 1]: "
+            "the teaching run's (its config's joint_friction_fraction)"
+        ),
+    ] = RESIDUAL_FRACTION,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="replace an existing log or rollout")
     ] = False,
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
     from iakt_cli import outdir, signals
+    from iakt_cli.config import ReplayConfig
     from iakt_cli.experiments import replay as rp
 
     if open_loop:
         given = [
             n
-            for n, v, d in (("--stiffness", stiffness, 4000.0), ("--rate", rate, 1000.0), ("--seed", seed, 0))
+            for n, v, d in (
+                ("--stiffness", stiffness, 4000.0),
+                ("--rate", rate, 1000.0),
+                ("--seed", seed, 0),
+                ("--joint-friction", joint_friction, RESIDUAL_FRACTION),
+            )
             if v != d
         ]
         if fixed_orientation:
@@ -302,13 +330,14 @@ def replay(
             info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
+    cfg = ReplayConfig(
+        model, stiffness, fixed_orientation, rate, task, seed, joint_friction_fraction=joint_friction
+    )
     with (
         outdir.claim_file(out, overwrite, suffixes=(".mcap",), inputs=(model,)),
         signals.stop_at_tick_boundary(),
     ):
-        info = rp.replay(
-            model, out, stiffness, fixed_orientation, rate, task, seed, command=" ".join(sys.argv)
-        )
+        info = rp.replay(cfg, out, command=" ".join(sys.argv)).to_dict()
     t = Table(title="iakt replay")
     keys = (
         "duration",

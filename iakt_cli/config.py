@@ -10,8 +10,10 @@ from typing import Any
 
 import numpy as np
 
-from iakt_cli.errors import ConfigError, InvalidChoiceError
+from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
+from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
 
 MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
@@ -34,6 +36,34 @@ def check_control_rate(rate: float, name: str = "sim.control_rate") -> float:
             f"(use a divisor of {PHYSICS_RATE:g} Hz such as 1000, 500, 250)"
         )
     return float(rate)
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool)
+
+
+def check_joint_friction(f: float, name: str = "teach.joint_friction_fraction (--joint-friction)") -> float:
+    """The joints' residual friction as a fraction of the identified values (robot/lwr4.py), in
+    ``[0, RESIDUAL_FRACTION_MAX]``: 0 is the frictionless arm, 1 a torque loop hiding none."""
+    if not (_is_number(f) and 0.0 <= f <= RESIDUAL_FRACTION_MAX):  # NaN fails too
+        raise ConfigError(f"{name} must be in [0, {RESIDUAL_FRACTION_MAX:g}], got {f!r}")
+    return float(f)
+
+
+# VTD's gain: beyond this the sampled VTD loop (feedforward filter VTD_FILTER_HZ) is unstable even
+# at the fastest control rate (controller.vtd_pole); slower rates are refused earlier by the
+# controller's own rate check when the run starts.
+ALPHA_MAX = vtd_alpha_limit(VTD_FILTER_HZ, 1.0 / RATE_MAX)
+
+
+def check_alpha(alpha: float, name: str = "teach.alpha (--alpha)") -> float:
+    """VTD's force-feedforward gain in ``[0, ALPHA_MAX)`` (0: no feedforward)."""
+    if not (_is_number(alpha) and 0.0 <= alpha < ALPHA_MAX):
+        raise ConfigError(
+            f"{name} must be in [0, {ALPHA_MAX:.2f}) (VTD is unstable beyond, even at "
+            f"{RATE_MAX:g} Hz), got {alpha!r}"
+        )
+    return float(alpha)
 
 
 MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB of log)
@@ -114,6 +144,10 @@ class TeachConfig:
     # 0: one session, random stream default_rng(seed); k >= 1: trial k of a series by the same
     # person (the person is still drawn from seed), stream default_rng([seed, k])
     trial: int = 0
+    # the joints' residual friction as a fraction of the identified values (robot/lwr4.py): the
+    # teaching robot's and its replication's
+    joint_friction_fraction: float = RESIDUAL_FRACTION
+    alpha: float = ALPHA_VTD  # VTD's force-feedforward gain (paper A: 2.5); gravity mode has no VTD
     sim: SimConfig = field(default_factory=SimConfig)
     human: HumanConfig = field(default_factory=HumanConfig)
 
@@ -126,6 +160,8 @@ class TeachConfig:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
         if self.trial < 0:
             raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
+        check_joint_friction(self.joint_friction_fraction)
+        check_alpha(self.alpha)
         if self.schedule is not None:
             if self.mode != "iakt":
                 raise ConfigError("teach.schedule applies to mode 'iakt' only")
@@ -281,3 +317,83 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
         "teach",
     )
     return replace(cfg)
+
+
+# --- learn and replay: one typed config each (the CLI and the runner build them) -------------
+ORIENTATIONS = ("components", "quaternion")
+STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
+
+
+@dataclass(frozen=True)
+class LearnConfig:
+    """``iakt learn``: a DMP from ``demos`` (paths, in order). ``last``: learn from the last K
+    (paper A: 3; None: every one); ``aligned``: crosswarp them first (DTW); ``n_weights``,
+    ``alpha_z``, ``alpha_x``, ``scaling``: the DMP's (paper B's by default); ``dims``: a comma
+    list or ``'auto'``; ``orientation``: ``components`` (the papers) or ``quaternion``."""
+
+    demos: tuple[Path, ...]
+    last: int | None = 3
+    aligned: bool = True
+    n_weights: int = 500
+    alpha_z: float = 2000.0
+    alpha_x: float = 1.1
+    scaling: str = "amplitude"
+    dims: str = "auto"
+    orientation: str = "components"
+
+    def __post_init__(self) -> None:
+        from iakt_cli.dmp import SCALINGS
+        from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX
+
+        if not self.demos:
+            raise UsageError("learn needs at least one demonstration")
+        if self.last is not None and self.last < 1:
+            raise UsageError(f"--last must be >= 1 (or 0/'all' for every one), got {self.last}")
+        if self.n_weights < 2:
+            raise UsageError(f"--n-weights must be >= 2, got {self.n_weights}")
+        if not (0 < self.alpha_z <= ALPHA_Z_MAX):  # NaN fails too
+            raise UsageError(f"--alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
+        if not (ALPHA_X_MIN <= self.alpha_x <= ALPHA_X_MAX):
+            raise UsageError(f"--alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {self.alpha_x}")
+        if self.scaling not in SCALINGS:
+            raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
+        if self.orientation not in ORIENTATIONS:
+            raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "demos": [str(p) for p in self.demos]}
+
+
+@dataclass(frozen=True)
+class ReplayConfig:
+    """``iakt replay``: reenact ``model`` (a file of ``iakt learn``) at translational stiffness
+    ``stiffness`` [N/m] (paper A's final reproduction: 4000), the orientation held maximally stiff
+    with ``fixed_orientation``, at ``rate`` [Hz] on the registered ``task``; ``seed`` drives the
+    sensor noise; ``settle`` [s] is simulated after the primitive's phase has run out;
+    ``joint_friction_fraction``: the simulated arm's residual joint friction."""
+
+    model: Path
+    stiffness: float = 4000.0
+    fixed_orientation: bool = False
+    rate: float = 1000.0
+    task: str = "square"
+    seed: int = 0
+    settle: float = 0.5
+    # the robot's residual joint friction (robot/lwr4.py); a replication simulates the robot its
+    # demonstrations had (``iakt teach`` and the runner pass the taught value)
+    joint_friction_fraction: float = RESIDUAL_FRACTION
+
+    def __post_init__(self) -> None:
+        check_joint_friction(self.joint_friction_fraction, "--joint-friction")
+        if not (0 < self.stiffness <= STIFFNESS_MAX):  # NaN fails too
+            raise UsageError(
+                f"--stiffness must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), got {self.stiffness}"
+            )
+        check_control_rate(self.rate, "--rate")
+        if self.seed < 0:
+            raise UsageError(f"--seed must be >= 0, got {self.seed}")
+        if not (0 <= self.settle <= SETTLE_MAX):
+            raise UsageError(f"settle must be in [0, {SETTLE_MAX:g}] s, got {self.settle}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "model": str(self.model)}

@@ -17,11 +17,12 @@ Force applied at the grasp point each control step (world frame) [N]::
   press harder (``PRESS_RAISE_RATE``, up to ``PRESS_EXTRA_MAX``), and relax back
   (``PRESS_RELAX_TIME``) once it appears.
 - ``c``: delayed visual correction. The hand sees the tip ``visual_delay`` late; its deviation
-  from the line the stroke under way aims at (:meth:`Plan.aim`: that side of the square, so a tip
-  left short of a corner is off the next side and is pulled to it) beyond a dead-band is integrated with
-  ``correction_gain`` into an offset of the target. The offset belongs to the line being drawn:
-  it starts from zero on every stroke (an offset learned on one side of the square would push
-  the opposite side the wrong way).
+  across the line the stroke under way aims at (:meth:`Plan.aim_error`: that side of the square,
+  so a tip left short of a corner is off the next side and is pulled to it; a direction
+  correction, Saunders & Knill 2005) beyond a dead-band is integrated with ``correction_gain``
+  into an offset of the target. The offset belongs to the line being drawn: it starts from zero
+  on every stroke (an offset learned on one side of the square would push the opposite side the
+  wrong way).
 - ``n``: signal-dependent motor noise, SD ``cv |F| + floor``, band-limited (first-order, 5 Hz).
 - The hand's own weight is carried by the human (an upward force ``-m_h g`` on the hand body);
   its inertia rides with the tool.
@@ -47,7 +48,7 @@ import math
 import numba
 import numpy as np
 
-from iakt_cli.human.plans import Plan, nearest_on_polyline
+from iakt_cli.human.plans import Plan
 from iakt_cli.human.profiles import HumanParams
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
@@ -121,16 +122,15 @@ def _hand_seen(
     visible: bool,
     seen: np.ndarray,
     seen_ok: np.ndarray,
-    aim: np.ndarray,
     stroke: int,
     c: np.ndarray,
     st: np.ndarray,
     ist: np.ndarray,
-) -> tuple[float, float]:  # pragma: no cover
+) -> np.ndarray:  # pragma: no cover
     """What the eye sees this step (module docstring), in place: the tip speed ``st[5]``, the
     ring buffer ``seen (n, 3)`` / ``seen_ok (n,)`` of the delayed view, whether a result was seen
     ``st[9]``, the tick ``ist[0]``; a new stroke ``ist[1]`` resets the correction ``c``. Returns
-    the seen tip's deviation (x, y) [m] from the line aimed at, ``aim (m, 3)``."""
+    the tip as the eye sees it now ``(3,)`` [m]."""
     vxy = tip_vel[:2].copy()
     st[5] = np.sqrt(vxy.dot(vxy))
     n = seen.shape[0]
@@ -148,8 +148,7 @@ def _hand_seen(
     if stroke != ist[1]:
         ist[1] = stroke
         c[:] = 0.0
-    near = nearest_on_polyline(aim, s)
-    return s[0] - near[0], s[1] - near[1]
+    return s
 
 
 @numba.njit(cache=True)
@@ -313,10 +312,10 @@ class SimulatedHand:
             m_hat = self.m_hat
         # what the eye sees (delayed), its deviation from the line aimed at, the correction
         stroke = plan.stroke(self._clock)
-        ex, ey = _hand_seen(
-            tip, tip_vel, visible, self._seen, self._seen_ok, plan.aim(stroke), stroke, self.c,
-            self._st, self._ist,
-        )  # fmt: skip
+        seen = _hand_seen(
+            tip, tip_vel, visible, self._seen, self._seen_ok, stroke, self.c, self._st, self._ist
+        )
+        ex, ey = plan.aim_error(stroke, seen)
         ne = math.hypot(ex, ey)  # Python's own hypot (the compiled one may round differently)
         # pressing (Plan.press_at's law), harder while the result is seen to fail; the force law
         if plan.press_start is None or plan.press_end is None:
