@@ -291,9 +291,9 @@ class McapLog:
                 ops, lit, t_start, t_len, t_chan, t_longest, tm, tt, voff, vals, *ovr,
                 start, n, seq0, self._out, self._pos, self.chunk_size, off,
             )  # fmt: skip
+            self._pos = pos  # first, so the index never points beyond the chunk's records
             if nxt > start:
                 self._ix.append((t_chan[tm[start:nxt]], tt[start:nxt], off[start:nxt]))
-            self._pos = pos
             start = nxt
             if amb >= 0:  # a value at a rounding boundary: Python's own %-formatting decides
                 overrides[amb] = ("%.*g" % (prec, float(vals[amb]))).encode()
