@@ -40,6 +40,8 @@ def parse_dims(dims: str) -> list[str] | None:
     if dims.strip() == "auto":
         return None
     want = [s.strip() for s in dims.split(",")]
+    if not any(want):
+        raise UsageError(f"--dims {dims!r}: no dimensions given; a comma list such as x,y,z, or auto")
     if any(not w for w in want):
         raise UsageError(f"--dims {dims!r}: an empty dimension name; give a comma list such as x,y,z")
     for w in want:
