@@ -66,6 +66,16 @@ def check_alpha(alpha: float, name: str = "teach.alpha (--alpha)") -> float:
     return float(alpha)
 
 
+def check_task(name: str) -> str:
+    """``name`` among the registered tasks (iakt_cli.tasks.registry); :class:`InvalidChoiceError`
+    lists them. Shared by ``teach``, ``replay``, config files and the runner's steps."""
+    from iakt_cli.tasks.registry import names
+
+    if name not in names():
+        raise InvalidChoiceError("task", name, names())
+    return name
+
+
 MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB of log)
 
 @dataclass(frozen=True)
@@ -160,6 +170,7 @@ class TeachConfig:
             raise ConfigError(f"teach.seed must be >= 0, got {self.seed}")
         if self.trial < 0:
             raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
+        check_task(self.task)
         check_joint_friction(self.joint_friction_fraction)
         check_alpha(self.alpha)
         if self.schedule is not None:
@@ -393,6 +404,7 @@ class ReplayConfig:
                 f"--stiffness must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), got {self.stiffness}"
             )
         check_control_rate(self.rate, "--rate")
+        check_task(self.task)
         if self.seed < 0:
             raise UsageError(f"--seed must be >= 0, got {self.seed}")
         if not (0 <= self.settle <= SETTLE_MAX):
