@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from test_cli import one_line_error
 
 from iakt_cli.outdir import LOCK_NAME
 from iakt_cli.recordings import Demo, read_demo, write_demo_mcap
@@ -360,6 +361,86 @@ def test_bad_repeat_overrides_and_lists_are_named(tmp_path, cli, text, key):
     code, _, err = cli("run", str(f), "--out", str(tmp_path / "out"))
     assert code == 2 and len(err.strip().splitlines()) == 1
     assert str(f) in err and key.split(".")[-1] in err, err
+
+
+LEARN = '[[conditions.vtd]]\nkind = "learn"\ndemos = ["@teach/demo_01.mcap"]\n'
+REPLAY = '[[conditions.vtd]]\nkind = "replay"\nmodel = "@learn"\n'
+TASKS = "valid choices: planing, square"
+
+
+@pytest.mark.parametrize(
+    ("extra", "key", "expect"),
+    [
+        (
+            LEARN + REPLAY + "stiffness = 0\n",
+            "conditions.vtd[2]",
+            "stiffness (--stiffness) must be in (0, 5000]",
+        ),
+        (
+            LEARN + REPLAY + "stiffness = -5\n",
+            "conditions.vtd[2]",
+            "stiffness (--stiffness) must be in (0, 5000]",
+        ),
+        (LEARN + REPLAY + 'task = "x"\n', "conditions.vtd[2]", f"unknown task 'x'; {TASKS}"),
+        (LEARN + REPLAY + "settle = nan\n", "conditions.vtd[2]", "settle must be in [0, 60] s, got nan"),
+        (LEARN + "alpha_z = -1\n", "conditions.vtd[1]", "alpha_z (--alpha-z) must be in (0, 1e+06]"),
+        (LEARN + 'dims = "fx"\n', "conditions.vtd[1]", "unknown dimension 'fx'"),
+        ('task = "bogus"\n', "conditions.vtd[0]", f"unknown task 'bogus'; {TASKS}"),
+        (  # both values in the file: the replicated teach step's 0 and the replay's own 0.1
+            "joint_friction_fraction = 0.0\n"
+            + LEARN
+            + REPLAY
+            + 'replicates = "teach"\njoint_friction_fraction = 0.1\n',
+            "conditions.vtd[2]",
+            "joint_friction_fraction 0.1 differs from the replicated step's 0",
+        ),
+        (LEARN + REPLAY + 'replicates = "learn"\n', "conditions.vtd[2]", "replicates a teaching step"),
+        (LEARN + 'last = "some"\n', "conditions.vtd[1].last", "expected an integer or 'all'"),
+        (  # the key of the file's table, not of the expanded trials (teach_01, teach_02 before it)
+            "repeat = 2\n" + LEARN.replace("@teach/", "@teach_02/") + "alpha_z = -1\n",
+            "conditions.vtd[1] (step 'learn'",
+            "alpha_z",
+        ),
+    ],
+)
+def test_bad_step_values_are_refused_when_the_file_is_validated(tmp_path, cli, extra, key, expect):
+    """learn, replay and teach steps build their typed configs (the CLI's) when the file is read:
+    a bad value is one line naming the file, the step's key and the value, exit 2, before any
+    run simulates (nothing is written)."""
+    f = _write(tmp_path, GOOD_HEAD + STEP + extra)
+    out = tmp_path / "out"
+    code, _, err = cli("run", str(f), "--out", str(out))
+    one_line_error(code, err, expect)
+    assert err.startswith(f"error: {f}: {key}"), err
+    assert not out.exists()
+
+
+def test_learn_steps_take_last_as_the_cli_does(tmp_path):
+    """``last = 0`` and ``last = "all"`` (also as grid values) learn from every demonstration,
+    as ``iakt learn --last 0 / all`` do (parse_last); a count stays that count."""
+    from iakt_cli.experiments.learn import parse_last
+    from iakt_cli.runner.procedures import learn_config
+
+    text = GOOD_HEAD + STEP + LEARN + 'last = "all"\n[grid]\n"learn.last" = [0, "all", 2]\n'
+    runs = expand(load_experiment(_write(tmp_path, text)))
+    lasts = [r.config["steps"][1]["params"]["last"] for r in runs]
+    assert lasts == [0, "all", 2]
+    got = [learn_config(r.config["steps"][1]["params"]).last for r in runs]
+    assert got == [parse_last("0"), parse_last("all"), parse_last("2")] == [None, None, 2]
+    exp = load_experiment(_write(tmp_path, GOOD_HEAD + STEP + LEARN + "last = 0\n", "zero.toml"))
+    assert learn_config(exp.conditions["vtd"][1].params).last is None
+
+
+def test_a_config_files_unknown_task_is_refused_by_the_teach_config(tmp_path, cli):
+    """TeachConfig checks the task against the registry: a [teach] task of a config file is one
+    line listing the registered tasks, before any output is written."""
+    cfg = _write(tmp_path, '[teach]\ntask = "bogus"\n', "c.toml")
+    out = tmp_path / "o"
+    one_line_error(
+        *cli("teach", "--config", str(cfg), "--out", str(out))[::2], f"unknown task 'bogus'; {TASKS}"
+    )
+    one_line_error(*cli("teach", "--task", "bogus", "--out", str(out))[::2], f"unknown task 'bogus'; {TASKS}")
+    assert not out.exists()
 
 
 def test_missing_experiment_file_is_one_line(tmp_path, cli):

@@ -65,16 +65,18 @@ def _spec(
         "steps": steps,
     }
     spec = RunSpec(run_id, config)
+    earlier: dict[str, dict[str, dict[str, Any]]] = {}  # condition -> step name -> step
     for st in steps:
         check = REGISTRY[st["kind"]].check
-        if check is None:
-            continue
-        try:
-            check(st["params"], spec.context)
-        except UsageError as exc:
-            k = [s.name for s in exp.conditions[st["condition"]]].index(st["name"])
-            where = f"conditions.{st['condition']}[{k}] (step {st['name']!r}, run {run_id})"
-            raise fail(exp.source, where, str(exc)) from None
+        before = earlier.setdefault(st["condition"], {})
+        if check is not None:
+            try:
+                check(st["params"], spec.context, before)
+            except UsageError as exc:
+                k = next(s.index for s in exp.conditions[st["condition"]] if s.name == st["name"])
+                where = f"conditions.{st['condition']}[{k}] (step {st['name']!r}, run {run_id})"
+                raise fail(exp.source, where, str(exc)) from None
+        before[st["name"]] = st
     return spec
 
 

@@ -28,7 +28,8 @@ KINDS = ("int", "float", "bool", "str", "ints", "floats", "input", "inputs", "st
 @dataclass(frozen=True)
 class Param:
     """One key: ``kind`` among :data:`KINDS`, a default (or :data:`REQUIRED`), an optional lower
-    bound for numbers (counts) and a fixed set of choices for strings."""
+    bound for numbers (counts) and a fixed set of choices for strings (for a number: the words
+    accepted instead of one, e.g. ``last = "all"``)."""
 
     kind: str
     default: Any = REQUIRED
@@ -68,11 +69,14 @@ def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
     """``v`` as the parameter's type (ints accepted for floats), or :class:`ExperimentFileError`."""
     k = p.kind
     if k in ("int", "float"):
+        if p.choices is not None and v in p.choices:
+            return v
         if not _number(v, k):
+            words = "".join(f" or {c!r}" for c in p.choices or ())
             raise fail(
                 source,
                 key,
-                f"expected {'an integer' if k == 'int' else 'a number'}, got {_type_name(v)} {v!r}",
+                f"expected {'an integer' if k == 'int' else 'a number'}{words}, got {_type_name(v)} {v!r}",
             )
         if p.minimum is not None and v < p.minimum:
             raise fail(source, key, f"must be >= {p.minimum:g}, got {v}")
@@ -82,7 +86,7 @@ def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
             raise fail(source, key, f"expected true or false, got {_type_name(v)} {v!r}")
         return v
     if k in ("str", "step"):
-        if not isinstance(v, str) or (k == "step" and not v):
+        if not isinstance(v, str) or (k == "step" and (not v or "/" in v or v.startswith("@"))):
             raise fail(
                 source,
                 key,

@@ -2,9 +2,12 @@
 
 A step of a run names a *kind*; each kind is a :class:`Procedure`: its parameter table (what an
 experiment file may set), where its output goes inside the run directory, a cheap ``check`` run
-when the file is validated (before anything is simulated), and ``run``, which calls the
-procedure. The runner supplies per run the seed, the demonstrator and participant, and the
-command line recorded in the logs (:class:`RunContext`); a step sets none of these.
+when the file is validated (before anything is simulated: it builds the procedure's typed config
+from the step's values, so that a bad value is refused there as the CLI refuses it, with the
+file's ``@STEP`` references standing in for the files known only when the run executes), and
+``run``, which calls the procedure. The runner supplies per run the seed, the demonstrator and
+participant, and the command line recorded in the logs (:class:`RunContext`); a step sets none
+of these.
 
 Registered today:
 
@@ -38,11 +41,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from iakt_cli.config import GRASPS, MODES, TeachConfig
+from iakt_cli.config import GRASPS, MODES, LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
-from iakt_cli.runner.params import Param
+from iakt_cli.runner.params import Param, ref_step
 
 OUTPUTS = ("dir", "json", "mcap")
 
@@ -73,7 +76,9 @@ class RunContext:
 
 
 RunFn = Callable[[dict[str, Any], Path, RunContext], dict[str, Any]]
-CheckFn = Callable[[dict[str, Any], RunContext], None]
+# check(params, ctx, earlier): ``earlier`` maps the names of the steps before this one in its
+# condition to their step tables ({"kind", "params", ...}, variants applied)
+CheckFn = Callable[[dict[str, Any], RunContext, dict[str, dict[str, Any]]], None]
 
 
 @dataclass(frozen=True)
@@ -157,16 +162,19 @@ def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> 
     )
 
 
-def _check_teach(params: dict[str, Any], ctx: RunContext) -> None:
-    cfg = teach_config(params, ctx, "vtd")
+DEFAULT_MODE = {"teach": "vtd", "iakt": "iakt"}  # a teaching step's mode when it sets none
+
+
+def _check_teach(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    cfg = teach_config(params, ctx, DEFAULT_MODE["teach"])
     if cfg.mode == "iakt" or cfg.learn:
         raise UsageError(
             "kind 'teach' runs gravity/vtd demonstrations only; use kind 'iakt' for mode iakt or learn = true"
         )
 
 
-def _check_iakt(params: dict[str, Any], ctx: RunContext) -> None:
-    cfg = teach_config(params, ctx, "iakt")
+def _check_iakt(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    cfg = teach_config(params, ctx, DEFAULT_MODE["iakt"])
     if cfg.mode != "iakt" and not cfg.learn:
         raise UsageError(f"kind 'iakt' with mode {cfg.mode!r} needs learn = true (else use kind 'teach')")
 
@@ -184,13 +192,13 @@ def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
 def _run_teach(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.experiments.teach import run_teach
 
-    return _teach_summary(run_teach(teach_config(params, ctx, "vtd"), out, ctx.command))
+    return _teach_summary(run_teach(teach_config(params, ctx, DEFAULT_MODE["teach"]), out, ctx.command))
 
 
 def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.experiments.iakt import run_iakt
 
-    return _teach_summary(run_iakt(teach_config(params, ctx, "iakt"), out, ctx.command))
+    return _teach_summary(run_iakt(teach_config(params, ctx, DEFAULT_MODE["iakt"]), out, ctx.command))
 
 
 # --- learn, replay, evaluate -----------------------------------------------------------------
@@ -198,7 +206,9 @@ def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, A
 _DMP = DMPParams()
 LEARN_PARAMS = {
     "demos": Param("inputs", help="demonstrations (.mcap/.csv or @STEP/FILE)"),
-    "last": Param("int", 3, minimum=1, help="learn from the last K demonstrations (paper A: 3)"),
+    "last": Param(
+        "int", 3, minimum=0, choices=("all",), help="the last K demonstrations (paper A: 3); 0 or 'all': all"
+    ),
     "align": Param("bool", True, help="crosswarp (DTW) before learning"),
     "n_weights": Param("int", _DMP.n_weights, minimum=2),
     "alpha_z": Param("float", _DMP.alpha_z),
@@ -209,12 +219,13 @@ LEARN_PARAMS = {
 }
 
 
-def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.config import LearnConfig
-    from iakt_cli.experiments.learn import learn_files, parse_last
+def learn_config(params: dict[str, Any]) -> LearnConfig:
+    """The step's LearnConfig, as ``iakt learn`` builds it (``demos``: files, or at validation
+    the ``@STEP/FILE`` references)."""
+    from iakt_cli.experiments.learn import parse_last
 
     p = params
-    cfg = LearnConfig(
+    return LearnConfig(
         tuple(Path(d) for d in p["demos"]),
         parse_last(p["last"]),
         p["align"],
@@ -225,7 +236,16 @@ def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, 
         p["dims"],
         p["orientation"],
     )
-    return learn_files(cfg, out).to_dict()
+
+
+def _check_learn(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    learn_config(params)
+
+
+def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    from iakt_cli.experiments.learn import learn_files
+
+    return learn_files(learn_config(params), out).to_dict()
 
 
 REPLAY_PARAMS = {
@@ -242,32 +262,18 @@ REPLAY_PARAMS = {
 }
 
 
-def _check_replay(params: dict[str, Any], ctx: RunContext) -> None:
-    from iakt_cli.config import check_joint_friction
-
-    if params["joint_friction_fraction"] is not None:
-        check_joint_friction(params["joint_friction_fraction"], "joint_friction_fraction")
-
-
-def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    import json
-
-    from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments.replay import replay
-
+def replay_config(params: dict[str, Any], ctx: RunContext, taught: float | None) -> ReplayConfig:
+    """The step's ReplayConfig, as ``iakt replay`` builds it (``model``: a file, or at validation
+    the ``@STEP`` reference). ``taught``: the joint friction fraction of the replicated teaching
+    step (None: the step replicates none); a replication simulates the robot its demonstrations
+    had, so a different value of the step's own is refused."""
     kw = {
         k: params[k]
         for k in ("stiffness", "fixed_orientation", "rate", "task", "settle")
         if params[k] is not None
     }
-    meta: dict[str, Any] = {}
     friction = params["joint_friction_fraction"]
-    if params["replicates"] is not None:  # resolved to the teach step's directory
-        summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
-        meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
-        # the replication simulates the robot the demonstrations had
-        # (a summary without the key was written before the fraction was a config value: 0.10)
-        taught = summary["config"].get("joint_friction_fraction", RESIDUAL_FRACTION)
+    if taught is not None:
         if friction is not None and friction != taught:
             raise UsageError(
                 f"joint_friction_fraction {friction:g} differs from the replicated step's {taught:g}: "
@@ -276,7 +282,38 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
         friction = taught
     if friction is not None:
         kw["joint_friction_fraction"] = friction
-    cfg = ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
+    return ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
+
+
+def _check_replay(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    taught = None
+    if params["replicates"] is not None:  # "@STEP", an earlier step of the condition (schema)
+        name = ref_step(params["replicates"])
+        step = earlier[name]
+        if step["kind"] not in PERSON_KINDS:
+            raise UsageError(
+                f"replicates = {name!r} names a step of kind {step['kind']!r}; "
+                f"a replay replicates a teaching step ({', '.join(PERSON_KINDS)})"
+            )
+        # what its summary will record: the friction of the config it runs
+        taught = teach_config(step["params"], ctx, DEFAULT_MODE[step["kind"]]).joint_friction_fraction
+    replay_config(params, ctx, taught)
+
+
+def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
+    import json
+
+    from iakt_cli.experiments.replay import replay
+
+    meta: dict[str, Any] = {}
+    taught = None
+    if params["replicates"] is not None:  # resolved to the teach step's directory
+        summary = json.loads((Path(params["replicates"]) / "summary.json").read_text())
+        meta = {"teach_config": summary["config"], "demonstrator": summary["demonstrator"]}
+        # the replication simulates the robot the demonstrations had
+        # (a summary without the key was written before the fraction was a config value: 0.10)
+        taught = summary["config"].get("joint_friction_fraction", RESIDUAL_FRACTION)
+    cfg = replay_config(params, ctx, taught)
     return replay(cfg, out, metadata=meta, command=ctx.command).to_dict()
 
 
@@ -309,7 +346,7 @@ PLANING_PARAMS = {
 }
 
 
-def _check_planing(params: dict[str, Any], ctx: RunContext) -> None:
+def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
     # iakt planing simulates the expert's demonstration (it takes no demonstrator)
     if ctx.demonstrator != "expert" or ctx.participant is not None:
         raise UsageError(
@@ -342,7 +379,7 @@ def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str
 
 register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
-register(Procedure("learn", LEARN_PARAMS, "json", _run_learn))
+register(Procedure("learn", LEARN_PARAMS, "json", _run_learn, _check_learn))
 register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay, _check_replay))
 register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
 register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))

@@ -71,6 +71,7 @@ class Step:
     name: str
     kind: str
     params: dict[str, Any]
+    index: int = 0  # its table's position in the file's [[conditions.NAME]] array
 
 
 @dataclass(frozen=True)
@@ -177,7 +178,7 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
                 raise fail(source, where + pkey, f"step {step!r} writes one file; refer to it as '@{step}'")
         for n in names:
             outputs[n] = proc.output
-            steps.append(Step(cond, n, kind, params))
+            steps.append(Step(cond, n, kind, params, i))
     return tuple(steps)
 
 
