@@ -10,7 +10,10 @@ import fcntl
 import importlib.util
 import itertools
 import json
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -188,6 +191,41 @@ def test_missing_dask_is_one_line(tmp_path, cli, monkeypatch, smoke_out):
     monkeypatch.setitem(sys.modules, "distributed", None)  # import distributed -> ImportError
     code, _, err = cli("run", str(SMOKE), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1")
     assert code == 2 and len(err.strip().splitlines()) == 1 and "cluster" in err
+
+
+def test_a_binary_file_as_experiment_is_one_line(tmp_path, cli):
+    f = tmp_path / "log.mcap"
+    f.write_bytes(b"\x89MCAP0\r\n" + bytes(range(256)))  # not UTF-8
+    code, _, err = cli("run", str(f), "--out", str(tmp_path / "out"))
+    one_line_error(code, err, f"{f}: not a text experiment file (TOML")
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("distributed") is None,
+    reason="Dask distributed is an optional extra (pip install 'iakt_cli[cluster]')",
+)
+@pytest.mark.parametrize("address", ["bogus", "tcp://127.0.0.1:1"])
+def test_an_unreachable_scheduler_is_exactly_one_line(tmp_path, address):
+    """A malformed address (ValueError inside distributed's Client) and a closed port (OSError):
+    stderr is the one error line, nothing after it when the interpreter exits (a half-started
+    Client closed at exit printed "Exception ignored in: Client.__del__" and a traceback)."""
+    code = (
+        "import iakt_cli.runner.dispatch as d; d.CONNECT_TIMEOUT = 1.0\n"
+        "from iakt_cli.cli import main\n"
+        f"main(['run', {str(SMOKE)!r}, '--out', {str(tmp_path / 'out')!r}, '--scheduler', {address!r}])\n"
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", code],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [proc.stderr.strip()], proc.stderr
+    assert proc.stderr.startswith(f"error: --scheduler {address}: cannot connect"), proc.stderr
+    assert not (tmp_path / "out" / "runs").exists()
 
 
 # --- resume, lock, failures -------------------------------------------------------------------

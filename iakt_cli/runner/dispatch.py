@@ -63,6 +63,26 @@ def run_local(jobs: list[dict[str, Any]], workers: int, on_done: OnDone) -> list
     return outcomes
 
 
+CONNECT_TIMEOUT = 10.0  # [s] to reach the scheduler
+
+
+def _connect(client_cls: Any, address: str) -> Any:
+    """A connected ``distributed.Client``. A client whose start fails other than by OSError (e.g.
+    a malformed address: ValueError) is left half-started by distributed, its event loop thread
+    running; closed later by the garbage collector at exit it times out and prints a traceback.
+    So the client is closed here, while its loop still runs."""
+
+    class _Client(client_cls):
+        def __init__(self, *args: Any, **kwargs: Any) -> None:
+            try:
+                super().__init__(*args, **kwargs)
+            except BaseException:
+                self.close(timeout=CONNECT_TIMEOUT)
+                raise
+
+    return _Client(address, timeout=CONNECT_TIMEOUT, set_as_default=False)
+
+
 def run_dask(jobs: list[dict[str, Any]], address: str, on_done: OnDone) -> list[Outcome]:
     """Submit ``jobs`` to the Dask scheduler at ``address`` and wait for all of them."""
     try:
@@ -72,7 +92,7 @@ def run_dask(jobs: list[dict[str, Any]], address: str, on_done: OnDone) -> list[
             "--scheduler needs Dask distributed, an optional extra: pip install 'iakt_cli[cluster]'"
         ) from None
     try:
-        client = Client(address, timeout="10s", set_as_default=False)
+        client = _connect(Client, address)
     except Exception as exc:  # OSError, TimeoutError, ValueError for a malformed address
         raise UsageError(f"--scheduler {address}: cannot connect ({exc.__class__.__name__}: {exc})") from None
     outcomes: list[Outcome] = []

@@ -263,11 +263,17 @@ def load_experiment(path: Path) -> Experiment:
     from iakt_cli.runner.analysis import ANALYSES
 
     try:
-        raw = tomllib.loads(Path(path).read_text())
+        raw_bytes = Path(path).read_bytes()
     except FileNotFoundError:
         raise ExperimentFileError(f"{path}: no such experiment file") from None
     except IsADirectoryError:
         raise ExperimentFileError(f"{path}: is a directory, not an experiment file") from None
+    except OSError as exc:
+        raise ExperimentFileError(f"{path}: cannot read the experiment file ({exc.strerror})") from None
+    try:
+        raw = tomllib.loads(raw_bytes.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise ExperimentFileError(f"{path}: not a text experiment file (TOML; not UTF-8)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ExperimentFileError(f"{path}: invalid TOML ({exc})") from None
     source = Path(path)
