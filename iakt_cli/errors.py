@@ -61,6 +61,6 @@ class Interrupted(IaktError):
     exit_code = 130
     MESSAGE = "interrupted; the logs written so far are kept"
 
-    def __init__(self, signal_name: str = "") -> None:
-        super().__init__(self.MESSAGE)
+    def __init__(self, signal_name: str = "", message: str = MESSAGE) -> None:
+        super().__init__(message)
         self.signal_name = signal_name

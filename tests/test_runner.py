@@ -12,8 +12,10 @@ import itertools
 import json
 import os
 import shutil
+import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -248,6 +250,36 @@ def test_resume_skips_finished_runs_and_redoes_interrupted_ones(tmp_path, cli, s
     assert not (r1 / "vtd/teach/demo_01.mcap.part").exists()  # cleared, then redone
     assert json.loads((r1 / "done.json").read_text())["status"] == "complete"
     assert (r1 / "vtd/teach/demo_01.mcap").read_bytes() == original  # same seed, same bytes
+
+
+def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
+    """Ctrl-C (SIGINT to the process group, workers included) during the second of two runs:
+    exit 130 and one line saying the one finished run is kept; the run interrupted has no
+    done.json, and the same command then redoes only that one."""
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "iakt_cli.cli", "run", str(SMOKE), "--out", str(out), "--workers", "1"],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    second = out / "runs" / RUNS[1]
+    deadline = time.monotonic() + 120
+    # the second run starts once the first is done (one worker): its run.log says it started
+    while not ((second / "run.log").exists() and "started" in (second / "run.log").read_text()):
+        assert proc.poll() is None and time.monotonic() < deadline, "the runner ended before its second run"
+        time.sleep(0.005)
+    os.killpg(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.splitlines() == [
+        "error: interrupted; finished runs are kept (1 of 2), rerun the same command to resume"
+    ], err
+    assert (out / "runs" / RUNS[0] / "done.json").exists() and not (second / "done.json").exists()
+    code, stdout, _ = cli("run", str(SMOKE), "--out", str(out), "--workers", "1")
+    assert code == 0 and "1 already done, 1 run now, 0 failed" in stdout
 
 
 def test_second_runner_on_the_same_out_refuses(tmp_path, cli):

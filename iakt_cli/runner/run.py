@@ -4,20 +4,25 @@ Resume: a run whose directory holds a ``done.json`` with the same config is skip
 directory of a run is cleared and the run redone from scratch. Two runners on one output
 directory: the second refuses (the output lock of :func:`iakt_cli.outdir.lock_dir`, an
 ``fcntl.flock`` released by the kernel if the first one dies). A failed run does not stop the
-others; :func:`run_experiment` reports it and the caller exits non-zero at the end.
+others; :func:`run_experiment` reports it and the caller exits non-zero at the end. An
+interrupted runner (SIGINT) says how many runs are done and kept; running it again resumes.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from iakt_cli import outdir
-from iakt_cli.errors import IaktError, UsageError
+from iakt_cli.errors import IaktError, Interrupted, UsageError
 from iakt_cli.runner.execute import is_done, run_dir
+
+if TYPE_CHECKING:
+    from iakt_cli.runner.expand import RunSpec
 
 
 class RunsFailedError(IaktError):
@@ -51,6 +56,20 @@ class RunReport:
         return [o for o in self.outcomes if o["status"] != "complete"]
 
 
+@contextmanager
+def _interrupted_says_what_is_kept(out: Path, runs: list[RunSpec]) -> Iterator[None]:
+    """SIGINT (Ctrl-C reaches the workers too; each interrupted run is redone on resume) or an
+    :class:`Interrupted` becomes one Interrupted (exit 130) saying how many runs are done."""
+    try:
+        yield
+    except (KeyboardInterrupt, Interrupted) as exc:
+        kept = sum(is_done(run_dir(out, r.run_id), r.config) for r in runs)
+        raise Interrupted(
+            getattr(exc, "signal_name", "") or "SIGINT",
+            f"interrupted; finished runs are kept ({kept} of {len(runs)}), rerun the same command to resume",
+        ) from None
+
+
 def run_experiment(
     path: Path,
     out: Path | None = None,
@@ -74,7 +93,7 @@ def run_experiment(
     out = (Path("runs") / exp.name if out is None else out).absolute()  # workers may have another cwd
     outdir.check_dir(out)
     report = RunReport(exp.name, out, len(runs))
-    with outdir.lock_dir(out):
+    with outdir.lock_dir(out), _interrupted_says_what_is_kept(out, runs):
         if not figures_only:
             jobs = []
             for r in runs:
