@@ -360,14 +360,14 @@ class LearnConfig:
         if not self.demos:
             raise UsageError("learn needs at least one demonstration")
         if self.last is not None and self.last < 1:
-            raise UsageError(f"last (--last) must be >= 1 (or 0/'all' for every one), got {self.last}")
+            raise UsageError(f"last: --last must be >= 1 (or 0/'all' for every one), got {self.last}")
         if self.n_weights < 2:
-            raise UsageError(f"n_weights (--n-weights) must be >= 2, got {self.n_weights}")
+            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
         if not (0 < self.alpha_z <= ALPHA_Z_MAX):  # NaN fails too
-            raise UsageError(f"alpha_z (--alpha-z) must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
+            raise UsageError(f"alpha_z: --alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
         if not (ALPHA_X_MIN <= self.alpha_x <= ALPHA_X_MAX):
             raise UsageError(
-                f"alpha_x (--alpha-x) must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {self.alpha_x}"
+                f"alpha_x: --alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {self.alpha_x}"
             )
         if self.scaling not in SCALINGS:
             raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
@@ -401,16 +401,16 @@ class ReplayConfig:
     joint_friction_fraction: float = RESIDUAL_FRACTION
 
     def __post_init__(self) -> None:
-        check_joint_friction(self.joint_friction_fraction, "joint_friction_fraction (--joint-friction)")
+        check_joint_friction(self.joint_friction_fraction, "joint_friction_fraction: --joint-friction")
         if not (0 < self.stiffness <= STIFFNESS_MAX):  # NaN fails too
             raise UsageError(
-                f"stiffness (--stiffness) must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), "
+                f"stiffness: --stiffness must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), "
                 f"got {self.stiffness}"
             )
-        check_control_rate(self.rate, "rate (--rate)")
+        check_control_rate(self.rate, "rate: --rate")
         check_task(self.task)
         if self.seed < 0:
-            raise UsageError(f"seed (--seed) must be >= 0, got {self.seed}")
+            raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
         if not (0 <= self.settle <= SETTLE_MAX):
             raise UsageError(f"settle must be in [0, {SETTLE_MAX:g}] s, got {self.settle}")
 

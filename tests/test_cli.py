@@ -87,7 +87,7 @@ def test_robot_options_are_checked_before_anything_is_written(cli, tmp_path, arg
 def test_replay_joint_friction_is_checked(cli, tmp_path):
     r = tmp_path / "r.mcap"
     code, _, err = cli("replay", "m.json", "--joint-friction", "-1", "--out", str(r))
-    one_line_error(code, err, "joint_friction_fraction (--joint-friction) must be in [0, 1], got -1")
+    one_line_error(code, err, "joint_friction_fraction: --joint-friction must be in [0, 1], got -1")
     roll = str(tmp_path / "roll.csv")
     one_line_error(
         *cli("replay", "m.json", "--open-loop", "--joint-friction", "0.2", "--out", roll)[::2],

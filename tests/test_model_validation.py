@@ -29,10 +29,10 @@ def good_model(tmp_path_factory) -> tuple[Path, Path, dict]:
 @pytest.mark.parametrize(
     "extra,expect",
     [
-        (["--alpha-z", "inf"], "alpha_z (--alpha-z) must be in (0, 1e+06]"),  # wrote NaN/Infinity
-        (["--alpha-z", "1e200"], "alpha_z (--alpha-z) must be in (0, 1e+06]"),  # overflow warnings
-        (["--alpha-x", "nan"], "alpha_x (--alpha-x) must be in [0.001, 50]"),
-        (["--alpha-x", "1e5"], "alpha_x (--alpha-x) must be in [0.001, 50]"),  # divide-by-zero warnings
+        (["--alpha-z", "inf"], "--alpha-z must be in (0, 1e+06]"),  # wrote NaN/Infinity
+        (["--alpha-z", "1e200"], "--alpha-z must be in (0, 1e+06]"),  # overflow warnings
+        (["--alpha-x", "nan"], "--alpha-x must be in [0.001, 50]"),
+        (["--alpha-x", "1e5"], "--alpha-x must be in [0.001, 50]"),  # divide-by-zero warnings
         (["--dims", ""], "no dimensions"),  # wrote an empty model
         (["--dims", "x,x,x"], "x given more than once"),  # reached 46.6 rad/s on replay
         (["--dims", " , "], "no dimensions"),

@@ -444,16 +444,16 @@ TASKS = "valid choices: planing, square"
         (
             LEARN + REPLAY + "stiffness = 0\n",
             "conditions.vtd[2]",
-            "stiffness (--stiffness) must be in (0, 5000]",
+            "stiffness: --stiffness must be in (0, 5000]",
         ),
         (
             LEARN + REPLAY + "stiffness = -5\n",
             "conditions.vtd[2]",
-            "stiffness (--stiffness) must be in (0, 5000]",
+            "stiffness: --stiffness must be in (0, 5000]",
         ),
         (LEARN + REPLAY + 'task = "x"\n', "conditions.vtd[2]", f"unknown task 'x'; {TASKS}"),
         (LEARN + REPLAY + "settle = nan\n", "conditions.vtd[2]", "settle must be in [0, 60] s, got nan"),
-        (LEARN + "alpha_z = -1\n", "conditions.vtd[1]", "alpha_z (--alpha-z) must be in (0, 1e+06]"),
+        (LEARN + "alpha_z = -1\n", "conditions.vtd[1]", "alpha_z: --alpha-z must be in (0, 1e+06]"),
         (LEARN + 'dims = "fx"\n', "conditions.vtd[1]", "unknown dimension 'fx'"),
         ('task = "bogus"\n', "conditions.vtd[0]", f"unknown task 'bogus'; {TASKS}"),
         (  # both values in the file: the replicated teach step's 0 and the replay's own 0.1
