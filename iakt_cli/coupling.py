@@ -32,11 +32,22 @@ rule for one control tick (the replay's DMP hook and planing call it).
 
 from __future__ import annotations
 
+import warnings
+
 import numba
 import numpy as np
+from numba.core.errors import NumbaPerformanceWarning
 from numpy.typing import NDArray
 
 from iakt_cli.controller import damping
+
+# commanded_lag multiplies the (3, 3) blocks of the 6x6 matrices as the views they are: numba
+# then uses its own loop instead of BLAS and says so once per compilation. The loop is what the
+# byte-identity checks were run against (BLAS may round differently); the note is no news to a
+# user, so it is not printed.
+warnings.filterwarnings(
+    "ignore", message="'@' is faster on contiguous arrays", category=NumbaPerformanceWarning
+)
 
 # Friction at the tool tip the controller model does not hold: marker on paper, friction 0.3 x a 2
 # N press (docs/PARAMETERS.md, tool and scene); the default of Task.expected_tip_force. The
