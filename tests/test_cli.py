@@ -275,3 +275,10 @@ def test_options_without_effect_are_refused(cli, tmp_path):
     m.write_text("{}")
     args = ("replay", str(m), "--open-loop", "--task", "planing", "--out", str(tmp_path / "r.csv"))
     one_line_error(*cli(*args)[::2], "--task: only for a simulated replay")
+
+
+def test_learn_refuses_the_same_demonstration_twice(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    args = ("learn", str(a), str(tmp_path / "." / "a.csv"), "--out", str(tmp_path / "m.json"))
+    one_line_error(*cli(*args)[::2], "given more than once")
+    assert not (tmp_path / "m.json").exists()
