@@ -658,6 +658,8 @@ def main(argv: list[str] | None = None) -> None:
     except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
         _fail(Interrupted.MESSAGE, 130)
     except typer.Exit as exc:
+        if exc.exit_code == 130:  # typer's form of a KeyboardInterrupt inside a command
+            _fail("interrupted; the logs written so far are kept", 130)
         sys.exit(exc.exit_code)
     except _ClickException as exc:
         _fail(exc.format_message(), exc.exit_code)
@@ -668,6 +670,8 @@ def main(argv: list[str] | None = None) -> None:
             f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a traceback",
             1,
         )
+    if rv == 130:  # typer returns a KeyboardInterrupt inside a command as the code 130
+        _fail("interrupted; the logs written so far are kept", 130)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

@@ -150,8 +150,8 @@ def _last_complete_record_end(raw: bytes) -> int:
 
 
 def _add_meta(meta: dict[str, Any], name: str, data: dict[str, str]) -> None:
-    if name == META_RUN:
-        meta.update(data)
+    if name == META_RUN:  # "interval" is reserved: only the iakt.interval record sets it
+        meta.update({k: v for k, v in data.items() if k != "interval"})
     elif name == META_STATUS:
         meta.update({f"status.{k}": v for k, v in data.items()})
     elif name == META_INTERVAL:

@@ -282,3 +282,47 @@ def test_learn_refuses_the_same_demonstration_twice(cli, tmp_path):
     args = ("learn", str(a), str(tmp_path / "." / "a.csv"), "--out", str(tmp_path / "m.json"))
     one_line_error(*cli(*args)[::2], "given more than once")
     assert not (tmp_path / "m.json").exists()
+
+
+def test_aligned_logs_of_teach_runs_read_back_and_an_input_twice_is_refused(cli, tmp_path):
+    """Hostile pass: ``align`` wrote the source's task interval into its MCAP's run record, where
+    readers found a string ('[...]') and crashed (internal error). An aligned log is already cut to
+    that interval and re-timed: it keeps ``cut_to_interval`` and reads back with its own time base,
+    its samples those of the aligned demonstration."""
+    from iakt_cli.logs import McapLog
+
+    paths = []
+    for k in range(2):
+        log = McapLog(tmp_path / f"t{k}.mcap", {"mode": "vtd"})
+        log.interval(100_000_000, 400_000_000 + 10_000_000 * k)
+        for i in range(600):
+            x = np.array([0.6 - 1e-4 * i * (1 + 0.1 * k), -0.05, 0.002])
+            log.pose("/tcp/pose", i * 1_000_000, x, np.array([0.0, 1.0, 0.0, 0.0]))
+        paths.append(log.close(True))
+    out = tmp_path / "al"
+    code, _o, err = cli("align", *map(str, paths), "--out", str(out))
+    assert code == 0, err
+    for p in paths:
+        a = read_demo(out / p.name)
+        assert "interval" not in a.metadata and a.metadata.get("cut_to_interval") is not None
+        assert len(a.t) == len(read_demo(out / paths[-1].name).t)  # the reference's length
+    aligned = [str(out / p.name) for p in paths]
+    code, _o, err = cli("learn", *aligned, "--n-weights", "20", "--out", str(tmp_path / "m.json"))
+    assert code == 0, err
+    twice = (str(paths[0]), str(tmp_path / "." / paths[0].name))
+    one_line_error(*cli("align", *twice, "--out", str(tmp_path / "a2"))[::2], "given more than once")
+
+
+def test_an_interrupt_inside_any_command_is_one_line_and_130(cli, tmp_path, monkeypatch):
+    """typer turns a KeyboardInterrupt inside a command into a silent exit 130 (hostile pass: learn,
+    align, evaluate and the start of teach said nothing); now the one line of every interrupt."""
+    import iakt_cli.experiments.learn as lm
+
+    def interrupted(cfg, out):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(lm, "learn_files", interrupted)
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    code, _o, err = cli("learn", str(a), "--out", str(tmp_path / "m.json"))
+    lines = err.strip().splitlines()
+    assert code == 130 and lines == ["error: interrupted; the logs written so far are kept"], err

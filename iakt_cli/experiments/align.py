@@ -109,6 +109,12 @@ def align_files(
     """Read, align and write; nothing is written to ``out_dir`` if anything fails."""
     demos = load_demos(paths)
     ref = parse_reference(reference, len(demos))
+    seen: dict[str, Path] = {}
+    for p in paths:  # one recording twice would be aligned to itself: a typo, not a design
+        key = str(Path(p).resolve())
+        if key in seen:
+            raise UsageError(f"{p}: given more than once (as {seen[key]}); give each demonstration once")
+        seen[key] = Path(p)
     aligned, report = align_demos(demos, ref, window, cross)
     names = [Path(d.path).name for d in demos]
     if len(set(names)) != len(names):
@@ -120,7 +126,9 @@ def align_files(
     try:
         for d, n in zip(aligned, names, strict=True):
             if n.lower().endswith(".mcap"):
-                md = {k: v for k, v in d.metadata.items() if not k.startswith("status.")}
+                # the source's status and task interval belong to the source: the aligned demo is
+                # cut to that interval and re-timed (its own record says so: cut_to_interval)
+                md = {k: v for k, v in d.metadata.items() if not k.startswith("status.") and k != "interval"}
                 write_demo_mcap(tmp / n, d, md)
             else:
                 write_csv(tmp / n, d)
