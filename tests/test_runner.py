@@ -282,6 +282,40 @@ def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
     assert code == 0 and "1 already done, 1 run now, 0 failed" in stdout
 
 
+def test_an_interrupt_of_the_runner_alone_starts_no_further_run(tmp_path, cli):
+    """``kill -INT`` of the runner's pid only (hostile pass: queued runs still started after it,
+    and the count said 3 of 8 with 5 done): the run under way (not signalled) finishes, no queued
+    run starts, and the count is what is on disk when the runner exits (what a rerun skips)."""
+    text = SMOKE.read_text().replace("seeds = [1, 2]", "seeds = [1, 2, 3, 4]")
+    text = text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
+    exp = _write(tmp_path, text, "four.toml")
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "iakt_cli.cli", "run", str(exp), "--out", str(out), "--workers", "1"],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
+    second = out / "runs" / "vtd-s2-expert"
+    deadline = time.monotonic() + 120
+    while not ((second / "run.log").exists() and "started" in (second / "run.log").read_text()):
+        assert proc.poll() is None and time.monotonic() < deadline, "the runner ended before its second run"
+        time.sleep(0.005)
+    os.kill(proc.pid, signal.SIGINT)  # the runner only, not its worker
+    _, err = proc.communicate(timeout=120)
+    done = sorted(p.parent.name for p in (out / "runs").glob("*/done.json"))
+    assert proc.returncode == 130, err
+    assert done == ["vtd-s1-expert", "vtd-s2-expert"], done
+    assert err.splitlines() == [
+        "error: interrupted; finished runs are kept (2 of 4), rerun the same command to resume"
+    ], err
+    assert not (out / "runs" / "vtd-s3-expert").exists() and not (out / "runs" / "vtd-s4-expert").exists()
+    code, stdout, _ = cli("run", str(exp), "--out", str(out), "--workers", "1")
+    assert code == 0 and "2 already done, 2 run now, 0 failed" in stdout
+
+
 def test_second_runner_on_the_same_out_refuses(tmp_path, cli):
     out = tmp_path / "out"
     out.mkdir()

@@ -11,9 +11,11 @@ imported only when ``--scheduler`` is given; its workers must see the same outpu
 from __future__ import annotations
 
 import multiprocessing as mp
+import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
+from pathlib import Path
 from typing import Any
 
 from iakt_cli.errors import UsageError
@@ -57,10 +59,28 @@ def run_local(jobs: list[dict[str, Any]], workers: int, on_done: OnDone) -> list
                 outcomes.append(res)
                 on_done(res)
     except BaseException:
-        ex.shutdown(wait=False, cancel_futures=True)
+        _stop_workers(jobs, ex)
         raise
     ex.shutdown(wait=True)
     return outcomes
+
+
+STOP_WAIT = 60.0  # [s] for the runs under way to close their logs after the interrupt
+
+
+def _stop_workers(jobs: list[dict[str, Any]], ex: ProcessPoolExecutor) -> None:
+    """After an interrupt: queued runs see the stop file and start nothing; the runs under way
+    stop at their next tick if the signal reached them too (Ctrl-C signals the whole process
+    group) or finish (a ``kill -INT`` of the runner alone; a second signal would make them stop
+    at once, without closing their logs); wait for the workers to end (at most ``STOP_WAIT``)."""
+    stop = jobs[0].get("stop") if jobs else None
+    if stop is not None:
+        Path(stop).touch()
+    ex.shutdown(wait=False, cancel_futures=True)
+    children = mp.active_children()
+    deadline = time.monotonic() + STOP_WAIT
+    for p in children:
+        p.join(timeout=max(0.0, deadline - time.monotonic()))
 
 
 CONNECT_TIMEOUT = 10.0  # [s] to reach the scheduler

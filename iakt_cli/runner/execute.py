@@ -79,6 +79,10 @@ def execute_run(job: dict[str, Any]) -> dict[str, Any]:
     d = Path(job["dir"])
     config = job["config"]
     t0 = time.perf_counter()
+    stop = job.get("stop")
+    if stop is not None and Path(stop).exists():  # the runner was interrupted: start nothing new
+        return {"run_id": job["run_id"], "status": "not started", "message": "the runner was interrupted",
+                "seconds": 0.0}  # fmt: skip
     if d.exists():
         shutil.rmtree(d)
     d.mkdir(parents=True)

@@ -25,6 +25,9 @@ if TYPE_CHECKING:
     from iakt_cli.runner.expand import RunSpec
 
 
+STOP_FILE = ".iakt-stop"  # written when the runner is interrupted: queued runs do not start
+
+
 class RunsFailedError(IaktError):
     """Some runs failed (the others finished); exit code 1."""
 
@@ -63,6 +66,8 @@ def _interrupted_says_what_is_kept(out: Path, runs: list[RunSpec]) -> Iterator[N
     try:
         yield
     except (KeyboardInterrupt, Interrupted) as exc:
+        # the dispatcher has stopped its workers (dispatch.run_local): count what is on disk now,
+        # which is exactly what a rerun skips
         kept = sum(is_done(run_dir(out, r.run_id), r.config) for r in runs)
         raise Interrupted(
             getattr(exc, "signal_name", "") or "SIGINT",
@@ -94,6 +99,7 @@ def run_experiment(
     outdir.check_dir(out)
     report = RunReport(exp.name, out, len(runs))
     with outdir.lock_dir(out), _interrupted_says_what_is_kept(out, runs):
+        (out / STOP_FILE).unlink(missing_ok=True)  # left by an interrupted run: this one resumes
         if not figures_only:
             jobs = []
             for r in runs:
@@ -102,7 +108,10 @@ def run_experiment(
                     if progress:
                         progress(RunEvent(r.run_id, "skipped", "", len(report.skipped), len(runs)))
                 else:
-                    jobs.append({"run_id": r.run_id, "dir": str(run_dir(out, r.run_id)), "config": r.config})
+                    jobs.append(
+                        {"run_id": r.run_id, "dir": str(run_dir(out, r.run_id)), "config": r.config,
+                         "stop": str(out / STOP_FILE)}
+                    )  # fmt: skip
 
             if progress:
                 progress(RunEvent("", "start", f"{len(jobs)} to run", len(report.skipped), len(runs)))
