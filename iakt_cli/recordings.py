@@ -199,6 +199,10 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
     has_c = "contact" in demo.columns
     if has_c:
         topics.append("/controller/state")
+    # the marker's pen-down signal travels with its samples (coverage reads it, not the contact)
+    has_d = "drawing" in demo.columns
+    if has_d:
+        topics.append("/task/state")
     log = McapLog(path, metadata, topics)
     try:
         Q = demo.cols(QUAT_COLS)
@@ -216,6 +220,9 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
                 log.wrench("/ft/wrench", tn, np.r_[F[i], T[i] if T is not None else np.zeros(3)])
             if has_c:
                 log.controller(tn, "recorded", z6, z6, z6, bool(demo.col("contact")[i] > 0.5))
+            if has_d:
+                nib = float(demo.col("nib_force")[i]) if "nib_force" in demo.columns else 0.0
+                log.task_state(tn, bool(demo.col("drawing")[i] > 0.5), nib, 0.0)
     except BaseException:
         log.close(False, "interrupted while writing")
         raise

@@ -293,11 +293,12 @@ def test_aligned_logs_of_teach_runs_read_back_and_an_input_twice_is_refused(cli,
 
     paths = []
     for k in range(2):
-        log = McapLog(tmp_path / f"t{k}.mcap", {"mode": "vtd"})
+        log = McapLog(tmp_path / f"t{k}.mcap", {"mode": "vtd"}, extra_topics=("/task/state",))
         log.interval(100_000_000, 400_000_000 + 10_000_000 * k)
         for i in range(600):
             x = np.array([0.6 - 1e-4 * i * (1 + 0.1 * k), -0.05, 0.002])
             log.pose("/tcp/pose", i * 1_000_000, x, np.array([0.0, 1.0, 0.0, 0.0]))
+            log.task_state(i * 1_000_000, i % 100 < 80, 1.5, 0.0005)
         paths.append(log.close(True))
     out = tmp_path / "al"
     code, _o, err = cli("align", *map(str, paths), "--out", str(out))
@@ -306,6 +307,10 @@ def test_aligned_logs_of_teach_runs_read_back_and_an_input_twice_is_refused(cli,
         a = read_demo(out / p.name)
         assert "interval" not in a.metadata and a.metadata.get("cut_to_interval") is not None
         assert len(a.t) == len(read_demo(out / paths[-1].name).t)  # the reference's length
+    # the pen-down signal travels with the samples: the reference keeps its own, sample for sample
+    ref, src = read_demo(out / paths[-1].name), read_demo(paths[-1])
+    keep = (src.t >= 0.1 - 1e-9) & (src.t <= 0.41 + 1e-9)
+    np.testing.assert_array_equal(ref.col("drawing"), src.col("drawing")[keep])
     aligned = [str(out / p.name) for p in paths]
     code, _o, err = cli("learn", *aligned, "--n-weights", "20", "--out", str(tmp_path / "m.json"))
     assert code == 0, err
