@@ -19,7 +19,6 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from iakt_cli.errors import IaktError, Interrupted, UsageError
-from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -298,12 +297,13 @@ def replay(
     ] = False,
     seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
     joint_friction: Annotated[
-        float,
+        float | None,
         typer.Option(
-            help="the joints' residual friction as a fraction of the identified values, in [0, 1]: "
-            "the teaching run's (its config's joint_friction_fraction)"
+            help="the joints' residual friction as a fraction of the identified values, in [0, 1]  "
+            "[default: the robot the model's demonstrations were taught on, else 0.1]",
+            show_default=False,
         ),
-    ] = RESIDUAL_FRACTION,
+    ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="replace an existing log or rollout")
     ] = False,
@@ -320,7 +320,7 @@ def replay(
                 ("--stiffness", stiffness, 4000.0),
                 ("--rate", rate, 1000.0),
                 ("--seed", seed, 0),
-                ("--joint-friction", joint_friction, RESIDUAL_FRACTION),
+                ("--joint-friction", joint_friction, None),
                 ("--task", task, "square"),
             )
             if v != d

@@ -403,11 +403,13 @@ class ReplayConfig:
     seed: int = 0
     settle: float = 0.5
     # the robot's residual joint friction (robot/lwr4.py); a replication simulates the robot its
-    # demonstrations had (``iakt teach`` and the runner pass the taught value)
-    joint_friction_fraction: float = RESIDUAL_FRACTION
+    # demonstrations had: None takes the model's (``iakt learn`` records it when its demonstrations
+    # agree), else RESIDUAL_FRACTION; ``iakt teach`` and the runner pass the taught value
+    joint_friction_fraction: float | None = None
 
     def __post_init__(self) -> None:
-        check_joint_friction(self.joint_friction_fraction, "joint_friction_fraction: --joint-friction")
+        if self.joint_friction_fraction is not None:
+            check_joint_friction(self.joint_friction_fraction, "joint_friction_fraction: --joint-friction")
         if not (0 < self.stiffness <= STIFFNESS_MAX):  # NaN fails too
             raise UsageError(
                 f"stiffness: --stiffness must be in (0, {STIFFNESS_MAX:g}] N/m (the LWR4+'s range), "

@@ -331,3 +331,31 @@ def test_an_interrupt_inside_any_command_is_one_line_and_130(cli, tmp_path, monk
     code, _o, err = cli("learn", str(a), "--out", str(tmp_path / "m.json"))
     lines = err.strip().splitlines()
     assert code == 130 and lines == ["error: interrupted; the logs written so far are kept"], err
+
+
+def test_a_replay_simulates_the_robot_the_models_demonstrations_had(cli, tmp_path):
+    """``iakt learn`` records the demonstrations' joint friction when they agree; ``iakt replay``
+    simulates that robot unless ``--joint-friction`` says otherwise, and its log records which
+    (hostile pass: a model taught on a frictionless arm was replayed on the default one)."""
+    from iakt_cli.recordings import read_demo
+
+    stroke = str(Path(__file__).resolve().parents[1] / "experiments" / "data" / "smoke_stroke.csv")
+    t = tmp_path / "t"
+    code, _o, err = cli("teach", "--mode", "vtd", "--demos", "1", "--joint-friction", "0",
+                        "--path", stroke, "--out", str(t))  # fmt: skip
+    assert code == 0, err
+    m = tmp_path / "m.json"
+    demo = str(t / "demo_01.mcap")
+    code, _o, err = cli("learn", demo, "--dims", "x,y,z", "--n-weights", "50", "--out", str(m))
+    assert code == 0, err
+    assert json.loads(m.read_text())["robot"] == {"joint_friction_fraction": 0.0}
+    for extra, expect in (((), 0.0), (("--joint-friction", "0.2"), 0.2)):
+        r = tmp_path / f"r{expect}.mcap"
+        code, _o, err = cli("replay", str(m), "--out", str(r), *extra)
+        assert code in (0, 1), err  # a short recorded stroke may end off the paper: either way the log says
+        log = r if r.exists() else r.with_name(r.stem + ".incomplete.mcap")
+        assert read_demo(log).metadata["config"]["joint_friction_fraction"] == expect
+    # a CSV recording says nothing of a robot: no record, the replay takes the default
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(tmp_path / "c.json"))[0] == 0
+    assert "robot" not in json.loads((tmp_path / "c.json").read_text())

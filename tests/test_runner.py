@@ -584,11 +584,10 @@ def test_sensitivity_list_expands_one_parameter_per_variant():
 def test_a_replay_step_simulates_the_replicated_steps_robot(tmp_path, monkeypatch):
     """A replay step that replicates a teach step takes its joint friction fraction (from its
     summary's config) into the replay's config and refuses a different one; without either the
-    replay's default holds."""
+    config leaves it to the replay (the robot the model records, else the default)."""
     import iakt_cli.experiments.replay as rp
     from iakt_cli.config import ReplayConfig
     from iakt_cli.errors import UsageError
-    from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
     from iakt_cli.runner.procedures import REGISTRY, RunContext
 
     seen: dict[str, ReplayConfig] = {}
@@ -614,7 +613,7 @@ def test_a_replay_step_simulates_the_replicated_steps_robot(tmp_path, monkeypatc
     proc.run({**base, "replicates": str(teach)}, out, ctx)
     assert seen["cfg"].joint_friction_fraction == 0.2
     proc.run(base, out, ctx)
-    assert seen["cfg"].joint_friction_fraction == RESIDUAL_FRACTION
+    assert seen["cfg"].joint_friction_fraction is None  # the replay takes the model's robot
     with pytest.raises(UsageError, match="differs from the replicated step's 0.2"):
         proc.run({**base, "replicates": str(teach), "joint_friction_fraction": 0.05}, out, ctx)
 

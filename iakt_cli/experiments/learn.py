@@ -98,6 +98,21 @@ def selection_rule(last: int | None, n_given: int) -> str:
     return f"the last {last} of {n_given} in the order given (--last {last}{why}; --last all for every one)"
 
 
+def demonstrations_robot(demos: list[Demo]) -> dict[str, float] | None:
+    """The simulated robot the demonstrations were taught on (``joint_friction_fraction`` from
+    each log's config), when every one of them records the same; None otherwise (recordings of a
+    real robot, logs from before the fraction was a config value, or demonstrations that differ).
+    A replay of the model simulates that robot unless told otherwise."""
+    seen = set()
+    for d in demos:
+        cfg = d.metadata.get("config")
+        f = cfg.get("joint_friction_fraction") if isinstance(cfg, dict) else None
+        if not isinstance(f, int | float) or isinstance(f, bool):
+            return None
+        seen.add(float(f))
+    return {"joint_friction_fraction": seen.pop()} if len(seen) == 1 else None
+
+
 @dataclass(frozen=True)
 class LearnResult:
     """What ``iakt learn`` learned: the model's ``dims``, the ``n_demos`` demonstrations ``used``
@@ -158,6 +173,9 @@ def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
     except ShapeError as exc:
         raise UsageError(str(exc)) from None
     extra: dict[str, Any] = {"template": demos[-1].metadata.get("template")}
+    robot = demonstrations_robot(demos)
+    if robot is not None:
+        extra["robot"] = robot
     if qdmp is not None:
         extra["quaternion_dmp"] = quat_block(qdmp)
     save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)

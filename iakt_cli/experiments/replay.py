@@ -35,7 +35,7 @@ import mujoco
 import numpy as np
 
 from iakt_cli import __version__
-from iakt_cli.config import ReplayConfig
+from iakt_cli.config import ReplayConfig, check_joint_friction
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.coupling import F_TIP, coupling_term, loop_model, perturbation_force
 from iakt_cli.dmp import DMP, DMPRunner, rollout
@@ -54,6 +54,7 @@ from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
@@ -292,13 +293,20 @@ def replay(
     seed, whose final state the caller reads); by default a fresh one of the registered name
     (unknown names: one line listing the registered tasks)."""
     model_path, stiffness, fixed_orientation = cfg.model, cfg.stiffness, cfg.fixed_orientation
-    rate, seed, settle, joint_friction_fraction = cfg.rate, cfg.seed, cfg.settle, cfg.joint_friction_fraction
+    rate, seed, settle = cfg.rate, cfg.seed, cfg.settle
     the_task = make_task(cfg.task) if task is None else task
     if the_task.name != cfg.task:
         raise UsageError(f"replay: the task given is {the_task.name!r} but the config names {cfg.task!r}")
     if out.suffix.lower() != ".mcap":
         raise UsageError(f"--out must end in .mcap for a simulated replay, got {out.name!r}")
     dmp, obj = load_model(model_path)
+    joint_friction_fraction = cfg.joint_friction_fraction
+    if joint_friction_fraction is None:  # the robot the model's demonstrations were taught on
+        robot = obj.get("robot")
+        taught = robot.get("joint_friction_fraction") if isinstance(robot, dict) else None
+        joint_friction_fraction = RESIDUAL_FRACTION if taught is None else check_joint_friction(
+            taught, f"{model_path}: robot.joint_friction_fraction"
+        )
     for c in ("x", "y", "z"):
         if c not in dmp.dims:
             raise UsageError(f"{model_path}: the model holds no {c!r} dimension; replay needs x, y, z")
@@ -336,7 +344,7 @@ def replay(
         "stiffness": stiffness,
         "fixed_orientation": fixed_orientation,
         "control_rate": rate,
-        "config": cfg.to_dict(),
+        "config": {**cfg.to_dict(), "joint_friction_fraction": joint_friction_fraction},
     }
     if obj.get("template"):
         md["template"] = obj["template"]
