@@ -29,6 +29,9 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
     no_args_is_help=True,
+    # help texts are plain text: with markup on, "[default: 0.1]" and "([teach], [sim], ...)"
+    # were taken for style tags and vanished from --help
+    rich_markup_mode="markdown",
     help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.",
 )
 out_console = Console()
