@@ -2,10 +2,24 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+from pathlib import Path
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from iakt_cli.errors import ShapeError
+from iakt_cli.errors import ShapeError, UsageError
+
+
+def check_distinct_inputs(paths: Iterable[str | Path]) -> None:
+    """Refuse a recording given twice (however spelled: ``a.csv``, ``./a.csv``, a symlink): it
+    would be weighed twice or aligned to itself, a typo rather than a design."""
+    seen: dict[str, Path] = {}
+    for p in paths:
+        key = str(Path(p).resolve())
+        if key in seen:
+            raise UsageError(f"{p}: given more than once (as {seen[key]}); give each demonstration once")
+        seen[key] = Path(p)
 
 
 def check_trajectory(

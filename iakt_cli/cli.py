@@ -657,12 +657,10 @@ def main(argv: list[str] | None = None) -> None:
     except IaktError as exc:
         _fail(_with_notes(str(exc), exc), exc.exit_code)
     except KeyboardInterrupt as exc:
-        _fail(_with_notes("interrupted; the logs written so far are kept", exc), 130)
+        _fail(_with_notes(Interrupted.MESSAGE, exc), 130)
     except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
         _fail(Interrupted.MESSAGE, 130)
     except typer.Exit as exc:
-        if exc.exit_code == 130:  # typer's form of a KeyboardInterrupt inside a command
-            _fail("interrupted; the logs written so far are kept", 130)
         sys.exit(exc.exit_code)
     except _ClickException as exc:
         _fail(exc.format_message(), exc.exit_code)
@@ -674,7 +672,7 @@ def main(argv: list[str] | None = None) -> None:
             1,
         )
     if rv == 130:  # typer returns a KeyboardInterrupt inside a command as the code 130
-        _fail("interrupted; the logs written so far are kept", 130)
+        _fail(Interrupted.MESSAGE, 130)
     sys.exit(rv if isinstance(rv, int) else 0)
 
 

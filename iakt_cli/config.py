@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from iakt_cli.checks import check_distinct_inputs
 from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
@@ -359,12 +360,7 @@ class LearnConfig:
 
         if not self.demos:
             raise UsageError("learn needs at least one demonstration")
-        seen: dict[str, Path] = {}
-        for d in self.demos:  # the same recording twice would weigh it twice: a typo, not a design
-            key = str(Path(d).resolve())
-            if key in seen:
-                raise UsageError(f"{d}: given more than once (as {seen[key]}); give each demonstration once")
-            seen[key] = Path(d)
+        check_distinct_inputs(self.demos)
         if self.last is not None and self.last < 1:
             raise UsageError(f"last: --last must be >= 1 (or 0/'all' for every one), got {self.last}")
         if self.n_weights < 2:

@@ -213,11 +213,6 @@ def free_name(p: Path) -> Path:
         k += 1
 
 
-def _note(exc: BaseException, text: str) -> None:
-    """Attach ``text`` to ``exc`` (PEP 678 notes; the CLI prints them on the error's line)."""
-    exc.add_note(text)
-
-
 @contextmanager
 def _set_aside(
     moves: list[tuple[Path, Path]], wrote_any: Callable[[], bool], keep: Callable[[], Path]
@@ -235,7 +230,7 @@ def _set_aside(
                 if dst.exists() and not src.exists():
                     os.replace(dst, src)
         elif moves:
-            _note(exc, f"the earlier result is kept as {keep()}")
+            exc.add_note(f"the earlier result is kept as {keep()}")  # the CLI prints notes on its line
         _discard([d for _s, d in moves])
         raise
     _discard([d for _s, d in moves])

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from iakt_cli.atomic import write_json_atomic
+from iakt_cli.checks import check_distinct_inputs
 from iakt_cli.dtw import crosswarp
 from iakt_cli.errors import InputFileError, ShapeError, UsageError
 from iakt_cli.recordings import POSE_COLS, Demo, read_demo, task_interval, write_csv, write_demo_mcap
@@ -109,12 +110,7 @@ def align_files(
     """Read, align and write; nothing is written to ``out_dir`` if anything fails."""
     demos = load_demos(paths)
     ref = parse_reference(reference, len(demos))
-    seen: dict[str, Path] = {}
-    for p in paths:  # one recording twice would be aligned to itself: a typo, not a design
-        key = str(Path(p).resolve())
-        if key in seen:
-            raise UsageError(f"{p}: given more than once (as {seen[key]}); give each demonstration once")
-        seen[key] = Path(p)
+    check_distinct_inputs(paths)
     aligned, report = align_demos(demos, ref, window, cross)
     names = [Path(d.path).name for d in demos]
     if len(set(names)) != len(names):
