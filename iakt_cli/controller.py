@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
+from iakt_cli.robot import mjc
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.rotations import orientation_error
 
@@ -180,6 +181,56 @@ def _control_step(
     return tau, Dd, k, f_fwd
 
 
+@numba.njit(cache=True)
+def _compute_kernel(
+    mp: int,
+    dp: int,
+    site: int,
+    hand_body: int,
+    J: NDArray[np.float64],
+    Jh: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    x: NDArray[np.float64],
+    xmat: NDArray[np.float64],
+    x_des0: NDArray[np.float64],
+    R_des: NDArray[np.float64],
+    k0: NDArray[np.float64],
+    lam_sqrt: NDArray[np.float64],
+    f_des: NDArray[np.float64],
+    F_filt: NDArray[np.float64],
+    F_ext_tcp: NDArray[np.float64],
+    par: NDArray[np.float64],
+    free: bool,
+    vtd: bool,
+    hold_z: bool,
+    qfrc_bias: NDArray[np.float64],
+    w_hand: NDArray[np.float64],
+    use_hand: bool,
+    hi: NDArray[np.float64],
+    k_out: NDArray[np.float64],
+    D_out: NDArray[np.float64],
+    f_out: NDArray[np.float64],
+    tau_out: NDArray[np.float64],
+) -> None:  # pragma: no cover
+    """:func:`_control_step` with its Jacobians taken here from MuJoCo's C functions (the TCP's
+    ``J (6, nv)``, the hand's COM ``Jh (3, nv)`` with ``use_hand``) on ``mjModel* mp``,
+    ``mjData* dp``; ``xmat (9,)`` the TCP's rotation; the results into ``k_out``, ``D_out``,
+    ``f_out`` (6,) and ``tau_out`` (nv,)."""
+    nv = J.shape[1]
+    mjc.mj_jacSite(mp, dp, J.ctypes, J[3:].ctypes, site)
+    if use_hand:
+        mjc.mj_jacBodyCom(mp, dp, Jh.ctypes, 0, hand_body)
+    tau, Dd, k, f_fwd = _control_step(
+        J, qvel, x, xmat.reshape(3, 3), x_des0, R_des, k0, lam_sqrt, f_des, F_filt, F_ext_tcp, par,
+        free, vtd, hold_z, qfrc_bias, Jh, w_hand, use_hand, hi,
+    )  # fmt: skip
+    k_out[:] = k
+    D_out[:] = Dd
+    f_out[:] = f_fwd
+    for i in range(nv):
+        tau_out[i] = tau[i]
+
+
 def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
     """Pole ``b - (1 - b) alpha`` of the sampled VTD loop against a sticking contact, with
     ``b = exp(-2 pi filter_hz period)`` the feedforward filter's pole (see ``VTD_FILTER_HZ``);
@@ -324,6 +375,10 @@ class CartesianImpedance:
             [self._beta, cfg.alpha, cfg.d_c, cfg.f_max, cfg.t_max, cfg.z_contact_stiffness, 0.0]
         )
         self._w_hand = hand_mass * np.asarray(model.opt.gravity)  # the hand's weight [N]
+        self._use_hand = hand_body >= 0 and hand_mass > 0.0
+        self._par[6] = 0.0 if contact_z is None else contact_z
+        self.tau = np.zeros(model.nv)  # this tick's joint torques [Nm] (written in place)
+        self._ptrs: tuple[int, mujoco.MjData, int] | None = None  # mjModel*, the data, its mjData*
 
     def initialize(self, data: mujoco.MjData) -> None:
         """Lock the current pose as the desired pose (start of a demonstration)."""
@@ -338,23 +393,20 @@ class CartesianImpedance:
         """Joint torques ``(7,)`` [Nm] for the current state; ``F_ext_tcp`` (6,) from the F/T;
         ``contact``: the task's contact detector (what the robot measures), this tick."""
         m, cfg = self.m, self.cfg
-        site_jacobian(m, data, self.site, self.J)
         if self._n % cfg.lambda_every == 0:
+            site_jacobian(m, data, self.site, self.J)
             self.lam_sqrt = sqrtm_spd(operational_inertia(m, data, self.J))
         self._n += 1
-        self.state.contact = contact
-        use_hand = self.hand_body >= 0 and self.hand_mass > 0.0
-        if use_hand:
-            mujoco.mj_jacBodyCom(self.m, data, self.Jh, None, self.hand_body)
-        self._par[6] = 0.0 if self.contact_z is None else self.contact_z
-        tau, Dd, k, f_fwd = _control_step(
-            self.J, data.qvel, data.site_xpos[self.site], data.site_xmat[self.site].reshape(3, 3),
-            self.x_des, self.R_des, self._k_cfg if self.k_override is None else self.k_override,
-            self.lam_sqrt, self.f_des, self.F_filt, F_ext_tcp, self._par, self._free, self._vtd,
-            self._vtd_hold and contact and self.contact_z is not None, data.qfrc_bias, self.Jh,
-            self._w_hand, use_hand, self._hi,
+        st = self.state
+        st.contact = contact
+        if self._ptrs is None or self._ptrs[1] is not data:
+            self._ptrs = (mjc.model_ptr(m), data, mjc.data_ptr(data))
+        _compute_kernel(
+            self._ptrs[0], self._ptrs[2], self.site, self.hand_body, self.J, self.Jh, data.qvel,
+            data.site_xpos[self.site], data.site_xmat[self.site], self.x_des, self.R_des,
+            self._k_cfg if self.k_override is None else self.k_override, self.lam_sqrt,
+            self.f_des, self.F_filt, F_ext_tcp, self._par, self._free, self._vtd,
+            self._vtd_hold and contact and self.contact_z is not None, data.qfrc_bias,
+            self._w_hand, self._use_hand, self._hi, st.stiffness, st.damping, st.f_fwd, self.tau,
         )  # fmt: skip
-        self.state.stiffness = k
-        self.state.damping = Dd
-        self.state.f_fwd = f_fwd
-        return tau
+        return self.tau

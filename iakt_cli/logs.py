@@ -17,6 +17,7 @@ import os
 from pathlib import Path
 from typing import IO, Any
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -166,9 +167,11 @@ class McapLog:
         self._tables: tuple[NDArray[Any], ...] | None = None
         # pending messages: (template, t_ns) pairs and their values, in call order
         self._mt: list[int] = []
-        self._v: list[float] = []
+        self._vb = np.empty(4096)  # their values, in order: self._vb[: self._vn]
+        self._vn = 0
         self._n = 0  # pending messages
         self._groups: list[list[int]] = []
+        self._g_nvals: list[int] = []  # each group's number of values
         self._g_tables: tuple[NDArray[np.int64], ...] | None = None
         # the chunk being filled: its records and each message's (channel, log time, offset)
         self._out = np.empty(self.chunk_size + 64 * 1024, dtype=np.uint8)
@@ -223,18 +226,37 @@ class McapLog:
         :meth:`row`: one call per tick for all of them."""
         tids = [self._id(k) for k in keys]
         self._groups.append(tids)
+        self._g_nvals.append(sum(self._t_nvals[t] for t in tids))
         self._g_tables = None
         return -len(self._groups)
+
+    def _values(self, k: int) -> NDArray[np.float64]:
+        """Room for ``k`` more pending values: the view ``(k,)`` to write them into."""
+        n = self._vn
+        if n + k > self._vb.size:
+            vb = np.empty(max(2 * self._vb.size, n + k))
+            vb[:n] = self._vb[:n]
+            self._vb = vb
+        self._vn = n + k
+        return self._vb[n : n + k]
+
+    def _extend(self, values: Any) -> None:
+        """Append ``values`` (a sequence of numbers) to the pending values."""
+        self._values(len(values))[:] = values
 
     def row(
         self, group: int, t_ns: int, arrays: tuple[NDArray[np.float64], ...], tail: tuple[float, ...]
     ) -> None:
         """The messages of ``group`` at ``t_ns``: their values, in the order of the kinds and of
-        each kind's method arguments, are ``arrays`` then ``tail``."""
-        v = self._v
-        for a in arrays:
-            v += a.tolist()
-        v += tail
+        each kind's method arguments, are ``arrays`` (1-D float64, C-contiguous) then ``tail``."""
+        n = self._vn
+        k = self._g_nvals[-group - 1]
+        self._values(k)
+        end = _gather(self._vb, n, n + k - len(tail), arrays)
+        if end != n + k - len(tail):
+            self._vn = n
+            raise ValueError(f"row of group {group}: not the {k} values its messages take")
+        self._vb[end : end + len(tail)] = tail
         self._mt += (group, t_ns)
         self._n += len(self._groups[-group - 1])
         if self._n >= PENDING:
@@ -276,8 +298,8 @@ class McapLog:
         ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = self._tables
         M = np.array(self._mt, dtype=np.int64).reshape(-1, 2)
         tm, tt = self._expand(np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1]))
-        vals = np.array(self._v, dtype=np.float64)
-        self._mt, self._v, self._n = [], [], 0
+        vals = self._vb[: self._vn].copy()
+        self._mt, self._vn, self._n = [], 0, 0
         voff = np.zeros(n, dtype=np.int64)
         np.cumsum(t_nvals[tm][:-1], out=voff[1:])
         off = np.zeros(n, dtype=np.int64)
@@ -330,13 +352,13 @@ class McapLog:
 
     # --- the topics ------------------------------------------------------------------------
     def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
-        v = self._v
-        v += x.tolist()
-        v += quat_wxyz.tolist()
+        v = self._values(7)
+        v[:3] = x
+        v[3:] = quat_wxyz
         self._push(self._id(("pose", topic)), t_ns)
 
     def wrench(self, topic: str, t_ns: int, F: NDArray[np.float64]) -> None:
-        self._v += F.tolist()
+        self._values(6)[:] = F
         self._push(self._id(("wrench", topic)), t_ns)
 
     def joints(
@@ -347,10 +369,7 @@ class McapLog:
         qd: NDArray[np.float64],
         tau: NDArray[np.float64],
     ) -> None:
-        v = self._v
-        v += q.tolist()
-        v += qd.tolist()
-        v += tau.tolist()
+        self._extend(np.concatenate([q, qd, tau]))
         self._push(self._id(("joints", names, len(q), len(qd), len(tau))), t_ns)
 
     def controller(
@@ -362,25 +381,18 @@ class McapLog:
         f_fwd: NDArray[np.float64],
         contact: bool,
     ) -> None:
-        v = self._v
-        v += k.tolist()
-        v += D.tolist()
-        v += f_fwd.tolist()
-        v.append(1.0 if contact else 0.0)
+        self._extend(np.concatenate([k, D, f_fwd, [1.0 if contact else 0.0]]))
         self._push(self._id(("controller", mode, len(k), len(D), len(f_fwd))), t_ns)
 
     def dmp(self, t_ns: int, phase: float, desired: NDArray[np.float64], dims: str, C_c: float) -> None:
-        v = self._v
-        v.append(phase)
-        v += desired.tolist()
-        v.append(C_c)
+        self._extend(np.concatenate([[phase], desired, [C_c]]))
         self._push(self._id(("dmp", dims, len(desired))), t_ns)
 
     def tf(self, t_ns: int, frames: list[tuple[str, str, NDArray[np.float64], NDArray[np.float64]]]) -> None:
-        v = self._v
-        for _, _, p, q in frames:
-            v += p.tolist()
-            v += q.tolist()
+        v = self._values(7 * len(frames))
+        for i, (_, _, p, q) in enumerate(frames):
+            v[7 * i : 7 * i + 3] = p
+            v[7 * i + 3 : 7 * i + 7] = q
         self._push(self._id(("tf", *((par, ch) for par, ch, _, _ in frames))), t_ns)
 
     def task_state(
@@ -392,12 +404,11 @@ class McapLog:
         extra: dict[str, float] | None = None,
     ) -> None:
         """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
-        v = self._v
-        v += (1.0 if drawing else 0.0, nib_force, nib_compression)
         if extra:
-            v += extra.values()
+            self._extend((1.0 if drawing else 0.0, nib_force, nib_compression, *extra.values()))
             self._push(self._id(("task_state", *extra)), t_ns)
         else:
+            self._extend((1.0 if drawing else 0.0, nib_force, nib_compression))
             self._push(self._id(("task_state",)), t_ns)
 
     def plane_cut(
@@ -411,7 +422,7 @@ class McapLog:
         stall: bool,
     ) -> None:
         """``/plane/cut``: chip thickness [m], cutting forces [N], removed volume [m^3] and mass [kg]."""
-        self._v += (chip_thickness, f_parallel, f_normal, volume, mass, 1.0 if stall else 0.0)
+        self._extend((chip_thickness, f_parallel, f_normal, volume, mass, 1.0 if stall else 0.0))
         self._push(self._id(("plane_cut",)), t_ns)
 
     def interval(self, start_ns: int, end_ns: int) -> None:
@@ -447,3 +458,18 @@ class McapLog:
         os.replace(self.part_path, target)
         self.final_path = target
         return target
+
+
+@numba.njit(cache=True)
+def _gather(
+    out: NDArray[np.float64], pos: int, end: int, arrays: tuple[NDArray[np.float64], ...]
+) -> int:
+    """``arrays``' values, one after the other, into ``out[pos:end]``; the new position, or -1
+    (nothing beyond ``end`` written) when they are more."""
+    for a in arrays:
+        if pos + a.size > end:
+            return -1
+        for j in range(a.size):
+            out[pos] = a[j]
+            pos += 1
+    return pos

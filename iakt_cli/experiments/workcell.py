@@ -9,7 +9,7 @@ detector); after it the task's state update, then the log.
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import mujoco
 import numba
@@ -73,16 +73,84 @@ def make_workcell(
     return Workcell(task, scene, tcp, hand, q0, float(np.mean(np.diag(lam)[:2])))
 
 
-@dataclass
 class Recorder:
-    """Arrays kept in memory for the demo's statistics (the MCAP log holds everything)."""
+    """Arrays kept in memory for the demo's statistics (the MCAP log holds everything): one row
+    per control tick, appended by :meth:`push`; the columns as read-only views ``(n,)`` /
+    ``(n, k)``."""
 
-    t: list[float] = field(default_factory=list)
-    tip: list[NDArray[np.float64]] = field(default_factory=list)
-    contact: list[bool] = field(default_factory=list)
-    working: list[bool] = field(default_factory=list)  # the task's visible result (a line drawn)
-    hand: list[NDArray[np.float64]] = field(default_factory=list)
-    f_ext: list[NDArray[np.float64]] = field(default_factory=list)
+    # columns: t [s], tip (3) [m], contact, working (the task's visible result: a line drawn),
+    # hand force (3) [N], F_ext (6) [N, Nm]
+    _T, _TIP, _CONTACT, _WORKING, _HAND, _FEXT, _WIDTH = 0, 1, 4, 5, 6, 9, 15
+
+    def __init__(self) -> None:
+        self._buf = np.empty((1024, self._WIDTH))
+        self._n = 0
+
+    def push(
+        self,
+        t: float,
+        tip: NDArray[np.float64],
+        contact: bool,
+        working: bool,
+        hand: NDArray[np.float64],
+        f_ext: NDArray[np.float64],
+    ) -> None:
+        """One tick: time [s], tip ``(3,)`` [m], contact, working, hand force ``(>= 3,)`` [N]
+        (its first three values), ``F_ext (6,)``."""
+        if self._n == len(self._buf):
+            buf = np.empty((2 * len(self._buf), self._WIDTH))
+            buf[: self._n] = self._buf
+            self._buf = buf
+        _record(self._buf[self._n], t, tip, contact, working, hand, f_ext)
+        self._n += 1
+
+    def _col(self, a: int, b: int | None = None) -> NDArray[np.float64]:
+        v = self._buf[: self._n, a] if b is None else self._buf[: self._n, a:b]
+        v.flags.writeable = False
+        return v
+
+    @property
+    def t(self) -> NDArray[np.float64]:
+        return self._col(self._T)
+
+    @property
+    def tip(self) -> NDArray[np.float64]:
+        return self._col(self._TIP, self._TIP + 3)
+
+    @property
+    def contact(self) -> NDArray[np.bool_]:
+        return self._col(self._CONTACT) != 0.0
+
+    @property
+    def working(self) -> NDArray[np.bool_]:
+        return self._col(self._WORKING) != 0.0
+
+    @property
+    def hand(self) -> NDArray[np.float64]:
+        return self._col(self._HAND, self._HAND + 3)
+
+    @property
+    def f_ext(self) -> NDArray[np.float64]:
+        return self._col(self._FEXT, self._FEXT + 6)
+
+
+@numba.njit(cache=True)
+def _record(
+    row: NDArray[np.float64],
+    t: float,
+    tip: NDArray[np.float64],
+    contact: bool,
+    working: bool,
+    hand: NDArray[np.float64],
+    f_ext: NDArray[np.float64],
+) -> None:
+    """One :class:`Recorder` row ``(15,)`` in place."""
+    row[0] = t
+    row[1:4] = tip
+    row[4] = 1.0 if contact else 0.0
+    row[5] = 1.0 if working else 0.0
+    row[6:9] = hand[:3]
+    row[9:15] = f_ext
 
 
 class TaskHook(Hook):
@@ -200,13 +268,7 @@ class LogHook(Hook):
         st = ctrl.state
         hand_F = self.hh.F if self.hh is not None else self._zero6
         task = self.cell.task
-        rec = self.rec
-        rec.t.append(float(d.time))
-        rec.tip.append(x)
-        rec.contact.append(st.contact)
-        rec.working.append(task.state.working)
-        rec.hand.append(hand_F[:3].copy())
-        rec.f_ext.append(self.robot.F_ext.copy())
+        self.rec.push(float(d.time), x, st.contact, task.state.working, hand_F, self.robot.F_ext)
         log = self.log
         if log is None:
             return
@@ -225,13 +287,13 @@ class LogHook(Hook):
             )
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
         # the TCP site carries the tool body's orientation
-        parts = (x, d.xquat[self.tool_body], xd, mat_to_quat(ctrl.R_des), self.robot.F_ext, hand_F, d.qpos)
         log.row(
             self._group,
             tn,
-            (*parts, d.qvel, tau, st.stiffness, st.damping, st.f_fwd),
+            (x, d.xquat[self.tool_body], xd, mat_to_quat(ctrl.R_des), self.robot.F_ext, hand_F,
+             d.qpos, d.qvel, tau, st.stiffness, st.damping, st.f_fwd),
             (1.0 if st.contact else 0.0,),
-        )
+        )  # fmt: skip
         task.log(log, tn)
         if self.extra is not None:
             self.extra(sim, log)

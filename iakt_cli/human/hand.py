@@ -43,13 +43,12 @@ Nothing here knows the outcome: what is drawn is what this force and the robot p
 
 from __future__ import annotations
 
-import math
-
 import numba
 import numpy as np
 
-from iakt_cli.human.plans import Plan
+from iakt_cli.human.plans import Plan, aim_error, sample_into, stroke_at
 from iakt_cli.human.profiles import HumanParams
+from iakt_cli.pyfloat import dot2, py_hypot
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
 # An assisted demonstration is over when the tool is back within this distance of the end point
@@ -207,6 +206,76 @@ def _hand_press(
     out[3:] = W[3:]
 
 
+@numba.njit(cache=True)
+def _hand_step(
+    kind: int,
+    knots: np.ndarray,
+    t_start: np.ndarray,
+    t_end: np.ndarray,
+    press_start: np.ndarray,
+    press_end: np.ndarray,
+    has_press: bool,
+    follow: bool,
+    t: float,
+    tip: np.ndarray,
+    tip_vel: np.ndarray,
+    tip_acc: np.ndarray,
+    visible: bool,
+    xi: np.ndarray,
+    par: np.ndarray,
+    m_hat: float,
+    clock: np.ndarray,
+    seen: np.ndarray,
+    seen_ok: np.ndarray,
+    c: np.ndarray,
+    noise: np.ndarray,
+    acc: np.ndarray,
+    st: np.ndarray,
+    ist: np.ndarray,
+    out: np.ndarray,
+) -> None:  # pragma: no cover
+    """One step of :meth:`SimulatedHand.force` (module docstring), in place: the plan's clock
+    ``clock[0]`` [s] (the simulation time ``t``, or with ``follow`` advanced at the felt pace),
+    the intended motion from the plan (``kind``, ``knots (K, 3)``, stroke times, the pressing
+    wrenches ``(K-1, 6)`` if ``has_press``), what the eye sees (:func:`_hand_seen`), the
+    deviation from the line aimed at, and the force (:func:`_hand_press`) into ``out (6,)``."""
+    dt = par[5]
+    smp = np.empty((3, 3))
+    if follow:
+        k = stroke_at(t_end, clock[0])
+        u0 = knots[k + 1, 0] - knots[k, 0]
+        u1 = knots[k + 1, 1] - knots[k, 1]
+        L = np.sqrt(dot2(u0, u1, u0, u1))
+        f_t = -dot2(st[6], st[7], u0, u1) / L if L > 1e-9 else 0.0
+        rate = min(max(1.0 + f_t / F_FOLLOW, FOLLOW_RATE_MIN), FOLLOW_RATE_MAX)
+        clock[0] += rate * dt
+        sample_into(kind, knots, t_start, t_end, clock[0], smp)
+        for i in range(3):
+            smp[1, i] = rate * smp[1, i]
+            smp[2, i] = 0.0
+        mh = 0.0
+    else:
+        clock[0] = t
+        sample_into(kind, knots, t_start, t_end, t, smp)
+        mh = m_hat
+    stroke = stroke_at(t_end, clock[0])
+    s = _hand_seen(tip, tip_vel, visible, seen, seen_ok, stroke, c, st, ist)
+    ex, ey = aim_error(kind, knots, stroke, s)
+    ne = py_hypot(ex, ey)
+    w = 0.0
+    if has_press:
+        p_start, p_end = press_start[stroke], press_end[stroke]
+        t0, t1 = t_start[stroke], t_end[stroke]
+        ck = clock[0]
+        w = 0.0 if ck <= t0 else (1.0 if ck >= t1 else (ck - t0) / (t1 - t0))
+    else:
+        p_start = p_end = np.zeros(6)
+    _hand_press(
+        smp[0], smp[1], smp[2], tip, tip_vel, tip_acc, ex, ey, ne, p_start, p_end, w, xi, par, mh,
+        c, noise, acc, st, out,
+    )  # fmt: skip
+
+
 class SimulatedHand:
     """State of one demonstrator across repetitions; ``force`` is called every control step."""
 
@@ -224,7 +293,7 @@ class SimulatedHand:
         self.reset_state()
 
     def reset_state(self) -> None:
-        self._clock = 0.0  # the person's plan time [s]
+        self._clock = np.zeros(1)  # the person's plan time [s]
         self._n_delay = max(1, int(round(self.p.visual_delay / self.dt)))
         self._seen = np.zeros((self._n_delay, 3))  # ring buffer of what the eye saw: the tip
         self._seen_ok = np.ones(self._n_delay, dtype=bool)  # ... and whether a result appeared
@@ -281,12 +350,16 @@ class SimulatedHand:
     def use_plan(self, plan: Plan) -> None:
         """Start a repetition with this plan (the task's, see Task.plan)."""
         self.plan = plan
+        if plan.press_start is None or plan.press_end is None:
+            self._press = (np.zeros((1, 6)), np.zeros((1, 6)), False)
+        else:
+            self._press = (plan.press_start, plan.press_end, True)
         self.reset_state()
 
     @property
     def clock(self) -> float:
         """The person's plan time [s] (equal to the simulation time unless following)."""
-        return self._clock
+        return float(self._clock[0])
 
     def force(
         self, t: float, tip: np.ndarray, tip_vel: np.ndarray, tip_acc: np.ndarray, visible: bool = True
@@ -294,43 +367,14 @@ class SimulatedHand:
         """Hand wrench ``(6,)`` [N, Nm] on the grasp point at time ``t`` (without weight
         support). ``visible``: the task's visible result now (the eye sees it after its delay)."""
         assert self.plan is not None
-        plan, dt = self.plan, self.dt
-        if self.follow:
-            k = plan.stroke(self._clock)
-            u = plan.knots[k + 1] - plan.knots[k]
-            L = math.sqrt(u[:2].dot(u[:2]))
-            f_t = -float(self._F[:2] @ u[:2]) / L if L > 1e-9 else 0.0
-            rate = min(max(1.0 + f_t / F_FOLLOW, FOLLOW_RATE_MIN), FOLLOW_RATE_MAX)
-            self._clock += rate * dt
-            pd, vd, _ = plan.sample(self._clock)
-            vd = rate * vd
-            ad = np.zeros(3)
-            m_hat = 0.0
-        else:
-            self._clock = t
-            pd, vd, ad = plan.sample(t)
-            m_hat = self.m_hat
-        # what the eye sees (delayed), its deviation from the line aimed at, the correction
-        stroke = plan.stroke(self._clock)
-        seen = _hand_seen(
-            tip, tip_vel, visible, self._seen, self._seen_ok, stroke, self.c, self._st, self._ist
-        )
-        ex, ey = plan.aim_error(stroke, seen)
-        ne = math.hypot(ex, ey)  # Python's own hypot (the compiled one may round differently)
-        # pressing (Plan.press_at's law), harder while the result is seen to fail; the force law
-        if plan.press_start is None or plan.press_end is None:
-            p_start = p_end = self._zero6
-            w = 0.0
-        else:
-            p_start, p_end = plan.press_start[stroke], plan.press_end[stroke]
-            t0, t1 = plan.t_start[stroke], plan.t_end[stroke]
-            c = self._clock
-            w = 0.0 if c <= t0 else (1.0 if c >= t1 else (c - t0) / (t1 - t0))
+        plan = self.plan
+        ps, pe, has = self._press
         out = np.empty(6)
-        _hand_press(
-            pd, vd, ad, tip, tip_vel, tip_acc, ex, ey, ne, p_start, p_end, float(w),
-            self.rng.standard_normal(3), self._par, m_hat, self.c, self._noise, self._acc, self._st,
-            out,
+        _hand_step(
+            plan.kind_code, plan.knots, plan.t_start, plan.t_end, ps, pe, has, self.follow,
+            float(t), tip, tip_vel, tip_acc, bool(visible), self.rng.standard_normal(3), self._par,
+            self.m_hat, self._clock, self._seen, self._seen_ok, self.c, self._noise, self._acc,
+            self._st, self._ist, out,
         )  # fmt: skip
         return out
 
@@ -340,7 +384,7 @@ class SimulatedHand:
         assert self.plan is not None
         dist = float(np.linalg.norm((tip - self.plan.knots[-1])[:2]))
         near = dist < END_TOLERANCE or (dist < END_REST_DISTANCE and self._speed < REST_SPEED)
-        return self._clock >= self.plan.duration and near
+        return self.clock >= self.plan.duration and near
 
     def end_repetition(self) -> float:
         """Adapt the internal model from what this repetition felt; returns the felt mass.

@@ -9,9 +9,7 @@ The square: clockwise from the upper-right point back to it, one minimum-jerk st
 
 from __future__ import annotations
 
-from bisect import bisect_left, bisect_right
 from dataclasses import dataclass
-from functools import cached_property
 from pathlib import Path
 
 import numba
@@ -19,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import InputFileError
+from iakt_cli.pyfloat import cpow
 
 
 @dataclass(frozen=True)
@@ -40,19 +39,14 @@ class Plan:
     def duration(self) -> float:
         return float(self.t_end[-1])
 
-    @cached_property
-    def _ends(self) -> list[float]:
-        """``t_end`` as a list: :func:`bisect.bisect_left` on it is ``np.searchsorted(t_end, t)``
-        at a tenth of the cost (it runs several times per control tick)."""
-        return [float(x) for x in self.t_end]
-
-    @cached_property
-    def _starts(self) -> list[float]:
-        return [float(x) for x in self.t_start]
+    @property
+    def kind_code(self) -> int:
+        """``kind`` as the compiled code's number (:data:`MINJERK`, :data:`LINEAR`)."""
+        return LINEAR if self.kind == "linear" else MINJERK
 
     def stroke(self, t: float) -> int:
         """Index of the stroke under way (or next) at time ``t``, the last one after the end."""
-        return min(bisect_left(self._ends, t), len(self.t_end) - 1)
+        return int(stroke_at(self.t_end, t))
 
     def aim_error(self, k: int, p: NDArray[np.float64]) -> tuple[float, float]:
         """Planar deviation ``(ex, ey)`` [m] of the seen tip ``p (3,)`` from the line the person
@@ -60,10 +54,8 @@ class Plan:
         corner is off the next side and is pulled to it; lagging along a stroke is not a
         deviation, and a stroke without planar extent, a lift, has none); a recorded path
         (``kind='linear'``, one stroke per sample) is aimed at whole, from its nearest point."""
-        if self.kind == "linear":
-            q = nearest_on_polyline(self.knots, p)
-            return float(p[0] - q[0]), float(p[1] - q[1])
-        return across_line(self.knots[k], self.knots[k + 1], p)
+        ex, ey = aim_error(self.kind_code, self.knots, k, p)
+        return float(ex), float(ey)
 
     def press_at(self, t: float) -> NDArray[np.float64]:
         """The intended pressing wrench ``(6,)`` [N, Nm] at time ``t``."""
@@ -75,36 +67,80 @@ class Plan:
         return (1.0 - w) * self.press_start[k] + w * self.press_end[k]
 
     def sample(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``."""
-        if self.kind == "linear":
-            return self._sample_linear(t)
-        k = bisect_left(self._ends, t)
-        if k >= len(self.t_end):
-            return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
-        t0, t1 = self.t_start[k], self.t_end[k]
-        a, b = self.knots[k], self.knots[k + 1]
-        if t <= t0:
-            return a.copy(), np.zeros(3), np.zeros(3)
-        T = t1 - t0
-        s = (t - t0) / T
-        pos = 10 * s**3 - 15 * s**4 + 6 * s**5
-        vel = (30 * s**2 - 60 * s**3 + 30 * s**4) / T
-        acc = (60 * s - 180 * s**2 + 120 * s**3) / T**2
-        D = b - a
-        return a + D * pos, D * vel, D * acc
+        """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``, each ``(3,)``."""
+        out = np.empty((3, 3))
+        sample_into(self.kind_code, self.knots, self.t_start, self.t_end, t, out)
+        return out[0], out[1], out[2]
 
-    def _sample_linear(
-        self, t: float
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        ts = self.t_start
+
+MINJERK, LINEAR = 0, 1  # Plan.kind for compiled code
+
+
+@numba.njit(cache=True)
+def stroke_at(t_end: NDArray[np.float64], t: float) -> int:
+    """:meth:`Plan.stroke`: the first stroke whose end ``t_end (K-1,)`` [s] is not before ``t``,
+    the last one after the end."""
+    k = np.searchsorted(t_end, t)
+    return k if k < t_end.size - 1 else t_end.size - 1  # type: ignore[return-value]
+
+
+@numba.njit(cache=True)
+def sample_into(
+    kind: int,
+    knots: NDArray[np.float64],
+    t_start: NDArray[np.float64],
+    t_end: NDArray[np.float64],
+    t: float,
+    out: NDArray[np.float64],
+) -> None:
+    """:meth:`Plan.sample` into ``out (3, 3)``: position [m], velocity [m/s], acceleration
+    [m/s^2] at ``t`` [s] of the plan ``kind`` through ``knots (K, 3)``. A minimum-jerk stroke
+    ``a + D (10 s^3 - 15 s^4 + 6 s^5)`` (the powers as C's ``pow``, as Python computes them); a
+    recorded path linear between its samples, at rest before its first and after its last."""
+    out[1:] = 0.0
+    if kind == LINEAR:
+        ts = t_start
         if t <= ts[0]:
-            return self.knots[0].copy(), np.zeros(3), np.zeros(3)
+            out[0] = knots[0]
+            return
         if t >= ts[-1]:
-            return self.knots[-1].copy(), np.zeros(3), np.zeros(3)
-        k = bisect_right(self._starts, t) - 1
+            out[0] = knots[-1]
+            return
+        k = np.searchsorted(ts, t, side="right") - 1
         w = (t - ts[k]) / (ts[k + 1] - ts[k])
-        v = (self.knots[k + 1] - self.knots[k]) / (ts[k + 1] - ts[k])
-        return self.knots[k] + w * (self.knots[k + 1] - self.knots[k]), v, np.zeros(3)
+        for i in range(3):
+            dk = knots[k + 1, i] - knots[k, i]
+            out[1, i] = dk / (ts[k + 1] - ts[k])
+            out[0, i] = knots[k, i] + w * dk
+        return
+    k = np.searchsorted(t_end, t)
+    if k >= t_end.size:
+        out[0] = knots[-1]
+        return
+    t0, t1 = t_start[k], t_end[k]
+    if t <= t0:
+        out[0] = knots[k]
+        return
+    T = t1 - t0
+    s = (t - t0) / T
+    s2, s3, s4 = cpow(s, 2.0), cpow(s, 3.0), cpow(s, 4.0)
+    pos = 10 * s3 - 15 * s4 + 6 * cpow(s, 5.0)
+    vel = (30 * s2 - 60 * s3 + 30 * s4) / T
+    acc = (60 * s - 180 * s2 + 120 * s3) / cpow(T, 2.0)
+    for i in range(3):
+        D = knots[k + 1, i] - knots[k, i]
+        out[0, i] = knots[k, i] + D * pos
+        out[1, i] = D * vel
+        out[2, i] = D * acc
+
+
+@numba.njit(cache=True)
+def aim_error(kind: int, knots: NDArray[np.float64], k: int, p: NDArray[np.float64]) -> tuple[float, float]:
+    """:meth:`Plan.aim_error` of a plan ``kind`` through ``knots (K, 3)``."""
+    if kind == LINEAR:
+        q = nearest_on_polyline(knots, p)
+        return p[0] - q[0], p[1] - q[1]
+    return across_line(knots[k], knots[k + 1], p)
 
 
 @numba.njit(cache=True)
