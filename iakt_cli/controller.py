@@ -378,7 +378,6 @@ class CartesianImpedance:
         self._use_hand = hand_body >= 0 and hand_mass > 0.0
         self._par[6] = 0.0 if contact_z is None else contact_z
         self.tau = np.zeros(model.nv)  # this tick's joint torques [Nm] (written in place)
-        self._ptrs: tuple[int, mujoco.MjData, int] | None = None  # mjModel*, the data, its mjData*
 
     def initialize(self, data: mujoco.MjData) -> None:
         """Lock the current pose as the desired pose (start of a demonstration)."""
@@ -399,10 +398,9 @@ class CartesianImpedance:
         self._n += 1
         st = self.state
         st.contact = contact
-        if self._ptrs is None or self._ptrs[1] is not data:
-            self._ptrs = (mjc.model_ptr(m), data, mjc.data_ptr(data))
+        mp, dp = mjc.pointers(m, data)
         _compute_kernel(
-            self._ptrs[0], self._ptrs[2], self.site, self.hand_body, self.J, self.Jh, data.qvel,
+            mp, dp, self.site, self.hand_body, self.J, self.Jh, data.qvel,
             data.site_xpos[self.site], data.site_xmat[self.site], self.x_des, self.R_des,
             self._k_cfg if self.k_override is None else self.k_override, self.lam_sqrt,
             self.f_des, self.F_filt, F_ext_tcp, self._par, self._free, self._vtd,

@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from iakt_cli.controller import CartesianImpedance, ControllerConfig
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.logs import McapLog
+from iakt_cli.robot import mjc
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian, solve_ik
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
@@ -204,8 +205,8 @@ class HandHook(Hook):
 
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
-        mujoco.mj_jacSite(sim.model, d, self._Jp, None, self.cell.tcp)
-        v, a = _tip_motion(self._Jp, d.qvel, self._v_prev, sim.control_period)
+        mp, dp = mjc.pointers(sim.model, d)
+        v, a = _tip_motion(mp, dp, self.cell.tcp, self._Jp, d.qvel, self._v_prev, sim.control_period)
         self._v_prev = v
         if self.active:
             seen = self.cell.task.visible_result()
@@ -217,9 +218,18 @@ class HandHook(Hook):
 
 @numba.njit(cache=True)
 def _tip_motion(
-    Jp: NDArray[np.float64], qvel: NDArray[np.float64], v_prev: NDArray[np.float64], dt: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The tip's velocity ``Jp qvel`` (3,) [m/s] and its change per tick over ``dt`` [m/s^2]."""
+    mp: int,
+    dp: int,
+    tcp: int,
+    Jp: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    v_prev: NDArray[np.float64],
+    dt: float,
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """The tip's velocity ``Jp qvel`` (3,) [m/s] and its change per tick over ``dt`` [m/s^2];
+    ``Jp (3, nv)`` the TCP site's translational Jacobian, taken here (MuJoCo's C
+    ``mj_jacSite`` on ``mjModel* mp``, ``mjData* dp``)."""
+    mjc.mj_jacSite(mp, dp, Jp.ctypes, 0, tcp)
     v = Jp @ qvel
     return v, (v - v_prev) / dt
 

@@ -9,6 +9,8 @@ own inertial force, which the real sensor measures too.
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numba
 import numpy as np
@@ -74,6 +76,29 @@ def _read_kernel(
     return F, shift_wrench(F, p_from, p_to)
 
 
+@numba.njit(cache=True)
+def _read_at_kernel(
+    sensordata: NDArray[np.float64],
+    adr_f: int,
+    adr_t: int,
+    xmat: NDArray[np.float64],
+    m_tool: float,
+    g: NDArray[np.float64],
+    com_local: NDArray[np.float64],
+    sd: NDArray[np.float64],
+    xi: NDArray[np.float64],
+    noise: bool,
+    p_from: NDArray[np.float64],
+    p_to: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """:func:`_read_kernel` on the force and torque readings at ``sensordata[adr_f:]``,
+    ``[adr_t:]`` and the site's rotation ``xmat (9,)``."""
+    return _read_kernel(
+        xmat.reshape(3, 3), sensordata[adr_f : adr_f + 3], sensordata[adr_t : adr_t + 3], m_tool, g,
+        com_local, sd, xi, noise, p_from, p_to,
+    )  # fmt: skip
+
+
 class FTSensor:
     """Reads the simulated sensor and returns ``F_ext`` ``(6,)`` [N, Nm] in the world frame,
     torque about the sensor origin, tool weight removed, noise drawn from ``rng``."""
@@ -94,6 +119,8 @@ class FTSensor:
         self.rng = rng
         self.noise = noise and rng is not None
         self._sd = np.array([FT_NOISE_FORCE] * 3 + [FT_NOISE_TORQUE] * 3)
+        # the data last read and its sensor, rotation and position views
+        self._views: tuple[mujoco.MjData, NDArray[Any], NDArray[Any], NDArray[Any]] | None = None
 
     def read(self, data: mujoco.MjData) -> NDArray[np.float64]:
         return self.read_at(data, data.site_xpos[self.site])[0]
@@ -103,20 +130,13 @@ class FTSensor:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """``F_ext (6,)`` as :meth:`read`, and the same wrench with its torque about ``p (3,)``
         [m] (world), in one compiled call."""
-        sd = data.sensordata
+        v = self._views
+        if v is None or v[0] is not data:
+            v = self._views = (data, data.sensordata, data.site_xmat[self.site], data.site_xpos[self.site])
         xi = self.rng.standard_normal(6) if self.noise and self.rng is not None else self._sd
-        return _read_kernel(
-            data.site_xmat[self.site].reshape(3, 3),
-            sd[self.adr_f : self.adr_f + 3],
-            sd[self.adr_t : self.adr_t + 3],
-            self.m_tool,
-            self.g,
-            self.com_local,
-            self._sd,
-            xi,
-            self.noise,
-            data.site_xpos[self.site],
-            p,
-        )
+        return _read_at_kernel(
+            v[1], self.adr_f, self.adr_t, v[2], self.m_tool, self.g, self.com_local, self._sd, xi,
+            self.noise, v[3], p,
+        )  # fmt: skip
 
     to_point = staticmethod(shift_wrench)

@@ -54,3 +54,8 @@ def model_ptr(model: mujoco.MjModel) -> int:
 def data_ptr(data: mujoco.MjData) -> int:
     """The ``mjData*`` behind the bindings' data."""
     return int(data._address)
+
+
+def pointers(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
+    """``(mjModel*, mjData*)`` of a model and its data."""
+    return int(model._address), int(data._address)

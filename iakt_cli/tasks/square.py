@@ -32,6 +32,7 @@ from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, recorded_plan, square_plan
 from iakt_cli.human.profiles import HumanParams
 from iakt_cli.metrics import corner_metrics, coverage, hausdorff_mm, template_distance, template_distance_mm
+from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
@@ -146,6 +147,25 @@ def nib_force(compression: float, compression_rate: float, v_tangential: NDArray
 
 
 @numba.njit(cache=True)
+def _nib_tick(
+    mp: int,
+    dp: int,
+    tcp: int,
+    jac: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    tip: NDArray[np.float64],
+    com: NDArray[np.float64],
+    surface: float,
+    xfrc: NDArray[np.float64],
+    nib: int,
+) -> tuple[float, float]:  # pragma: no cover
+    """:func:`_nib_step` with the TCP's translational Jacobian ``jac (3, nv)`` taken here (MuJoCo's
+    C ``mj_jacSite`` on ``mjModel* mp``, ``mjData* dp``)."""
+    mjc.mj_jacSite(mp, dp, jac.ctypes, 0, tcp)
+    return _nib_step(jac, qvel, tip, com, surface, xfrc, nib)
+
+
+@numba.njit(cache=True)
 def _nib_step(
     jac: NDArray[np.float64],
     qvel: NDArray[np.float64],
@@ -248,16 +268,11 @@ class SquareTask(Task):
 
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
-        mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
-        Fn, c = _nib_step(
-            self._jac,
-            d.qvel,
-            d.site_xpos[self._tcp],
-            d.xipos[self._nib],
-            self.surface,
-            d.xfrc_applied,
-            self._nib,
-        )
+        mp, dp = mjc.pointers(sim.model, d)
+        Fn, c = _nib_tick(
+            mp, dp, self._tcp, self._jac, d.qvel, d.site_xpos[self._tcp], d.xipos[self._nib],
+            self.surface, d.xfrc_applied, self._nib,
+        )  # fmt: skip
         self.state.working = Fn > F_INK
         self.state.values = {"nib_force": Fn, "nib_compression": c}
 
