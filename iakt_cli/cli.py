@@ -177,12 +177,12 @@ def teach(
 
             command = " ".join(sys.argv)
             run = run_iakt if cfg.mode == "iakt" or cfg.learn else run_teach
-            summary = run(cfg, out, command, on_progress, on_demo, session)
+            res = run(cfg, out, command, on_progress, on_demo, session)
     out_console.print(table)
-    for note in summary.get("notes", []):
+    for note in res.notes:
         err_console.print(f"note: {escape(note)}")
-    rep = summary.get("replication")
-    if rep:
+    if res.replication is not None:
+        rep = res.replication.to_dict()
         out_console.print(
             f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
             f"max {rep['template_max_mm']:.2f} mm, coverage {100 * (rep.get('coverage') or 0.0):.1f} %; "

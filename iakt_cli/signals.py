@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import signal
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from types import FrameType
@@ -79,17 +79,18 @@ def run_status(exc: BaseException) -> str:
 
 @contextmanager
 def summary_status(
-    path: Path, summary: dict[str, Any], catch: tuple[type[BaseException], ...] = (BaseException,)
+    path: Path,
+    summary: Callable[[str], dict[str, Any]],
+    catch: tuple[type[BaseException], ...] = (BaseException,),
 ) -> Iterator[None]:
-    """Write ``summary`` (a run's ``summary.json``) when the block ends: ``status`` is
-    ``"complete"``, or :func:`run_status` of an exception in ``catch``, which is re-raised."""
+    """Write ``summary(status)`` (a run's ``summary.json`` as it stands, with that ``status``)
+    when the block ends: ``status`` is ``"complete"``, or :func:`run_status` of an exception in
+    ``catch``, which is re-raised."""
     from iakt_cli.atomic import write_json_atomic
 
     try:
         yield
     except catch as exc:
-        summary["status"] = run_status(exc)
-        write_json_atomic(path, summary)
+        write_json_atomic(path, summary(run_status(exc)))
         raise
-    summary["status"] = "complete"
-    write_json_atomic(path, summary)
+    write_json_atomic(path, summary("complete"))

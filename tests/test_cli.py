@@ -224,6 +224,16 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
     assert code == 2 and "--stiffness" in err and len(seen) == n and not (tmp_path / "s.mcap").exists()
 
 
+def teach_result(cfg, **kw):
+    """The result a teach run of ``cfg`` returns, for a mocked procedure (nothing simulated)."""
+    from iakt_cli import __version__
+    from iakt_cli.experiments.teach import TeachResult
+    from iakt_cli.human.profiles import demonstrator
+
+    human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
+    return TeachResult(__version__, cfg, human, {"task": cfg.task}, 1.0, 0.5, 0.5, status="complete", **kw)
+
+
 def test_a_log_marked_incomplete_is_noted_and_refused_when_strict(cli, tmp_path):
     """A log whose run failed says so in its ``iakt.status`` record: ``evaluate`` and ``learn``
     use what it holds with a note naming the reason, ``--strict`` refuses it (hostile pass)."""

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 import pytest
-from test_cli import one_line_error
+from test_cli import one_line_error, teach_result
 
 import iakt_cli.experiments.teach as teach_mod
 from iakt_cli.atomic import write_json_atomic
@@ -22,7 +22,7 @@ def captured(monkeypatch):
 
     def fake(cfg, out, *a, **k):
         seen["cfg"] = cfg
-        return {"status": "complete", "replication": None}
+        return teach_result(cfg)
 
     monkeypatch.setattr(teach_mod, "run_teach", fake)
     import iakt_cli.experiments.iakt as iakt_mod

@@ -19,7 +19,7 @@ from unittest import mock
 
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from test_cli import write_demo_csv
+from test_cli import teach_result, write_demo_csv
 
 from iakt_cli.cli import main
 
@@ -221,7 +221,7 @@ def test_fuzz_toml_configs(text: str) -> None:
     import iakt_cli.experiments.teach as teach_mod
 
     def fake_run(cfg, out, *a, **k):  # the simulation is not what is fuzzed here
-        return {"status": "complete", "replication": None}
+        return teach_result(cfg)
 
     with tempfile.TemporaryDirectory() as tmp:
         d = Path(tmp)

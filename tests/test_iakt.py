@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import ConfigError
 from iakt_cli.experiments.iakt import run_iakt, stiffness_schedule
@@ -51,8 +52,8 @@ def test_iakt_logs_the_schedule_and_z_handling(iakt_run):
         np.testing.assert_array_equal(ki[:, 3:], np.tile([400.0, 400.0, 300.0], (len(ki), 1)))
     kr = logged_stiffness(out / "replication.mcap")
     np.testing.assert_array_equal(kr[:, :3], 4000.0)
-    assert summary["status"] == "complete"
-    assert [r["stiffness"] for r in summary["demos"]] == [
+    assert summary.status == "complete"
+    assert [r.stiffness for r in summary.demos] == [
         [0, 0, 0],
         [200, 200, 2000],
         [400, 400, 2000],
@@ -72,8 +73,16 @@ def test_iakt_models_retain_the_last_three(iakt_run):
         "demo_03.mcap",
     ]
     assert mf["aligned"] is True and mf["dims"] == ["x", "y", "z"]
-    rep = summary["replication"]
-    assert rep["template_mean_mm"] < 5.0  # it draws the square, whatever the quality
+    rep = summary.replication
+    # it draws the square, whatever the quality
+    assert rep is not None and rep.task_metrics["template_mean_mm"] < 5.0
+    # the result returned is the summary written: the models in order, the replication's numbers
+    written = json.loads((out / "summary.json").read_text())
+    assert written == json.loads(json.dumps(strict_json(summary.to_dict())))
+    names = ["model_after_01.json", "model_after_02.json", "model_final.json"]
+    assert written["models"] == [str(out / n) for n in names]
+    assert written["replication"]["template_mean_mm"] == rep.task_metrics["template_mean_mm"]
+    assert [r["assisted"] for r in written["demos"]] == [False, True, True]
 
 
 def test_schedule_override_and_gravity_batch_learning(tmp_path):
@@ -82,7 +91,7 @@ def test_schedule_override_and_gravity_batch_learning(tmp_path):
     np.testing.assert_array_equal(logged_stiffness(tmp_path / "s/demo_02.mcap")[0, :3], [150, 150, 2000])
     cfg = load_teach_config(None, {"mode": "gravity", "demos": 2, "seed": 3, "learn": True})
     s = run_iakt(cfg, tmp_path / "g", command="x")
-    assert all(not r["assisted"] for r in s["demos"])
+    assert all(r.assisted is False and r.task_drawn for r in s.demos)
     mf = json.loads((tmp_path / "g/model_final.json").read_text())
     assert len(mf["sources"]) == 2 and (tmp_path / "g/replication.mcap").exists()
 

@@ -48,7 +48,7 @@ def test_a_task_defined_outside_the_package_runs_through_teach(tmp_path):
     cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 3})
     ses = prepare_teach(cfg, task=LineTask())
     s = run_teach(cfg, tmp_path, command="test", session=ses)
-    row = s["demos"][0]
+    row = s.demos[0].row()
     # the hand moved the tool along the line: it ends near the line's end, 6 cm away
     assert row["metrics"]["end_y"] == pytest.approx(0.03 - 0.06, abs=0.01)
     with open(tmp_path / "demo_01.mcap", "rb") as fh:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
+from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
 from iakt_cli.experiments.teach import run_teach
@@ -55,8 +56,13 @@ def square_run(tmp_path_factory):
 
 
 def test_square_demo_logs_every_topic_and_metadata(square_run):
-    out, summary = square_run
-    assert summary["status"] == "complete" and len(summary["demos"]) == 2
+    out, res = square_run
+    assert res.status == "complete" and len(res.demos) == 2
+    # the result returned is the summary written
+    written = json.loads((out / "summary.json").read_text())
+    assert written == json.loads(json.dumps(strict_json(res.to_dict())))
+    assert written["status"] == "complete" and [r["index"] for r in written["demos"]] == [1, 2]
+    assert "models" not in written and "replication" not in written and "assisted" not in written["demos"][0]
     msgs = messages(out / "demo_01.mcap")
     expected = (set(DEFAULT_TOPICS) | {"/task/state"}) - {"/dmp/state"}
     assert expected <= set(msgs)
@@ -73,10 +79,10 @@ def test_square_demo_logs_every_topic_and_metadata(square_run):
 
 
 def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run):
-    out, summary = square_run
+    out, res = square_run
     d = read_demo(out / "demo_01.mcap")
     dist = polyline_distance(d.positions, np.array(d.metadata["template"])) * 1e3
-    row = summary["demos"][0]
+    row = res.demos[0].row()
     # the statistics cover the whole path of the task's interval (the log marks it)
     assert row["metrics"]["samples"] <= len(d.t)
     n = row["metrics"]["samples"]
@@ -94,7 +100,7 @@ def test_same_seed_identical_logs_different_participants_differ(tmp_path):
     b = run_teach(cfg(path=str(p), seed=5), tmp_path / "b", command="x")
     ma, mb = messages(tmp_path / "a/demo_01.mcap"), messages(tmp_path / "b/demo_01.mcap")
     assert ma == mb
-    assert a["demos"][0]["human_work"] == b["demos"][0]["human_work"]
+    assert a.demos[0].human_work == b.demos[0].human_work
     n1 = run_teach(
         cfg(path=str(p), seed=5, **{"human.demonstrator": "novice", "human.participant": 1}),
         tmp_path / "n1",
@@ -105,7 +111,7 @@ def test_same_seed_identical_logs_different_participants_differ(tmp_path):
         tmp_path / "n2",
         command="x",
     )
-    assert n1["demonstrator"] != n2["demonstrator"]
+    assert n1.demonstrator != n2.demonstrator
     P1 = read_demo(tmp_path / "n1/demo_01.mcap").positions
     P2 = read_demo(tmp_path / "n2/demo_01.mcap").positions
     k = min(len(P1), len(P2))

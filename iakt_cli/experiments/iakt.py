@@ -16,9 +16,9 @@ same function as ``iakt learn`` (one learning path), cut to each log's task inte
 from __future__ import annotations
 
 from collections.abc import Callable
+from dataclasses import replace
 from functools import partial
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -30,12 +30,13 @@ from iakt_cli.experiments.learn import LearnResult, learn_files
 from iakt_cli.experiments.replay import DMPHook, replay
 from iakt_cli.experiments.teach import (
     DemoStats,
+    TeachResult,
     TeachSession,
     demo_metadata,
     person_hand,
     prepare_teach,
     run_demo,
-    summary_header,
+    start_result,
 )
 from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
@@ -117,22 +118,22 @@ def run_iakt(
     progress: Callable[[int, float, float], None] | None = None,
     on_demo: Callable[[DemoStats], None] | None = None,
     session: TeachSession | None = None,
-) -> dict[str, Any]:
+) -> TeachResult:
     """The IAKT procedure (``cfg.mode == 'iakt'``) or batch learning after gravity/VTD demos
-    (``cfg.learn``); writes demo logs, intermediate models, the replication log and a summary."""
+    (``cfg.learn``); writes demo logs, intermediate models, the replication log and a summary
+    (:meth:`TeachResult.to_dict`)."""
     ses = prepare_teach(cfg) if session is None else session
     human, cell = ses.human, ses.cell
     dt = 1.0 / cfg.sim.control_rate
     rng, hand = person_hand(cfg, ses)
     schedule = stiffness_schedule(cfg.demos, cfg.schedule) if cfg.mode == "iakt" else []
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    summary = summary_header(cfg, ses, rows)
-    summary.update({"models": [], "replication": None})
-    summary["internal_model_kg"]["start"] = hand.m_hat
+    res = start_result(ses, hand, learning=True)
+    summary = out_dir / "summary.json"
     logs: list[Path] = []
+    models: list[str] = []  # the model files written, in order
     dmp: DMP | None = None
-    with summary_status(out_dir / "summary.json", summary):
+    with summary_status(summary, lambda status: replace(res, status=status).to_dict()):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             assisted = cfg.mode == "iakt" and i >= 2
@@ -182,34 +183,39 @@ def run_iakt(
                 until,
                 partial(_first, done_at) if assisted else None,
             )
-            st.stiffness = stiff
-            if assisted:
-                st.felt_mass = None  # the person did not drive the tool
-            row = st.row()
-            row["assisted"] = assisted
-            rows.append(row)
-            row["task_drawn"] = bool(done_at) if assisted else True
-            if not row["task_drawn"]:
-                summary.setdefault("notes", []).append(
+            st = replace(
+                st,
+                stiffness=stiff,
+                felt_mass=None if assisted else st.felt_mass,  # assisted: the person did not drive the tool
+                assisted=assisted,
+                task_drawn=bool(done_at) if assisted else True,
+            )
+            notes = res.notes
+            if not st.task_drawn:
+                notes = (
+                    *notes,
                     f"demo {i}: the person had not finished the task after {MAX_STRETCH:g} tau "
                     f"({MAX_STRETCH * dmp.tau if dmp is not None else float('nan'):.2f} s); "
-                    "its whole recording is its interval"
+                    "its whole recording is its interval",
                 )
+            res = replace(res, demos=(*res.demos, st), notes=notes)
             assert path is not None
             logs.append(path)
             if cfg.mode == "iakt" and i < cfg.demos:
                 mpath = out_dir / f"model_after_{i:02d}.json"
                 learn_logs(logs, mpath)
                 dmp, _ = load_model(mpath)
-                summary["models"].append(str(mpath))
+                models.append(str(mpath))
+                res = replace(res, models=tuple(models))
             if on_demo is not None:
                 on_demo(st)
-            summary["internal_model_kg"]["end"] = hand.m_hat
-            write_json_atomic(out_dir / "summary.json", summary)
+            res = replace(res, internal_model_end_kg=hand.m_hat)
+            write_json_atomic(summary, res.to_dict())
         final = out_dir / "model_final.json"
         # IAKT: the last three; batch learning (case A): all N demonstrations
         learn_logs(logs, final, RETAIN if cfg.mode == "iakt" else None)
-        summary["models"].append(str(final))
+        models.append(str(final))
+        res = replace(res, models=tuple(models))
         rep = replay(
             ReplayConfig(
                 final,
@@ -221,5 +227,5 @@ def run_iakt(
             out_dir / "replication.mcap",
             metadata={"teach_config": cfg.to_dict(), "demonstrator": human.to_dict()},
         )
-        summary["replication"] = rep.to_dict()
-    return summary
+        res = replace(res, replication=rep)
+    return replace(res, status="complete")

@@ -248,7 +248,11 @@ def run_planing(
         "conditions": list(setup.conditions),
         "status": "running",
     }
-    with summary_status(out / "summary.json", summary):
+    def with_status(status: str) -> dict[str, Any]:
+        summary["status"] = status
+        return summary
+
+    with summary_status(out / "summary.json", with_status):
         if setup.demo is None:
             say("demonstration")
             demo_path, demo_removed = _simulate_demo(setup, out, command)

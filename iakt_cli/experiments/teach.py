@@ -14,6 +14,7 @@ from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.errors import IaktError, SimulationFault
+from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
     HandHook,
     LogHook,
@@ -35,8 +36,10 @@ from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
 
 
-@dataclass
+@dataclass(frozen=True)
 class DemoStats:
+    """One finished demonstration as its row of ``summary.json`` records it."""
+
     index: int
     path: str
     complete: bool
@@ -49,9 +52,16 @@ class DemoStats:
     human_work_positive: float  # [J]
     felt_mass: float | None  # [kg] the inertia the hand felt (internal-model input)
     stiffness: list[float] | None = None  # [N/m] commanded translational stiffness (assisted)
+    # learning runs (``run_iakt``) only; None: not part of the row
+    assisted: bool | None = None  # the robot reenacted the current DMP during it
+    task_drawn: bool | None = None  # the person finished the task before the demonstration's cap
 
     def row(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        d = dict(self.__dict__)
+        for k in ("assisted", "task_drawn"):
+            if d[k] is None:
+                del d[k]
+        return d
 
 
 def stats_from(
@@ -206,20 +216,65 @@ def person_hand(cfg: TeachConfig, ses: TeachSession) -> tuple[np.random.Generato
     return rng, hand
 
 
-def summary_header(cfg: TeachConfig, ses: TeachSession, rows: list[dict[str, Any]]) -> dict[str, Any]:
-    """The part of ``summary.json`` every teach run shares; ``rows`` fills in as demos finish.
-    ``internal_model_kg``: the person's internal model at the start and (when done) the end."""
-    return {
-        "version": __version__,
-        "config": cfg.to_dict(),
-        "seed": cfg.seed,
-        "demonstrator": ses.human.to_dict(),
-        **ses.cell.task.metadata(),
-        "apparent_mass_kg": ses.cell.apparent_mass,
-        "demos": rows,
-        "internal_model_kg": {"start": None, "end": None},
-        "status": "running",
-    }
+@dataclass(frozen=True)
+class TeachResult:
+    """A teach run as its ``summary.json`` records it, while it runs (``status`` "running") and
+    when it ended ("complete", "interrupted", "stopped: ..."): the ``config`` it ran (its seed
+    included), the ``demonstrator`` drawn from it, the task's facts (``task_metadata``:
+    ``Task.metadata``, flat in the summary), the inertia the hand feels at the tool at the start
+    (``apparent_mass_kg``), the finished ``demos``, and the person's internal model of that
+    inertia at the start and after the last finished demonstration [kg] (None: not yet).
+
+    Learning runs (``run_iakt``: mode iakt, or ``learn``) also record the ``models`` written so
+    far (paths, in order; None for a run without learning: no such key) and the final
+    ``replication`` (None until it ran), and ``notes`` on what did not go as planned."""
+
+    version: str
+    config: TeachConfig
+    demonstrator: HumanParams
+    task_metadata: dict[str, Any]
+    apparent_mass_kg: float  # [kg]
+    internal_model_start_kg: float | None  # [kg]
+    internal_model_end_kg: float | None = None  # [kg]
+    demos: tuple[DemoStats, ...] = ()
+    status: str = "running"
+    models: tuple[str, ...] | None = None
+    replication: ReplayResult | None = None
+    notes: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``summary.json`` object."""
+        d: dict[str, Any] = {
+            "version": self.version,
+            "config": self.config.to_dict(),
+            "seed": self.config.seed,
+            "demonstrator": self.demonstrator.to_dict(),
+            **self.task_metadata,
+            "apparent_mass_kg": self.apparent_mass_kg,
+            "demos": [st.row() for st in self.demos],
+            "internal_model_kg": {"start": self.internal_model_start_kg, "end": self.internal_model_end_kg},
+            "status": self.status,
+        }
+        if self.models is not None:
+            d["models"] = list(self.models)
+            d["replication"] = None if self.replication is None else self.replication.to_dict()
+        if self.notes:
+            d["notes"] = list(self.notes)
+        return d
+
+
+def start_result(ses: TeachSession, hand: SimulatedHand, learning: bool = False) -> TeachResult:
+    """The result of a run before its first demonstration: the person's internal model at the
+    start is the hand's; ``learning``: a run that learns models (``run_iakt``)."""
+    return TeachResult(
+        __version__,
+        ses.cfg,
+        ses.human,
+        ses.cell.task.metadata(),
+        ses.cell.apparent_mass,
+        hand.m_hat,
+        models=() if learning else None,
+    )
 
 
 def run_teach(
@@ -229,8 +284,9 @@ def run_teach(
     progress: Callable[[int, float, float], None] | None = None,
     on_demo: Callable[[DemoStats], None] | None = None,
     session: TeachSession | None = None,
-) -> dict[str, Any]:
-    """Run ``cfg.demos`` demonstrations; writes ``demo_NN.mcap`` and ``summary.json``.
+) -> TeachResult:
+    """Run ``cfg.demos`` demonstrations; writes ``demo_NN.mcap`` and ``summary.json``
+    (:meth:`TeachResult.to_dict` after every demonstration and at the end).
 
     ``command``: the command line recorded in the logs' metadata."""
     ses = prepare_teach(cfg) if session is None else session
@@ -238,10 +294,11 @@ def run_teach(
     rng, hand = person_hand(cfg, ses)
     ctrl_cfg = ControllerConfig(mode=cfg.mode, alpha=cfg.alpha, control_period=1.0 / cfg.sim.control_rate)
     out_dir.mkdir(parents=True, exist_ok=True)
-    rows: list[dict[str, Any]] = []
-    summary = summary_header(cfg, ses, rows)
-    summary["internal_model_kg"]["start"] = hand.m_hat
-    with summary_status(out_dir / "summary.json", summary, (IaktError, KeyboardInterrupt)):
+    res = start_result(ses, hand)
+    summary = out_dir / "summary.json"
+    with summary_status(
+        summary, lambda status: replace(res, status=status).to_dict(), (IaktError, KeyboardInterrupt)
+    ):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             total = plan.duration + cfg.sim.settle_time
@@ -250,9 +307,9 @@ def run_teach(
             st, _ = run_demo(
                 cell, hand, ctrl_cfg, plan, out_dir / f"demo_{i:02d}.mcap", md, cfg, rng, i, tick
             )
-            rows.append(st.row())
+            res = replace(res, demos=(*res.demos, st))
             if on_demo is not None:
                 on_demo(st)
-            summary["internal_model_kg"]["end"] = hand.m_hat
-            write_json_atomic(out_dir / "summary.json", summary)
-    return summary
+            res = replace(res, internal_model_end_kg=hand.m_hat)
+            write_json_atomic(summary, res.to_dict())
+    return replace(res, status="complete")

@@ -39,13 +39,16 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from iakt_cli.config import GRASPS, MODES, LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param, ref_step
+
+if TYPE_CHECKING:  # the procedures import the simulation: at run time only where they run
+    from iakt_cli.experiments.teach import TeachResult
 
 OUTPUTS = ("dir", "json", "mcap")
 
@@ -179,13 +182,14 @@ def _check_iakt(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict
         raise UsageError(f"kind 'iakt' with mode {cfg.mode!r} needs learn = true (else use kind 'teach')")
 
 
-def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
+def _teach_summary(res: TeachResult) -> dict[str, Any]:
+    """The step's line in ``done.json`` (the run's ``summary.json`` holds the rest)."""
     return {
-        "status": s["status"],
-        "demos": len(s["demos"]),
-        "replication": s.get("replication"),
-        "trial": s["config"]["trial"],
-        "internal_model_kg": s["internal_model_kg"],
+        "status": res.status,
+        "demos": len(res.demos),
+        "replication": None if res.replication is None else res.replication.to_dict(),
+        "trial": res.config.trial,
+        "internal_model_kg": {"start": res.internal_model_start_kg, "end": res.internal_model_end_kg},
     }
 
 
