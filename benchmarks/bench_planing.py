@@ -17,10 +17,10 @@ from typing import Any
 
 from rtf import bare_step_seconds, report
 
-from iakt_cli.config import ReplayConfig
+from iakt_cli.config import PlaningConfig, ReplayConfig
 from iakt_cli.contract import META_STATUS
 from iakt_cli.errors import RunFailed, SimulationFault
-from iakt_cli.experiments.planing import K_LIN, RATE, prepare_planing, run_planing
+from iakt_cli.experiments.planing import K_LIN, RATE, run_planing
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.tasks.planing import PlaningTask
@@ -42,9 +42,8 @@ def _stopped_at(log: Path) -> float:
 def bench(strokes: int = 3, repeats: int = 3) -> dict[str, Any]:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run"
-        setup = prepare_planing("compliant", strokes, None, SEED, out)
         try:
-            run_planing(setup, "bench_planing")
+            run_planing(PlaningConfig("compliant", strokes, seed=SEED), out, "bench_planing")
         except (SimulationFault, RunFailed):  # a reenactment that stops: the model is written
             pass
         model = out / "model.json"

@@ -501,15 +501,17 @@ def planing(
 ) -> None:
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
     from iakt_cli import outdir, signals
+    from iakt_cli.config import PlaningConfig
     from iakt_cli.experiments.planing import prepare_planing, run_planing
 
-    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights, orientation)
+    cfg = PlaningConfig(condition, strokes, demo, seed, plank_distance, n_weights, orientation)
+    setup = prepare_planing(cfg, out)
     with (
         outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite, inputs=(demo,) if demo is not None else ()),
         signals.stop_at_tick_boundary(),
     ):
         with err_console.status("planing") as st:
-            res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))
+            res = run_planing(cfg, out, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"), setup)
     t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
     for c in (
         "run",
@@ -525,11 +527,11 @@ def planing(
         "C_c≠0\n[%]",
     ):
         t.add_column(escape(c), justify="right")
-    reen = res["reenactments"]
-    first: dict[str, Any] = next(iter(reen.values()), {})
-    r = res["demonstration"].get("removed")
+    reen = res.reenactments or {}
+    first = next(iter(reen.values()), None)
+    r = None if res.demonstration is None else res.demonstration.removed
     if r is not None:
-        pd = first.get("angular_deviation_transversal", {}).get("reference_on_wood_rms_deg")
+        pd = None if first is None else first.angular_deviation_transversal.get("reference_on_wood_rms_deg")
         t.add_row(
             "demo",
             "",
@@ -544,9 +546,9 @@ def planing(
             "",
         )
     for cond, v in reen.items():
-        a, r = v["rmse"]["aligned"], v["removed"]
-        dev = v["angular_deviation_longitudinal"].get("aligned_rms_difference_deg", float("nan"))
-        pitch = v["angular_deviation_transversal"].get("on_wood_rms_deg", float("nan"))
+        a, r = v.rmse["aligned"], v.removed
+        dev = v.angular_deviation_longitudinal.get("aligned_rms_difference_deg", float("nan"))
+        pitch = v.angular_deviation_transversal.get("on_wood_rms_deg", float("nan"))
         t.add_row(
             cond,
             _fmt(a["position_m"] * 1e3),
@@ -558,7 +560,7 @@ def planing(
             _fmt(r["mass_removed_kg"] * 1e6, 1),
             str(r["strokes_cutting"]),
             str(r["stalls"]),
-            _fmt(100.0 * v["coupling_fraction"], 1),
+            _fmt(100.0 * v.coupling_fraction, 1),
         )
     out_console.print(t)
     out_console.print(f"logs, model, height fields and summary.json in {out}")

@@ -420,3 +420,40 @@ class ReplayConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return {**asdict(self), "model": str(self.model)}
+
+
+# --- planing and evaluate ----------------------------------------------------------------------
+PLANING_CONDITIONS = ("compliant", "fixed", "both")
+
+
+@dataclass(frozen=True)
+class PlaningConfig:
+    """``iakt planing``: paper B's experiment. ``condition``: the reenactments (``compliant``: the
+    DMP's orientation; ``fixed``: held parallel to the plank, maximally stiff; or ``both``);
+    ``strokes`` of the simulated demonstration, or a recorded ``demo`` (CSV/MCAP with fx, fy, fz)
+    instead; ``seed`` drives the demonstrator's noise and the plank; ``plank_distance`` [m]: the
+    plank's near end from the base axis (None: paper B's, the task's default); ``n_weights`` and
+    ``orientation``: the DMP's (paper B: 500 basis functions, the quaternion as 4 components)."""
+
+    condition: str = "both"
+    strokes: int = 3
+    demo: Path | None = None
+    seed: int = 0
+    plank_distance: float | None = None
+    n_weights: int = 500
+    orientation: str = "components"
+
+    def __post_init__(self) -> None:
+        if self.condition not in PLANING_CONDITIONS:
+            raise InvalidChoiceError("condition", self.condition, PLANING_CONDITIONS)
+        if self.strokes < 1:
+            raise UsageError(f"strokes: --strokes must be >= 1, got {self.strokes}")
+        if self.seed < 0:
+            raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
+        d = self.plank_distance
+        if d is not None and not (_is_number(d) and d > 0):  # NaN fails too
+            raise UsageError(f"plank_distance: --plank-distance must be a positive distance [m], got {d!r}")
+        if self.n_weights < 2:
+            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
+        if self.orientation not in ORIENTATIONS:
+            raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from iakt_cli.config import ReplayConfig, load_teach_config
+from iakt_cli.config import PlaningConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import prepare_teach, run_demo
@@ -269,10 +269,11 @@ def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
     # as it lifts off the wood: off the wood the coupling allows nothing for the cut, so the
     # phase stops while held, resumes and completes when released (issue 13's rule, planing)
     import iakt_cli.experiments.replay as rp
-    from iakt_cli.experiments.planing import K_LIN, prepare_planing, run_planing
+    from iakt_cli.experiments.planing import K_LIN, run_planing
 
-    s = run_planing(prepare_planing("compliant", 1, None, 3, tmp_path / "run", n_weights=60))
-    demo = read_demo(s["demonstration"]["path"])
+    s = run_planing(PlaningConfig("compliant", 1, seed=3, n_weights=60), tmp_path / "run")
+    assert s.demonstration is not None and s.reenactments is not None
+    demo = read_demo(s.demonstration.path)
     z = demo.positions[:, 2]
     on = np.flatnonzero(demo.col("fz") > 5.0)
     t_lift = demo.t[on[-1] + np.argmax(z[on[-1] :] > 0.002)] - demo.t[0]  # leaving the wood
@@ -281,7 +282,7 @@ def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
     monkeypatch.setattr(rp, "Simulation", lambda m, p, hooks: real(m, p, [*hooks, hold]))
     cfg = ReplayConfig(tmp_path / "run" / "model.json", stiffness=K_LIN, rate=RATE, task="planing", seed=3)
     info = replay(cfg, tmp_path / "held.mcap", task=PlaningTask(seed=3, strokes=1)).to_dict()
-    free = s["reenactments"]["compliant"]
+    free = s.reenactments["compliant"]
     assert info["coupling_fraction"] > 0.05  # active while held ...
-    assert info["phase_end_s"] > free["phase_end_s"] + 0.3  # ... and the phase waited
-    assert free["coupling_fraction"] < 0.01
+    assert info["phase_end_s"] > free.phase_end_s + 0.3  # ... and the phase waited
+    assert free.coupling_fraction < 0.01

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -32,12 +32,12 @@ from numpy.typing import NDArray
 
 from iakt_cli import __version__
 from iakt_cli.atomic import atomic_path, write_json_atomic
-from iakt_cli.config import ORIENTATIONS, LearnConfig, ReplayConfig, load_teach_config
+from iakt_cli.config import LearnConfig, PlaningConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
-from iakt_cli.errors import InvalidChoiceError, UsageError
-from iakt_cli.experiments.learn import learn_files, uniform
+from iakt_cli.errors import UsageError
+from iakt_cli.experiments.learn import LearnResult, learn_files, uniform
 from iakt_cli.experiments.log_metrics import rmse_against
 from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
@@ -49,7 +49,6 @@ from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import summary_status
 from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
 
-CONDITIONS = ("compliant", "fixed", "both")
 RATE = 500.0  # [Hz] paper B's control loop
 K_LIN = 2000.0  # [N/m] paper B's reenactment stiffness
 DIMS_8D = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
@@ -60,40 +59,18 @@ REACH_SAMPLES = 12  # points of a recorded demonstration checked for reach
 class PlaningSetup:
     """Validated inputs: nothing is written before this exists."""
 
-    conditions: tuple[str, ...]
-    strokes: int
-    seed: int
-    near: float
-    out: Path
+    cfg: PlaningConfig
+    conditions: tuple[str, ...]  # the reenactments, in order
+    near: float  # [m] the plank's near end from the base axis
     demo: Demo | None  # a recorded demonstration, else None (simulate one)
-    n_weights: int
-    session: TeachSession | None
-    orientation: str = "components"  # paper B's four quaternion dimensions, or "quaternion" (Ude)
+    session: TeachSession | None  # the simulated demonstration's
 
 
-def prepare_planing(
-    condition: str,
-    strokes: int,
-    demo: Path | None,
-    seed: int,
-    out: Path,
-    near: float | None = None,
-    n_weights: int = DMPParams().n_weights,
-    orientation: str = "components",
-) -> PlaningSetup:
+def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
     """Check every input (one-line errors) and build the demonstration's workcell."""
-    if condition not in CONDITIONS:
-        raise InvalidChoiceError("condition", condition, CONDITIONS)
-    if strokes < 1:
-        raise UsageError(f"--strokes must be >= 1, got {strokes}")
-    if seed < 0:
-        raise UsageError(f"--seed must be >= 0, got {seed}")
-    if n_weights < 2:
-        raise UsageError(f"--n-weights must be >= 2, got {n_weights}")
-    if orientation not in ORIENTATIONS:
-        raise InvalidChoiceError("orientation", orientation, ORIENTATIONS)
     check_dir(out)
-    task = PlaningTask(seed=seed, near=NEAR_END if near is None else near, strokes=strokes)
+    near = NEAR_END if cfg.plank_distance is None else cfg.plank_distance
+    task = PlaningTask(seed=cfg.seed, near=near, strokes=cfg.strokes)
     try:
         cell = make_workcell(task, 0.0, "tool")
     except UsageError:
@@ -111,6 +88,7 @@ def prepare_planing(
             ) from None
     recorded = None
     session = None
+    demo = cfg.demo
     if demo is not None:
         recorded = read_demo(demo)
         missing = [c for c in (*FORCE_COLS,) if c not in recorded.columns]
@@ -121,25 +99,25 @@ def prepare_planing(
             )
         _check_reach(recorded, cell)
         n = len(uniform(task_interval(recorded)[0])[1])
-        if n < n_weights:
+        if n < cfg.n_weights:
             raise UsageError(
-                f"{demo}: {n} samples are fewer than the {n_weights} basis functions; "
+                f"{demo}: {n} samples are fewer than the {cfg.n_weights} basis functions; "
                 f"use --n-weights {n} or fewer"
             )
     else:
-        cfg = load_teach_config(
+        teach = load_teach_config(
             None,
             {
                 "mode": "gravity",
                 "task": "planing",
-                "seed": seed,
+                "seed": cfg.seed,
                 "human.grasp": "wrist",
                 "sim.control_rate": RATE,
             },
         )
-        session = prepare_teach(cfg, task=task)
-    conds = ("compliant", "fixed") if condition == "both" else (condition,)
-    return PlaningSetup(conds, strokes, seed, task.near, out, recorded, n_weights, session, orientation)
+        session = prepare_teach(teach, task=task)
+    conds = ("compliant", "fixed") if cfg.condition == "both" else (cfg.condition,)
+    return PlaningSetup(cfg, conds, task.near, recorded, session)
 
 
 def _check_reach(d: Demo, cell: Workcell) -> None:
@@ -228,88 +206,168 @@ def _removal(metrics: dict[str, Any]) -> dict[str, Any]:
     return {k: metrics.get(k) for k in keys}
 
 
+@dataclass(frozen=True)
+class PlaningDemonstration:
+    """The demonstration the model is learned from: its log ``path`` in the output directory;
+    simulated (then the plank's final ``height_field`` file, the demonstration's ``duration_s``
+    [s] and the wood it ``removed``) or recorded (copied from ``source``)."""
+
+    path: str
+    simulated: bool
+    height_field: str | None = None
+    duration_s: float | None = None  # [s] the task interval
+    removed: dict[str, Any] | None = None  # see Reenactment.removed
+    source: str | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        if not self.simulated:
+            return {"path": self.path, "simulated": False, "source": self.source}
+        return {
+            "path": self.path,
+            "simulated": True,
+            "height_field": self.height_field,
+            "duration_s": self.duration_s,
+            "removed": self.removed,
+        }
+
+
+@dataclass(frozen=True)
+class Reenactment:
+    """One reenactment of the model on a fresh plank: its ``log`` and the plank's final
+    ``height_field`` (``.npy``); the replay's ``duration_s`` [s], ``phase_end_s`` [s], the share of
+    control ticks in which the phase coupling C_c was non-zero (``coupling_fraction``) and the
+    ``tracking_rmse_mm`` [mm] against the DMP's desired point; the RMSEs against the
+    demonstration (:func:`tracking`: position [m], forces [N], orientation [rad], aligned and
+    not); the deviation about the plank's longitudinal and transversal axes
+    (:func:`angular_deviation`, [deg]); the wood ``removed`` (volume [m^3], mass [kg], per stroke
+    [m^3], strokes cutting, stalls, stall time [s])."""
+
+    log: str
+    height_field: str
+    duration_s: float  # [s]
+    phase_end_s: float  # [s]
+    coupling_fraction: float
+    tracking_rmse_mm: float  # [mm]
+    rmse: dict[str, Any]
+    angular_deviation_longitudinal: dict[str, float]  # [deg]
+    angular_deviation_transversal: dict[str, float]  # [deg]
+    removed: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class PlaningResult:
+    """A planing run as its ``summary.json`` records it, while it runs (``status`` "running")
+    and when it ended: the ``config``, the plank's near end ``plank_near_end_m`` [m], the
+    reenactment ``conditions``; then as they are done the ``demonstration``, the ``model``
+    learned from it (written to ``model_path``) and the ``reenactments`` by condition (None:
+    not reached, no such key)."""
+
+    version: str
+    command: str
+    config: PlaningConfig
+    plank_near_end_m: float  # [m]
+    conditions: tuple[str, ...]
+    status: str = "running"
+    demonstration: PlaningDemonstration | None = None
+    model_path: str | None = None
+    model: LearnResult | None = None
+    reenactments: dict[str, Reenactment] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``summary.json`` object."""
+        d: dict[str, Any] = {
+            "version": self.version,
+            "command": self.command,
+            "seed": self.config.seed,
+            "strokes": self.config.strokes,
+            "plank_near_end_m": self.plank_near_end_m,
+            "conditions": list(self.conditions),
+            "status": self.status,
+        }
+        if self.demonstration is not None:
+            d["demonstration"] = self.demonstration.to_dict()
+        if self.model is not None:
+            d["model"] = {"path": self.model_path, **self.model.to_dict()}
+        if self.reenactments is not None:
+            d["reenactments"] = {c: r.to_dict() for c, r in self.reenactments.items()}
+        return d
+
+
 def run_planing(
-    setup: PlaningSetup,
+    cfg: PlaningConfig,
+    out: Path,
     command: str = "iakt planing",
     on_stage: Callable[[str], None] | None = None,
-) -> dict[str, Any]:
-    """Run the experiment into ``setup.out`` (claimed by the caller, :func:`iakt_cli.outdir.
-    claim_dir` with :data:`iakt_cli.outdir.PLANING_PATTERNS`); ``summary.json`` says how far it
-    got (``status``)."""
-    out = setup.out
+    setup: PlaningSetup | None = None,
+) -> PlaningResult:
+    """Run the experiment into ``out`` (claimed by the caller, :func:`iakt_cli.outdir.claim_dir`
+    with :data:`iakt_cli.outdir.PLANING_PATTERNS`); ``summary.json`` (:meth:`PlaningResult.to_dict`)
+    says how far it got (``status``). ``setup``: :func:`prepare_planing`'s of ``cfg`` (by default
+    prepared here)."""
+    setup = prepare_planing(cfg, out) if setup is None else setup
     out.mkdir(parents=True, exist_ok=True)
     say = on_stage or (lambda s: None)
-    summary: dict[str, Any] = {
-        "version": __version__,
-        "command": command,
-        "seed": setup.seed,
-        "strokes": setup.strokes,
-        "plank_near_end_m": setup.near,
-        "conditions": list(setup.conditions),
-        "status": "running",
-    }
-    def with_status(status: str) -> dict[str, Any]:
-        summary["status"] = status
-        return summary
-
-    with summary_status(out / "summary.json", with_status):
+    res = PlaningResult(__version__, command, cfg, setup.near, setup.conditions)
+    summary = out / "summary.json"
+    with summary_status(summary, lambda status: replace(res, status=status).to_dict()):
         if setup.demo is None:
             say("demonstration")
-            demo_path, demo_removed = _simulate_demo(setup, out, command)
-            summary["demonstration"] = {"path": str(demo_path), "simulated": True, **demo_removed}
+            demo_path, demonstration = _simulate_demo(setup, out, command)
         else:
             demo_path = out / ("demo" + Path(setup.demo.path).suffix.lower())
             shutil.copyfile(setup.demo.path, demo_path)
-            summary["demonstration"] = {"path": str(demo_path), "simulated": False, "source": setup.demo.path}
+            demonstration = PlaningDemonstration(str(demo_path), False, source=setup.demo.path)
+        res = replace(res, demonstration=demonstration)
         ref = read_demo(demo_path)
         dims = ",".join(c for c in DIMS_8D if c in ref.columns)
         say("learning")
         model = out / "model.json"
         p = DMPParams()
-        summary["model"] = {
-            "path": str(model),
-            **learn_files(
-                LearnConfig(
-                    (demo_path,), 1, False, setup.n_weights, p.alpha_z, p.alpha_x, "amplitude", dims,
-                    setup.orientation,
-                ),
-                model,
-            ).to_dict(),
-        }
-        summary["reenactments"] = {}
+        learned = learn_files(
+            LearnConfig(
+                (demo_path,), 1, False, cfg.n_weights, p.alpha_z, p.alpha_x, "amplitude", dims,
+                cfg.orientation,
+            ),
+            model,
+        )  # fmt: skip
+        res = replace(res, model_path=str(model), model=learned, reenactments={})
         for cond in setup.conditions:
             say(f"reenactment ({cond})")
-            task = PlaningTask(seed=setup.seed, near=setup.near, strokes=setup.strokes)
+            task = PlaningTask(seed=cfg.seed, near=setup.near, strokes=cfg.strokes)
             log = out / f"reenact_{cond}.mcap"
-            info = replay(
+            rep = replay(
                 ReplayConfig(
                     model, stiffness=K_LIN, fixed_orientation=cond == "fixed", rate=RATE, task=task.name,
-                    seed=setup.seed,
+                    seed=cfg.seed,
                 ),
                 log,
                 task=task,
                 metadata={"condition": cond, "demonstration": str(demo_path)},
                 command=command,
-            ).to_dict()
+            )
             save_npy_atomic(out / f"plank_{cond}.npy", task.plank.surface)
             run = read_demo(log)
-            summary["reenactments"][cond] = {
-                "log": str(log),
-                "height_field": str(out / f"plank_{cond}.npy"),
-                "duration_s": info["duration"],
-                "phase_end_s": info["phase_end_s"],
-                # the share of control ticks in which the phase coupling C_c was non-zero
-                "coupling_fraction": info["coupling_fraction"],
-                "tracking_rmse_mm": info["tracking_rmse_mm"],
-                "rmse": tracking(run, ref),
-                **{f"angular_deviation_{k}": angular_deviation(run, ref, i) for k, i in AXES.items()},
-                "removed": _removal(info),
-            }
-            write_json_atomic(out / "summary.json", summary)
-    return summary
+            done = Reenactment(
+                log=str(log),
+                height_field=str(out / f"plank_{cond}.npy"),
+                duration_s=rep.duration,
+                phase_end_s=rep.phase_end_s,
+                coupling_fraction=rep.coupling_fraction,
+                tracking_rmse_mm=rep.tracking_rmse_mm,
+                rmse=tracking(run, ref),
+                angular_deviation_longitudinal=angular_deviation(run, ref, AXES["longitudinal"]),
+                angular_deviation_transversal=angular_deviation(run, ref, AXES["transversal"]),
+                removed=_removal(rep.task_metrics),
+            )
+            res = replace(res, reenactments={**(res.reenactments or {}), cond: done})
+            write_json_atomic(summary, res.to_dict())
+    return replace(res, status="complete")
 
 
-def _simulate_demo(setup: PlaningSetup, out: Path, command: str) -> tuple[Path, dict[str, Any]]:
+def _simulate_demo(setup: PlaningSetup, out: Path, command: str) -> tuple[Path, PlaningDemonstration]:
     ses = setup.session
     assert ses is not None
     cfg, cell = ses.cfg, ses.cell
@@ -333,8 +391,5 @@ def _simulate_demo(setup: PlaningSetup, out: Path, command: str) -> tuple[Path, 
     task = cell.task
     assert isinstance(task, PlaningTask)
     save_npy_atomic(out / "plank_demo.npy", task.plank.surface)
-    return path, {
-        "height_field": str(out / "plank_demo.npy"),
-        "duration_s": st.duration,
-        "removed": _removal(st.metrics),
-    }
+    field = str(out / "plank_demo.npy")
+    return path, PlaningDemonstration(str(path), True, field, st.duration, _removal(st.metrics))

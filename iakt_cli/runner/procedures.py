@@ -20,7 +20,7 @@ iakt       ``experiments.iakt.run_iakt`` (mode iakt, or gravity/vtd    directory
 learn      ``experiments.learn.learn_files``                           ``NAME.json``
 replay     ``experiments.replay.replay``                               ``NAME.mcap``
 evaluate   ``experiments.evaluate.evaluate``                           ``NAME.json``
-planing    ``experiments.planing.prepare_planing`` + ``run_planing``   directory
+planing    ``experiments.planing.run_planing``                         directory
            (paper B: demonstration, 8-D DMP, reenactments, summary)
 =========  ==========================================================  ==============
 
@@ -41,7 +41,16 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from iakt_cli.config import GRASPS, MODES, LearnConfig, ReplayConfig, TeachConfig
+from iakt_cli.config import (
+    GRASPS,
+    MODES,
+    ORIENTATIONS,
+    PLANING_CONDITIONS,
+    LearnConfig,
+    PlaningConfig,
+    ReplayConfig,
+    TeachConfig,
+)
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
@@ -219,7 +228,7 @@ LEARN_PARAMS = {
     "alpha_x": Param("float", _DMP.alpha_x),
     "scaling": Param("str", _DMP.scaling, choices=("amplitude", "goal")),
     "dims": Param("str", "auto", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto"),
-    "orientation": Param("str", "components", choices=("components", "quaternion")),
+    "orientation": Param("str", "components", choices=ORIENTATIONS),
 }
 
 
@@ -341,16 +350,26 @@ def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[st
 # --- planing: paper B, the same setup the CLI's ``iakt planing`` builds ------------------------
 
 PLANING_PARAMS = {
-    "condition": Param("str", "both", choices=("compliant", "fixed", "both")),
+    "condition": Param("str", "both", choices=PLANING_CONDITIONS),
     "strokes": Param("int", 3, minimum=1, help="strokes of the simulated demonstration"),
     "demo": Param("input", None, help="recorded demonstration (CSV/MCAP with fx, fy, fz)"),
     "plank_distance": Param("float", None, minimum=0, help="the plank's near end from the base axis [m]"),
     "n_weights": Param("int", _DMP.n_weights, minimum=2, help="basis functions per DMP dimension"),
-    "orientation": Param("str", "components", choices=("components", "quaternion")),
+    "orientation": Param("str", "components", choices=ORIENTATIONS),
 }
 
 
+def planing_config(params: dict[str, Any], ctx: RunContext) -> PlaningConfig:
+    """The step's PlaningConfig, as ``iakt planing`` builds it (the run's seed)."""
+    p = params
+    demo = None if p["demo"] is None else Path(p["demo"])
+    return PlaningConfig(
+        p["condition"], p["strokes"], demo, ctx.seed, p["plank_distance"], p["n_weights"], p["orientation"]
+    )
+
+
 def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    planing_config(params, ctx)
     # iakt planing simulates the expert's demonstration (it takes no demonstrator)
     if ctx.demonstrator != "expert" or ctx.participant is not None:
         raise UsageError(
@@ -360,24 +379,13 @@ def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, d
 
 
 def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.planing import prepare_planing, run_planing
+    from iakt_cli.experiments.planing import run_planing
 
-    p = params
-    setup = prepare_planing(
-        p["condition"],
-        p["strokes"],
-        None if p["demo"] is None else Path(p["demo"]),
-        ctx.seed,
-        out,
-        p["plank_distance"],
-        p["n_weights"],
-        p["orientation"],
-    )
-    s = run_planing(setup, ctx.command)
+    res = run_planing(planing_config(params, ctx), out, ctx.command)
     return {
-        "status": s["status"],
-        "conditions": s["conditions"],
-        "rmse_aligned": {c: v["rmse"]["aligned"] for c, v in s["reenactments"].items()},
+        "status": res.status,
+        "conditions": list(res.conditions),
+        "rmse_aligned": {c: v.rmse["aligned"] for c, v in (res.reenactments or {}).items()},
     }
 
 
