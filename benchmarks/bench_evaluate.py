@@ -46,6 +46,7 @@ def write_logs(folder: Path, n: int) -> list[Path]:
 
 
 def main(n: int = N_LOGS) -> None:
+    from iakt_cli.config import EvaluateConfig
     from iakt_cli.experiments.evaluate import evaluate
 
     cores = os.cpu_count() or 1
@@ -54,7 +55,7 @@ def main(n: int = N_LOGS) -> None:
         times, outs = {}, {}
         for w in (1, cores):
             t0 = time.perf_counter()
-            outs[w] = json.dumps(evaluate(paths, workers=w))
+            outs[w] = json.dumps(evaluate(EvaluateConfig(tuple(paths), workers=w)).to_dict())
             times[w] = time.perf_counter() - t0
     same = outs[1] == outs[cores]
     print(

@@ -407,27 +407,29 @@ def evaluate(
     from contextlib import nullcontext
 
     from iakt_cli import outdir
+    from iakt_cli.config import EvaluateConfig
     from iakt_cli.experiments import evaluate as ev
 
-    read = (*(logs or []), *([reference] if reference is not None else []), Path(template))
+    cfg = EvaluateConfig(
+        tuple(logs or ()), template, reference, tuple(group or ()), paired, metric, workers, radius, strict
+    )
+    read = (*cfg.logs, *([reference] if reference is not None else []), Path(template))
     claim = outdir.claim_file(csv, overwrite, "--csv", inputs=read) if csv is not None else nullcontext()
     with _reading(strict), claim:
-        res = ev.evaluate(
-            list(logs or []), template, reference, group, paired, metric, workers, radius, strict
-        )
+        res = ev.evaluate(cfg)
         if csv is not None:
             ev.to_csv(res, csv)
-    for row in res["logs"]:  # diagnostics on stderr, one line each, with --json too
-        for note in row["notes"]:
-            print(f"note: {row['path']}: {' '.join(note.split())}", file=sys.stderr)
+    for row in res.logs:  # diagnostics on stderr, one line each, with --json too
+        for note in row.notes:
+            print(f"note: {row.path}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
         print(ev.dumps(res))
         return
-    values = [ev.scalars(r) for r in res["logs"]]
+    values = [r.scalars() for r in res.logs]
     shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
-    names = [Path(r["path"]).name for r in res["logs"]]
+    names = [Path(r.path).name for r in res.logs]
     if len(set(names)) < len(names):
-        names = [r["path"] for r in res["logs"]]
+        names = [r.path for r in res.logs]
     if shown:
         t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
         t.add_column("log", overflow="fold")
@@ -438,7 +440,7 @@ def evaluate(
             t.add_row(escape(name), *cells)
         out_console.print(t)
         for n in ("template_distance_mm", "coverage"):
-            s = res["summary"].get(n)
+            s = res.summary.get(n)
             if s is not None and s["n"] > 1:
                 out_console.print(
                     f"{ev.SCALARS[n][0]} over {s['n']} log(s): {s['mean']:.3g} ± {s['sd']:.3g}"
@@ -449,14 +451,14 @@ def evaluate(
         r = Table(title=f"RMSE against {escape(str(reference))}")
         for c in ("log", "metric", "aligned (DTW)", "unaligned"):
             r.add_column(c, justify="right")
-        for name, row in zip(names, res["logs"], strict=True):
-            rm = row.get("rmse")
-            for k, v in (rm["aligned"] if rm else {}).items():
+        for name, row in zip(names, res.logs, strict=True):
+            rm: dict[str, Any] = row.metrics.get("rmse") or {}
+            for k, v in rm.get("aligned", {}).items():
                 u = rm["unaligned"].get(k)
                 r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
-    if "groups" in res:
-        g = res["groups"]
+    if res.groups is not None:
+        g = res.groups
         tt = g["test"]
         label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():

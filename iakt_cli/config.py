@@ -3,6 +3,7 @@ validated per field with the field's name in the error."""
 
 from __future__ import annotations
 
+import math
 import tomllib
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -14,6 +15,7 @@ from iakt_cli.checks import check_distinct_inputs
 from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
+from iakt_cli.metrics import COVER_RADIUS_M
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
 
 MODES = ("gravity", "vtd", "iakt")
@@ -457,3 +459,35 @@ class PlaningConfig:
             raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
         if self.orientation not in ORIENTATIONS:
             raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    """``iakt evaluate``: the metrics of ``logs`` and of the members of ``groups`` (``NAME=GLOB``,
+    two to compare them). ``template``: ``'square'`` (each log's own, from its metadata), a file
+    of x,y,z rows or ``'x,y,z;x,y,z;...'``; ``reference``: a demonstration to compute the RMSE
+    against; ``paired``: force the group test's pairing (None: from the logs' seed/participant);
+    ``metric``: the per-log value the groups compare; ``workers``: processes (None: every core);
+    ``radius_mm`` [mm]: a template point is drawn within it (coverage); ``strict``: refuse
+    truncated MCAP logs (None: the enclosing read policy)."""
+
+    logs: tuple[Path, ...] = ()
+    template: str = "square"
+    reference: Path | None = None
+    groups: tuple[str, ...] = ()
+    paired: bool | None = None
+    metric: str = "template_distance_mm"
+    workers: int | None = None
+    radius_mm: float = COVER_RADIUS_M * 1e3
+    strict: bool | None = None
+
+    def __post_init__(self) -> None:
+        from iakt_cli.experiments.evaluate import SCALARS
+
+        if self.metric not in SCALARS:
+            raise InvalidChoiceError("--metric", self.metric, list(SCALARS))
+        if self.workers is not None and self.workers < 1:
+            raise UsageError(f"workers: --workers must be >= 1, got {self.workers}")
+        r = self.radius_mm
+        if not (_is_number(r) and math.isfinite(r) and r > 0):
+            raise UsageError(f"radius_mm: --radius must be a positive number of mm, got {r}")

@@ -8,8 +8,16 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from iakt_cli.experiments.evaluate import evaluate, group_test
+from iakt_cli.config import EvaluateConfig
+from iakt_cli.experiments import evaluate as ev
+from iakt_cli.experiments.evaluate import group_test
 from iakt_cli.recordings import Demo, write_csv
+
+
+def evaluate(logs, template="square", reference=None, group_specs=(), **kw):
+    """``iakt evaluate``'s result as its JSON shows it."""
+    cfg = EvaluateConfig(tuple(logs), template, reference, tuple(group_specs), **kw)
+    return ev.evaluate(cfg).to_dict()
 
 
 def curve(s):
@@ -184,10 +192,11 @@ def test_reference_rmse_for_a_log_without_template(tmp_path):
 
 def test_parallel_evaluation_keeps_input_order_and_bytes(tmp_path):
     paths = [square_log(tmp_path / f"g{k}.csv", gap_mm=5.0 * k) for k in (3, 0, 2, 1)]
-    one = evaluate(paths, SQ_SPEC, workers=1)
-    two = evaluate(paths, SQ_SPEC, workers=2)
-    assert [r["path"] for r in two["logs"]] == [str(p) for p in paths]
-    assert json.dumps(one) == json.dumps(two)
+    one = ev.evaluate(EvaluateConfig(tuple(paths), SQ_SPEC, workers=1))
+    two = ev.evaluate(EvaluateConfig(tuple(paths), SQ_SPEC, workers=2))
+    assert [r.path for r in two.logs] == [str(p) for p in paths]
+    assert one == two and ev.dumps(one) == ev.dumps(two)
+    two = two.to_dict()
     got = [r["coverage"]["not_drawn_mm"] for r in two["logs"]]
     np.testing.assert_allclose(got, [15.0, 0.0, 10.0, 5.0], atol=1e-9)
 
@@ -211,7 +220,7 @@ def test_group_test_on_a_chosen_metric(tmp_path):
     assert r["groups"]["test"]["p_value"] == pytest.approx(ref.pvalue)
     assert r["groups"]["A"]["mean"] == pytest.approx(np.mean(cov["a"]), abs=1e-9)
     with pytest.raises(Exception, match="unknown --metric"):
-        evaluate([], SQ_SPEC, group_specs=[f"A={tmp_path}/a*.csv"], metric="nope")
+        EvaluateConfig((), SQ_SPEC, groups=(f"A={tmp_path}/a*.csv",), metric="nope")
 
 
 def test_evaluate_cli_shows_only_what_applies(cli, tmp_path):

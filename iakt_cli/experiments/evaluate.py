@@ -45,17 +45,18 @@ signed-rank on the pairs); otherwise they are independent (Mann-Whitney U).
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from iakt_cli.atomic import atomic_path, strict_json
-from iakt_cli.errors import InputFileError, InvalidChoiceError, UsageError
+from iakt_cli.config import EvaluateConfig
+from iakt_cli.errors import InputFileError, UsageError
 from iakt_cli.experiments.compare import group_test, pair_key, resolve_groups
 from iakt_cli.experiments.log_metrics import (
     parse_template,
@@ -64,7 +65,6 @@ from iakt_cli.experiments.log_metrics import (
     template_metrics,
     template_of,
 )
-from iakt_cli.metrics import COVER_RADIUS_M
 from iakt_cli.recordings import read_demo, task_interval
 
 _CTX: dict[str, Any] = {}
@@ -75,7 +75,37 @@ def _init_worker(ctx: dict[str, Any]) -> None:
     _CTX.update(ctx)
 
 
-def evaluate_log(path: Path) -> dict[str, Any]:
+@dataclass(frozen=True)
+class LogEvaluation:
+    """One log's row (the module docstring's ``logs`` entries): its ``path``, its ``samples``
+    and the ``samples_used`` of its task interval (``interval_s`` [s]; None: the whole log, which
+    marks none), their ``duration_s`` [s], the ``pen_signal`` column (None: none), the
+    ``pair_key`` [seed, participant] of the teach run it comes from (None: not known), the
+    ``notes`` on what could not be computed, and the ``metrics`` it supports, flat in the row:
+    ``template``, ``template_distance_mm``, ``template_distance_contact_mm``, ``coverage``,
+    ``hausdorff_mm``, ``corners``, ``rmse`` (distances [mm], RMSEs [m, N, rad]). Undefined
+    values are None, never NaN."""
+
+    path: str
+    samples: int
+    samples_used: int
+    interval_s: list[float] | None  # [s]
+    duration_s: float  # [s]
+    pen_signal: str | None
+    pair_key: list[Any] | None
+    notes: list[str]
+    metrics: dict[str, Any]
+
+    def to_dict(self) -> dict[str, Any]:
+        head = {f.name: getattr(self, f.name) for f in fields(self) if f.name != "metrics"}
+        return {**head, **self.metrics}
+
+    def scalars(self) -> dict[str, float | None]:
+        """One number (or None) per :data:`SCALARS` name."""
+        return scalars(self.to_dict())
+
+
+def evaluate_log(path: Path) -> LogEvaluation:
     """The metrics of one log (template, reference, radius and read policy from
     :func:`_init_worker`); what it cannot compute goes into the row's ``notes``."""
     notes: list[str] = []
@@ -84,29 +114,31 @@ def evaluate_log(path: Path) -> dict[str, Any]:
     d, interval = task_interval(whole)
     if interval is None and "interval" in whole.metadata:
         notes.append("its task interval holds fewer than 2 samples: the whole log is used")
-    row: dict[str, Any] = {
-        "path": str(path),
-        "samples": int(len(whole.t)),
-        "samples_used": int(len(d.t)),
-        "interval_s": interval,
-        "duration_s": float(d.t[-1] - d.t[0]),
-        "pen_signal": pen_signal(d)[0],
-        "pair_key": None if (key := pair_key(d)) is None else list(key),
-        "notes": notes,
-    }
+    metrics: dict[str, Any] = {}
     C, source = template_of(d, _CTX.get("template"))
     if C is None:
         notes.append("no template (none in its metadata, no --template): no template metrics")
     else:
-        row["template"] = {"source": source, "corners_m": C.tolist()}
-        row.update(template_metrics(d, C, _CTX["radius_m"], notes))
+        metrics["template"] = {"source": source, "corners_m": C.tolist()}
+        metrics.update(template_metrics(d, C, _CTX["radius_m"], notes))
     ref = _CTX.get("reference")
     if ref is not None:
         try:
-            row["rmse"] = rmse_against(d, ref)
+            metrics["rmse"] = rmse_against(d, ref)
         except UsageError as exc:
             notes.append(f"no RMSE against the reference: {exc}")
-    return strict_json(row)
+    row = LogEvaluation(
+        str(path),
+        int(len(whole.t)),
+        int(len(d.t)),
+        None if interval is None else list(interval),
+        float(d.t[-1] - d.t[0]),
+        pen_signal(d)[0],
+        None if (key := pair_key(d)) is None else list(key),
+        notes,
+        metrics,
+    )
+    return LogEvaluation(**strict_json(asdict(row)))  # numpy values as Python ones, NaN as None
 
 
 def _mean_of(key: str) -> Callable[[dict[str, Any]], float | None]:
@@ -164,7 +196,7 @@ def scalars(row: dict[str, Any]) -> dict[str, float | None]:
     return {name: get(row) for name, (_label, get) in SCALARS.items()}
 
 
-def _map_logs(paths: list[Path], ctx: dict[str, Any], workers: int) -> list[dict[str, Any]]:
+def _map_logs(paths: list[Path], ctx: dict[str, Any], workers: int) -> list[LogEvaluation]:
     """:func:`evaluate_log` over ``paths`` on ``workers`` processes; results in input order."""
     workers = min(workers, len(paths))
     if workers <= 1:
@@ -186,30 +218,31 @@ def _spread(v: list[float]) -> dict[str, Any]:
     }
 
 
-def evaluate(
-    paths: list[Path],
-    template_spec: str = "square",
-    reference: Path | None = None,
-    group_specs: list[str] | None = None,
-    paired: bool | None = None,
-    metric: str = "template_distance_mm",
-    workers: int | None = None,
-    radius_mm: float = COVER_RADIUS_M * 1e3,
-    strict: bool | None = None,
-) -> dict[str, Any]:
-    """Evaluate ``paths`` and the groups' members (see the module docstring for the result).
-    ``strict``: refuse truncated MCAP logs (None: the enclosing read policy)."""
-    if metric not in SCALARS:
-        raise InvalidChoiceError("--metric", metric, list(SCALARS))
-    if workers is None:
-        workers = os.cpu_count() or 1
-    if workers < 1:
-        raise UsageError(f"--workers must be >= 1, got {workers}")
-    if not (math.isfinite(radius_mm) and radius_mm > 0):
-        raise UsageError(f"--radius must be a positive number of mm, got {radius_mm}")
-    template = parse_template(template_spec)
-    groups_in = resolve_groups(group_specs or [])
-    all_paths = list(dict.fromkeys([*paths, *[p for ms in groups_in.values() for p in ms]]))
+@dataclass(frozen=True)
+class EvaluateResult:
+    """What ``iakt evaluate`` found (the module docstring's JSON): one :class:`LogEvaluation` per
+    log (in the order given, then the groups' other members), the ``summary`` of every
+    :data:`SCALARS` value some log has (NAME -> mean, sd, n, missing) and, with groups, the
+    ``groups`` (NAME -> members, mean, sd, n of the metric; ``"test"`` -> the group test)."""
+
+    logs: tuple[LogEvaluation, ...]
+    summary: dict[str, dict[str, Any]]
+    groups: dict[str, Any] | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {"logs": [r.to_dict() for r in self.logs], "summary": self.summary}
+        if self.groups is not None:
+            out["groups"] = self.groups
+        return out
+
+
+def evaluate(cfg: EvaluateConfig) -> EvaluateResult:
+    """Evaluate ``cfg.logs`` and the groups' members (see the module docstring for the result)."""
+    workers = (os.cpu_count() or 1) if cfg.workers is None else cfg.workers
+    strict = cfg.strict
+    template = parse_template(cfg.template)
+    groups_in = resolve_groups(list(cfg.groups))
+    all_paths = list(dict.fromkeys([*cfg.logs, *[p for ms in groups_in.values() for p in ms]]))
     if not all_paths:
         raise UsageError("no logs given")
     for p in all_paths:
@@ -219,17 +252,18 @@ def evaluate(
             )
         if not Path(p).is_file():
             raise InputFileError(f"{p}: no such file")
+    reference = cfg.reference
     ctx = {
         "template": template,
         "reference": task_interval(read_demo(reference, strict))[0] if reference is not None else None,
-        "radius_m": radius_mm * 1e-3,
+        "radius_m": cfg.radius_mm * 1e-3,
         "strict": strict,
     }
     rows = _map_logs(all_paths, ctx, workers)
-    values = [scalars(r) for r in rows]
-    if reference is None and not any("template" in r for r in rows):
+    values = [r.scalars() for r in rows]
+    if reference is None and not any("template" in r.metrics for r in rows):
         raise UsageError(
-            f"nothing to evaluate: {rows[0]['path']} has no template in its metadata; "
+            f"nothing to evaluate: {rows[0].path} has no template in its metadata; "
             "give --template FILE or 'x,y,z;...', or --reference"
         )
     summary = {}
@@ -237,36 +271,36 @@ def evaluate(
         have = [float(x) for v in values if (x := v[name]) is not None]
         if have:
             summary[name] = {**_spread(have), "missing": len(rows) - len(have)}
-    out: dict[str, Any] = {"logs": rows, "summary": summary}
-    if groups_in:
-        by_path = {r["path"]: (r, v) for r, v in zip(rows, values, strict=True)}
-        by_group: dict[str, list[dict[str, Any]]] = {}
-        for n, ps in groups_in.items():
-            by_group[n] = []
-            for p in ps:
-                r, v = by_path[str(p)]
-                if v[metric] is None:
-                    why = "; ".join(r["notes"]) or "undefined"
-                    raise UsageError(f"group {n}: {p} has no {metric} ({why})")
-                key = None if r["pair_key"] is None else tuple(r["pair_key"])
-                by_group[n].append({"path": str(p), "key": key, "value": v[metric]})
-        g: dict[str, Any] = {
-            n: {"members": [m["path"] for m in ms], **_spread([m["value"] for m in ms])}
-            for n, ms in by_group.items()
-        }
-        g["test"] = {**group_test(by_group, paired), "metric": metric}
-        out["groups"] = g
-    return out
+    if not groups_in:
+        return EvaluateResult(tuple(rows), summary)
+    metric = cfg.metric
+    by_path = {r.path: (r, v) for r, v in zip(rows, values, strict=True)}
+    by_group: dict[str, list[dict[str, Any]]] = {}
+    for n, ps in groups_in.items():
+        by_group[n] = []
+        for p in ps:
+            r, v = by_path[str(p)]
+            if v[metric] is None:
+                why = "; ".join(r.notes) or "undefined"
+                raise UsageError(f"group {n}: {p} has no {metric} ({why})")
+            key = None if r.pair_key is None else tuple(r.pair_key)
+            by_group[n].append({"path": str(p), "key": key, "value": v[metric]})
+    g: dict[str, Any] = {
+        n: {"members": [m["path"] for m in ms], **_spread([m["value"] for m in ms])}
+        for n, ms in by_group.items()
+    }
+    g["test"] = {**group_test(by_group, cfg.paired), "metric": metric}
+    return EvaluateResult(tuple(rows), summary, g)
 
 
-def to_csv(result: dict[str, Any], path: Path) -> None:
+def to_csv(result: EvaluateResult, path: Path) -> None:
     """One row per log: path, every :data:`SCALARS` value (empty when missing), the notes."""
     import pandas as pd
 
-    flat = [{"path": r["path"], **scalars(r), "notes": "; ".join(r["notes"])} for r in result["logs"]]
+    flat = [{"path": r.path, **r.scalars(), "notes": "; ".join(r.notes)} for r in result.logs]
     with atomic_path(path) as tmp:
         pd.DataFrame(flat).to_csv(tmp, index=False)
 
 
-def dumps(result: dict[str, Any]) -> str:
-    return json.dumps(result, indent=2, allow_nan=False)
+def dumps(result: EvaluateResult) -> str:
+    return json.dumps(result.to_dict(), indent=2, allow_nan=False)

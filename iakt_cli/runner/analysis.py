@@ -86,11 +86,12 @@ def log_metrics(row: dict[str, Any]) -> dict[str, float]:
 
 def member(spec: RunSpec, path: Path) -> Member:
     """Evaluate one log with ``iakt evaluate``'s code (one process: the runner is the pool)."""
+    from iakt_cli.config import EvaluateConfig
     from iakt_cli.experiments.evaluate import evaluate
 
     key = (spec.config["seed"], spec.config["participant"])
     try:
-        row = evaluate([path], workers=1)["logs"][0]
+        row = evaluate(EvaluateConfig((path,), workers=1)).logs[0].to_dict()
     except IaktError as exc:
         return Member(spec.run_id, key, path, {}, " ".join(str(exc).split()))
     notes = [

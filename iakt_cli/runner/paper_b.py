@@ -76,9 +76,10 @@ def _check(exp: Experiment) -> None:
 def rmse_metrics(log: Path, demo: Path) -> tuple[dict[str, float], tuple[str, ...]]:
     """``iakt evaluate LOG --reference DEMO``'s RMSEs of one reenactment, aligned (paper B's:
     ``position_rmse_mm`` ...) and unaligned (``..._unaligned``); with evaluate's notes."""
+    from iakt_cli.config import EvaluateConfig
     from iakt_cli.experiments.evaluate import evaluate
 
-    row = evaluate([log], reference=demo, workers=1)["logs"][0]
+    row = evaluate(EvaluateConfig((log,), reference=demo, workers=1)).logs[0].to_dict()
     out: dict[str, float] = {}
     for kind, suffix in (("aligned", ""), ("unaligned", "_unaligned")):
         for k, (name, scale) in RMSE.items():

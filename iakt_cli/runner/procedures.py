@@ -9,20 +9,24 @@ file's ``@STEP`` references standing in for the files known only when the run ex
 participant, and the command line recorded in the logs (:class:`RunContext`); a step sets none
 of these.
 
-Registered today:
+Registered today (each builds its procedure's typed config, as the CLI does, and calls it with
+the step's output; the procedure returns a typed result, of which the step keeps a small part):
 
-=========  ==========================================================  ==============
-kind       calls                                                       output
-=========  ==========================================================  ==============
-teach      ``experiments.teach.run_teach`` (gravity / vtd demos)       directory
-iakt       ``experiments.iakt.run_iakt`` (mode iakt, or gravity/vtd    directory
-           with ``learn = true``: batch learning and a replication)
-learn      ``experiments.learn.learn_files``                           ``NAME.json``
-replay     ``experiments.replay.replay``                               ``NAME.mcap``
-evaluate   ``experiments.evaluate.evaluate``                           ``NAME.json``
-planing    ``experiments.planing.run_planing``                         directory
-           (paper B: demonstration, 8-D DMP, reenactments, summary)
-=========  ==========================================================  ==============
+=========  ==============================================  ==============  ==============
+kind       calls                                           config          output
+=========  ==============================================  ==============  ==============
+teach      ``experiments.teach.run_teach`` (gravity /      TeachConfig     directory
+           vtd demos)
+iakt       ``experiments.iakt.run_iakt`` (mode iakt, or    TeachConfig     directory
+           gravity/vtd with ``learn = true``: batch
+           learning and a replication)
+learn      ``experiments.learn.learn_files``               LearnConfig     ``NAME.json``
+replay     ``experiments.replay.replay``                   ReplayConfig    ``NAME.mcap``
+evaluate   ``experiments.evaluate.evaluate`` (the result   EvaluateConfig  ``NAME.json``
+           written as ``iakt evaluate --json`` prints it)
+planing    ``experiments.planing.run_planing`` (paper B:   PlaningConfig   directory
+           demonstration, 8-D DMP, reenactments)
+=========  ==============================================  ==============  ==============
 
 Adding a procedure is one call, here or in the procedure's own module imported before the
 experiment file is read::
@@ -46,6 +50,7 @@ from iakt_cli.config import (
     MODES,
     ORIENTATIONS,
     PLANING_CONDITIONS,
+    EvaluateConfig,
     LearnConfig,
     PlaningConfig,
     ReplayConfig,
@@ -337,14 +342,24 @@ EVALUATE_PARAMS = {
 }
 
 
+def evaluate_config(params: dict[str, Any]) -> EvaluateConfig:
+    """The step's EvaluateConfig, as ``iakt evaluate`` builds it (``logs`` and ``reference``:
+    files, or at validation the ``@STEP`` references)."""
+    ref = None if params["reference"] is None else Path(params["reference"])
+    return EvaluateConfig(tuple(Path(p) for p in params["logs"]), params["template"], ref)
+
+
+def _check_evaluate(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    evaluate_config(params)
+
+
 def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.atomic import write_json_atomic
     from iakt_cli.experiments.evaluate import evaluate
 
-    ref = None if params["reference"] is None else Path(params["reference"])
-    res = evaluate([Path(p) for p in params["logs"]], params["template"], ref)
-    write_json_atomic(out, res)
-    return {"out": str(out), "summary": res["summary"]}
+    res = evaluate(evaluate_config(params))
+    write_json_atomic(out, res.to_dict())
+    return {"out": str(out), "summary": res.summary}
 
 
 # --- planing: paper B, the same setup the CLI's ``iakt planing`` builds ------------------------
@@ -393,5 +408,5 @@ register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
 register(Procedure("learn", LEARN_PARAMS, "json", _run_learn, _check_learn))
 register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay, _check_replay))
-register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
+register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate, _check_evaluate))
 register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))
