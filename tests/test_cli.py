@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from iakt_cli.errors import UsageError
 from iakt_cli.recordings import read_demo
 from iakt_cli.tasks import registry
 
@@ -204,6 +205,7 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
         out.write_bytes(b"log")
         return rm.ReplayResult(str(out), 2.0, 1.5, 0.0, 0.25, 0.5, 1.0, {})
 
+    monkeypatch.setenv("COLUMNS", "200")  # rich wraps at the terminal's width, 80 without one
     monkeypatch.setattr(lm, "learn_files", fake_learn)
     monkeypatch.setattr(rm, "replay", fake_replay)
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
@@ -232,6 +234,124 @@ def teach_result(cfg, **kw):
 
     human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
     return TeachResult(__version__, cfg, human, {"task": cfg.task}, 1.0, 0.5, 0.5, status="complete", **kw)
+
+
+def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path, monkeypatch):
+    """As learn and replay: each command's options become one typed config handed to the
+    procedure the runner calls too (mocked: nothing is simulated), and what it prints comes from
+    the typed result. Through typer's CliRunner on the app itself."""
+    from typer.testing import CliRunner
+
+    import iakt_cli.experiments.evaluate as em
+    import iakt_cli.experiments.iakt as im
+    import iakt_cli.experiments.planing as pm
+    import iakt_cli.experiments.teach as tm
+    from iakt_cli.cli import app
+    from iakt_cli.config import EvaluateConfig, HumanConfig, PlaningConfig, SimConfig, TeachConfig
+    from iakt_cli.experiments.replay import ReplayResult
+
+    seen: list[tuple[str, object]] = []
+    session, setup = object(), object()  # what prepare_* hands on to the run, untouched
+    rep = ReplayResult("r.mcap", 2.0, 1.5, 0.0, 0.25, 0.5, 1.0,
+                       {"template_mean_mm": 1.5, "template_max_mm": 3.0, "coverage": 0.9})  # fmt: skip
+
+    def fake_prepare_teach(cfg):
+        seen.append(("prepare_teach", cfg))
+        return session
+
+    def fake_run(name):
+        def run(cfg, out, command, progress, on_demo, ses):
+            seen.append((name, cfg))
+            assert ses is session and out == tmp_path / name
+            return teach_result(cfg, notes=("demo 2: a note",), models=("m.json",), replication=rep)
+
+        return run
+
+    monkeypatch.setenv("COLUMNS", "200")  # rich wraps at the terminal's width, 80 without one
+    monkeypatch.setattr(tm, "prepare_teach", fake_prepare_teach)
+    monkeypatch.setattr(tm, "run_teach", fake_run("run_teach"))
+    monkeypatch.setattr(im, "run_iakt", fake_run("run_iakt"))
+    runner = CliRunner()
+    r = runner.invoke(app, ["teach", "--mode", "vtd", "--demos", "3", "--seed", "4", "--rate", "500",
+                            "--demonstrator", "novice", "--participant", "2", "--grasp", "wrist",
+                            "--joint-friction", "0.2", "--alpha", "2",
+                            "--out", str(tmp_path / "run_teach")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    want = TeachConfig("vtd", 3, 4, joint_friction_fraction=0.2, alpha=2.0, sim=SimConfig(control_rate=500.0),
+                       human=HumanConfig("novice", 2, "wrist"))  # fmt: skip
+    assert seen == [("prepare_teach", want), ("run_teach", want)]
+    assert "note: demo 2: a note" in r.stderr
+    assert "template distance mean 1.50 mm, max 3.00 mm, coverage 90.0 %; tracking RMSE 0.25 mm" in r.stdout
+    for args, want in [
+        (["--mode", "iakt", "--demos", "3", "--schedule", "200,400", "--no-assist-vtd"],
+         TeachConfig("iakt", 3, schedule=(200.0, 400.0), assist_vtd=False)),
+        (["--mode", "gravity", "--demos", "2", "--learn"], TeachConfig("gravity", 2, learn=True)),
+    ]:  # fmt: skip
+        seen.clear()
+        r = runner.invoke(app, ["teach", *args, "--out", str(tmp_path / "run_iakt"), "--overwrite"])
+        assert r.exit_code == 0, r.output
+        assert seen == [("prepare_teach", want), ("run_iakt", want)]
+
+    def fake_prepare_planing(cfg, out):
+        seen.append(("prepare_planing", cfg))
+        assert out == tmp_path / "plane"
+        return setup
+
+    def fake_run_planing(cfg, out, command, on_stage, prepared):
+        seen.append(("run_planing", cfg))
+        assert prepared is setup and out == tmp_path / "plane"
+        removed = {"volume_removed_m3": 2.5e-7, "mass_removed_kg": 1.25e-4, "strokes_cutting": 2, "stalls": 1}
+        re = pm.Reenactment("l.mcap", "h.npy", 3.0, 2.5, 0.004, 1.0,
+                            {"aligned": {"position_m": 0.0043, "orthogonal_force_N": 33.0,
+                                         "longitudinal_force_N": 17.5}},
+                            {"aligned_rms_difference_deg": 0.25}, {"on_wood_rms_deg": 0.5},
+                            removed)  # fmt: skip
+        return pm.PlaningResult("v", command, cfg, 0.45, ("fixed",), "complete",
+                                pm.PlaningDemonstration("d.csv", False, source="d.csv"),
+                                reenactments={"fixed": re})  # fmt: skip
+
+    monkeypatch.setattr(pm, "prepare_planing", fake_prepare_planing)
+    monkeypatch.setattr(pm, "run_planing", fake_run_planing)
+    demo = tmp_path / "demo.csv"
+    demo.write_text("t,x\n")
+    seen.clear()
+    r = runner.invoke(app, ["planing", "--condition", "fixed", "--strokes", "2", "--demo", str(demo),
+                            "--seed", "7", "--plank-distance", "0.5", "--n-weights", "60",
+                            "--orientation", "quaternion", "--out", str(tmp_path / "plane")])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    want_p = PlaningConfig("fixed", 2, demo, 7, 0.5, 60, "quaternion")
+    assert seen == [("prepare_planing", want_p), ("run_planing", want_p)]
+    row = next(ln for ln in r.stdout.splitlines() if "fixed" in ln).split("│")
+    assert [c.strip() for c in row[2:4]] == ["4.30", "33.00"]  # position [mm], orthogonal force [N]
+
+    def fake_evaluate(cfg):
+        seen.append(("evaluate", cfg))
+        log = em.LogEvaluation("a.mcap", 10, 8, [0.0, 1.0], 1.0, None, None, ["a note"], {"rmse": {}})
+        return em.EvaluateResult((log,), {"coverage": {"mean": 0.5, "sd": 0.0, "n": 1, "missing": 0}})
+
+    monkeypatch.setattr(em, "evaluate", fake_evaluate)
+    a, ref = tmp_path / "a.mcap", tmp_path / "ref.csv"
+    seen.clear()
+    r = runner.invoke(app, ["evaluate", str(a), "--template", "0,0,0;1,0,0;1,1,0", "--reference", str(ref),
+                            "--group", "A=x*", "--group", "B=y*", "--unpaired", "--metric", "coverage",
+                            "--radius", "5", "--workers", "1", "--json", "--strict"])  # fmt: skip
+    assert r.exit_code == 0, r.output
+    want_e = EvaluateConfig((a,), "0,0,0;1,0,0;1,1,0", ref, ("A=x*", "B=y*"), False, "coverage", 1, 5.0, True)
+    assert seen == [("evaluate", want_e)]
+    assert json.loads(r.stdout) == fake_evaluate(want_e).to_dict()
+    assert "note: a.mcap: a note" in r.stderr
+    # bad values are refused by the config before any procedure runs or anything is claimed
+    seen.clear()
+    for args, expect in [
+        (["planing", "--strokes", "0", "--out", str(tmp_path / "p0")], "strokes: --strokes must be >= 1"),
+        (["planing", "--plank-distance", "nan", "--out", str(tmp_path / "p0")], "--plank-distance"),
+        (["evaluate", str(a), "--workers", "0"], "workers: --workers must be >= 1"),
+        (["evaluate", str(a), "--radius", "-1"], "radius_mm: --radius"),
+        (["teach", "--demos", "0", "--out", str(tmp_path / "p0")], "teach.demos"),
+    ]:
+        r = runner.invoke(app, args)
+        assert isinstance(r.exception, UsageError) and expect in str(r.exception), (args, r.output)
+    assert seen == [] and not (tmp_path / "p0").exists()
 
 
 def test_a_log_marked_incomplete_is_noted_and_refused_when_strict(cli, tmp_path):
