@@ -434,7 +434,8 @@ class PlaningConfig:
     DMP's orientation; ``fixed``: held parallel to the plank, maximally stiff; or ``both``);
     ``strokes`` of the simulated demonstration, or a recorded ``demo`` (CSV/MCAP with fx, fy, fz)
     instead; ``seed`` drives the demonstrator's noise and the plank; ``plank_distance`` [m]: the
-    plank's near end from the base axis (None: paper B's, the task's default); ``n_weights`` and
+    plank's near end from the base axis (None: paper B's, the task's default; the task checks its
+    range, and the reach when the workcell is built: ``prepare_planing``); ``n_weights`` and
     ``orientation``: the DMP's (paper B: 500 basis functions, the quaternion as 4 components)."""
 
     condition: str = "both"
@@ -452,9 +453,6 @@ class PlaningConfig:
             raise UsageError(f"strokes: --strokes must be >= 1, got {self.strokes}")
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
-        d = self.plank_distance
-        if d is not None and not (_is_number(d) and d > 0):  # NaN fails too
-            raise UsageError(f"plank_distance: --plank-distance must be a positive distance [m], got {d!r}")
         if self.n_weights < 2:
             raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
         if self.orientation not in ORIENTATIONS:

@@ -344,7 +344,6 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     seen.clear()
     for args, expect in [
         (["planing", "--strokes", "0", "--out", str(tmp_path / "p0")], "strokes: --strokes must be >= 1"),
-        (["planing", "--plank-distance", "nan", "--out", str(tmp_path / "p0")], "--plank-distance"),
         (["evaluate", str(a), "--workers", "0"], "workers: --workers must be >= 1"),
         (["evaluate", str(a), "--radius", "-1"], "radius_mm: --radius"),
         (["teach", "--demos", "0", "--out", str(tmp_path / "p0")], "teach.demos"),
