@@ -177,12 +177,12 @@ def teach(
 
             command = " ".join(sys.argv)
             run = run_iakt if cfg.mode == "iakt" or cfg.learn else run_teach
-            summary = run(cfg, out, command, on_progress, on_demo, session)
+            res = run(cfg, out, command, on_progress, on_demo, session)
     out_console.print(table)
-    for note in summary.get("notes", []):
+    for note in res.notes:
         err_console.print(f"note: {escape(note)}")
-    rep = summary.get("replication")
-    if rep:
+    if res.replication is not None:
+        rep = res.replication.to_dict()
         out_console.print(
             f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
             f"max {rep['template_max_mm']:.2f} mm, coverage {100 * (rep.get('coverage') or 0.0):.1f} %; "
@@ -407,27 +407,29 @@ def evaluate(
     from contextlib import nullcontext
 
     from iakt_cli import outdir
+    from iakt_cli.config import EvaluateConfig
     from iakt_cli.experiments import evaluate as ev
 
-    read = (*(logs or []), *([reference] if reference is not None else []), Path(template))
+    cfg = EvaluateConfig(
+        tuple(logs or ()), template, reference, tuple(group or ()), paired, metric, workers, radius, strict
+    )
+    read = (*cfg.logs, *([reference] if reference is not None else []), Path(template))
     claim = outdir.claim_file(csv, overwrite, "--csv", inputs=read) if csv is not None else nullcontext()
     with _reading(strict), claim:
-        res = ev.evaluate(
-            list(logs or []), template, reference, group, paired, metric, workers, radius, strict
-        )
+        res = ev.evaluate(cfg)
         if csv is not None:
             ev.to_csv(res, csv)
-    for row in res["logs"]:  # diagnostics on stderr, one line each, with --json too
-        for note in row["notes"]:
-            print(f"note: {row['path']}: {' '.join(note.split())}", file=sys.stderr)
+    for row in res.logs:  # diagnostics on stderr, one line each, with --json too
+        for note in row.notes:
+            print(f"note: {row.path}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
         print(ev.dumps(res))
         return
-    values = [ev.scalars(r) for r in res["logs"]]
+    values = [r.scalars() for r in res.logs]
     shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
-    names = [Path(r["path"]).name for r in res["logs"]]
+    names = [Path(r.path).name for r in res.logs]
     if len(set(names)) < len(names):
-        names = [r["path"] for r in res["logs"]]
+        names = [r.path for r in res.logs]
     if shown:
         t = Table(title="iakt evaluate — the whole path against the template, planar, in mm")
         t.add_column("log", overflow="fold")
@@ -438,7 +440,7 @@ def evaluate(
             t.add_row(escape(name), *cells)
         out_console.print(t)
         for n in ("template_distance_mm", "coverage"):
-            s = res["summary"].get(n)
+            s = res.summary.get(n)
             if s is not None and s["n"] > 1:
                 out_console.print(
                     f"{ev.SCALARS[n][0]} over {s['n']} log(s): {s['mean']:.3g} ± {s['sd']:.3g}"
@@ -449,14 +451,14 @@ def evaluate(
         r = Table(title=f"RMSE against {escape(str(reference))}")
         for c in ("log", "metric", "aligned (DTW)", "unaligned"):
             r.add_column(c, justify="right")
-        for name, row in zip(names, res["logs"], strict=True):
-            rm = row.get("rmse")
-            for k, v in (rm["aligned"] if rm else {}).items():
+        for name, row in zip(names, res.logs, strict=True):
+            rm: dict[str, Any] = row.metrics.get("rmse") or {}
+            for k, v in rm.get("aligned", {}).items():
                 u = rm["unaligned"].get(k)
                 r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
-    if "groups" in res:
-        g = res["groups"]
+    if res.groups is not None:
+        g = res.groups
         tt = g["test"]
         label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():
@@ -501,15 +503,17 @@ def planing(
 ) -> None:
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
     from iakt_cli import outdir, signals
+    from iakt_cli.config import PlaningConfig
     from iakt_cli.experiments.planing import prepare_planing, run_planing
 
-    setup = prepare_planing(condition, strokes, demo, seed, out, plank_distance, n_weights, orientation)
+    cfg = PlaningConfig(condition, strokes, demo, seed, plank_distance, n_weights, orientation)
+    setup = prepare_planing(cfg, out)
     with (
         outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite, inputs=(demo,) if demo is not None else ()),
         signals.stop_at_tick_boundary(),
     ):
         with err_console.status("planing") as st:
-            res = run_planing(setup, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"))
+            res = run_planing(cfg, out, " ".join(sys.argv), lambda s: st.update(f"planing: {s}"), setup)
     t = Table(title="iakt planing — reenactments against the demonstration (DTW-aligned)")
     for c in (
         "run",
@@ -525,11 +529,11 @@ def planing(
         "C_c≠0\n[%]",
     ):
         t.add_column(escape(c), justify="right")
-    reen = res["reenactments"]
-    first: dict[str, Any] = next(iter(reen.values()), {})
-    r = res["demonstration"].get("removed")
+    reen = res.reenactments or {}
+    first = next(iter(reen.values()), None)
+    r = None if res.demonstration is None else res.demonstration.removed
     if r is not None:
-        pd = first.get("angular_deviation_transversal", {}).get("reference_on_wood_rms_deg")
+        pd = None if first is None else first.angular_deviation_transversal.get("reference_on_wood_rms_deg")
         t.add_row(
             "demo",
             "",
@@ -544,9 +548,9 @@ def planing(
             "",
         )
     for cond, v in reen.items():
-        a, r = v["rmse"]["aligned"], v["removed"]
-        dev = v["angular_deviation_longitudinal"].get("aligned_rms_difference_deg", float("nan"))
-        pitch = v["angular_deviation_transversal"].get("on_wood_rms_deg", float("nan"))
+        a, r = v.rmse["aligned"], v.removed
+        dev = v.angular_deviation_longitudinal.get("aligned_rms_difference_deg", float("nan"))
+        pitch = v.angular_deviation_transversal.get("on_wood_rms_deg", float("nan"))
         t.add_row(
             cond,
             _fmt(a["position_m"] * 1e3),
@@ -558,7 +562,7 @@ def planing(
             _fmt(r["mass_removed_kg"] * 1e6, 1),
             str(r["strokes_cutting"]),
             str(r["stalls"]),
-            _fmt(100.0 * v["coupling_fraction"], 1),
+            _fmt(100.0 * v.coupling_fraction, 1),
         )
     out_console.print(t)
     out_console.print(f"logs, model, height fields and summary.json in {out}")

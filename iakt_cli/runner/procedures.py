@@ -9,20 +9,24 @@ file's ``@STEP`` references standing in for the files known only when the run ex
 participant, and the command line recorded in the logs (:class:`RunContext`); a step sets none
 of these.
 
-Registered today:
+Registered today (each builds its procedure's typed config, as the CLI does, and calls it with
+the step's output; the procedure returns a typed result, of which the step keeps a small part):
 
-=========  ==========================================================  ==============
-kind       calls                                                       output
-=========  ==========================================================  ==============
-teach      ``experiments.teach.run_teach`` (gravity / vtd demos)       directory
-iakt       ``experiments.iakt.run_iakt`` (mode iakt, or gravity/vtd    directory
-           with ``learn = true``: batch learning and a replication)
-learn      ``experiments.learn.learn_files``                           ``NAME.json``
-replay     ``experiments.replay.replay``                               ``NAME.mcap``
-evaluate   ``experiments.evaluate.evaluate``                           ``NAME.json``
-planing    ``experiments.planing.prepare_planing`` + ``run_planing``   directory
-           (paper B: demonstration, 8-D DMP, reenactments, summary)
-=========  ==========================================================  ==============
+=========  ==============================================  ==============  ==============
+kind       calls                                           config          output
+=========  ==============================================  ==============  ==============
+teach      ``experiments.teach.run_teach`` (gravity /      TeachConfig     directory
+           vtd demos)
+iakt       ``experiments.iakt.run_iakt`` (mode iakt, or    TeachConfig     directory
+           gravity/vtd with ``learn = true``: batch
+           learning and a replication)
+learn      ``experiments.learn.learn_files``               LearnConfig     ``NAME.json``
+replay     ``experiments.replay.replay``                   ReplayConfig    ``NAME.mcap``
+evaluate   ``experiments.evaluate.evaluate`` (the result   EvaluateConfig  ``NAME.json``
+           written as ``iakt evaluate --json`` prints it)
+planing    ``experiments.planing.run_planing`` (paper B:   PlaningConfig   directory
+           demonstration, 8-D DMP, reenactments)
+=========  ==============================================  ==============  ==============
 
 Adding a procedure is one call, here or in the procedure's own module imported before the
 experiment file is read::
@@ -39,13 +43,26 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from iakt_cli.config import GRASPS, MODES, LearnConfig, ReplayConfig, TeachConfig
+from iakt_cli.config import (
+    GRASPS,
+    MODES,
+    ORIENTATIONS,
+    PLANING_CONDITIONS,
+    EvaluateConfig,
+    LearnConfig,
+    PlaningConfig,
+    ReplayConfig,
+    TeachConfig,
+)
 from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param, ref_step
+
+if TYPE_CHECKING:  # the procedures import the simulation: at run time only where they run
+    from iakt_cli.experiments.teach import TeachResult
 
 OUTPUTS = ("dir", "json", "mcap")
 
@@ -179,13 +196,14 @@ def _check_iakt(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict
         raise UsageError(f"kind 'iakt' with mode {cfg.mode!r} needs learn = true (else use kind 'teach')")
 
 
-def _teach_summary(s: dict[str, Any]) -> dict[str, Any]:
+def _teach_summary(res: TeachResult) -> dict[str, Any]:
+    """The step's line in ``done.json`` (the run's ``summary.json`` holds the rest)."""
     return {
-        "status": s["status"],
-        "demos": len(s["demos"]),
-        "replication": s.get("replication"),
-        "trial": s["config"]["trial"],
-        "internal_model_kg": s["internal_model_kg"],
+        "status": res.status,
+        "demos": len(res.demos),
+        "replication": None if res.replication is None else res.replication.to_dict(),
+        "trial": res.config.trial,
+        "internal_model_kg": {"start": res.internal_model_start_kg, "end": res.internal_model_end_kg},
     }
 
 
@@ -215,7 +233,7 @@ LEARN_PARAMS = {
     "alpha_x": Param("float", _DMP.alpha_x),
     "scaling": Param("str", _DMP.scaling, choices=("amplitude", "goal")),
     "dims": Param("str", "auto", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto"),
-    "orientation": Param("str", "components", choices=("components", "quaternion")),
+    "orientation": Param("str", "components", choices=ORIENTATIONS),
 }
 
 
@@ -324,29 +342,49 @@ EVALUATE_PARAMS = {
 }
 
 
+def evaluate_config(params: dict[str, Any]) -> EvaluateConfig:
+    """The step's EvaluateConfig, as ``iakt evaluate`` builds it (``logs`` and ``reference``:
+    files, or at validation the ``@STEP`` references)."""
+    ref = None if params["reference"] is None else Path(params["reference"])
+    return EvaluateConfig(tuple(Path(p) for p in params["logs"]), params["template"], ref)
+
+
+def _check_evaluate(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    evaluate_config(params)
+
+
 def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.atomic import write_json_atomic
     from iakt_cli.experiments.evaluate import evaluate
 
-    ref = None if params["reference"] is None else Path(params["reference"])
-    res = evaluate([Path(p) for p in params["logs"]], params["template"], ref)
-    write_json_atomic(out, res)
-    return {"out": str(out), "summary": res["summary"]}
+    res = evaluate(evaluate_config(params))
+    write_json_atomic(out, res.to_dict())
+    return {"out": str(out), "summary": res.summary}
 
 
 # --- planing: paper B, the same setup the CLI's ``iakt planing`` builds ------------------------
 
 PLANING_PARAMS = {
-    "condition": Param("str", "both", choices=("compliant", "fixed", "both")),
+    "condition": Param("str", "both", choices=PLANING_CONDITIONS),
     "strokes": Param("int", 3, minimum=1, help="strokes of the simulated demonstration"),
     "demo": Param("input", None, help="recorded demonstration (CSV/MCAP with fx, fy, fz)"),
     "plank_distance": Param("float", None, minimum=0, help="the plank's near end from the base axis [m]"),
     "n_weights": Param("int", _DMP.n_weights, minimum=2, help="basis functions per DMP dimension"),
-    "orientation": Param("str", "components", choices=("components", "quaternion")),
+    "orientation": Param("str", "components", choices=ORIENTATIONS),
 }
 
 
+def planing_config(params: dict[str, Any], ctx: RunContext) -> PlaningConfig:
+    """The step's PlaningConfig, as ``iakt planing`` builds it (the run's seed)."""
+    p = params
+    demo = None if p["demo"] is None else Path(p["demo"])
+    return PlaningConfig(
+        p["condition"], p["strokes"], demo, ctx.seed, p["plank_distance"], p["n_weights"], p["orientation"]
+    )
+
+
 def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
+    planing_config(params, ctx)
     # iakt planing simulates the expert's demonstration (it takes no demonstrator)
     if ctx.demonstrator != "expert" or ctx.participant is not None:
         raise UsageError(
@@ -356,24 +394,13 @@ def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, d
 
 
 def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.planing import prepare_planing, run_planing
+    from iakt_cli.experiments.planing import run_planing
 
-    p = params
-    setup = prepare_planing(
-        p["condition"],
-        p["strokes"],
-        None if p["demo"] is None else Path(p["demo"]),
-        ctx.seed,
-        out,
-        p["plank_distance"],
-        p["n_weights"],
-        p["orientation"],
-    )
-    s = run_planing(setup, ctx.command)
+    res = run_planing(planing_config(params, ctx), out, ctx.command)
     return {
-        "status": s["status"],
-        "conditions": s["conditions"],
-        "rmse_aligned": {c: v["rmse"]["aligned"] for c, v in s["reenactments"].items()},
+        "status": res.status,
+        "conditions": list(res.conditions),
+        "rmse_aligned": {c: v.rmse["aligned"] for c, v in (res.reenactments or {}).items()},
     }
 
 
@@ -381,5 +408,5 @@ register(Procedure("teach", TEACH_PARAMS, "dir", _run_teach, _check_teach))
 register(Procedure("iakt", TEACH_PARAMS, "dir", _run_iakt, _check_iakt))
 register(Procedure("learn", LEARN_PARAMS, "json", _run_learn, _check_learn))
 register(Procedure("replay", REPLAY_PARAMS, "mcap", _run_replay, _check_replay))
-register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate))
+register(Procedure("evaluate", EVALUATE_PARAMS, "json", _run_evaluate, _check_evaluate))
 register(Procedure("planing", PLANING_PARAMS, "dir", _run_planing, _check_planing))
