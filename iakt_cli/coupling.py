@@ -103,7 +103,7 @@ def decay_time(k: float, m: float, d_c: float) -> float:
 
 def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
     """The lag bound held with the loop's decay: ``max(lag, prev exp(-dt / t_decay))`` [m]."""
-    return max(lag, prev * float(np.exp(-dt / t_decay)))
+    return max(lag, prev * envelope_decay(dt, t_decay))
 
 
 @numba.njit(cache=True)
@@ -129,7 +129,7 @@ def coupling_term(
 
 
 def loop_model(
-    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
+    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float, dt: float | None = None
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float | None]:
     """What :func:`perturbation_force` needs of the controller's loop: translational damping
     ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (None: no axis is
@@ -142,6 +142,60 @@ def loop_model(
     if not pos.size:
         return D, Lam, None
     return D, Lam, decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
+
+
+def envelope_decay(dt: float, t_decay: float) -> float:
+    """The factor :func:`lag_envelope` decays the held bound by per tick: ``exp(-dt / t_decay)``."""
+    return float(np.exp(-dt / t_decay))
+
+
+@numba.njit(cache=True)
+def _perturbation_kernel(
+    e: NDArray[np.float64],
+    v: NDArray[np.float64],
+    a: NDArray[np.float64],
+    kt: NDArray[np.float64],
+    D: NDArray[np.float64],
+    Lam: NDArray[np.float64],
+    decay: float,
+    J: NDArray[np.float64],
+    tau_f: NDArray[np.float64],
+    env_prev: float,
+    f_tip: float,
+) -> tuple[float, float]:  # pragma: no cover
+    """:func:`perturbation_force` once the loop model is known (``decay``: :func:`envelope_decay`)."""
+    f_res = joint_friction_at_tcp(J, tau_f) + f_tip
+    lag = commanded_lag(v, a, D, Lam, kt, f_res)
+    held = env_prev * decay
+    env = held if held > lag else lag  # lag_envelope: Python's max(lag, held)
+    return unexplained_force(e, env, kt), env
+
+
+@numba.njit(cache=True)
+def perturbation_tick(
+    x_des: NDArray[np.float64],
+    x: NDArray[np.float64],
+    v: NDArray[np.float64],
+    a: NDArray[np.float64],
+    k: NDArray[np.float64],
+    D: NDArray[np.float64],
+    Lam: NDArray[np.float64],
+    decay: float,
+    J: NDArray[np.float64],
+    n: int,
+    frictionloss: NDArray[np.float64],
+    viscous: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    env_prev: float,
+    f_tip: float,
+) -> tuple[float, float]:  # pragma: no cover
+    """:func:`perturbation_force` for a control tick, from the controller's and the robot's own
+    arrays: the error ``x_des - x (3,)`` [m], the first ``n`` joints of the TCP Jacobian
+    ``J (6, nv)`` and their friction torques now, ``frictionloss + viscous |qvel|`` [Nm]."""
+    tau_f = frictionloss[:n] + viscous[:n] * np.abs(qvel[:n])
+    return _perturbation_kernel(
+        x_des - x, v, a, np.ascontiguousarray(k[:3]), D, Lam, decay, J[:, :n], tau_f, env_prev, f_tip
+    )
 
 
 def perturbation_force(
@@ -171,8 +225,8 @@ def perturbation_force(
     D, Lam, t_dec = loop_model(k, lam_sqrt, d_c) if model is None else model
     if t_dec is None:
         return 0.0, env_prev
-    kt = np.asarray(k[:3], dtype=np.float64)
-    f_res = joint_friction_at_tcp(J, tau_f) + f_tip
-    lag = commanded_lag(v, a, D, Lam, kt, f_res)
-    env = lag_envelope(env_prev, lag, dt, t_dec)
-    return unexplained_force(e, env, kt), env
+    kt = np.ascontiguousarray(k[:3], dtype=np.float64)
+    return _perturbation_kernel(
+        np.asarray(e, dtype=np.float64), v, a, kt, D, Lam, envelope_decay(dt, t_dec), J, tau_f,
+        env_prev, f_tip,
+    )  # fmt: skip

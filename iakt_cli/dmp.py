@@ -291,6 +291,13 @@ class DMPRunner:
         self.y = dmp.y0.copy()
         self.z = dmp.tau * (dmp.yd0 if dmp.yd0.size else np.zeros_like(dmp.y0))
         self.t_phase = 0.0  # time elapsed on the DMP's own (slowed) clock [s]
+        # what every step shares, computed as phase_step and forcing compute it: the phase's
+        # decay over the step and its midpoint, the basis' 2 s^2, the goal attractor's input
+        self._decay = float(np.exp(-p.alpha_x * dt / self.tau))
+        self._decay_half = float(np.exp(-p.alpha_x * (0.5 * dt) / self.tau))
+        self._two_s2 = 2.0 * dmp.widths**2
+        self._u_goal = p.alpha_z * p.beta * dmp.goal
+        self._xi = dmp.goal - dmp.y0 if p.scaling == "goal" else dmp.amplitude
 
     def _matrices(self, s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         key = int(round(s * 100))  # the slowing factor is quantized to 1 %
@@ -299,15 +306,23 @@ class DMPRunner:
             self._mats[key] = step_matrices(p.alpha_z, p.beta, self.tau, self.dt * key / 100)
         return self._mats[key]
 
+    def forcing_at(self, x: float) -> NDArray[np.float64]:
+        """:func:`forcing` at the one phase ``x``: ``(n_dims,)``, the same numbers."""
+        dmp = self.dmp
+        P = np.exp(-((x - dmp.centres) ** 2) / self._two_s2)
+        norm = P.sum()
+        return (P @ dmp.weights) / (norm if norm > 1e-300 else 1.0) * (x * self._xi)
+
     def step(self, C_c: float = 0.0) -> NDArray[np.float64]:
         p = self.dmp.params
         nominal = p.alpha_x * max(self.x, 1e-300)
         s = min(max(1.0 - C_c / nominal, 0.0), 1.0)  # np.clip's value, without its overhead
         if s <= 0.005:
             return self.y.copy()
-        x_new = phase_step(self.x, C_c, p.alpha_x, self.tau, self.dt)
-        xm = phase_step(self.x, C_c, p.alpha_x, self.tau, 0.5 * self.dt)  # the step's midpoint
-        u = p.alpha_z * p.beta * self.dmp.goal + forcing(self.dmp, np.array([xm]))[0]
+        xs = C_c / p.alpha_x  # phase_step's fixed point, with its decays kept
+        x_new = xs + (self.x - xs) * self._decay
+        xm = xs + (self.x - xs) * self._decay_half  # the step's midpoint
+        u = self._u_goal + self.forcing_at(xm)
         Phi, Gam = self._matrices(s)
         y, z = self.y, self.z
         self.y = Phi[0, 0] * y + Phi[0, 1] * z + Gam[0] * u

@@ -37,7 +37,7 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.config import ReplayConfig, check_joint_friction
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
-from iakt_cli.coupling import F_TIP, coupling_term, loop_model, perturbation_force
+from iakt_cli.coupling import F_TIP, coupling_term, envelope_decay, loop_model, perturbation_tick
 from iakt_cli.dmp import DMP, DMPRunner, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -138,26 +138,19 @@ class DMPHook(Hook):
             return 0.0
         m = sim.model
         n = m.nu  # the arm's joints (a tool's own passive joints are not the robot's)
-        tau_f = m.dof_frictionloss[:n] + m.dof_damping[:n] * np.abs(sim.data.qvel[:n])
-        e = ctrl.x_des - sim.data.site_xpos[ctrl.site]
         key = self.k_now.tolist()
         if ctrl.lam_sqrt is not self._model_at[0] or key != self._model_at[1]:  # a new Lambda or k
-            self._model = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
+            D, Lam, t_dec = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
+            self._model = (D, Lam, None if t_dec is None else envelope_decay(self.dt, t_dec))
             self._model_at = (ctrl.lam_sqrt, key)
-        f_u, self.lag = perturbation_force(
-            e,
-            self.v_des,
-            self.a_des,
-            self.k_now,
-            ctrl.lam_sqrt,
-            ctrl.cfg.d_c,
-            ctrl.J[:, :n],
-            tau_f,
-            self.lag,
-            self.dt,
+        D, Lam, decay = self._model
+        if decay is None:  # no axis position-controlled: nothing to compare with
+            return 0.0
+        f_u, self.lag = perturbation_tick(
+            ctrl.x_des, sim.data.site_xpos[ctrl.site], self.v_des, self.a_des, self.k_now, D, Lam,
+            decay, ctrl.J, n, m.dof_frictionloss, m.dof_damping, sim.data.qvel, self.lag,
             self.f_tip(bool(ctrl.state.contact)),
-            self._model,
-        )
+        )  # fmt: skip
         return f_u
 
     def before_step(self, sim: Simulation) -> None:
