@@ -130,3 +130,24 @@ def test_dmp_is_frozen():
     assert isinstance(dmp, DMP)
     with pytest.raises(AttributeError):
         dmp.tau = 3.0  # type: ignore[misc]
+
+
+def test_runner_forcing_at_one_phase_is_forcing_bit_for_bit() -> None:
+    """DMPRunner.forcing_at (the per-tick path) computes forcing()'s numbers exactly, for both
+    scalings and any number of basis functions, and its kept phase decays are phase_step's."""
+    from iakt_cli.dmp import DMPRunner, forcing, phase_step
+
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.0, 600)[:, None]
+    Y = np.hstack([np.sin(2 * np.pi * (k + 1.3) * t + k) * (0.1 + k) for k in range(3)])
+    for scaling, nw in (("amplitude", 500), ("goal", 37)):
+        dmp = fit_dmp([Y], 1e-3, DMPParams(n_weights=nw, scaling=scaling))
+        r = DMPRunner(dmp, 1e-3)
+        xs = np.concatenate([rng.uniform(0.0, 1.0, 300), [0.0, 1e-310, 1.0]])
+        assert all(np.array_equal(forcing(dmp, np.array([x]))[0], r.forcing_at(float(x))) for x in xs)
+        assert np.abs(r.forcing_at(0.5)).max() > 1.0  # not a trivially zero forcing
+        for C in (0.0, 0.4, 3.0):
+            for x in rng.uniform(0.0, 1.0, 20):
+                c = C / dmp.params.alpha_x
+                assert phase_step(x, C, dmp.params.alpha_x, r.tau, r.dt) == c + (x - c) * r._decay
+                assert phase_step(x, C, dmp.params.alpha_x, r.tau, 0.5 * r.dt) == c + (x - c) * r._decay_half
