@@ -8,8 +8,6 @@ with the command held (zero-order hold), then every hook's ``after_step`` (loggi
 
 from __future__ import annotations
 
-from collections.abc import Callable
-
 import mujoco
 import numba
 import numpy as np
@@ -32,17 +30,6 @@ _BAD = np.array(
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
     ]
 )
-
-
-def _bad_count(d: mujoco.MjData) -> int:
-    return int(d.warning.number[_BAD].sum())
-
-
-def _bad_counter(d: mujoco.MjData) -> Callable[[], int]:
-    """A cheap ``_bad_count(d)`` for the loop: the warning counters' live view, read per tick."""
-    num = d.warning.number  # a view into d's memory
-    a, b, c = (int(i) for i in _BAD)
-    return lambda: int(num[a]) + int(num[b]) + int(num[c])
 
 
 @numba.njit(cache=True)
@@ -107,6 +94,40 @@ def _monitor_counts(
     return jv, js, 0
 
 
+@numba.njit(cache=True)
+def _tick_checks(
+    qvel: np.ndarray,
+    max_speed: float,
+    warnings: np.ndarray,
+    bad: np.ndarray,
+    bad0: int,
+    safety: bool,
+    ctrl: np.ndarray,
+    n: int,
+    vel_limit: np.ndarray,
+    over: np.ndarray,
+    tau_max: np.ndarray,
+    sat: np.ndarray,
+    period: float,
+    vel_persist: float,
+    sat_persist: float,
+) -> tuple[int, int, int]:  # pragma: no cover
+    """The checks after a tick's physics: ``(-1, 0, 0)`` when MuJoCo warned of an instability
+    (its counters ``warnings[bad]`` above ``bad0``) or a joint speed is not finite and below
+    ``max_speed``; else with ``safety`` the monitor's :func:`_monitor_counts`, else ``(0, 0, 0)``."""
+    count = 0
+    for i in bad:
+        count += warnings[i]
+    if count > bad0 or not _healthy(qvel, max_speed):
+        return -1, 0, 0
+    if not safety:
+        return 0, 0, 0
+    jv, js, fault = _monitor_counts(
+        qvel, ctrl, n, vel_limit, over, tau_max, sat, period, vel_persist, sat_persist
+    )
+    return fault, jv, js
+
+
 class Simulation:
     """Holds model and data; ``run`` advances them by a duration in control ticks."""
 
@@ -160,6 +181,12 @@ class Simulation:
             d.qvel, d.ctrl, n, VEL_LIMIT, self._over, self._tau_max, self._sat,
             self.control_period, VEL_PERSIST + 1e-12, SAT_PERSIST + 1e-12,
         )  # fmt: skip
+        self._fault(fault, jv, js)
+
+    def _fault(self, fault: int, jv: int, js: int) -> None:
+        """Raise the safety monitor's :class:`SimulationFault` for ``fault`` (1: joint ``jv``'s
+        velocity, 2: joint ``js``'s torque; 0: none)."""
+        d = self.data
         if fault == 1:
             j = jv
             qd = abs(d.qvel[j])
@@ -184,10 +211,15 @@ class Simulation:
         for h in self.hooks:
             h.initialize(self)
         n_ticks = int(round(duration / self.control_period))
-        bad_count = _bad_counter(d)
-        bad0 = bad_count()
+        warnings = d.warning.number  # a view into d's memory
+        bad0 = int(warnings[_BAD].sum())
         hooks = self.hooks
         n_sub = self.n_sub
+        checks = (
+            MAX_JOINT_SPEED, warnings, _BAD, bad0, self.safety, d.ctrl, self.n_arm, VEL_LIMIT,
+            self._over, self._tau_max, self._sat, self.control_period, VEL_PERSIST + 1e-12,
+            SAT_PERSIST + 1e-12,
+        )  # fmt: skip
         for _ in range(n_ticks):
             signals.check()
             t_tick = float(d.time)
@@ -198,13 +230,14 @@ class Simulation:
             for _ in range(n_sub - 1):
                 mujoco.mj_step(m, d)
             self.tick += 1
-            if bad_count() > bad0 or not _healthy(d.qvel, MAX_JOINT_SPEED):
+            fault, jv, js = _tick_checks(d.qvel, *checks)
+            if fault < 0:
                 t_fault = t_tick + self.control_period
                 raise SimulationFault(
                     f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
                 )
-            if self.safety:
-                self.monitor()
+            if fault:
+                self._fault(fault, jv, js)
             for h in hooks:
                 h.after_step(self)
             if on_tick is not None:
