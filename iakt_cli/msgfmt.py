@@ -15,6 +15,7 @@ tests/test_logs.py checks the formatting against Python's ``%`` on edge cases an
 
 from __future__ import annotations
 
+import math
 import re
 
 import numba
@@ -29,6 +30,8 @@ OP_NSEC = 3  # ... and nanoseconds (%d)
 OP_BOOL = 4  # value a of the row: true / false
 AMBIGUOUS = 1e-5  # [units of the last printed digit] margin around a rounding boundary
 POW10 = np.array([float(f"1e{k}") for k in range(0, 320)])  # correctly rounded powers of ten
+LOG10_2 = 0.30102999566398120  # log10(2)
+DIGIT_PAIRS = np.frombuffer("".join(f"{i:02d}" for i in range(100)).encode(), dtype=np.uint8).copy()
 MSG_HEADER = 31  # opcode, length, channel, sequence, log_time, publish_time
 FLOAT_MAX_LEN = 24  # the longest %.Pg for P <= 17 ("-1.2345678901234567e-300")
 
@@ -125,7 +128,10 @@ def format_g(x: float, P: int, out: NDArray[np.uint8], pos: int) -> int:
         return -1
     lo = POW10[P - 1]
     hi = POW10[P]
-    k = int(np.floor(np.log10(a)))
+    # the decimal exponent estimated from the binary one (2^(e-1) <= a < 2^e): floor(log10 a)
+    # or one less; the loop below settles it
+    _, e2 = math.frexp(a)
+    k = int(math.floor((e2 - 1) * LOG10_2))
     y = 0.0
     found = False
     for _ in range(3):
@@ -200,10 +206,19 @@ def format_g(x: float, P: int, out: NDArray[np.uint8], pos: int) -> int:
 
 @numba.njit(cache=True)
 def _put_digits(out: NDArray[np.uint8], pos: int, v: int, n: int) -> None:
-    """The ``n`` lowest decimal digits of ``v >= 0`` (leading zeros kept) at ``out[pos:pos+n]``."""
-    for i in range(n - 1, -1, -1):
-        out[pos + i] = 48 + v % 10
-        v //= 10
+    """The ``n`` lowest decimal digits of ``v >= 0`` (leading zeros kept) at ``out[pos:pos+n]``,
+    two at a time."""
+    i = pos + n
+    while n >= 2:
+        q = v // 100
+        r = 2 * (v - 100 * q)
+        out[i - 2] = DIGIT_PAIRS[r]
+        out[i - 1] = DIGIT_PAIRS[r + 1]
+        v = q
+        i -= 2
+        n -= 2
+    if n == 1:
+        out[i - 1] = 48 + v % 10
 
 
 @numba.njit(cache=True)
