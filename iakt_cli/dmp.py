@@ -313,20 +313,38 @@ class DMPRunner:
         norm = P.sum()
         return (P @ dmp.weights) / (norm if norm > 1e-300 else 1.0) * (x * self._xi)
 
-    def step(self, C_c: float = 0.0) -> NDArray[np.float64]:
+    def step(self, C_c: float = 0.0, copy: bool = True) -> NDArray[np.float64]:
+        """The desired state ``(n_dims,)`` after one step (``copy=False``: the runner's own array,
+        which the next step replaces, not changes)."""
         p = self.dmp.params
         nominal = p.alpha_x * max(self.x, 1e-300)
         s = min(max(1.0 - C_c / nominal, 0.0), 1.0)  # np.clip's value, without its overhead
         if s <= 0.005:
-            return self.y.copy()
+            return self.y.copy() if copy else self.y
         xs = C_c / p.alpha_x  # phase_step's fixed point, with its decays kept
         x_new = xs + (self.x - xs) * self._decay
         xm = xs + (self.x - xs) * self._decay_half  # the step's midpoint
         u = self._u_goal + self.forcing_at(xm)
         Phi, Gam = self._matrices(s)
-        y, z = self.y, self.z
-        self.y = Phi[0, 0] * y + Phi[0, 1] * z + Gam[0] * u
-        self.z = Phi[1, 0] * y + Phi[1, 1] * z + Gam[1] * u
+        self.y, self.z = _transform_step(Phi, Gam, self.y, self.z, u)
         self.x = x_new
         self.t_phase += self.dt * s
-        return self.y.copy()
+        return self.y.copy() if copy else self.y
+
+
+@numba.njit(cache=True)
+def _transform_step(
+    Phi: NDArray[np.float64],
+    Gam: NDArray[np.float64],
+    y: NDArray[np.float64],
+    z: NDArray[np.float64],
+    u: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """One exact step of the transformation system (:func:`step_matrices`): the new ``y``, ``z``
+    ``(n_dims,)``, new arrays."""
+    y1 = np.empty_like(y)
+    z1 = np.empty_like(z)
+    for i in range(y.size):
+        y1[i] = Phi[0, 0] * y[i] + Phi[0, 1] * z[i] + Gam[0] * u[i]
+        z1[i] = Phi[1, 0] * y[i] + Phi[1, 1] * z[i] + Gam[1] * u[i]
+    return y1, z1

@@ -97,7 +97,9 @@ class DMPHook(Hook):
         self.dmp, self.robot, self.dt = dmp, robot, dt
         self.runner = DMPRunner(dmp, dt)
         d = list(dmp.dims)
-        self.ip = [d.index(c) for c in ("x", "y", "z")]
+        self.ip: list[int] | slice = [d.index(c) for c in ("x", "y", "z")]
+        if self.ip == list(range(self.ip[0], self.ip[0] + 3)):  # the usual x, y, z in a row:
+            self.ip = slice(self.ip[0], self.ip[0] + 3)  # a view instead of a gathered copy
         self.iq = [d.index(c) for c in ("qw", "qx", "qy", "qz")] if "qw" in d and not fixed else None
         self.ifz = d.index("fz") if "fz" in d else None
         self.k = self.stiffness(stiffness, fixed, rot_stiffness)
@@ -166,7 +168,7 @@ class DMPHook(Hook):
             self.C_c = coupling_term(self.f_u, self.runner.x, p.alpha_x)
         s = min(max(1.0 - self.C_c / (p.alpha_x * max(self.runner.x, 1e-300)), 0.0), 1.0)  # as np.clip
         vn_prev = self.runner.z[self.ip] / self.runner.tau  # nominal velocity (DMP clock) [m/s]
-        self.y = self.runner.step(self.C_c)
+        self.y = self.runner.step(self.C_c, copy=False)
         vn = self.runner.z[self.ip] / self.runner.tau
         # the commanded motion on the wall clock: v = s v_n, a = s^2 dv_n/dt_dmp = s dv_n / dt.
         # The change of s itself (the coupling's own braking) is left out: a set-point that slows
