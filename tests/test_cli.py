@@ -205,7 +205,6 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
         out.write_bytes(b"log")
         return rm.ReplayResult(str(out), 2.0, 1.5, 0.0, 0.25, 0.5, 1.0, {})
 
-    monkeypatch.setenv("COLUMNS", "200")  # rich wraps at the terminal's width, 80 without one
     monkeypatch.setattr(lm, "learn_files", fake_learn)
     monkeypatch.setattr(rm, "replay", fake_replay)
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
@@ -213,7 +212,7 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
     b.write_text("t,x\n")
     code, out, _ = cli("learn", str(a), str(b), "--out", str(tmp_path / "m.json"), "--last", "all",
                        "--no-align", "--n-weights", "40", "--dims", "x,y")  # fmt: skip
-    assert code == 0 and "tau = 1.250" in out
+    assert code == 0 and "tau = 1.250" in _flat(out)
     assert seen[-1] == LearnConfig((a, b), None, False, 40, dims="x,y")
     code, out, _ = cli("replay", str(tmp_path / "m.json"), "--out", str(tmp_path / "r.mcap"),
                        "--stiffness", "2000", "--rate", "500", "--seed", "4")  # fmt: skip
@@ -224,6 +223,12 @@ def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path,
     bad = ("--out", str(tmp_path / "s.mcap"), "--stiffness", "-1")
     code, _, err = cli("replay", str(tmp_path / "m.json"), *bad)
     assert code == 2 and "--stiffness" in err and len(seen) == n and not (tmp_path / "s.mcap").exists()
+
+
+def _flat(text: str) -> str:
+    """``text`` with rich's line wrapping undone (its width is the terminal's, or 80 without one,
+    fixed when the CLI module's consoles were made)."""
+    return " ".join(text.split())
 
 
 def teach_result(cfg, **kw):
@@ -246,7 +251,7 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     import iakt_cli.experiments.iakt as im
     import iakt_cli.experiments.planing as pm
     import iakt_cli.experiments.teach as tm
-    from iakt_cli.cli import app
+    from iakt_cli.cli import app, out_console
     from iakt_cli.config import EvaluateConfig, HumanConfig, PlaningConfig, SimConfig, TeachConfig
     from iakt_cli.experiments.replay import ReplayResult
 
@@ -267,10 +272,10 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
 
         return run
 
-    monkeypatch.setenv("COLUMNS", "200")  # rich wraps at the terminal's width, 80 without one
     monkeypatch.setattr(tm, "prepare_teach", fake_prepare_teach)
     monkeypatch.setattr(tm, "run_teach", fake_run("run_teach"))
     monkeypatch.setattr(im, "run_iakt", fake_run("run_iakt"))
+    monkeypatch.setattr(out_console, "width", 200)  # tables unwrapped, whatever the terminal
     runner = CliRunner()
     r = runner.invoke(app, ["teach", "--mode", "vtd", "--demos", "3", "--seed", "4", "--rate", "500",
                             "--demonstrator", "novice", "--participant", "2", "--grasp", "wrist",
@@ -281,7 +286,8 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
                        human=HumanConfig("novice", 2, "wrist"))  # fmt: skip
     assert seen == [("prepare_teach", want), ("run_teach", want)]
     assert "note: demo 2: a note" in r.stderr
-    assert "template distance mean 1.50 mm, max 3.00 mm, coverage 90.0 %; tracking RMSE 0.25 mm" in r.stdout
+    line = "template distance mean 1.50 mm, max 3.00 mm, coverage 90.0 %; tracking RMSE 0.25 mm"
+    assert line in _flat(r.stdout)
     for args, want in [
         (["--mode", "iakt", "--demos", "3", "--schedule", "200,400", "--no-assist-vtd"],
          TeachConfig("iakt", 3, schedule=(200.0, 400.0), assist_vtd=False)),
