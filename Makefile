@@ -13,9 +13,10 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/pip install -q -e '.[dev]'
 	touch $(STAMP)
 
-# the tests are independent (each its own temporary directory): one worker process per core
+# the tests are independent (each its own temporary directory): one worker process per core;
+# loadgroup keeps the tests sharing a module fixture on one worker (tests/conftest.py)
 test: install
-	$(PY) -m pytest -n auto
+	$(PY) -m pytest -n auto --dist loadgroup
 
 lint: install
 	$(VENV)/bin/ruff check iakt_cli tests benchmarks experiments

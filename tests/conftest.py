@@ -30,3 +30,73 @@ def run_cli(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, s
 @pytest.fixture
 def cli(capsys: pytest.CaptureFixture[str]):
     return lambda *args: run_cli(list(args), capsys)
+
+
+# --- pytest -n (make test): each module fixture once, the longest work first ------------------
+# A pytest-xdist worker sets up every module-scoped fixture its tests need: tests sharing one
+# (test_iakt's three-demonstration IAKT run, test_runner's smoke experiment) sent to both workers
+# simulated it twice. Under --dist loadgroup the tests using a module-scoped fixture of their
+# module form one group (one worker), and the scheduler hands out the groups and the other tests
+# longest first by their durations in the last run (pytest's cache; unknown ones first), so the
+# run ends on short tests instead of one worker finishing a long one alone. Serial runs keep the
+# file order; what each test asserts is untouched.
+
+DURATIONS = "iakt/durations"  # pytest cache key: {node id: seconds of setup + call + teardown}
+_durations: dict[str, float] = {}
+
+
+def _base_id(nodeid: str) -> str:
+    """A node id without the ``@group`` suffix loadgroup gives it (xdist's own rule)."""
+    return nodeid.rsplit("@", 1)[0] if nodeid.rfind("@") > nodeid.rfind("]") else nodeid
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if not config.getoption("loadgroup", False):  # set in the workers of --dist loadgroup
+        return
+    for item in items:
+        info = getattr(item, "_fixtureinfo", None)
+        defs = info.name2fixturedefs.values() if info is not None else ()
+        if any(d and d[-1].scope in ("module", "class", "package") for d in defs):
+            item.add_marker(pytest.mark.xdist_group(item.nodeid.split("::")[0]))
+
+
+def pytest_runtest_logreport(report: pytest.TestReport) -> None:
+    nid = _base_id(report.nodeid)
+    _durations[nid] = _durations.get(nid, 0.0) + report.duration
+
+
+def pytest_sessionfinish(session: pytest.Session) -> None:
+    cache = getattr(session.config, "cache", None)
+    if cache is None or hasattr(session.config, "workerinput") or not _durations:
+        return  # a worker's reports reach the controller, which keeps them
+    kept = cache.get(DURATIONS, {})
+    kept = kept if isinstance(kept, dict) else {}
+    kept.update({k: round(v, 3) for k, v in _durations.items()})
+    cache.set(DURATIONS, kept)
+
+
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_make_scheduler(config: pytest.Config, log):
+    if config.getoption("dist", "no") != "loadgroup":
+        return None
+    from collections import OrderedDict
+
+    from xdist.scheduler import LoadGroupScheduling
+
+    cache = getattr(config, "cache", None)
+    last = cache.get(DURATIONS, {}) if cache is not None else {}
+    last = last if isinstance(last, dict) else {}
+
+    def cost(unit: tuple[str, dict[str, bool]]) -> float:
+        return sum(last.get(_base_id(nid), float("inf")) for nid in unit[1])
+
+    class LongestFirst(LoadGroupScheduling):
+        _ordered = False
+
+        def _assign_work_unit(self, node) -> None:
+            if not self._ordered:  # the queue is complete before the first unit is handed out
+                self._ordered = True
+                self.workqueue = OrderedDict(sorted(self.workqueue.items(), key=cost, reverse=True))
+            super()._assign_work_unit(node)
+
+    return LongestFirst(config, log)
