@@ -54,10 +54,16 @@ def square_run(tmp_path_factory):
     return out, summary
 
 
-def test_square_demo_logs_every_topic_and_metadata(square_run):
+@pytest.fixture(scope="module")
+def square_msgs(square_run):
+    """The first demonstration's messages by topic, read once for the tests below."""
+    return messages(square_run[0] / "demo_01.mcap")
+
+
+def test_square_demo_logs_every_topic_and_metadata(square_run, square_msgs):
     out, summary = square_run
     assert summary["status"] == "complete" and len(summary["demos"]) == 2
-    msgs = messages(out / "demo_01.mcap")
+    msgs = square_msgs
     expected = (set(DEFAULT_TOPICS) | {"/task/state"}) - {"/dmp/state"}
     assert expected <= set(msgs)
     n = len(msgs["/tcp/pose"])
@@ -72,7 +78,7 @@ def test_square_demo_logs_every_topic_and_metadata(square_run):
     assert md["iakt.status"]["complete"] == "true"
 
 
-def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run):
+def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run, square_msgs):
     out, summary = square_run
     d = read_demo(out / "demo_01.mcap")
     dist = polyline_distance(d.positions, np.array(d.metadata["template"])) * 1e3
@@ -81,7 +87,7 @@ def test_drawn_square_is_what_physics_made_and_stats_match_the_log(square_run):
     assert row["metrics"]["samples"] <= len(d.t)
     n = row["metrics"]["samples"]
     assert row["metrics"]["template_max_mm"] == pytest.approx(dist[:n].max(), abs=1e-5)
-    drawing = np.array([json.loads(m)["drawing"] for m in messages(out / "demo_01.mcap")["/task/state"]])
+    drawing = np.array([json.loads(m)["drawing"] for m in square_msgs["/task/state"]])
     assert row["metrics"]["drawing_fraction"] == pytest.approx(drawing[:n].mean(), abs=1e-12)
     # the hand went all the way round: the path visits all four corners within 1 cm
     for c in np.array(d.metadata["template"]):
