@@ -78,8 +78,17 @@ def test_iakt_models_retain_the_last_three(iakt_run):
 
 def test_schedule_override_and_gravity_batch_learning(tmp_path):
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 3, "schedule": (150.0,)})
-    run_iakt(cfg, tmp_path / "s", command="x")
-    np.testing.assert_array_equal(logged_stiffness(tmp_path / "s/demo_02.mcap")[0, :3], [150, 150, 2000])
+
+    def stop_in_demo_2(i, t, total):
+        # what is checked is demo 2's first tick: the rest of the run (demo 2's other ticks,
+        # the final learning, the replication) cannot change it, so it is not simulated
+        if i == 2 and t >= 0.05:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_iakt(cfg, tmp_path / "s", command="x", progress=stop_in_demo_2)
+    k2 = logged_stiffness(tmp_path / "s/demo_02.incomplete.mcap")
+    np.testing.assert_array_equal(k2[0, :3], [150, 150, 2000])
     cfg = load_teach_config(None, {"mode": "gravity", "demos": 2, "seed": 3, "learn": True})
     s = run_iakt(cfg, tmp_path / "g", command="x")
     assert all(not r["assisted"] for r in s["demos"])
