@@ -4,6 +4,9 @@ evaluate on simulated and outside data alike."""
 
 from __future__ import annotations
 
+import copy
+import zlib
+from collections import OrderedDict
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from contextvars import ContextVar
@@ -86,6 +89,14 @@ def read_policy(strict: bool, on_note: Callable[[str], None] | None = None) -> I
         _POLICY.reset(token)
 
 
+# MCAP logs decoded in this process, by path and content (size and CRC-32 of the bytes, a
+# millisecond for a demonstration): a procedure that learns from its last demonstrations after
+# each one (IAKT) reads each log several times, and decoding a square demonstration's 53 k JSON
+# messages takes about a second. Each read returns its own copy; a changed file is read again.
+READ_CACHE = 8
+_READ: OrderedDict[tuple[Any, ...], Demo] = OrderedDict()
+
+
 def read_demo(
     path: str | Path, strict: bool | None = None, on_note: Callable[[str], None] | None = None
 ) -> Demo:
@@ -108,7 +119,25 @@ def read_demo(
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
         from iakt_cli.mcap_read import read_mcap_demo
 
-        return _plausible(read_mcap_demo(p, strict, on_note))
+        raw = p.read_bytes()
+        key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict))
+        kept = _READ.get(key)
+        if kept is not None:
+            _READ.move_to_end(key)
+            return copy.deepcopy(kept)
+        notes: list[str] = []
+
+        def note(n: str) -> None:
+            notes.append(n)
+            if on_note is not None:
+                on_note(n)
+
+        demo = _plausible(read_mcap_demo(p, strict, note))
+        if not notes:  # a log read without remarks is kept (a note is said again on every read)
+            _READ[key] = copy.deepcopy(demo)
+            while len(_READ) > READ_CACHE:
+                _READ.popitem(last=False)
+        return demo
     if p.suffix.lower() == ".csv":
         return _plausible(_read_csv(p))
     raise InputFileError(f"{p}: unknown file type {p.suffix!r}; valid: .mcap, .mcap.part, .csv")

@@ -273,3 +273,38 @@ def test_protobuf_pose_topic_with_another_schema_is_a_named_error(tmp_path):
     w.close()
     with pytest.raises(InputFileError, match=r"vec.mcap: /tcp/pose has schema 'foxglove.Vector3'"):
         read_demo(path)
+
+
+def test_a_log_read_twice_is_decoded_once_and_a_changed_one_again(tmp_path, monkeypatch):
+    """read_demo keeps decoded logs by file identity: the second read returns an equal, separate
+    copy without decoding; a rewritten file is decoded anew; a log read with a note (truncated)
+    is not kept, so the note is said on every read."""
+    import iakt_cli.mcap_read as mr
+    from iakt_cli.recordings import Demo, read_demo, write_demo_mcap
+
+    calls = []
+    real = mr.read_mcap_demo
+    monkeypatch.setattr(mr, "read_mcap_demo", lambda *a: (calls.append(a[0]), real(*a))[1])
+    t = np.arange(20000) * 0.001
+    P = np.column_stack([0.4 + 0.01 * t, 0.001 * t, np.full_like(t, 0.1)])
+    p = tmp_path / "d.mcap"
+    write_demo_mcap(p, Demo("d", t, ["x", "y", "z"], P), {"source": "test"})
+    a = read_demo(p)
+    b = read_demo(p)
+    assert len(calls) == 1 and a is not b and np.array_equal(a.values, b.values) and a.columns == b.columns
+    b.values[0, 0] = 99.0  # a caller's change stays in its copy
+    b.metadata["x"] = 1
+    c = read_demo(p)
+    assert c.values[0, 0] == P[0, 0] and "x" not in c.metadata and len(calls) == 1
+    write_demo_mcap(p, Demo("d", t, ["x", "y", "z"], P + 0.01), {"source": "test"})  # rewritten
+    d = read_demo(p)
+    assert len(calls) == 2 and np.allclose(d.positions, P + 0.01, atol=1e-9)
+    # a truncated copy: recovered, with its note, on every read
+    q = tmp_path / "cut.mcap"
+    raw = p.read_bytes()
+    q.write_bytes(raw[: len(raw) * 2 // 3])
+    notes: list[str] = []
+    for _ in range(2):
+        e = read_demo(q, strict=False, on_note=notes.append)
+        assert 0 < len(e.t) < len(t)
+    assert len(calls) == 4 and len(notes) == 2 and "truncated" in notes[0]
