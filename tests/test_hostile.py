@@ -133,3 +133,19 @@ def test_a_group_named_twice_and_a_directory_as_log_are_named(cli, tmp_path):
     g = f"A={tmp_path}/a*.csv"
     one_line_error(*cli("evaluate", "--template", SQ, "--group", g, "--group", g)[::2], "given twice")
     one_line_error(*cli("evaluate", str(tmp_path), "--template", SQ)[::2], "is a directory")
+
+
+# --- second hostile pass (typed configs, compiled per-tick kernels) ---------------------------
+def _path_csv(path, rows):
+    path.write_text("t,x,y,z\n" + "".join(f"{t!r},{x},{y},0.0022\n" for t, x, y in rows))
+    return path
+
+
+@pytest.mark.parametrize("t_end", [1e-300, 0.0005])
+def test_a_path_shorter_than_one_control_tick_is_refused_before_any_log(cli, tmp_path, t_end):
+    # a recorded path lasting less than one control period simulated no task interval: the log's
+    # interval came out with its end before its start (ValueError, exit 1, a .mcap.part left)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (t_end, 0.6, -0.05)])
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--mode", "gravity", "--path", str(p), "--out", str(out))[::2], "lasts")
+    assert not out.exists()

@@ -13,7 +13,7 @@ from iakt_cli import __version__
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import ControllerConfig
-from iakt_cli.errors import IaktError, SimulationFault
+from iakt_cli.errors import IaktError, SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
     HandHook,
@@ -200,6 +200,12 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
         task, human.hand_mass, cfg.human.grasp, friction_fraction=cfg.joint_friction_fraction
     )
     path = getattr(task, "path", None)
+    if path is not None and path[-1, 0] - path[0, 0] < 1.0 / cfg.sim.control_rate:
+        # a demonstration shorter than one control tick has no task interval to log or measure
+        raise UsageError(
+            f"{cfg.path or 'the recorded path'}: the path lasts {path[-1, 0] - path[0, 0]:.3g} s, less "
+            f"than one control period ({1e3 / cfg.sim.control_rate:g} ms at {cfg.sim.control_rate:g} Hz)"
+        )
     if path is not None:  # every part of a recorded path must be reachable with the tool down
         for i in np.linspace(0, len(path) - 1, min(len(path), 12)).astype(int):
             cell.ik(path[i, 1:4])
