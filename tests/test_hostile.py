@@ -149,3 +149,13 @@ def test_a_path_shorter_than_one_control_tick_is_refused_before_any_log(cli, tmp
     out = tmp_path / "o"
     one_line_error(*cli("teach", "--mode", "gravity", "--path", str(p), "--out", str(out))[::2], "lasts")
     assert not out.exists()
+
+
+@pytest.mark.parametrize("rate", ["10", "100", "125"])
+def test_teach_refuses_a_control_rate_its_orientation_lock_is_unstable_at(cli, tmp_path, rate):
+    # gravity mode's 300 Nm/rad orientation lock sampled below ~180 Hz: d_c omega T >= 1, and the
+    # run blew up (a safety stop at j6/j7 or NaN, exit 1) after writing; replay refused the same
+    out = tmp_path / "o"
+    args = ("teach", "--mode", "gravity", "--rate", rate, "--out", str(out))
+    one_line_error(*cli(*args)[::2], "d_c omega T")
+    assert not out.exists()

@@ -53,7 +53,6 @@ from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
-from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.base import Task
@@ -297,8 +296,10 @@ def replay(
     if joint_friction_fraction is None:  # the robot the model's demonstrations were taught on
         robot = obj.get("robot")
         taught = robot.get("joint_friction_fraction") if isinstance(robot, dict) else None
-        joint_friction_fraction = RESIDUAL_FRACTION if taught is None else check_joint_friction(
-            taught, f"{model_path}: robot.joint_friction_fraction"
+        joint_friction_fraction = (
+            RESIDUAL_FRACTION
+            if taught is None
+            else check_joint_friction(taught, f"{model_path}: robot.joint_friction_fraction")
         )
     for c in ("x", "y", "z"):
         if c not in dmp.dims:
@@ -310,7 +311,7 @@ def replay(
     # the task names its axes in the world frame (planing: the plank along x is longitudinal)
     rot = getattr(the_task, "rot_stiffness", ROT_STIFFNESS)
     k_start = DMPHook.stiffness(stiffness, fixed_orientation, rot)
-    check_impedance_rate(k_start, _inertia_at(cell, q0), D_C, dt)  # before any file is written
+    check_impedance_rate(k_start, cell.inertia_at(q0), D_C, dt)  # before any file is written
     ctrl = controller_for(cell, ControllerConfig(mode="impedance", control_period=dt), 0.0)
     rng = np.random.default_rng(seed)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
@@ -401,15 +402,6 @@ def replay(
         contact_fraction=float(contact.mean()),
         task_metrics=cell.task.metrics(np.array(rec.t), np.array(rec.tip), np.array(rec.working, dtype=bool)),
     )
-
-
-def _inertia_at(cell: Any, q: np.ndarray) -> np.ndarray:
-    """Operational-space inertia ``(6, 6)`` at the TCP in the posture ``q (7,)`` [rad]."""
-    m = cell.scene.model
-    d = mujoco.MjData(m)
-    d.qpos[:] = q
-    mujoco.mj_forward(m, d)
-    return operational_inertia(m, d, site_jacobian(m, d, cell.tcp))
 
 
 class _TrackHook(Hook):

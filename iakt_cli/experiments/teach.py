@@ -12,7 +12,7 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
-from iakt_cli.controller import ControllerConfig
+from iakt_cli.controller import D_C, Z_CONTACT_STIFFNESS, ControllerConfig, check_impedance_rate
 from iakt_cli.errors import IaktError, SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
@@ -199,6 +199,12 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
     cell = make_workcell(
         task, human.hand_mass, cfg.human.grasp, friction_fraction=cfg.joint_friction_fraction
     )
+    # the free demonstrations' orientation lock (and VTD's z hold in contact) is an impedance loop
+    # sampled at the control rate: refused here when unstable, as replay refuses its own, instead
+    # of a run that blows up into a safety stop
+    k_free = np.array(ControllerConfig().stiffness)
+    k_free[2] = Z_CONTACT_STIFFNESS if cfg.mode in ("vtd", "iakt") else 0.0
+    check_impedance_rate(k_free, cell.inertia_at(cell.q_start), D_C, 1.0 / cfg.sim.control_rate)
     path = getattr(task, "path", None)
     if path is not None and path[-1, 0] - path[0, 0] < 1.0 / cfg.sim.control_rate:
         # a demonstration shorter than one control tick has no task interval to log or measure

@@ -46,6 +46,15 @@ class Workcell:
         R = self.task.start_pose()[1] if R is None else R
         return solve_ik(self.scene.model, self.tcp, x, R, Q_SEED)
 
+    def inertia_at(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Operational-space inertia ``(6, 6)`` [kg, kg m^2] at the TCP in the posture ``q (7,)``
+        [rad]."""
+        m = self.scene.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        return operational_inertia(m, d, site_jacobian(m, d, self.tcp))
+
 
 def make_workcell(
     task: Task,
