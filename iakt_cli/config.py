@@ -426,6 +426,9 @@ class ReplayConfig:
 
 # --- planing and evaluate ----------------------------------------------------------------------
 PLANING_CONDITIONS = ("compliant", "fixed", "both")
+# one planing session: paper B's demonstration is a few strokes; more than this is a typo (each
+# stroke is ~2.6 s of 500 Hz log, ~0.6 MB; the plan of 10^9 strokes filled 24 GB before a tick)
+MAX_STROKES = 100
 
 
 @dataclass(frozen=True)
@@ -449,8 +452,8 @@ class PlaningConfig:
     def __post_init__(self) -> None:
         if self.condition not in PLANING_CONDITIONS:
             raise InvalidChoiceError("condition", self.condition, PLANING_CONDITIONS)
-        if self.strokes < 1:
-            raise UsageError(f"strokes: --strokes must be >= 1, got {self.strokes}")
+        if not 1 <= self.strokes <= MAX_STROKES:
+            raise UsageError(f"strokes: --strokes must be in [1, {MAX_STROKES}], got {self.strokes}")
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
         if self.n_weights < 2:

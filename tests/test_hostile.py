@@ -159,3 +159,11 @@ def test_teach_refuses_a_control_rate_its_orientation_lock_is_unstable_at(cli, t
     args = ("teach", "--mode", "gravity", "--rate", rate, "--out", str(out))
     one_line_error(*cli(*args)[::2], "d_c omega T")
     assert not out.exists()
+
+
+def test_a_planing_session_of_a_billion_strokes_is_refused_before_any_work(cli, tmp_path):
+    # the plan of 10^9 strokes was built in Python lists before the first tick: 24 GB, and a
+    # SIGTERM waited for a tick that never came
+    out = tmp_path / "p"
+    one_line_error(*cli("planing", "--strokes", "1000000000", "--out", str(out))[::2], "[1, 100]")
+    assert not out.exists()
