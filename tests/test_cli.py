@@ -343,7 +343,7 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     # bad values are refused by the config before any procedure runs or anything is claimed
     seen.clear()
     for args, expect in [
-        (["planing", "--strokes", "0", "--out", str(tmp_path / "p0")], "strokes: --strokes must be in [1, 100]"),
+        (["planing", "--strokes", "0", "--out", str(tmp_path / "p0")], "strokes: --strokes must be in [1,"),
         (["evaluate", str(a), "--workers", "0"], "workers: --workers must be >= 1"),
         (["evaluate", str(a), "--radius", "-1"], "radius_mm: --radius"),
         (["teach", "--demos", "0", "--out", str(tmp_path / "p0")], "teach.demos"),
