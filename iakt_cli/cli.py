@@ -458,11 +458,13 @@ def evaluate(
                 r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
     if res.groups is not None:
+        from iakt_cli.experiments.compare import TEST_KEY
+
         g = res.groups
-        tt = g["test"]
+        tt = g[TEST_KEY]
         label = ev.SCALARS[tt["metric"]][0]
         for n, v in g.items():
-            if n != "test":
+            if n != TEST_KEY:
                 out_console.print(
                     f"group {n}: {label} {v['mean']:.3g} ± {v['sd']:.3g} (n = {v['n']})", markup=False
                 )

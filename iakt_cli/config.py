@@ -483,8 +483,10 @@ class EvaluateConfig:
     strict: bool | None = None
 
     def __post_init__(self) -> None:
+        from iakt_cli.experiments.compare import parse_group_specs
         from iakt_cli.experiments.evaluate import SCALARS
 
+        parse_group_specs(self.groups)
         if self.metric not in SCALARS:
             raise InvalidChoiceError("--metric", self.metric, list(SCALARS))
         if self.workers is not None and self.workers < 1:

@@ -167,3 +167,26 @@ def test_a_planing_session_of_a_billion_strokes_is_refused_before_any_work(cli, 
     out = tmp_path / "p"
     one_line_error(*cli("planing", "--strokes", "1000000000", "--out", str(out))[::2], "[1, 100]")
     assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "spec_a, spec_b, expect",
+    [
+        ("test=A", "B=B", "the group test's own key"),  # the group vanished under the test's result
+        ("=A", "B=B", "has no name"),  # printed as "group : ..."
+        ("A=A", "B=A", "a log belongs to one group"),  # a group compared with itself, p = 1
+    ],
+)
+def test_group_names_and_members_a_comparison_cannot_hold_are_refused(cli, tmp_path, spec_a, spec_b, expect):
+    for g in "AB":
+        for k in range(2):
+            write_demo_csv(tmp_path / f"{g}{k}.csv", 300, 1.0 + 0.1 * k, k)
+
+    def spec(s):
+        name, g = s.split("=")
+        return f"{name}={tmp_path}/{g}*.csv"
+
+    csv = tmp_path / "e.csv"
+    args = ("evaluate", "--template", SQ, "--group", spec(spec_a), "--group", spec(spec_b), "--csv", str(csv))
+    one_line_error(*cli(*args)[::2], expect)
+    assert not csv.exists()

@@ -64,19 +64,45 @@ def group_test(groups: dict[str, list[dict[str, Any]]], paired_flag: bool | None
     return {"name": name, "paired": bool(paired), "statistic": stat, "p_value": p}
 
 
-def resolve_groups(group_specs: list[str]) -> dict[str, list[Path]]:
-    """``NAME=GLOB`` options -> each group's sorted member paths (at least 2 each)."""
-    groups: dict[str, list[Path]] = {}
+TEST_KEY = "test"  # the result's key of the group test, beside the groups' names
+
+
+def parse_group_specs(group_specs: list[str] | tuple[str, ...]) -> list[tuple[str, str]]:
+    """``NAME=GLOB`` options -> ``(name, glob)`` pairs, checked without looking at any file: each
+    has a name, none is named twice, none takes the group test's key ``"test"`` (the result holds
+    the groups and the test side by side)."""
+    out: list[tuple[str, str]] = []
     for spec in group_specs:
         if "=" not in spec:
             raise UsageError(f"--group must be NAME=GLOB, got {spec!r}")
         name, pattern = spec.split("=", 1)
-        if name in groups:
+        if not name.strip():
+            raise UsageError(f"--group {spec!r} has no name; give NAME=GLOB")
+        if name == TEST_KEY:
+            raise UsageError(f"--group name {TEST_KEY!r} is the group test's own key; choose another name")
+        if any(name == n for n, _ in out):
             raise UsageError(f"--group {name!r} is given twice; name each group once")
+        out.append((name, pattern))
+    return out
+
+
+def resolve_groups(group_specs: list[str]) -> dict[str, list[Path]]:
+    """``NAME=GLOB`` options -> each group's sorted member paths (at least 2 each, no log in two
+    groups: the tests compare separate samples)."""
+    groups: dict[str, list[Path]] = {}
+    for name, pattern in parse_group_specs(group_specs):
         members = sorted(Path(p) for p in globmod.glob(pattern) if Path(p).is_file())
         if len(members) < 2:
             raise UsageError(
                 f"group {name!r} ({pattern}) has {len(members)} member(s); a comparison needs at least 2"
             )
+        for other, ms in groups.items():
+            both = sorted({p.resolve() for p in ms} & {p.resolve() for p in members})
+            if both:
+                raise UsageError(
+                    f"groups {other!r} and {name!r} both hold {both[0]}"
+                    + (f" and {len(both) - 1} more log(s)" if len(both) > 1 else "")
+                    + "; a log belongs to one group"
+                )
         groups[name] = members
     return groups

@@ -57,7 +57,7 @@ import numpy as np
 from iakt_cli.atomic import atomic_path, strict_json
 from iakt_cli.config import EvaluateConfig
 from iakt_cli.errors import InputFileError, UsageError
-from iakt_cli.experiments.compare import group_test, pair_key, resolve_groups
+from iakt_cli.experiments.compare import TEST_KEY, group_test, pair_key, resolve_groups
 from iakt_cli.experiments.log_metrics import (
     parse_template,
     pen_signal,
@@ -289,7 +289,7 @@ def evaluate(cfg: EvaluateConfig) -> EvaluateResult:
         n: {"members": [m["path"] for m in ms], **_spread([m["value"] for m in ms])}
         for n, ms in by_group.items()
     }
-    g["test"] = {**group_test(by_group, cfg.paired), "metric": metric}
+    g[TEST_KEY] = {**group_test(by_group, cfg.paired), "metric": metric}
     return EvaluateResult(tuple(rows), summary, g)
 
 
