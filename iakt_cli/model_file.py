@@ -108,6 +108,14 @@ def check_dims(dims: tuple[str, ...] | list[str], where: str) -> None:
             f"{where}: unknown dimension(s) {', '.join(map(str, unknown))}; "
             f"valid choices: {', '.join(MODEL_DIMS)}"
         )
+    from iakt_cli.recordings import QUAT_COLS
+
+    q = [d for d in dims if d in QUAT_COLS]
+    if q and len(q) != len(QUAT_COLS):  # replay commands an orientation from all four or none
+        raise ModelFileError(
+            f"{where}: the orientation is a whole quaternion: dims hold {', '.join(q)} but not "
+            f"{', '.join(d for d in QUAT_COLS if d not in q)} (qw, qx, qy, qz all four or none)"
+        )
 
 
 def check_rollout(dmp: DMP, where: str) -> None:

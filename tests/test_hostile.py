@@ -190,3 +190,25 @@ def test_group_names_and_members_a_comparison_cannot_hold_are_refused(cli, tmp_p
     args = ("evaluate", "--template", SQ, "--group", spec(spec_a), "--group", spec(spec_b), "--csv", str(csv))
     one_line_error(*cli(*args)[::2], expect)
     assert not csv.exists()
+
+
+def test_a_model_with_part_of_a_quaternion_is_refused_not_an_internal_error(cli, tmp_path):
+    # learn --dims auto on a recording with only qw, qx wrote a model replay crashed on
+    # (ValueError: 'qy' is not in list, exit 1); a hand-edited model did the same
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    pd.read_csv(a).drop(columns=["qy", "qz"]).to_csv(tmp_path / "q.csv", index=False)
+    m = tmp_path / "q.json"
+    q = tmp_path / "q.csv"
+    one_line_error(*cli("learn", str(q), "--n-weights", "20", "--out", str(m))[::2], "but not qy, qz")
+    assert not m.exists()
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(m))[0] == 0
+    obj = json.loads(m.read_text())
+    keep = [i for i, d in enumerate(obj["dims"]) if d not in ("qy", "qz")]
+    for k in ("y0", "goal", "amplitude", "yd0"):
+        obj[k] = [obj[k][i] for i in keep]
+    obj["weights"] = [[r[i] for i in keep] for r in obj["weights"]]
+    obj["dims"] = [obj["dims"][i] for i in keep]
+    m.write_text(json.dumps(obj))
+    out = tmp_path / "r.mcap"
+    one_line_error(*cli("replay", str(m), "--out", str(out))[::2], "whole quaternion")
+    assert not out.exists()

@@ -61,8 +61,10 @@ def parse_dims(dims: str) -> list[str] | None:
 
 def select_dims(demo: Demo, dims: str) -> list[str]:
     want = parse_dims(dims)
-    if want is None:
-        return [c for c in ALL_DIMS if c in demo.columns]
+    if want is None:  # a recording with part of a quaternion has no orientation to learn
+        have = [c for c in ALL_DIMS if c in demo.columns]
+        check_dims(have, f"{demo.path} (--dims auto; give --dims without them)")
+        return have
     for w in want:
         if w not in demo.columns:
             raise UsageError(f"{demo.path}: has no column {w!r} for dimension {w}")
