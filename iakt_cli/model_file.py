@@ -74,6 +74,21 @@ def _positive(where: str, name: str, v: float) -> None:
         raise ModelFileError(f"{where}: {name} must be a finite number > 0, got {v!r}")
 
 
+# The shortest primitive [s]: one 1 ms physics step. A replay steps the DMP at the control
+# period; a tau of 1e-100 s (learned from a recording that short) overflowed its 1/tau^2 terms to a
+# NaN torque, which MuJoCo zeroed with a warning on stderr while the run went on.
+TAU_MIN = 1e-3
+
+
+def _duration(where: str, name: str, tau: float) -> None:
+    _positive(where, name, tau)
+    if tau < TAU_MIN:
+        raise ModelFileError(
+            f"{where}: {name} = {tau:.3g} s is shorter than the {TAU_MIN * 1e3:g} ms physics step; "
+            "no primitive that short can be replayed (is the recording's time column in seconds?)"
+        )
+
+
 def check_params(p: DMPParams, where: str) -> None:
     """The hyper-parameters of a model: gains finite and positive, a known scaling."""
     if p.n_weights < 2:
@@ -178,7 +193,7 @@ def check_dmp(dmp: DMP, where: str) -> None:
     )
     if not np.all(arrays["widths"] > 0):
         raise ModelFileError(f"{where}: widths must be > 0, got min {arrays['widths'].min():.3g}")
-    _positive(where, "tau", dmp.tau)
+    _duration(where, "tau", dmp.tau)
     _positive(where, "dt", dmp.dt)
     cells = (dmp.tau / dmp.dt + 1.0) * nw
     if cells > MAX_ROLLOUT_CELLS:
@@ -224,7 +239,7 @@ def load_quat_block(obj: dict[str, Any], dmp: DMP, path: Path | str) -> QuatDMP 
             raise ModelFileError(
                 f"{where}: {name} must be a unit quaternion, has norm {np.linalg.norm(v):.4g}"
             )
-    _positive(where, "tau", q.tau)
+    _duration(where, "tau", q.tau)
     _positive(where, "dt", q.dt)
     return q
 

@@ -22,12 +22,14 @@ VEL_LIMIT = np.deg2rad(VEL_LIMIT_DEG)  # [rad/s] joint velocity limits, enforced
 VEL_PERSIST = 0.005  # [s] a joint above its velocity limit this long stops the run (est.)
 SAT_PERSIST = 0.050  # [s] a joint torque held at its limit this long stops the run (est.)
 SAT_TOL = 1e-9  # relative: a torque within this of the actuator's ctrlrange counts as saturated
-# MuJoCo's own instability warnings: it resets the data and goes on, which must not pass silently
+# MuJoCo's own instability warnings: it resets the data (or, for a NaN or huge control, zeroes
+# the controls) and goes on, which must not pass silently
 _BAD = np.array(
     [
         int(mujoco.mjtWarning.mjWARN_BADQACC),
         int(mujoco.mjtWarning.mjWARN_BADQPOS),
         int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADCTRL),
     ]
 )
 

@@ -212,3 +212,35 @@ def test_a_model_with_part_of_a_quaternion_is_refused_not_an_internal_error(cli,
     out = tmp_path / "r.mcap"
     one_line_error(*cli("replay", str(m), "--out", str(out))[::2], "whole quaternion")
     assert not out.exists()
+
+
+def test_a_nan_torque_command_stops_the_run_as_unstable_at_its_tick(tmp_path, monkeypatch):
+    # MuJoCo replaces a NaN control by zero (mjWARN_BADCTRL) and goes on: a tiny-tau model's NaN
+    # torque let the arm drop unpowered for 0.2 s until the safety monitor caught the fall
+    from iakt_cli.errors import SimulationFault
+    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.sim import Hook, Simulation
+    from iakt_cli.tasks.square import SquareTask
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own warning handler writes MUJOCO_LOG.TXT here
+    cell = make_workcell(SquareTask(), 0.0, "tool")
+
+    class NanAt(Hook):
+        def before_step(self, sim: Simulation) -> None:
+            sim.data.ctrl[:] = 0.0
+            if sim.tick == 3:
+                sim.data.ctrl[1] = float("nan")
+
+    sim = Simulation(cell.scene.model, 1e-3, [NanAt()], safety=False)
+    sim.reset(cell.q_start)
+    with pytest.raises(SimulationFault, match=r"unstable .* at t = 0\.004 s"):
+        sim.run(0.05)
+
+
+def test_a_primitive_shorter_than_one_physics_step_is_refused(cli, tmp_path):
+    # learned from a recording lasting 1e-300 s: tau = 1e-300, and replay's NaN torque put
+    # MuJoCo's warning on stderr (and MUJOCO_LOG.TXT in the working directory)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (1e-300, 0.6, -0.05)])
+    m = tmp_path / "m.json"
+    one_line_error(*cli("learn", str(p), "--n-weights", "2", "--out", str(m))[::2], "shorter than the 1 ms")
+    assert not m.exists()
