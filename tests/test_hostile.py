@@ -244,3 +244,17 @@ def test_a_primitive_shorter_than_one_physics_step_is_refused(cli, tmp_path):
     m = tmp_path / "m.json"
     one_line_error(*cli("learn", str(p), "--n-weights", "2", "--out", str(m))[::2], "shorter than the 1 ms")
     assert not m.exists()
+
+
+@pytest.mark.parametrize("tf_rate", ["1e-310", "5e-324"])
+def test_a_vanishing_tf_rate_logs_no_tf_instead_of_an_internal_error(cli, tmp_path, tf_rate):
+    from mcap.reader import make_reader
+
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (0.3, 0.59, -0.05)])
+    (tmp_path / "c.toml").write_text(f"[sim]\ntf_rate = {tf_rate}\nsettle_time = 0.1\n")
+    out, c = tmp_path / "o", tmp_path / "c.toml"
+    code, _o, err = cli("teach", "--mode", "gravity", "--path", str(p), "--config", str(c), "--out", str(out))
+    assert code == 0, err
+    with open(out / "demo_01.mcap", "rb") as fh:
+        topics = {ch.topic for _s, ch, _m in make_reader(fh).iter_messages()}
+    assert "/tcp/pose" in topics and "/tf" not in topics

@@ -276,7 +276,10 @@ class LogHook(Hook):
         self.tool_body = m.body("tool").id
 
     def initialize(self, sim: Simulation) -> None:
-        self.tf_every = max(1, int(round(1.0 / (self.tf_rate * sim.control_period))))
+        # control ticks per /tf message; a rate so low that its period overflows (1e-310 Hz: an
+        # OverflowError, exit 1 after the log was opened) outlasts any run: no /tf at all
+        per_tick = self.tf_rate * sim.control_period
+        self.tf_every = max(1, int(round(1.0 / per_tick))) if per_tick > 2.0**-62 else 2**62
         self._group: int | None = None  # the log's group of this hook's per-tick topics
         self._zero6 = np.zeros(6)
 
