@@ -132,6 +132,11 @@ class HumanConfig:
             raise InvalidChoiceError("grasp", self.grasp, GRASPS)
         if self.participant is not None and self.participant < 1:
             raise ConfigError(f"human.participant must be >= 1, got {self.participant}")
+        if self.participant is not None and self.demonstrator == "expert":  # an option without effect
+            raise ConfigError(
+                "human.participant (--participant) picks a person of the novice population; the expert "
+                "is one person (give --demonstrator novice, or no participant)"
+            )
         m = self.internal_model_kg
         if m is not None and not (0.0 <= m <= INTERNAL_MODEL_MAX):
             raise ConfigError(f"human.internal_model_kg must be in [0, {INTERNAL_MODEL_MAX:g}] kg, got {m}")

@@ -258,3 +258,11 @@ def test_a_vanishing_tf_rate_logs_no_tf_instead_of_an_internal_error(cli, tmp_pa
     with open(out / "demo_01.mcap", "rb") as fh:
         topics = {ch.topic for _s, ch, _m in make_reader(fh).iter_messages()}
     assert "/tcp/pose" in topics and "/tf" not in topics
+
+
+def test_a_participant_for_the_expert_is_refused_not_recorded(cli, tmp_path):
+    # the expert ran unchanged while the logs recorded participant 3: evaluate paired them by
+    # (seed, participant) with novice 3's logs
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--participant", "3", "--out", str(out))[::2], "--demonstrator novice")
+    assert not out.exists()
