@@ -266,3 +266,13 @@ def test_a_participant_for_the_expert_is_refused_not_recorded(cli, tmp_path):
     out = tmp_path / "o"
     one_line_error(*cli("teach", "--participant", "3", "--out", str(out))[::2], "--demonstrator novice")
     assert not out.exists()
+
+
+def test_a_recorded_planing_demonstration_of_no_duration_is_refused_before_any_file(cli, tmp_path):
+    # it was copied into DIR and its summary written before learning refused the model's tau
+    d = tmp_path / "d.csv"
+    d.write_text("t,x,y,z,fx,fy,fz\n0,0.6,0,0.1,0,0,0\n1e-300,0.6,0,0.1,1,0,-5\n")
+    out = tmp_path / "p"
+    args = ("planing", "--demo", str(d), "--condition", "fixed", "--n-weights", "2", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "less than the 1 ms physics step")
+    assert not out.exists()

@@ -43,6 +43,7 @@ from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
 from iakt_cli.experiments.workcell import Workcell, make_workcell
 from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.model_file import TAU_MIN
 from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_interval
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
@@ -98,6 +99,12 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
                 f"(missing: {', '.join(missing)})"
             )
         _check_reach(recorded, cell)
+        t = task_interval(recorded)[0].t
+        if t[-1] - t[0] < TAU_MIN:  # the primitive learned from it could not be replayed
+            raise UsageError(
+                f"{demo}: the demonstration lasts {t[-1] - t[0]:.3g} s, less than the "
+                f"{TAU_MIN * 1e3:g} ms physics step"
+            )
         n = len(uniform(task_interval(recorded)[0])[1])
         if n < cfg.n_weights:
             raise UsageError(
