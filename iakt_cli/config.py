@@ -180,6 +180,8 @@ class TeachConfig:
         if self.trial < 0:
             raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
         check_task(self.task)
+        if self.path is not None and not self.path.strip():
+            raise ConfigError("teach.path (--path) is empty; give a recorded path CSV (t,x,y,z)")
         check_joint_friction(self.joint_friction_fraction)
         check_alpha(self.alpha)
         if self.schedule is not None:

@@ -276,3 +276,11 @@ def test_a_recorded_planing_demonstration_of_no_duration_is_refused_before_any_f
     args = ("planing", "--demo", str(d), "--condition", "fixed", "--n-weights", "2", "--out", str(out))
     one_line_error(*cli(*args)[::2], "less than the 1 ms physics step")
     assert not out.exists()
+
+
+def test_an_empty_path_in_a_config_file_is_named(cli, tmp_path):
+    # it was read as the directory '.': ".: cannot read as CSV (IsADirectoryError)"
+    (tmp_path / "c.toml").write_text('[teach]\npath = ""\n')
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--config", str(tmp_path / "c.toml"), "--out", str(out))[::2], "teach.path")
+    assert not out.exists()
