@@ -284,3 +284,21 @@ def test_an_empty_path_in_a_config_file_is_named(cli, tmp_path):
     out = tmp_path / "o"
     one_line_error(*cli("teach", "--config", str(tmp_path / "c.toml"), "--out", str(out))[::2], "teach.path")
     assert not out.exists()
+
+
+def test_a_bug_after_the_simulation_leaves_a_closed_log_and_a_summary_saying_why(cli, tmp_path, monkeypatch):
+    # an internal error between the last tick and the log's close left demo_01.mcap.part and no
+    # summary.json at all (teach's summary named IaktError and interrupts only; iakt's every error)
+    from iakt_cli.logs import McapLog
+
+    def broken(self, start_ns, end_ns):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(McapLog, "interval", broken)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (0.3, 0.59, -0.05)])
+    out = tmp_path / "o"
+    code, _o, err = cli("teach", "--mode", "gravity", "--path", str(p), "--out", str(out))
+    assert code == 1 and "internal error (RuntimeError: a bug)" in err and len(err.strip().splitlines()) == 1
+    assert sorted(f.name for f in out.iterdir()) == ["demo_01.incomplete.mcap", "summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "stopped: RuntimeError: a bug"

@@ -13,7 +13,7 @@ from iakt_cli import __version__
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
 from iakt_cli.controller import D_C, Z_CONTACT_STIFFNESS, ControllerConfig, check_impedance_rate
-from iakt_cli.errors import IaktError, SimulationFault, UsageError
+from iakt_cli.errors import SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
     HandHook,
@@ -160,16 +160,21 @@ def run_demo(
         if log:
             log.close(False, stop_reason(exc), sim.t)
         raise
-    felt = hand.end_repetition()
-    if task_end is None:
-        end = min(plan.duration, sim.t)
-    else:  # a task that never ended (an assisted demonstration cut at its cap) is the whole run
-        end_at = task_end()
-        end = sim.t if end_at is None else min(end_at, sim.t)
-    dt = sim.control_period
-    n = min(len(rec.t), int(round(end / dt)))
-    if log:
-        log.interval(int(round(dt * 1e9)), int(round(n * dt * 1e9)))
+    try:
+        felt = hand.end_repetition()
+        if task_end is None:
+            end = min(plan.duration, sim.t)
+        else:  # a task that never ended (an assisted demonstration cut at its cap) is the whole run
+            end_at = task_end()
+            end = sim.t if end_at is None else min(end_at, sim.t)
+        dt = sim.control_period
+        n = min(len(rec.t), int(round(end / dt)))
+        if log:
+            log.interval(int(round(dt * 1e9)), int(round(n * dt * 1e9)))
+    except BaseException as exc:  # a bug after the simulation: the log still says why it stopped
+        if log:
+            log.close(False, stop_reason(exc), sim.t)
+        raise
     path = log.close(True) if log else None
     return stats_from(rec, cell.task, hand, felt, index, str(path), n), path
 
@@ -308,9 +313,7 @@ def run_teach(
     out_dir.mkdir(parents=True, exist_ok=True)
     res = start_result(ses, hand)
     summary = out_dir / "summary.json"
-    with summary_status(
-        summary, lambda status: replace(res, status=status).to_dict(), (IaktError, KeyboardInterrupt)
-    ):
+    with summary_status(summary, lambda status: replace(res, status=status).to_dict()):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             total = plan.duration + cfg.sim.settle_time
