@@ -302,3 +302,12 @@ def test_a_bug_after_the_simulation_leaves_a_closed_log_and_a_summary_saying_why
     assert sorted(f.name for f in out.iterdir()) == ["demo_01.incomplete.mcap", "summary.json"]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "stopped: RuntimeError: a bug"
+
+
+def test_iakt_refuses_an_unstable_vtd_rate_before_its_summary_is_written(cli, tmp_path):
+    # refused with exit 2 only when demonstration 1's controller was built: DIR/summary.json
+    # ("stopped: ConfigError ...") was left for a run that never started
+    out = tmp_path / "o"
+    args = ("teach", "--mode", "iakt", "--demos", "2", "--rate", "500", "--alpha", "5", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "unstable for VTD")
+    assert not out.exists()

@@ -12,7 +12,14 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
-from iakt_cli.controller import D_C, Z_CONTACT_STIFFNESS, ControllerConfig, check_impedance_rate
+from iakt_cli.controller import (
+    D_C,
+    VTD_FILTER_HZ,
+    Z_CONTACT_STIFFNESS,
+    ControllerConfig,
+    check_impedance_rate,
+    check_vtd_rate,
+)
 from iakt_cli.errors import SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
@@ -210,6 +217,8 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
     k_free = np.array(ControllerConfig().stiffness)
     k_free[2] = Z_CONTACT_STIFFNESS if cfg.mode in ("vtd", "iakt") else 0.0
     check_impedance_rate(k_free, cell.inertia_at(cell.q_start), D_C, 1.0 / cfg.sim.control_rate)
+    if cfg.mode in ("vtd", "iakt"):  # iakt: demonstration 1, and the assisted ones with VTD on
+        check_vtd_rate(cfg.alpha, VTD_FILTER_HZ, 1.0 / cfg.sim.control_rate)
     path = getattr(task, "path", None)
     if path is not None and path[-1, 0] - path[0, 0] < 1.0 / cfg.sim.control_rate:
         # a demonstration shorter than one control tick has no task interval to log or measure
