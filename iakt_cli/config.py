@@ -342,6 +342,22 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
 
 
 # --- learn and replay: one typed config each (the CLI and the runner build them) -------------
+def check_n_weights(n: int) -> int:
+    """Basis functions per DMP dimension: at least 2, and at most ``sqrt(MAX_ROLLOUT_CELLS)``: a
+    basis needs a sample of its own, so more could never give a model whose rollout (samples x
+    weights) passes model_file.check_dmp; refused here, before any demonstration is simulated."""
+    from iakt_cli.model_file import MAX_ROLLOUT_CELLS
+
+    hi = math.isqrt(MAX_ROLLOUT_CELLS)
+    if not 2 <= n <= hi:
+        raise UsageError(
+            f"n_weights: --n-weights must be in [2, {hi}] (a basis per sample at most, and a rollout "
+            f"of at most {MAX_ROLLOUT_CELLS:.3g} samples x weights), got {n}"
+        )
+    return n
+
+
+
 ORIENTATIONS = ("components", "quaternion")
 STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 
@@ -372,8 +388,7 @@ class LearnConfig:
         check_distinct_inputs(self.demos)
         if self.last is not None and self.last < 1:
             raise UsageError(f"last: --last must be >= 1 (or 0/'all' for every one), got {self.last}")
-        if self.n_weights < 2:
-            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
+        check_n_weights(self.n_weights)
         if not (0 < self.alpha_z <= ALPHA_Z_MAX):  # NaN fails too
             raise UsageError(f"alpha_z: --alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
         if not (ALPHA_X_MIN <= self.alpha_x <= ALPHA_X_MAX):
@@ -463,8 +478,7 @@ class PlaningConfig:
             raise UsageError(f"strokes: --strokes must be in [1, {MAX_STROKES}], got {self.strokes}")
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
-        if self.n_weights < 2:
-            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
+        check_n_weights(self.n_weights)
         if self.orientation not in ORIENTATIONS:
             raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
 

@@ -311,3 +311,13 @@ def test_iakt_refuses_an_unstable_vtd_rate_before_its_summary_is_written(cli, tm
     args = ("teach", "--mode", "iakt", "--demos", "2", "--rate", "500", "--alpha", "5", "--out", str(out))
     one_line_error(*cli(*args)[::2], "unstable for VTD")
     assert not out.exists()
+
+
+def test_planing_refuses_more_basis_functions_than_any_model_can_hold_before_simulating(cli, tmp_path):
+    # --n-weights 10^12 was refused only after the demonstration had been simulated and written
+    # (exit 2 with demo.mcap, plank_demo.npy and summary.json in DIR); beyond sqrt(2e7) = 4472 no
+    # demonstration gives a model model_file accepts (a basis per sample, samples x weights <= 2e7)
+    out = tmp_path / "p"
+    args = ("planing", "--strokes", "1", "--condition", "fixed", "--n-weights", "4473", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "[2, 4472]")
+    assert not out.exists()
