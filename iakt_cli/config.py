@@ -132,6 +132,11 @@ class HumanConfig:
             raise InvalidChoiceError("grasp", self.grasp, GRASPS)
         if self.participant is not None and self.participant < 1:
             raise ConfigError(f"human.participant must be >= 1, got {self.participant}")
+        if self.participant is not None and self.demonstrator == "expert":  # an option without effect
+            raise ConfigError(
+                "human.participant (--participant) picks a person of the novice population; the expert "
+                "is one person (give --demonstrator novice, or no participant)"
+            )
         m = self.internal_model_kg
         if m is not None and not (0.0 <= m <= INTERNAL_MODEL_MAX):
             raise ConfigError(f"human.internal_model_kg must be in [0, {INTERNAL_MODEL_MAX:g}] kg, got {m}")
@@ -175,6 +180,8 @@ class TeachConfig:
         if self.trial < 0:
             raise ConfigError(f"teach.trial must be >= 0, got {self.trial}")
         check_task(self.task)
+        if self.path is not None and not self.path.strip():
+            raise ConfigError("teach.path (--path) is empty; give a recorded path CSV (t,x,y,z)")
         check_joint_friction(self.joint_friction_fraction)
         check_alpha(self.alpha)
         if self.schedule is not None:
@@ -335,6 +342,22 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
 
 
 # --- learn and replay: one typed config each (the CLI and the runner build them) -------------
+def check_n_weights(n: int) -> int:
+    """Basis functions per DMP dimension: at least 2, and at most ``sqrt(MAX_ROLLOUT_CELLS)``: a
+    basis needs a sample of its own, so more could never give a model whose rollout (samples x
+    weights) passes model_file.check_dmp; refused here, before any demonstration is simulated."""
+    from iakt_cli.model_file import MAX_ROLLOUT_CELLS
+
+    hi = math.isqrt(MAX_ROLLOUT_CELLS)
+    if not 2 <= n <= hi:
+        raise UsageError(
+            f"n_weights: --n-weights must be in [2, {hi}] (a basis per sample at most, and a rollout "
+            f"of at most {MAX_ROLLOUT_CELLS:.3g} samples x weights), got {n}"
+        )
+    return n
+
+
+
 ORIENTATIONS = ("components", "quaternion")
 STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 
@@ -365,8 +388,7 @@ class LearnConfig:
         check_distinct_inputs(self.demos)
         if self.last is not None and self.last < 1:
             raise UsageError(f"last: --last must be >= 1 (or 0/'all' for every one), got {self.last}")
-        if self.n_weights < 2:
-            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
+        check_n_weights(self.n_weights)
         if not (0 < self.alpha_z <= ALPHA_Z_MAX):  # NaN fails too
             raise UsageError(f"alpha_z: --alpha-z must be in (0, {ALPHA_Z_MAX:g}], got {self.alpha_z}")
         if not (ALPHA_X_MIN <= self.alpha_x <= ALPHA_X_MAX):
@@ -426,6 +448,9 @@ class ReplayConfig:
 
 # --- planing and evaluate ----------------------------------------------------------------------
 PLANING_CONDITIONS = ("compliant", "fixed", "both")
+# one planing session: paper B's demonstration is a few strokes; more than this is a typo (each
+# stroke is ~2.6 s of 500 Hz log, ~0.6 MB; the plan of 10^9 strokes filled 24 GB before a tick)
+MAX_STROKES = 100
 
 
 @dataclass(frozen=True)
@@ -449,12 +474,11 @@ class PlaningConfig:
     def __post_init__(self) -> None:
         if self.condition not in PLANING_CONDITIONS:
             raise InvalidChoiceError("condition", self.condition, PLANING_CONDITIONS)
-        if self.strokes < 1:
-            raise UsageError(f"strokes: --strokes must be >= 1, got {self.strokes}")
+        if not 1 <= self.strokes <= MAX_STROKES:
+            raise UsageError(f"strokes: --strokes must be in [1, {MAX_STROKES}], got {self.strokes}")
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
-        if self.n_weights < 2:
-            raise UsageError(f"n_weights: --n-weights must be >= 2, got {self.n_weights}")
+        check_n_weights(self.n_weights)
         if self.orientation not in ORIENTATIONS:
             raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
 
@@ -480,8 +504,10 @@ class EvaluateConfig:
     strict: bool | None = None
 
     def __post_init__(self) -> None:
+        from iakt_cli.experiments.compare import parse_group_specs
         from iakt_cli.experiments.evaluate import SCALARS
 
+        parse_group_specs(self.groups)
         if self.metric not in SCALARS:
             raise InvalidChoiceError("--metric", self.metric, list(SCALARS))
         if self.workers is not None and self.workers < 1:

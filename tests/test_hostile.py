@@ -133,3 +133,191 @@ def test_a_group_named_twice_and_a_directory_as_log_are_named(cli, tmp_path):
     g = f"A={tmp_path}/a*.csv"
     one_line_error(*cli("evaluate", "--template", SQ, "--group", g, "--group", g)[::2], "given twice")
     one_line_error(*cli("evaluate", str(tmp_path), "--template", SQ)[::2], "is a directory")
+
+
+# --- second hostile pass (typed configs, compiled per-tick kernels) ---------------------------
+def _path_csv(path, rows):
+    path.write_text("t,x,y,z\n" + "".join(f"{t!r},{x},{y},0.0022\n" for t, x, y in rows))
+    return path
+
+
+@pytest.mark.parametrize("t_end", [1e-300, 0.0005])
+def test_a_path_shorter_than_one_control_tick_is_refused_before_any_log(cli, tmp_path, t_end):
+    # a recorded path lasting less than one control period simulated no task interval: the log's
+    # interval came out with its end before its start (ValueError, exit 1, a .mcap.part left)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (t_end, 0.6, -0.05)])
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--mode", "gravity", "--path", str(p), "--out", str(out))[::2], "lasts")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("rate", ["10", "100", "125"])
+def test_teach_refuses_a_control_rate_its_orientation_lock_is_unstable_at(cli, tmp_path, rate):
+    # gravity mode's 300 Nm/rad orientation lock sampled below ~180 Hz: d_c omega T >= 1, and the
+    # run blew up (a safety stop at j6/j7 or NaN, exit 1) after writing; replay refused the same
+    out = tmp_path / "o"
+    args = ("teach", "--mode", "gravity", "--rate", rate, "--out", str(out))
+    one_line_error(*cli(*args)[::2], "d_c omega T")
+    assert not out.exists()
+
+
+def test_a_planing_session_of_a_billion_strokes_is_refused_before_any_work(cli, tmp_path):
+    # the plan of 10^9 strokes was built in Python lists before the first tick: 24 GB, and a
+    # SIGTERM waited for a tick that never came
+    out = tmp_path / "p"
+    one_line_error(*cli("planing", "--strokes", "1000000000", "--out", str(out))[::2], "[1, 100]")
+    assert not out.exists()
+
+
+@pytest.mark.parametrize(
+    "spec_a, spec_b, expect",
+    [
+        ("test=A", "B=B", "the group test's own key"),  # the group vanished under the test's result
+        ("=A", "B=B", "has no name"),  # printed as "group : ..."
+        ("A=A", "B=A", "a log belongs to one group"),  # a group compared with itself, p = 1
+    ],
+)
+def test_group_names_and_members_a_comparison_cannot_hold_are_refused(cli, tmp_path, spec_a, spec_b, expect):
+    for g in "AB":
+        for k in range(2):
+            write_demo_csv(tmp_path / f"{g}{k}.csv", 300, 1.0 + 0.1 * k, k)
+
+    def spec(s):
+        name, g = s.split("=")
+        return f"{name}={tmp_path}/{g}*.csv"
+
+    csv = tmp_path / "e.csv"
+    args = ("evaluate", "--template", SQ, "--group", spec(spec_a), "--group", spec(spec_b), "--csv", str(csv))
+    one_line_error(*cli(*args)[::2], expect)
+    assert not csv.exists()
+
+
+def test_a_model_with_part_of_a_quaternion_is_refused_not_an_internal_error(cli, tmp_path):
+    # learn --dims auto on a recording with only qw, qx wrote a model replay crashed on
+    # (ValueError: 'qy' is not in list, exit 1); a hand-edited model did the same
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    pd.read_csv(a).drop(columns=["qy", "qz"]).to_csv(tmp_path / "q.csv", index=False)
+    m = tmp_path / "q.json"
+    q = tmp_path / "q.csv"
+    one_line_error(*cli("learn", str(q), "--n-weights", "20", "--out", str(m))[::2], "but not qy, qz")
+    assert not m.exists()
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(m))[0] == 0
+    obj = json.loads(m.read_text())
+    keep = [i for i, d in enumerate(obj["dims"]) if d not in ("qy", "qz")]
+    for k in ("y0", "goal", "amplitude", "yd0"):
+        obj[k] = [obj[k][i] for i in keep]
+    obj["weights"] = [[r[i] for i in keep] for r in obj["weights"]]
+    obj["dims"] = [obj["dims"][i] for i in keep]
+    m.write_text(json.dumps(obj))
+    out = tmp_path / "r.mcap"
+    one_line_error(*cli("replay", str(m), "--out", str(out))[::2], "whole quaternion")
+    assert not out.exists()
+
+
+def test_a_nan_torque_command_stops_the_run_as_unstable_at_its_tick(tmp_path, monkeypatch):
+    # MuJoCo replaces a NaN control by zero (mjWARN_BADCTRL) and goes on: a tiny-tau model's NaN
+    # torque let the arm drop unpowered for 0.2 s until the safety monitor caught the fall
+    from iakt_cli.errors import SimulationFault
+    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.sim import Hook, Simulation
+    from iakt_cli.tasks.square import SquareTask
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own warning handler writes MUJOCO_LOG.TXT here
+    cell = make_workcell(SquareTask(), 0.0, "tool")
+
+    class NanAt(Hook):
+        def before_step(self, sim: Simulation) -> None:
+            sim.data.ctrl[:] = 0.0
+            if sim.tick == 3:
+                sim.data.ctrl[1] = float("nan")
+
+    sim = Simulation(cell.scene.model, 1e-3, [NanAt()], safety=False)
+    sim.reset(cell.q_start)
+    with pytest.raises(SimulationFault, match=r"unstable .* at t = 0\.004 s"):
+        sim.run(0.05)
+
+
+def test_a_primitive_shorter_than_one_physics_step_is_refused(cli, tmp_path):
+    # learned from a recording lasting 1e-300 s: tau = 1e-300, and replay's NaN torque put
+    # MuJoCo's warning on stderr (and MUJOCO_LOG.TXT in the working directory)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (1e-300, 0.6, -0.05)])
+    m = tmp_path / "m.json"
+    one_line_error(*cli("learn", str(p), "--n-weights", "2", "--out", str(m))[::2], "shorter than the 1 ms")
+    assert not m.exists()
+
+
+@pytest.mark.parametrize("tf_rate", ["1e-310", "5e-324"])
+def test_a_vanishing_tf_rate_logs_no_tf_instead_of_an_internal_error(cli, tmp_path, tf_rate):
+    from mcap.reader import make_reader
+
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (0.3, 0.59, -0.05)])
+    (tmp_path / "c.toml").write_text(f"[sim]\ntf_rate = {tf_rate}\nsettle_time = 0.1\n")
+    out, c = tmp_path / "o", tmp_path / "c.toml"
+    code, _o, err = cli("teach", "--mode", "gravity", "--path", str(p), "--config", str(c), "--out", str(out))
+    assert code == 0, err
+    with open(out / "demo_01.mcap", "rb") as fh:
+        topics = {ch.topic for _s, ch, _m in make_reader(fh).iter_messages()}
+    assert "/tcp/pose" in topics and "/tf" not in topics
+
+
+def test_a_participant_for_the_expert_is_refused_not_recorded(cli, tmp_path):
+    # the expert ran unchanged while the logs recorded participant 3: evaluate paired them by
+    # (seed, participant) with novice 3's logs
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--participant", "3", "--out", str(out))[::2], "--demonstrator novice")
+    assert not out.exists()
+
+
+def test_a_recorded_planing_demonstration_of_no_duration_is_refused_before_any_file(cli, tmp_path):
+    # it was copied into DIR and its summary written before learning refused the model's tau
+    d = tmp_path / "d.csv"
+    d.write_text("t,x,y,z,fx,fy,fz\n0,0.6,0,0.1,0,0,0\n1e-300,0.6,0,0.1,1,0,-5\n")
+    out = tmp_path / "p"
+    args = ("planing", "--demo", str(d), "--condition", "fixed", "--n-weights", "2", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "less than the 1 ms physics step")
+    assert not out.exists()
+
+
+def test_an_empty_path_in_a_config_file_is_named(cli, tmp_path):
+    # it was read as the directory '.': ".: cannot read as CSV (IsADirectoryError)"
+    (tmp_path / "c.toml").write_text('[teach]\npath = ""\n')
+    out = tmp_path / "o"
+    one_line_error(*cli("teach", "--config", str(tmp_path / "c.toml"), "--out", str(out))[::2], "teach.path")
+    assert not out.exists()
+
+
+def test_a_bug_after_the_simulation_leaves_a_closed_log_and_a_summary_saying_why(cli, tmp_path, monkeypatch):
+    # an internal error between the last tick and the log's close left demo_01.mcap.part and no
+    # summary.json at all (teach's summary named IaktError and interrupts only; iakt's every error)
+    from iakt_cli.logs import McapLog
+
+    def broken(self, start_ns, end_ns):
+        raise RuntimeError("a bug")
+
+    monkeypatch.setattr(McapLog, "interval", broken)
+    p = _path_csv(tmp_path / "p.csv", [(0.0, 0.6, -0.05), (0.3, 0.59, -0.05)])
+    out = tmp_path / "o"
+    code, _o, err = cli("teach", "--mode", "gravity", "--path", str(p), "--out", str(out))
+    assert code == 1 and "internal error (RuntimeError: a bug)" in err and len(err.strip().splitlines()) == 1
+    assert sorted(f.name for f in out.iterdir()) == ["demo_01.incomplete.mcap", "summary.json"]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "stopped: RuntimeError: a bug"
+
+
+def test_iakt_refuses_an_unstable_vtd_rate_before_its_summary_is_written(cli, tmp_path):
+    # refused with exit 2 only when demonstration 1's controller was built: DIR/summary.json
+    # ("stopped: ConfigError ...") was left for a run that never started
+    out = tmp_path / "o"
+    args = ("teach", "--mode", "iakt", "--demos", "2", "--rate", "500", "--alpha", "5", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "unstable for VTD")
+    assert not out.exists()
+
+
+def test_planing_refuses_more_basis_functions_than_any_model_can_hold_before_simulating(cli, tmp_path):
+    # --n-weights 10^12 was refused only after the demonstration had been simulated and written
+    # (exit 2 with demo.mcap, plank_demo.npy and summary.json in DIR); beyond sqrt(2e7) = 4472 no
+    # demonstration gives a model model_file accepts (a basis per sample, samples x weights <= 2e7)
+    out = tmp_path / "p"
+    args = ("planing", "--strokes", "1", "--condition", "fixed", "--n-weights", "4473", "--out", str(out))
+    one_line_error(*cli(*args)[::2], "[2, 4472]")
+    assert not out.exists()

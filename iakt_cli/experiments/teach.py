@@ -12,8 +12,15 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import TeachConfig
-from iakt_cli.controller import ControllerConfig
-from iakt_cli.errors import IaktError, SimulationFault
+from iakt_cli.controller import (
+    D_C,
+    VTD_FILTER_HZ,
+    Z_CONTACT_STIFFNESS,
+    ControllerConfig,
+    check_impedance_rate,
+    check_vtd_rate,
+)
+from iakt_cli.errors import SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
 from iakt_cli.experiments.workcell import (
     HandHook,
@@ -160,16 +167,21 @@ def run_demo(
         if log:
             log.close(False, stop_reason(exc), sim.t)
         raise
-    felt = hand.end_repetition()
-    if task_end is None:
-        end = min(plan.duration, sim.t)
-    else:  # a task that never ended (an assisted demonstration cut at its cap) is the whole run
-        end_at = task_end()
-        end = sim.t if end_at is None else min(end_at, sim.t)
-    dt = sim.control_period
-    n = min(len(rec.t), int(round(end / dt)))
-    if log:
-        log.interval(int(round(dt * 1e9)), int(round(n * dt * 1e9)))
+    try:
+        felt = hand.end_repetition()
+        if task_end is None:
+            end = min(plan.duration, sim.t)
+        else:  # a task that never ended (an assisted demonstration cut at its cap) is the whole run
+            end_at = task_end()
+            end = sim.t if end_at is None else min(end_at, sim.t)
+        dt = sim.control_period
+        n = min(len(rec.t), int(round(end / dt)))
+        if log:
+            log.interval(int(round(dt * 1e9)), int(round(n * dt * 1e9)))
+    except BaseException as exc:  # a bug after the simulation: the log still says why it stopped
+        if log:
+            log.close(False, stop_reason(exc), sim.t)
+        raise
     path = log.close(True) if log else None
     return stats_from(rec, cell.task, hand, felt, index, str(path), n), path
 
@@ -199,7 +211,21 @@ def prepare_teach(cfg: TeachConfig, task: Task | None = None) -> TeachSession:
     cell = make_workcell(
         task, human.hand_mass, cfg.human.grasp, friction_fraction=cfg.joint_friction_fraction
     )
+    # the free demonstrations' orientation lock (and VTD's z hold in contact) is an impedance loop
+    # sampled at the control rate: refused here when unstable, as replay refuses its own, instead
+    # of a run that blows up into a safety stop
+    k_free = np.array(ControllerConfig().stiffness)
+    k_free[2] = Z_CONTACT_STIFFNESS if cfg.mode in ("vtd", "iakt") else 0.0
+    check_impedance_rate(k_free, cell.inertia_at(cell.q_start), D_C, 1.0 / cfg.sim.control_rate)
+    if cfg.mode in ("vtd", "iakt"):  # iakt: demonstration 1, and the assisted ones with VTD on
+        check_vtd_rate(cfg.alpha, VTD_FILTER_HZ, 1.0 / cfg.sim.control_rate)
     path = getattr(task, "path", None)
+    if path is not None and path[-1, 0] - path[0, 0] < 1.0 / cfg.sim.control_rate:
+        # a demonstration shorter than one control tick has no task interval to log or measure
+        raise UsageError(
+            f"{cfg.path or 'the recorded path'}: the path lasts {path[-1, 0] - path[0, 0]:.3g} s, less "
+            f"than one control period ({1e3 / cfg.sim.control_rate:g} ms at {cfg.sim.control_rate:g} Hz)"
+        )
     if path is not None:  # every part of a recorded path must be reachable with the tool down
         for i in np.linspace(0, len(path) - 1, min(len(path), 12)).astype(int):
             cell.ik(path[i, 1:4])
@@ -296,9 +322,7 @@ def run_teach(
     out_dir.mkdir(parents=True, exist_ok=True)
     res = start_result(ses, hand)
     summary = out_dir / "summary.json"
-    with summary_status(
-        summary, lambda status: replace(res, status=status).to_dict(), (IaktError, KeyboardInterrupt)
-    ):
+    with summary_status(summary, lambda status: replace(res, status=status).to_dict()):
         for i in range(1, cfg.demos + 1):
             plan = cell.task.plan(human, rng)
             total = plan.duration + cfg.sim.settle_time

@@ -46,6 +46,15 @@ class Workcell:
         R = self.task.start_pose()[1] if R is None else R
         return solve_ik(self.scene.model, self.tcp, x, R, Q_SEED)
 
+    def inertia_at(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Operational-space inertia ``(6, 6)`` [kg, kg m^2] at the TCP in the posture ``q (7,)``
+        [rad]."""
+        m = self.scene.model
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        mujoco.mj_forward(m, d)
+        return operational_inertia(m, d, site_jacobian(m, d, self.tcp))
+
 
 def make_workcell(
     task: Task,
@@ -267,7 +276,10 @@ class LogHook(Hook):
         self.tool_body = m.body("tool").id
 
     def initialize(self, sim: Simulation) -> None:
-        self.tf_every = max(1, int(round(1.0 / (self.tf_rate * sim.control_period))))
+        # control ticks per /tf message; a rate so low that its period overflows (1e-310 Hz: an
+        # OverflowError, exit 1 after the log was opened) outlasts any run: no /tf at all
+        per_tick = self.tf_rate * sim.control_period
+        self.tf_every = max(1, int(round(1.0 / per_tick))) if per_tick > 2.0**-62 else 2**62
         self._group: int | None = None  # the log's group of this hook's per-tick topics
         self._zero6 = np.zeros(6)
 
