@@ -321,3 +321,54 @@ def test_planing_refuses_more_basis_functions_than_any_model_can_hold_before_sim
     args = ("planing", "--strokes", "1", "--condition", "fixed", "--n-weights", "4473", "--out", str(out))
     one_line_error(*cli(*args)[::2], "[2, 4472]")
     assert not out.exists()
+
+
+_INTERRUPTED_POOL = """
+import os, signal, sys, threading, time
+from pathlib import Path
+import iakt_cli.experiments.evaluate as ev
+from iakt_cli.errors import UsageError
+
+def slow(p):  # a log takes 1 s; the log named 'bad' is refused
+    time.sleep(1.0)
+    if p.name == "bad":
+        raise UsageError("bad log")
+    return p.name
+
+ev.evaluate_log = slow  # the forked workers inherit it
+paths = [Path("a"), Path("b"), Path("c"), Path("bad")] + [Path(f"q{i}") for i in range(12)]
+timer = threading.Timer(2.5, lambda: os.kill(os.getpid(), signal.SIGINT))
+timer.daemon = True
+timer.start()
+try:
+    ev._map_logs(paths, {}, 2)
+except (UsageError, KeyboardInterrupt) as exc:
+    timer.cancel()
+    print("raised", type(exc).__name__, flush=True)
+"""
+
+
+def test_evaluate_workers_stop_when_a_log_fails_or_the_run_is_interrupted():
+    # a refused log on one worker, then SIGINT while the pool waited for the other's: the process
+    # printed its one line and then hung at exit (ProcessPoolExecutor's shutdown interrupted, its
+    # workers waiting for work); with Ctrl-C's SIGINT for the whole group the same
+    import os
+    import signal
+    import subprocess
+    import sys
+
+    from conftest import ROOT
+
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    cmd = [sys.executable, "-c", _INTERRUPTED_POOL]
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
+    )
+    try:
+        out, err = p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        os.killpg(p.pid, signal.SIGKILL)  # the hung process and its workers
+        p.communicate()
+        pytest.fail("the interrupted pool did not end")
+    assert p.returncode == 0 and out.startswith("raised "), (out, err)
+    assert "Traceback" not in err, err

@@ -45,9 +45,10 @@ signed-rank on the pairs); otherwise they are independent (Mann-Whitney U).
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import os
+import signal
 from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,13 @@ _CTX: dict[str, Any] = {}
 def _init_worker(ctx: dict[str, Any]) -> None:
     _CTX.clear()
     _CTX.update(ctx)
+
+
+def _init_pool_worker(ctx: dict[str, Any]) -> None:
+    """A worker process: SIGINT is the parent's to handle (Ctrl-C signals the whole process group;
+    the parent then stops the pool), so no worker prints its own KeyboardInterrupt."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _init_worker(ctx)
 
 
 @dataclass(frozen=True)
@@ -202,11 +210,17 @@ def _map_logs(paths: list[Path], ctx: dict[str, Any], workers: int) -> list[LogE
     if workers <= 1:
         _init_worker(ctx)
         return [evaluate_log(p) for p in paths]
-    ex = ProcessPoolExecutor(max_workers=workers, initializer=_init_worker, initargs=(ctx,))
+    # a Pool, not a ProcessPoolExecutor: after a SIGINT its shutdown deadlocked at exit with the
+    # workers waiting for work, and stopping its workers at once crashed its manager thread
+    pool = mp.Pool(workers, initializer=_init_pool_worker, initargs=(ctx,))
     try:
-        return list(ex.map(evaluate_log, paths, chunksize=max(1, len(paths) // (4 * workers))))
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+        out = list(pool.imap(evaluate_log, paths, chunksize=max(1, len(paths) // (4 * workers))))
+    except BaseException:  # an interrupt, or a log's error: the workers only read; stop them now
+        pool.terminate()
+        raise
+    pool.close()
+    pool.join()
+    return out
 
 
 def _spread(v: list[float]) -> dict[str, Any]:
