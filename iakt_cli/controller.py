@@ -133,56 +133,6 @@ def control_torques(
 
 @numba.njit(cache=True)
 def _control_step(
-    J: NDArray[np.float64],
-    qvel: NDArray[np.float64],
-    x: NDArray[np.float64],
-    R: NDArray[np.float64],
-    x_des0: NDArray[np.float64],
-    R_des: NDArray[np.float64],
-    k0: NDArray[np.float64],
-    lam_sqrt: NDArray[np.float64],
-    f_des: NDArray[np.float64],
-    F_filt: NDArray[np.float64],
-    F_ext_tcp: NDArray[np.float64],
-    par: NDArray[np.float64],
-    free: bool,
-    vtd: bool,
-    hold_z: bool,
-    qfrc_bias: NDArray[np.float64],
-    Jh: NDArray[np.float64],
-    w_hand: NDArray[np.float64],
-    use_hand: bool,
-    hi: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """One step of :meth:`CartesianImpedance.compute` after the Jacobians: ``(tau, diag(D), k,
-    f_fwd)``. ``free``: translation free (gravity, VTD); ``vtd``: the filtered feedforward (the
-    filter state ``F_filt`` in place); ``hold_z``: z held stiff at the contact height. The bias
-    ``f_dyn`` is gravity, Coriolis and centrifugal torques of the robot and tool only: MuJoCo's
-    ``qfrc_bias`` also holds the hand's weight, which the human carries; with ``use_hand`` its
-    share ``J_h^T w_hand`` (``J_h`` the hand's COM Jacobian) is taken out so the robot does not
-    compensate the human's arm. ``par`` = (beta, alpha, d_c, f_max,
-    t_max, z contact stiffness, contact height)."""
-    k = k0.copy()
-    x_des = x.copy() if free else x_des0.copy()
-    if free:
-        k[:3] = 0.0
-    f_fwd = f_des.copy()
-    if vtd:
-        b = par[0]
-        F_filt[:] = b * F_filt + (1.0 - b) * F_ext_tcp
-        f_fwd = f_fwd + vtd_feedforward(F_filt, par[1])
-        if hold_z:
-            k[2] = par[5]
-            x_des[2] = par[6]
-    bias = qfrc_bias + Jh.T @ w_hand if use_hand else qfrc_bias.copy()
-    tau, Dd = control_torques(
-        J, qvel, x, R, x_des, R_des, k, lam_sqrt, par[2], f_fwd, par[3], par[4], bias, hi
-    )
-    return tau, Dd, k, f_fwd
-
-
-@numba.njit(cache=True)
-def _compute_kernel(
     mp: int,
     dp: int,
     site: int,
@@ -212,22 +162,40 @@ def _compute_kernel(
     f_out: NDArray[np.float64],
     tau_out: NDArray[np.float64],
 ) -> None:  # pragma: no cover
-    """:func:`_control_step` with its Jacobians taken here from MuJoCo's C functions (the TCP's
-    ``J (6, nv)``, the hand's COM ``Jh (3, nv)`` with ``use_hand``) on ``mjModel* mp``,
-    ``mjData* dp``; ``xmat (9,)`` the TCP's rotation; the results into ``k_out``, ``D_out``,
-    ``f_out`` (6,) and ``tau_out`` (nv,)."""
-    nv = J.shape[1]
+    """One step of :meth:`CartesianImpedance.compute`: the TCP's Jacobian ``J (6, nv)`` (and
+    with ``use_hand`` the hand's COM Jacobian ``Jh (3, nv)``) from MuJoCo's C functions on
+    ``mjModel* mp``, ``mjData* dp``; then ``tau`` into ``tau_out (nv,)``, ``diag(D)``, ``k`` and
+    ``f_fwd`` into ``D_out``, ``k_out``, ``f_out (6,)``. ``xmat (9,)``: the TCP's rotation.
+    ``free``: translation free (gravity, VTD); ``vtd``: the filtered feedforward (the filter
+    state ``F_filt`` in place); ``hold_z``: z held stiff at the contact height. The bias ``f_dyn``
+    is gravity, Coriolis and centrifugal torques of the robot and tool only: MuJoCo's
+    ``qfrc_bias`` also holds the hand's weight, which the human carries; with ``use_hand`` its
+    share ``J_h^T w_hand`` is taken out so the robot does not compensate the human's arm.
+    ``par`` = (beta, alpha, d_c, f_max, t_max, z contact stiffness, contact height)."""
     mjc.mj_jacSite(mp, dp, J.ctypes, J[3:].ctypes, site)
     if use_hand:
         mjc.mj_jacBodyCom(mp, dp, Jh.ctypes, 0, hand_body)
-    tau, Dd, k, f_fwd = _control_step(
-        J, qvel, x, xmat.reshape(3, 3), x_des0, R_des, k0, lam_sqrt, f_des, F_filt, F_ext_tcp, par,
-        free, vtd, hold_z, qfrc_bias, Jh, w_hand, use_hand, hi,
+    k = k0.copy()
+    x_des = x.copy() if free else x_des0.copy()
+    if free:
+        k[:3] = 0.0
+    f_fwd = f_des.copy()
+    if vtd:
+        b = par[0]
+        F_filt[:] = b * F_filt + (1.0 - b) * F_ext_tcp
+        f_fwd = f_fwd + vtd_feedforward(F_filt, par[1])
+        if hold_z:
+            k[2] = par[5]
+            x_des[2] = par[6]
+    bias = qfrc_bias + Jh.T @ w_hand if use_hand else qfrc_bias.copy()
+    tau, Dd = control_torques(
+        J, qvel, x, xmat.reshape(3, 3), x_des, R_des, k, lam_sqrt, par[2], f_fwd, par[3], par[4],
+        bias, hi,
     )  # fmt: skip
     k_out[:] = k
     D_out[:] = Dd
     f_out[:] = f_fwd
-    for i in range(nv):
+    for i in range(tau.size):
         tau_out[i] = tau[i]
 
 
@@ -399,7 +367,7 @@ class CartesianImpedance:
         st = self.state
         st.contact = contact
         mp, dp = mjc.pointers(m, data)
-        _compute_kernel(
+        _control_step(
             mp, dp, self.site, self.hand_body, self.J, self.Jh, data.qvel,
             data.site_xpos[self.site], data.site_xmat[self.site], self.x_des, self.R_des,
             self._k_cfg if self.k_override is None else self.k_override, self.lam_sqrt,

@@ -71,32 +71,6 @@ def _count_beyond(x: np.ndarray, limit: np.ndarray, count: np.ndarray, at: bool)
 
 
 @numba.njit(cache=True)
-def _monitor_counts(
-    qvel: np.ndarray,
-    ctrl: np.ndarray,
-    n: int,
-    vel_limit: np.ndarray,
-    over: np.ndarray,
-    tau_max: np.ndarray,
-    sat: np.ndarray,
-    period: float,
-    vel_persist: float,
-    sat_persist: float,
-) -> tuple[int, int, int]:
-    """One tick of the safety monitor's counters over the first ``n`` joints (in place): the
-    joint with the longest run above its velocity limit, the one longest at its torque limit,
-    and the fault (0 none, 1 velocity run beyond ``vel_persist`` [s], 2 torque beyond
-    ``sat_persist``, the velocity checked first)."""
-    jv = _count_beyond(qvel[:n], vel_limit, over, False)
-    if over[jv] * period > vel_persist:
-        return jv, 0, 1
-    js = _count_beyond(ctrl[:n], tau_max, sat, True)
-    if sat[js] * period > sat_persist:
-        return jv, js, 2
-    return jv, js, 0
-
-
-@numba.njit(cache=True)
 def _tick_checks(
     qvel: np.ndarray,
     max_speed: float,
@@ -116,7 +90,11 @@ def _tick_checks(
 ) -> tuple[int, int, int]:  # pragma: no cover
     """The checks after a tick's physics: ``(-1, 0, 0)`` when MuJoCo warned of an instability
     (its counters ``warnings[bad]`` above ``bad0``) or a joint speed is not finite and below
-    ``max_speed``; else with ``safety`` the monitor's :func:`_monitor_counts`, else ``(0, 0, 0)``."""
+    ``max_speed``; else with ``safety`` one tick of the safety monitor's counters over the first
+    ``n`` joints (in place): ``(fault, jv, js)`` with the joint ``jv`` of the longest run above
+    its velocity limit, ``js`` the one longest at its torque limit, and the fault (0 none, 1 the
+    velocity run beyond ``vel_persist`` [s], 2 the torque beyond ``sat_persist``, the velocity
+    checked first); without ``safety`` ``(0, 0, 0)``."""
     count = 0
     for i in bad:
         count += warnings[i]
@@ -124,10 +102,13 @@ def _tick_checks(
         return -1, 0, 0
     if not safety:
         return 0, 0, 0
-    jv, js, fault = _monitor_counts(
-        qvel, ctrl, n, vel_limit, over, tau_max, sat, period, vel_persist, sat_persist
-    )
-    return fault, jv, js
+    jv = _count_beyond(qvel[:n], vel_limit, over, False)
+    if over[jv] * period > vel_persist:
+        return 1, jv, 0
+    js = _count_beyond(ctrl[:n], tau_max, sat, True)
+    if sat[js] * period > sat_persist:
+        return 2, jv, js
+    return 0, jv, js
 
 
 class Simulation:
@@ -174,20 +155,11 @@ class Simulation:
         self._over[:] = 0
         self._sat[:] = 0
 
-    def monitor(self) -> None:
-        """The robot's safety monitor, once per tick: :class:`SimulationFault` naming joint,
-        value, limit and time when a joint exceeds its velocity limit for ``VEL_PERSIST`` or its
-        torque stays at the actuator limit for ``SAT_PERSIST``."""
-        d, n = self.data, self.n_arm
-        jv, js, fault = _monitor_counts(
-            d.qvel, d.ctrl, n, VEL_LIMIT, self._over, self._tau_max, self._sat,
-            self.control_period, VEL_PERSIST + 1e-12, SAT_PERSIST + 1e-12,
-        )  # fmt: skip
-        self._fault(fault, jv, js)
-
     def _fault(self, fault: int, jv: int, js: int) -> None:
-        """Raise the safety monitor's :class:`SimulationFault` for ``fault`` (1: joint ``jv``'s
-        velocity, 2: joint ``js``'s torque; 0: none)."""
+        """The robot's safety monitor's stop (:func:`_tick_checks`, once per tick): a
+        :class:`SimulationFault` naming joint, value, limit and time for ``fault`` 1 (joint ``jv``
+        beyond its velocity limit for ``VEL_PERSIST``) or 2 (joint ``js``'s torque at the actuator
+        limit for ``SAT_PERSIST``); nothing for 0."""
         d = self.data
         if fault == 1:
             j = jv

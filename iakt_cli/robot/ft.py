@@ -56,28 +56,6 @@ def shift_wrench(
 
 @numba.njit(cache=True)
 def _read_kernel(
-    R: NDArray[np.float64],
-    f_site: NDArray[np.float64],
-    t_site: NDArray[np.float64],
-    m_tool: float,
-    g: NDArray[np.float64],
-    com_local: NDArray[np.float64],
-    sd: NDArray[np.float64],
-    xi: NDArray[np.float64],
-    noise: bool,
-    p_from: NDArray[np.float64],
-    p_to: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """``F_ext (6,)`` (:func:`wrench_from_reading`, plus ``sd * xi`` with ``noise``) and the same
-    wrench about ``p_to`` (:func:`shift_wrench`)."""
-    F = wrench_from_reading(R, f_site, t_site, m_tool, g, com_local)
-    if noise:
-        F += sd * xi
-    return F, shift_wrench(F, p_from, p_to)
-
-
-@numba.njit(cache=True)
-def _read_at_kernel(
     sensordata: NDArray[np.float64],
     adr_f: int,
     adr_t: int,
@@ -91,12 +69,16 @@ def _read_at_kernel(
     p_from: NDArray[np.float64],
     p_to: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
-    """:func:`_read_kernel` on the force and torque readings at ``sensordata[adr_f:]``,
-    ``[adr_t:]`` and the site's rotation ``xmat (9,)``."""
-    return _read_kernel(
+    """``F_ext (6,)`` (:func:`wrench_from_reading` of the force and torque readings at
+    ``sensordata[adr_f:]``, ``[adr_t:]`` and the site's rotation ``xmat (9,)``, plus ``sd * xi``
+    with ``noise``) and the same wrench about ``p_to`` (:func:`shift_wrench`)."""
+    F = wrench_from_reading(
         xmat.reshape(3, 3), sensordata[adr_f : adr_f + 3], sensordata[adr_t : adr_t + 3], m_tool, g,
-        com_local, sd, xi, noise, p_from, p_to,
+        com_local,
     )  # fmt: skip
+    if noise:
+        F += sd * xi
+    return F, shift_wrench(F, p_from, p_to)
 
 
 class FTSensor:
@@ -134,7 +116,7 @@ class FTSensor:
         if v is None or v[0] is not data:
             v = self._views = (data, data.sensordata, data.site_xmat[self.site], data.site_xpos[self.site])
         xi = self.rng.standard_normal(6) if self.noise and self.rng is not None else self._sd
-        return _read_at_kernel(
+        return _read_kernel(
             v[1], self.adr_f, self.adr_t, v[2], self.m_tool, self.g, self.com_local, self._sd, xi,
             self.noise, v[3], p,
         )  # fmt: skip

@@ -147,7 +147,7 @@ def nib_force(compression: float, compression_rate: float, v_tangential: NDArray
 
 
 @numba.njit(cache=True)
-def _nib_tick(
+def _nib_step(
     mp: int,
     dp: int,
     tcp: int,
@@ -158,26 +158,12 @@ def _nib_tick(
     surface: float,
     xfrc: NDArray[np.float64],
     nib: int,
-) -> tuple[float, float]:  # pragma: no cover
-    """:func:`_nib_step` with the TCP's translational Jacobian ``jac (3, nv)`` taken here (MuJoCo's
-    C ``mj_jacSite`` on ``mjModel* mp``, ``mjData* dp``)."""
-    mjc.mj_jacSite(mp, dp, jac.ctypes, 0, tcp)
-    return _nib_step(jac, qvel, tip, com, surface, xfrc, nib)
-
-
-@numba.njit(cache=True)
-def _nib_step(
-    jac: NDArray[np.float64],
-    qvel: NDArray[np.float64],
-    tip: NDArray[np.float64],
-    com: NDArray[np.float64],
-    surface: float,
-    xfrc: NDArray[np.float64],
-    nib: int,
 ) -> tuple[float, float]:
     """One tick of the nib (module docstring): its force and moment on the nib body into
     ``xfrc[nib]``; returns the normal force [N] and the compression [m]. ``jac (3, nv)``: the
-    TCP's translational Jacobian; ``tip``, ``com`` (3,) [m]: the TCP and the nib body's COM."""
+    TCP's translational Jacobian, taken here (MuJoCo's C ``mj_jacSite`` on ``mjModel* mp``,
+    ``mjData* dp``); ``tip``, ``com`` (3,) [m]: the TCP and the nib body's COM."""
+    mjc.mj_jacSite(mp, dp, jac.ctypes, 0, tcp)
     v = jac @ qvel
     Fn, fx, fy, c = _nib(surface - tip[2], -v[2], v[0], v[1])
     F = np.empty(3)
@@ -269,7 +255,7 @@ class SquareTask(Task):
     def before_step(self, sim: Simulation) -> None:
         d = sim.data
         mp, dp = mjc.pointers(sim.model, d)
-        Fn, c = _nib_tick(
+        Fn, c = _nib_step(
             mp, dp, self._tcp, self._jac, d.qvel, d.site_xpos[self._tcp], d.xipos[self._nib],
             self.surface, d.xfrc_applied, self._nib,
         )  # fmt: skip
