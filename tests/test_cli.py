@@ -494,3 +494,28 @@ def test_a_replay_simulates_the_robot_the_models_demonstrations_had(cli, tmp_pat
     a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
     assert cli("learn", str(a), "--n-weights", "20", "--out", str(tmp_path / "c.json"))[0] == 0
     assert "robot" not in json.loads((tmp_path / "c.json").read_text())
+
+
+def test_a_model_records_its_task_and_replay_refuses_another(cli, tmp_path):
+    """``iakt learn`` records the task its demonstrations' logs were taught on (when they agree);
+    ``iakt replay --task`` another is refused in one line before any log is written (hostile
+    pass: a square drawing's primitive replayed on the planing task ran to exit 0)."""
+    stroke = str(Path(__file__).resolve().parents[1] / "experiments" / "data" / "smoke_stroke.csv")
+    t = tmp_path / "t"
+    code, _o, err = cli("teach", "--mode", "vtd", "--demos", "1", "--path", stroke, "--out", str(t))
+    assert code == 0, err
+    m = tmp_path / "m.json"
+    code, _o, err = cli("learn", str(t / "demo_01.mcap"), "--dims", "x,y,z", "--n-weights", "50",
+                        "--out", str(m))  # fmt: skip
+    assert code == 0, err
+    assert json.loads(m.read_text())["task"] == "square"
+    r = tmp_path / "r.mcap"
+    code, _o, err = cli("replay", str(m), "--task", "planing", "--out", str(r))
+    lines = err.strip().splitlines()
+    assert code == 2 and len(lines) == 1, err
+    assert "taught on task 'square'" in lines[0] and "--task square" in lines[0]
+    assert not list(tmp_path.glob("r*"))
+    # a CSV recording names no task: no record, any task may be asked for
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    assert cli("learn", str(a), "--n-weights", "20", "--out", str(tmp_path / "c.json"))[0] == 0
+    assert "task" not in json.loads((tmp_path / "c.json").read_text())

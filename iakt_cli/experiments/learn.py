@@ -115,6 +115,20 @@ def demonstrations_robot(demos: list[Demo]) -> dict[str, float] | None:
     return {"joint_friction_fraction": seen.pop()} if len(seen) == 1 else None
 
 
+def demonstrations_task(demos: list[Demo]) -> str | None:
+    """The registered task the demonstrations were taught on (``task`` of each log's config),
+    when every one of them records the same; None otherwise (CSV recordings, other tools' logs,
+    demonstrations of different tasks). A replay of the model refuses another task."""
+    seen = set()
+    for d in demos:
+        cfg = d.metadata.get("config")
+        task = cfg.get("task") if isinstance(cfg, dict) else None
+        if not isinstance(task, str):
+            return None
+        seen.add(task)
+    return seen.pop() if len(seen) == 1 else None
+
+
 @dataclass(frozen=True)
 class LearnResult:
     """What ``iakt learn`` learned: the model's ``dims``, the ``n_demos`` demonstrations ``used``
@@ -178,6 +192,9 @@ def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
     robot = demonstrations_robot(demos)
     if robot is not None:
         extra["robot"] = robot
+    task = demonstrations_task(demos)
+    if task is not None:
+        extra["task"] = task
     if qdmp is not None:
         extra["quaternion_dmp"] = quat_block(qdmp)
     save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)

@@ -294,6 +294,12 @@ def replay(
     if out.suffix.lower() != ".mcap":
         raise UsageError(f"--out must end in .mcap for a simulated replay, got {out.name!r}")
     dmp, obj = load_model(model_path)
+    taught_on = obj.get("task")
+    if isinstance(taught_on, str) and taught_on != cfg.task:
+        raise UsageError(
+            f"{model_path}: the model was taught on task {taught_on!r} (its demonstrations' logs), "
+            f"not {cfg.task!r}: replay it with --task {taught_on}"
+        )
     joint_friction_fraction = cfg.joint_friction_fraction
     if joint_friction_fraction is None:  # the robot the model's demonstrations were taught on
         robot = obj.get("robot")
