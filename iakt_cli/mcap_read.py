@@ -11,9 +11,11 @@ from __future__ import annotations
 
 import io
 import json
+import struct
+import zlib
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -117,6 +119,10 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
             meta[_EXPECTED] = {
                 ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items() if ch.topic in _READ
             }
+        fast = _chunk_messages(raw, summary, frozenset(_READ)) if summary is not None else None
+        if fast is not None:
+            yield from fast
+            return
         yield from reader.iter_messages(topics=list(_READ), log_time_order=False)
         return
     end = _last_complete_record_end(raw)
@@ -136,6 +142,74 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
                 _add_meta(meta, rec.name, rec.metadata)
     except EndOfFile:
         return  # the expected end: the cut after the last complete record
+
+
+class _Message(NamedTuple):
+    """A Message record's fields (what :func:`read_mcap_demo` reads of the official one)."""
+
+    channel_id: int
+    sequence: int
+    log_time: int
+    publish_time: int
+    data: bytes
+
+
+_CHUNK_HEAD = struct.Struct("<QQQII")  # message start and end time, uncompressed size and CRC, len
+_MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
+_U64 = struct.Struct("<Q")
+
+
+def _chunk_messages(raw: bytes, summary: Any, topics: frozenset[str]) -> list[Any] | None:
+    """The messages of ``topics`` in a complete, indexed file, as the official seeking reader
+    yields them out of log-time order (its chunks matching the topics in index order, each in
+    record order), parsed here without its per-field stream reads (about twice as fast for a
+    demonstration). None (the caller uses the official reader) for anything but clean zstd or
+    uncompressed chunks: a failed CRC, a record running past its chunk, an unknown channel."""
+    import zstandard
+
+    out: list[Any] = []
+    channels, schemas = summary.channels, summary.schemas
+    try:
+        for ci in summary.chunk_indexes:
+            if ci.message_index_offsets and not any(
+                channels[c].topic in topics for c in ci.message_index_offsets
+            ):
+                continue  # the official reader's _chunks_matching_topics
+            pos = ci.chunk_start_offset + 9
+            _, _, size, crc, n_comp = _CHUNK_HEAD.unpack_from(raw, pos)
+            pos += _CHUNK_HEAD.size
+            compression = raw[pos : pos + n_comp].decode()
+            pos += n_comp
+            (n_data,) = _U64.unpack_from(raw, pos)
+            pos += 8
+            if pos + n_data > len(raw):
+                return None
+            data = raw[pos : pos + n_data]
+            if compression == "zstd":
+                data = zstandard.decompress(data, size)
+            elif compression:
+                return None
+            if crc != 0 and zlib.crc32(data) != crc:
+                return None
+            i, n = 0, len(data)
+            while i < n:
+                op = data[i]
+                (length,) = _U64.unpack_from(data, i + 1)
+                start = i + 9
+                i = start + length
+                if i > n or (op == 0x05 and length < _MESSAGE_HEAD.size):
+                    return None
+                if op != 0x05:  # schemas and channels inside chunks: the summary's are used
+                    continue
+                cid, seq, t_log, t_pub = _MESSAGE_HEAD.unpack_from(data, start)
+                ch = channels[cid]
+                if ch.topic not in topics:
+                    continue
+                schema = None if ch.schema_id == 0 else schemas[ch.schema_id]
+                out.append((schema, ch, _Message(cid, seq, t_log, t_pub, data[start + 22 : i])))
+    except (KeyError, struct.error, UnicodeDecodeError, zstandard.ZstdError):
+        return None
+    return out
 
 
 def _last_complete_record_end(raw: bytes) -> int:

@@ -263,3 +263,28 @@ def test_a_row_of_a_group_writes_what_the_single_calls_write(tmp_path):
         if t % 7 == 0:
             b.wrench("/ft/wrench", t, -F)
     assert read(a.close(True)) == read(b.close(True))
+
+
+def test_the_readers_own_chunk_parsing_yields_what_the_official_reader_yields(tmp_path):
+    """mcap_read parses a clean file's chunks itself (twice as fast): the same schema, channel
+    and message (times, sequence, bytes) in the same order as the official SeekingReader's
+    iter_messages; a chunk it cannot vouch for (a flipped bit, lz4) leaves it to the official."""
+    from iakt_cli.mcap_read import _READ, _chunk_messages
+
+    raw = _real_log(tmp_path / "r.mcap", 1500).read_bytes()
+    reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
+    summary = reader.get_summary()
+    assert len(summary.chunk_indexes) > 1
+    for topics in (frozenset(_READ), frozenset({"/ft/wrench"}), frozenset({"/tf"})):
+        fast = _chunk_messages(raw, summary, topics)
+        official = reader.iter_messages(topics=list(topics), log_time_order=False)
+
+        def rows(msgs):
+            return [(s.id if s else None, c.id, c.topic, m.log_time, m.publish_time, m.sequence, m.data)
+                    for s, c, m in msgs]  # fmt: skip
+
+        assert fast is not None and rows(fast) == rows(official) and len(fast) >= 75
+    ci = summary.chunk_indexes[1]
+    flipped = bytearray(raw)
+    flipped[ci.chunk_start_offset + ci.chunk_length - 10] ^= 4  # inside the compressed records
+    assert _chunk_messages(bytes(flipped), summary, frozenset(_READ)) is None
