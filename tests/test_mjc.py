@@ -33,7 +33,7 @@ def test_compiled_jacobians_and_steps_equal_the_bindings() -> None:
     d.qvel[:] = np.linspace(-0.3, 0.3, m.nv)
     mujoco.mj_forward(m, d)
     J, Jh = np.zeros((6, m.nv)), np.zeros((3, m.nv))
-    _jacobians(mjc.model_ptr(m), mjc.data_ptr(d), J, Jh, cell.tcp, cell.hand_body)
+    _jacobians(*mjc.pointers(m, d), J, Jh, cell.tcp, cell.hand_body)
     Jp, Jr, Jb = np.zeros((3, m.nv)), np.zeros((3, m.nv)), np.zeros((3, m.nv))
     mujoco.mj_jacSite(m, d, Jp, Jr, cell.tcp)
     mujoco.mj_jacBodyCom(m, d, Jb, None, cell.hand_body)
@@ -42,7 +42,7 @@ def test_compiled_jacobians_and_steps_equal_the_bindings() -> None:
     # 50 split steps from compiled code = 50 of the bindings' mj_step (the same state, exactly)
     d2 = mujoco.MjData(m)
     d2.qpos[:], d2.qvel[:] = d.qpos, d.qvel
-    _steps(mjc.model_ptr(m), mjc.data_ptr(d), 50)
+    _steps(*mjc.pointers(m, d), 50)
     for _ in range(50):
         mujoco.mj_step(m, d2)
     assert d.time == d2.time and np.array_equal(d.qpos, d2.qpos) and np.array_equal(d.qvel, d2.qvel)

@@ -3,9 +3,9 @@ directly instead of going back through the Python bindings.
 
 The library is the one the ``mujoco`` package loaded (same file, same process: one copy of
 MuJoCo's state); each function is declared with its C signature (``mujoco.h``), so compiled
-kernels that use them can be cached. ``model_ptr``/``data_ptr`` give the ``mjModel*``/``mjData*``
-of the bindings' objects; arrays are passed as ``arr.ctypes`` (C-contiguous float64 only) and a
-NULL output as ``0``.
+kernels that use them can be cached. :func:`pointers` gives the ``mjModel*`` and ``mjData*`` of
+the bindings' objects; arrays are passed as ``arr.ctypes`` (C-contiguous float64 of the shapes
+MuJoCo writes, e.g. ``(3, nv)`` for a Jacobian) and a NULL output as ``0``.
 """
 
 from __future__ import annotations
@@ -33,27 +33,13 @@ def _library() -> str:
 llvm.load_library_permanently(_library())
 
 _p = types.voidptr
-# void mj_step1(const mjModel* m, mjData* d); mj_step2; mj_step
+# void mj_step1(const mjModel* m, mjData* d); mj_step2
 mj_step1: Any = types.ExternalFunction("mj_step1", types.void(_p, _p))
 mj_step2: Any = types.ExternalFunction("mj_step2", types.void(_p, _p))
-mj_step: Any = types.ExternalFunction("mj_step", types.void(_p, _p))
 # void mj_jacSite(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr, int site)
 mj_jacSite: Any = types.ExternalFunction("mj_jacSite", types.void(_p, _p, _p, _p, types.intc))
 # void mj_jacBodyCom(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr, int body)
 mj_jacBodyCom: Any = types.ExternalFunction("mj_jacBodyCom", types.void(_p, _p, _p, _p, types.intc))
-# void mj_jac(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr,
-#             const mjtNum point[3], int body)
-mj_jac: Any = types.ExternalFunction("mj_jac", types.void(_p, _p, _p, _p, _p, types.intc))
-
-
-def model_ptr(model: mujoco.MjModel) -> int:
-    """The ``mjModel*`` behind the bindings' model."""
-    return int(model._address)
-
-
-def data_ptr(data: mujoco.MjData) -> int:
-    """The ``mjData*`` behind the bindings' data."""
-    return int(data._address)
 
 
 def pointers(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:
