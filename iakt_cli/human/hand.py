@@ -304,7 +304,6 @@ class SimulatedHand:
         # F (3) [N], a result seen) and (tick, stroke): the compiled steps update them in place
         self._st = np.zeros(10)
         self._ist = np.zeros(2, dtype=np.int64)
-        self._F = self._st[6:9]
         p = self.p
         self._par = np.array(
             [
@@ -318,8 +317,6 @@ class SimulatedHand:
                 p.correction_gain,
             ]
         )
-        self._out = np.zeros(6)
-        self._zero6 = np.zeros(6)
 
     @property
     def extra_press(self) -> float:

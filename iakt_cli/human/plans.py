@@ -57,15 +57,6 @@ class Plan:
         ex, ey = aim_error(self.kind_code, self.knots, k, p)
         return float(ex), float(ey)
 
-    def press_at(self, t: float) -> NDArray[np.float64]:
-        """The intended pressing wrench ``(6,)`` [N, Nm] at time ``t``."""
-        if self.press_start is None or self.press_end is None:
-            return np.zeros(6)
-        k = self.stroke(t)
-        t0, t1 = self.t_start[k], self.t_end[k]
-        w = 0.0 if t <= t0 else (1.0 if t >= t1 else (t - t0) / (t1 - t0))
-        return (1.0 - w) * self.press_start[k] + w * self.press_end[k]
-
     def sample(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``, each ``(3,)``."""
         out = np.empty((3, 3))
