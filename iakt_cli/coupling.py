@@ -103,7 +103,14 @@ def decay_time(k: float, m: float, d_c: float) -> float:
 
 def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
     """The lag bound held with the loop's decay: ``max(lag, prev exp(-dt / t_decay))`` [m]."""
-    return max(lag, prev * envelope_decay(dt, t_decay))
+    return held_bound(prev, lag, envelope_decay(dt, t_decay))
+
+
+@numba.njit(cache=True)
+def held_bound(prev: float, lag: float, decay: float) -> float:
+    """``max(lag, prev decay)`` [m] (Python's ``max``: ``lag`` unless the held bound exceeds it)."""
+    held = prev * decay
+    return held if held > lag else lag
 
 
 @numba.njit(cache=True)
@@ -129,7 +136,7 @@ def coupling_term(
 
 
 def loop_model(
-    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float, dt: float | None = None
+    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float | None]:
     """What :func:`perturbation_force` needs of the controller's loop: translational damping
     ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (None: no axis is
@@ -166,8 +173,7 @@ def _perturbation_kernel(
     """:func:`perturbation_force` once the loop model is known (``decay``: :func:`envelope_decay`)."""
     f_res = joint_friction_at_tcp(J, tau_f) + f_tip
     lag = commanded_lag(v, a, D, Lam, kt, f_res)
-    held = env_prev * decay
-    env = held if held > lag else lag  # lag_envelope: Python's max(lag, held)
+    env = held_bound(env_prev, lag, decay)
     return unexplained_force(e, env, kt), env
 
 

@@ -232,10 +232,21 @@ def _integrate(
     return Y
 
 
+def phase_decay(alpha_x: float, tau: float, dt: float) -> float:
+    """The free phase's decay over ``dt`` [s]: ``exp(-alpha_x dt / tau)``."""
+    return float(np.exp(-alpha_x * dt / tau))
+
+
+def phase_toward(x: float, C_c: float, alpha_x: float, decay: float) -> float:
+    """The phase after a step whose free decay is ``decay`` (:func:`phase_decay`), with the
+    coupling term ``C_c`` held constant: it relaxes towards ``C_c / alpha_x``."""
+    xs = C_c / alpha_x
+    return xs + (x - xs) * decay
+
+
 def phase_step(x: float, C_c: float, alpha_x: float, tau: float, dt: float) -> float:
     """Exact phase update over ``dt`` with the coupling term ``C_c`` held constant."""
-    xs = C_c / alpha_x
-    return xs + (x - xs) * float(np.exp(-alpha_x * dt / tau))
+    return phase_toward(x, C_c, alpha_x, phase_decay(alpha_x, tau, dt))
 
 
 def rollout(
@@ -291,10 +302,10 @@ class DMPRunner:
         self.y = dmp.y0.copy()
         self.z = dmp.tau * (dmp.yd0 if dmp.yd0.size else np.zeros_like(dmp.y0))
         self.t_phase = 0.0  # time elapsed on the DMP's own (slowed) clock [s]
-        # what every step shares, computed as phase_step and forcing compute it: the phase's
-        # decay over the step and its midpoint, the basis' 2 s^2, the goal attractor's input
-        self._decay = float(np.exp(-p.alpha_x * dt / self.tau))
-        self._decay_half = float(np.exp(-p.alpha_x * (0.5 * dt) / self.tau))
+        # what every step shares, computed as forcing computes it: the phase's decay over the
+        # step and to its midpoint, the basis' 2 s^2, the goal attractor's input
+        self._decay = phase_decay(p.alpha_x, self.tau, dt)
+        self._decay_half = phase_decay(p.alpha_x, self.tau, 0.5 * dt)
         self._two_s2 = 2.0 * dmp.widths**2
         self._u_goal = p.alpha_z * p.beta * dmp.goal
         self._xi = dmp.goal - dmp.y0 if p.scaling == "goal" else dmp.amplitude
@@ -321,9 +332,8 @@ class DMPRunner:
         s = min(max(1.0 - C_c / nominal, 0.0), 1.0)  # np.clip's value, without its overhead
         if s <= 0.005:
             return self.y.copy() if copy else self.y
-        xs = C_c / p.alpha_x  # phase_step's fixed point, with its decays kept
-        x_new = xs + (self.x - xs) * self._decay
-        xm = xs + (self.x - xs) * self._decay_half  # the step's midpoint
+        x_new = phase_toward(self.x, C_c, p.alpha_x, self._decay)
+        xm = phase_toward(self.x, C_c, p.alpha_x, self._decay_half)  # the step's midpoint
         u = self._u_goal + self.forcing_at(xm)
         Phi, Gam = self._matrices(s)
         self.y, self.z = _transform_step(Phi, Gam, self.y, self.z, u)
