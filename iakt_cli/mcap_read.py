@@ -36,12 +36,20 @@ _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "dem
 
 _EXPECTED = "_expected_counts"  # the summary's message counts per read topic (internal)
 
-def read_mcap_demo(p: Path, strict: bool, on_note: Callable[[str], None] | None) -> Demo:
-    """Read ``p``; a truncated file is recovered (or, ``strict``, refused). Named errors only."""
+def read_bytes(p: Path) -> bytes:
+    """The file's bytes; :class:`InputFileError` naming it when it cannot be read."""
     try:
-        raw = p.read_bytes()
+        return p.read_bytes()
     except OSError as exc:
         raise InputFileError(f"{p}: cannot read ({exc.strerror or exc.__class__.__name__})") from None
+
+
+def read_mcap_demo(
+    p: Path, strict: bool, on_note: Callable[[str], None] | None, raw: bytes | None = None
+) -> Demo:
+    """Read ``p`` (its bytes ``raw`` if the caller has them); a truncated file is recovered (or,
+    ``strict``, refused). Named errors only."""
+    raw = read_bytes(p) if raw is None else raw
     if not raw.startswith(MAGIC):
         raise InputFileError(f"{p}: not an MCAP file (no MCAP magic at the start)")
     complete = len(raw) >= 2 * len(MAGIC) + 9 and raw.endswith(MAGIC)

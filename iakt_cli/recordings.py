@@ -92,7 +92,8 @@ def read_policy(strict: bool, on_note: Callable[[str], None] | None = None) -> I
 # MCAP logs decoded in this process, by path and content (size and CRC-32 of the bytes, a
 # millisecond for a demonstration): a procedure that learns from its last demonstrations after
 # each one (IAKT) reads each log several times, and decoding a square demonstration's 53 k JSON
-# messages takes about a second. Each read returns its own copy; a changed file is read again.
+# messages takes a quarter of a second. Each read returns its own copy; a changed file is read
+# again.
 READ_CACHE = 8
 _READ: OrderedDict[tuple[Any, ...], Demo] = OrderedDict()
 
@@ -117,9 +118,9 @@ def read_demo(
         raise InputFileError(f"{p}: is a directory, not a recording")
     suffixes = [x.lower() for x in p.suffixes[-2:]]
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
-        from iakt_cli.mcap_read import read_mcap_demo
+        from iakt_cli.mcap_read import read_bytes, read_mcap_demo
 
-        raw = p.read_bytes()
+        raw = read_bytes(p)
         key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict))
         kept = _READ.get(key)
         if kept is not None:
@@ -132,7 +133,7 @@ def read_demo(
             if on_note is not None:
                 on_note(n)
 
-        demo = _plausible(read_mcap_demo(p, strict, note))
+        demo = _plausible(read_mcap_demo(p, strict, note, raw))
         if not notes:  # a log read without remarks is kept (a note is said again on every read)
             _READ[key] = copy.deepcopy(demo)
             while len(_READ) > READ_CACHE:

@@ -49,11 +49,15 @@ class Workcell:
     def inertia_at(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Operational-space inertia ``(6, 6)`` [kg, kg m^2] at the TCP in the posture ``q (7,)``
         [rad]."""
-        m = self.scene.model
-        d = mujoco.MjData(m)
-        d.qpos[:] = q
-        mujoco.mj_forward(m, d)
-        return operational_inertia(m, d, site_jacobian(m, d, self.tcp))
+        return inertia_at(self.scene.model, self.tcp, q)
+
+
+def inertia_at(model: mujoco.MjModel, site: int, q: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Operational-space inertia ``(6, 6)`` [kg, kg m^2] at ``site`` in the posture ``q`` [rad]."""
+    d = mujoco.MjData(model)
+    d.qpos[:] = q
+    mujoco.mj_forward(model, d)
+    return operational_inertia(model, d, site_jacobian(model, d, site))
 
 
 def make_workcell(
@@ -75,11 +79,7 @@ def make_workcell(
     if start is not None:
         x0 = np.asarray(start, dtype=np.float64)
     q0 = solve_ik(m, tcp, x0, R0, Q_SEED)
-    d = mujoco.MjData(m)
-    d.qpos[:] = q0
-    mujoco.mj_forward(m, d)
-    J = site_jacobian(m, d, tcp)
-    lam = operational_inertia(m, d, J)
+    lam = inertia_at(m, tcp, q0)
     return Workcell(task, scene, tcp, hand, q0, float(np.mean(np.diag(lam)[:2])))
 
 
