@@ -252,19 +252,24 @@ def test_resume_skips_finished_runs_and_redoes_interrupted_ones(tmp_path, cli, s
     assert (r1 / "vtd/teach/demo_01.mcap").read_bytes() == original  # same seed, same bytes
 
 
-def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
-    """Ctrl-C (SIGINT to the process group, workers included) during the second of two runs:
-    exit 130 and one line saying the one finished run is kept; the run interrupted has no
-    done.json, and the same command then redoes only that one."""
-    out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "iakt_cli.cli", "run", str(SMOKE), "--out", str(out), "--workers", "1"],
+def _runner_process(exp: Path, out: Path) -> subprocess.Popen[str]:
+    """``iakt run EXP --out OUT --workers 1`` in its own process group, stderr piped."""
+    return subprocess.Popen(
+        [sys.executable, "-m", "iakt_cli.cli", "run", str(exp), "--out", str(out), "--workers", "1"],
         env={**os.environ, "PYTHONPATH": str(ROOT)},
         stdout=subprocess.DEVNULL,
         stderr=subprocess.PIPE,
         text=True,
         start_new_session=True,
     )
+
+
+def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
+    """Ctrl-C (SIGINT to the process group, workers included) during the second of two runs:
+    exit 130 and one line saying the one finished run is kept; the run interrupted has no
+    done.json, and the same command then redoes only that one."""
+    out = tmp_path / "out"
+    proc = _runner_process(SMOKE, out)
     second = out / "runs" / RUNS[1]
     deadline = time.monotonic() + 120
     # the second run starts once the first is done (one worker): its run.log says it started
@@ -290,14 +295,7 @@ def test_an_interrupt_of_the_runner_alone_starts_no_further_run(tmp_path, cli):
     text = text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
     exp = _write(tmp_path, text, "four.toml")
     out = tmp_path / "out"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "iakt_cli.cli", "run", str(exp), "--out", str(out), "--workers", "1"],
-        env={**os.environ, "PYTHONPATH": str(ROOT)},
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
-    )
+    proc = _runner_process(exp, out)
     second = out / "runs" / "vtd-s2-expert"
     deadline = time.monotonic() + 120
     while not ((second / "run.log").exists() and "started" in (second / "run.log").read_text()):
