@@ -354,15 +354,20 @@ class CartesianImpedance:
         self._n = 0
         self.F_filt[:] = 0.0
 
+    def refresh(self, data: mujoco.MjData) -> None:
+        """At every ``lambda_every``-th step (before it is counted): the operational inertia's
+        square root ``lam_sqrt`` for the current posture (after ``mj_step1``)."""
+        if self._n % self.cfg.lambda_every == 0:
+            site_jacobian(self.m, data, self.site, self.J)
+            self.lam_sqrt = sqrtm_spd(operational_inertia(self.m, data, self.J))
+
     def compute(
         self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False
     ) -> NDArray[np.float64]:
         """Joint torques ``(7,)`` [Nm] for the current state; ``F_ext_tcp`` (6,) from the F/T;
         ``contact``: the task's contact detector (what the robot measures), this tick."""
-        m, cfg = self.m, self.cfg
-        if self._n % cfg.lambda_every == 0:
-            site_jacobian(m, data, self.site, self.J)
-            self.lam_sqrt = sqrtm_spd(operational_inertia(m, data, self.J))
+        m = self.m
+        self.refresh(data)
         self._n += 1
         st = self.state
         st.contact = contact

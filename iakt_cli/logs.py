@@ -262,6 +262,24 @@ class McapLog:
         if self._n >= PENDING:
             self._encode()
 
+    def template_code(self, key: tuple[Any, ...]) -> int:
+        """The code of the message kind ``key`` (:func:`_template_text`) for :meth:`rows`."""
+        return self._id(key)
+
+    def group_values(self, group: int) -> int:
+        """The number of values a row of ``group`` (:meth:`group`) takes."""
+        return self._g_nvals[-group - 1]
+
+    def rows(self, codes: NDArray[np.int64], values: NDArray[np.float64], n_messages: int) -> None:
+        """Messages written elsewhere (the compiled tick loop): ``codes (k, 2)`` of (a
+        :meth:`template_code` or :meth:`group` code, time [ns]) in order, their ``values``
+        one after the other as each kind's method takes them, ``n_messages`` in all."""
+        self._values(len(values))[:] = values
+        self._mt += codes.ravel().tolist()
+        self._n += n_messages
+        if self._n >= PENDING:
+            self._encode()
+
     def _expand(
         self, codes: NDArray[np.int64], times: NDArray[np.int64]
     ) -> tuple[NDArray[np.int64], NDArray[np.int64]]:

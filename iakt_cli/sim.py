@@ -8,6 +8,8 @@ with the command held (zero-order hold), then every hook's ``after_step`` (loggi
 
 from __future__ import annotations
 
+from typing import Any
+
 import mujoco
 import numba
 import numpy as np
@@ -177,14 +179,20 @@ class Simulation:
                 f"{self._sat[j] * self.control_period * 1e3:.0f} ms"
             )
 
-    def run(self, duration: float, on_tick: object = None, until: object = None) -> None:
+    def run(
+        self, duration: float, on_tick: object = None, until: object = None, compiled: object = None
+    ) -> None:
         """Advance ``duration`` [s], or less if ``until(sim)`` becomes true after a tick.
 
-        ``on_tick(sim)`` (optional) is called after every tick."""
+        ``on_tick(sim)`` (optional) is called after every tick. ``compiled(sim)`` (optional,
+        without ``until``), called after the hooks' ``initialize``: the hooks' compiled form
+        (:class:`iakt_cli.experiments.tickloop.CompiledTicks`) or None; it then runs the ticks in
+        runs of several, with ``on_tick`` after each run."""
         m, d = self.model, self.data
         for h in self.hooks:
             h.initialize(self)
         n_ticks = int(round(duration / self.control_period))
+        loop = compiled(self) if compiled is not None and until is None else None  # type: ignore[operator]
         warnings = d.warning.number  # a view into d's memory
         bad0 = int(warnings[_BAD].sum())
         hooks = self.hooks
@@ -194,6 +202,9 @@ class Simulation:
             self._over, self._tau_max, self._sat, self.control_period, VEL_PERSIST + 1e-12,
             SAT_PERSIST + 1e-12,
         )  # fmt: skip
+        if loop is not None:
+            self._run_compiled(loop, n_ticks, checks[:5] + checks[6:], on_tick)
+            return
         for _ in range(n_ticks):
             signals.check()
             t_tick = float(d.time)
@@ -218,3 +229,21 @@ class Simulation:
                 on_tick(self)  # type: ignore[operator]
             if until is not None and until(self):  # type: ignore[operator]
                 break
+
+    def _run_compiled(self, loop: Any, n_ticks: int, checks: tuple[Any, ...], on_tick: object) -> None:
+        """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults."""
+        done = 0
+        while done < n_ticks:
+            signals.check()
+            k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
+            done += k
+            self.tick += k
+            if fault < 0:
+                t_fault = t_tick + self.control_period
+                raise SimulationFault(
+                    f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
+                )
+            if fault:
+                self._fault(fault, jv, js)
+            if on_tick is not None:
+                on_tick(self)  # type: ignore[operator]

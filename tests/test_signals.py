@@ -132,7 +132,7 @@ def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
     cfg = tmp_path / "fast.toml"
     cfg.write_text("[sim]\nsettle_time = 0.0\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    n_demos = 3
+    n_demos = 20  # about 2 s in all: the signal's window below falls inside the run
     outcomes = []
     for k in range(n_runs):
         sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
@@ -145,7 +145,7 @@ def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
         deadline = time.monotonic() + 60
         while not (out / "demo_01.mcap.part").exists() and time.monotonic() < deadline:
             time.sleep(0.01)
-        time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere in demos 1..3
+        time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere in the demos
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
         outcomes.append(check_interrupted_run(out, proc.returncode, err, sig.name, n_demos))

@@ -22,6 +22,7 @@ from iakt_cli.controller import (
 )
 from iakt_cli.errors import SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
+from iakt_cli.experiments.tickloop import CompiledTicks
 from iakt_cli.experiments.workcell import (
     HandHook,
     LogHook,
@@ -135,6 +136,7 @@ def run_demo(
     recorder: Recorder | None = None,
     until: Callable[[Simulation], bool] | None = None,
     task_end: Callable[[], float | None] | None = None,
+    compiled: bool = True,
 ) -> tuple[DemoStats, Path | None]:
     """One demonstration. The log is finished (complete or not) whatever happens.
 
@@ -142,7 +144,10 @@ def run_demo(
     demonstration's DMP setting the desired pose); it runs after the task's hook and before the
     hand's and the robot's. ``duration`` overrides the plan's; ``until(sim)`` may end
     the demonstration earlier; ``task_end()`` tells when the task itself ended [s] (default: the
-    end of the plan) — the log marks that interval and the statistics cover it."""
+    end of the plan) — the log marks that interval and the statistics cover it. ``compiled``:
+    run the ticks through the compiled loop (:mod:`iakt_cli.experiments.tickloop`) where the
+    task has a compiled part and nothing drives the robot (False: the hooks every tick; the
+    same bytes)."""
     hm = hand.p.hand_mass
     ctrl = controller_for(cell, ctrl_cfg, hm)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
@@ -158,8 +163,13 @@ def run_demo(
     sim.reset(cell.q_start)
     duration = (plan.duration if duration is None else duration) + cfg.sim.settle_time
     cb = (lambda s: on_tick(s.t)) if on_tick is not None else None
+
+    def fast(s: Simulation) -> CompiledTicks | None:
+        part = cell.task.tick_part(s) if compiled and not drive else None
+        return None if part is None else CompiledTicks(s, cell.task, part, robot, hh, lh)
+
     try:
-        sim.run(duration, cb, until)
+        sim.run(duration, cb, until, fast)
     except SimulationFault as exc:
         path = log.close(False, str(exc), sim.t) if log else None
         raise SimulationFault(f"demo {index}: {exc}; log kept at {path}") from None

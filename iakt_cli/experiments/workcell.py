@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numba
@@ -113,6 +114,16 @@ class Recorder:
             self._buf = buf
         _record(self._buf[self._n], t, tip, contact, working, hand, f_ext)
         self._n += 1
+
+    def extend(self, rows: NDArray[np.float64]) -> None:
+        """Ticks' rows ``(k, 15)`` as :meth:`push` writes them (the compiled loop's)."""
+        k = len(rows)
+        if self._n + k > len(self._buf):
+            buf = np.empty((max(2 * len(self._buf), self._n + k), self._WIDTH))
+            buf[: self._n] = self._buf[: self._n]
+            self._buf = buf
+        self._buf[self._n : self._n + k] = rows
+        self._n += k
 
     def _col(self, a: int, b: int | None = None) -> NDArray[np.float64]:
         v = self._buf[: self._n, a] if b is None else self._buf[: self._n, a:b]
@@ -296,21 +307,11 @@ class LogHook(Hook):
             return
         tn = sim.t_ns
         tau = self.robot.tau
-        if self._group is None:
-            self._group = log.group(
-                [
-                    ("pose", "/tcp/pose"),
-                    ("pose", "/tcp/desired"),
-                    ("wrench", "/ft/wrench"),
-                    ("wrench", "/human/wrench"),
-                    ("joints", JOINT_NAMES, len(d.qpos), len(d.qvel), len(tau)),
-                    ("controller", self.mode, len(st.stiffness), len(st.damping), len(st.f_fwd)),
-                ]
-            )
+        group = self.row_group(log, d)
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
         # the TCP site carries the tool body's orientation
         log.row(
-            self._group,
+            group,
             tn,
             (x, d.xquat[self.tool_body], xd, mat_to_quat(ctrl.R_des), self.robot.F_ext, hand_F,
              d.qpos, d.qvel, tau, st.stiffness, st.damping, st.f_fwd),
@@ -322,6 +323,26 @@ class LogHook(Hook):
         if sim.tick % self.tf_every == 0:
             frames = [("world", TF_BODIES[i], d.xpos[b], d.xquat[b]) for i, b in enumerate(self.tf_ids)]
             log.tf(tn, frames)
+
+    def row_group(self, log: McapLog, d: mujoco.MjData) -> int:
+        """The log's group of this hook's per-tick messages (made on the first call)."""
+        if self._group is None:
+            st = self.robot.ctrl.state
+            self._group = log.group(
+                [
+                    ("pose", "/tcp/pose"),
+                    ("pose", "/tcp/desired"),
+                    ("wrench", "/ft/wrench"),
+                    ("wrench", "/human/wrench"),
+                    ("joints", JOINT_NAMES, len(d.qpos), len(d.qvel), len(self.robot.ctrl.tau)),
+                    ("controller", self.mode, len(st.stiffness), len(st.damping), len(st.f_fwd)),
+                ]
+            )
+        return self._group
+
+    def tf_key(self) -> tuple[Any, ...]:
+        """The log's message kind of the /tf frames (:meth:`McapLog.tf`)."""
+        return ("tf", *(("world", name) for name in TF_BODIES))
 
 
 def controller_for(cell: Workcell, cfg: ControllerConfig, hand_mass: float) -> CartesianImpedance:

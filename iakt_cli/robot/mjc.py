@@ -36,6 +36,8 @@ _p = types.voidptr
 # void mj_step1(const mjModel* m, mjData* d); mj_step2
 mj_step1: Any = types.ExternalFunction("mj_step1", types.void(_p, _p))
 mj_step2: Any = types.ExternalFunction("mj_step2", types.void(_p, _p))
+# void mj_step(const mjModel* m, mjData* d)
+mj_step: Any = types.ExternalFunction("mj_step", types.void(_p, _p))
 # void mj_jacSite(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr, int site)
 mj_jacSite: Any = types.ExternalFunction("mj_jacSite", types.void(_p, _p, _p, _p, types.intc))
 # void mj_jacBodyCom(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr, int body)

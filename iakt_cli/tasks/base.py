@@ -20,6 +20,7 @@ Adding a task: a module with a :class:`Task` subclass, registered with
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -59,6 +60,23 @@ class TaskScene:
     asset_xml: str = ""
     tendon_xml: str = ""
     grasp_above: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class TickPart:
+    """A task's per-tick code for the compiled loop (:mod:`iakt_cli.compiled`): the ``cfunc``'s
+    ``address``, its state and constants ``ints (k,)`` int64 and ``floats (m,)`` float64 (bound
+    to one simulation's data), the key of its log message (``log_key``, a
+    :meth:`iakt_cli.logs.McapLog.group` kind, ``n_log`` values) and ``sync``, which hands the
+    part's state back to the task's Python side after a run of ticks."""
+
+    address: int
+    ints: NDArray[np.int64]
+    floats: NDArray[np.float64]
+    log_key: tuple[Any, ...]
+    n_log: int
+    sync: Callable[[], None]
+    keep: tuple[Any, ...] = ()  # the arrays whose addresses ``ints`` holds, kept alive with it
 
 
 @dataclass
@@ -145,6 +163,14 @@ class Task(ABC):
         from iakt_cli.coupling import F_TIP
 
         return F_TIP
+
+    def tick_part(self, sim: Simulation) -> TickPart | None:
+        """This task's per-tick hooks (:meth:`before_step`, :meth:`contact`,
+        :meth:`after_step`, :meth:`log`) as one compiled part bound to ``sim``'s data (called
+        after :meth:`initialize_episode`), for the compiled tick loop; None (the default): the
+        loop calls the Python hooks every tick. The part must give the same numbers, bit for
+        bit, as the hooks."""
+        return None
 
     def status(self, sim: Simulation) -> str | None:
         """``None`` while running normally; a reason string when the task has failed."""

@@ -28,6 +28,18 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.compiled import (
+    BEFORE,
+    CONTACT,
+    IO_CONTACT,
+    IO_LOG,
+    IO_SIZE,
+    IO_VISIBLE,
+    IO_WORKING,
+    IO_X,
+    PART_SIG,
+    f64_at,
+)
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, recorded_plan, square_plan
 from iakt_cli.human.profiles import HumanParams
@@ -36,7 +48,7 @@ from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
-from iakt_cli.tasks.base import Task, TaskScene
+from iakt_cli.tasks.base import Task, TaskScene, TickPart
 
 PAPER_THICKNESS = 0.0002  # [m] 80 g/m^2 office paper is ~0.1 mm; 0.2 mm keeps the geom resolvable
 PAPER_HALF = (0.1485, 0.105)  # [m] A4 sheet half sizes
@@ -177,6 +189,41 @@ def _nib_step(
     return Fn, c
 
 
+# the square's compiled part (iakt_cli.compiled): its ints and floats, by index
+(P_JAC, P_NV, P_TCP, P_NIB, P_QVEL, P_SITE_XPOS, P_XIPOS, P_XFRC, P_CONTACT, P_NSITE, P_NBODY) = range(11)
+P_SURFACE, P_FN, P_C, P_WORKING = range(4)
+
+
+@numba.cfunc(PART_SIG, cache=True)
+def _square_part(stage, mp, dp, ip, fp, io):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:class:`SquareTask`'s hooks as one compiled part: the nib (``before_step``), the contact
+    detector with its hysteresis (``contact``) and ``/task/state`` (``log``)."""
+    ints = numba.carray(ip, (11,))
+    fl = numba.carray(fp, (4,))
+    o = numba.carray(io, (IO_SIZE,))
+    if stage == BEFORE:
+        nv, ns, nb = ints[P_NV], ints[P_NSITE], ints[P_NBODY]
+        Fn, c = _nib_step(
+            mp, dp, ints[P_TCP], f64_at(ints[P_JAC], 3 * nv).reshape(3, nv), f64_at(ints[P_QVEL], nv),
+            f64_at(ints[P_SITE_XPOS], 3 * ns).reshape(ns, 3)[ints[P_TCP]],
+            f64_at(ints[P_XIPOS], 3 * nb).reshape(nb, 3)[ints[P_NIB]], fl[P_SURFACE],
+            f64_at(ints[P_XFRC], 6 * nb).reshape(nb, 6), ints[P_NIB],
+        )  # fmt: skip
+        fl[P_FN], fl[P_C] = Fn, c
+        fl[P_WORKING] = 1.0 if Fn > F_INK else 0.0
+        o[IO_VISIBLE] = fl[P_WORKING]
+    elif stage == CONTACT:
+        h = o[IO_X + 2] - fl[P_SURFACE]
+        on = h < (CONTACT_OFF if ints[P_CONTACT] != 0 else CONTACT_ON)
+        ints[P_CONTACT] = 1 if on else 0
+        o[IO_CONTACT] = 1.0 if on else 0.0
+    else:
+        o[IO_WORKING] = fl[P_WORKING]
+        o[IO_LOG] = fl[P_WORKING]
+        o[IO_LOG + 1] = fl[P_FN]
+        o[IO_LOG + 2] = fl[P_C]
+
+
 class SquareTask(Task):
     """Draw the square (or a recorded path on the sheet) with the felt-tip marker."""
 
@@ -261,6 +308,26 @@ class SquareTask(Task):
         )  # fmt: skip
         self.state.working = Fn > F_INK
         self.state.values = {"nib_force": Fn, "nib_compression": c}
+
+    def tick_part(self, sim: Simulation) -> TickPart:
+        d, m = sim.data, sim.model
+        ints = np.array(
+            [self._jac.ctypes.data, m.nv, self._tcp, self._nib, d.qvel.ctypes.data,
+             d.site_xpos.ctypes.data, d.xipos.ctypes.data, d.xfrc_applied.ctypes.data,
+             int(self._contact), m.nsite, m.nbody],
+            dtype=np.int64,
+        )  # fmt: skip
+        v = self.state.values
+        fl = np.array([self.surface, v["nib_force"], v["nib_compression"], float(self.state.working)])
+
+        def sync() -> None:
+            self.state.working = bool(fl[P_WORKING] != 0.0)
+            self.state.values = {"nib_force": float(fl[P_FN]), "nib_compression": float(fl[P_C])}
+            self._contact = bool(ints[P_CONTACT] != 0)
+
+        # the arrays stay alive with the part (the addresses in ints point into them)
+        keep = (d.qvel, d.site_xpos, d.xipos, d.xfrc_applied, self._jac)
+        return TickPart(int(_square_part.address or 0), ints, fl, ("task_state",), 3, sync, keep)
 
     def metrics(
         self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]

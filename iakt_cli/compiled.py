@@ -1,0 +1,78 @@
+"""Compiled per-tick parts: how a task hands the compiled tick loop its own per-tick code.
+
+A part is a numba ``cfunc`` of the C signature :data:`PART_SIG`::
+
+    void part(int64 stage, mjModel* m, mjData* d, int64* ints, double* floats, double* io)
+
+called by address (:func:`call_part`), so the loop that calls it is compiled once and cached
+whatever the task. ``ints`` and ``floats`` are the part's own state and constants (ids, and the
+addresses of the MuJoCo data arrays it reads, as :func:`f64_at` turns them back into arrays);
+``io`` is the tick's exchange with the loop (:data:`IO_X` ... :data:`IO_LOG`). The stages, in
+the loop's order (:mod:`iakt_cli.tasks.base`):
+
+- :data:`BEFORE` after ``mj_step1``: process forces on ``xfrc_applied``; ``io[IO_VISIBLE]``,
+  what the person sees of the result now;
+- :data:`CONTACT` after the F/T read: the robot's contact detector from ``io[IO_X:IO_X + 3]``
+  (TCP [m]) and ``io[IO_F:IO_F + 6]`` (``F_ext``) into ``io[IO_CONTACT]`` (1.0 or 0.0);
+- :data:`AFTER` after the physics: the task's state; ``io[IO_WORKING]`` and the values of its
+  log message into ``io[IO_LOG:]``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import llvmlite.ir as ir
+import numba
+from numba import types
+from numba.extending import intrinsic
+
+BEFORE, CONTACT, AFTER = 0, 1, 2
+IO_X, IO_F, IO_CONTACT, IO_VISIBLE, IO_WORKING, IO_LOG = 0, 3, 9, 10, 11, 12
+IO_SIZE = 64  # io's length: IO_LOG plus at most 52 logged values
+
+PART_SIG = types.void(
+    types.int64,
+    types.int64,
+    types.int64,
+    types.CPointer(types.int64),
+    types.CPointer(types.float64),
+    types.CPointer(types.float64),
+)
+
+
+def _f64_ptr(typingctx: Any, addr: Any) -> Any:
+    """The address ``addr`` (int64) as a ``double*`` (for ``numba.carray``)."""
+    sig = types.CPointer(types.float64)(types.int64)
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+
+    return sig, codegen
+
+
+f64_ptr: Any = intrinsic(_f64_ptr)
+
+
+@numba.njit(cache=True)
+def f64_at(addr: int, n: int) -> Any:  # pragma: no cover
+    """The ``n`` doubles at ``addr`` as an array ``(n,)`` (no copy)."""
+    return numba.carray(f64_ptr(addr), (n,))
+
+
+def _call_part(typingctx: Any, addr: Any, stage: Any, mp: Any, dp: Any, ip: Any, fp: Any, io: Any) -> Any:
+    """Call the part at ``addr`` (:data:`PART_SIG`); ``ip``, ``fp``, ``io`` as ``arr.ctypes``."""
+    sig = types.void(
+        types.int64, types.int64, types.int64, types.int64, types.voidptr, types.voidptr, types.voidptr
+    )
+
+    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+        i64, vp = ir.IntType(64), ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [i64, i64, i64, vp, vp, vp])
+        builder.call(builder.inttoptr(args[0], fnty.as_pointer()), list(args[1:]))
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+call_part: Any = intrinsic(_call_part)

@@ -1,0 +1,74 @@
+"""The compiled tick loop against the hooks it replaces: the same demonstration through both
+gives the same log, byte for byte, the same recorded statistics and leaves the random stream in
+the same place, also when a safety stop cuts a run of ticks short."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from iakt_cli import sim as sim_module
+from iakt_cli.config import load_teach_config
+from iakt_cli.controller import ControllerConfig
+from iakt_cli.errors import SimulationFault
+from iakt_cli.experiments.teach import demo_metadata, run_demo
+from iakt_cli.experiments.workcell import Recorder, make_workcell
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.human.profiles import EXPERT
+from iakt_cli.tasks.square import SquareTask
+
+
+def demo(tmp_path: Path, mode: str, compiled: bool, duration: float, seed: int = 3):
+    """One square demonstration (cut at ``duration`` [s]) by the expert; returns the log's
+    bytes, the recorder, the stats (or the fault's message) and the stream's next draw."""
+    cfg = load_teach_config(None, {"mode": mode, "demos": 1, "seed": seed})
+    cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
+    rng = np.random.default_rng(seed)
+    hand = SimulatedHand(EXPERT, rng, cell.apparent_mass, 1e-3)
+    plan = cell.task.plan(EXPERT, rng)
+    rec = Recorder()
+    where = tmp_path / ("fast" if compiled else "hooks")
+    out = where / "demo.mcap"
+    md = demo_metadata(cfg, EXPERT, cell, 1, "test")
+    try:
+        st, path = run_demo(
+            cell, hand, ControllerConfig(mode=mode), plan, out, md, cfg, rng, 1,
+            duration=duration, recorder=rec, compiled=compiled,
+        )  # fmt: skip
+        result: object = {**st.row(), "path": None}
+    except SimulationFault as exc:
+        result = str(exc).replace(str(where), "")
+        path = next(where.glob("demo*.mcap"))
+    data = path.read_bytes()
+    path.unlink()
+    return data, rec, result, rng.standard_normal(), hand.m_hat
+
+
+@pytest.mark.parametrize("mode", ["gravity", "vtd"])
+def test_same_bytes_as_the_hooks(tmp_path, mode):
+    hooks = demo(tmp_path, mode, False, 1.2)
+    fast = demo(tmp_path, mode, True, 1.2)
+    assert fast[0] == hooks[0]  # the MCAP file, byte for byte
+    for col in ("t", "tip", "contact", "working", "hand", "f_ext"):
+        assert np.array_equal(getattr(fast[1], col), getattr(hooks[1], col)), col
+    assert len(fast[1].t) == 1200 + 500  # duration + settle time at 1 kHz: every tick recorded
+    assert fast[2] == hooks[2]  # the statistics and the task's metrics
+    assert fast[3] == hooks[3]  # the random stream continues from the same place
+    assert fast[4] == hooks[4]  # the internal model learned from what the hand felt
+
+
+def test_a_safety_stop_mid_run(tmp_path, monkeypatch):
+    """A velocity limit the stroke exceeds stops both at the same tick, inside a run of ticks;
+    the draws of the ticks not run go back to the stream."""
+    monkeypatch.setattr(sim_module, "VEL_LIMIT", np.full(7, 0.02))  # [rad/s]
+    hooks = demo(tmp_path, "vtd", False, 1.2)
+    fast = demo(tmp_path, "vtd", True, 1.2)
+    assert isinstance(hooks[2], str) and "safety stop" in hooks[2]
+    stop_tick = len(hooks[1].t) + 1
+    assert stop_tick % 10 not in (0, 1)  # not at a run's edge: the case the give-back covers
+    assert fast[2] == hooks[2]
+    assert fast[0] == hooks[0]
+    assert np.array_equal(fast[1].tip, hooks[1].tip)
+    assert fast[3] == hooks[3]
