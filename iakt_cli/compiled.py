@@ -20,8 +20,10 @@ the loop's order (:mod:`iakt_cli.tasks.base`):
 
 from __future__ import annotations
 
+import ctypes
 from typing import Any
 
+import llvmlite.binding as llvm
 import llvmlite.ir as ir
 import numba
 from numba import types
@@ -52,6 +54,22 @@ def _f64_ptr(typingctx: Any, addr: Any) -> Any:
 
 
 f64_ptr: Any = intrinsic(_f64_ptr)
+
+
+def link_local(path: str, names: tuple[str, ...]) -> bool:
+    """Make the C functions ``names`` of the shared library at ``path`` callable from compiled
+    code under their names (``types.ExternalFunction``), for the compiled code only: the
+    library is opened as the process already has it (``RTLD_LOCAL``), never promoted to the
+    global namespace, where its symbols would take the place of another library's (two
+    OpenBLAS builds, NumPy's and SciPy's, share internal names). False if one is missing."""
+    lib = ctypes.CDLL(path, mode=ctypes.RTLD_LOCAL)
+    for name in names:
+        try:
+            fn = getattr(lib, name)
+        except AttributeError:
+            return False
+        llvm.add_symbol(name, ctypes.cast(fn, ctypes.c_void_p).value)
+    return True
 
 
 @numba.njit(cache=True)

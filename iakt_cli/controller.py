@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
-from iakt_cli.robot import mjc
+from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.rotations import orientation_error
 
@@ -199,6 +199,20 @@ def _control_step(
         tau_out[i] = tau[i]
 
 
+@numba.njit(cache=True)
+def inertia_sqrt(
+    mp: int, dp: int, site: int, J: NDArray[np.float64], X: NDArray[np.float64]
+) -> NDArray[np.float64]:  # pragma: no cover
+    """``Lambda^(1/2)`` ``(6, 6)`` at ``site`` after ``mj_step1`` (``mjModel* mp``, ``mjData*
+    dp``): the site's Jacobian into ``J (6, nv)``, ``X = J M^-1`` (rows, ``(6, nv)``),
+    ``Lambda = (J X^T)^-1``; the product and the inverse by NumPy's own BLAS and LAPACK
+    (:mod:`iakt_cli.robot.blas`), so the same numbers as
+    :func:`iakt_cli.robot.kinematics.operational_inertia`."""
+    mjc.mj_jacSite(mp, dp, J.ctypes, J[3:].ctypes, site)
+    mjc.mj_solveM(mp, dp, X.ctypes, J.ctypes, 6)
+    return sqrtm_spd(blas.inv(blas.gemm_nt(J, X)))
+
+
 def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
     """Pole ``b - (1 - b) alpha`` of the sampled VTD loop against a sticking contact, with
     ``b = exp(-2 pi filter_hz period)`` the feedforward filter's pole (see ``VTD_FILTER_HZ``);
@@ -323,6 +337,7 @@ class CartesianImpedance:
         self.J = np.zeros((6, model.nv))
         self.Jh = np.zeros((3, model.nv))
         self.lam_sqrt = np.zeros((6, 6))
+        self._X = np.zeros((6, model.nv))  # M^-1 J^T's rows (inertia_sqrt)
         self._n = 0
         self.x_des = np.zeros(3)
         self.R_des = np.eye(3)
@@ -358,8 +373,12 @@ class CartesianImpedance:
         """At every ``lambda_every``-th step (before it is counted): the operational inertia's
         square root ``lam_sqrt`` for the current posture (after ``mj_step1``)."""
         if self._n % self.cfg.lambda_every == 0:
-            site_jacobian(self.m, data, self.site, self.J)
-            self.lam_sqrt = sqrtm_spd(operational_inertia(self.m, data, self.J))
+            if blas.AVAILABLE:
+                mp, dp = mjc.pointers(self.m, data)
+                self.lam_sqrt = inertia_sqrt(mp, dp, self.site, self.J, self._X)
+            else:
+                site_jacobian(self.m, data, self.site, self.J)
+                self.lam_sqrt = sqrtm_spd(operational_inertia(self.m, data, self.J))
 
     def compute(
         self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False

@@ -37,10 +37,10 @@ from iakt_cli.compiled import (
     IO_X,
     call_part,
 )
-from iakt_cli.controller import _control_step
+from iakt_cli.controller import _control_step, inertia_sqrt
 from iakt_cli.experiments.workcell import _apply_hand, _tip_motion
 from iakt_cli.human.hand import _hand_step
-from iakt_cli.robot import mjc
+from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.ft import _read_kernel
 from iakt_cli.rotations import mat_to_quat
 from iakt_cli.sim import _tick_checks
@@ -50,12 +50,15 @@ if TYPE_CHECKING:
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
+RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
+
 # the int64 settings of _ticks (``iv``), by index
 (
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
-    I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_PER, I_PART, I_N,
-) = range(27)  # fmt: skip
+    I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_PER, I_INSIDE, I_N, I_EVERY,
+    I_NCTRL,
+) = range(29)  # fmt: skip
 
 
 @numba.njit(cache=True)
@@ -76,7 +79,9 @@ def _ticks(
     vals: NDArray[np.float64],
     codes: NDArray[np.int64],
 ) -> tuple[int, int, int, int, float, int, int, int]:  # pragma: no cover
-    """Up to ``iv[I_N]`` control ticks, the first one's ``mj_step1`` already done. ``fv`` =
+    """Up to ``iv[I_N]`` control ticks; with ``iv[I_INSIDE]`` each from ``mj_step1`` and the
+    controller's inertia refreshed at every ``iv[I_EVERY]``-th controller step (counted from
+    ``iv[I_NCTRL]``) into ``lam_sqrt``, else the first tick's ``mj_step1`` and refresh done. ``fv`` =
     (control period, physics step, the time at the start [s], hand m_hat [kg]); ``fv[2]`` is left
     at the time reached (MuJoCo's own sum of physics steps, checked against ``d.time``). Per tick
     ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). Writes a
@@ -91,6 +96,7 @@ def _ticks(
         J,
         Jh,
         lam_sqrt,
+        X,
         x_des0,
         R_des,
         k0,
@@ -122,13 +128,19 @@ def _ticks(
     off_ft = 3 if active else 0
     dt, step, t, m_hat = fv[0], fv[1], fv[2], fv[3]
     tick = iv[I_TICK0]
+    inside = iv[I_INSIDE] != 0
+    every = iv[I_EVERY]
+    nctrl = iv[I_NCTRL]
     nvv = 0
     nc = 0
     nmsg = 0
     t_tick = t
     for i in range(iv[I_N]):
-        if i > 0:
+        if i > 0 or inside:
             mjc.mj_step1(mp, dp)
+        if inside and nctrl % every == 0:  # CartesianImpedance.refresh
+            lam_sqrt[:, :] = inertia_sqrt(mp, dp, tcp, J, X)
+        nctrl += 1
         t_tick = t
         call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         # the hand (HandHook)
@@ -250,13 +262,18 @@ class CompiledTicks:
         cell = robot.cell
         assert hand.plan is not None
         self.every = ctrl.cfg.lambda_every
+        # the inertia refreshed inside the kernel where NumPy's BLAS is at hand (runs of up to
+        # RUN ticks); else by Python before every run (runs up to the next refresh)
+        self.inside = blas.AVAILABLE
+        self.max_run = RUN if self.inside else self.every
+        self.lam = np.zeros((6, 6))
         self.ft_noise = bool(ft.noise and ft.rng is not None)
         self.active = bool(hh.active)
         self.shared = self.active and self.ft_noise and hand.rng is ft.rng
         ps, pe, has = hand._press
         plan = hand.plan
         log = lh.log
-        iv = np.zeros(27, dtype=np.int64)
+        iv = np.zeros(29, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
@@ -266,6 +283,7 @@ class CompiledTicks:
         iv[I_USE_HAND], iv[I_IMPEDANCE] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
         iv[I_NLOG], iv[I_KIND], iv[I_HAS_PRESS], iv[I_FOLLOW] = part.n_log, plan.kind_code, has, hand.follow
         iv[I_PER] = 3 * self.active + 6 * self.ft_noise
+        iv[I_INSIDE], iv[I_EVERY] = self.inside, self.every
         self.iv = iv
         self.fv = np.array([sim.control_period, float(m.opt.timestep), 0.0, hand.m_hat])
         self.dat = (
@@ -278,7 +296,7 @@ class CompiledTicks:
         self.io = np.zeros(IO_SIZE)
         self.part_args = (part.address, part.ints, part.floats, self.io)
         self.tf_ids = np.array(lh.tf_ids, dtype=np.int64)
-        n = self.every
+        n = self.max_run
         self.rec = np.empty((n, 15))
         per_tick = 0
         if log is not None:
@@ -296,7 +314,10 @@ class CompiledTicks:
         self.codes = np.empty((3 * n, 2), dtype=np.int64)
 
     def span(self, remaining: int) -> int:
-        """Ticks in the next run: up to the controller's next inertia refresh."""
+        """Ticks in the next run: at most ``RUN``, or up to the controller's next inertia
+        refresh where Python does it."""
+        if self.inside:
+            return min(remaining, self.max_run)
         return min(remaining, self.every - self.robot.ctrl._n % self.every)
 
     def run(self, n: int, checks: tuple[Any, ...]) -> tuple[int, int, int, int, float]:
@@ -306,12 +327,16 @@ class CompiledTicks:
         sim, robot, hh, lh = self.sim, self.robot, self.hh, self.lh
         m, d = sim.model, sim.data
         ctrl, ft, hand = robot.ctrl, robot.ft, hh.hand
-        mujoco.mj_step1(m, d)
-        ctrl.refresh(d)
+        n0 = ctrl._n
+        if not self.inside:
+            mujoco.mj_step1(m, d)
+            ctrl.refresh(d)
+        lam = self.lam
+        lam[:] = ctrl.lam_sqrt
         st = ctrl.state
         k0 = ctrl._k_cfg if ctrl.k_override is None else ctrl.k_override
         ctl = (
-            ctrl.J, ctrl.Jh, ctrl.lam_sqrt, ctrl.x_des, ctrl.R_des, k0, ctrl.f_des, ctrl.F_filt,
+            ctrl.J, ctrl.Jh, lam, ctrl._X, ctrl.x_des, ctrl.R_des, k0, ctrl.f_des, ctrl.F_filt,
             ctrl._par, ctrl._w_hand, ctrl._hi, st.stiffness, st.damping, st.f_fwd, ctrl.tau,
             mat_to_quat(ctrl.R_des), ctrl.x_des,
         )  # fmt: skip
@@ -319,7 +344,7 @@ class CompiledTicks:
             *self.hnd0, hand._clock, hand._seen, hand._seen_ok, hand.c, hand._noise, hand._acc,
             hand._st, hand._ist, self.handF, hh._Jp, hh._v_prev, hh.support,
         )  # fmt: skip
-        self.iv[I_N], self.iv[I_TICK0] = n, sim.tick
+        self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
         self.fv[2] = float(d.time)
         if self.shared:
             s_h, xi = _draws(hand.rng, n, 9)
@@ -340,6 +365,8 @@ class CompiledTicks:
                 _give_back(hand.rng if self.active else None, s_h, done, 3)
                 _give_back(ft.rng if self.ft_noise else None, s_f, done, 6)
         ctrl._n += done
+        if self.inside and done and (n0 + done - 1) // self.every * self.every >= n0:
+            ctrl.lam_sqrt = lam.copy()  # refreshed in the run: a new array, as refresh() makes
         st.contact = bool(self.io[IO_CONTACT] != 0.0)
         robot.F_ext = self.io[IO_F : IO_F + 6].copy()
         robot.tau = ctrl.tau

@@ -14,10 +14,10 @@ import glob
 import os
 from typing import Any
 
-import llvmlite.binding as llvm
 import mujoco
 from numba import types
 
+from iakt_cli.compiled import link_local
 from iakt_cli.errors import IaktError
 
 
@@ -30,7 +30,9 @@ def _library() -> str:
     return found[0]
 
 
-llvm.load_library_permanently(_library())
+_NAMES = ("mj_step1", "mj_step2", "mj_step", "mj_jacSite", "mj_jacBodyCom", "mj_solveM")
+if not link_local(_library(), _NAMES):
+    raise IaktError(f"the MuJoCo library {_library()} lacks one of {', '.join(_NAMES)}")
 
 _p = types.voidptr
 # void mj_step1(const mjModel* m, mjData* d); mj_step2
@@ -42,6 +44,8 @@ mj_step: Any = types.ExternalFunction("mj_step", types.void(_p, _p))
 mj_jacSite: Any = types.ExternalFunction("mj_jacSite", types.void(_p, _p, _p, _p, types.intc))
 # void mj_jacBodyCom(const mjModel* m, const mjData* d, mjtNum* jacp, mjtNum* jacr, int body)
 mj_jacBodyCom: Any = types.ExternalFunction("mj_jacBodyCom", types.void(_p, _p, _p, _p, types.intc))
+# void mj_solveM(const mjModel* m, mjData* d, mjtNum* x, const mjtNum* y, int n)
+mj_solveM: Any = types.ExternalFunction("mj_solveM", types.void(_p, _p, _p, _p, types.intc))
 
 
 def pointers(model: mujoco.MjModel, data: mujoco.MjData) -> tuple[int, int]:

@@ -1,0 +1,59 @@
+"""NumPy's own BLAS and LAPACK from compiled code (iakt_cli.robot.blas): NumPy's results bit for
+bit, so the compiled inertia refresh changes no number of the Python one."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+import pytest
+
+from iakt_cli.controller import inertia_sqrt, sqrtm_spd
+from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.robot import blas, mjc
+from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
+from iakt_cli.tasks.square import SquareTask
+
+pytestmark = pytest.mark.skipif(not blas.AVAILABLE, reason="NumPy is not built on its bundled OpenBLAS")
+
+
+def test_product_and_inverse_are_numpys():
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        n, k = int(rng.integers(1, 9)), int(rng.integers(1, 9))
+        A = rng.standard_normal((n, k)) * 10.0 ** rng.uniform(-3, 3)
+        B = rng.standard_normal((n, k)) * 10.0 ** rng.uniform(-3, 3)
+        assert np.array_equal(blas.gemm_nt(A, B), A @ B.T)
+        S = A @ A.T + np.eye(n) * 10.0 ** rng.uniform(-8, 0)  # SPD, up to ill-conditioned
+        assert np.array_equal(blas.inv(S), np.linalg.inv(S))
+        G = rng.standard_normal((n, n))  # general, non-symmetric
+        assert np.array_equal(blas.inv(G), np.linalg.inv(G))
+
+
+def test_singular_matrix_raises_as_numpy():
+    S = np.ones((3, 3))
+    with pytest.raises(np.linalg.LinAlgError):
+        np.linalg.inv(S)
+    with pytest.raises(np.linalg.LinAlgError):
+        blas.inv(S)
+
+
+def test_inertia_refresh_is_the_python_one():
+    cell = make_workcell(SquareTask(), 0.8, "tool")
+    m = cell.scene.model
+    d = mujoco.MjData(m)
+    rng = np.random.default_rng(3)
+    J, X = np.zeros((6, m.nv)), np.zeros((6, m.nv))
+    for _ in range(50):
+        d.qpos[:7] = cell.q_start + rng.uniform(-0.3, 0.3, 7)
+        d.qvel[:7] = rng.uniform(-1.0, 1.0, 7)
+        mujoco.mj_step1(m, d)
+        mp, dp = mjc.pointers(m, d)
+        fast = inertia_sqrt(mp, dp, cell.tcp, J, X)
+        ref = sqrtm_spd(operational_inertia(m, d, site_jacobian(m, d, cell.tcp)))
+        assert np.array_equal(fast, ref)
+        # and the inertia itself against an independent route: (J M^-1 J^T)^-1 with M dense
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        Jr = site_jacobian(m, d, cell.tcp)
+        lam = np.linalg.inv(Jr @ np.linalg.solve(M, Jr.T))
+        np.testing.assert_allclose(fast @ fast, lam, rtol=1e-6, atol=1e-9 * np.abs(lam).max())
