@@ -126,6 +126,7 @@ def unexplained_force(e: NDArray[np.float64], lag: float, k: NDArray[np.float64]
     return k[act].min() * excess
 
 
+@numba.njit(cache=True)
 def coupling_term(
     f_u: float, x: float, alpha_x: float, f_slow: float = F_SLOW, f_stop: float = F_STOP
 ) -> float:

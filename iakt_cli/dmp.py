@@ -237,6 +237,7 @@ def phase_decay(alpha_x: float, tau: float, dt: float) -> float:
     return float(np.exp(-alpha_x * dt / tau))
 
 
+@numba.njit(cache=True)
 def phase_toward(x: float, C_c: float, alpha_x: float, decay: float) -> float:
     """The phase after a step whose free decay is ``decay`` (:func:`phase_decay`), with the
     coupling term ``C_c`` held constant: it relaxes towards ``C_c / alpha_x``."""
@@ -323,6 +324,24 @@ class DMPRunner:
         P = np.exp(-((x - dmp.centres) ** 2) / self._two_s2)
         norm = P.sum()
         return (P @ dmp.weights) / (norm if norm > 1e-300 else 1.0) * (x * self._xi)
+
+    def free_inputs(self, n: int) -> NDArray[np.float64]:
+        """The transformation system's inputs ``u (n, n_dims)`` of the next ``n`` steps without
+        coupling (``C_c = 0``: the phase runs freely), each as :meth:`step` computes it (its
+        forcing by :meth:`forcing_at`'s operations on a block of phases; the product with the
+        weights row by row, as NumPy's vector product rounds)."""
+        dmp = self.dmp
+        a = dmp.params.alpha_x
+        xm = np.empty(n)
+        x = self.x
+        for i in range(n):
+            xm[i] = phase_toward(x, 0.0, a, self._decay_half)
+            x = phase_toward(x, 0.0, a, self._decay)
+        P = np.exp(-((xm[:, None] - dmp.centres[None, :]) ** 2) / self._two_s2[None, :])
+        norm = P.sum(axis=1)
+        PW = np.array([P[i] @ dmp.weights for i in range(n)]).reshape(n, -1)
+        norm = np.where(norm > 1e-300, norm, 1.0)
+        return self._u_goal + PW / norm[:, None] * (xm[:, None] * self._xi[None, :])
 
     def step(self, C_c: float = 0.0, copy: bool = True) -> NDArray[np.float64]:
         """The desired state ``(n_dims,)`` after one step (``copy=False``: the runner's own array,

@@ -8,6 +8,7 @@ with the command held (zero-order hold), then every hook's ``after_step`` (loggi
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -43,6 +44,30 @@ def _healthy(qvel: np.ndarray, max_speed: float) -> bool:
         if not abs(v) < max_speed:
             return False
     return True
+
+
+# what the compiled loop's run of ticks (iakt_cli.experiments.tickloop) ended with besides a fault:
+# the next tick is the hooks' (HANDOFF), the run's end rule holds (STOP)
+HANDOFF, STOP = 3, 4
+END_NONE, END_PHASE, END_DRAWN = 0, 1, 2  # EndRule kinds
+
+
+@dataclass
+class EndRule:
+    """A run's end condition the kernel checks after every tick, as the ``until`` callables of
+    the replay and the assisted demonstrations do. ``kind``: :data:`END_PHASE` (the DMP's clock
+    has covered ``tau``: done, then ``settle`` [s] more; stop at once when the tool has been off
+    the surface longer than ``lost_max`` [s]) or :data:`END_DRAWN` (from ``tau`` on, the person's
+    hand sees the task drawn, :func:`iakt_cli.human.hand.at_end`: done, then ``settle`` more).
+    ``done_at`` [s]: when it was done (None: not yet), kept up to date by the loop; ``lost``:
+    the run stopped for lost contact."""
+
+    kind: int
+    tau: float
+    settle: float
+    lost_max: float = np.inf
+    done_at: float | None = None
+    lost: bool = False
 
 
 class Hook:
@@ -184,54 +209,73 @@ class Simulation:
     ) -> None:
         """Advance ``duration`` [s], or less if ``until(sim)`` becomes true after a tick.
 
-        ``on_tick(sim)`` (optional) is called after every tick. ``compiled(sim)`` (optional,
-        without ``until``), called after the hooks' ``initialize``: the hooks' compiled form
-        (:class:`iakt_cli.experiments.tickloop.CompiledTicks`) or None; it then runs the ticks in
-        runs of several, with ``on_tick`` after each run."""
-        m, d = self.model, self.data
+        ``on_tick(sim)`` (optional) is called after every tick. ``compiled(sim)`` (optional),
+        called after the hooks' ``initialize``: the hooks' compiled form
+        (:class:`iakt_cli.experiments.tickloop.CompiledTicks`, standing for the hooks in its
+        ``covers``; with any other hook it is not used) or None; it then runs the ticks in
+        runs of several, with ``on_tick`` after each run; it checks ``until``'s condition itself
+        (its :class:`EndRule`), ``until`` confirms where the run ends and decides on the ticks
+        the loop hands back to the hooks."""
+        d = self.data
         for h in self.hooks:
             h.initialize(self)
         n_ticks = int(round(duration / self.control_period))
-        loop = compiled(self) if compiled is not None and until is None else None  # type: ignore[operator]
+        loop = compiled(self) if compiled is not None else None  # type: ignore[operator]
+        if loop is not None and any(not any(h is c for c in loop.covers) for h in self.hooks):
+            loop = None  # a hook the compiled loop does not stand for: every tick through the hooks
         warnings = d.warning.number  # a view into d's memory
         bad0 = int(warnings[_BAD].sum())
-        hooks = self.hooks
-        n_sub = self.n_sub
         checks = (
             MAX_JOINT_SPEED, warnings, _BAD, bad0, self.safety, d.ctrl, self.n_arm, VEL_LIMIT,
             self._over, self._tau_max, self._sat, self.control_period, VEL_PERSIST + 1e-12,
             SAT_PERSIST + 1e-12,
         )  # fmt: skip
         if loop is not None:
-            self._run_compiled(loop, n_ticks, checks[:5] + checks[6:], on_tick)
+            self._run_compiled(loop, n_ticks, checks[:5] + checks[6:], checks, on_tick, until)
             return
         for _ in range(n_ticks):
             signals.check()
-            t_tick = float(d.time)
-            mujoco.mj_step1(m, d)
-            for h in hooks:
-                h.before_step(self)
-            mujoco.mj_step2(m, d)
-            for _ in range(n_sub - 1):
-                mujoco.mj_step(m, d)
-            self.tick += 1
-            fault, jv, js = _tick_checks(d.qvel, *checks)
-            if fault < 0:
-                t_fault = t_tick + self.control_period
-                raise SimulationFault(
-                    f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
-                )
-            if fault:
-                self._fault(fault, jv, js)
-            for h in hooks:
-                h.after_step(self)
-            if on_tick is not None:
-                on_tick(self)  # type: ignore[operator]
-            if until is not None and until(self):  # type: ignore[operator]
+            if self._hook_tick(checks, on_tick, until):
                 break
 
-    def _run_compiled(self, loop: Any, n_ticks: int, checks: tuple[Any, ...], on_tick: object) -> None:
-        """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults."""
+    def _hook_tick(self, checks: tuple[Any, ...], on_tick: object, until: object) -> bool:
+        """One control tick through the hooks (:meth:`run`); True when ``until`` ends the run."""
+        m, d = self.model, self.data
+        hooks = self.hooks
+        t_tick = float(d.time)
+        mujoco.mj_step1(m, d)
+        for h in hooks:
+            h.before_step(self)
+        mujoco.mj_step2(m, d)
+        for _ in range(self.n_sub - 1):
+            mujoco.mj_step(m, d)
+        self.tick += 1
+        fault, jv, js = _tick_checks(d.qvel, *checks)
+        if fault < 0:
+            t_fault = t_tick + self.control_period
+            raise SimulationFault(
+                f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
+            )
+        if fault:
+            self._fault(fault, jv, js)
+        for h in hooks:
+            h.after_step(self)
+        if on_tick is not None:
+            on_tick(self)  # type: ignore[operator]
+        return until is not None and bool(until(self))  # type: ignore[operator]
+
+    def _run_compiled(
+        self,
+        loop: Any,
+        n_ticks: int,
+        checks: tuple[Any, ...],
+        tick_checks: tuple[Any, ...],
+        on_tick: object,
+        until: object,
+    ) -> None:
+        """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults; a tick
+        the loop hands back runs through the hooks; the loop's end rule is confirmed by
+        ``until``."""
         done = 0
         while done < n_ticks:
             signals.check()
@@ -243,7 +287,15 @@ class Simulation:
                 raise SimulationFault(
                     f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
                 )
-            if fault:
+            if fault in (1, 2):
                 self._fault(fault, jv, js)
-            if on_tick is not None:
+            if on_tick is not None and k:
                 on_tick(self)  # type: ignore[operator]
+            if fault == STOP:
+                if until is None or not until(self):  # type: ignore[operator]
+                    raise RuntimeError("the compiled loop's end rule held where the run's until does not")
+                return
+            if fault == HANDOFF:
+                done += 1
+                if self._hook_tick(tick_checks, on_tick, until):
+                    return

@@ -29,6 +29,16 @@ def test_product_and_inverse_are_numpys():
         assert np.array_equal(blas.inv(G), np.linalg.inv(G))
 
 
+def test_dot_and_norm_are_numpys():
+    rng = np.random.default_rng(8)
+    for _ in range(5000):
+        n = int(rng.integers(1, 12))
+        a = rng.standard_normal(n) * 10.0 ** rng.uniform(-4, 4)
+        b = rng.standard_normal(n)
+        assert blas.dot(a, b) == a.dot(b)
+        assert np.sqrt(blas.dot(a, a)) == np.linalg.norm(a)
+
+
 def test_singular_matrix_raises_as_numpy():
     S = np.ones((3, 3))
     with pytest.raises(np.linalg.LinAlgError):

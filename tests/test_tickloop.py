@@ -72,3 +72,76 @@ def test_a_safety_stop_mid_run(tmp_path, monkeypatch):
     assert fast[0] == hooks[0]
     assert np.array_equal(fast[1].tip, hooks[1].tip)
     assert fast[3] == hooks[3]
+
+
+class _PushedSquare(SquareTask):
+    """The square whose tool is expected to meet a pull at its tip (a negative resistance): the
+    coupling's lag allowance shrinks below the controller's own lag and the phase coupling acts
+    on most ticks, which the compiled loop hands back to the hooks."""
+
+    def expected_tip_force(self, contact: bool) -> float:
+        return -60.0
+
+
+@pytest.fixture(scope="module")
+def square_model(tmp_path_factory):
+    from iakt_cli.config import LearnConfig
+    from iakt_cli.experiments.learn import learn_files
+
+    tmp = tmp_path_factory.mktemp("model")
+    demo(tmp, "vtd", True, 1.5)  # warm (compiles the kernel once)
+    cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 4})
+    cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
+    rng = np.random.default_rng(4)
+    hand = SimulatedHand(EXPERT, rng, cell.apparent_mass, 1e-3)
+    log = tmp / "demo.mcap"
+    run_demo(cell, hand, ControllerConfig(mode="vtd"), cell.task.plan(EXPERT, rng), log,
+             demo_metadata(cfg, EXPERT, cell, 1, "test"), cfg, rng, 1, duration=2.0)  # fmt: skip
+    model = tmp / "model.json"
+    learn_files(LearnConfig((log,), 1, False, 200, 2000.0, 1.1, "amplitude", "x,y,z"), model)
+    return model
+
+
+@pytest.mark.parametrize("task", [SquareTask, _PushedSquare])
+def test_a_replay_gives_the_hooks_bytes(tmp_path, square_model, task):
+    from iakt_cli.config import ReplayConfig
+    from iakt_cli.experiments.replay import replay
+
+    out = {}
+    for compiled in (False, True):
+        where = tmp_path / ("fast" if compiled else "hooks")
+        where.mkdir()
+        res = replay(ReplayConfig(square_model, stiffness=2000.0, seed=5), where / "r.mcap", task=task(),
+                     compiled=compiled)  # fmt: skip
+        out[compiled] = ((where / "r.mcap").read_bytes(), {**res.to_dict(), "out": None})
+    assert out[True][0] == out[False][0]
+    assert out[True][1] == out[False][1]
+    frac = out[True][1]["coupling_fraction"]
+    if task is _PushedSquare:  # ticks with the coupling on (the hooks') and off (the kernel's)
+        assert 0.05 < frac < 0.95, frac
+    else:
+        assert frac == 0.0
+
+
+def test_an_iakt_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
+    """Demonstration 1 free, demonstration 2 assisted (the DMP driving, the person following,
+    ended by the drawn square), the replication: the same logs and models either way."""
+    from functools import partial
+
+    import iakt_cli.experiments.iakt as ia
+    from iakt_cli.experiments.replay import replay
+
+    cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 2})
+    files = {}
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(ia, "run_demo", partial(run_demo, compiled=False))
+            monkeypatch.setattr(ia, "replay", partial(replay, compiled=False))
+        run = tmp_path / "run"  # one path for both: the logs and models record it
+        res = ia.run_iakt(cfg, run)
+        assert res.status == "complete"
+        files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
+        run.rename(tmp_path / f"run_{compiled}")
+    assert sorted(files[True]) == sorted(files[False]) and len(files[True]) >= 5
+    for name in files[True]:
+        assert files[True][name] == files[False][name], name

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import replace
-from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -42,7 +41,7 @@ from iakt_cli.experiments.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.model_file import load_model
 from iakt_cli.signals import summary_status
-from iakt_cli.sim import Hook, Simulation
+from iakt_cli.sim import END_DRAWN, EndRule, Hook, Simulation
 
 K_BASE = 100.0  # [N/m] k_c = 2^(i-1) * 100 N/m (paper A, V)
 K_Z_HOLD = 2000.0  # [N/m] z held here until k_c reaches it (paper A)
@@ -69,28 +68,33 @@ class AssistHook(Hook):
     def before_step(self, sim: Simulation) -> None:
         self.inner.before_step(sim)
 
+    def compiled_driver(self) -> DMPHook | None:
+        """The DMP hook the compiled loop steps in this hook's place (None: it cannot)."""
+        return self.inner if self.inner.compilable() else None
+
 
 MAX_STRETCH = 2.0  # an assisted demonstration may take up to twice the primitive's duration
 
 
-def _finished_when_drawn(
-    hand: SimulatedHand, tcp: int, tau: float, settle: float, done_at: list[float]
-) -> Callable[[Simulation], bool]:
+class _DrawnEnd:
     """``until`` for an assisted demonstration: records when the task was drawn (the person's
     plan has run and the tool is at its end, and the primitive has run), then lets the hold of
-    ``settle`` seconds follow."""
+    ``settle`` seconds follow; its :class:`~iakt_cli.sim.EndRule` (``rule``, with the time it was
+    drawn) is what the compiled loop checks."""
 
-    def until(sim: Simulation) -> bool:
-        if not done_at and sim.t >= tau and hand.at_end(sim.data.site_xpos[tcp]):
-            done_at.append(sim.t)
-        return bool(done_at) and sim.t >= done_at[0] + settle
+    def __init__(self, hand: SimulatedHand, tcp: int, tau: float, settle: float) -> None:
+        self.hand, self.tcp = hand, tcp
+        self.rule = EndRule(END_DRAWN, tau, settle)
 
-    return until
+    def task_end(self) -> float | None:
+        """When the task was drawn [s] (None: not yet)."""
+        return self.rule.done_at
 
-
-def _first(xs: list[float]) -> float | None:
-    """The first recorded time, or None (the task never ended)."""
-    return xs[0] if xs else None
+    def __call__(self, sim: Simulation) -> bool:
+        r = self.rule
+        if r.done_at is None and sim.t >= r.tau and self.hand.at_end(sim.data.site_xpos[self.tcp]):
+            r.done_at = sim.t
+        return r.done_at is not None and sim.t >= r.done_at + r.settle
 
 
 def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> LearnResult:
@@ -140,8 +144,7 @@ def run_iakt(
             hand.follow = assisted
             driver: Callable[[RobotHook], Hook] | None = None
             duration = None
-            until = None
-            done_at: list[float] = []
+            until: _DrawnEnd | None = None
             if assisted:
                 assert dmp is not None
                 k_lin = schedule[i - 2]
@@ -155,7 +158,7 @@ def run_iakt(
                 # the demonstration lasts until the person has drawn the square back to the end
                 # point and the primitive has run its course (at most MAX_STRETCH x its tau)
                 duration = MAX_STRETCH * dmp.tau
-                until = _finished_when_drawn(hand, cell.tcp, dmp.tau, cfg.sim.settle_time, done_at)
+                until = _DrawnEnd(hand, cell.tcp, dmp.tau, cfg.sim.settle_time)
                 stiff = k_lin.tolist()
             else:
                 ctrl_cfg = ControllerConfig(
@@ -181,14 +184,14 @@ def run_iakt(
                 duration,
                 rec,
                 until,
-                partial(_first, done_at) if assisted else None,
+                until.task_end if until is not None else None,
             )
             st = replace(
                 st,
                 stiffness=stiff,
                 felt_mass=None if assisted else st.felt_mass,  # assisted: the person did not drive the tool
                 assisted=assisted,
-                task_drawn=bool(done_at) if assisted else True,
+                task_drawn=until.rule.done_at is not None if until is not None else True,
             )
             notes = res.notes
             if not st.task_drawn:

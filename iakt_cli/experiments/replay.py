@@ -32,13 +32,14 @@ from pathlib import Path
 from typing import Any
 
 import mujoco
+import numba
 import numpy as np
 
 from iakt_cli import __version__
 from iakt_cli.config import ReplayConfig, check_joint_friction
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.coupling import F_TIP, coupling_term, envelope_decay, loop_model, perturbation_tick
-from iakt_cli.dmp import DMP, DMPRunner, rollout
+from iakt_cli.dmp import DMP, DMPRunner, _transform_step, phase_toward, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
 from iakt_cli.experiments.workcell import (
@@ -52,9 +53,10 @@ from iakt_cli.experiments.workcell import (
 from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
+from iakt_cli.robot import blas
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
-from iakt_cli.sim import Hook, Simulation
+from iakt_cli.sim import END_PHASE, EndRule, Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
 
@@ -132,6 +134,19 @@ class DMPHook(Hook):
         rot = (ROT_STIFFNESS_FIXED,) * 3 if fixed else rot_stiffness
         return np.concatenate([np.broadcast_to(np.asarray(lin, dtype=np.float64), (3,)), rot])
 
+    def loop_model_now(self) -> tuple[np.ndarray, np.ndarray, float | None]:
+        """The coupling's loop model (:func:`iakt_cli.coupling.loop_model`: ``D``, ``Lam`` and
+        the lag envelope's decay per tick, None: no axis position-controlled) for the
+        controller's current ``Lambda`` and the stiffness commanded on the last tick; kept
+        while both stay the same."""
+        ctrl = self.robot.ctrl
+        key = self.k_now.tolist()
+        if ctrl.lam_sqrt is not self._model_at[0] or key != self._model_at[1]:  # a new Lambda or k
+            D, Lam, t_dec = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
+            self._model = (D, Lam, None if t_dec is None else envelope_decay(self.dt, t_dec))
+            self._model_at = (ctrl.lam_sqrt, key)
+        return self._model
+
     def _perturbation(self, sim: Simulation) -> float:
         """The perturbation force [N] behind the current tracking error (iakt_cli.coupling)."""
         ctrl = self.robot.ctrl
@@ -139,12 +154,7 @@ class DMPHook(Hook):
             return 0.0
         m = sim.model
         n = m.nu  # the arm's joints (a tool's own passive joints are not the robot's)
-        key = self.k_now.tolist()
-        if ctrl.lam_sqrt is not self._model_at[0] or key != self._model_at[1]:  # a new Lambda or k
-            D, Lam, t_dec = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
-            self._model = (D, Lam, None if t_dec is None else envelope_decay(self.dt, t_dec))
-            self._model_at = (ctrl.lam_sqrt, key)
-        D, Lam, decay = self._model
+        D, Lam, decay = self.loop_model_now()
         if decay is None:  # no axis position-controlled: nothing to compare with
             return 0.0
         f_u, self.lag = perturbation_tick(
@@ -195,7 +205,142 @@ class DMPHook(Hook):
         ctrl.f_des = f
         self.k_now = k
 
+    # --- the compiled loop's view of this hook (iakt_cli.experiments.tickloop) --------------
+    def compilable(self) -> bool:
+        """Whether :func:`free_tick` can stand for :meth:`before_step`: position from x, y, z in a
+        row, no orientation primitive."""
+        return isinstance(self.ip, slice) and self.qrun is None and self.iq is None
 
+    def free_state(self) -> tuple[np.ndarray, np.ndarray]:
+        """This hook's numbers for :func:`free_tick`: floats and ints (``DF_*``, ``DI_*``)."""
+        r, p = self.runner, self.dmp.params
+        fl = np.zeros(13)
+        fl[DF_X], fl[DF_TPHASE], fl[DF_LAG], fl[DF_FU] = r.x, r.t_phase, self.lag, self.f_u
+        fl[DF_CC], fl[DF_LOST], fl[DF_AX], fl[DF_DECAY] = self.C_c, self.lost_for, p.alpha_x, r._decay
+        fl[DF_DT], fl[DF_TAU] = self.dt, r.tau
+        fl[DF_TIP_ON], fl[DF_TIP_OFF] = self.f_tip(True), self.f_tip(False)
+        it = np.zeros(8, dtype=np.int64)
+        it[DI_TOUCHED], it[DI_FORCE_ON], it[DI_COUPLING] = self.touched, self.force_on, self.coupling
+        it[DI_LWP], it[DI_IFZ] = self.lost_while_pressing, -1 if self.ifz is None else self.ifz
+        assert isinstance(self.ip, slice)
+        it[DI_IP], it[DI_NU] = self.ip.start, self.robot.ctrl.m.nu
+        return fl, it
+
+    def take_free_state(self, fl: np.ndarray, it: np.ndarray) -> None:
+        """Back from :func:`free_tick`'s arrays (the runner's ``y``, ``z`` were changed in place)."""
+        r = self.runner
+        r.x, r.t_phase = float(fl[DF_X]), float(fl[DF_TPHASE])
+        self.lag, self.f_u, self.C_c = float(fl[DF_LAG]), float(fl[DF_FU]), float(fl[DF_CC])
+        self.lost_for = float(fl[DF_LOST])
+        self.touched, self.force_on = bool(it[DI_TOUCHED]), bool(it[DI_FORCE_ON])
+        self.y = r.y
+
+
+# DMPHook's state and constants for the compiled loop (DMPHook.free_state), by index
+(
+    DF_X,
+    DF_TPHASE,
+    DF_LAG,
+    DF_FU,
+    DF_CC,
+    DF_LOST,
+    DF_AX,
+    DF_DECAY,
+    DF_DT,
+    DF_TAU,
+    DF_ENV,
+    DF_TIP_ON,
+    DF_TIP_OFF,
+) = range(13)
+DI_TOUCHED, DI_FORCE_ON, DI_COUPLING, DI_LWP, DI_IFZ, DI_IP, DI_MODEL, DI_NU = range(8)
+
+
+@numba.njit(cache=True)
+def free_tick(
+    first: bool,
+    contact: bool,
+    x: np.ndarray,
+    qvel: np.ndarray,
+    J: np.ndarray,
+    frictionloss: np.ndarray,
+    viscous: np.ndarray,
+    fl: np.ndarray,
+    it: np.ndarray,
+    y: np.ndarray,
+    z: np.ndarray,
+    u: np.ndarray,
+    Phi: np.ndarray,
+    Gam: np.ndarray,
+    k_base: np.ndarray,
+    k_now: np.ndarray,
+    v_des: np.ndarray,
+    a_des: np.ndarray,
+    D: np.ndarray,
+    Lam: np.ndarray,
+    x_des: np.ndarray,
+    k_out: np.ndarray,
+    f_out: np.ndarray,
+) -> int:  # pragma: no cover
+    """:meth:`DMPHook.before_step` for a tick on which the phase runs freely (``C_c = 0``), in
+    place on the hook's state ``fl``/``it`` (:meth:`DMPHook.free_state`), the runner's ``y``,
+    ``z (n_dims,)``, the commanded ``v_des``, ``a_des``, ``k_now`` and the controller's
+    ``x_des (3,)``, ``k_out``, ``f_out (6,)``; ``u (n_dims,)``: the step's input
+    (:meth:`iakt_cli.dmp.DMPRunner.free_inputs`), ``Phi``, ``Gam``: the step's matrices at full
+    speed; ``first``: the run's first tick; ``contact``: the controller's on the last tick; ``x``:
+    the TCP [m]. Returns 1, with nothing changed, when the coupling would act (that tick is the
+    hooks'), else 0, or 2 when the commanded stiffness changed."""
+    dt = fl[DF_DT]
+    ifz = it[DI_IFZ]
+    touched = it[DI_TOUCHED] != 0 or (contact and ifz >= 0)
+    off = touched and not contact and (it[DI_FORCE_ON] != 0 or it[DI_LWP] == 0)
+    lost = fl[DF_LOST] + dt if off else 0.0
+    f_u = 0.0
+    lag = fl[DF_LAG]
+    if not first and it[DI_MODEL] != 0:
+        f_u, lag = perturbation_tick(
+            x_des, x, v_des, a_des, k_now, D, Lam, fl[DF_ENV], J, it[DI_NU], frictionloss, viscous,
+            qvel, lag, fl[DF_TIP_ON] if contact else fl[DF_TIP_OFF],
+        )  # fmt: skip
+    C_c = fl[DF_CC]
+    if it[DI_COUPLING] != 0:
+        C_c = coupling_term(f_u, fl[DF_X], fl[DF_AX])
+    if C_c != 0.0:
+        return 1
+    ax, xph, tau = fl[DF_AX], fl[DF_X], fl[DF_TAU]
+    s = min(max(1.0 - C_c / (ax * max(xph, 1e-300)), 0.0), 1.0)
+    ip = it[DI_IP]
+    vn_prev = z[ip : ip + 3] / tau
+    if s > 0.005:  # DMPRunner.step
+        x_new = phase_toward(xph, C_c, ax, fl[DF_DECAY])
+        y1, z1 = _transform_step(Phi, Gam, y, z, u)
+        y[:] = y1
+        z[:] = z1
+        fl[DF_X] = x_new
+        fl[DF_TPHASE] += dt * s
+    vn = z[ip : ip + 3] / tau
+    v_des[:] = s * vn
+    a_des[:] = s * (vn - vn_prev) / dt
+    x_des[:] = y[ip : ip + 3]
+    k = k_base.copy()
+    f = np.zeros(6)
+    force_on = it[DI_FORCE_ON] != 0
+    if ifz >= 0:
+        force_on = presses(y[ifz], force_on)
+    if force_on:
+        k[2] = 0.0
+        f[2] = -y[ifz]
+    changed = False
+    for i in range(6):
+        changed |= k[i] != k_now[i]
+    k_out[:] = k
+    f_out[:] = f
+    k_now[:] = k
+    fl[DF_LAG], fl[DF_FU], fl[DF_CC], fl[DF_LOST] = lag, f_u, C_c, lost
+    it[DI_TOUCHED], it[DI_FORCE_ON] = touched, force_on
+    return 2 if changed else 0
+
+
+@numba.njit(cache=True)
 def presses(f_z: float, on: bool) -> bool:
     """Hybrid z switch with hysteresis: is z force-controlled for the learned ``f_z`` [N]?
 
@@ -279,13 +424,16 @@ def replay(
     task: Task | None = None,
     metadata: dict[str, Any] | None = None,
     command: str = "iakt replay",
+    compiled: bool = True,
 ) -> ReplayResult:
     """Reenact ``cfg.model`` on the simulated robot into the log ``out`` (.mcap).
 
     ``metadata`` is added to the log's ``iakt`` record (e.g. the teach run it replicates).
     ``task``: an instance of ``cfg.task`` to work on (e.g. a planing task on a plank of a given
     seed, whose final state the caller reads); by default a fresh one of the registered name
-    (unknown names: one line listing the registered tasks)."""
+    (unknown names: one line listing the registered tasks). ``compiled``: run the ticks through
+    the compiled loop where it applies (:mod:`iakt_cli.experiments.tickloop`; False: the hooks
+    every tick; the same bytes)."""
     model_path, stiffness, fixed_orientation = cfg.model, cfg.stiffness, cfg.fixed_orientation
     rate, seed, settle = cfg.rate, cfg.seed, cfg.settle
     the_task = make_task(cfg.task) if task is None else task
@@ -357,19 +505,20 @@ def replay(
     lh.extra = lambda sim, lg: lg.dmp(sim.t_ns, dh.runner.x, dh.y, dims, dh.C_c)
     track: list[float] = []
     lh2 = _TrackHook(robot, track)
-    sim = Simulation(cell.scene.model, dt, [TaskHook(cell.task, rng), dh, robot, lh, lh2])
+    th = TaskHook(cell.task, rng)
+    sim = Simulation(cell.scene.model, dt, [th, dh, robot, lh, lh2])
     sim.reset(q0)
     # run until the DMP's own clock has covered tau (a held phase delays the end), plus the
     # settle time; at most 3 tau in all
     cap = 3.0 * dmp.tau + settle
-    done_at: list[float] = []
+    rule = EndRule(END_PHASE, dmp.tau, settle, CONTACT_LOST_MAX)
     failure: list[str] = []
     n_coupled = [0]
 
     def finished(s: Simulation) -> bool:
         n_coupled[0] += dh.C_c > 0.0
-        if not done_at and dh.runner.t_phase >= dmp.tau:
-            done_at.append(s.t)
+        if rule.done_at is None and dh.runner.t_phase >= dmp.tau:
+            rule.done_at = s.t
         reason = cell.task.status(s)
         if reason is not None:
             failure.append(reason)
@@ -381,14 +530,29 @@ def replay(
                 f"(t = {s.t:.2f} s, phase at {dh.runner.t_phase / dmp.tau:.0%} of tau): it left the task"
             )
             return True
-        return bool(done_at) and s.t >= done_at[0] + settle
+        return rule.done_at is not None and s.t >= rule.done_at + settle
+
+    def fast(s: Simulation) -> Any:
+        """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies."""
+        from iakt_cli.experiments.tickloop import CompiledTicks
+
+        if not (blas.AVAILABLE and dh.compilable()) or type(cell.task).status is not Task.status:
+            return None
+        part = cell.task.tick_part(s)
+        return (
+            None
+            if part is None
+            else CompiledTicks(
+                s, cell.task, part, robot, None, lh, dh, rule, track, dims, covers=(th, dh, lh2)
+            )
+        )
 
     try:
-        sim.run(cap, until=finished)
+        sim.run(cap, until=finished, compiled=fast if compiled else None)
     except BaseException as exc:
         log.close(False, f"{exc.__class__.__name__}: {exc}", sim.t)
         raise
-    if not failure and not done_at:
+    if not failure and rule.done_at is None:
         failure.append(
             f"the phase did not reach its end: {dh.runner.t_phase / dmp.tau:.0%} of tau "
             f"({dh.runner.t_phase:.2f} of {dmp.tau:.2f} s) when the time cap of {cap:.2f} s "
@@ -400,10 +564,11 @@ def replay(
     path = log.close(True)
     contact = np.array(rec.contact, dtype=bool)
     tr = np.array(track)
+    assert rule.done_at is not None  # else the failure above
     return ReplayResult(
         out=str(path),
         duration=float(rec.t[-1]),
-        phase_end_s=float(done_at[0]),
+        phase_end_s=float(rule.done_at),
         coupling_fraction=n_coupled[0] / max(sim.tick, 1),
         tracking_rmse_mm=float(np.sqrt(np.mean(tr**2)) * 1e3),
         tracking_max_mm=float(tr.max() * 1e3),

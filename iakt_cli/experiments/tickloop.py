@@ -1,18 +1,23 @@
 """The workcell's hooks as one compiled loop over a run of control ticks.
 
 :class:`CompiledTicks` does, tick for tick, what :class:`~iakt_cli.experiments.workcell.TaskHook`,
-:class:`~iakt_cli.experiments.workcell.HandHook`, :class:`~iakt_cli.experiments.workcell.RobotHook`
-and :class:`~iakt_cli.experiments.workcell.LogHook` do through Python, with the same compiled
-steps (the hand's, the F/T read, the controller's) called from one kernel, :func:`_ticks`, that
-also calls MuJoCo (``mj_step1``, ``mj_step2``, ``mj_step``) and the task's compiled part
-(:mod:`iakt_cli.compiled`). The numbers are the same bit for bit (tests/test_tickloop.py compares
-the logs byte for byte).
+a DMP driving the robot (:class:`~iakt_cli.experiments.replay.DMPHook`, while its phase runs
+freely), :class:`~iakt_cli.experiments.workcell.HandHook`,
+:class:`~iakt_cli.experiments.workcell.RobotHook` and
+:class:`~iakt_cli.experiments.workcell.LogHook` do through Python, and the run's end conditions
+(:class:`EndRule`), with the same compiled steps (the hand's, the F/T read, the controller's, the
+DMP's) called from one kernel, :func:`_ticks`, that also calls MuJoCo (``mj_step1``,
+``mj_step2``, ``mj_step``) and the task's compiled part (:mod:`iakt_cli.compiled`). The numbers
+are the same bit for bit (tests/test_tickloop.py compares the logs byte for byte).
 
-A run of ticks ends where Python has work to do: before the controller's operational inertia is
-refreshed (every ``lambda_every`` ticks; NumPy's ``inv`` rounds differently from compiled code),
-at a fault, or at the run's end. The random numbers of the run's ticks (the hand's motor noise
-and the F/T noise, in the order the hooks draw them) are drawn beforehand in one call; a run cut
-short by a fault gives the stream back to where the hooks would have left it.
+A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition;
+with a DMP, after the controller's operational-inertia refresh (every ``lambda_every`` ticks:
+the coupling's loop model is NumPy's), when the commanded stiffness changes (the same), and
+before a tick on which the phase coupling acts (its phase and step matrices are NumPy's): that
+tick runs through the hooks. Without NumPy's own BLAS at hand (:mod:`iakt_cli.robot.blas`) the
+refresh is Python's and every run ends before it. The random numbers of a run's ticks (the
+hand's motor noise and the F/T noise, in the order the hooks draw them) are drawn beforehand in
+one call; a run cut short gives the stream back to where the hooks would have left it.
 """
 
 from __future__ import annotations
@@ -38,27 +43,33 @@ from iakt_cli.compiled import (
     call_part,
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
+from iakt_cli.experiments.replay import DF_CC, DF_ENV, DF_LOST, DF_TPHASE, DF_X, DI_MODEL, free_tick
 from iakt_cli.experiments.workcell import _apply_hand, _tip_motion
-from iakt_cli.human.hand import _hand_step
+from iakt_cli.human.hand import _hand_step, at_end
 from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.ft import _read_kernel
 from iakt_cli.rotations import mat_to_quat
-from iakt_cli.sim import _tick_checks
+from iakt_cli.sim import END_DRAWN, END_NONE, END_PHASE, HANDOFF, STOP, EndRule, _tick_checks
 
 if TYPE_CHECKING:
+    from iakt_cli.experiments.replay import DMPHook
     from iakt_cli.experiments.workcell import HandHook, LogHook, RobotHook
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
 RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
 
+
 # the int64 settings of _ticks (``iv``), by index
 (
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
     I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_PER, I_INSIDE, I_N, I_EVERY,
-    I_NCTRL,
-) = range(29)  # fmt: skip
+    I_NCTRL, I_HAND, I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0,
+) = range(35)  # fmt: skip
+# its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], end rule's
+# tau, settle, lost_max, done_at (NaN: not yet), the plan's duration [s]
+F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
 
 
 @numba.njit(cache=True)
@@ -72,50 +83,40 @@ def _ticks(
     hnd: tuple[Any, ...],
     ft: tuple[Any, ...],
     part: tuple[Any, ...],
+    drv: tuple[Any, ...],
     chk: tuple[Any, ...],
     tf_ids: NDArray[np.int64],
     xi: NDArray[np.float64],
     rec: NDArray[np.float64],
     vals: NDArray[np.float64],
     codes: NDArray[np.int64],
+    trk: NDArray[np.float64],
 ) -> tuple[int, int, int, int, float, int, int, int]:  # pragma: no cover
     """Up to ``iv[I_N]`` control ticks; with ``iv[I_INSIDE]`` each from ``mj_step1`` and the
     controller's inertia refreshed at every ``iv[I_EVERY]``-th controller step (counted from
-    ``iv[I_NCTRL]``) into ``lam_sqrt``, else the first tick's ``mj_step1`` and refresh done. ``fv`` =
-    (control period, physics step, the time at the start [s], hand m_hat [kg]); ``fv[2]`` is left
-    at the time reached (MuJoCo's own sum of physics steps, checked against ``d.time``). Per tick
-    ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). Writes a
-    :class:`~iakt_cli.experiments.workcell.Recorder` row per tick into ``rec`` and, with a log,
-    the messages' values into ``vals`` and their (template code, time [ns]) into ``codes``.
+    ``iv[I_NCTRL]``) into ``lam_sqrt``, else the first tick's ``mj_step1`` and refresh done.
+    ``fv`` (``F_*``): ``fv[F_T]`` is left at the time reached (MuJoCo's own sum of physics
+    steps, checked against ``d.time``), ``fv[F_DONE]`` at the end rule's done time. Per tick
+    ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). With
+    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.experiments.replay.free_tick`'s arrays and
+    the step inputs ``U (n, n_dims)``) sets the controller's targets. Writes a
+    :class:`~iakt_cli.experiments.workcell.Recorder` row per tick into ``rec``, with
+    ``iv[I_TRACK]`` the tracking error ``|x_des - x|`` [m] into ``trk``, and with a log the
+    messages' values into ``vals`` and their (template code, time [ns]) into ``codes``.
 
     Returns (ticks done, fault, jv, js, the last tick's start time [s], values written, codes
     written, messages written): fault as :func:`iakt_cli.sim._tick_checks` (the faulting tick is
-    counted, nothing of it is recorded or logged)."""
+    counted, nothing of it is recorded or logged), or :data:`iakt_cli.sim.HANDOFF` (the tick
+    after the ticks done is the hooks': the coupling acts on it) or :data:`iakt_cli.sim.STOP`
+    (the end rule holds after the last tick done)."""
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
-    (
-        J,
-        Jh,
-        lam_sqrt,
-        X,
-        x_des0,
-        R_des,
-        k0,
-        f_des,
-        F_filt,
-        cpar,
-        w_hand,
-        hi,
-        k_out,
-        D_out,
-        f_out,
-        tau,
-        qR,
-        x_imp,
-    ) = ctl
+    (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
+     tau, qR) = ctl  # fmt: skip
     (knots, t_start, t_end, press_start, press_end, hpar, clock, seen, seen_ok, c, noise, acc, hst,
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
     addr, ip, fpp, io = part
+    (dfl, dit, y, z, U, Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, floss, fvisc) = drv
     (max_speed, warnings, bad, bad0, safety, n_arm, vel_limit, over, tau_max, sat, period,
      vel_persist, sat_persist) = chk  # fmt: skip
     tcp = iv[I_TCP]
@@ -124,13 +125,17 @@ def _ticks(
     n_sub = iv[I_NSUB]
     n_log = iv[I_NLOG]
     has_log = iv[I_LOG] != 0
+    has_hand = iv[I_HAND] != 0
     active = iv[I_ACTIVE] != 0
+    driver = iv[I_DRIVER] != 0
+    end = iv[I_END]
     off_ft = 3 if active else 0
-    dt, step, t, m_hat = fv[0], fv[1], fv[2], fv[3]
+    dt, step, t, m_hat = fv[F_DT], fv[F_STEP], fv[F_T], fv[F_MHAT]
     tick = iv[I_TICK0]
     inside = iv[I_INSIDE] != 0
     every = iv[I_EVERY]
     nctrl = iv[I_NCTRL]
+    contact = iv[I_CONTACT0] != 0  # the controller's contact on the last tick
     nvv = 0
     nc = 0
     nmsg = 0
@@ -138,23 +143,30 @@ def _ticks(
     for i in range(iv[I_N]):
         if i > 0 or inside:
             mjc.mj_step1(mp, dp)
-        if inside and nctrl % every == 0:  # CartesianImpedance.refresh
-            lam_sqrt[:, :] = inertia_sqrt(mp, dp, tcp, J, X)
-        nctrl += 1
         t_tick = t
         call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
-        # the hand (HandHook)
-        v, a = _tip_motion(mp, dp, tcp, Jp, qvel, v_prev, dt)
-        v_prev[:] = v
-        if active:
-            _hand_step(
-                iv[I_KIND], knots, t_start, t_end, press_start, press_end, iv[I_HAS_PRESS] != 0,
-                iv[I_FOLLOW] != 0, t, site_xpos[tcp], v, a, io[IO_VISIBLE] != 0.0, xi[i, :3], hpar,
-                m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist, handF,
+        k_changed = False
+        if driver:  # the DMP (DMPHook)
+            r = free_tick(
+                tick == 0, contact, site_xpos[tcp], qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
+                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, k0, f_des,
             )  # fmt: skip
-        else:
-            handF[:] = 0.0
-        _apply_hand(xfrc, hb, handF, support)
+            if r == 1:
+                fv[F_T] = t
+                return i, HANDOFF, 0, 0, t_tick, nvv, nc, nmsg
+            k_changed = r == 2
+        if has_hand:  # the hand (HandHook)
+            v, a = _tip_motion(mp, dp, tcp, Jp, qvel, v_prev, dt)
+            v_prev[:] = v
+            if active:
+                _hand_step(
+                    iv[I_KIND], knots, t_start, t_end, press_start, press_end, iv[I_HAS_PRESS] != 0,
+                    iv[I_FOLLOW] != 0, t, site_xpos[tcp], v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
+                    hpar, m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist, handF,
+                )  # fmt: skip
+            else:
+                handF[:] = 0.0
+            _apply_hand(xfrc, hb, handF, support)
         # the robot (RobotHook): F/T, the task's contact detector, the controller
         x = site_xpos[tcp]
         xs = xi[i, off_ft : off_ft + 6] if iv[I_FT_NOISE] != 0 else sd
@@ -166,6 +178,11 @@ def _ticks(
         io[IO_F : IO_F + 6] = F_ext
         call_part(addr, CONTACT, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         contact = io[IO_CONTACT] != 0.0
+        refreshed = False
+        if inside and nctrl % every == 0:  # CartesianImpedance.refresh
+            lam_sqrt[:, :] = inertia_sqrt(mp, dp, tcp, J, X)
+            refreshed = True
+        nctrl += 1
         _control_step(
             mp, dp, tcp, hb, J, Jh, qvel, site_xpos[tcp], site_xmat[tcp], x_des0, R_des, k0,
             lam_sqrt, f_des, F_filt, F_tcp, cpar, iv[I_FREE] != 0, iv[I_VTD] != 0,
@@ -184,52 +201,83 @@ def _ticks(
             sat, period, vel_persist, sat_persist,
         )  # fmt: skip
         if fault != 0:
-            fv[2] = t
+            fv[F_T] = t
             return i + 1, fault, jv, js, t_tick, nvv, nc, nmsg
         call_part(addr, AFTER, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         # the log (LogHook)
-        r = rec[i]
-        r[0] = t
-        r[1:4] = site_xpos[tcp]
-        r[4] = 1.0 if contact else 0.0
-        r[5] = 1.0 if io[IO_WORKING] != 0.0 else 0.0
-        r[6:9] = handF[:3]
-        r[9:15] = F_ext
-        if not has_log:
-            continue
-        tn = np.int64(np.rint(t * 1e9))
-        codes[nc, 0] = iv[I_CODE_GROUP]
-        codes[nc, 1] = tn
-        codes[nc + 1, 0] = iv[I_CODE_TASK]
-        codes[nc + 1, 1] = tn
-        nc += 2
-        nmsg += 7
-        p = nvv
-        vals[p : p + 3] = site_xpos[tcp]
-        vals[p + 3 : p + 7] = xquat[iv[I_TOOL]]
-        vals[p + 7 : p + 10] = x_imp if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
-        vals[p + 10 : p + 14] = qR
-        vals[p + 14 : p + 20] = F_ext
-        vals[p + 20 : p + 26] = handF
-        p += 26
-        for src in (qpos, qvel, tau, k_out, D_out, f_out):
-            vals[p : p + src.size] = src
-            p += src.size
-        vals[p] = 1.0 if contact else 0.0
-        p += 1
-        vals[p : p + n_log] = io[IO_LOG : IO_LOG + n_log]
-        p += n_log
-        if tick % iv[I_TF_EVERY] == 0:
-            codes[nc, 0] = iv[I_CODE_TF]
+        rw = rec[i]
+        rw[0] = t
+        rw[1:4] = site_xpos[tcp]
+        rw[4] = 1.0 if contact else 0.0
+        rw[5] = 1.0 if io[IO_WORKING] != 0.0 else 0.0
+        rw[6:9] = handF[:3]
+        rw[9:15] = F_ext
+        if has_log:
+            tn = np.int64(np.rint(t * 1e9))
+            codes[nc, 0] = iv[I_CODE_GROUP]
             codes[nc, 1] = tn
-            nc += 1
-            nmsg += 1
-            for b in tf_ids:
-                vals[p : p + 3] = xpos[b]
-                vals[p + 3 : p + 7] = xquat[b]
-                p += 7
-        nvv = p
-    fv[2] = t
+            codes[nc + 1, 0] = iv[I_CODE_TASK]
+            codes[nc + 1, 1] = tn
+            nc += 2
+            nmsg += 7
+            p = nvv
+            vals[p : p + 3] = site_xpos[tcp]
+            vals[p + 3 : p + 7] = xquat[iv[I_TOOL]]
+            vals[p + 7 : p + 10] = x_des0 if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
+            vals[p + 10 : p + 14] = qR
+            vals[p + 14 : p + 20] = F_ext
+            vals[p + 20 : p + 26] = handF
+            p += 26
+            for src in (qpos, qvel, tau, k_out, D_out, f_out):
+                vals[p : p + src.size] = src
+                p += src.size
+            vals[p] = 1.0 if contact else 0.0
+            p += 1
+            vals[p : p + n_log] = io[IO_LOG : IO_LOG + n_log]
+            p += n_log
+            if iv[I_CODE_DMP] != 0:  # /dmp/state: phase, desired, C_c
+                codes[nc, 0] = iv[I_CODE_DMP]
+                codes[nc, 1] = tn
+                nc += 1
+                nmsg += 1
+                vals[p] = dfl[DF_X]
+                vals[p + 1 : p + 1 + y.size] = y
+                vals[p + 1 + y.size] = dfl[DF_CC]
+                p += 2 + y.size
+            if tick % iv[I_TF_EVERY] == 0:
+                codes[nc, 0] = iv[I_CODE_TF]
+                codes[nc, 1] = tn
+                nc += 1
+                nmsg += 1
+                for b in tf_ids:
+                    vals[p : p + 3] = xpos[b]
+                    vals[p + 3 : p + 7] = xquat[b]
+                    p += 7
+            nvv = p
+        if iv[I_TRACK] != 0:  # |x_des - x| as np.linalg.norm computes it
+            e = x_des0 - site_xpos[tcp]
+            trk[i] = np.sqrt(blas.dot(e, e))
+        # the end rule (the run's until)
+        if end == END_PHASE:
+            if np.isnan(fv[F_DONE]) and dfl[DF_TPHASE] >= fv[F_TAU]:
+                fv[F_DONE] = t
+            if dfl[DF_LOST] > fv[F_LOSTMAX]:
+                fv[F_T] = t
+                return i + 1, STOP, 1, 0, t_tick, nvv, nc, nmsg
+        elif end == END_DRAWN:
+            if (
+                np.isnan(fv[F_DONE])
+                and t >= fv[F_TAU]
+                and at_end(clock[0], fv[F_PLAN], knots[-1], site_xpos[tcp], hst[5])
+            ):
+                fv[F_DONE] = t
+        if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
+            fv[F_T] = t
+            return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
+        if driver and (k_changed or refreshed):  # the loop model changes: Python's
+            fv[F_T] = t
+            return i + 1, 0, 0, 0, t_tick, nvv, nc, nmsg
+    fv[F_T] = t
     return iv[I_N], 0, 0, 0, t_tick, nvv, nc, nmsg
 
 
@@ -249,31 +297,56 @@ def _give_back(rng: np.random.Generator | None, state: Any, n: int, k: int) -> N
         rng.standard_normal(n * k)
 
 
+_NO_HAND = (
+    np.zeros((2, 3)), np.zeros(1), np.zeros(1), np.zeros((1, 6)), np.zeros((1, 6)), np.zeros(8),
+    np.zeros(1), np.zeros((1, 3)), np.ones(1, dtype=np.bool_), np.zeros(3), np.zeros(3),
+    np.zeros(3), np.zeros(10), np.zeros(2, dtype=np.int64),
+)  # fmt: skip
+
+
 class CompiledTicks:
-    """The compiled form of one demonstration's hooks (module docstring), bound to ``sim``'s
-    data after the hooks' ``initialize``: :meth:`span` ticks at a time through :meth:`run`."""
+    """The compiled form of one run's hooks (module docstring), bound to ``sim``'s data after
+    the hooks' ``initialize``: :meth:`span` ticks at a time through :meth:`run`. ``hh``: the
+    hand's hook (None: no hand, a replay); ``driver``: the DMP driving the robot (its
+    :meth:`~iakt_cli.experiments.replay.DMPHook.compilable` must hold); ``end``: the run's end
+    rule; ``track``: a list the tracking error of every tick is appended to; ``dmp_dims``: the
+    ``/dmp/state`` message's dims (None: not logged)."""
 
     def __init__(
-        self, sim: Simulation, task: Task, part: TickPart, robot: RobotHook, hh: HandHook, lh: LogHook
+        self,
+        sim: Simulation,
+        task: Task,
+        part: TickPart,
+        robot: RobotHook,
+        hh: HandHook | None,
+        lh: LogHook,
+        driver: DMPHook | None = None,
+        end: EndRule | None = None,
+        track: list[float] | None = None,
+        dmp_dims: str | None = None,
+        covers: tuple[Any, ...] = (),
     ) -> None:
+        """``covers``: the hooks this loop stands for besides the robot's, the hand's and the
+        log's (the task's hook, the driver's, a tracking hook)."""
         m, d = sim.model, sim.data
+        self.covers = (robot, lh, *(() if hh is None else (hh,)), *covers)
         self.sim, self.task, self.part, self.robot, self.hh, self.lh = sim, task, part, robot, hh, lh
-        ctrl, ft, hand = robot.ctrl, robot.ft, hh.hand
+        self.driver, self.end, self.track = driver, end, track
+        ctrl, ft = robot.ctrl, robot.ft
+        hand = hh.hand if hh is not None else None
         cell = robot.cell
-        assert hand.plan is not None
         self.every = ctrl.cfg.lambda_every
         # the inertia refreshed inside the kernel where NumPy's BLAS is at hand (runs of up to
-        # RUN ticks); else by Python before every run (runs up to the next refresh)
+        # RUN ticks, with a DMP up to the next refresh); else by Python before every run (runs
+        # up to the next refresh)
         self.inside = blas.AVAILABLE
-        self.max_run = RUN if self.inside else self.every
+        self.max_run = RUN if self.inside and driver is None else self.every + 1
         self.lam = np.zeros((6, 6))
         self.ft_noise = bool(ft.noise and ft.rng is not None)
-        self.active = bool(hh.active)
-        self.shared = self.active and self.ft_noise and hand.rng is ft.rng
-        ps, pe, has = hand._press
-        plan = hand.plan
+        self.active = hh is not None and bool(hh.active)
+        self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(29, dtype=np.int64)
+        iv = np.zeros(35, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
@@ -281,23 +354,39 @@ class CompiledTicks:
         iv[I_FREE], iv[I_VTD] = ctrl._free, ctrl._vtd
         iv[I_HOLD] = ctrl._vtd_hold and ctrl.contact_z is not None
         iv[I_USE_HAND], iv[I_IMPEDANCE] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
-        iv[I_NLOG], iv[I_KIND], iv[I_HAS_PRESS], iv[I_FOLLOW] = part.n_log, plan.kind_code, has, hand.follow
+        iv[I_NLOG], iv[I_HAND], iv[I_DRIVER] = part.n_log, hh is not None, driver is not None
         iv[I_PER] = 3 * self.active + 6 * self.ft_noise
         iv[I_INSIDE], iv[I_EVERY] = self.inside, self.every
-        self.iv = iv
-        self.fv = np.array([sim.control_period, float(m.opt.timestep), 0.0, hand.m_hat])
+        iv[I_TRACK], iv[I_END] = track is not None, END_NONE if end is None else end.kind
+        fv = np.zeros(9)
+        fv[F_DT], fv[F_STEP] = sim.control_period, float(m.opt.timestep)
+        if end is not None:
+            fv[F_TAU], fv[F_SETTLE], fv[F_LOSTMAX] = end.tau, end.settle, end.lost_max
+            fv[F_DONE] = np.nan if end.done_at is None else end.done_at
+        if hand is not None:
+            assert hand.plan is not None
+            plan = hand.plan
+            ps, pe, has = hand._press
+            iv[I_KIND], iv[I_HAS_PRESS], iv[I_FOLLOW] = plan.kind_code, has, hand.follow
+            fv[F_MHAT], fv[F_PLAN] = hand.m_hat, plan.duration
+            self.hnd0: tuple[Any, ...] = (plan.knots, plan.t_start, plan.t_end, ps, pe, hand._par)
+        self.iv, self.fv = iv, fv
         self.dat = (
             d.site_xpos, d.site_xmat, d.xpos, d.xquat, d.xfrc_applied, d.qpos, d.qvel, d.ctrl,
             d.sensordata, d.qfrc_bias,
         )  # fmt: skip
         self.handF = np.zeros(6)
-        self.hnd0 = (plan.knots, plan.t_start, plan.t_end, ps, pe, hand._par)
         self.ft_args = (ft.g, ft.com_local, ft._sd, float(ft.m_tool))
         self.io = np.zeros(IO_SIZE)
+        self.io[IO_CONTACT] = 1.0 if ctrl.state.contact else 0.0
         self.part_args = (part.address, part.ints, part.floats, self.io)
         self.tf_ids = np.array(lh.tf_ids, dtype=np.int64)
         n = self.max_run
         self.rec = np.empty((n, 15))
+        self.trk = np.zeros(n)
+        self.kov = np.zeros(6)
+        self.floss = np.ascontiguousarray(m.dof_frictionloss, dtype=np.float64)
+        self.fvisc = np.ascontiguousarray(m.dof_damping, dtype=np.float64)
         per_tick = 0
         if log is not None:
             code = lh.row_group(log, d)
@@ -305,28 +394,59 @@ class CompiledTicks:
             iv[I_CODE_TASK] = log.template_code(part.log_key)
             iv[I_CODE_TF] = log.template_code(lh.tf_key())
             per_tick = log.group_values(code) + part.n_log + 7 * len(self.tf_ids)
+            if dmp_dims is not None and driver is not None:
+                n_dims = driver.runner.y.size
+                iv[I_CODE_DMP] = log.template_code(("dmp", dmp_dims, n_dims))
+                per_tick += n_dims + 2
             expect = 26 + m.nq + 2 * m.nv + 19
             if log.group_values(code) != expect:
                 raise RuntimeError(
                     f"the log row takes {log.group_values(code)} values, the loop writes {expect}"
                 )
         self.vals = np.empty(max(1, n * per_tick))
-        self.codes = np.empty((3 * n, 2), dtype=np.int64)
+        self.codes = np.empty((4 * n, 2), dtype=np.int64)
 
     def span(self, remaining: int) -> int:
-        """Ticks in the next run: at most ``RUN``, or up to the controller's next inertia
-        refresh where Python does it."""
-        if self.inside:
+        """Ticks in the next run: at most ``RUN`` without a DMP where the kernel refreshes the
+        inertia, else up to the controller's next inertia refresh (with a DMP: including it)."""
+        k = self.robot.ctrl._n % self.every
+        if not self.inside:
+            return min(remaining, self.every - k)
+        if self.driver is None:
             return min(remaining, self.max_run)
-        return min(remaining, self.every - self.robot.ctrl._n % self.every)
+        return min(remaining, 1 if k == 0 else self.every - k + 1)
+
+    def _driver_args(self, n: int) -> tuple[Any, ...]:
+        """The DMP's arrays for :func:`free_tick` (with the step inputs of ``n`` ticks)."""
+        dh = self.driver
+        if dh is None:
+            z0 = np.zeros(1)
+            return (np.zeros(13), np.zeros(8, dtype=np.int64), z0, z0, np.zeros((n, 1)),
+                    np.eye(2), np.zeros(2), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3),
+                    np.zeros((3, 3)), np.zeros((3, 3)), self.floss, self.fvisc)  # fmt: skip
+        if self.sim.tick == 0:  # no perturbation on the first tick (the hook's rule), no Lambda yet
+            D, Lam, decay = np.zeros((3, 3)), np.zeros((3, 3)), None
+        else:
+            D, Lam, decay = dh.loop_model_now()
+        fl, it = dh.free_state()
+        fl[DF_ENV] = 0.0 if decay is None else decay
+        it[DI_MODEL] = decay is not None
+        r = dh.runner
+        Phi, Gam = r._matrices(1.0)
+        self._dfl, self._dit = fl, it
+        return (fl, it, r.y, r.z, r.free_inputs(n), Phi, Gam, dh.k, dh.k_now, dh.v_des,
+                dh.a_des, np.ascontiguousarray(D), np.ascontiguousarray(Lam), self.floss,
+                self.fvisc)  # fmt: skip
 
     def run(self, n: int, checks: tuple[Any, ...]) -> tuple[int, int, int, int, float]:
         """``n`` ticks (at most :meth:`span`); ``checks``: the kernel's arguments of
         :func:`iakt_cli.sim._tick_checks` after ``qvel`` and without ``ctrl``. Returns (ticks
-        done, fault, jv, js, the last tick's start time [s])."""
+        done, fault or :data:`~iakt_cli.sim.HANDOFF` or :data:`~iakt_cli.sim.STOP`, jv, js, the
+        last tick's start time [s])."""
         sim, robot, hh, lh = self.sim, self.robot, self.hh, self.lh
         m, d = sim.model, sim.data
-        ctrl, ft, hand = robot.ctrl, robot.ft, hh.hand
+        ctrl, ft = robot.ctrl, robot.ft
+        hand = hh.hand if hh is not None else None
         n0 = ctrl._n
         if not self.inside:
             mujoco.mj_step1(m, d)
@@ -334,49 +454,73 @@ class CompiledTicks:
         lam = self.lam
         lam[:] = ctrl.lam_sqrt
         st = ctrl.state
-        k0 = ctrl._k_cfg if ctrl.k_override is None else ctrl.k_override
+        if self.driver is not None:
+            k0 = self.kov
+        else:
+            k0 = ctrl._k_cfg if ctrl.k_override is None else ctrl.k_override
         ctl = (
             ctrl.J, ctrl.Jh, lam, ctrl._X, ctrl.x_des, ctrl.R_des, k0, ctrl.f_des, ctrl.F_filt,
             ctrl._par, ctrl._w_hand, ctrl._hi, st.stiffness, st.damping, st.f_fwd, ctrl.tau,
-            mat_to_quat(ctrl.R_des), ctrl.x_des,
+            mat_to_quat(ctrl.R_des),
         )  # fmt: skip
-        hnd = (
-            *self.hnd0, hand._clock, hand._seen, hand._seen_ok, hand.c, hand._noise, hand._acc,
-            hand._st, hand._ist, self.handF, hh._Jp, hh._v_prev, hh.support,
-        )  # fmt: skip
+        if hh is not None and hand is not None:
+            hnd = (
+                *self.hnd0, hand._clock, hand._seen, hand._seen_ok, hand.c, hand._noise, hand._acc,
+                hand._st, hand._ist, self.handF, hh._Jp, hh._v_prev, hh.support,
+            )  # fmt: skip
+        else:
+            hnd = (*_NO_HAND[:6], *_NO_HAND[6:], self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
+        drv = self._driver_args(n)
         self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
-        self.fv[2] = float(d.time)
+        self.iv[I_CONTACT0] = st.contact
+        self.fv[F_T] = float(d.time)
+        if self.end is not None:  # the hooks' ticks may have found it done
+            self.fv[F_DONE] = np.nan if self.end.done_at is None else self.end.done_at
         if self.shared:
-            s_h, xi = _draws(hand.rng, n, 9)
+            s_h, xi = _draws(hand.rng if hand is not None else None, n, 9)
             s_f = None
         else:
-            s_h, xh = _draws(hand.rng if self.active else None, n, 3 if self.active else 0)
+            s_h, xh = _draws(
+                hand.rng if self.active and hand is not None else None, n, 3 if self.active else 0
+            )
             s_f, xf = _draws(ft.rng if self.ft_noise else None, n, 6 if self.ft_noise else 0)
             xi = np.ascontiguousarray(np.concatenate([xh, xf], axis=1)) if n else np.zeros((0, 9))
         mp, dp = mjc.pointers(m, d)
         done, fault, jv, js, t_tick, nv, nc, nmsg = _ticks(
-            mp, dp, self.iv, self.fv, self.dat, ctl, hnd, self.ft_args, self.part_args, checks,
-            self.tf_ids, xi, self.rec, self.vals, self.codes,
+            mp, dp, self.iv, self.fv, self.dat, ctl, hnd, self.ft_args, self.part_args, drv, checks,
+            self.tf_ids, xi, self.rec, self.vals, self.codes, self.trk,
         )  # fmt: skip
         if done < n:  # the draws of the ticks not run go back to the stream
             if self.shared:
-                _give_back(hand.rng, s_h, done, 9)
+                _give_back(hand.rng if hand is not None else None, s_h, done, 9)
             else:
-                _give_back(hand.rng if self.active else None, s_h, done, 3)
+                _give_back(hand.rng if self.active and hand is not None else None, s_h, done, 3)
                 _give_back(ft.rng if self.ft_noise else None, s_f, done, 6)
         ctrl._n += done
         if self.inside and done and (n0 + done - 1) // self.every * self.every >= n0:
             ctrl.lam_sqrt = lam.copy()  # refreshed in the run: a new array, as refresh() makes
+        if self.driver is not None and (done or fault == HANDOFF):
+            self.driver.take_free_state(self._dfl, self._dit)
+            if done:
+                ctrl.k_override = self.kov.copy()
+                self.driver.k_now = ctrl.k_override
         st.contact = bool(self.io[IO_CONTACT] != 0.0)
         robot.F_ext = self.io[IO_F : IO_F + 6].copy()
         robot.tau = ctrl.tau
-        hh.F = self.handF.copy()
+        if hh is not None:
+            hh.F = self.handF.copy()
         self.part.sync()
-        if float(d.time) != self.fv[2]:
+        if float(d.time) != self.fv[F_T]:
             raise RuntimeError(
-                f"the compiled loop's clock {self.fv[2]!r} s is not MuJoCo's {float(d.time)!r} s"
+                f"the compiled loop's clock {self.fv[F_T]!r} s is not MuJoCo's {float(d.time)!r} s"
             )
-        lh.rec.extend(self.rec[: done - 1 if fault else done])
+        kept = done - 1 if 0 < fault < HANDOFF or fault < 0 else done
+        lh.rec.extend(self.rec[:kept])
+        if self.track is not None:
+            self.track.extend(self.trk[:kept].tolist())
         if lh.log is not None and nc:
             lh.log.rows(self.codes[:nc], self.vals[:nv], nmsg)
+        if self.end is not None:
+            self.end.done_at = None if np.isnan(self.fv[F_DONE]) else float(self.fv[F_DONE])
+            self.end.lost = fault == STOP and jv == 1
         return done, fault, jv, js, t_tick

@@ -49,6 +49,7 @@ import numpy as np
 from iakt_cli.human.plans import Plan, aim_error, sample_into, stroke_at
 from iakt_cli.human.profiles import HumanParams
 from iakt_cli.pyfloat import dot2, py_hypot
+from iakt_cli.robot import blas
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
 # An assisted demonstration is over when the tool is back within this distance of the end point
@@ -276,6 +277,20 @@ def _hand_step(
     )  # fmt: skip
 
 
+@numba.njit(cache=True)
+def at_end(clock: float, duration: float, end: np.ndarray, tip: np.ndarray, speed: float) -> bool:
+    """The plan's clock [s] has reached its ``duration`` and the tip ``(3,)`` [m] is within
+    ``END_TOLERANCE`` of the plan's ``end (3,)`` in x, y, or within ``END_REST_DISTANCE`` and
+    slower than ``REST_SPEED`` (the tip speed [m/s] the eye saw); the distance as
+    ``np.linalg.norm`` computes it (:func:`iakt_cli.robot.blas.dot`)."""
+    d = np.empty(2)
+    d[0] = tip[0] - end[0]
+    d[1] = tip[1] - end[1]
+    dist = np.sqrt(blas.dot(d, d) if blas.AVAILABLE else dot2(d[0], d[1], d[0], d[1]))
+    near = dist < END_TOLERANCE or (dist < END_REST_DISTANCE and speed < REST_SPEED)
+    return clock >= duration and near
+
+
 class SimulatedHand:
     """State of one demonstrator across repetitions; ``force`` is called every control step."""
 
@@ -377,11 +392,9 @@ class SimulatedHand:
 
     def at_end(self, tip: np.ndarray) -> bool:
         """The person's plan has run its course and they see the tool at its end point, or come
-        to rest close to it: the task is done."""
+        to rest close to it: the task is done (:func:`at_end`)."""
         assert self.plan is not None
-        dist = float(np.linalg.norm((tip - self.plan.knots[-1])[:2]))
-        near = dist < END_TOLERANCE or (dist < END_REST_DISTANCE and self._speed < REST_SPEED)
-        return self.clock >= self.plan.duration and near
+        return bool(at_end(self.clock, self.plan.duration, self.plan.knots[-1], tip, self._speed))
 
     def end_repetition(self) -> float:
         """Adapt the internal model from what this repetition felt; returns the felt mass.

@@ -31,7 +31,9 @@ def _library() -> str | None:
 
 
 _LIB = _library()
-AVAILABLE = _LIB is not None and link_local(_LIB, ("scipy_cblas_dgemm64_", "scipy_dgesv_64_"))
+AVAILABLE = _LIB is not None and link_local(
+    _LIB, ("scipy_cblas_dgemm64_", "scipy_dgesv_64_", "scipy_cblas_ddot64_")
+)
 
 _p = types.voidptr
 _i = types.int64
@@ -45,7 +47,16 @@ _dgemm: Any = types.ExternalFunction(
 )
 # void dgesv(n*, nrhs*, a*, lda*, ipiv*, b*, ldb*, info*) (Fortran: every argument a pointer)
 _dgesv: Any = types.ExternalFunction("scipy_dgesv_64_", types.void(_p, _p, _p, _p, _p, _p, _p, _p))
+# double cblas_ddot(n, x, incx, y, incy)
+_ddot: Any = types.ExternalFunction("scipy_cblas_ddot64_", types.float64(_i, _p, _i, _p, _i))
 _ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
+
+
+@numba.njit(cache=True)
+def dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:  # pragma: no cover
+    """``a.dot(b)`` of two C-contiguous ``(n,)`` as NumPy computes it (``np.linalg.norm(a)`` is
+    ``sqrt(dot(a, a))``)."""
+    return _ddot(a.size, a.ctypes, 1, b.ctypes, 1)
 
 
 @numba.njit(cache=True)
