@@ -89,9 +89,57 @@ def basis(params: DMPParams, tau: float) -> tuple[NDArray[np.float64], NDArray[n
     return c, sig * params.width_factor
 
 
+# _psi's row blocks, and the reach of a basis function: beyond |x - c| > _REACH s the exponent is
+# below -_REACH^2 / 2 = -800, where exp is exactly 0.0 (it underflows below -745.13)
+_PSI_ROWS = 128
+_REACH = 40.0
+
+
 def _psi(x: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Basis activations ``(len(x), n_weights)``."""
-    return np.exp(-((x[:, None] - c[None, :]) ** 2) / (2.0 * s[None, :] ** 2))
+    """Basis activations ``(len(x), n_weights)``: ``exp(-(x - c)^2 / (2 s^2))``.
+
+    The numbers of that formula evaluated at once, bit for bit: the same NumPy operations on
+    each element, in row blocks of :data:`_PSI_ROWS`, each over only the columns whose basis
+    functions can reach the block's phases; the others are exactly the 0.0 that exp gives there.
+    With a non-finite input or a width whose square could under- or overflow every column is
+    evaluated.
+    """
+    if not (x.ndim == c.ndim == s.ndim == 1 and x.dtype == c.dtype == s.dtype == np.float64):
+        return np.exp(-((x[:, None] - c[None, :]) ** 2) / (2.0 * s[None, :] ** 2))  # as it comes
+    n, m = len(x), len(c)
+    two_s2 = 2.0 * s**2
+    out = np.zeros((n, m))
+    if n == 0 or m == 0:
+        return out
+    nb = -(-n // _PSI_ROWS)
+    a = np.abs(s)
+    if (
+        np.all(np.isfinite(x))
+        and np.all(np.isfinite(c))
+        and np.all((a > 1e-100) & (a < 1e100))  # every 2 s^2 normal, every reach finite
+    ):
+        pad = np.full(nb * _PSI_ROWS, x[0])
+        pad[:n] = x
+        blocks = pad.reshape(nb, _PSI_ROWS)
+        lo, hi = blocks.min(axis=1), blocks.max(axis=1)
+        reach = _REACH * a
+        near = ~((hi[:, None] < c - reach) | (lo[:, None] > c + reach))  # (nb, m)
+        any_near = near.any(axis=1)
+        first = np.argmax(near, axis=1)
+        last = m - np.argmax(near[:, ::-1], axis=1)
+    else:
+        any_near = np.ones(nb, dtype=bool)
+        first = np.zeros(nb, dtype=np.intp)
+        last = np.full(nb, m, dtype=np.intp)
+    for b in np.flatnonzero(any_near):
+        r0, r1 = b * _PSI_ROWS, min((b + 1) * _PSI_ROWS, n)
+        j0, j1 = int(first[b]), int(last[b])
+        u = x[r0:r1, None] - c[None, j0:j1]
+        np.square(u, out=u)
+        np.negative(u, out=u)
+        np.divide(u, two_s2[None, j0:j1], out=u)
+        out[r0:r1, j0:j1] = np.exp(u)
+    return out
 
 
 def _xi(

@@ -151,3 +151,42 @@ def test_runner_forcing_at_one_phase_is_forcing_bit_for_bit() -> None:
                 c = C / dmp.params.alpha_x
                 assert phase_step(x, C, dmp.params.alpha_x, r.tau, r.dt) == c + (x - c) * r._decay
                 assert phase_step(x, C, dmp.params.alpha_x, r.tau, 0.5 * r.dt) == c + (x - c) * r._decay_half
+
+
+def _psi_formula(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """The basis activations as one NumPy expression over the whole (len(x), len(c)) grid."""
+    return np.exp(-((x[:, None] - c[None, :]) ** 2) / (2.0 * s[None, :] ** 2))
+
+
+def test_psi_in_blocks_is_the_whole_grid_formula_bit_for_bit() -> None:
+    from iakt_cli.dmp import _psi, basis
+
+    rng = np.random.default_rng(7)
+    c, s = basis(DMPParams(), 8.96)
+    # the fit's phases: three demonstrations' decays, one after the other (the block that
+    # straddles a jump back to x = 1 reaches every column)
+    x = np.concatenate([np.exp(-1.1 * np.arange(n) / (n - 1)) for n in (1000, 1337, 900)])
+    cases = [
+        (x, c, s),
+        (rng.permutation(x), c, s),  # unsorted phases
+        (x[:129], c, s),  # a last block of one row
+        (rng.uniform(-2.0, 3.0, 777), rng.uniform(-1.0, 2.0, 61), rng.uniform(1e-4, 0.3, 61)),
+        (rng.uniform(-2.0, 3.0, 300), np.sort(rng.uniform(-1.0, 2.0, 50)), -rng.uniform(1e-4, 0.3, 50)),
+        (np.array([0.5, 1e300, -1e300, 0.0]), np.array([0.5, 1e300, -1e300]), np.array([1e-3, 1e-90, 1e90])),
+        # the paths that evaluate every column: non-finite input, widths whose square underflows
+        (np.array([0.5, np.nan, np.inf, -np.inf, 0.25]), c[:40], s[:40]),
+        (x[:300], c, np.where(np.arange(len(s)) % 7 == 0, 1e-170, s)),
+        (x[:300], c, np.where(np.arange(len(s)) % 5 == 0, 0.0, s)),
+        (x[:300], np.where(np.arange(len(c)) % 9 == 0, np.inf, c), s),
+        (np.zeros(0), c, s),
+        (x[:10], c[:0], s[:0]),
+        (x[:300].astype(np.float32), c.astype(np.float32), s.astype(np.float32)),
+    ]
+    with np.errstate(all="ignore"):
+        for xi, ci, si in cases:
+            want = _psi_formula(xi, ci, si)
+            got = _psi(xi, ci, si)
+            assert got.dtype == want.dtype and got.shape == want.shape
+            assert np.array_equal(got, want, equal_nan=True)
+            assert np.array_equal(np.signbit(got), np.signbit(want))
+    assert np.count_nonzero(_psi(x, c, s)) < 0.3 * len(x) * len(c)  # mostly the exact zeros
