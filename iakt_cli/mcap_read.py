@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import struct
 import zlib
 from collections.abc import Callable, Iterator
@@ -36,6 +37,7 @@ _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "dem
 
 _EXPECTED = "_expected_counts"  # the summary's message counts per read topic (internal)
 
+
 def read_bytes(p: Path) -> bytes:
     """The file's bytes; :class:`InputFileError` naming it when it cannot be read."""
     try:
@@ -55,29 +57,13 @@ def read_mcap_demo(
     complete = len(raw) >= 2 * len(MAGIC) + 9 and raw.endswith(MAGIC)
     if not complete and strict:
         raise InputFileError(f"{p}: truncated MCAP (no footer); refused in strict mode")
-    rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in _READ}
     meta: dict[str, Any] = {}
-    decoders: dict[int, Callable[[bytes], Any]] = {}
-    n_msgs = 0
-    try:
-        for schema, channel, msg in _messages(raw, complete, meta):
-            n_msgs += 1
-            if channel.topic not in rows:
-                continue
-            dec = decoders.get(channel.id)
-            if dec is None:
-                dec = decoders[channel.id] = _decoder(p, schema, channel)
-            try:
-                rows[channel.topic].append((msg.log_time, _extract(channel.topic, dec(msg.data))))
-            except Exception as exc:  # decoding or a missing/mistyped field: this message is bad
-                raise InputFileError(
-                    f"{p}: {channel.topic} message at log time {msg.log_time} ns is malformed "
-                    f"({exc.__class__.__name__}: {exc})"
-                ) from None
-    except InputFileError:
-        raise
-    except Exception as exc:
-        raise InputFileError(f"{p}: unreadable or corrupt MCAP ({exc.__class__.__name__}: {exc})") from None
+    plain = _read_plain(raw, complete, meta)
+    if plain is not None:
+        rows, n_msgs = plain
+    else:  # read again the general way: the same rows, or the first message's or record's error
+        meta = {}
+        rows, n_msgs = _read_general(p, raw, complete, meta)
     if not complete and len(rows[POSE_TOPIC]) < 2:
         raise InputFileError(
             f"{p}: truncated MCAP; its complete chunks hold {len(rows[POSE_TOPIC])} /tcp/pose "
@@ -108,6 +94,108 @@ def read_mcap_demo(
         if on_note is not None:
             on_note(f"{p}: truncated MCAP, recovered {n_msgs} messages up to t = {demo.t[-1]:.3f} s")
     return demo
+
+
+def _read_general(
+    p: Path, raw: bytes, complete: bool, meta: dict[str, Any]
+) -> tuple[dict[str, list[tuple[int, list[float]]]], int]:
+    """The rows of the read topics and the number of messages read, every message decoded with
+    its channel's decoder (json.loads, protobuf) and :func:`_extract`. Named errors only."""
+    rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in _READ}
+    decoders: dict[int, Callable[[bytes], Any]] = {}
+    n_msgs = 0
+    try:
+        for schema, channel, msg in _messages(raw, complete, meta):
+            n_msgs += 1
+            if channel.topic not in rows:
+                continue
+            dec = decoders.get(channel.id)
+            if dec is None:
+                dec = decoders[channel.id] = _decoder(p, schema, channel)
+            try:
+                rows[channel.topic].append((msg.log_time, _extract(channel.topic, dec(msg.data))))
+            except Exception as exc:  # decoding or a missing/mistyped field: this message is bad
+                raise InputFileError(
+                    f"{p}: {channel.topic} message at log time {msg.log_time} ns is malformed "
+                    f"({exc.__class__.__name__}: {exc})"
+                ) from None
+    except InputFileError:
+        raise
+    except Exception as exc:
+        raise InputFileError(f"{p}: unreadable or corrupt MCAP ({exc.__class__.__name__}: {exc})") from None
+    return rows, n_msgs
+
+
+# JSON messages laid out as iakt's logs write them (no white space, these keys in this order,
+# printable ASCII strings), each matched whole: json.loads would give the same objects, and
+# _extract of them exactly the numbers captured here, converted by float() as json.loads and
+# _extract convert them. _NUM is JSON's number grammar less what float() would read otherwise
+# than json.loads' int: "-0" (int 0, so 0.0) and integers of over 300 digits (float() of the int
+# overflows). Anything else, however valid, is read the general way.
+_NUM = rb"(?:-?+[1-9][0-9]{0,299}+|-?+0(?=[.eE])|0)(?>\.[0-9]++)?+(?>[eE][-+]?+[0-9]++)?+"
+_STR = rb'"[\x20\x21\x23-\x5b\x5d-\x7e]*+"'
+_ARR = rb"\[(?:%s(?:,%s)*+)?+\]" % (_NUM, _NUM)
+_STAMP = rb'(?:^|(?<=\n))\{"timestamp":\{"sec":%s,"nsec":%s\}' % (_NUM, _NUM)
+_XYZ = rb'\{"x":(%s),"y":(%s),"z":(%s)' % (_NUM, _NUM, _NUM)
+_PLAIN: dict[str, re.Pattern[bytes]] = {
+    POSE_TOPIC: re.compile(
+        _STAMP
+        + rb',"frame_id":%s,"pose":\{"position":%s\},"orientation":%s,"w":(%s)\}\}\}\n'
+        % (_STR, _XYZ, _XYZ, _NUM)
+    ),
+    WRENCH_TOPIC: re.compile(_STAMP + rb',"frame_id":%s,"force":%s\},"torque":%s\}\}\n' % (_STR, _XYZ, _XYZ)),
+    CONTROLLER_TOPIC: re.compile(
+        _STAMP
+        + rb',"mode":%s,"stiffness":%s,"damping":%s,"f_fwd":%s,"contact":(true|false)\}\n'
+        % (_STR, _ARR, _ARR, _ARR)
+    ),
+    TASK_TOPIC: re.compile(
+        _STAMP + rb',"drawing":(true|false),"nib_force":(%s),"nib_compression":%s,"extra":'
+        rb"\{(?:%s:%s(?:,%s:%s)*+)?+\}\}\n" % (_NUM, _NUM, _STR, _NUM, _STR, _NUM)
+    ),
+}
+
+
+def _plain_values(topic: str, found: list[Any]) -> list[Any]:
+    """The numbers :func:`_extract` takes from each message, from ``_PLAIN[topic]``'s groups."""
+    f = float
+    if topic == POSE_TOPIC:  # position x, y, z; orientation x, y, z, w -> x y z w qx qy qz
+        return [[f(g[0]), f(g[1]), f(g[2]), f(g[6]), f(g[3]), f(g[4]), f(g[5])] for g in found]
+    if topic == WRENCH_TOPIC:
+        return [list(map(f, g)) for g in found]
+    if topic == CONTROLLER_TOPIC:
+        return [[1.0 if g == b"true" else 0.0] for g in found]
+    return [[1.0 if g[0] == b"true" else 0.0, f(g[1])] for g in found]
+
+
+def _read_plain(
+    raw: bytes, complete: bool, meta: dict[str, Any]
+) -> tuple[dict[str, list[tuple[int, list[float]]]], int] | None:
+    """What :func:`_read_general` returns, for a file whose every message on the read topics is
+    JSON as :data:`_PLAIN` lays it out, each topic's messages matched in one pass over them
+    joined by newlines (no message holds one); None for any other file, or any error."""
+    try:
+        msgs = list(_messages(raw, complete, meta))
+    except Exception:
+        return None
+    got: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in _READ}
+    for _schema, channel, msg in msgs:
+        into = got.get(channel.topic)
+        if into is not None:
+            if channel.message_encoding != "json":
+                return None
+            into[0].append(msg.log_time)
+            into[1].append(msg.data)
+    rows: dict[str, list[tuple[int, list[float]]]] = {}
+    for topic, (times, datas) in got.items():
+        text = b"\n".join(datas) + b"\n" if datas else b""
+        if text.count(b"\n") != len(datas):
+            return None
+        found = _PLAIN[topic].findall(text)
+        if len(found) != len(datas):
+            return None
+        rows[topic] = list(zip(times, _plain_values(topic, found), strict=True))
+    return rows, len(msgs)
 
 
 def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tuple[Any, Any, Any]]:
@@ -165,6 +253,7 @@ class _Message(NamedTuple):
 _CHUNK_HEAD = struct.Struct("<QQQII")  # message start and end time, uncompressed size and CRC, len
 _MESSAGE_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 _U64 = struct.Struct("<Q")
+_NO_SCHEMA = object()  # a channel's schema id the summary lacks
 
 
 def _chunk_messages(raw: bytes, summary: Any, topics: frozenset[str]) -> list[Any] | None:
@@ -177,6 +266,11 @@ def _chunk_messages(raw: bytes, summary: Any, topics: frozenset[str]) -> list[An
 
     out: list[Any] = []
     channels, schemas = summary.channels, summary.schemas
+    wanted = {  # the read channels and their schemas (None: schema id 0)
+        cid: (None if ch.schema_id == 0 else schemas.get(ch.schema_id, _NO_SCHEMA), ch)
+        for cid, ch in channels.items()
+        if ch.topic in topics
+    }
     try:
         for ci in summary.chunk_indexes:
             if ci.message_index_offsets and not any(
@@ -209,11 +303,16 @@ def _chunk_messages(raw: bytes, summary: Any, topics: frozenset[str]) -> list[An
                     return None
                 if op != 0x05:  # schemas and channels inside chunks: the summary's are used
                     continue
-                cid, seq, t_log, t_pub = _MESSAGE_HEAD.unpack_from(data, start)
-                ch = channels[cid]
-                if ch.topic not in topics:
+                cid = data[start] | data[start + 1] << 8
+                sel = wanted.get(cid)
+                if sel is None:
+                    if cid not in channels:
+                        return None
                     continue
-                schema = None if ch.schema_id == 0 else schemas[ch.schema_id]
+                schema, ch = sel
+                if schema is _NO_SCHEMA:
+                    return None
+                _, seq, t_log, t_pub = _MESSAGE_HEAD.unpack_from(data, start)
                 out.append((schema, ch, _Message(cid, seq, t_log, t_pub, data[start + 22 : i])))
     except (KeyError, struct.error, UnicodeDecodeError, zstandard.ZstdError):
         return None

@@ -308,3 +308,153 @@ def test_a_log_read_twice_is_decoded_once_and_a_changed_one_again(tmp_path, monk
         e = read_demo(q, strict=False, on_note=notes.append)
         assert 0 < len(e.t) < len(t)
     assert len(calls) == 4 and len(notes) == 2 and "truncated" in notes[0]
+
+
+def _json_log(path: Path, poses: list[bytes], extra: bytes | None = None) -> Path:
+    """A log of JSON messages given as text: /tcp/pose's, /ft/wrench, /task/state and
+    /controller/state in this project's layout (``extra``: one more /ft/wrench message)."""
+    from mcap.writer import Writer
+
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start()
+        sid = w.register_schema("s", "jsonschema", b"{}")
+        ch = {
+            t: w.register_channel(t, "json", sid)
+            for t in ("/tcp/pose", "/ft/wrench", "/task/state", "/controller/state")
+        }
+        for i, text in enumerate(poses):
+            t = 1_000_000 * (i + 1)
+            stamp = b'{"timestamp":{"sec":0,"nsec":%d}' % t
+            w.add_message(ch["/tcp/pose"], t, text % stamp, t)
+            w.add_message(
+                ch["/ft/wrench"], t,
+                stamp + b',"frame_id":"world","force":{"x":0,"y":1E+2,"z":-0.0},'
+                b'"torque":{"x":3,"y":4.5e-1,"z":-6}}', t,
+            )  # fmt: skip
+            w.add_message(
+                ch["/task/state"], t,
+                stamp + b',"drawing":%s,"nib_force":%d,"nib_compression":0,"extra":{"a b":1}}'
+                % (b"true" if i % 2 else b"false", i), t,
+            )  # fmt: skip
+            w.add_message(
+                ch["/controller/state"], t,
+                stamp + b',"mode":"vtd","stiffness":[],"damping":[1,-2.5],"f_fwd":[0],"contact":%s}'
+                % (b"true" if i % 3 else b"false"), t,
+            )  # fmt: skip
+        if extra is not None:
+            w.add_message(ch["/ft/wrench"], 10**9, extra, 10**9)
+        w.finish()
+    return path
+
+
+_POSE = (
+    b'%s,"frame_id":"world","pose":{"position":{"x":%s,"y":%s,"z":%s},'
+    b'"orientation":{"x":%s,"y":%s,"z":%s,"w":%s}}}'
+)
+_AWKWARD = [
+    b"1e-300", b"-0.0", b"5e-324", b"1.7976931348623157e308", b"1", b"-7", b"0", b"-0.0e0",
+    b"2.5E-3", b"1e+05", b"-1.5e0", b"0.1000000000000000055511151231257827021181583404541015625",
+    b"123456789012345678901234567890", b"4.9406564584124654e-324", b"2.2250738585072011e-308",
+    b"-0e5", b"9007199254740993", b"1" * 300, b"0.30000000000000004", b"1e-400",
+]  # fmt: skip
+
+
+def _awkward_poses() -> list[bytes]:
+    n = len(_AWKWARD)
+    return [
+        _POSE.replace(b"%s", b"%%s", 1) % tuple(_AWKWARD[(i + k) % n] for k in range(7)) for i in range(n)
+    ]
+
+
+def _read_both(path: Path, monkeypatch) -> tuple:
+    """(the reader's Demo, the Demo of every message decoded by json.loads and _extract)."""
+    import iakt_cli.mcap_read as mr
+
+    fast = mr.read_mcap_demo(path, False, None)
+    with monkeypatch.context() as m:
+        m.setattr(mr, "_read_plain", lambda *a: None)
+        general = mr.read_mcap_demo(path, False, None)
+    return fast, general
+
+
+def _same_demo(a, b) -> bool:
+    return (
+        a.columns == b.columns
+        and np.array_equal(a.t, b.t)
+        and np.array_equal(a.values, b.values)
+        and np.array_equal(np.signbit(a.values), np.signbit(b.values))
+        and a.metadata == b.metadata
+    )
+
+
+def test_plain_json_is_read_as_json_loads_reads_it(tmp_path, monkeypatch):
+    """Messages in this project's layout are read by matching them (one pass per topic), and give
+    the very floats json.loads + _extract give: on a log this project wrote and on awkward
+    numbers (subnormals, the largest double, -0.0, ints without a dot, a 300-digit int, digits
+    past a double's precision, underflow to 0)."""
+    import iakt_cli.mcap_read as mr
+
+    logged = _write_log(tmp_path / "log.mcap", 400)
+    odd = _json_log(tmp_path / "odd.mcap", _awkward_poses())
+    for p in (logged, odd):
+        assert mr._read_plain(p.read_bytes(), True, {}) is not None  # the matching path read it
+        fast, general = _read_both(p, monkeypatch)
+        assert _same_demo(fast, general)
+    fast, _ = _read_both(odd, monkeypatch)
+    x = fast.values[:, fast.columns.index("x")]
+    assert x[1] == 0.0 and np.signbit(x[1]) and x[6] == 0.0 and not np.signbit(x[6])  # "-0.0", "0"
+    assert x[2] == 5e-324 and x[3] == np.finfo(float).max and x[12] == 123456789012345678901234567890
+    assert x[19] == 0.0 and x[16] == 9007199254740992.0  # round half to even
+
+
+@pytest.mark.parametrize(
+    "extra",
+    [
+        b'{"timestamp":{"sec":0,"nsec":0}, "frame_id":"w","force":{"x":1,"y":2,"z":3},'
+        b'"torque":{"x":1,"y":2,"z":3}}',
+        b'{"force":{"x":1,"y":2,"z":3},"torque":{"x":1,"y":2,"z":3},"timestamp":{"sec":0,"nsec":0}}',
+        b'{"timestamp":{"sec":0,"nsec":0},"frame_id":"w","force":{"x":1,"y":2,"z":NaN},"torque":{"x":1,"y":2,"z":3}}',
+        b'{"timestamp":{"sec":0,"nsec":0},"frame_id":"w","force":{"x":1,"y":2,"z":3},"torque":{"x":1,"y":2,"z":3}}\n'
+        b'{"timestamp":{"sec":0,"nsec":0},"frame_id":"w","force":{"x":1,"y":2,"z":3},"torque":{"x":1,"y":2,"z":3}}',
+    ],
+    ids=["white-space", "key-order", "nan", "two-in-one"],
+)
+def test_json_in_another_layout_is_read_the_general_way(tmp_path, monkeypatch, extra):
+    """One message the matcher does not know sends the whole file the general way: the same
+    Demo, or the same error, as json.loads of every message."""
+    import iakt_cli.mcap_read as mr
+
+    p = _json_log(tmp_path / "x.mcap", _awkward_poses()[:3], extra)
+    assert mr._read_plain(p.read_bytes(), True, {}) is None
+    try:
+        fast, general = _read_both(p, monkeypatch)
+    except InputFileError as exc:
+        with monkeypatch.context() as m:
+            m.setattr(mr, "_read_plain", lambda *a: None)
+            with pytest.raises(InputFileError) as again:
+                mr.read_mcap_demo(p, False, None)
+        assert str(again.value) == str(exc)
+    else:
+        assert _same_demo(fast, general)
+
+
+def test_numbers_float_would_read_otherwise_than_json_are_not_matched(tmp_path, monkeypatch):
+    """The int -0 (json: 0, so 0.0; float("-0") is -0.0) and a 400-digit int (json: an int
+    float() cannot convert: the message is malformed) in messages otherwise laid out as this
+    project writes them: not matched, read the general way."""
+    import iakt_cli.mcap_read as mr
+
+    def pose(x: bytes) -> bytes:
+        return _POSE.replace(b"%s", b"%%s", 1) % (x, b"0", b"0", b"0", b"0", b"0", b"1")
+
+    p = _json_log(tmp_path / "zero.mcap", [pose(b"-0")] * 3)
+    assert mr._read_plain(p.read_bytes(), True, {}) is None
+    fast, general = _read_both(p, monkeypatch)
+    assert _same_demo(fast, general) and not np.signbit(fast.values[:, 0]).any()
+    p = _json_log(tmp_path / "big.mcap", [pose(b"1" * 400)] * 3)
+    assert mr._read_plain(p.read_bytes(), True, {}) is None
+    with pytest.raises(
+        InputFileError, match=r"/tcp/pose message at log time 1000000 ns is malformed \(OverflowError"
+    ):
+        mr.read_mcap_demo(p, False, None)
