@@ -331,6 +331,19 @@ def rollout(
     return t, Y, x
 
 
+def rows_times(P: NDArray[np.float64], W: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``P[i] @ W`` for every row ``i``: ``(n, d)`` for ``P (n, k)``, ``W (k, d)``, each row as
+    NumPy computes the vector product (not as the matrix product ``P @ W`` rounds); compiled
+    with NumPy's own BLAS where it is at hand (:func:`iakt_cli.robot.blas.rows_times`)."""
+    from iakt_cli.robot import blas
+
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    W = np.ascontiguousarray(W, dtype=np.float64)
+    if blas.AVAILABLE:
+        return blas.rows_times(P, W)
+    return np.array([P[i] @ W for i in range(len(P))]).reshape(len(P), W.shape[1])
+
+
 class DMPRunner:
     """Online integration of a DMP inside a control loop (state holder; the maths is above).
 
@@ -373,23 +386,25 @@ class DMPRunner:
         norm = P.sum()
         return (P @ dmp.weights) / (norm if norm > 1e-300 else 1.0) * (x * self._xi)
 
-    def free_inputs(self, n: int) -> NDArray[np.float64]:
+    def free_inputs(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """The transformation system's inputs ``u (n, n_dims)`` of the next ``n`` steps without
         coupling (``C_c = 0``: the phase runs freely), each as :meth:`step` computes it (its
         forcing by :meth:`forcing_at`'s operations on a block of phases; the product with the
-        weights row by row, as NumPy's vector product rounds)."""
+        weights row by row, as NumPy's vector product rounds), and the phase after each step
+        ``(n,)``."""
         dmp = self.dmp
         a = dmp.params.alpha_x
         xm = np.empty(n)
+        after = np.empty(n)
         x = self.x
         for i in range(n):
             xm[i] = phase_toward(x, 0.0, a, self._decay_half)
-            x = phase_toward(x, 0.0, a, self._decay)
-        P = np.exp(-((xm[:, None] - dmp.centres[None, :]) ** 2) / self._two_s2[None, :])
+            x = after[i] = phase_toward(x, 0.0, a, self._decay)
+        P = _psi(xm, dmp.centres, dmp.widths)  # forcing_at's activations, row for row
         norm = P.sum(axis=1)
-        PW = np.array([P[i] @ dmp.weights for i in range(n)]).reshape(n, -1)
+        PW = rows_times(P, dmp.weights)
         norm = np.where(norm > 1e-300, norm, 1.0)
-        return self._u_goal + PW / norm[:, None] * (xm[:, None] * self._xi[None, :])
+        return self._u_goal + PW / norm[:, None] * (xm[:, None] * self._xi[None, :]), after
 
     def step(self, C_c: float = 0.0, copy: bool = True) -> NDArray[np.float64]:
         """The desired state ``(n_dims,)`` after one step (``copy=False``: the runner's own array,

@@ -39,6 +39,17 @@ def test_dot_and_norm_are_numpys():
         assert np.sqrt(blas.dot(a, a)) == np.linalg.norm(a)
 
 
+def test_vector_times_matrix_is_numpys():
+    rng = np.random.default_rng(9)
+    for _ in range(400):
+        n, k, d = int(rng.integers(1, 30)), int(rng.integers(1, 700)), int(rng.integers(1, 8))
+        P = rng.standard_normal((n, k)) * 10.0 ** rng.uniform(-3, 3)
+        W = rng.standard_normal((k, d))
+        got = blas.rows_times(P, W)
+        for i in range(n):
+            assert np.array_equal(got[i], P[i] @ W)
+
+
 def test_singular_matrix_raises_as_numpy():
     S = np.ones((3, 3))
     with pytest.raises(np.linalg.LinAlgError):

@@ -58,6 +58,7 @@ if TYPE_CHECKING:
     from iakt_cli.tasks.base import Task, TickPart
 
 RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
+HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
 
 
 # the int64 settings of _ticks (``iv``), by index
@@ -385,6 +386,7 @@ class CompiledTicks:
         self.rec = np.empty((n, 15))
         self.trk = np.zeros(n)
         self.kov = np.zeros(6)
+        self._free: tuple[NDArray[np.float64], NDArray[np.float64], int] | None = None
         self.floss = np.ascontiguousarray(m.dof_frictionloss, dtype=np.float64)
         self.fvisc = np.ascontiguousarray(m.dof_damping, dtype=np.float64)
         per_tick = 0
@@ -434,7 +436,14 @@ class CompiledTicks:
         r = dh.runner
         Phi, Gam = r._matrices(1.0)
         self._dfl, self._dit = fl, it
-        return (fl, it, r.y, r.z, r.free_inputs(n), Phi, Gam, dh.k, dh.k_now, dh.v_des,
+        # the step inputs of the free phase, computed HORIZON steps ahead and used while the
+        # runner's phase is where that run of steps has it
+        f = self._free
+        if f is None or f[2] + n > len(f[0]) or f[1][f[2]] != r.x:
+            U, after = r.free_inputs(max(HORIZON, n))
+            f = self._free = (U, np.concatenate([[r.x], after]), 0)
+        U_n = f[0][f[2] : f[2] + n]
+        return (fl, it, r.y, r.z, U_n, Phi, Gam, dh.k, dh.k_now, dh.v_des,
                 dh.a_des, np.ascontiguousarray(D), np.ascontiguousarray(Lam), self.floss,
                 self.fvisc)  # fmt: skip
 
@@ -501,6 +510,9 @@ class CompiledTicks:
             ctrl.lam_sqrt = lam.copy()  # refreshed in the run: a new array, as refresh() makes
         if self.driver is not None and (done or fault == HANDOFF):
             self.driver.take_free_state(self._dfl, self._dit)
+            if self._free is not None:  # every tick done stepped the free phase once
+                U, before, off = self._free
+                self._free = (U, before, off + done)
             if done:
                 ctrl.k_override = self.kov.copy()
                 self.driver.k_now = ctrl.k_override

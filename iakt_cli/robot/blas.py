@@ -32,7 +32,7 @@ def _library() -> str | None:
 
 _LIB = _library()
 AVAILABLE = _LIB is not None and link_local(
-    _LIB, ("scipy_cblas_dgemm64_", "scipy_dgesv_64_", "scipy_cblas_ddot64_")
+    _LIB, ("scipy_cblas_dgemm64_", "scipy_dgesv_64_", "scipy_cblas_ddot64_", "scipy_cblas_dgemv64_")
 )
 
 _p = types.voidptr
@@ -49,7 +49,28 @@ _dgemm: Any = types.ExternalFunction(
 _dgesv: Any = types.ExternalFunction("scipy_dgesv_64_", types.void(_p, _p, _p, _p, _p, _p, _p, _p))
 # double cblas_ddot(n, x, incx, y, incy)
 _ddot: Any = types.ExternalFunction("scipy_cblas_ddot64_", types.float64(_i, _p, _i, _p, _i))
+# void cblas_dgemv(order, trans, M, N, alpha, A, lda, x, incx, beta, y, incy)
+_dgemv: Any = types.ExternalFunction(
+    "scipy_cblas_dgemv64_",
+    types.void(types.intc, types.intc, _i, _i, types.float64, _p, _i, _p, _i, types.float64, _p, _i),
+)
 _ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
+
+
+@numba.njit(cache=True)
+def rows_times(P: NDArray[np.float64], W: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+    """``P[i] @ W`` ``(d,)`` for every row of C-contiguous ``P (n, k)``, ``W (k, d)``: ``(n, d)``,
+    as NumPy computes a vector times a matrix (its ``dot`` for ``d = 1``, else ``gemv`` on
+    ``W`` transposed)."""
+    n, k = P.shape
+    d = W.shape[1]
+    out = np.empty((n, d))
+    for i in range(n):
+        if d == 1:
+            out[i, 0] = _ddot(k, P[i].ctypes, 1, W.ctypes, 1)
+        else:
+            _dgemv(_ROW_MAJOR, _TRANS, k, d, 1.0, W.ctypes, d, P[i].ctypes, 1, 0.0, out[i].ctypes, 1)
+    return out
 
 
 @numba.njit(cache=True)
