@@ -167,6 +167,7 @@ class McapLog:
         self._tables: tuple[NDArray[Any], ...] | None = None
         # pending messages: (template, t_ns) pairs and their values, in call order
         self._mt: list[int] = []
+        self._mt_parts: list[NDArray[np.int64]] = []  # earlier pending (code, time) rows, in order
         self._vb = np.empty(4096)  # their values, in order: self._vb[: self._vn]
         self._vn = 0
         self._n = 0  # pending messages
@@ -275,7 +276,10 @@ class McapLog:
         :meth:`template_code` or :meth:`group` code, time [ns]) in order, their ``values``
         one after the other as each kind's method takes them, ``n_messages`` in all."""
         self._values(len(values))[:] = values
-        self._mt += codes.ravel().tolist()
+        if self._mt:
+            self._mt_parts.append(np.array(self._mt, dtype=np.int64).reshape(-1, 2))
+            self._mt = []
+        self._mt_parts.append(np.array(codes, dtype=np.int64).reshape(-1, 2))
         self._n += n_messages
         if self._n >= PENDING:
             self._encode()
@@ -315,6 +319,9 @@ class McapLog:
             )
         ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = self._tables
         M = np.array(self._mt, dtype=np.int64).reshape(-1, 2)
+        if self._mt_parts:
+            M = np.concatenate([*self._mt_parts, M])
+            self._mt_parts = []
         tm, tt = self._expand(np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1]))
         vals = self._vb[: self._vn].copy()
         self._mt, self._vn, self._n = [], 0, 0

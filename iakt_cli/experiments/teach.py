@@ -178,7 +178,7 @@ def run_demo(
         rule = getattr(until, "rule", None)
         if not compiled or (until is not None and rule is None):
             return None
-        if type(cell.task).status is not Task.status:
+        if type(cell.task).status is not Task.status or lh.extra is not None:
             return None
         part = cell.task.tick_part(s)
         return (

@@ -65,9 +65,9 @@ HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
 (
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
-    I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_PER, I_INSIDE, I_N, I_EVERY,
+    I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_INSIDE, I_N, I_EVERY,
     I_NCTRL, I_HAND, I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0,
-) = range(35)  # fmt: skip
+) = range(34)  # fmt: skip
 # its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], end rule's
 # tau, settle, lost_max, done_at (NaN: not yet), the plan's duration [s]
 F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
@@ -347,7 +347,7 @@ class CompiledTicks:
         self.active = hh is not None and bool(hh.active)
         self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(35, dtype=np.int64)
+        iv = np.zeros(34, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
@@ -356,7 +356,6 @@ class CompiledTicks:
         iv[I_HOLD] = ctrl._vtd_hold and ctrl.contact_z is not None
         iv[I_USE_HAND], iv[I_IMPEDANCE] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
         iv[I_NLOG], iv[I_HAND], iv[I_DRIVER] = part.n_log, hh is not None, driver is not None
-        iv[I_PER] = 3 * self.active + 6 * self.ft_noise
         iv[I_INSIDE], iv[I_EVERY] = self.inside, self.every
         iv[I_TRACK], iv[I_END] = track is not None, END_NONE if end is None else end.kind
         fv = np.zeros(9)
