@@ -142,8 +142,8 @@ class DMPHook(Hook):
         ctrl = self.robot.ctrl
         key = self.k_now.tolist()
         if ctrl.lam_sqrt is not self._model_at[0] or key != self._model_at[1]:  # a new Lambda or k
-            D, Lam, t_dec = loop_model(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c)
-            self._model = (D, Lam, None if t_dec is None else envelope_decay(self.dt, t_dec))
+            D, Lam, decay = model_arrays(self.k_now, ctrl.lam_sqrt, ctrl.cfg.d_c, self.dt)
+            self._model = (D, Lam, None if np.isnan(decay) else decay)
             self._model_at = (ctrl.lam_sqrt, key)
         return self._model
 
@@ -214,11 +214,12 @@ class DMPHook(Hook):
     def free_state(self) -> tuple[np.ndarray, np.ndarray]:
         """This hook's numbers for :func:`free_tick`: floats and ints (``DF_*``, ``DI_*``)."""
         r, p = self.runner, self.dmp.params
-        fl = np.zeros(13)
+        fl = np.zeros(14)
         fl[DF_X], fl[DF_TPHASE], fl[DF_LAG], fl[DF_FU] = r.x, r.t_phase, self.lag, self.f_u
         fl[DF_CC], fl[DF_LOST], fl[DF_AX], fl[DF_DECAY] = self.C_c, self.lost_for, p.alpha_x, r._decay
         fl[DF_DT], fl[DF_TAU] = self.dt, r.tau
         fl[DF_TIP_ON], fl[DF_TIP_OFF] = self.f_tip(True), self.f_tip(False)
+        fl[DF_DC] = self.robot.ctrl.cfg.d_c
         it = np.zeros(8, dtype=np.int64)
         it[DI_TOUCHED], it[DI_FORCE_ON], it[DI_COUPLING] = self.touched, self.force_on, self.coupling
         it[DI_LWP], it[DI_IFZ] = self.lost_while_pressing, -1 if self.ifz is None else self.ifz
@@ -236,6 +237,16 @@ class DMPHook(Hook):
         self.y = r.y
 
 
+def model_arrays(
+    k: np.ndarray, lam_sqrt: np.ndarray, d_c: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The coupling's loop model for the stiffness ``k (6,)`` and ``lam_sqrt (6, 6)``:
+    :func:`iakt_cli.coupling.loop_model`'s ``D``, ``Lam`` ``(3, 3)`` (the views it gives) and the
+    lag envelope's decay over a tick of ``dt`` [s] (NaN: no axis position-controlled)."""
+    D, Lam, t_dec = loop_model(k, lam_sqrt, d_c)
+    return D, Lam, (np.nan if t_dec is None else envelope_decay(dt, t_dec))
+
+
 # DMPHook's state and constants for the compiled loop (DMPHook.free_state), by index
 (
     DF_X,
@@ -251,7 +262,8 @@ class DMPHook(Hook):
     DF_ENV,
     DF_TIP_ON,
     DF_TIP_OFF,
-) = range(13)
+    DF_DC,
+) = range(14)
 DI_TOUCHED, DI_FORCE_ON, DI_COUPLING, DI_LWP, DI_IFZ, DI_IP, DI_MODEL, DI_NU = range(8)
 
 

@@ -43,7 +43,18 @@ from iakt_cli.compiled import (
     call_part,
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
-from iakt_cli.experiments.replay import DF_CC, DF_ENV, DF_LOST, DF_TPHASE, DF_X, DI_MODEL, free_tick
+from iakt_cli.experiments.replay import (
+    DF_CC,
+    DF_DC,
+    DF_DT,
+    DF_ENV,
+    DF_LOST,
+    DF_TPHASE,
+    DF_X,
+    DI_MODEL,
+    free_tick,
+    model_arrays,
+)
 from iakt_cli.experiments.workcell import _apply_hand, _tip_motion
 from iakt_cli.human.hand import _hand_step, at_end
 from iakt_cli.robot import blas, mjc
@@ -275,9 +286,11 @@ def _ticks(
         if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
             fv[F_T] = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
-        if driver and (k_changed or refreshed):  # the loop model changes: Python's
-            fv[F_T] = t
-            return i + 1, 0, 0, 0, t_tick, nvv, nc, nmsg
+        if driver and (k_changed or refreshed):  # a new loop model for the next tick: NumPy's
+            with numba.objmode(Dm="float64[:, :]", Lam="float64[:, :]", dec="float64"):
+                Dm, Lam, dec = model_arrays(k_now, lam_sqrt, dfl[DF_DC], dfl[DF_DT])
+            dit[DI_MODEL] = 0 if np.isnan(dec) else 1
+            dfl[DF_ENV] = 0.0 if np.isnan(dec) else dec
     fv[F_T] = t
     return iv[I_N], 0, 0, 0, t_tick, nvv, nc, nmsg
 
@@ -341,7 +354,7 @@ class CompiledTicks:
         # RUN ticks, with a DMP up to the next refresh); else by Python before every run (runs
         # up to the next refresh)
         self.inside = blas.AVAILABLE
-        self.max_run = RUN if self.inside and driver is None else self.every + 1
+        self.max_run = RUN if self.inside else self.every
         self.lam = np.zeros((6, 6))
         self.ft_noise = bool(ft.noise and ft.rng is not None)
         self.active = hh is not None and bool(hh.active)
@@ -410,23 +423,21 @@ class CompiledTicks:
     def span(self, remaining: int) -> int:
         """Ticks in the next run: at most ``RUN`` without a DMP where the kernel refreshes the
         inertia, else up to the controller's next inertia refresh (with a DMP: including it)."""
-        k = self.robot.ctrl._n % self.every
-        if not self.inside:
-            return min(remaining, self.every - k)
-        if self.driver is None:
+        if self.inside:
             return min(remaining, self.max_run)
-        return min(remaining, 1 if k == 0 else self.every - k + 1)
+        return min(remaining, self.every - self.robot.ctrl._n % self.every)
 
     def _driver_args(self, n: int) -> tuple[Any, ...]:
         """The DMP's arrays for :func:`free_tick` (with the step inputs of ``n`` ticks)."""
         dh = self.driver
         if dh is None:
             z0 = np.zeros(1)
-            return (np.zeros(13), np.zeros(8, dtype=np.int64), z0, z0, np.zeros((n, 1)),
+            return (np.zeros(14), np.zeros(8, dtype=np.int64), z0, z0, np.zeros((n, 1)),
                     np.eye(2), np.zeros(2), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3),
-                    np.zeros((3, 3)), np.zeros((3, 3)), self.floss, self.fvisc)  # fmt: skip
+                    np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], self.floss,
+                    self.fvisc)  # fmt: skip
         if self.sim.tick == 0:  # no perturbation on the first tick (the hook's rule), no Lambda yet
-            D, Lam, decay = np.zeros((3, 3)), np.zeros((3, 3)), None
+            D, Lam, decay = np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], None
         else:
             D, Lam, decay = dh.loop_model_now()
         fl, it = dh.free_state()
@@ -443,8 +454,7 @@ class CompiledTicks:
             f = self._free = (U, np.concatenate([[r.x], after]), 0)
         U_n = f[0][f[2] : f[2] + n]
         return (fl, it, r.y, r.z, U_n, Phi, Gam, dh.k, dh.k_now, dh.v_des,
-                dh.a_des, np.ascontiguousarray(D), np.ascontiguousarray(Lam), self.floss,
-                self.fvisc)  # fmt: skip
+                dh.a_des, D, Lam, self.floss, self.fvisc)  # fmt: skip
 
     def run(self, n: int, checks: tuple[Any, ...]) -> tuple[int, int, int, int, float]:
         """``n`` ticks (at most :meth:`span`); ``checks``: the kernel's arguments of
