@@ -211,6 +211,65 @@ def bench(n_ticks: int = N_TICKS, repeats: int = 5) -> dict[str, Any]:
     }
 
 
+def encodings(n_ticks: int = N_TICKS, repeats: int = 3) -> dict[str, tuple[float, float]]:
+    """JSON as McapLog writes it against a binary encoding with published schemas, on the same
+    pose messages (``/tcp/pose`` and ``/tcp/desired`` every tick): McapLog (numbers buffered,
+    JSON in bulk, zstd 1) and foxglove-sdk's protobuf ``foxglove.PoseInFrame`` (each message built
+    and logged, zstd): ``name -> (us per message, file bytes per message)``."""
+    import warnings
+
+    import foxglove
+    from foxglove.channels import PoseInFrameChannel
+    from foxglove.messages import Pose, PoseInFrame, Quaternion, Timestamp, Vector3
+
+    warnings.filterwarnings("ignore", category=DeprecationWarning, module="foxglove")
+    X = np.random.default_rng(1).standard_normal((n_ticks, 7))
+    n = 2 * n_ticks
+    out: dict[str, tuple[float, float]] = {}
+    with tempfile.TemporaryDirectory() as td:
+        tmp = Path(td)
+        best = np.inf
+        for r in range(repeats):
+            p = tmp / f"json{r}.mcap"
+            t0 = time.perf_counter()
+            log = McapLog(p, {}, topics=["/tcp/pose", "/tcp/desired"])
+            for i in range(n_ticks):
+                log.pose("/tcp/pose", 1_000_000 * i, X[i, :3], X[i, 3:])
+                log.pose("/tcp/desired", 1_000_000 * i, X[i, :3], X[i, 3:])
+            path = log.close(True)
+            best = min(best, time.perf_counter() - t0)
+        out["McapLog JSON (bulk)"] = (1e6 * best / n, path.stat().st_size / n)
+        best = np.inf
+        for r in range(repeats):
+            p = tmp / f"pb{r}.mcap"
+            ctx = foxglove.Context()
+            t0 = time.perf_counter()
+            w = foxglove.open_mcap(p, context=ctx)
+            chs = [PoseInFrameChannel(t, context=ctx) for t in ("/tcp/pose", "/tcp/desired")]
+            for i in range(n_ticks):
+                v = X[i]
+                for ch in chs:
+                    ch.log(
+                        PoseInFrame(
+                            timestamp=Timestamp(sec=i // 1000, nsec=(i % 1000) * 1_000_000),
+                            frame_id="world",
+                            pose=Pose(
+                                position=Vector3(x=float(v[0]), y=float(v[1]), z=float(v[2])),
+                                orientation=Quaternion(
+                                    x=float(v[4]), y=float(v[5]), z=float(v[6]), w=float(v[3])
+                                ),
+                            ),
+                        ),
+                        log_time=1_000_000 * i,
+                    )
+            w.close()
+            best = min(best, time.perf_counter() - t0)
+            if r == 0 and _count(p) != n:
+                raise RuntimeError("foxglove-sdk wrote a different number of pose messages")
+        out["foxglove-sdk protobuf PoseInFrame"] = (1e6 * best / n, p.stat().st_size / n)
+    return out
+
+
 class _NullLog(McapLog):
     """McapLog's formatting calls with no formatting and no writing (the data generation alone)."""
 
@@ -242,6 +301,12 @@ def main() -> None:
         f"{r['mcaplog_us_per_msg']:.3f} us/message; with one McapLog.row per tick (the log hook): "
         f"{r['rows_us_per_msg']:.3f} us/message"
     )
+    enc = encodings()
+    json_us = enc["McapLog JSON (bulk)"][0]
+    print("Encodings side by side, the same pose messages (2 per tick), best of 3:")
+    for name, (us_msg, b) in enc.items():
+        ratio = "" if name.startswith("McapLog") else f"  -> {us_msg / json_us:.2f}x McapLog's time"
+        print(f"  {name:34s}: {us_msg:6.3f} us/message, {b:5.1f} B/message in the file{ratio}")
 
 
 if __name__ == "__main__":
