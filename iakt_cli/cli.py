@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import sys
+import warnings
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -650,6 +651,11 @@ def _import_simulation() -> None:
             _fail(Interrupted.MESSAGE, 130)
 
 
+def _one_line_warning(message: Warning | str, category: type[Warning], *_: object, **__: object) -> str:
+    """A warning on stderr as one line (e.g. MuJoCo's, iakt_cli.sim), not Python's two."""
+    return f"warning: {message}\n"
+
+
 def main(argv: list[str] | None = None) -> None:
     """Console entry point with the one-line error policy (exit 2 for usage errors)."""
     args = sys.argv[1:] if argv is None else argv
@@ -658,6 +664,7 @@ def main(argv: list[str] | None = None) -> None:
         _fail(f"no command given; valid: {names} (iakt --help)", 2)
     if args[0] in _SIMULATING:
         _import_simulation()
+    warnings.formatwarning = _one_line_warning
     try:
         rv = app(args=argv, standalone_mode=False)
     except IaktError as exc:

@@ -4,10 +4,15 @@ Per control tick: ``mj_step1`` (positions, velocities, Jacobians, bias forces of
 every hook's ``before_step`` (controllers and the hand set ``ctrl`` and ``xfrc_applied``),
 ``mj_step2`` (integration, sensors), then the remaining physics sub-steps of the control period
 with the command held (zero-order hold), then every hook's ``after_step`` (logging).
+
+The same ticks may run compiled, many per call (:mod:`iakt_cli.experiments.tickloop`: the
+workcell's hooks as one kernel, with the same numbers); the runner still owns time, the safety
+checks, the faults and the end of the run (:class:`EndRule`, confirmed by ``until``).
 """
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -35,6 +40,16 @@ _BAD = np.array(
         int(mujoco.mjtWarning.mjWARN_BADCTRL),
     ]
 )
+
+
+def _mujoco_warning(text: str) -> None:
+    """MuJoCo's warnings as Python warnings (stderr, once per text), not its default handler's
+    stdout line and MUJOCO_LOG.TXT in the user's working directory; an instability they report
+    also stops the run (the warning counters, :func:`_tick_checks`)."""
+    warnings.warn(f"MuJoCo: {text}", RuntimeWarning, stacklevel=2)
+
+
+mujoco.set_mju_user_warning(_mujoco_warning)
 
 
 @numba.njit(cache=True)

@@ -222,7 +222,7 @@ def test_a_nan_torque_command_stops_the_run_as_unstable_at_its_tick(tmp_path, mo
     from iakt_cli.sim import Hook, Simulation
     from iakt_cli.tasks.square import SquareTask
 
-    monkeypatch.chdir(tmp_path)  # MuJoCo's own warning handler writes MUJOCO_LOG.TXT here
+    monkeypatch.chdir(tmp_path)  # where MuJoCo's own warning handler would write MUJOCO_LOG.TXT
     cell = make_workcell(SquareTask(), 0.0, "tool")
 
     class NanAt(Hook):
@@ -234,7 +234,10 @@ def test_a_nan_torque_command_stops_the_run_as_unstable_at_its_tick(tmp_path, mo
     sim = Simulation(cell.scene.model, 1e-3, [NanAt()], safety=False)
     sim.reset(cell.q_start)
     with pytest.raises(SimulationFault, match=r"unstable .* at t = 0\.004 s"):
-        sim.run(0.05)
+        with pytest.warns(RuntimeWarning, match="MuJoCo: Nan, Inf or huge value in CTRL"):
+            sim.run(0.05)
+    # MuJoCo's own warning handler would have left MUJOCO_LOG.TXT in the working directory
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()
 
 
 def test_a_primitive_shorter_than_one_physics_step_is_refused(cli, tmp_path):
