@@ -99,6 +99,10 @@ def square_model(tmp_path_factory):
              demo_metadata(cfg, EXPERT, cell, 1, "test"), cfg, rng, 1, duration=2.0)  # fmt: skip
     model = tmp / "model.json"
     learn_files(LearnConfig((log,), 1, False, 200, 2000.0, 1.1, "amplitude", "x,y,z"), model)
+    # the same with the contact force: z force-controlled while it presses
+    learn_files(
+        LearnConfig((log,), 1, False, 200, 2000.0, 1.1, "amplitude", "x,y,z,fz"), tmp / "model_fz.json"
+    )
     return model
 
 
@@ -145,3 +149,84 @@ def test_an_iakt_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
     assert sorted(files[True]) == sorted(files[False]) and len(files[True]) >= 5
     for name in files[True]:
         assert files[True][name] == files[False][name], name
+
+
+def test_a_replay_with_a_learned_force_at_500_hz_gives_the_hooks_bytes(tmp_path, square_model):
+    """x, y, z and f_z (the force switch in the kernel), at 500 Hz (two physics steps a tick)."""
+    from iakt_cli.config import ReplayConfig
+    from iakt_cli.experiments.replay import replay
+
+    out = {}
+    for compiled in (False, True):
+        cfg = ReplayConfig(square_model.with_name("model_fz.json"), stiffness=1000.0, rate=500.0, seed=1)
+        res = replay(cfg, tmp_path / "r.mcap", compiled=compiled)
+        out[compiled] = ((tmp_path / "r.mcap").read_bytes(), res.to_dict())
+        (tmp_path / "r.mcap").unlink()
+    assert out[True] == out[False]
+
+
+@pytest.mark.parametrize(
+    "over", [{"sim.control_rate": 500.0, "mode": "gravity"}, {"sim.tf_rate": 0.1, "sim.settle_time": 0.0}]
+)
+def test_a_teach_run_on_a_recorded_path_gives_the_hooks_bytes(tmp_path, monkeypatch, over):
+    """Two demonstrations of a recorded stroke through ``run_teach``: at 500 Hz, and with a /tf
+    rate so low that no /tf is written and no settling; the logs and the summary the same."""
+    from functools import partial
+
+    import iakt_cli.experiments.teach as te
+
+    t = np.linspace(0.0, 0.6, 13)
+    s = t / 0.6
+    x = 0.60 - 0.025 * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    csv = tmp_path / "path.csv"
+    np.savetxt(csv, np.column_stack([t, x, np.full_like(t, -0.05), np.full_like(t, 0.0022)]),
+               delimiter=",", header="t,x,y,z", comments="")  # fmt: skip
+    cfg = load_teach_config(None, {"mode": "vtd", "demos": 2, "seed": 6, "path": str(csv), **over})
+    files = {}
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(te, "run_demo", partial(run_demo, compiled=False))
+        run = tmp_path / "run"  # one path for both: the logs record it
+        te.run_teach(cfg, run)
+        files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
+        run.rename(tmp_path / f"run_{compiled}")
+    assert sorted(files[True]) == ["demo_01.mcap", "demo_02.mcap", "summary.json"]
+    assert files[True] == files[False]
+    if "sim.tf_rate" in over:  # 0.1 Hz: a /tf every 10 s, none in a 0.6 s stroke
+        from mcap.reader import make_reader
+
+        with open(tmp_path / "run_True" / "demo_01.mcap", "rb") as fh:
+            topics = [ch.topic for _s, ch, _m in make_reader(fh).iter_messages()]
+        assert "/tf" not in topics and "/tcp/pose" in topics
+
+
+def test_the_square_part_takes_the_contact_state_of_the_hooks_ticks():
+    """A tick handed back to the hooks moves the contact detector's hysteresis on in Python; the
+    part takes it before its next run (``load``): at a height between the switch-on and
+    switch-off heights it then answers as the Python detector does (found by a replay whose
+    phase coupling acted on the ticks where the tool left the paper: /controller/state's contact
+    differed). The part's cfunc called directly, against SquareTask.contact."""
+    import ctypes
+
+    from iakt_cli.compiled import CONTACT, IO_CONTACT, IO_SIZE, IO_X
+    from iakt_cli.robot import mjc
+    from iakt_cli.sim import Simulation
+    from iakt_cli.tasks.square import CONTACT_OFF, CONTACT_ON, _square_part
+
+    cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
+    task = cell.task
+    sim = Simulation(cell.scene.model, 1e-3, [])
+    sim.reset(cell.q_start)
+    task.initialize_episode(sim, np.random.default_rng(0))
+    part = task.tick_part(sim)
+    mp, dp = mjc.pointers(sim.model, sim.data)
+    types = tuple(ctypes.POINTER(c) for c in (ctypes.c_int64, ctypes.c_double, ctypes.c_double))
+    band = np.array([0.0, 0.0, task.surface + 0.5 * (CONTACT_ON + CONTACT_OFF)])  # [m]
+    for h in (0.0, 0.01):  # the hooks' tick: on the paper, then lifted off it
+        task.contact(np.array([0.0, 0.0, task.surface + h]), np.zeros(6))
+        part.load()
+        io = np.zeros(IO_SIZE)
+        io[IO_X : IO_X + 3] = band
+        args = (a.ctypes.data_as(t) for a, t in zip((part.ints, part.floats, io), types, strict=True))
+        _square_part.ctypes(CONTACT, mp, dp, *args)
+        assert (io[IO_CONTACT] != 0.0) == task.contact(band, np.zeros(6)) == (h == 0.0)

@@ -479,6 +479,7 @@ class CompiledTicks:
         else:
             hnd = (*_NO_HAND[:6], *_NO_HAND[6:], self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
         drv = self._driver_args(n)
+        self.part.load()  # the hooks' ticks since the last run (a handed-back tick) moved it on
         self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
         self.iv[I_CONTACT0] = st.contact
         self.fv[F_T] = float(d.time)

@@ -67,8 +67,10 @@ class TickPart:
     """A task's per-tick code for the compiled loop (:mod:`iakt_cli.compiled`): the ``cfunc``'s
     ``address``, its state and constants ``ints (k,)`` int64 and ``floats (m,)`` float64 (bound
     to one simulation's data), the key of its log message (``log_key``, a
-    :meth:`iakt_cli.logs.McapLog.group` kind, ``n_log`` values) and ``sync``, which hands the
-    part's state back to the task's Python side after a run of ticks."""
+    :meth:`iakt_cli.logs.McapLog.group` kind, ``n_log`` values), ``sync``, which hands the
+    part's state back to the task's Python side after a run of ticks, and ``load``, which takes
+    the Python side's state into the part before a run (the ticks between two runs may have been
+    the hooks': a tick the compiled loop hands back)."""
 
     address: int
     ints: NDArray[np.int64]
@@ -76,6 +78,7 @@ class TickPart:
     log_key: tuple[Any, ...]
     n_log: int
     sync: Callable[[], None]
+    load: Callable[[], None]
     keep: tuple[Any, ...] = ()  # the arrays whose addresses ``ints`` holds, kept alive with it
 
 

@@ -325,9 +325,15 @@ class SquareTask(Task):
             self.state.values = {"nib_force": float(fl[P_FN]), "nib_compression": float(fl[P_C])}
             self._contact = bool(ints[P_CONTACT] != 0)
 
+        def load() -> None:  # the contact detector's hysteresis carries over from tick to tick
+            v = self.state.values
+            fl[P_FN], fl[P_C] = v["nib_force"], v["nib_compression"]
+            fl[P_WORKING] = float(self.state.working)
+            ints[P_CONTACT] = int(self._contact)
+
         # the arrays stay alive with the part (the addresses in ints point into them)
         keep = (d.qvel, d.site_xpos, d.xipos, d.xfrc_applied, self._jac)
-        return TickPart(int(_square_part.address or 0), ints, fl, ("task_state",), 3, sync, keep)
+        return TickPart(int(_square_part.address or 0), ints, fl, ("task_state",), 3, sync, load, keep)
 
     def metrics(
         self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
