@@ -310,7 +310,11 @@ class Simulation:
                 if until is None or not until(self):  # type: ignore[operator]
                     raise RuntimeError("the compiled loop's end rule held where the run's until does not")
                 return
-            if fault == HANDOFF:
-                done += 1
-                if self._hook_tick(tick_checks, on_tick, until):
-                    return
+            if fault == HANDOFF:  # the hooks' tick, and theirs while the loop asks for them
+                while True:
+                    done += 1
+                    if self._hook_tick(tick_checks, on_tick, until):
+                        return
+                    if done >= n_ticks or not loop.hooks_next():
+                        break
+                    signals.check()

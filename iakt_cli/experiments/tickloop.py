@@ -427,6 +427,11 @@ class CompiledTicks:
             return min(remaining, self.max_run)
         return min(remaining, self.every - self.robot.ctrl._n % self.every)
 
+    def hooks_next(self) -> bool:
+        """After a tick the hooks ran: whether the next is theirs too (the phase coupling acted
+        on it, and acts on a run of ticks: the kernel would hand each back at once)."""
+        return self.driver is not None and self.driver.C_c != 0.0
+
     def _driver_args(self, n: int) -> tuple[Any, ...]:
         """The DMP's arrays for :func:`free_tick` (with the step inputs of ``n`` ticks)."""
         dh = self.driver
