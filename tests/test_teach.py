@@ -161,7 +161,8 @@ def test_simulation_fault_names_demo_and_time(tmp_path, monkeypatch):
 
     monkeypatch.setattr(teach, "run_demo", faulty)
     with pytest.raises(SimulationFault, match=r"demo 2: .*t = 0\.30"):
-        run_teach(cfg(path=str(p), demos=2), tmp_path, command="x")
+        with pytest.warns(RuntimeWarning, match="MuJoCo: Nan, Inf or huge value"):  # MuJoCo's own
+            run_teach(cfg(path=str(p), demos=2), tmp_path, command="x")
     assert (tmp_path / "demo_01.mcap").exists()
     d = read_demo(tmp_path / "demo_02.incomplete.mcap")
     assert d.t[-1] == pytest.approx(0.3, abs=0.002)
