@@ -127,13 +127,20 @@ def unexplained_force(e: NDArray[np.float64], lag: float, k: NDArray[np.float64]
 
 
 @numba.njit(cache=True)
+def coupling_between(f_u: float, x: float, alpha_x: float, f_slow: float, f_stop: float) -> float:
+    """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
+    alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D); compiled code calls
+    it, Python :func:`coupling_term` (a compiled function called from Python with arguments
+    left to their defaults takes numba's slow dispatch, ~0.1 ms a call)."""
+    w = (f_u - f_slow) / (f_stop - f_slow)
+    return float(alpha_x * x * min(max(w, 0.0), 1.0))  # np.clip's value, without its overhead
+
+
 def coupling_term(
     f_u: float, x: float, alpha_x: float, f_slow: float = F_SLOW, f_stop: float = F_STOP
 ) -> float:
-    """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
-    alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D)."""
-    w = (f_u - f_slow) / (f_stop - f_slow)
-    return float(alpha_x * x * min(max(w, 0.0), 1.0))  # np.clip's value, without its overhead
+    """:func:`coupling_between` with the thresholds ``F_SLOW``, ``F_STOP`` by default."""
+    return coupling_between(f_u, x, alpha_x, f_slow, f_stop)
 
 
 def loop_model(

@@ -38,7 +38,16 @@ import numpy as np
 from iakt_cli import __version__
 from iakt_cli.config import ReplayConfig, check_joint_friction
 from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
-from iakt_cli.coupling import F_TIP, coupling_term, envelope_decay, loop_model, perturbation_tick
+from iakt_cli.coupling import (
+    F_SLOW,
+    F_STOP,
+    F_TIP,
+    coupling_between,
+    coupling_term,
+    envelope_decay,
+    loop_model,
+    perturbation_tick,
+)
 from iakt_cli.dmp import DMP, DMPRunner, _transform_step, phase_toward, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
 from iakt_cli.errors import RunFailed, UsageError
@@ -315,7 +324,7 @@ def free_tick(
         )  # fmt: skip
     C_c = fl[DF_CC]
     if it[DI_COUPLING] != 0:
-        C_c = coupling_term(f_u, fl[DF_X], fl[DF_AX])
+        C_c = coupling_between(f_u, fl[DF_X], fl[DF_AX], F_SLOW, F_STOP)
     if C_c != 0.0:
         return 1
     ax, xph, tau = fl[DF_AX], fl[DF_X], fl[DF_TAU]
