@@ -20,6 +20,32 @@ from iakt_cli.human.profiles import EXPERT
 from iakt_cli.tasks.square import SquareTask
 
 
+KERNEL = {"ticks": 0}  # control ticks the compiled kernel ran (the fixture below counts them)
+
+
+@pytest.fixture(autouse=True)
+def count_kernel_ticks(monkeypatch):
+    """Every test here compares the kernel with the hooks: it must not pass because both ran
+    the hooks. ``kernel_ticks()`` gives the ticks the kernel ran since the last call."""
+    from iakt_cli.experiments.tickloop import CompiledTicks
+
+    real = CompiledTicks.run
+
+    def counted(self, n, checks):
+        out = real(self, n, checks)
+        KERNEL["ticks"] += out[0]
+        return out
+
+    monkeypatch.setattr(CompiledTicks, "run", counted)
+    KERNEL["ticks"] = 0
+
+
+def kernel_ticks() -> int:
+    n = KERNEL["ticks"]
+    KERNEL["ticks"] = 0
+    return n
+
+
 def demo(tmp_path: Path, mode: str, compiled: bool, duration: float, seed: int = 3):
     """One square demonstration (cut at ``duration`` [s]) by the expert; returns the log's
     bytes, the recorder, the stats (or the fault's message) and the stream's next draw."""
@@ -43,6 +69,8 @@ def demo(tmp_path: Path, mode: str, compiled: bool, duration: float, seed: int =
         path = next(where.glob("demo*.mcap"))
     data = path.read_bytes()
     path.unlink()
+    ran = kernel_ticks()
+    assert ran > 0 if compiled else ran == 0
     return data, rec, result, rng.standard_normal(), hand.m_hat
 
 
@@ -89,7 +117,6 @@ def square_model(tmp_path_factory):
     from iakt_cli.experiments.learn import learn_files
 
     tmp = tmp_path_factory.mktemp("model")
-    demo(tmp, "vtd", True, 1.5)  # warm (compiles the kernel once)
     cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 4})
     cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")
     rng = np.random.default_rng(4)
@@ -118,6 +145,8 @@ def test_a_replay_gives_the_hooks_bytes(tmp_path, square_model, task):
         res = replay(ReplayConfig(square_model, stiffness=2000.0, seed=5), where / "r.mcap", task=task(),
                      compiled=compiled)  # fmt: skip
         out[compiled] = ((where / "r.mcap").read_bytes(), {**res.to_dict(), "out": None})
+        ran = kernel_ticks()
+        assert ran > 0 if compiled else ran == 0
     assert out[True][0] == out[False][0]
     assert out[True][1] == out[False][1]
     frac = out[True][1]["coupling_fraction"]
@@ -144,6 +173,8 @@ def test_an_iakt_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
         run = tmp_path / "run"  # one path for both: the logs and models record it
         res = ia.run_iakt(cfg, run)
         assert res.status == "complete"
+        ran = kernel_ticks()  # the free demonstration, the assisted one and the replication
+        assert ran > 20_000 if compiled else ran == 0, ran
         files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
         run.rename(tmp_path / f"run_{compiled}")
     assert sorted(files[True]) == sorted(files[False]) and len(files[True]) >= 5
@@ -160,6 +191,8 @@ def test_a_replay_with_a_learned_force_at_500_hz_gives_the_hooks_bytes(tmp_path,
     for compiled in (False, True):
         cfg = ReplayConfig(square_model.with_name("model_fz.json"), stiffness=1000.0, rate=500.0, seed=1)
         res = replay(cfg, tmp_path / "r.mcap", compiled=compiled)
+        ran = kernel_ticks()
+        assert ran > 0 if compiled else ran == 0
         out[compiled] = ((tmp_path / "r.mcap").read_bytes(), res.to_dict())
         (tmp_path / "r.mcap").unlink()
     assert out[True] == out[False]
@@ -188,6 +221,8 @@ def test_a_teach_run_on_a_recorded_path_gives_the_hooks_bytes(tmp_path, monkeypa
             monkeypatch.setattr(te, "run_demo", partial(run_demo, compiled=False))
         run = tmp_path / "run"  # one path for both: the logs record it
         te.run_teach(cfg, run)
+        ran = kernel_ticks()
+        assert ran > 0 if compiled else ran == 0
         files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
         run.rename(tmp_path / f"run_{compiled}")
     assert sorted(files[True]) == ["demo_01.mcap", "demo_02.mcap", "summary.json"]

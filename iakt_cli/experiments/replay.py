@@ -62,7 +62,6 @@ from iakt_cli.experiments.workcell import (
 from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
-from iakt_cli.robot import blas
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.sim import END_PHASE, EndRule, Hook, Simulation
@@ -555,18 +554,9 @@ def replay(
 
     def fast(s: Simulation) -> Any:
         """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies."""
-        from iakt_cli.experiments.tickloop import CompiledTicks
+        from iakt_cli.experiments.tickloop import compiled_for
 
-        if not (blas.AVAILABLE and dh.compilable()) or type(cell.task).status is not Task.status:
-            return None
-        part = cell.task.tick_part(s)
-        return (
-            None
-            if part is None
-            else CompiledTicks(
-                s, cell.task, part, robot, None, lh, dh, rule, track, dims, covers=(th, dh, lh2)
-            )
-        )
+        return compiled_for(s, cell.task, robot, None, lh, dh, rule, track, dims, covers=(th, dh, lh2))
 
     try:
         sim.run(cap, until=finished, compiled=fast if compiled else None)

@@ -22,7 +22,7 @@ from iakt_cli.controller import (
 )
 from iakt_cli.errors import SimulationFault, UsageError
 from iakt_cli.experiments.replay import ReplayResult
-from iakt_cli.experiments.tickloop import CompiledTicks
+from iakt_cli.experiments.tickloop import CompiledTicks, compiled_for
 from iakt_cli.experiments.workcell import (
     HandHook,
     LogHook,
@@ -37,7 +37,6 @@ from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.plans import Plan, read_path_csv
 from iakt_cli.human.profiles import HumanParams, demonstrator
 from iakt_cli.logs import McapLog
-from iakt_cli.robot import blas
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.signals import stop_reason, summary_status
 from iakt_cli.sim import Hook, Simulation
@@ -167,27 +166,19 @@ def run_demo(
 
     def fast(s: Simulation) -> CompiledTicks | None:
         """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies:
-        a driver that names the DMP hook it runs (``compiled_driver``), an ``until`` with the
-        end rule it checks (``rule``), a task with a compiled part and the default status."""
+        also a driver that names the DMP hook it runs (``compiled_driver``) and an ``until``
+        with the end rule it checks (``rule``)."""
         dh = None
         if drive:
             get = getattr(drive[0], "compiled_driver", None)
-            dh = get() if get is not None and blas.AVAILABLE else None
+            dh = get() if get is not None else None
             if dh is None:
                 return None
         rule = getattr(until, "rule", None)
         if not compiled or (until is not None and rule is None):
             return None
-        if type(cell.task).status is not Task.status or lh.extra is not None:
-            return None
-        part = cell.task.tick_part(s)
-        return (
-            None
-            if part is None
-            else CompiledTicks(
-                s, cell.task, part, robot, hh, lh, dh, rule, covers=tuple(hooks[: 1 + len(drive)])
-            )
-        )
+        covers = tuple(hooks[: 1 + len(drive)])
+        return compiled_for(s, cell.task, robot, hh, lh, dh, rule, covers=covers)
 
     try:
         sim.run(duration, cb, until, fast)

@@ -551,3 +551,33 @@ class CompiledTicks:
             self.end.done_at = None if np.isnan(self.fv[F_DONE]) else float(self.fv[F_DONE])
             self.end.lost = fault == STOP and jv == 1
         return done, fault, jv, js, t_tick
+
+
+def compiled_for(
+    sim: Simulation,
+    task: Task,
+    robot: RobotHook,
+    hh: HandHook | None,
+    lh: LogHook,
+    driver: DMPHook | None = None,
+    end: EndRule | None = None,
+    track: list[float] | None = None,
+    dmp_dims: str | None = None,
+    covers: tuple[Any, ...] = (),
+) -> CompiledTicks | None:
+    """The compiled loop for these hooks (:class:`CompiledTicks`' arguments) where it applies:
+    a task with a compiled part and the default status, a DMP driver it can step (NumPy's BLAS at
+    hand, :meth:`~iakt_cli.experiments.replay.DMPHook.compilable`), no extra log topics but the
+    DMP's; else None (the hooks run every tick)."""
+    from iakt_cli.tasks.base import Task as BaseTask
+
+    if type(task).status is not BaseTask.status:
+        return None
+    if driver is not None and not (blas.AVAILABLE and driver.compilable()):
+        return None
+    if lh.extra is not None and (dmp_dims is None or driver is None):
+        return None
+    part = task.tick_part(sim)
+    if part is None:
+        return None
+    return CompiledTicks(sim, task, part, robot, hh, lh, driver, end, track, dmp_dims, covers)
