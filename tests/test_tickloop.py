@@ -19,7 +19,6 @@ from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
 from iakt_cli.tasks.square import SquareTask
 
-
 KERNEL = {"ticks": 0}  # control ticks the compiled kernel ran (the fixture below counts them)
 
 
