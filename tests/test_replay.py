@@ -327,3 +327,37 @@ def test_issue12_item8_unstable_control_rates_are_refused(tmp_path, cli, reach_m
     code, _, err = cli("teach", "--mode", "vtd", "--rate", "250", "--out", str(out))
     assert code == 2 and "-1.50" in err and len(err.strip().splitlines()) == 1, err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_an_interrupted_or_stopped_replay_says_why_as_a_demonstration_does(
+    reach_model, monkeypatch, tmp_path, compiled
+):
+    """The log's reason: ``interrupted (SIGINT)`` for an interruption and the fault's own
+    message for a safety stop, as iakt teach's logs say them (it was ``Interrupted: ...`` and
+    ``SimulationFault: ...``); the same whether the ticks ran compiled or through the hooks."""
+    import iakt_cli.sim as sim_module
+    from iakt_cli import signals
+    from iakt_cli.errors import SimulationFault
+
+    _, model = reach_model
+    calls = {"n": 0}
+    real = signals.check
+    limit = 3 if compiled else 300  # the compiled loop checks once per run of up to 100 ticks
+
+    def interrupt_later() -> None:
+        calls["n"] += 1
+        if calls["n"] > limit:
+            raise KeyboardInterrupt
+        real()
+
+    monkeypatch.setattr(signals, "check", interrupt_later)
+    with pytest.raises(KeyboardInterrupt):
+        replay(ReplayConfig(model, stiffness=4000.0), tmp_path / "i.mcap", compiled=compiled)
+    assert status_of(tmp_path / "i.incomplete.mcap")["reason"] == "interrupted (SIGINT)"
+    monkeypatch.setattr(signals, "check", real)
+    monkeypatch.setattr(sim_module, "VEL_LIMIT", np.full(7, 0.05))  # [rad/s]: the reach exceeds it
+    with pytest.raises(SimulationFault) as exc:
+        replay(ReplayConfig(model, stiffness=4000.0), tmp_path / "s.mcap", compiled=compiled)
+    reason = status_of(tmp_path / "s.incomplete.mcap")["reason"]
+    assert reason.startswith("safety stop at t = ") and reason == str(exc.value)

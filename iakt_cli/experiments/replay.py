@@ -50,7 +50,7 @@ from iakt_cli.coupling import (
 )
 from iakt_cli.dmp import DMP, DMPRunner, _transform_step, phase_toward, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
-from iakt_cli.errors import RunFailed, UsageError
+from iakt_cli.errors import RunFailed, SimulationFault, UsageError
 from iakt_cli.experiments.workcell import (
     LogHook,
     Recorder,
@@ -64,6 +64,7 @@ from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
+from iakt_cli.signals import stop_reason
 from iakt_cli.sim import END_PHASE, EndRule, Hook, Simulation
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
@@ -561,7 +562,9 @@ def replay(
     try:
         sim.run(cap, until=finished, compiled=fast if compiled else None)
     except BaseException as exc:
-        log.close(False, f"{exc.__class__.__name__}: {exc}", sim.t)
+        # as a demonstration's log says it (experiments/teach.py): a fault's own message, an
+        # interruption's signal, another exception by its class and message
+        log.close(False, str(exc) if isinstance(exc, SimulationFault) else stop_reason(exc), sim.t)
         raise
     if not failure and rule.done_at is None:
         failure.append(
