@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import json
 import os
+import queue
+import threading
+from collections.abc import Callable
 from pathlib import Path
 from typing import IO, Any
 
@@ -103,8 +106,9 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
     raise ValueError(f"unknown message kind {kind!r}")
 
 
-# messages held before they are encoded (one call for all): with the chunk being filled, an
-# abrupt kill loses at most this many messages plus one chunk (256 KiB) of the newest data
+# messages held before they are encoded (one call for all): with the chunk being filled (and,
+# with the writer thread, two more batches waiting for it), an abrupt kill loses at most this
+# many messages plus one chunk (256 KiB) of the newest data
 PENDING = 512
 ZSTD_LEVEL = 1
 
@@ -178,6 +182,16 @@ class McapLog:
         self._out = np.empty(self.chunk_size + 64 * 1024, dtype=np.uint8)
         self._pos = 0
         self._ix: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]] = []
+        # the writer thread: encodes and writes the chunks (_encode_job, _write_chunk: the only
+        # code that touches _out, _pos, _ix and the file between flushes), jobs in call order,
+        # at most two waiting (memory, and what an abrupt kill loses)
+        self._jobs: queue.Queue[Callable[[], None] | None] = queue.Queue(maxsize=2)
+        # off: the jobs run at once, on the caller's thread. The compiled tick loop turns it on
+        # (it runs without Python's lock, so the thread's encoding runs beside it); beside
+        # Python hooks, which hold the lock, the thread would only wait for it.
+        self.threaded = False
+        self._thread: threading.Thread | None = None
+        self._error: BaseException | None = None
 
     def __enter__(self) -> McapLog:
         return self
@@ -207,11 +221,6 @@ class McapLog:
         self._t_chan.append(self._ch[topic])
         self._t_nvals.append(n_vals)
         self._t_longest.append(longest)
-        need = self.chunk_size + MSG_HEADER + longest
-        if need > len(self._out):
-            out = np.empty(need, dtype=np.uint8)
-            out[: self._pos] = self._out[: self._pos]
-            self._out = out
         self._tables = None
         self._tid[key] = tid
         return tid
@@ -303,7 +312,8 @@ class McapLog:
         return np.ascontiguousarray(tm), np.ascontiguousarray(times[idx])
 
     def _encode(self) -> None:
-        """Encode the pending messages into the chunk being filled, writing every full chunk."""
+        """Hand the pending messages to the writer thread, which encodes them into the chunk
+        being filled and writes every full chunk (:meth:`_encode_job`)."""
         n = self._n
         if not n:
             return
@@ -317,7 +327,6 @@ class McapLog:
                 np.array(self._t_longest, dtype=np.int64),
                 np.array(self._t_nvals, dtype=np.int64),
             )
-        ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = self._tables
         M = np.array(self._mt, dtype=np.int64).reshape(-1, 2)
         if self._mt_parts:
             M = np.concatenate([*self._mt_parts, M])
@@ -325,11 +334,32 @@ class McapLog:
         tm, tt = self._expand(np.ascontiguousarray(M[:, 0]), np.ascontiguousarray(M[:, 1]))
         vals = self._vb[: self._vn].copy()
         self._mt, self._vn, self._n = [], 0, 0
+        seq0 = self._seq + 1
+        self._seq += n
+        tables = self._tables
+        self._submit(lambda: self._encode_job(tables, tm, tt, vals, n, seq0))
+
+    def _encode_job(
+        self,
+        tables: tuple[NDArray[Any], ...],
+        tm: NDArray[np.int64],
+        tt: NDArray[np.int64],
+        vals: NDArray[np.float64],
+        n: int,
+        seq0: int,
+    ) -> None:
+        """(The writer thread.) Encode ``n`` messages (templates ``tm``, times ``tt``, values
+        ``vals``, sequence numbers from ``seq0``) into the chunk being filled, writing every full
+        chunk: chunks of the same size and order as writing each message at once."""
+        ops, lit, t_start, t_len, t_chan, t_longest, t_nvals = tables
+        need = self.chunk_size + MSG_HEADER + int(t_longest.max())
+        if need > len(self._out):
+            out = np.empty(need, dtype=np.uint8)
+            out[: self._pos] = self._out[: self._pos]
+            self._out = out
         voff = np.zeros(n, dtype=np.int64)
         np.cumsum(t_nvals[tm][:-1], out=voff[1:])
         off = np.zeros(n, dtype=np.int64)
-        seq0 = self._seq + 1
-        self._seq += n
         overrides: dict[int, bytes] = {}
         ovr = (np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(1, dtype=np.uint8))
         start = 0
@@ -356,6 +386,7 @@ class McapLog:
                 self._write_chunk()
 
     def _write_chunk(self) -> None:
+        """(The writer thread.) Write the chunk being filled, with its message index."""
         if not self._ix:
             return
         ch = np.concatenate([c for c, _, _ in self._ix])
@@ -370,10 +401,48 @@ class McapLog:
         self._pos = 0
         self._ix = []
 
+    # --- the writer thread ---------------------------------------------------------------------
+    def _submit(self, job: Callable[[], None]) -> None:
+        """Run ``job`` on the writer thread, after every job submitted before (the file's records
+        in call order); an error a job raised is raised here, at the next call."""
+        self._raise_error()
+        if not self.threaded:
+            job()
+            return
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._work, name="iakt-mcap-writer", daemon=True)
+            self._thread.start()
+        self._jobs.put(job)
+
+    def _work(self) -> None:
+        while True:
+            job = self._jobs.get()
+            try:
+                if job is None:
+                    return
+                if self._error is None:  # after an error the jobs behind it are dropped
+                    job()
+            except BaseException as exc:  # handed to the caller (_raise_error)
+                self._error = exc
+            finally:
+                self._jobs.task_done()
+
+    def _raise_error(self) -> None:
+        if self._error is not None:
+            exc, self._error = self._error, None
+            raise exc
+
+    def _drain(self) -> None:
+        """Wait until every job submitted has run; raise the first error one raised."""
+        if self._thread is not None:
+            self._jobs.join()
+        self._raise_error()
+
     def flush(self) -> None:
-        """Encode and write everything logged so far (the partial chunk too)."""
+        """Encode and write everything logged so far (the partial chunk too), and wait for it."""
         self._encode()
-        self._write_chunk()
+        self._submit(self._write_chunk)
+        self._drain()
 
     # --- the topics ------------------------------------------------------------------------
     def pose(self, topic: str, t_ns: int, x: NDArray[np.float64], quat_wxyz: NDArray[np.float64]) -> None:
@@ -454,14 +523,20 @@ class McapLog:
         """Metadata record ``iakt.interval``: the demonstration's task interval in log time [ns]."""
         if not 0 <= start_ns <= end_ns:
             raise ValueError(f"interval needs 0 <= start_ns <= end_ns, got {start_ns}, {end_ns}")
-        self.flush()
+        self.flush()  # the writer thread is idle: the records follow in call order
         self.w.add_metadata(META_INTERVAL, {"start_ns": str(int(start_ns)), "end_ns": str(int(end_ns))})
 
     def close(self, complete: bool, reason: str = "", t: float | None = None) -> Path:
         """Finish the file (always a valid MCAP) and move it to its final name."""
         if self.closed:
             return self.final_path
-        self.flush()
+        try:
+            self.flush()
+        finally:
+            if self._thread is not None:  # the writer thread ends (also when a job failed)
+                self._jobs.put(None)
+                self._thread.join()
+                self._thread = None
         self.w.add_metadata(
             META_STATUS,
             {
@@ -486,9 +561,7 @@ class McapLog:
 
 
 @numba.njit(cache=True)
-def _gather(
-    out: NDArray[np.float64], pos: int, end: int, arrays: tuple[NDArray[np.float64], ...]
-) -> int:
+def _gather(out: NDArray[np.float64], pos: int, end: int, arrays: tuple[NDArray[np.float64], ...]) -> int:
     """``arrays``' values, one after the other, into ``out[pos:end]``; the new position, or -1
     (nothing beyond ``end`` written) when they are more."""
     for a in arrays:

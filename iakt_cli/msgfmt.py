@@ -227,7 +227,7 @@ def _put_le(out: NDArray[np.uint8], pos: int, v: int, n: int) -> None:
         out[pos + i] = (v >> (8 * i)) & 0xFF
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def encode(
     ops: NDArray[np.int64],
     lit: NDArray[np.uint8],

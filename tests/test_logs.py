@@ -228,7 +228,8 @@ def test_log_messages_are_the_percent_formatted_json(tmp_path):
             '{"x":%.6g,"y":%.6g,"z":%.6g}}' % tuple(F)
         )
         want.append(
-            stamp + ',"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,"extra":{"ink":%.9g,"k":%.9g}}'
+            stamp
+            + ',"drawing":%s,"nib_force":%.9g,"nib_compression":%.9g,"extra":{"ink":%.9g,"k":%.9g}}'
             % ("true" if i % 3 == 0 else "false", x[0], 1e-4, x[1], 2)
         )
     raw = log.close(True).read_bytes()
@@ -288,3 +289,46 @@ def test_the_readers_own_chunk_parsing_yields_what_the_official_reader_yields(tm
     flipped = bytearray(raw)
     flipped[ci.chunk_start_offset + ci.chunk_length - 10] ^= 4  # inside the compressed records
     assert _chunk_messages(bytes(flipped), summary, frozenset(_READ)) is None
+
+
+def _pose_log(path, threaded: bool, n: int = 4000) -> McapLog:
+    log = McapLog(path, {"seed": 1}, topics=["/tcp/pose"])
+    log.threaded = threaded
+    rng = np.random.default_rng(3)
+    for i in range(n):
+        log.pose("/tcp/pose", 1_000_000 * i, rng.normal(0, 1, 3), np.array([1.0, 0.0, 0.0, 0.0]))
+    return log
+
+
+def test_the_writer_thread_writes_the_bytes_the_caller_would(tmp_path):
+    """Encoding and writing on the log's writer thread (what the compiled loop turns on) gives
+    the file the caller's own thread gives, and every message reads back."""
+    a = _pose_log(tmp_path / "a.mcap", False).close(True)
+    b = _pose_log(tmp_path / "b.mcap", True).close(True)
+    assert a.read_bytes() == b.read_bytes()
+    with open(b, "rb") as fh:
+        assert sum(1 for _ in SeekingReader(fh).iter_messages()) == 4000
+
+
+def test_a_writer_thread_error_reaches_the_caller_and_the_thread_ends(tmp_path):
+    log = McapLog(tmp_path / "e.mcap", {}, topics=["/tcp/pose"])
+    log.threaded = True
+    real = log.w.write_chunk
+    calls = {"n": 0}
+
+    def failing(data, index):
+        calls["n"] += 1
+        if calls["n"] == 2:
+            raise OSError(28, "No space left on device")
+        return real(data, index)
+
+    log.w.write_chunk = failing
+    q = np.array([1.0, 0.0, 0.0, 0.0])
+    with pytest.raises(OSError, match="No space left"):
+        for i in range(200_000):  # raised at a later call, once the thread's job has failed
+            log.pose("/tcp/pose", 1_000_000 * i, np.array([0.5, 0.0, 0.1]), q)
+        log.close(True)
+    thread = log._thread
+    log.close(False, "stopped")  # the earlier chunks and the status: a valid, incomplete log
+    assert thread is None or not thread.is_alive()
+    assert read_demo(tmp_path / "e.incomplete.mcap").metadata["status.reason"] == "stopped"

@@ -22,6 +22,7 @@ one call; a run cut short gives the stream back to where the hooks would have le
 
 from __future__ import annotations
 
+import warnings
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -84,7 +85,12 @@ HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
 F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
 
 
-@numba.njit(cache=True)
+# the kernel runs without Python's lock (the log's writer thread runs meanwhile, iakt_cli.logs)
+# but for the coupling's loop model (object mode), which numba says once when compiling
+warnings.filterwarnings("ignore", message="Code running in object mode won't allow parallel execution")
+
+
+@numba.njit(cache=True, nogil=True)
 def _ticks(
     mp: int,
     dp: int,
@@ -403,6 +409,7 @@ class CompiledTicks:
         self.fvisc = np.ascontiguousarray(m.dof_damping, dtype=np.float64)
         per_tick = 0
         if log is not None:
+            log.threaded = True  # the log is encoded and written beside the kernel
             code = lh.row_group(log, d)
             iv[I_CODE_GROUP] = code
             iv[I_CODE_TASK] = log.template_code(part.log_key)
