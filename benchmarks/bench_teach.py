@@ -27,23 +27,24 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
     rng = np.random.default_rng(0)
     hand = SimulatedHand(EXPERT, rng, cell.apparent_mass, 1e-3)
     ctrl_cfg = ControllerConfig(mode=mode)
-    best = np.inf
+    best, best_cpu = np.inf, np.inf
     sim_t = 0.0
     with tempfile.TemporaryDirectory() as tmp:
         for r in range(repeats + 1):  # the first run warms up numba's cache
             plan = cell.task.plan(EXPERT, rng)
             md = demo_metadata(cfg, EXPERT, cell, 1, "bench")
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             st, _ = run_demo(cell, hand, ctrl_cfg, plan, Path(tmp) / f"d{r}.mcap", md, cfg, rng, 1)
-            wall = time.perf_counter() - t0
-            if r > 0:
-                best = min(best, wall)
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            if r > 0 and wall < best:
+                best, best_cpu = wall, cpu
                 sim_t = st.duration
     bare = bare_step_seconds(cell.scene.model, cell.q_start, sim_t)
     return {
         "sim_time_s": sim_t,
         "teach_wall_s": best,
         "teach_rtf": sim_t / best,
+        "teach_cpu_s": best_cpu,
         "bare_wall_s": bare,
         "bare_rtf": sim_t / bare,
     }
@@ -64,17 +65,18 @@ def bench_replay(stiffness: float = 4000.0, repeats: int = 3) -> dict[str, float
                  demo_metadata(cfg, EXPERT, cell, 1, "bench"), cfg, rng, 1)  # fmt: skip
         model = Path(tmp) / "m.json"
         learn_files(LearnConfig((demo,), 1, False, 500, 2000.0, 1.1, "amplitude", "x,y,z"), model)
-        best, sim_t = np.inf, 0.0
+        best, best_cpu, sim_t = np.inf, np.inf, 0.0
         for r in range(repeats + 1):  # the first run warms up numba's cache
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             info = replay(ReplayConfig(model, stiffness=stiffness), Path(tmp) / f"r{r}.mcap")
-            wall = time.perf_counter() - t0
-            if r > 0:
-                best, sim_t = min(best, wall), info.duration
+            wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+            if r > 0 and wall < best:
+                best, best_cpu, sim_t = wall, cpu, info.duration
         rcell = make_workcell(SquareTask(), 0.0, "tool")
     return {
         "sim_time_s": sim_t,
         "wall_s": best,
+        "cpu_s": best_cpu,
         "bare_wall_s": bare_step_seconds(rcell.scene.model, rcell.q_start, sim_t),
     }
 
@@ -82,10 +84,10 @@ def bench_replay(stiffness: float = 4000.0, repeats: int = 3) -> dict[str, float
 def main() -> None:
     r = bench()
     report("teach demonstration (vtd, expert, logging to MCAP) vs bare mj_step, same model", "teach",
-           r["sim_time_s"], r["teach_wall_s"], r["bare_wall_s"])  # fmt: skip
+           r["sim_time_s"], r["teach_wall_s"], r["bare_wall_s"], cpu=r["teach_cpu_s"])  # fmt: skip
     r = bench_replay()
     report("replay at 4000 N/m (square, logging to MCAP) vs bare mj_step, same model", "replay",
-           r["sim_time_s"], r["wall_s"], r["bare_wall_s"])  # fmt: skip
+           r["sim_time_s"], r["wall_s"], r["bare_wall_s"], cpu=r["cpu_s"])  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -21,12 +21,20 @@ def bare_step_seconds(model: mujoco.MjModel, q0: np.ndarray, sim_t: float) -> fl
 
 
 def report(
-    title: str, label: str, sim_t: float, wall: float, bare: float, target: float | None = 40.0
+    title: str,
+    label: str,
+    sim_t: float,
+    wall: float,
+    bare: float,
+    target: float | None = 40.0,
+    cpu: float | None = None,
 ) -> None:
-    """Print the procedure's and bare mj_step's real-time factors and their ratio."""
+    """Print the procedure's and bare mj_step's real-time factors and their ratio; ``cpu``: the
+    procedure's CPU time [s] over its threads (the log's writer thread runs on a second core)."""
     print(f"{title}:")
     print(f"  simulated {sim_t:.2f} s")
-    print(f"  {label:<16}: {wall:.3f} s wall -> {sim_t / wall:.1f}x real time")
+    cpu_text = "" if cpu is None else f" ({cpu:.3f} s CPU over its threads -> {sim_t / cpu:.1f}x)"
+    print(f"  {label:<16}: {wall:.3f} s wall -> {sim_t / wall:.1f}x real time{cpu_text}")
     print(f"  {'bare mj_step':<16}: {bare:.3f} s wall -> {sim_t / bare:.1f}x real time")
     goal = f"  (target: >= {target:g}x real time)" if target else ""
     print(f"  ratio {label}/bare: {wall / bare:.2f}x slower{goal}")
