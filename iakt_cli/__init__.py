@@ -19,4 +19,10 @@ Sources for every physical value are named next to the value (see ``robot/lwr4.p
 ``human/profiles.py``) and collected in ``docs/PARAMETERS.md``.
 """
 
+from pathlib import Path as _Path
+
+from iakt_cli import numba_cache as _numba_cache
+
 __version__ = "0.1.0"
+
+_numba_cache.use(_Path(__file__).parent)  # before any of the package's compiled functions

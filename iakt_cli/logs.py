@@ -111,6 +111,10 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
 # many messages plus one chunk (256 KiB) of the newest data
 PENDING = 512
 ZSTD_LEVEL = 1
+# whether the compiled tick loop may encode and write its log on a writer thread (McapLog's
+# ``threaded``): it uses a core the simulation does not; the runner turns it off in its workers
+# when they take every core (the threads would only take turns with the other runs)
+WRITER_THREAD = True
 
 
 class McapLog:

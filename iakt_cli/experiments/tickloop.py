@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli import logs
 from iakt_cli.compiled import (
     AFTER,
     BEFORE,
@@ -409,7 +410,7 @@ class CompiledTicks:
         self.fvisc = np.ascontiguousarray(m.dof_damping, dtype=np.float64)
         per_tick = 0
         if log is not None:
-            log.threaded = True  # the log is encoded and written beside the kernel
+            log.threaded = logs.WRITER_THREAD  # the log encoded and written beside the kernel
             code = lh.row_group(log, d)
             iv[I_CODE_GROUP] = code
             iv[I_CODE_TASK] = log.template_code(part.log_key)

@@ -11,6 +11,7 @@ imported only when ``--scheduler`` is given; its workers must see the same outpu
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 import time
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -38,12 +39,23 @@ def _context() -> Any:
     return mp.get_context("spawn")
 
 
+def _worker_setup(writer_threads: bool) -> None:
+    """In each worker: the logs' writer threads on or off (:data:`iakt_cli.logs.WRITER_THREAD`)."""
+    from iakt_cli import logs
+
+    logs.WRITER_THREAD = writer_threads
+
+
 def run_local(jobs: list[dict[str, Any]], workers: int, on_done: OnDone) -> list[Outcome]:
     """Run ``jobs`` in ``workers`` local processes."""
     if not jobs:
         return []
     outcomes: list[Outcome] = []
-    ex = ProcessPoolExecutor(max_workers=min(workers, len(jobs)), mp_context=_context())
+    n = min(workers, len(jobs))
+    threads = n < (os.cpu_count() or 1)  # a spare core for each run's log writer thread
+    ex = ProcessPoolExecutor(
+        max_workers=n, mp_context=_context(), initializer=_worker_setup, initargs=(threads,)
+    )
     try:
         futs: dict[Future[Outcome], dict[str, Any]] = {ex.submit(execute_run, j): j for j in jobs}
         pending = set(futs)
