@@ -557,7 +557,18 @@ def replay(
         """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies."""
         from iakt_cli.experiments.tickloop import compiled_for
 
-        return compiled_for(s, cell.task, robot, None, lh, dh, rule, track, dims, covers=(th, dh, lh2))
+        return compiled_for(
+            s,
+            cell.task,
+            robot,
+            None,
+            lh,
+            driver=dh,
+            end=rule,
+            track=track,
+            dmp_dims=dims,
+            covers=(th, dh, lh2),
+        )
 
     try:
         sim.run(cap, until=finished, compiled=fast if compiled else None)

@@ -178,7 +178,7 @@ def run_demo(
         if not compiled or (until is not None and rule is None):
             return None
         covers = tuple(hooks[: 1 + len(drive)])
-        return compiled_for(s, cell.task, robot, hh, lh, dh, rule, covers=covers)
+        return compiled_for(s, cell.task, robot, hh, lh, driver=dh, end=rule, covers=covers)
 
     try:
         sim.run(duration, cb, until, fast)

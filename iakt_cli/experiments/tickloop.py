@@ -562,30 +562,20 @@ class CompiledTicks:
 
 
 def compiled_for(
-    sim: Simulation,
-    task: Task,
-    robot: RobotHook,
-    hh: HandHook | None,
-    lh: LogHook,
-    driver: DMPHook | None = None,
-    end: EndRule | None = None,
-    track: list[float] | None = None,
-    dmp_dims: str | None = None,
-    covers: tuple[Any, ...] = (),
+    sim: Simulation, task: Task, robot: RobotHook, hh: HandHook | None, lh: LogHook, **options: Any
 ) -> CompiledTicks | None:
-    """The compiled loop for these hooks (:class:`CompiledTicks`' arguments) where it applies:
-    a task with a compiled part and the default status, a DMP driver it can step (NumPy's BLAS at
-    hand, :meth:`~iakt_cli.experiments.replay.DMPHook.compilable`), no extra log topics but the
-    DMP's; else None (the hooks run every tick)."""
+    """The compiled loop for these hooks (:class:`CompiledTicks`, ``options`` its keywords) where
+    it applies: a task with a compiled part and the default status, a DMP driver it can step
+    (NumPy's BLAS at hand, :meth:`~iakt_cli.experiments.replay.DMPHook.compilable`), no extra
+    log topics but the DMP's; else None (the hooks run every tick)."""
     from iakt_cli.tasks.base import Task as BaseTask
 
+    driver = options.get("driver")
     if type(task).status is not BaseTask.status:
         return None
     if driver is not None and not (blas.AVAILABLE and driver.compilable()):
         return None
-    if lh.extra is not None and (dmp_dims is None or driver is None):
+    if lh.extra is not None and (options.get("dmp_dims") is None or driver is None):
         return None
     part = task.tick_part(sim)
-    if part is None:
-        return None
-    return CompiledTicks(sim, task, part, robot, hh, lh, driver, end, track, dmp_dims, covers)
+    return None if part is None else CompiledTicks(sim, task, part, robot, hh, lh, **options)
