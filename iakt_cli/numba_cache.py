@@ -38,8 +38,9 @@ def cache_dir(root: Path, digest: str) -> Path:
 
 
 def use(root: Path) -> None:
-    """Point numba at :func:`cache_dir` for the current sources and remove the directories of
-    other versions (unless the user set ``NUMBA_CACHE_DIR``)."""
+    """Point numba at :func:`cache_dir` for the current sources; when that directory is new,
+    remove the other versions' directories and numba's files beside the sources (what numba
+    wrote before this module). Nothing when the user set ``NUMBA_CACHE_DIR``."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     here = cache_dir(root, sources_digest(root))
@@ -47,9 +48,15 @@ def use(root: Path) -> None:
     numba = sys.modules.get("numba")
     if numba is not None:  # imported before this package: its configuration is already read
         numba.config.CACHE_DIR = str(here)
-    try:
+    if here.exists():
+        return
+    try:  # a new version: the other versions' directories, and numba's files beside the sources
         for old in here.parent.glob(f"{PREFIX}*"):
-            if old != here and old.is_dir():
+            if old.is_dir():
                 shutil.rmtree(old, ignore_errors=True)
+        for pattern in ("*.nbi", "*.nbc"):
+            for f in root.rglob(f"__pycache__/{pattern}"):
+                if f.parent.name == "__pycache__":
+                    f.unlink(missing_ok=True)
     except OSError:
         pass

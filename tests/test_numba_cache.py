@@ -33,10 +33,15 @@ def test_the_directory_changes_with_any_source_and_the_others_go(tmp_path, monke
     d2 = numba_cache.cache_dir(pkg, numba_cache.sources_digest(pkg))
     assert d2 != d1
     d1.mkdir(parents=True)
+    beside = pkg / "__pycache__" / "a.f-3.py311.nbi"  # numba's own place, before numba_cache
+    beside.write_bytes(b"old")
+    kept = pkg / "__pycache__" / "a.cpython-311.pyc"
+    kept.write_bytes(b"pyc")
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setitem(sys.modules, "numba", None)  # as if numba were not imported yet
     numba_cache.use(pkg)
     assert os.environ["NUMBA_CACHE_DIR"] == str(d2) and not d1.exists()
+    assert not beside.exists() and kept.exists()
 
 
 def test_a_constant_edited_in_a_callee_module_reaches_the_cached_caller(tmp_path):
@@ -60,8 +65,8 @@ def test_a_constant_edited_in_a_callee_module_reaches_the_cached_caller(tmp_path
         assert out.returncode == 0, out.stderr
         return float(out.stdout.strip().splitlines()[-1])
 
-    assert run("plain") == 3.0  # compiled and cached with K = 2
-    assert run("keyed") == 3.0
+    assert run("plain") == 3.0  # compiled and cached beside the sources with K = 2
     (pkg / "a.py").write_text((pkg / "a.py").read_text().replace("K = 2.0", "K = 5.0"))
     assert run("plain") == 3.0  # numba's own check: b.py did not change, g keeps K = 2
     assert run("keyed") == 6.0  # the edit reaches g
+    assert run("keyed") == 6.0  # and stays cached
