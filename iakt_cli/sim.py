@@ -74,15 +74,13 @@ class EndRule:
     has covered ``tau``: done, then ``settle`` [s] more; stop at once when the tool has been off
     the surface longer than ``lost_max`` [s]) or :data:`END_DRAWN` (from ``tau`` on, the person's
     hand sees the task drawn, :func:`iakt_cli.human.hand.at_end`: done, then ``settle`` more).
-    ``done_at`` [s]: when it was done (None: not yet), kept up to date by the loop; ``lost``:
-    the run stopped for lost contact."""
+    ``done_at`` [s]: when it was done (None: not yet), kept up to date by the loop."""
 
     kind: int
     tau: float
     settle: float
     lost_max: float = np.inf
     done_at: float | None = None
-    lost: bool = False
 
 
 class Hook:
@@ -197,12 +195,18 @@ class Simulation:
         self._over[:] = 0
         self._sat[:] = 0
 
-    def _fault(self, fault: int, jv: int, js: int) -> None:
-        """The robot's safety monitor's stop (:func:`_tick_checks`, once per tick): a
-        :class:`SimulationFault` naming joint, value, limit and time for ``fault`` 1 (joint ``jv``
-        beyond its velocity limit for ``VEL_PERSIST``) or 2 (joint ``js``'s torque at the actuator
-        limit for ``SAT_PERSIST``); nothing for 0."""
+    def _fault(self, fault: int, jv: int, js: int, t_tick: float) -> None:
+        """The stop :func:`_tick_checks` calls for (once per tick; ``t_tick`` [s]: when the tick
+        began): for ``fault`` -1 the instability's :class:`SimulationFault`; for the robot's
+        safety monitor one naming joint, value, limit and time, for 1 (joint ``jv`` beyond its
+        velocity limit for ``VEL_PERSIST``) or 2 (joint ``js``'s torque at the actuator limit for
+        ``SAT_PERSIST``); nothing for any other value."""
         d = self.data
+        if fault == -1:
+            t_fault = t_tick + self.control_period
+            raise SimulationFault(
+                f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
+            )
         if fault == 1:
             j = jv
             qd = abs(d.qvel[j])
@@ -266,13 +270,7 @@ class Simulation:
             mujoco.mj_step(m, d)
         self.tick += 1
         fault, jv, js = _tick_checks(d.qvel, *checks)
-        if fault < 0:
-            t_fault = t_tick + self.control_period
-            raise SimulationFault(
-                f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
-            )
-        if fault:
-            self._fault(fault, jv, js)
+        self._fault(fault, jv, js, t_tick)
         for h in hooks:
             h.after_step(self)
         if on_tick is not None:
@@ -297,13 +295,7 @@ class Simulation:
             k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
             done += k
             self.tick += k
-            if fault < 0:
-                t_fault = t_tick + self.control_period
-                raise SimulationFault(
-                    f"simulation became unstable (NaN or runaway joint speed) at t = {t_fault:.3f} s"
-                )
-            if fault in (1, 2):
-                self._fault(fault, jv, js)
+            self._fault(fault, jv, js, t_tick)  # HANDOFF and STOP are no faults
             if on_tick is not None and k:
                 on_tick(self)  # type: ignore[operator]
             if fault == STOP:
