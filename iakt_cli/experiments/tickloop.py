@@ -10,14 +10,15 @@ DMP's) called from one kernel, :func:`_ticks`, that also calls MuJoCo (``mj_step
 ``mj_step2``, ``mj_step``) and the task's compiled part (:mod:`iakt_cli.compiled`). The numbers
 are the same bit for bit (tests/test_tickloop.py compares the logs byte for byte).
 
-A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition;
-with a DMP, after the controller's operational-inertia refresh (every ``lambda_every`` ticks:
-the coupling's loop model is NumPy's), when the commanded stiffness changes (the same), and
-before a tick on which the phase coupling acts (its phase and step matrices are NumPy's): that
-tick runs through the hooks. Without NumPy's own BLAS at hand (:mod:`iakt_cli.robot.blas`) the
-refresh is Python's and every run ends before it. The random numbers of a run's ticks (the
-hand's motor noise and the F/T noise, in the order the hooks draw them) are drawn beforehand in
-one call; a run cut short gives the stream back to where the hooks would have left it.
+A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition,
+and before a tick on which the phase coupling acts (its phase and step matrices are NumPy's):
+that tick, and the next while the coupling keeps acting, run through the hooks. After each
+inertia refresh and stiffness change the coupling's loop model comes from NumPy (an object-mode
+call inside the kernel). Without NumPy's own BLAS at hand (:mod:`iakt_cli.robot.blas`) the
+refresh is Python's and every run ends before it (and no DMP runs in the kernel). The random
+numbers of a run's ticks (the hand's motor noise and the F/T noise, in the order the hooks draw
+them) are drawn beforehand in one call; a run cut short gives the stream back to where the
+hooks would have left it.
 """
 
 from __future__ import annotations
@@ -57,8 +58,9 @@ from iakt_cli.experiments.replay import (
     free_tick,
     model_arrays,
 )
-from iakt_cli.experiments.workcell import _apply_hand, _tip_motion
+from iakt_cli.experiments.workcell import _apply_hand, _record, _tip_motion
 from iakt_cli.human.hand import _hand_step, at_end
+from iakt_cli.logs import _gather
 from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.ft import _read_kernel
 from iakt_cli.rotations import mat_to_quat
@@ -224,13 +226,7 @@ def _ticks(
             return i + 1, fault, jv, js, t_tick, nvv, nc, nmsg
         call_part(addr, AFTER, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         # the log (LogHook)
-        rw = rec[i]
-        rw[0] = t
-        rw[1:4] = site_xpos[tcp]
-        rw[4] = 1.0 if contact else 0.0
-        rw[5] = 1.0 if io[IO_WORKING] != 0.0 else 0.0
-        rw[6:9] = handF[:3]
-        rw[9:15] = F_ext
+        _record(rec[i], t, site_xpos[tcp], contact, io[IO_WORKING] != 0.0, handF, F_ext)
         if has_log:
             tn = np.int64(np.rint(t * 1e9))
             codes[nc, 0] = iv[I_CODE_GROUP]
@@ -239,17 +235,13 @@ def _ticks(
             codes[nc + 1, 1] = tn
             nc += 2
             nmsg += 7
-            p = nvv
-            vals[p : p + 3] = site_xpos[tcp]
-            vals[p + 3 : p + 7] = xquat[iv[I_TOOL]]
-            vals[p + 7 : p + 10] = x_des0 if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
-            vals[p + 10 : p + 14] = qR
-            vals[p + 14 : p + 20] = F_ext
-            vals[p + 20 : p + 26] = handF
-            p += 26
-            for src in (qpos, qvel, tau, k_out, D_out, f_out):
-                vals[p : p + src.size] = src
-                p += src.size
+            xd = x_des0 if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
+            # LogHook.after_step's row, then its tail
+            p = _gather(
+                vals, nvv, vals.size,
+                (site_xpos[tcp], xquat[iv[I_TOOL]], xd, qR, F_ext, handF, qpos, qvel, tau, k_out,
+                 D_out, f_out),
+            )  # fmt: skip
             vals[p] = 1.0 if contact else 0.0
             p += 1
             vals[p : p + n_log] = io[IO_LOG : IO_LOG + n_log]
@@ -282,7 +274,7 @@ def _ticks(
                 fv[F_DONE] = t
             if dfl[DF_LOST] > fv[F_LOSTMAX]:
                 fv[F_T] = t
-                return i + 1, STOP, 1, 0, t_tick, nvv, nc, nmsg
+                return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
         elif end == END_DRAWN:
             if (
                 np.isnan(fv[F_DONE])
@@ -336,7 +328,6 @@ class CompiledTicks:
     def __init__(
         self,
         sim: Simulation,
-        task: Task,
         part: TickPart,
         robot: RobotHook,
         hh: HandHook | None,
@@ -351,15 +342,14 @@ class CompiledTicks:
         log's (the task's hook, the driver's, a tracking hook)."""
         m, d = sim.model, sim.data
         self.covers = (robot, lh, *(() if hh is None else (hh,)), *covers)
-        self.sim, self.task, self.part, self.robot, self.hh, self.lh = sim, task, part, robot, hh, lh
+        self.sim, self.part, self.robot, self.hh, self.lh = sim, part, robot, hh, lh
         self.driver, self.end, self.track = driver, end, track
         ctrl, ft = robot.ctrl, robot.ft
         hand = hh.hand if hh is not None else None
         cell = robot.cell
         self.every = ctrl.cfg.lambda_every
         # the inertia refreshed inside the kernel where NumPy's BLAS is at hand (runs of up to
-        # RUN ticks, with a DMP up to the next refresh); else by Python before every run (runs
-        # up to the next refresh)
+        # RUN ticks); else by Python before every run (runs up to the next refresh)
         self.inside = blas.AVAILABLE
         self.max_run = RUN if self.inside else self.every
         self.lam = np.zeros((6, 6))
@@ -429,8 +419,8 @@ class CompiledTicks:
         self.codes = np.empty((4 * n, 2), dtype=np.int64)
 
     def span(self, remaining: int) -> int:
-        """Ticks in the next run: at most ``RUN`` without a DMP where the kernel refreshes the
-        inertia, else up to the controller's next inertia refresh (with a DMP: including it)."""
+        """Ticks in the next run: at most ``RUN`` where the kernel refreshes the inertia, else up
+        to the controller's next inertia refresh."""
         if self.inside:
             return min(remaining, self.max_run)
         return min(remaining, self.every - self.robot.ctrl._n % self.every)
@@ -500,7 +490,7 @@ class CompiledTicks:
                 hand._st, hand._ist, self.handF, hh._Jp, hh._v_prev, hh.support,
             )  # fmt: skip
         else:
-            hnd = (*_NO_HAND[:6], *_NO_HAND[6:], self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
+            hnd = (*_NO_HAND, self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
         drv = self._driver_args(n)
         self.part.load()  # the hooks' ticks since the last run (a handed-back tick) moved it on
         self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
@@ -557,7 +547,6 @@ class CompiledTicks:
             lh.log.rows(self.codes[:nc], self.vals[:nv], nmsg)
         if self.end is not None:
             self.end.done_at = None if np.isnan(self.fv[F_DONE]) else float(self.fv[F_DONE])
-            self.end.lost = fault == STOP and jv == 1
         return done, fault, jv, js, t_tick
 
 
@@ -578,4 +567,4 @@ def compiled_for(
     if lh.extra is not None and (options.get("dmp_dims") is None or driver is None):
         return None
     part = task.tick_part(sim)
-    return None if part is None else CompiledTicks(sim, task, part, robot, hh, lh, **options)
+    return None if part is None else CompiledTicks(sim, part, robot, hh, lh, **options)
