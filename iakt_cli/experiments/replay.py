@@ -307,9 +307,10 @@ def free_tick(
     ``z (n_dims,)``, the commanded ``v_des``, ``a_des``, ``k_now`` and the controller's
     ``x_des (3,)``, ``k_out``, ``f_out (6,)``; ``u (n_dims,)``: the step's input
     (:meth:`iakt_cli.dmp.DMPRunner.free_inputs`), ``Phi``, ``Gam``: the step's matrices at full
-    speed; ``first``: the run's first tick; ``contact``: the controller's on the last tick; ``x``:
-    the TCP [m]. Returns 1, with nothing changed, when the coupling would act (that tick is the
-    hooks'), else 0, or 2 when the commanded stiffness changed."""
+    speed; ``first``: the simulation's first tick (no perturbation, as in the hook);
+    ``contact``: the controller's on the last tick; ``x``: the TCP [m]. Returns 1, with nothing
+    changed, when the coupling would act (that tick is the hooks'), else 0, or 2 when the
+    commanded stiffness changed."""
     dt = fl[DF_DT]
     ifz = it[DI_IFZ]
     touched = it[DI_TOUCHED] != 0 or (contact and ifz >= 0)

@@ -145,9 +145,9 @@ def run_demo(
     hand's and the robot's. ``duration`` overrides the plan's; ``until(sim)`` may end
     the demonstration earlier; ``task_end()`` tells when the task itself ended [s] (default: the
     end of the plan) — the log marks that interval and the statistics cover it. ``compiled``:
-    run the ticks through the compiled loop (:mod:`iakt_cli.experiments.tickloop`) where the
-    task has a compiled part and nothing drives the robot (False: the hooks every tick; the
-    same bytes)."""
+    run the ticks through the compiled loop (:mod:`iakt_cli.experiments.tickloop`) where it
+    applies (the task has a compiled part; a driver, if any, names a DMP hook the loop can step;
+    an ``until``, if any, has its end rule) (False: the hooks every tick; the same bytes)."""
     hm = hand.p.hand_mass
     ctrl = controller_for(cell, ctrl_cfg, hm)
     robot = RobotHook(cell, ctrl, FTSensor(cell.scene.model, cell.scene.tool, rng))
@@ -168,6 +168,8 @@ def run_demo(
         """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies:
         also a driver that names the DMP hook it runs (``compiled_driver``) and an ``until``
         with the end rule it checks (``rule``)."""
+        if not compiled:
+            return None
         dh = None
         if drive:
             get = getattr(drive[0], "compiled_driver", None)
@@ -175,7 +177,7 @@ def run_demo(
             if dh is None:
                 return None
         rule = getattr(until, "rule", None)
-        if not compiled or (until is not None and rule is None):
+        if until is not None and rule is None:
             return None
         covers = tuple(hooks[: 1 + len(drive)])
         return compiled_for(s, cell.task, robot, hh, lh, driver=dh, end=rule, covers=covers)
