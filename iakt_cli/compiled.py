@@ -15,7 +15,9 @@ the loop's order (:mod:`iakt_cli.tasks.base`):
 - :data:`CONTACT` after the F/T read: the robot's contact detector from ``io[IO_X:IO_X + 3]``
   (TCP [m]) and ``io[IO_F:IO_F + 6]`` (``F_ext``) into ``io[IO_CONTACT]`` (1.0 or 0.0);
 - :data:`AFTER` after the physics: the task's state; ``io[IO_WORKING]`` and the values of its
-  log message into ``io[IO_LOG:]``.
+  log messages into ``io[IO_LOG:]``; ``io[IO_STOP]`` 1.0 where the task's
+  :meth:`~iakt_cli.tasks.base.Task.status` may have turned (the loop ends the run after this
+  tick and the runner asks the task).
 """
 
 from __future__ import annotations
@@ -30,8 +32,8 @@ from numba import types
 from numba.extending import intrinsic
 
 BEFORE, CONTACT, AFTER = 0, 1, 2
-IO_X, IO_F, IO_CONTACT, IO_VISIBLE, IO_WORKING, IO_LOG = 0, 3, 9, 10, 11, 12
-IO_SIZE = 64  # io's length: IO_LOG plus at most 52 logged values
+IO_X, IO_F, IO_CONTACT, IO_VISIBLE, IO_WORKING, IO_STOP, IO_LOG = 0, 3, 9, 10, 11, 12, 13
+IO_SIZE = 64  # io's length: IO_LOG plus at most 51 logged values
 
 PART_SIG = types.void(
     types.int64,
@@ -43,17 +45,24 @@ PART_SIG = types.void(
 )
 
 
-def _f64_ptr(typingctx: Any, addr: Any) -> Any:
-    """The address ``addr`` (int64) as a ``double*`` (for ``numba.carray``)."""
-    sig = types.CPointer(types.float64)(types.int64)
+def _pointer_to(element: Any, ir_type: ir.Type) -> Any:
+    """An intrinsic taking an address (int64) to an ``element*`` (for ``numba.carray``)."""
 
-    def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
-        return builder.inttoptr(args[0], ir.DoubleType().as_pointer())
+    def typer(typingctx: Any, addr: Any) -> Any:
+        sig = types.CPointer(element)(types.int64)
 
-    return sig, codegen
+        def codegen(context: Any, builder: Any, signature: Any, args: Any) -> Any:
+            return builder.inttoptr(args[0], ir_type.as_pointer())
+
+        return sig, codegen
+
+    return intrinsic(typer)
 
 
-f64_ptr: Any = intrinsic(_f64_ptr)
+f64_ptr: Any = _pointer_to(types.float64, ir.DoubleType())
+f32_ptr: Any = _pointer_to(types.float32, ir.FloatType())
+i32_ptr: Any = _pointer_to(types.int32, ir.IntType(32))
+i64_ptr: Any = _pointer_to(types.int64, ir.IntType(64))
 
 
 def link_local(path: str, names: tuple[str, ...]) -> bool:
@@ -76,6 +85,24 @@ def link_local(path: str, names: tuple[str, ...]) -> bool:
 def f64_at(addr: int, n: int) -> Any:  # pragma: no cover
     """The ``n`` doubles at ``addr`` as an array ``(n,)`` (no copy)."""
     return numba.carray(f64_ptr(addr), (n,))
+
+
+@numba.njit(cache=True)
+def f32_at(addr: int, n: int) -> Any:  # pragma: no cover
+    """The ``n`` floats at ``addr`` as an array ``(n,)`` (no copy)."""
+    return numba.carray(f32_ptr(addr), (n,))
+
+
+@numba.njit(cache=True)
+def i32_at(addr: int, n: int) -> Any:  # pragma: no cover
+    """The ``n`` C ints at ``addr`` as an array ``(n,)`` (no copy)."""
+    return numba.carray(i32_ptr(addr), (n,))
+
+
+@numba.njit(cache=True)
+def i64_at(addr: int, n: int) -> Any:  # pragma: no cover
+    """The ``n`` 64-bit integers (or pointers) at ``addr`` as an array ``(n,)`` (no copy)."""
+    return numba.carray(i64_ptr(addr), (n,))
 
 
 def _call_part(typingctx: Any, addr: Any, stage: Any, mp: Any, dp: Any, ip: Any, fp: Any, io: Any) -> Any:

@@ -8,6 +8,8 @@ a few operations round differently when LLVM compiles them than when Python or N
   one case in a thousand. This calls the C library's ``pow`` under its ``_Float64`` name
   ``powf64``, which LLVM does not rewrite (glibc; elsewhere ``pow``).
 - :func:`dot2`: NumPy's dot of two 2-vectors (OpenBLAS's kernel) is ``fma(a1, b1, a0 b0)``.
+- :func:`np_sum`: NumPy's ``a.sum()`` of a contiguous float64 vector: pairwise, eight lanes
+  over blocks of up to 128 (a compiled loop adds in order, which rounds differently from 8 on).
 - :func:`py_hypot`: ``math.hypot(x, y)`` of CPython 3.10/3.11 (an error-compensated sum of the
   squares with one Newton correction; C's ``hypot`` rounds differently).
 
@@ -53,6 +55,61 @@ def fma(typingctx, a, b, c):  # type: ignore[no-untyped-def]  # noqa: ANN001, AN
 def dot2(a0: float, a1: float, b0: float, b1: float) -> float:
     """NumPy's ``np.dot`` of ``(a0, a1)`` and ``(b0, b1)``: ``fma(a1, b1, a0 b0)``."""
     return fma(a1, b1, a0 * b0)  # type: ignore[call-arg]
+
+
+@numba.njit(cache=True)
+def _block(a: Any, lo: int, n: int) -> float:
+    """NumPy's pairwise sum of ``a[lo:lo + n]`` for ``n <= 128`` (``umath``'s ``pairwise_sum``)."""
+    if n < 8:
+        r = 0.0
+        for i in range(lo, lo + n):
+            r += a[i]
+        return r
+    acc = np.empty(8)
+    for j in range(8):
+        acc[j] = a[lo + j]
+    m = n - n % 8
+    for i in range(8, m, 8):
+        for j in range(8):
+            acc[j] += a[lo + i + j]
+    res = ((acc[0] + acc[1]) + (acc[2] + acc[3])) + ((acc[4] + acc[5]) + (acc[6] + acc[7]))
+    for i in range(m, n):
+        res += a[lo + i]
+    return res
+
+
+@numba.njit(cache=True)
+def np_sum(a: Any) -> float:
+    """``a.sum()`` of a contiguous float64 vector ``(n,)`` as NumPy rounds it (0.0 when empty):
+    above 128 values NumPy halves the range (the first half a multiple of 8) and adds the two
+    halves' sums; walked here with a stack (numba's cache does not keep recursive functions)."""
+    n = a.size
+    if n <= 128:
+        return _block(a, 0, n)
+    los = np.empty(64, dtype=np.int64)
+    ns = np.empty(64, dtype=np.int64)
+    st = np.zeros(64, dtype=np.int64)  # 0: new, 1: left half summed, 2: both halves summed
+    vals = np.empty(64)
+    sp, vp = 1, 0
+    los[0], ns[0] = 0, n
+    while sp > 0:
+        lo, m, s = los[sp - 1], ns[sp - 1], st[sp - 1]
+        if m <= 128:
+            sp -= 1
+            vals[vp] = _block(a, lo, m)
+            vp += 1
+            continue
+        n2 = m // 2
+        n2 -= n2 % 8
+        if s == 2:
+            sp -= 1
+            vals[vp - 2] = vals[vp - 2] + vals[vp - 1]
+            vp -= 1
+            continue
+        st[sp - 1] = s + 1
+        los[sp], ns[sp], st[sp] = (lo, n2, 0) if s == 0 else (lo + n2, m - n2, 0)
+        sp += 1
+    return vals[0]
 
 
 _T27 = 134217729.0  # 2^27 + 1: splits a double into two halves whose products are exact

@@ -199,7 +199,7 @@ class _Watch(Hook):
     def after_step(self, sim: Simulation) -> None:
         t = self.task
         self.chip.append(t.hist_chip[-1])
-        self.f_par.append(t.chip_tendon_force(sim.data))
+        self.f_par.append(t.chip_tendon_force())
         self.Fc.append(float(sim.model.tendon_frictionloss[t._chip]))
         self.f_app.append(sim.data.xfrc_applied[t._tool, :3].copy())
         self.x.append(float(sim.data.site_xpos[t._tcp][0]))

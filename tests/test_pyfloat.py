@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 
-from iakt_cli.pyfloat import cpow, dot2, py_hypot
+from iakt_cli.pyfloat import cpow, dot2, np_sum, py_hypot
 
 
 def _same(a: float, b: float) -> bool:
@@ -38,3 +38,24 @@ def test_cpow_is_pythons_and_numpys_power() -> None:
         S = rng.uniform(0.0, 1.0, 20_000)
         bad = [s for s in S.tolist() if cpow(s, y) != s**y or cpow(s, y) != float(np.float64(s) ** y)]
         assert bad == [], y
+
+
+def test_np_sum_is_numpys_sum_bit_for_bit() -> None:
+    # pairwise with eight lanes from 8 on, split above 128: a sum in order differs from n = 8 on
+    rng = np.random.default_rng(14)
+    bad = []
+    for n in [*range(0, 140), 255, 256, 257, 300, 1001]:
+        for _ in range(200):
+            a = rng.standard_normal(n) * 10.0 ** rng.integers(-8, 8, n)
+            if np_sum(a) != float(a.sum()):
+                bad.append(n)
+    assert bad == []
+    # and the check can tell the orders apart: adding in order differs from NumPy's on some
+    differ = 0
+    for _ in range(200):
+        a = rng.standard_normal(20) * 10.0 ** rng.integers(-8, 8, 20)
+        in_order = 0.0
+        for v in a.tolist():
+            in_order += v
+        differ += in_order != float(a.sum())
+    assert differ > 0

@@ -44,20 +44,12 @@ from numpy.typing import NDArray
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, stroke_plan
 from iakt_cli.human.profiles import HumanParams
+from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
-from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
+from iakt_cli.tasks import planing_step as ps
 from iakt_cli.tasks.base import Task, TaskScene
-from iakt_cli.tasks.cutting import (
-    RHO_REF,
-    V_CUT,
-    chip_force,
-    chip_thickness,
-    coulomb,
-    edge_rows,
-    normal_force,
-    regularisation,
-)
+from iakt_cli.tasks.cutting import RHO_REF, chip_force
 from iakt_cli.tasks.plank import (
     BASE_DEPTH,
     ELEVATION,
@@ -66,7 +58,6 @@ from iakt_cli.tasks.plank import (
     PLANK_DEPTH,
     PLANK_LENGTH,
     PLANK_WIDTH,
-    lower_under_edge,
     make_plank,
 )
 
@@ -177,7 +168,6 @@ class PlaningTask(Task):
         if not (0.0 < near < 2.0):
             raise UsageError(f"the plank's near end must be 0-2 m from the base axis, got {near} m")
         self.seed, self.near, self.strokes = int(seed), float(near), int(strokes)
-        self._contact = False
         self.plank = make_plank(self.seed, self.near, Z_TOP)
         self._surface0 = self.plank.surface.copy()
 
@@ -220,9 +210,26 @@ class PlaningTask(Task):
         self._jac = np.zeros((3, model.nv))
         self._jp = np.zeros((3, model.nv))
         self._face = model.geom("plank_face").id
-        self._soles = {model.geom(f"sole{k}").id: k for k in range(len(CONTACT_X))}
+        self._soles = np.array([model.geom(f"sole{k}").id for k in range(len(CONTACT_X))], dtype=np.int64)
         self._chip = model.tendon("chip").id
         self._far = model.site("chip_far").id
+        pk = self.plank
+        self._wx, self._wy, self._y_rows = pk.wx, pk.wy, pk.y_rows
+        # the per-tick state and constants (iakt_cli.tasks.planing_step)
+        self._S = np.zeros(ps.N_S)
+        self._I = np.zeros(ps.N_I, dtype=np.int64)
+        S, I = self._S, self._I  # noqa: E741
+        S[ps.S_NEAR], S[ps.S_DX], S[ps.S_ZGEOM] = pk.near, pk.dx, pk.z_geom
+        S[ps.S_HALF], S[ps.S_MU], S[ps.S_NFILTER] = BLADE_WIDTH / 2, MU_SOLE, N_FILTER
+        S[ps.S_WIDTH], S[ps.S_FLOOR] = PLANK_WIDTH, pk.z_geom + 1e-6
+        S[ps.S_VSTALL], S[ps.S_FSTALL], S[ps.S_TSTALL] = V_STALL, F_STALL, T_STALL
+        S[ps.S_ON], S[ps.S_OFF] = CONTACT_ON, CONTACT_OFF
+        I[ps.I_TCP], I[ps.I_TOOL], I[ps.I_CHIP] = self._tcp, self._tool, self._chip
+        I[ps.I_FACE], I[ps.I_FAR], I[ps.I_HADR], I[ps.I_NCOL] = self._face, self._far, self._adr, NCOL
+        I[ps.I_FRICTION_TENDON] = int(mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
+        self._sole_N = np.zeros(len(CONTACT_X))  # last tick's normal force per sole capsule [N]
+        self._sole_p = np.zeros((len(CONTACT_X), 3))  # ... and its centre of pressure [m]
+        self._sole_n = np.zeros((len(CONTACT_X), 3))  # ... and contact normal
 
     def start_pose(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Above the stroke's start, the plane level and lifted (the person reaches the plank)."""
@@ -263,30 +270,44 @@ class PlaningTask(Task):
     # --- the robot -----------------------------------------------------------------------------
     def contact(self, tcp: NDArray[np.float64], F_ext: NDArray[np.float64]) -> bool:
         fz = float(F_ext[2])
-        self._contact = fz > (CONTACT_OFF if self._contact else CONTACT_ON)
-        return self._contact
+        I = self._I  # noqa: E741
+        I[ps.I_CONTACT] = fz > (CONTACT_OFF if I[ps.I_CONTACT] else CONTACT_ON)
+        return bool(I[ps.I_CONTACT])
+
+    # --- the per-tick state, kept in the arrays the compiled steps work on ------------------------
+    @property
+    def volume(self) -> float:
+        """The wood removed so far [m^3]."""
+        return float(self._S[ps.S_VOLUME])
+
+    @property
+    def mass(self) -> float:
+        """... and its mass [kg]."""
+        return float(self._S[ps.S_MASS])
+
+    @property
+    def stall_count(self) -> int:
+        """Stalls begun so far."""
+        return int(self._I[ps.I_STALLS])
 
     # --- lifecycle -----------------------------------------------------------------------------
     def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
         """A fresh plank (the same for every run of this seed) written into the height field."""
         self.plank.surface[:] = self._surface0
         self._write_hfield(sim.model)
-        self._contact = False
-        self._x_prev: float | None = None
-        self._t_slow = 0.0
-        self._stall = False
-        self.stall_count = 0
-        self.volume = 0.0
-        self.mass = 0.0
+        S, I = self._S, self._I  # noqa: E741
+        for k in (ps.S_XPREV, ps.S_TSLOW, ps.S_VOLUME, ps.S_MASS, ps.S_FPAR, ps.S_CHIP,
+                  ps.S_CUT_FPAR, ps.S_CUT_FN, ps.S_WORKING, ps.S_STALL):  # fmt: skip
+            S[k] = 0.0
+        S[ps.S_DT] = sim.control_period
+        I[ps.I_HAS_XPREV] = I[ps.I_CONTACT] = I[ps.I_STALLS] = 0
         self.hist_volume: list[float] = []
         self.hist_stall: list[bool] = []
         self.hist_chip: list[float] = []
-        self._cut = (0.0, 0.0, 0.0)
-        self._f_par = 0.0  # the chip tendon's force along the plank, last tick [N] (< 0: holds back)
         sim.model.tendon_frictionloss[self._chip] = 0.0
-        self._sole_N = np.zeros(len(CONTACT_X))  # last tick's normal force per sole capsule [N]
-        self._sole_p = np.zeros((len(CONTACT_X), 3))  # ... and its centre of pressure [m]
-        self._sole_n = np.zeros((len(CONTACT_X), 3))  # ... and contact normal
+        self._sole_N[:] = 0.0
+        self._sole_p[:] = 0.0
+        self._sole_n[:] = 0.0
         self.state.working = False
         self.state.values = {}
 
@@ -295,135 +316,57 @@ class PlaningTask(Task):
         model.hfield_data[self._adr : self._adr + n] = self.plank.hfield_values()
 
     def before_step(self, sim: Simulation) -> None:
-        d, pk = sim.data, self.plank
-        R = d.xmat[self._tool].reshape(3, 3)
-        e0 = d.site_xpos[self._tcp].copy()
-        x_r, z_r = edge_rows(e0, np.ascontiguousarray(R[:, 1]), BLADE_WIDTH / 2, pk.y_rows)
-        h, col = chip_thickness(pk.surface, pk.near, pk.dx, x_r, z_r)
-        rho_ratio = np.where(col >= 0, pk.rho[np.maximum(col, 0)] / RHO_REF, 1.0)
-        mujoco.mj_jacSite(sim.model, d, self._jac, None, self._tcp)
-        v_x = float(self._jac[0] @ d.qvel)
-        wy = pk.wy
-        Fc = chip_force(h, wy, rho_ratio)
-        # the wood holds the edge with up to the chip's force while it moves forward or stands;
-        # pulled back out of the cut it is free (a chip does not hold an edge going backwards)
-        sim.model.tendon_frictionloss[self._chip] = Fc if v_x > -V_CUT else 0.0
-        f_par = self._f_par if Fc > 0.0 else 0.0
-        f_n = normal_force(f_par)
-        F = np.array([0.0, 0.0, f_n])
-        p = e0
-        if Fc > 0.0:
-            wgt = wy * h
-            p = np.array([np.nansum(wgt * x_r), float(wgt @ pk.y_rows), np.nansum(wgt * z_r)]) / wgt.sum()
-        com = d.xipos[self._tool]
-        T = cross3(p - com, F)
-        N_sole = float(self._sole_N.sum())
-        v_reg = (
-            regularisation(MU_SOLE * N_sole, sim.control_period, self._mass_x(sim)) if N_sole > 0 else V_CUT
-        )
-        for k in np.flatnonzero(self._sole_N > 0.0):
-            mujoco.mj_jac(sim.model, d, self._jp, None, self._sole_p[k], self._tool)
-            v = self._jp @ d.qvel
-            n = self._sole_n[k]
-            Ff = coulomb(v - (v @ n) * n, float(self._sole_N[k]), MU_SOLE, v_reg)
-            F = F + Ff
-            T = T + cross3(self._sole_p[k] - com, Ff)
-        d.xfrc_applied[self._tool, :3] = F
-        d.xfrc_applied[self._tool, 3:] = T
-        # the wood the edge passed since the last tick, moving forward
-        dV = 0.0
-        if self._x_prev is not None and e0[0] > self._x_prev:
-            c_lo = int(np.floor((self._x_prev - pk.near) / pk.dx)) + 1
-            c_hi = int(np.floor((e0[0] - pk.near) / pk.dx))
-            if c_hi >= c_lo:
-                dV, dm = lower_under_edge(pk.surface, pk.rho, pk.wx, wy, c_lo, c_hi, z_r)
-                if dV > 0.0:
-                    self.volume += dV
-                    self.mass += dm
-                    lo, hi = max(c_lo, 0), min(c_hi, NCOL - 1)
-                    self._write_cols(sim.model, lo, hi)
-        self._x_prev = float(e0[0])
-        # observing: shavings, stall
-        self.state.working = dV > 0.0 and v_x > V_STALL
-        slow = Fc > 0.0 and v_x < V_STALL and abs(f_par) > F_STALL
-        self._t_slow = self._t_slow + sim.control_period if slow else 0.0
-        stall = self._t_slow >= T_STALL
-        if stall and not self._stall:
-            self.stall_count += 1
-        self._stall = stall
-        chip = float(wy @ h) / PLANK_WIDTH
-        self._cut = (chip, f_par, f_n)
-        self.hist_volume.append(self.volume)
-        self.hist_stall.append(stall)
+        """The cut, the sole's friction, the wood removed, stall and shavings
+        (:func:`iakt_cli.tasks.planing_step.cut_before`)."""
+        m, d = sim.model, sim.data
+        mp, dp = mjc.pointers(m, d)
+        ps.cut_before(
+            mp, dp, self._S, self._I, self.plank.surface, self.plank.rho, self._wx, self._wy,
+            self._y_rows, self._jac, self._jp, self._sole_N, self._sole_p, self._sole_n, d.xmat,
+            d.site_xpos, d.xipos, d.qvel, d.xfrc_applied, m.tendon_frictionloss, m.hfield_data,
+        )  # fmt: skip
+        self._took_tick()
+
+    def _took_tick(self) -> None:
+        """The Python side of a tick's state: history, what the person sees, the values logged."""
+        S = self._S
+        chip, volume = float(S[ps.S_CHIP]), float(S[ps.S_VOLUME])
+        self.hist_volume.append(volume)
+        self.hist_stall.append(bool(S[ps.S_STALL] != 0.0))
         self.hist_chip.append(chip)
+        self.state.working = bool(S[ps.S_WORKING] != 0.0)
         self.state.values = {
             "chip_thickness": chip,
-            "f_parallel": f_par,
-            "f_normal": f_n,
-            "volume": self.volume,
+            "f_parallel": float(S[ps.S_CUT_FPAR]),
+            "f_normal": float(S[ps.S_CUT_FN]),
+            "volume": volume,
         }
 
     def after_step(self, sim: Simulation) -> None:
-        """The sole capsules' normal forces and centres of pressure of this step (for next
-        tick's friction)."""
-        d = sim.data
-        self._f_par = self.chip_tendon_force(d)
-        N_prev, p_prev, n_prev = self._sole_N.copy(), self._sole_p.copy(), self._sole_n.copy()
-        self._sole_N[:] = 0.0
-        self._sole_p[:] = 0.0
-        self._sole_n[:] = 0.0
-        f6 = np.zeros(6)
-        for i in range(d.ncon):
-            c = d.contact[i]
-            g = c.geom[0] if c.geom[1] == self._face else (c.geom[1] if c.geom[0] == self._face else -1)
-            k = self._soles.get(int(g), -1)
-            if k < 0:
-                continue
-            mujoco.mj_contactForce(sim.model, d, i, f6)
-            self._sole_N[k] += f6[0]
-            self._sole_p[k] += f6[0] * c.pos
-            self._sole_n[k] += f6[0] * c.frame[:3]
-        for j in np.flatnonzero(self._sole_N > 0.0):
-            self._sole_p[j] /= self._sole_N[j]
-            self._sole_n[j] /= np.linalg.norm(self._sole_n[j])
-        gone = self._sole_N <= 0.0  # keep where a capsule last touched
-        self._sole_p[gone] = p_prev[gone]
-        self._sole_n[gone] = n_prev[gone]
-        a = min(1.0, sim.control_period / N_FILTER)
-        self._sole_N[:] = N_prev + a * (self._sole_N - N_prev)
+        """The chip tendon's force and the sole capsules' normal forces and centres of pressure
+        of this step (for next tick's cut and friction;
+        :func:`iakt_cli.tasks.planing_step.cut_after`)."""
+        m, d = sim.model, sim.data
+        mp, dp = mjc.pointers(m, d)
+        con, n = d.contact, d.nefc
+        ps.cut_after(
+            mp, dp, self._S, self._I, con.geom, con.pos, con.frame[:, :3], d.efc_type[:n],
+            d.efc_id[:n], d.efc_force[:n], d.site_xpos, self._soles, self._sole_N, self._sole_p,
+            self._sole_n,
+        )  # fmt: skip
 
-    def chip_tendon_force(self, d: mujoco.MjData) -> float:
-        """The force [N] along world x the chip's tendon exerts on the edge in the last physics
+    def chip_tendon_force(self) -> float:
+        """The force [N] along world x the chip's tendon exerted on the edge in the last physics
         step (its friction's constraint force; < 0: the wood holds the plane back)."""
-        rows = np.flatnonzero(
-            (d.efc_type[: d.nefc] == mujoco.mjtConstraint.mjCNSTR_FRICTION_TENDON)
-            & (d.efc_id[: d.nefc] == self._chip)
-        )
-        if not len(rows):
-            return 0.0
-        # the tendon's length shortens as the edge moves along +x: a positive friction force on
-        # the tendon pulls the edge back (-x), scaled by the direction's x component
-        u = d.site_xpos[self._far] - d.site_xpos[self._tcp]
-        return -float(d.efc_force[rows].sum()) * float(u[0] / np.linalg.norm(u))
-
-    def _mass_x(self, sim: Simulation) -> float:
-        """The tool's apparent mass along the plank at the edge [kg]: ``1 / (J_x M^-1 J_x^T)``."""
-        Jx = np.ascontiguousarray(self._jac[:1])
-        X = np.zeros_like(Jx)
-        mujoco.mj_solveM(sim.model, sim.data, X, Jx)
-        return 1.0 / float(X[0] @ Jx[0])
-
-    def _write_cols(self, model: mujoco.MjModel, lo: int, hi: int) -> None:
-        pk = self.plank
-        vals = np.clip((pk.surface[:, lo : hi + 1] - pk.z_geom) / ELEVATION, 0.0, 1.0)
-        for r in range(NROW):
-            a = self._adr + r * NCOL
-            model.hfield_data[a + lo : a + hi + 1] = vals[r]
+        return float(self._S[ps.S_FPAR])
 
     def log(self, log: McapLog, t_ns: int) -> None:
-        chip, f_par, f_n = self._cut
+        S = self._S
         log.task_state(t_ns, self.state.working, 0.0, 0.0, self.state.values)
-        log.plane_cut(t_ns, chip, f_par, f_n, self.volume, self.mass, self._stall)
+        log.plane_cut(
+            t_ns, float(S[ps.S_CHIP]), float(S[ps.S_CUT_FPAR]), float(S[ps.S_CUT_FN]), self.volume,
+            self.mass, bool(S[ps.S_STALL] != 0.0),
+        )  # fmt: skip
 
     def expected_tip_force(self, contact: bool) -> float:
         """What the plane meets in a normal stroke [N], on the wood (``contact``, the robot's

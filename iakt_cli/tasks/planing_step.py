@@ -1,0 +1,362 @@
+"""One control tick of the planing task (:mod:`iakt_cli.tasks.planing`) as compiled functions:
+the cut and the sole's friction before the physics (:func:`cut_before`), the chip tendon's and
+the sole's forces after it (:func:`cut_after`). The task's Python hooks call them every tick,
+and so does its compiled part (:func:`planing_part`, for the compiled tick loop), on the same
+state arrays: one code path, the same numbers.
+
+They compute what NumPy computed when the hooks were NumPy code, bit for bit: sums as NumPy's
+pairwise sum (:func:`iakt_cli.pyfloat.np_sum`), vector and matrix products with NumPy's own BLAS
+(:mod:`iakt_cli.robot.blas`), Python's ``max``/``min`` on their first argument's side.
+
+State: ``S`` (float64, ``S_*``) and ``I`` (int64, ``I_*``), the task's arrays; the sole's last
+normal forces ``sole_N (4,)`` [N], their centres of pressure ``sole_p (4, 3)`` [m] and normals
+``sole_n (4, 3)``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+from iakt_cli.compiled import (
+    AFTER,
+    BEFORE,
+    CONTACT,
+    IO_CONTACT,
+    IO_F,
+    IO_LOG,
+    IO_SIZE,
+    IO_STOP,
+    IO_VISIBLE,
+    IO_WORKING,
+    PART_SIG,
+    f32_at,
+    f64_at,
+    i32_at,
+    i64_at,
+)
+from iakt_cli.pyfloat import np_sum
+from iakt_cli.robot import blas, mjc
+from iakt_cli.rotations import cross3
+from iakt_cli.tasks.cutting import (
+    NORMAL_RATIO,
+    RHO_REF,
+    V_CUT,
+    chip_force,
+    chip_thickness,
+    coulomb,
+    edge_rows,
+)
+from iakt_cli.tasks.plank import ELEVATION, lower_under_edge
+
+# the task's float state and constants, by index: the edge's x last tick [m], time slow [s],
+# removed volume [m^3] and mass [kg], the chip tendon's force along x last tick [N], this tick's
+# chip [m], parallel and normal force [N], working and stall (1.0/0.0); constants: the plank's
+# near end [m], grid spacing [m], height field z [m], the control period [s], the blade's half
+# width [m], the sole's friction, its filter [s], the plank's width [m], the planed-through floor
+# [m], stall speed [m/s], stall force [N], stall time [s], the contact detector's thresholds [N]
+(
+    S_XPREV, S_TSLOW, S_VOLUME, S_MASS, S_FPAR, S_CHIP, S_CUT_FPAR, S_CUT_FN, S_WORKING, S_STALL,
+    S_NEAR, S_DX, S_ZGEOM, S_DT, S_HALF, S_MU, S_NFILTER, S_WIDTH, S_FLOOR, S_VSTALL, S_FSTALL,
+    S_TSTALL, S_ON, S_OFF, S_LOWEST,
+) = range(25)  # fmt: skip
+N_S = 25
+# ints: x last tick known (1/0), the contact detector's state, stalls begun; ids: TCP site,
+# tool body, chip tendon, plank face geom, far site, height field's first value, its columns,
+# MuJoCo's friction-tendon constraint type
+(
+    I_HAS_XPREV, I_CONTACT, I_STALLS, I_TCP, I_TOOL, I_CHIP, I_FACE, I_FAR, I_HADR, I_NCOL,
+    I_FRICTION_TENDON,
+) = range(11)  # fmt: skip
+N_I = 11
+
+
+@numba.njit(cache=True)
+def _matvec(A: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+    """``A @ v`` ``(m,)`` for C-contiguous ``A (m, n)`` as NumPy computes it (its ``gemv``)."""
+    m, n = A.shape
+    out = np.empty(m)
+    blas._dgemv(blas._ROW_MAJOR, blas._NO_TRANS, m, n, 1.0, A.ctypes, n, v.ctypes, 1, 0.0, out.ctypes, 1)
+    return out
+
+
+@numba.njit(cache=True)
+def cut_before(
+    mp: int,
+    dp: int,
+    S: NDArray[np.float64],
+    I: NDArray[np.int64],  # noqa: E741
+    surface: NDArray[np.float64],
+    rho: NDArray[np.float64],
+    wx: NDArray[np.float64],
+    wy: NDArray[np.float64],
+    y_rows: NDArray[np.float64],
+    jac: NDArray[np.float64],
+    jp: NDArray[np.float64],
+    sole_N: NDArray[np.float64],
+    sole_p: NDArray[np.float64],
+    sole_n: NDArray[np.float64],
+    xmat: NDArray[np.float64],
+    site_xpos: NDArray[np.float64],
+    xipos: NDArray[np.float64],
+    qvel: NDArray[np.float64],
+    xfrc: NDArray[np.float64],
+    tendon_friction: NDArray[np.float64],
+    hfield: NDArray[np.float32],
+) -> None:  # pragma: no cover
+    """:meth:`PlaningTask.before_step`: the chip under the edge and the force it needs (the chip
+    tendon's friction), the edge's normal force and the sole's friction on the tool
+    (``xfrc[tool]``), the wood the edge passed lowered (``surface (NROW, NCOL)`` [m] and the
+    model's ``hfield``), stall and shavings; ``S[S_LOWEST]``: the lowest cell lowered [m]
+    (+inf: none). ``jac``, ``jp (3, nv)``: workspace for the Jacobians; ``mp``, ``dp``:
+    ``mjModel*``, ``mjData*`` of the arrays."""
+    tool, tcp = I[I_TOOL], I[I_TCP]
+    R = xmat[tool]
+    b = np.empty(3)
+    b[0], b[1], b[2] = R[1], R[4], R[7]  # the tool's y axis: along the edge
+    e0 = site_xpos[tcp].copy()
+    x_r, z_r = edge_rows(e0, b, S[S_HALF], y_rows)
+    h, col = chip_thickness(surface, S[S_NEAR], S[S_DX], x_r, z_r)
+    n_row = h.size
+    rho_ratio = np.empty(n_row)
+    for r in range(n_row):
+        rho_ratio[r] = rho[max(col[r], 0)] / RHO_REF if col[r] >= 0 else 1.0
+    mjc.mj_jacSite(mp, dp, jac.ctypes, 0, tcp)
+    v_x = blas.dot(jac[0], qvel)
+    Fc = chip_force(h, wy, rho_ratio)
+    # the wood holds the edge with up to the chip's force while it moves forward or stands;
+    # pulled back out of the cut it is free (a chip does not hold an edge going backwards)
+    tendon_friction[I[I_CHIP]] = Fc if v_x > -V_CUT else 0.0
+    f_par = S[S_FPAR] if Fc > 0.0 else 0.0
+    f_n = -NORMAL_RATIO * abs(f_par)
+    F = np.zeros(3)
+    F[2] = f_n
+    p = e0
+    if Fc > 0.0:  # the normal force at the engaged part of the edge
+        wgt = wy * h
+        wx_r = wgt * x_r
+        wz_r = wgt * z_r
+        for r in range(n_row):  # np.nansum: NaN (a row the edge does not reach) counts 0
+            if np.isnan(wx_r[r]):
+                wx_r[r] = 0.0
+            if np.isnan(wz_r[r]):
+                wz_r[r] = 0.0
+        total = np_sum(wgt)
+        p = np.empty(3)
+        p[0] = np_sum(wx_r) / total
+        p[1] = blas.dot(wgt, y_rows) / total
+        p[2] = np_sum(wz_r) / total
+    com = xipos[tool]
+    T = cross3(p - com, F)
+    N_sole = np_sum(sole_N)
+    v_reg = V_CUT
+    if N_sole > 0.0:  # cutting.regularisation with the tool's apparent mass along x
+        Jx = jac[:1].copy()
+        X = np.zeros_like(Jx)
+        mjc.mj_solveM(mp, dp, X.ctypes, Jx.ctypes, 1)
+        m_x = 1.0 / blas.dot(X[0], Jx[0])
+        v = 2.0 * (S[S_MU] * N_sole) * S[S_DT] / m_x
+        v_reg = v if v > V_CUT else V_CUT
+    for k in range(sole_N.size):
+        if not sole_N[k] > 0.0:
+            continue
+        mjc.mj_jac(mp, dp, jp.ctypes, 0, sole_p[k].ctypes, tool)
+        v = _matvec(jp, qvel)
+        n = sole_n[k]
+        Ff = coulomb(v - blas.dot(v, n) * n, sole_N[k], S[S_MU], v_reg)
+        F = F + Ff
+        T = T + cross3(sole_p[k] - com, Ff)
+    xfrc[tool, :3] = F
+    xfrc[tool, 3:] = T
+    # the wood the edge passed since the last tick, moving forward
+    dV = 0.0
+    lowest = np.inf
+    near, dx = S[S_NEAR], S[S_DX]
+    if I[I_HAS_XPREV] != 0 and e0[0] > S[S_XPREV]:
+        c_lo = int(np.floor((S[S_XPREV] - near) / dx)) + 1
+        c_hi = int(np.floor((e0[0] - near) / dx))
+        if c_hi >= c_lo:
+            dV, dm = lower_under_edge(surface, rho, wx, wy, c_lo, c_hi, z_r)
+            if dV > 0.0:
+                S[S_VOLUME] += dV
+                S[S_MASS] += dm
+                ncol = I[I_NCOL]
+                lo = max(c_lo, 0)
+                hi = min(c_hi, ncol - 1)
+                for r in range(surface.shape[0]):  # the height field the sole's contact meets
+                    a = I[I_HADR] + r * ncol
+                    for c in range(lo, hi + 1):
+                        z = surface[r, c]
+                        lowest = min(lowest, z)
+                        u = (z - S[S_ZGEOM]) / ELEVATION
+                        hfield[a + c] = min(max(u, 0.0), 1.0)
+    S[S_LOWEST] = lowest
+    S[S_XPREV] = e0[0]
+    I[I_HAS_XPREV] = 1
+    # observing: shavings, stall
+    S[S_WORKING] = 1.0 if dV > 0.0 and v_x > S[S_VSTALL] else 0.0
+    slow = Fc > 0.0 and v_x < S[S_VSTALL] and abs(f_par) > S[S_FSTALL]
+    S[S_TSLOW] = S[S_TSLOW] + S[S_DT] if slow else 0.0
+    stall = S[S_TSLOW] >= S[S_TSTALL]
+    if stall and S[S_STALL] == 0.0:
+        I[I_STALLS] += 1
+    S[S_STALL] = 1.0 if stall else 0.0
+    S[S_CHIP] = blas.dot(wy, h) / S[S_WIDTH]
+    S[S_CUT_FPAR], S[S_CUT_FN] = f_par, f_n
+
+
+@numba.njit(cache=True)
+def cut_after(
+    mp: int,
+    dp: int,
+    S: NDArray[np.float64],
+    I: NDArray[np.int64],  # noqa: E741
+    geom: NDArray[np.int32],
+    pos: NDArray[np.float64],
+    normal: NDArray[np.float64],
+    efc_type: NDArray[np.int32],
+    efc_id: NDArray[np.int32],
+    efc_force: NDArray[np.float64],
+    site_xpos: NDArray[np.float64],
+    soles: NDArray[np.int64],
+    sole_N: NDArray[np.float64],
+    sole_p: NDArray[np.float64],
+    sole_n: NDArray[np.float64],
+) -> None:  # pragma: no cover
+    """:meth:`PlaningTask.after_step`: the chip tendon's force along x of the last physics step
+    into ``S[S_FPAR]`` (its friction constraint's rows of ``efc_type``, ``efc_id``,
+    ``efc_force (nefc,)``; < 0: the wood holds the plane back) and the sole capsules' normal
+    forces (low-passed), centres of pressure and normals from this step's contacts: ``geom
+    (ncon, 2)``, ``pos (ncon, 3)``, ``normal (ncon, 3)`` (the contact frame's first row);
+    ``soles (4,)``: the capsules' geom ids."""
+    # the tendon's length shortens as the edge moves along +x: a positive friction force on the
+    # tendon pulls the edge back (-x), scaled by the direction's x component
+    rows = np.empty(efc_type.size)
+    n_rows = 0
+    for i in range(efc_type.size):
+        if efc_type[i] == I[I_FRICTION_TENDON] and efc_id[i] == I[I_CHIP]:
+            rows[n_rows] = efc_force[i]
+            n_rows += 1
+    f_par = 0.0
+    if n_rows:
+        u = site_xpos[I[I_FAR]] - site_xpos[I[I_TCP]]
+        f_par = -np_sum(rows[:n_rows]) * (u[0] / np.sqrt(blas.dot(u, u)))
+    S[S_FPAR] = f_par
+    N_prev, p_prev, n_prev = sole_N.copy(), sole_p.copy(), sole_n.copy()
+    sole_N[:] = 0.0
+    sole_p[:] = 0.0
+    sole_n[:] = 0.0
+    f6 = np.zeros(6)
+    face = I[I_FACE]
+    for i in range(geom.shape[0]):
+        g0, g1 = geom[i, 0], geom[i, 1]
+        g = g0 if g1 == face else (g1 if g0 == face else -1)
+        k = -1
+        for j in range(soles.size):
+            if soles[j] == g:
+                k = j
+        if k < 0:
+            continue
+        mjc.mj_contactForce(mp, dp, i, f6.ctypes)
+        sole_N[k] += f6[0]
+        sole_p[k] += f6[0] * pos[i]
+        sole_n[k] += f6[0] * normal[i]
+    for j in range(sole_N.size):
+        if sole_N[j] > 0.0:
+            sole_p[j] /= sole_N[j]
+            sole_n[j] /= np.sqrt(blas.dot(sole_n[j], sole_n[j]))
+        else:  # keep where a capsule last touched
+            sole_p[j] = p_prev[j]
+            sole_n[j] = n_prev[j]
+    r = S[S_DT] / S[S_NFILTER]
+    a = r if r < 1.0 else 1.0
+    sole_N[:] = N_prev + a * (sole_N - N_prev)
+
+
+# the part's own ints after the task's (I_*), by index: the addresses of the arrays it works on
+# (I_* of the task first, then these)
+(
+    A_S, A_SURFACE, A_RHO, A_WX, A_WY, A_YROWS, A_JAC, A_JP, A_SOLE_N, A_SOLE_P, A_SOLE_N3,
+    A_XMAT, A_SITE_XPOS, A_XIPOS, A_QVEL, A_XFRC, A_TENDON, A_HFIELD, A_SOLES, A_HIST, A_NHIST,
+    A_NROW, A_NV, A_NBODY, A_NSITE, A_NTENDON, A_NHDATA, A_HIST_MAX, A_LAYOUT, A_I,
+) = range(30)  # fmt: skip
+N_A = 30
+N_LAYOUT = 10  # iakt_cli.robot.mjc.data_layout's offsets, after the addresses
+
+
+@numba.njit(cache=True)
+def _contacts(dp: int, lay: NDArray[np.int64]) -> tuple[Any, Any, Any]:  # pragma: no cover
+    """This step's contacts' geoms ``(ncon, 2)``, positions and normals ``(ncon, 3)`` read from
+    ``mjData* dp`` by the layout ``lay`` (:func:`iakt_cli.robot.mjc.data_layout`)."""
+    ncon = i32_at(dp + lay[0], 1)[0]
+    base = i64_at(dp + lay[2], 1)[0]
+    size, o_geom, o_pos, o_frame = lay[6], lay[7], lay[8], lay[9]
+    geom = np.empty((ncon, 2), dtype=np.int32)
+    pos = np.empty((ncon, 3))
+    nrm = np.empty((ncon, 3))
+    for i in range(ncon):
+        c = base + i * size
+        geom[i] = i32_at(c + o_geom, 2)
+        pos[i] = f64_at(c + o_pos, 3)
+        nrm[i] = f64_at(c + o_frame, 3)
+    return geom, pos, nrm
+
+
+@numba.cfunc(PART_SIG, cache=True)
+def planing_part(stage, mp, dp, ip, fp, io):  # type: ignore[no-untyped-def]  # pragma: no cover
+    """:class:`~iakt_cli.tasks.planing.PlaningTask`'s hooks as one compiled part: the cut
+    (:func:`cut_before`), the contact detector with its hysteresis, the forces after the physics
+    (:func:`cut_after`), ``/task/state`` and ``/plane/cut``; the history of each tick (volume,
+    stall, chip) into ``floats``; ``io[IO_STOP]`` when the plank is planed through."""
+    A = numba.carray(ip, (N_A + N_LAYOUT,))
+    o = numba.carray(io, (IO_SIZE,))
+    S = f64_at(A[A_S], N_S)
+    I = i64_at(A[A_I], N_I)  # noqa: E741
+    nv, nb, ns = A[A_NV], A[A_NBODY], A[A_NSITE]
+    sole_N = f64_at(A[A_SOLE_N], 4)
+    sole_p = f64_at(A[A_SOLE_P], 12).reshape(4, 3)
+    sole_n = f64_at(A[A_SOLE_N3], 12).reshape(4, 3)
+    site_xpos = f64_at(A[A_SITE_XPOS], 3 * ns).reshape(ns, 3)
+    if stage == BEFORE:
+        nrow = A[A_NROW]
+        ncol = I[I_NCOL]
+        cut_before(
+            mp, dp, S, I, f64_at(A[A_SURFACE], nrow * ncol).reshape(nrow, ncol),
+            f64_at(A[A_RHO], ncol), f64_at(A[A_WX], ncol), f64_at(A[A_WY], nrow),
+            f64_at(A[A_YROWS], nrow), f64_at(A[A_JAC], 3 * nv).reshape(3, nv),
+            f64_at(A[A_JP], 3 * nv).reshape(3, nv), sole_N, sole_p, sole_n,
+            f64_at(A[A_XMAT], 9 * nb).reshape(nb, 9), site_xpos,
+            f64_at(A[A_XIPOS], 3 * nb).reshape(nb, 3), f64_at(A[A_QVEL], nv),
+            f64_at(A[A_XFRC], 6 * nb).reshape(nb, 6), f64_at(A[A_TENDON], A[A_NTENDON]),
+            f32_at(A[A_HFIELD], A[A_NHDATA]),
+        )  # fmt: skip
+        nh = i64_at(A[A_NHIST], 1)
+        hist = f64_at(A[A_HIST], 3 * A[A_HIST_MAX]).reshape(A[A_HIST_MAX], 3)
+        hist[nh[0], 0], hist[nh[0], 1], hist[nh[0], 2] = S[S_VOLUME], S[S_STALL], S[S_CHIP]
+        nh[0] += 1
+        o[IO_VISIBLE] = S[S_WORKING]
+        o[IO_STOP] = 1.0 if S[S_LOWEST] <= S[S_FLOOR] else 0.0
+    elif stage == CONTACT:
+        on = o[IO_F + 2] > (S[S_OFF] if I[I_CONTACT] != 0 else S[S_ON])
+        I[I_CONTACT] = 1 if on else 0
+        o[IO_CONTACT] = 1.0 if on else 0.0
+    elif stage == AFTER:
+        lay = A[N_A : N_A + N_LAYOUT]
+        geom, pos, nrm = _contacts(dp, lay)
+        nefc = i32_at(dp + lay[1], 1)[0]
+        cut_after(
+            mp, dp, S, I, geom, pos, nrm, i32_at(i64_at(dp + lay[3], 1)[0], nefc),
+            i32_at(i64_at(dp + lay[4], 1)[0], nefc), f64_at(i64_at(dp + lay[5], 1)[0], nefc),
+            site_xpos, i64_at(A[A_SOLES], 4), sole_N, sole_p, sole_n,
+        )  # fmt: skip
+        o[IO_WORKING] = S[S_WORKING]
+        # /task/state (drawing, nib force, nib compression, chip, f_parallel, f_normal, volume)
+        # and /plane/cut (chip, f_parallel, f_normal, volume, mass, stall)
+        chip, f_par, f_n, vol = S[S_CHIP], S[S_CUT_FPAR], S[S_CUT_FN], S[S_VOLUME]
+        o[IO_LOG], o[IO_LOG + 1], o[IO_LOG + 2] = S[S_WORKING], 0.0, 0.0
+        o[IO_LOG + 3], o[IO_LOG + 4], o[IO_LOG + 5], o[IO_LOG + 6] = chip, f_par, f_n, vol
+        o[IO_LOG + 7], o[IO_LOG + 8], o[IO_LOG + 9] = chip, f_par, f_n
+        o[IO_LOG + 10], o[IO_LOG + 11], o[IO_LOG + 12] = vol, S[S_MASS], S[S_STALL]
