@@ -34,6 +34,7 @@ from numba.extending import intrinsic
 BEFORE, CONTACT, AFTER = 0, 1, 2
 IO_X, IO_F, IO_CONTACT, IO_VISIBLE, IO_WORKING, IO_STOP, IO_LOG = 0, 3, 9, 10, 11, 12, 13
 IO_SIZE = 64  # io's length: IO_LOG plus at most 51 logged values
+MAX_TICKS = 100  # the most ticks one call of the compiled loop runs (a part's per-tick buffers)
 
 PART_SIG = types.void(
     types.int64,

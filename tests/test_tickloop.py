@@ -264,3 +264,62 @@ def test_the_square_part_takes_the_contact_state_of_the_hooks_ticks():
         args = (a.ctypes.data_as(t) for a, t in zip((part.ints, part.floats, io), types, strict=True))
         _square_part.ctypes(CONTACT, mp, dp, *args)
         assert (io[IO_CONTACT] != 0.0) == task.contact(band, np.zeros(6)) == (h == 0.0)
+
+
+def test_a_planing_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
+    """Paper B's single phase, one stroke: the demonstration (the hand, the cut, the sole's
+    friction, the height field lowered) and both reenactments (the DMP's orientation, the
+    learned force) through the planing task's compiled part, the same files either way."""
+    from functools import partial
+
+    import iakt_cli.experiments.planing as pl
+    from iakt_cli.config import PlaningConfig
+    from iakt_cli.experiments.replay import replay
+
+    files = {}
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(pl, "run_demo", partial(run_demo, compiled=False))
+            monkeypatch.setattr(pl, "replay", partial(replay, compiled=False))
+        run = tmp_path / "run"  # one path for both: the logs and models record it
+        res = pl.run_planing(PlaningConfig("both", 1, seed=2, n_weights=60), run)
+        ran = kernel_ticks()  # demonstration and two reenactments, 500 Hz: about 3 x 1500 ticks
+        assert ran > 3000 if compiled else ran == 0, ran
+        assert res.reenactments is not None
+        assert res.reenactments["compliant"].removed["volume_removed_m3"] > 0
+        files[compiled] = {p.relative_to(run): p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file()}
+        run.rename(tmp_path / f"run_{compiled}")
+    assert sorted(files[True]) == sorted(files[False]) and len(files[True]) >= 5
+    for name in files[True]:
+        if name.name.endswith(".json") and "summary" in name.name:
+            continue  # wall-clock times
+        assert files[True][name] == files[False][name], name
+
+
+def test_the_planing_part_ends_a_run_where_the_plank_is_planed_through(tmp_path, monkeypatch):
+    """The task's status (the plank planed down through its modelled wood) seen at the tick
+    the hooks see it: the compiled loop ends its run there and the replay fails the same way."""
+    from iakt_cli.config import PlaningConfig, ReplayConfig
+    from iakt_cli.errors import RunFailed
+    from iakt_cli.experiments.planing import K_LIN, RATE, run_planing
+    from iakt_cli.experiments.replay import replay
+    from iakt_cli.tasks import planing as tp
+
+    run_planing(PlaningConfig("compliant", 1, seed=2, n_weights=60), tmp_path / "run")
+    kernel_ticks()
+    model = tmp_path / "run" / "model.json"
+    out = {}
+    for compiled in (True, False):
+        task = tp.PlaningTask(seed=2, strokes=1)
+        # the face 50 um above the height field's floor (its modelled wood nearly planed away):
+        # the first 0.1 mm shaving goes through it
+        task._surface0[:] = task.plank.z_geom + 1e-6 + 5e-5
+        cfg = ReplayConfig(model, stiffness=K_LIN, rate=RATE, task="planing", seed=2)
+        with pytest.raises(RunFailed, match="planed down through") as err:
+            replay(cfg, tmp_path / f"r{compiled}.mcap", task=task, compiled=compiled)
+        ran = kernel_ticks()
+        assert ran > 0 if compiled else ran == 0
+        log = tmp_path / f"r{compiled}.incomplete.mcap"
+        out[compiled] = (log.read_bytes(), str(err.value).split(";")[0])
+    assert out[True][1] == out[False][1]
+    assert out[True][0] == out[False][0]

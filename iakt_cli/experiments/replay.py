@@ -62,6 +62,7 @@ from iakt_cli.experiments.workcell import (
 from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
+from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.signals import stop_reason
@@ -217,8 +218,8 @@ class DMPHook(Hook):
     # --- the compiled loop's view of this hook (iakt_cli.experiments.tickloop) --------------
     def compilable(self) -> bool:
         """Whether :func:`free_tick` can stand for :meth:`before_step`: position from x, y, z in a
-        row, no orientation primitive."""
-        return isinstance(self.ip, slice) and self.qrun is None and self.iq is None
+        row, no orientation primitive (the orientation's components are)."""
+        return isinstance(self.ip, slice) and self.qrun is None
 
     def free_state(self) -> tuple[np.ndarray, np.ndarray]:
         """This hook's numbers for :func:`free_tick`: floats and ints (``DF_*``, ``DI_*``)."""
@@ -229,8 +230,9 @@ class DMPHook(Hook):
         fl[DF_DT], fl[DF_TAU] = self.dt, r.tau
         fl[DF_TIP_ON], fl[DF_TIP_OFF] = self.f_tip(True), self.f_tip(False)
         fl[DF_DC] = self.robot.ctrl.cfg.d_c
-        it = np.zeros(8, dtype=np.int64)
+        it = np.zeros(N_DI, dtype=np.int64)
         it[DI_TOUCHED], it[DI_FORCE_ON], it[DI_COUPLING] = self.touched, self.force_on, self.coupling
+        it[DI_QW : DI_QW + 4] = -1 if self.iq is None else self.iq
         it[DI_LWP], it[DI_IFZ] = self.lost_while_pressing, -1 if self.ifz is None else self.ifz
         assert isinstance(self.ip, slice)
         it[DI_IP], it[DI_NU] = self.ip.start, self.robot.ctrl.m.nu
@@ -273,7 +275,10 @@ def model_arrays(
     DF_TIP_OFF,
     DF_DC,
 ) = range(14)
-DI_TOUCHED, DI_FORCE_ON, DI_COUPLING, DI_LWP, DI_IFZ, DI_IP, DI_MODEL, DI_NU = range(8)
+# ... and its ints: DI_QW the index of the orientation's qw in the DMP's dims (-1: none), its qx,
+# qy, qz at DI_QW + 1 ... DI_QW + 3
+DI_TOUCHED, DI_FORCE_ON, DI_COUPLING, DI_LWP, DI_IFZ, DI_IP, DI_MODEL, DI_NU, DI_QW = range(9)
+N_DI = DI_QW + 4
 
 
 @numba.njit(cache=True)
@@ -299,13 +304,15 @@ def free_tick(
     D: np.ndarray,
     Lam: np.ndarray,
     x_des: np.ndarray,
+    R_des: np.ndarray,
     k_out: np.ndarray,
     f_out: np.ndarray,
 ) -> int:  # pragma: no cover
     """:meth:`DMPHook.before_step` for a tick on which the phase runs freely (``C_c = 0``), in
     place on the hook's state ``fl``/``it`` (:meth:`DMPHook.free_state`), the runner's ``y``,
     ``z (n_dims,)``, the commanded ``v_des``, ``a_des``, ``k_now`` and the controller's
-    ``x_des (3,)``, ``k_out``, ``f_out (6,)``; ``u (n_dims,)``: the step's input
+    ``x_des (3,)``, ``R_des (3, 3)`` (with the orientation's components), ``k_out``, ``f_out
+    (6,)``; ``u (n_dims,)``: the step's input
     (:meth:`iakt_cli.dmp.DMPRunner.free_inputs`), ``Phi``, ``Gam``: the step's matrices at full
     speed; ``first``: the simulation's first tick (no perturbation, as in the hook);
     ``contact``: the controller's on the last tick; ``x``: the TCP [m]. Returns 1, with nothing
@@ -343,6 +350,13 @@ def free_tick(
     v_des[:] = s * vn
     a_des[:] = s * (vn - vn_prev) / dt
     x_des[:] = y[ip : ip + 3]
+    iq = it[DI_QW]
+    if iq >= 0:  # the orientation from the DMP's quaternion components, renormalized
+        q = np.empty(4)
+        for j in range(4):
+            q[j] = y[it[DI_QW + j]]
+        q = q / np.sqrt(blas.dot(q, q))
+        mjc.mju_quat2Mat(R_des.ctypes, q.ctypes)
     k = k_base.copy()
     f = np.zeros(6)
     force_on = it[DI_FORCE_ON] != 0
@@ -569,6 +583,7 @@ def replay(
             track=track,
             dmp_dims=dims,
             covers=(th, dh, lh2),
+            asks_status=True,
         )
 
     try:

@@ -40,9 +40,11 @@ from iakt_cli.compiled import (
     IO_F,
     IO_LOG,
     IO_SIZE,
+    IO_STOP,
     IO_VISIBLE,
     IO_WORKING,
     IO_X,
+    MAX_TICKS,
     call_part,
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
@@ -55,6 +57,7 @@ from iakt_cli.experiments.replay import (
     DF_TPHASE,
     DF_X,
     DI_MODEL,
+    N_DI,
     free_tick,
     model_arrays,
 )
@@ -72,7 +75,7 @@ if TYPE_CHECKING:
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
-RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
+RUN = MAX_TICKS  # ticks per kernel call at most (with the inertia refreshed inside)
 HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
 
 
@@ -81,8 +84,8 @@ HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
     I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_INSIDE, I_N, I_EVERY,
-    I_NCTRL, I_HAND, I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0,
-) = range(34)  # fmt: skip
+    I_NCTRL, I_HAND, I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0, I_ASKS,
+) = range(35)  # fmt: skip
 # its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], end rule's
 # tau, settle, lost_max, done_at (NaN: not yet), the plan's duration [s]
 F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
@@ -107,6 +110,7 @@ def _ticks(
     drv: tuple[Any, ...],
     chk: tuple[Any, ...],
     tf_ids: NDArray[np.int64],
+    tcodes: NDArray[np.int64],
     xi: NDArray[np.float64],
     rec: NDArray[np.float64],
     vals: NDArray[np.float64],
@@ -132,7 +136,7 @@ def _ticks(
     (the end rule holds after the last tick done)."""
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
-     tau, qR) = ctl  # fmt: skip
+     tau) = ctl  # fmt: skip
     (knots, t_start, t_end, press_start, press_end, hpar, clock, seen, seen_ok, c, noise, acc, hst,
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
@@ -165,17 +169,19 @@ def _ticks(
         if i > 0 or inside:
             mjc.mj_step1(mp, dp)
         t_tick = t
-        call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         k_changed = False
-        if driver:  # the DMP (DMPHook)
+        # the DMP (DMPHook) before the task's part, which the hooks call first: neither reads what
+        # the other writes, and a tick handed back to the hooks has then changed nothing
+        if driver:
             r = free_tick(
                 tick == 0, contact, site_xpos[tcp], qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
-                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, k0, f_des,
+                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, R_des, k0, f_des,
             )  # fmt: skip
             if r == 1:
                 fv[F_T] = t
                 return i, HANDOFF, 0, 0, t_tick, nvv, nc, nmsg
             k_changed = r == 2
+        call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         if has_hand:  # the hand (HandHook)
             v, a = _tip_motion(mp, dp, tcp, Jp, qvel, v_prev, dt)
             v_prev[:] = v
@@ -231,16 +237,18 @@ def _ticks(
             tn = np.int64(np.rint(t * 1e9))
             codes[nc, 0] = iv[I_CODE_GROUP]
             codes[nc, 1] = tn
-            codes[nc + 1, 0] = iv[I_CODE_TASK]
-            codes[nc + 1, 1] = tn
-            nc += 2
-            nmsg += 7
+            nc += 1
+            for tc in tcodes:  # the task's messages
+                codes[nc, 0] = tc
+                codes[nc, 1] = tn
+                nc += 1
+            nmsg += 6 + tcodes.size
             xd = x_des0 if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
             # LogHook.after_step's row, then its tail
             p = _gather(
                 vals, nvv, vals.size,
-                (site_xpos[tcp], xquat[iv[I_TOOL]], xd, qR, F_ext, handF, qpos, qvel, tau, k_out,
-                 D_out, f_out),
+                (site_xpos[tcp], xquat[iv[I_TOOL]], xd, mat_to_quat(R_des), F_ext, handF, qpos,
+                 qvel, tau, k_out, D_out, f_out),
             )  # fmt: skip
             vals[p] = 1.0 if contact else 0.0
             p += 1
@@ -283,6 +291,9 @@ def _ticks(
             ):
                 fv[F_DONE] = t
         if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
+            fv[F_T] = t
+            return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
+        if iv[I_ASKS] != 0 and io[IO_STOP] != 0.0:  # the task's status may have turned: ask it
             fv[F_T] = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
         if driver and (k_changed or refreshed):  # a new loop model for the next tick: NumPy's
@@ -337,9 +348,12 @@ class CompiledTicks:
         track: list[float] | None = None,
         dmp_dims: str | None = None,
         covers: tuple[Any, ...] = (),
+        asks_status: bool = False,
     ) -> None:
         """``covers``: the hooks this loop stands for besides the robot's, the hand's and the
-        log's (the task's hook, the driver's, a tracking hook)."""
+        log's (the task's hook, the driver's, a tracking hook); ``asks_status``: the run's
+        ``until`` asks the task's :meth:`~iakt_cli.tasks.base.Task.status` (a run ends where
+        the part says it may have turned)."""
         m, d = sim.model, sim.data
         self.covers = (robot, lh, *(() if hh is None else (hh,)), *covers)
         self.sim, self.part, self.robot, self.hh, self.lh = sim, part, robot, hh, lh
@@ -357,7 +371,7 @@ class CompiledTicks:
         self.active = hh is not None and bool(hh.active)
         self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(34, dtype=np.int64)
+        iv = np.zeros(35, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
@@ -368,6 +382,7 @@ class CompiledTicks:
         iv[I_NLOG], iv[I_HAND], iv[I_DRIVER] = part.n_log, hh is not None, driver is not None
         iv[I_INSIDE], iv[I_EVERY] = self.inside, self.every
         iv[I_TRACK], iv[I_END] = track is not None, END_NONE if end is None else end.kind
+        iv[I_ASKS] = asks_status
         fv = np.zeros(9)
         fv[F_DT], fv[F_STEP] = sim.control_period, float(m.opt.timestep)
         if end is not None:
@@ -403,7 +418,7 @@ class CompiledTicks:
             log.threaded = logs.WRITER_THREAD  # the log encoded and written beside the kernel
             code = lh.row_group(log, d)
             iv[I_CODE_GROUP] = code
-            iv[I_CODE_TASK] = log.template_code(part.log_key)
+            self.tcodes = np.array([log.template_code(k) for k in part.log_keys], dtype=np.int64)
             iv[I_CODE_TF] = log.template_code(lh.tf_key())
             per_tick = log.group_values(code) + part.n_log + 7 * len(self.tf_ids)
             if dmp_dims is not None and driver is not None:
@@ -416,7 +431,9 @@ class CompiledTicks:
                     f"the log row takes {log.group_values(code)} values, the loop writes {expect}"
                 )
         self.vals = np.empty(max(1, n * per_tick))
-        self.codes = np.empty((4 * n, 2), dtype=np.int64)
+        if log is None:
+            self.tcodes = np.zeros(0, dtype=np.int64)
+        self.codes = np.empty(((3 + len(part.log_keys)) * n, 2), dtype=np.int64)
 
     def span(self, remaining: int) -> int:
         """Ticks in the next run: at most ``RUN`` where the kernel refreshes the inertia, else up
@@ -435,7 +452,7 @@ class CompiledTicks:
         dh = self.driver
         if dh is None:
             z0 = np.zeros(1)
-            return (np.zeros(14), np.zeros(8, dtype=np.int64), z0, z0, np.zeros((n, 1)),
+            return (np.zeros(14), np.zeros(N_DI, dtype=np.int64), z0, z0, np.zeros((n, 1)),
                     np.eye(2), np.zeros(2), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3),
                     np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], self.floss,
                     self.fvisc)  # fmt: skip
@@ -472,6 +489,8 @@ class CompiledTicks:
         if not self.inside:
             mujoco.mj_step1(m, d)
             ctrl.refresh(d)
+        if self.driver is not None and self.driver.iq is not None:  # written in place by the loop
+            ctrl.R_des = np.array(ctrl.R_des)
         lam = self.lam
         lam[:] = ctrl.lam_sqrt
         st = ctrl.state
@@ -482,7 +501,6 @@ class CompiledTicks:
         ctl = (
             ctrl.J, ctrl.Jh, lam, ctrl._X, ctrl.x_des, ctrl.R_des, k0, ctrl.f_des, ctrl.F_filt,
             ctrl._par, ctrl._w_hand, ctrl._hi, st.stiffness, st.damping, st.f_fwd, ctrl.tau,
-            mat_to_quat(ctrl.R_des),
         )  # fmt: skip
         if hh is not None and hand is not None:
             hnd = (
@@ -510,7 +528,7 @@ class CompiledTicks:
         mp, dp = mjc.pointers(m, d)
         done, fault, jv, js, t_tick, nv, nc, nmsg = _ticks(
             mp, dp, self.iv, self.fv, self.dat, ctl, hnd, self.ft_args, self.part_args, drv, checks,
-            self.tf_ids, xi, self.rec, self.vals, self.codes, self.trk,
+            self.tf_ids, self.tcodes, xi, self.rec, self.vals, self.codes, self.trk,
         )  # fmt: skip
         if done < n:  # the draws of the ticks not run go back to the stream
             if self.shared:
@@ -554,17 +572,22 @@ def compiled_for(
     sim: Simulation, task: Task, robot: RobotHook, hh: HandHook | None, lh: LogHook, **options: Any
 ) -> CompiledTicks | None:
     """The compiled loop for these hooks (:class:`CompiledTicks`, ``options`` its keywords) where
-    it applies: a task with a compiled part and the default status, a DMP driver it can step
+    it applies: a task with a compiled part (that says when its status may turn, for a run that
+    asks it: ``asks_status``), a DMP driver it can step
     (NumPy's BLAS at hand, :meth:`~iakt_cli.experiments.replay.DMPHook.compilable`), no extra
     log topics but the DMP's; else None (the hooks run every tick)."""
     from iakt_cli.tasks.base import Task as BaseTask
 
     driver = options.get("driver")
-    if type(task).status is not BaseTask.status:
-        return None
     if driver is not None and not (blas.AVAILABLE and driver.compilable()):
         return None
     if lh.extra is not None and (options.get("dmp_dims") is None or driver is None):
         return None
+    # a run that asks the task's own status: where its part says when it may have turned
+    asks = bool(options.get("asks_status")) and type(task).status is not BaseTask.status
+    if asks and task.status(sim) is not None:  # failed already: the hooks' first tick says so
+        return None
     part = task.tick_part(sim)
-    return None if part is None else CompiledTicks(sim, part, robot, hh, lh, **options)
+    if part is None or (asks and not part.stops):
+        return None
+    return CompiledTicks(sim, part, robot, hh, lh, **options)

@@ -66,20 +66,23 @@ class TaskScene:
 class TickPart:
     """A task's per-tick code for the compiled loop (:mod:`iakt_cli.compiled`): the ``cfunc``'s
     ``address``, its state and constants ``ints (k,)`` int64 and ``floats (m,)`` float64 (bound
-    to one simulation's data), the key of its log message (``log_key``, a
-    :meth:`iakt_cli.logs.McapLog.group` kind, ``n_log`` values), ``sync``, which hands the
-    part's state back to the task's Python side after a run of ticks, and ``load``, which takes
-    the Python side's state into the part before a run (the ticks between two runs may have been
-    the hooks': a tick the compiled loop hands back)."""
+    to one simulation's data), the keys of its log messages (``log_keys``, each a
+    :meth:`iakt_cli.logs.McapLog.group` kind, their ``n_log`` values in all), ``sync``, which
+    hands the part's state back to the task's Python side after a run of ticks, and ``load``,
+    which takes the Python side's state into the part before a run (the ticks between two runs
+    may have been the hooks': a tick the compiled loop hands back). ``stops``: the part raises
+    ``io[IO_STOP]`` on every tick after which the task's :meth:`Task.status` may have turned
+    (a task that overrides ``status`` needs it to run in the compiled loop)."""
 
     address: int
     ints: NDArray[np.int64]
     floats: NDArray[np.float64]
-    log_key: tuple[Any, ...]
+    log_keys: tuple[tuple[Any, ...], ...]
     n_log: int
     sync: Callable[[], None]
     load: Callable[[], None]
     keep: tuple[Any, ...] = ()  # the arrays whose addresses ``ints`` holds, kept alive with it
+    stops: bool = False
 
 
 @dataclass

@@ -41,6 +41,7 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli.compiled import MAX_TICKS
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, stroke_plan
 from iakt_cli.human.profiles import HumanParams
@@ -48,7 +49,7 @@ from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks import planing_step as ps
-from iakt_cli.tasks.base import Task, TaskScene
+from iakt_cli.tasks.base import Task, TaskScene, TickPart
 from iakt_cli.tasks.cutting import RHO_REF, chip_force
 from iakt_cli.tasks.plank import (
     BASE_DEPTH,
@@ -354,6 +355,56 @@ class PlaningTask(Task):
             d.efc_id[:n], d.efc_force[:n], d.site_xpos, self._soles, self._sole_N, self._sole_p,
             self._sole_n,
         )  # fmt: skip
+
+    def tick_part(self, sim: Simulation) -> TickPart | None:
+        """The part (:func:`iakt_cli.tasks.planing_step.planing_part`) on this task's own state
+        arrays; None where MuJoCo's struct layout is not known (then the hooks run)."""
+        lay = mjc.data_layout()
+        if lay is None:
+            return None
+        m, d = sim.model, sim.data
+        hist = np.zeros((MAX_TICKS, 3))
+        n_hist = np.zeros(1, dtype=np.int64)
+        arrays = {
+            ps.A_S: self._S, ps.A_I: self._I, ps.A_SURFACE: self.plank.surface, ps.A_RHO: self.plank.rho,
+            ps.A_WX: self._wx, ps.A_WY: self._wy, ps.A_YROWS: self._y_rows, ps.A_JAC: self._jac,
+            ps.A_JP: self._jp, ps.A_SOLE_N: self._sole_N, ps.A_SOLE_P: self._sole_p,
+            ps.A_SOLE_N3: self._sole_n, ps.A_XMAT: d.xmat, ps.A_SITE_XPOS: d.site_xpos,
+            ps.A_XIPOS: d.xipos, ps.A_QVEL: d.qvel, ps.A_XFRC: d.xfrc_applied,
+            ps.A_TENDON: m.tendon_frictionloss, ps.A_HFIELD: m.hfield_data, ps.A_SOLES: self._soles,
+            ps.A_HIST: hist, ps.A_NHIST: n_hist,
+        }  # fmt: skip
+        A = np.zeros(ps.N_A + ps.N_LAYOUT, dtype=np.int64)
+        for k, arr in arrays.items():
+            if not arr.flags.c_contiguous:
+                return None
+            A[k] = arr.ctypes.data
+        A[ps.A_NROW], A[ps.A_NV], A[ps.A_NBODY], A[ps.A_NSITE] = NROW, m.nv, m.nbody, m.nsite
+        A[ps.A_NTENDON], A[ps.A_NHDATA], A[ps.A_HIST_MAX] = m.ntendon, m.nhfielddata, MAX_TICKS
+        A[ps.N_A :] = lay
+
+        def sync() -> None:  # the ticks' history and the last tick's state to the Python side
+            S = self._S
+            for vol, stall, chip in hist[: n_hist[0]].tolist():
+                self.hist_volume.append(vol)
+                self.hist_stall.append(stall != 0.0)
+                self.hist_chip.append(chip)
+            n_hist[0] = 0
+            if len(self.hist_chip):
+                self.state.working = bool(S[ps.S_WORKING] != 0.0)
+                self.state.values = {
+                    "chip_thickness": float(S[ps.S_CHIP]),
+                    "f_parallel": float(S[ps.S_CUT_FPAR]),
+                    "f_normal": float(S[ps.S_CUT_FN]),
+                    "volume": float(S[ps.S_VOLUME]),
+                }
+
+        def load() -> None:  # the hooks' ticks wrote their history themselves
+            n_hist[0] = 0
+
+        keys = (("task_state", "chip_thickness", "f_parallel", "f_normal", "volume"), ("plane_cut",))
+        keep = (*arrays.values(), A)
+        return TickPart(int(ps.planing_part.address or 0), A, np.zeros(1), keys, 13, sync, load, keep, True)
 
     def chip_tendon_force(self) -> float:
         """The force [N] along world x the chip's tendon exerted on the edge in the last physics
