@@ -170,6 +170,7 @@ class PlaningTask(Task):
             raise UsageError(f"the plank's near end must be 0-2 m from the base axis, got {near} m")
         self.seed, self.near, self.strokes = int(seed), float(near), int(strokes)
         self.plank = make_plank(self.seed, self.near, Z_TOP)
+        self._tip_force: float | None = None
         self._surface0 = self.plank.surface.copy()
 
     # --- scene ---------------------------------------------------------------------------------
@@ -426,10 +427,12 @@ class PlaningTask(Task):
         wood nothing (the phase coupling's allowance, :mod:`iakt_cli.coupling`)."""
         if not contact:
             return 0.0
-        pk = self.plank
-        h = np.full(NROW, PROJECTION)
-        chip = chip_force(h, pk.wy, np.full(NROW, float(pk.rho.max()) / RHO_REF))
-        return float(chip + MU_SOLE * (F_PRESS + plane_tool().mass * 9.81))
+        if self._tip_force is None:  # the plank's, computed once
+            pk = self.plank
+            h = np.full(NROW, PROJECTION)
+            chip = chip_force(h, pk.wy, np.full(NROW, float(pk.rho.max()) / RHO_REF))
+            self._tip_force = float(chip + MU_SOLE * (F_PRESS + plane_tool().mass * 9.81))
+        return self._tip_force
 
     def status(self, sim: Simulation) -> str | None:
         floor = self.plank.z_geom + 1e-6
