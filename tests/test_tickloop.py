@@ -129,6 +129,12 @@ def square_model(tmp_path_factory):
     learn_files(
         LearnConfig((log,), 1, False, 200, 2000.0, 1.1, "amplitude", "x,y,z,fz"), tmp / "model_fz.json"
     )
+    # and the orientation: as the quaternion's components, and as a quaternion primitive
+    for orientation in ("components", "quaternion"):
+        learn_files(
+            LearnConfig((log,), 1, False, 200, 2000.0, 1.1, "amplitude", "x,y,z,qw,qx,qy,qz", orientation),
+            tmp / f"model_{orientation}.json",
+        )
     return model
 
 
@@ -192,6 +198,24 @@ def test_a_replay_with_a_learned_force_at_500_hz_gives_the_hooks_bytes(tmp_path,
         res = replay(cfg, tmp_path / "r.mcap", compiled=compiled)
         ran = kernel_ticks()
         assert ran > 0 if compiled else ran == 0
+        out[compiled] = ((tmp_path / "r.mcap").read_bytes(), res.to_dict())
+        (tmp_path / "r.mcap").unlink()
+    assert out[True] == out[False]
+
+
+@pytest.mark.parametrize("orientation", ["components", "quaternion"])
+def test_a_replay_of_an_orientation_gives_the_hooks_bytes(tmp_path, square_model, orientation):
+    """The orientation commanded each tick: the quaternion's components renormalized, or the
+    quaternion primitive's own integration (its clock slowed with the phase)."""
+    from iakt_cli.config import ReplayConfig
+    from iakt_cli.experiments.replay import replay
+
+    out = {}
+    for compiled in (False, True):
+        cfg = ReplayConfig(square_model.with_name(f"model_{orientation}.json"), stiffness=2000.0, seed=1)
+        res = replay(cfg, tmp_path / "r.mcap", compiled=compiled)
+        ran = kernel_ticks()
+        assert ran > 1000 if compiled else ran == 0, ran
         out[compiled] = ((tmp_path / "r.mcap").read_bytes(), res.to_dict())
         (tmp_path / "r.mcap").unlink()
     assert out[True] == out[False]

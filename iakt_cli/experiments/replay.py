@@ -49,7 +49,7 @@ from iakt_cli.coupling import (
     perturbation_tick,
 )
 from iakt_cli.dmp import DMP, DMPRunner, _transform_step, phase_toward, rollout
-from iakt_cli.dmp_quat import QuatDMP, QuatRunner, rollout_quat
+from iakt_cli.dmp_quat import QuatDMP, QuatRunner, _runner_kernel, rollout_quat
 from iakt_cli.errors import RunFailed, SimulationFault, UsageError
 from iakt_cli.experiments.workcell import (
     LogHook,
@@ -218,13 +218,21 @@ class DMPHook(Hook):
     # --- the compiled loop's view of this hook (iakt_cli.experiments.tickloop) --------------
     def compilable(self) -> bool:
         """Whether :func:`free_tick` can stand for :meth:`before_step`: position from x, y, z in a
-        row, no orientation primitive (the orientation's components are)."""
-        return isinstance(self.ip, slice) and self.qrun is None
+        row (the orientation from components or from a quaternion primitive)."""
+        return isinstance(self.ip, slice)
+
+    def orientation_args(self) -> tuple[Any, ...]:
+        """The orientation primitive's arrays for :func:`free_tick`: its ``q``, ``eta (4,)``
+        (stepped in place) and model (:func:`iakt_cli.dmp_quat._model`); placeholders of the same
+        types without one."""
+        if self.qrun is None:
+            return _NO_QUAT
+        return self.qrun.q, self.qrun.eta, self.qrun._model
 
     def free_state(self) -> tuple[np.ndarray, np.ndarray]:
         """This hook's numbers for :func:`free_tick`: floats and ints (``DF_*``, ``DI_*``)."""
         r, p = self.runner, self.dmp.params
-        fl = np.zeros(14)
+        fl = np.zeros(N_DF)
         fl[DF_X], fl[DF_TPHASE], fl[DF_LAG], fl[DF_FU] = r.x, r.t_phase, self.lag, self.f_u
         fl[DF_CC], fl[DF_LOST], fl[DF_AX], fl[DF_DECAY] = self.C_c, self.lost_for, p.alpha_x, r._decay
         fl[DF_DT], fl[DF_TAU] = self.dt, r.tau
@@ -233,6 +241,8 @@ class DMPHook(Hook):
         it = np.zeros(N_DI, dtype=np.int64)
         it[DI_TOUCHED], it[DI_FORCE_ON], it[DI_COUPLING] = self.touched, self.force_on, self.coupling
         it[DI_QW : DI_QW + 4] = -1 if self.iq is None else self.iq
+        if self.qrun is not None:
+            fl[DF_QT], it[DI_QSUB] = self.qrun.t, self.qrun.sub
         it[DI_LWP], it[DI_IFZ] = self.lost_while_pressing, -1 if self.ifz is None else self.ifz
         assert isinstance(self.ip, slice)
         it[DI_IP], it[DI_NU] = self.ip.start, self.robot.ctrl.m.nu
@@ -245,6 +255,8 @@ class DMPHook(Hook):
         self.lag, self.f_u, self.C_c = float(fl[DF_LAG]), float(fl[DF_FU]), float(fl[DF_CC])
         self.lost_for = float(fl[DF_LOST])
         self.touched, self.force_on = bool(it[DI_TOUCHED]), bool(it[DI_FORCE_ON])
+        if self.qrun is not None:  # its q and eta were stepped in place
+            self.qrun.t = float(fl[DF_QT])
         self.y = r.y
 
 
@@ -274,11 +286,15 @@ def model_arrays(
     DF_TIP_ON,
     DF_TIP_OFF,
     DF_DC,
-) = range(14)
+    DF_QT,
+) = range(15)
+N_DF = DF_QT + 1
 # ... and its ints: DI_QW the index of the orientation's qw in the DMP's dims (-1: none), its qx,
-# qy, qz at DI_QW + 1 ... DI_QW + 3
+# qy, qz at DI_QW + 1 ... DI_QW + 3; DI_QSUB the orientation primitive's sub-steps per tick (0:
+# none; its clock at DF_QT)
 DI_TOUCHED, DI_FORCE_ON, DI_COUPLING, DI_LWP, DI_IFZ, DI_IP, DI_MODEL, DI_NU, DI_QW = range(9)
-N_DI = DI_QW + 4
+DI_QSUB = DI_QW + 4
+N_DI = DI_QSUB + 1
 
 
 @numba.njit(cache=True)
@@ -307,12 +323,16 @@ def free_tick(
     R_des: np.ndarray,
     k_out: np.ndarray,
     f_out: np.ndarray,
+    qq: np.ndarray,
+    qeta: np.ndarray,
+    qmodel: tuple[Any, ...],
 ) -> int:  # pragma: no cover
     """:meth:`DMPHook.before_step` for a tick on which the phase runs freely (``C_c = 0``), in
     place on the hook's state ``fl``/``it`` (:meth:`DMPHook.free_state`), the runner's ``y``,
     ``z (n_dims,)``, the commanded ``v_des``, ``a_des``, ``k_now`` and the controller's
-    ``x_des (3,)``, ``R_des (3, 3)`` (with the orientation's components), ``k_out``, ``f_out
-    (6,)``; ``u (n_dims,)``: the step's input
+    ``x_des (3,)``, ``R_des (3, 3)`` (with an orientation: its components, or the primitive
+    ``qq``, ``qeta``, ``qmodel``, :meth:`DMPHook.orientation_args`), ``k_out``, ``f_out (6,)``;
+    ``u (n_dims,)``: the step's input
     (:meth:`iakt_cli.dmp.DMPRunner.free_inputs`), ``Phi``, ``Gam``: the step's matrices at full
     speed; ``first``: the simulation's first tick (no perturbation, as in the hook);
     ``contact``: the controller's on the last tick; ``x``: the TCP [m]. Returns 1, with nothing
@@ -351,7 +371,11 @@ def free_tick(
     a_des[:] = s * (vn - vn_prev) / dt
     x_des[:] = y[ip : ip + 3]
     iq = it[DI_QW]
-    if iq >= 0:  # the orientation from the DMP's quaternion components, renormalized
+    sub = it[DI_QSUB]
+    if sub > 0:  # the orientation primitive, its clock slowed as the phase (QuatRunner.step)
+        fl[DF_QT] = _runner_kernel(qq, qeta, fl[DF_QT], qmodel, s * dt / sub, sub if s > 0 else 0)
+        mjc.mju_quat2Mat(R_des.ctypes, qq.ctypes)
+    elif iq >= 0:  # the orientation from the DMP's quaternion components, renormalized
         q = np.empty(4)
         for j in range(4):
             q[j] = y[it[DI_QW + j]]
@@ -374,6 +398,13 @@ def free_tick(
     fl[DF_LAG], fl[DF_FU], fl[DF_CC], fl[DF_LOST] = lag, f_u, C_c, lost
     it[DI_TOUCHED], it[DI_FORCE_ON] = touched, force_on
     return 2 if changed else 0
+
+
+_NO_QUAT = (
+    np.zeros(4),
+    np.zeros(4),
+    (np.zeros(4), np.zeros((1, 3)), np.zeros(1), np.zeros(1), 0.0, 0.0, 0.0, 0.0, 1.0),
+)
 
 
 @numba.njit(cache=True)

@@ -49,6 +49,7 @@ from iakt_cli.compiled import (
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
 from iakt_cli.experiments.replay import (
+    _NO_QUAT,
     DF_CC,
     DF_DC,
     DF_DT,
@@ -57,6 +58,7 @@ from iakt_cli.experiments.replay import (
     DF_TPHASE,
     DF_X,
     DI_MODEL,
+    N_DF,
     N_DI,
     free_tick,
     model_arrays,
@@ -141,7 +143,8 @@ def _ticks(
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
     addr, ip, fpp, io = part
-    (dfl, dit, y, z, U, Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, floss, fvisc) = drv
+    (dfl, dit, y, z, U, Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, floss, fvisc, qq, qeta,
+     qmodel) = drv  # fmt: skip
     (max_speed, warnings, bad, bad0, safety, n_arm, vel_limit, over, tau_max, sat, period,
      vel_persist, sat_persist) = chk  # fmt: skip
     tcp = iv[I_TCP]
@@ -175,7 +178,8 @@ def _ticks(
         if driver:
             r = free_tick(
                 tick == 0, contact, site_xpos[tcp], qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
-                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, R_des, k0, f_des,
+                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, R_des, k0, f_des, qq,
+                qeta, qmodel,
             )  # fmt: skip
             if r == 1:
                 fv[F_T] = t
@@ -452,10 +456,10 @@ class CompiledTicks:
         dh = self.driver
         if dh is None:
             z0 = np.zeros(1)
-            return (np.zeros(14), np.zeros(N_DI, dtype=np.int64), z0, z0, np.zeros((n, 1)),
+            return (np.zeros(N_DF), np.zeros(N_DI, dtype=np.int64), z0, z0, np.zeros((n, 1)),
                     np.eye(2), np.zeros(2), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3),
                     np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], self.floss,
-                    self.fvisc)  # fmt: skip
+                    self.fvisc, *_NO_QUAT)  # fmt: skip
         if self.sim.tick == 0:  # no perturbation on the first tick (the hook's rule), no Lambda yet
             D, Lam, decay = np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], None
         else:
@@ -474,7 +478,7 @@ class CompiledTicks:
             f = self._free = (U, np.concatenate([[r.x], after]), 0)
         U_n = f[0][f[2] : f[2] + n]
         return (fl, it, r.y, r.z, U_n, Phi, Gam, dh.k, dh.k_now, dh.v_des,
-                dh.a_des, D, Lam, self.floss, self.fvisc)  # fmt: skip
+                dh.a_des, D, Lam, self.floss, self.fvisc, *dh.orientation_args())  # fmt: skip
 
     def run(self, n: int, checks: tuple[Any, ...]) -> tuple[int, int, int, int, float]:
         """``n`` ticks (at most :meth:`span`); ``checks``: the kernel's arguments of
@@ -489,7 +493,8 @@ class CompiledTicks:
         if not self.inside:
             mujoco.mj_step1(m, d)
             ctrl.refresh(d)
-        if self.driver is not None and self.driver.iq is not None:  # written in place by the loop
+        if self.driver is not None and (self.driver.iq is not None or self.driver.qrun is not None):
+            # the orientation is written in place by the loop
             ctrl.R_des = np.array(ctrl.R_des)
         lam = self.lam
         lam[:] = ctrl.lam_sqrt
