@@ -119,3 +119,21 @@ def test_iakt_learn_on_the_last_three_logs_reproduces_the_procedures_model(iakt_
 
     d = read_demo(out / "demo_03.mcap")
     assert d.metadata["interval"][1] < d.t[-1]
+
+
+def test_the_replication_runs_on_the_task_taught(tmp_path):
+    """Batch learning after a planing demonstration replicates on the planing task (its model
+    says it was taught there; a replication on the default square was refused after the
+    demonstrations had run)."""
+    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.tasks.planing import PlaningTask
+
+    over = {"mode": "gravity", "demos": 1, "seed": 1, "learn": True, "task": "planing",
+            "human.grasp": "wrist", "sim.control_rate": 500.0}  # fmt: skip
+    cfg = load_teach_config(None, over)
+    ses = prepare_teach(cfg, task=PlaningTask(strokes=1))
+    res = run_iakt(cfg, tmp_path / "p", command="x", session=ses)
+    assert res.status == "complete" and res.replication is not None
+    with open(tmp_path / "p/replication.mcap", "rb") as fh:
+        md = {r.name: dict(r.metadata) for r in make_reader(fh).iter_metadata()}
+    assert json.loads(md["iakt"]["config"])["task"] == "planing", md["iakt"]

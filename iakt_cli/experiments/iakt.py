@@ -224,6 +224,7 @@ def run_iakt(
                 final,
                 stiffness=K_REPLICATION,
                 rate=cfg.sim.control_rate,
+                task=cfg.task,  # the task the demonstrations were taught on (the model says it)
                 seed=cfg.seed,
                 joint_friction_fraction=cfg.joint_friction_fraction,  # the robot the demonstrations had
             ),
