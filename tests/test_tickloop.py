@@ -4,6 +4,7 @@ the same place, also when a safety stop cuts a run of ticks short."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -347,3 +348,91 @@ def test_the_planing_part_ends_a_run_where_the_plank_is_planed_through(tmp_path,
         out[compiled] = (log.read_bytes(), str(err.value).split(";")[0])
     assert out[True][1] == out[False][1]
     assert out[True][0] == out[False][0]
+
+
+@pytest.fixture(scope="module")
+def planing_models(tmp_path_factory):
+    """A one-stroke planing demonstration (seed 2) and the 8-D models learned from it: the
+    orientation as the quaternion's components and as the quaternion primitive."""
+    from iakt_cli.config import LearnConfig, PlaningConfig
+    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.experiments.planing import run_planing
+
+    tmp = tmp_path_factory.mktemp("planing")
+    run_planing(PlaningConfig("compliant", 1, seed=2, n_weights=60), tmp / "run")
+    demo = tmp / "run" / "demo.mcap"
+    dims = "x,y,z,qw,qx,qy,qz,fz"
+    for orientation in ("components", "quaternion"):
+        learn_files(
+            LearnConfig((demo,), 1, False, 60, 2000.0, 1.1, "amplitude", dims, orientation),
+            tmp / f"model_{orientation}.json",
+        )
+    return tmp
+
+
+@pytest.mark.parametrize(("rate", "fixed"), [(250.0, False), (1000.0, True)])
+def test_a_planing_replay_of_the_quaternion_primitive_gives_the_hooks_bytes(
+    tmp_path, planing_models, rate, fixed
+):
+    """The quaternion primitive on the plank at the other control rates (four physics steps a
+    tick; one), the orientation free or held: the log, the result and the plank the same."""
+    from iakt_cli.config import ReplayConfig
+    from iakt_cli.experiments.replay import replay
+    from iakt_cli.tasks.planing import PlaningTask
+
+    out = {}
+    for compiled in (False, True):
+        task = PlaningTask(seed=2, strokes=1)
+        model = planing_models / "model_quaternion.json"
+        k = 2000.0
+        cfg = ReplayConfig(model, stiffness=k, fixed_orientation=fixed, rate=rate, task="planing", seed=3)
+        res = replay(cfg, tmp_path / "r.mcap", task=task, compiled=compiled)
+        ran = kernel_ticks()
+        assert ran > 0.5 * res.duration * rate if compiled else ran == 0, ran
+        assert task.volume > 0.0
+        out[compiled] = ((tmp_path / "r.mcap").read_bytes(), res.to_dict(), task.plank.surface.tobytes())
+        (tmp_path / "r.mcap").unlink()
+    assert out[True] == out[False]
+
+
+def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch, planing_models):
+    """SIGINT seen at a tick of the second reenactment (where the compiled loop checks it: a
+    run's edge): the same incomplete log, the same files and summary ("interrupted")."""
+    from functools import partial
+
+    import iakt_cli.experiments.planing as pl
+    from iakt_cli import signals
+    from iakt_cli.config import PlaningConfig
+    from iakt_cli.errors import Interrupted
+    from iakt_cli.experiments.replay import replay
+
+    demo = planing_models / "run" / "demo.mcap"
+    sims: list[sim_module.Simulation] = []
+    real_reset = sim_module.Simulation.reset
+
+    def reset(self, *a, **k):
+        sims.append(self)
+        return real_reset(self, *a, **k)
+
+    def check():  # the signal arrives once the second reenactment has run 300 ticks
+        if len(sims) == 2 and sims[-1].tick >= 300:
+            raise Interrupted("SIGINT")
+
+    monkeypatch.setattr(sim_module.Simulation, "reset", reset)
+    monkeypatch.setattr(signals, "check", check)
+    files = {}
+    for compiled in (True, False):
+        if not compiled:
+            monkeypatch.setattr(pl, "replay", partial(replay, compiled=False))
+        sims.clear()
+        run = tmp_path / "run"  # one path for both: the logs and the summary record it
+        with pytest.raises(Interrupted):
+            pl.run_planing(PlaningConfig("both", 1, demo=demo, seed=2, n_weights=60), run)
+        ran = kernel_ticks()
+        assert ran > 300 if compiled else ran == 0, ran
+        assert sims[-1].tick == 300
+        files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
+        run.rename(tmp_path / f"run_{compiled}")
+    assert "reenact_fixed.incomplete.mcap" in files[True]
+    assert json.loads(files[True]["summary.json"])["status"] == "interrupted"
+    assert files[True] == files[False]
