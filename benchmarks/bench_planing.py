@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import iakt_cli  # noqa: F401  # isort: skip  (before NumPy, as `iakt` imports it: OpenBLAS's settings)
 from rtf import bare_step_seconds, report
 
 from iakt_cli.config import PlaningConfig, ReplayConfig

@@ -9,6 +9,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import iakt_cli  # noqa: F401  # isort: skip  (before NumPy, as `iakt` imports it: OpenBLAS's settings)
 import numpy as np
 from rtf import bare_step_seconds, report
 

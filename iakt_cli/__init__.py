@@ -19,9 +19,25 @@ Sources for every physical value are named next to the value (see ``robot/lwr4.p
 ``human/profiles.py``) and collected in ``docs/PARAMETERS.md``.
 """
 
-from pathlib import Path as _Path
+import os as _os
 
-from iakt_cli import numba_cache as _numba_cache
+# OpenBLAS (NumPy's and SciPy's each bundle one) keeps its worker threads spinning for 2^28 CPU
+# cycles (~0.1 s of CPU, measured) after every call it ran on them, before they sleep. A
+# simulation here calls BLAS only on tiny matrices, but a few calls before and during it take the
+# threaded path (a replay: the model check's rollout, P @ w, and expm's getrs of the DMP's 2 x 2
+# step matrices); each leaves a worker spinning on a core the simulation and the log's writer
+# thread need (~0.1 s of CPU in a 0.35 s replay). 2^20 cycles (~0.3 ms) keep the workers awake
+# between the back-to-back products of a DMP fit and let them sleep soon after. Only the waiting
+# changes: the thread count, and with it every number, stays (one thread would round NumPy's
+# large products differently, and change the learned models). OpenBLAS reads the variable when
+# it is loaded, so this comes before anything imports NumPy or SciPy (``iakt``'s entry point
+# imports this package first; a process that loaded NumPy before keeps its spinning). A value the
+# user set is left alone.
+_os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "20")
+
+from pathlib import Path as _Path  # noqa: E402
+
+from iakt_cli import numba_cache as _numba_cache  # noqa: E402
 
 __version__ = "0.1.0"
 
