@@ -50,6 +50,32 @@ def test_vector_times_matrix_is_numpys():
             assert np.array_equal(got[i], P[i] @ W)
 
 
+def test_matrix_product_and_eigenvalues_are_numpys():
+    rng = np.random.default_rng(10)
+    for _ in range(2000):
+        m, n, p = int(rng.integers(2, 9)), int(rng.integers(1, 9)), int(rng.integers(2, 9))
+        A = rng.standard_normal((m, n)) * 10.0 ** rng.uniform(-3, 3)
+        B = rng.standard_normal((n, p)) * 10.0 ** rng.uniform(-3, 3)
+        assert np.array_equal(blas.gemm_nn(A, B), A @ B)
+        S = rng.standard_normal((6, 6))
+        S = S @ S.T * 10.0 ** rng.uniform(-3, 3)  # as the inertia's square root times itself
+        assert np.array_equal(blas.gemm_nn(S, S), S @ S)
+        G = rng.standard_normal((m, m)) * 10.0 ** rng.uniform(-3, 3)  # not symmetric: its lower half
+        assert np.array_equal(blas.eigvalsh(G), np.linalg.eigvalsh(G))
+        L = (S @ S)[:3, :3]
+        assert np.array_equal(blas.eigvalsh(np.ascontiguousarray(L)), np.linalg.eigvalsh(L))
+    # and against an independent truth: a diagonal matrix's eigenvalues, sorted
+    assert np.array_equal(blas.eigvalsh(np.diag([3.0, -1.0, 2.0])), [-1.0, 2.0, 3.0])
+
+
+def test_exp_is_numpys():
+    rng = np.random.default_rng(11)
+    x = np.concatenate([-rng.uniform(0.0, 0.5, 20000), rng.uniform(-745.0, 709.0, 20000)])
+    got = np.array([blas.exp(v) for v in x])
+    assert np.array_equal(got, np.exp(x))
+    assert blas.exp(0.0) == 1.0 and blas.exp(-np.inf) == 0.0 and np.isnan(blas.exp(np.nan))
+
+
 def test_singular_matrix_raises_as_numpy():
     S = np.ones((3, 3))
     with pytest.raises(np.linalg.LinAlgError):

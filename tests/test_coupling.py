@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.linalg import expm
 
-from iakt_cli.controller import check_impedance_rate, check_vtd_rate, sampling_margin, vtd_pole
+from iakt_cli.controller import check_impedance_rate, check_vtd_rate, sampling_margin, sqrtm_spd, vtd_pole
 from iakt_cli.coupling import (
     F_SLOW,
     F_STOP,
@@ -19,10 +19,12 @@ from iakt_cli.coupling import (
     decay_time,
     joint_friction_at_tcp,
     lag_envelope,
+    loop_model,
     unexplained_force,
 )
 from iakt_cli.errors import ConfigError
-from iakt_cli.experiments.replay import FORCE_RELEASE, FORCE_THRESHOLD, presses
+from iakt_cli.experiments.replay import FORCE_RELEASE, FORCE_THRESHOLD, model_arrays, presses
+from iakt_cli.robot import blas
 
 D_C = 0.7
 
@@ -204,3 +206,25 @@ def test_one_tick_of_the_rule_reads_a_held_push_as_its_force():
         np.array([0, 0, 0.05]), np.zeros(3), np.zeros(3), k, lam_sqrt, D_C, J, np.zeros(7), 0.0, 1e-3
     )
     assert f_u == 0.0
+
+
+@pytest.mark.skipif(not blas.AVAILABLE, reason="NumPy is not built on its bundled OpenBLAS")
+def test_compiled_loop_model_gives_numpys_numbers(monkeypatch):
+    """The loop model compiled with NumPy's own BLAS, LAPACK and exp (what the compiled tick loop
+    runs) against NumPy's operations themselves (the path without NumPy's BLAS), bit for bit;
+    with no translational axis position-controlled: no decay time."""
+    rng = np.random.default_rng(12)
+    cases = []
+    for _ in range(300):
+        A = rng.standard_normal((6, 6))
+        lam_sqrt = sqrtm_spd(A @ A.T + 0.1 * np.eye(6))
+        k = np.concatenate([rng.choice([0.0, 500.0, 2000.0, 4000.0], 3), [400.0, 400.0, 300.0]])
+        cases.append((k * rng.uniform(0.5, 2.0, 6), lam_sqrt, float(rng.uniform(0.3, 1.0))))
+    fast = [(loop_model(k, ls, dc), model_arrays(k, ls, dc, 1e-3)) for k, ls, dc in cases]
+    monkeypatch.setattr(blas, "AVAILABLE", False)
+    for (k, ls, dc), (lm, ma) in zip(cases, fast, strict=True):
+        ref_lm, ref_ma = loop_model(k, ls, dc), model_arrays(k, ls, dc, 1e-3)
+        assert np.array_equal(lm[0], ref_lm[0]) and np.array_equal(lm[1], ref_lm[1])
+        assert lm[2] == ref_lm[2] and (lm[2] is None) == (not np.any(k[:3] > 0))
+        assert np.array_equal(ma[0], ref_ma[0]) and np.array_equal(ma[1], ref_ma[1])
+        assert ma[2] == ref_ma[2] or (np.isnan(ma[2]) and np.isnan(ref_ma[2]))

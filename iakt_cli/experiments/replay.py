@@ -42,6 +42,7 @@ from iakt_cli.coupling import (
     F_SLOW,
     F_STOP,
     F_TIP,
+    compiled_loop_model,
     coupling_between,
     coupling_term,
     envelope_decay,
@@ -62,6 +63,7 @@ from iakt_cli.experiments.workcell import (
 from iakt_cli.logs import McapLog
 from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
+from iakt_cli.robot import blas
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.signals import stop_reason
@@ -251,9 +253,23 @@ def model_arrays(
 ) -> tuple[np.ndarray, np.ndarray, float]:
     """The coupling's loop model for the stiffness ``k (6,)`` and ``lam_sqrt (6, 6)``:
     :func:`iakt_cli.coupling.loop_model`'s ``D``, ``Lam`` ``(3, 3)`` (the views it gives) and the
-    lag envelope's decay over a tick of ``dt`` [s] (NaN: no axis position-controlled)."""
+    lag envelope's decay over a tick of ``dt`` [s] (NaN: no axis position-controlled); compiled
+    (:func:`compiled_model_arrays`) where NumPy's BLAS is at hand."""
+    if blas.AVAILABLE:
+        k_c = np.ascontiguousarray(k, dtype=np.float64)
+        return compiled_model_arrays(k_c, np.ascontiguousarray(lam_sqrt, dtype=np.float64), d_c, dt)
     D, Lam, t_dec = loop_model(k, lam_sqrt, d_c)
     return D, Lam, (np.nan if t_dec is None else envelope_decay(dt, t_dec))
+
+
+@numba.njit(cache=True)
+def compiled_model_arrays(
+    k: np.ndarray, lam_sqrt: np.ndarray, d_c: float, dt: float
+) -> tuple[np.ndarray, np.ndarray, float]:  # pragma: no cover
+    """:func:`model_arrays` of C-contiguous ``k``, ``lam_sqrt`` in compiled code, with NumPy's own
+    BLAS, LAPACK and exp (:mod:`iakt_cli.robot.blas`): the same numbers."""
+    D, Lam, t_dec, positioned = compiled_loop_model(k, lam_sqrt, d_c)
+    return D, Lam, (blas.exp(-dt / t_dec) if positioned else np.nan)  # envelope_decay's
 
 
 # DMPHook's state and constants for the compiled loop (DMPHook.free_state), by index

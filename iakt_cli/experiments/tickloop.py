@@ -13,9 +13,11 @@ are the same bit for bit (tests/test_tickloop.py compares the logs byte for byte
 A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition,
 and before a tick on which the phase coupling acts (its phase and step matrices are NumPy's):
 that tick, and the next while the coupling keeps acting, run through the hooks. After each
-inertia refresh and stiffness change the coupling's loop model comes from NumPy (an object-mode
-call inside the kernel). Without NumPy's own BLAS at hand (:mod:`iakt_cli.robot.blas`) the
-refresh is Python's and every run ends before it (and no DMP runs in the kernel). The random
+inertia refresh and stiffness change the kernel computes the coupling's loop model with NumPy's
+own product, eigenvalues and exp (:func:`~iakt_cli.experiments.replay.compiled_model_arrays`,
+the hooks' numbers; no call back into Python). Without NumPy's own BLAS at hand
+(:mod:`iakt_cli.robot.blas`) the refresh is Python's and every run ends before it (and no DMP
+runs in the kernel). The random
 numbers of a run's ticks (the hand's motor noise and the F/T noise, in the order the hooks draw
 them) are drawn beforehand in one call; a run cut short gives the stream back to where the
 hooks would have left it.
@@ -23,7 +25,6 @@ hooks would have left it.
 
 from __future__ import annotations
 
-import warnings
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -55,8 +56,8 @@ from iakt_cli.experiments.replay import (
     DF_TPHASE,
     DF_X,
     DI_MODEL,
+    compiled_model_arrays,
     free_tick,
-    model_arrays,
 )
 from iakt_cli.experiments.workcell import _apply_hand, _record, _tip_motion
 from iakt_cli.human.hand import _hand_step, at_end
@@ -88,9 +89,6 @@ HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
 F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
 
 
-# the kernel runs without Python's lock (the log's writer thread runs meanwhile, iakt_cli.logs)
-# but for the coupling's loop model (object mode), which numba says once when compiling
-warnings.filterwarnings("ignore", message="Code running in object mode won't allow parallel execution")
 
 
 @numba.njit(cache=True, nogil=True)
@@ -285,9 +283,8 @@ def _ticks(
         if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
             fv[F_T] = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
-        if driver and (k_changed or refreshed):  # a new loop model for the next tick: NumPy's
-            with numba.objmode(Dm="float64[:, :]", Lam="float64[:, :]", dec="float64"):
-                Dm, Lam, dec = model_arrays(k_now, lam_sqrt, dfl[DF_DC], dfl[DF_DT])
+        if driver and (k_changed or refreshed):  # a new loop model for the next tick
+            Dm, Lam, dec = compiled_model_arrays(k_now, lam_sqrt, dfl[DF_DC], dfl[DF_DT])
             dit[DI_MODEL] = 0 if np.isnan(dec) else 1
             dfl[DF_ENV] = 0.0 if np.isnan(dec) else dec
     fv[F_T] = t

@@ -1,21 +1,26 @@
 """NumPy's own BLAS and LAPACK callable from compiled (numba) code.
 
 NumPy's wheels carry their OpenBLAS (``numpy.libs/libscipy_openblas64_*.so``, 64-bit integers);
-``A @ B.T`` and ``np.linalg.inv`` on small float64 matrices call its ``cblas_dgemm`` and
-``dgesv``. The kernels here call the same two functions with the same arguments, so they give
-NumPy's results bit for bit (tests/test_blas.py checks it on random matrices), which a compiled
-kernel's own matrix product and inverse (numba's, through SciPy's LAPACK) do not.
+``A @ B``, ``A @ B.T``, ``np.linalg.inv`` and ``np.linalg.eigvalsh`` on small float64 matrices
+call its ``cblas_dgemm``, ``dgesv`` and ``dsyevd``. The kernels here call the same functions with
+the same arguments, so they give NumPy's results bit for bit (tests/test_blas.py checks it on
+random matrices), which a compiled kernel's own matrix product, inverse and eigenvalues
+(numba's, through SciPy's LAPACK) do not. Likewise :func:`exp` calls NumPy's own float64 ``exp``
+loop (the function ``np.exp`` runs on a float64 array, from the ufunc's public C struct): numba's
+``np.exp`` is the C library's, which differs from NumPy's in the last bit for ~5 % of arguments.
 
-:data:`AVAILABLE` is False where NumPy was built against another library (then the callers keep
-NumPy's functions).
+:data:`AVAILABLE` is False where NumPy was built against another library or its ``exp`` loop is
+not found (then the callers keep NumPy's functions).
 """
 
 from __future__ import annotations
 
+import ctypes
 import glob
 import os
 from typing import Any
 
+import llvmlite.binding as llvm
 import numba
 import numpy as np
 from numba import types
@@ -30,9 +35,51 @@ def _library() -> str | None:
     return found[0] if found else None
 
 
+class _UFunc(ctypes.Structure):
+    """The head of NumPy's ``PyUFuncObject`` (numpy/ufuncobject.h), up to its loops' types."""
+
+    _fields_ = [
+        ("ob_refcnt", ctypes.c_ssize_t),
+        ("ob_type", ctypes.c_void_p),
+        ("nin", ctypes.c_int),
+        ("nout", ctypes.c_int),
+        ("nargs", ctypes.c_int),
+        ("identity", ctypes.c_int),
+        ("functions", ctypes.POINTER(ctypes.c_void_p)),
+        ("data", ctypes.POINTER(ctypes.c_void_p)),
+        ("ntypes", ctypes.c_int),
+        ("reserved1", ctypes.c_int),
+        ("name", ctypes.c_char_p),
+        ("types", ctypes.POINTER(ctypes.c_char)),
+    ]
+
+
+def _float64_loop(ufunc: np.ufunc, symbol: str) -> bool:
+    """Make the float64 -> float64 inner loop of the one-input ``ufunc`` callable from compiled
+    code as ``symbol`` (``void loop(char **args, npy_intp *n, npy_intp *steps, void *data)``,
+    its data NULL); False if the ufunc has no such loop or its struct is not the one expected."""
+    u = _UFunc.from_address(id(ufunc))
+    if u.nin != 1 or u.nargs != 2 or u.name != ufunc.__name__.encode():
+        return False
+    d = np.dtype(np.float64).num
+    for i in range(u.ntypes):
+        if ord(u.types[2 * i]) == d and ord(u.types[2 * i + 1]) == d:
+            if u.data[i] is not None:
+                return False
+            llvm.add_symbol(symbol, u.functions[i])
+            return True
+    return False
+
+
 _LIB = _library()
-AVAILABLE = _LIB is not None and link_local(
-    _LIB, ("scipy_cblas_dgemm64_", "scipy_dgesv_64_", "scipy_cblas_ddot64_", "scipy_cblas_dgemv64_")
+AVAILABLE = (
+    _LIB is not None
+    and link_local(
+        _LIB,
+        ("scipy_cblas_dgemm64_", "scipy_dgesv_64_", "scipy_cblas_ddot64_", "scipy_cblas_dgemv64_",
+         "scipy_dsyevd_64_"),
+    )  # fmt: skip
+    and _float64_loop(np.exp, "iakt_numpy_exp_float64")
 )
 
 _p = types.voidptr
@@ -54,6 +101,11 @@ _dgemv: Any = types.ExternalFunction(
     "scipy_cblas_dgemv64_",
     types.void(types.intc, types.intc, _i, _i, types.float64, _p, _i, _p, _i, types.float64, _p, _i),
 )
+# void dsyevd(jobz*, uplo*, n*, a*, lda*, w*, work*, lwork*, iwork*, liwork*, info*) (as NumPy
+# calls it: no hidden lengths of the two characters)
+_dsyevd: Any = types.ExternalFunction("scipy_dsyevd_64_", types.void(*([_p] * 11)))
+# NumPy's float64 exp loop (_float64_loop)
+_exp_loop: Any = types.ExternalFunction("iakt_numpy_exp_float64", types.void(_p, _p, _p, _p))
 _ROW_MAJOR, _NO_TRANS, _TRANS = 101, 111, 112
 
 
@@ -88,6 +140,66 @@ def gemm_nt(A: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.float6
     out = np.empty((m, p))
     _dgemm(_ROW_MAJOR, _NO_TRANS, _TRANS, m, p, n, 1.0, A.ctypes, n, B.ctypes, n, 0.0, out.ctypes, p)
     return out
+
+
+@numba.njit(cache=True)
+def gemm_nn(A: NDArray[np.float64], B: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+    """``A @ B`` ``(m, p)`` for C-contiguous ``A (m, n)``, ``B (n, p)`` as NumPy computes it for
+    ``m, p > 1`` (a vector's product NumPy takes to ``gemv``)."""
+    m, n = A.shape
+    p = B.shape[1]
+    out = np.empty((m, p))
+    _dgemm(_ROW_MAJOR, _NO_TRANS, _NO_TRANS, m, p, n, 1.0, A.ctypes, n, B.ctypes, p, 0.0, out.ctypes, p)
+    return out
+
+
+@numba.njit(cache=True)
+def eigvalsh(A: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+    """``np.linalg.eigvalsh(A)`` ``(n,)`` of ``A (n, n)`` (its lower triangle), ascending: LAPACK's
+    ``dsyevd`` (``jobz = 'N'``, ``uplo = 'L'``) on ``A`` in column order, with the workspace
+    its query names, as NumPy calls it; ``LinAlgError`` where it does not converge, as NumPy."""
+    n = A.shape[0]
+    a = np.empty(n * n)
+    for i in range(n):
+        for j in range(n):
+            a[i + j * n] = A[i, j]
+    c = np.array([ord("N"), ord("L")], dtype=np.uint8)
+    nn = np.full(1, n, dtype=np.int64)
+    lda = np.full(1, max(n, 1), dtype=np.int64)
+    w = np.empty(n)
+    q_work = np.empty(1)
+    q_iwork = np.empty(1, dtype=np.int64)
+    lw = np.full(1, -1, dtype=np.int64)
+    liw = np.full(1, -1, dtype=np.int64)
+    info = np.zeros(1, dtype=np.int64)
+    # the workspace query, then the call
+    _dsyevd(c[0:].ctypes, c[1:].ctypes, nn.ctypes, a.ctypes, lda.ctypes, w.ctypes, q_work.ctypes,
+            lw.ctypes, q_iwork.ctypes, liw.ctypes, info.ctypes)  # fmt: skip
+    if info[0] != 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    lw[0] = np.int64(q_work[0])
+    liw[0] = q_iwork[0]
+    work = np.empty(lw[0])
+    iwork = np.empty(liw[0], dtype=np.int64)
+    _dsyevd(c[0:].ctypes, c[1:].ctypes, nn.ctypes, a.ctypes, lda.ctypes, w.ctypes, work.ctypes,
+            lw.ctypes, iwork.ctypes, liw.ctypes, info.ctypes)  # fmt: skip
+    if info[0] != 0:
+        raise np.linalg.LinAlgError("Eigenvalues did not converge")
+    return w
+
+
+@numba.njit(cache=True)
+def exp(x: float) -> float:  # pragma: no cover
+    """``np.exp(x)`` of a float64 ``x``: NumPy's own loop on the one element."""
+    buf = np.empty(2)
+    buf[0] = x
+    args = np.empty(2, dtype=np.int64)
+    args[0] = buf.ctypes.data
+    args[1] = buf.ctypes.data + 8
+    n = np.ones(1, dtype=np.int64)
+    steps = np.full(2, 8, dtype=np.int64)
+    _exp_loop(args.ctypes, n.ctypes, steps.ctypes, 0)
+    return buf[1]
 
 
 @numba.njit(cache=True)
