@@ -24,8 +24,8 @@ import os as _os
 # OpenBLAS (NumPy's and SciPy's each bundle one) keeps its worker threads spinning for 2^28 CPU
 # cycles (~0.1 s of CPU, measured) after every call it ran on them, before they sleep. A
 # simulation here calls BLAS only on tiny matrices, but a few calls before and during it take the
-# threaded path (a replay: the model check's rollout, P @ w, and expm's getrs of the DMP's 2 x 2
-# step matrices); each leaves a worker spinning on a core the simulation and the log's writer
+# threaded path (a replay: the model check's rollout, P @ w; SciPy's are kept on one thread,
+# iakt_cli.robot.blas); each leaves a worker spinning on a core the simulation and the log's writer
 # thread need (~0.1 s of CPU in a 0.35 s replay). 2^20 cycles (~0.3 ms) keep the workers awake
 # between the back-to-back products of a DMP fit and let them sleep soon after. Only the waiting
 # changes: the thread count, and with it every number, stays (one thread would round NumPy's

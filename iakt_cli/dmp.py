@@ -293,6 +293,22 @@ def phase_toward(x: float, C_c: float, alpha_x: float, decay: float) -> float:
     return xs + (x - xs) * decay
 
 
+@numba.njit(cache=True)
+def free_phases(
+    x: float, alpha_x: float, decay_half: float, decay: float, n: int
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """The free phase (``C_c = 0``) from ``x`` over ``n`` steps: each step's midpoint and the
+    phase after it ``(n,)``, by :func:`phase_toward` with the decays to the midpoint and over
+    the step."""
+    xm = np.empty(n)
+    after = np.empty(n)
+    for i in range(n):
+        xm[i] = phase_toward(x, 0.0, alpha_x, decay_half)
+        x = phase_toward(x, 0.0, alpha_x, decay)
+        after[i] = x
+    return xm, after
+
+
 def phase_step(x: float, C_c: float, alpha_x: float, tau: float, dt: float) -> float:
     """Exact phase update over ``dt`` with the coupling term ``C_c`` held constant."""
     return phase_toward(x, C_c, alpha_x, phase_decay(alpha_x, tau, dt))
@@ -393,13 +409,7 @@ class DMPRunner:
         weights row by row, as NumPy's vector product rounds), and the phase after each step
         ``(n,)``."""
         dmp = self.dmp
-        a = dmp.params.alpha_x
-        xm = np.empty(n)
-        after = np.empty(n)
-        x = self.x
-        for i in range(n):
-            xm[i] = phase_toward(x, 0.0, a, self._decay_half)
-            x = after[i] = phase_toward(x, 0.0, a, self._decay)
+        xm, after = free_phases(self.x, dmp.params.alpha_x, self._decay_half, self._decay, n)
         P = _psi(xm, dmp.centres, dmp.widths)  # forcing_at's activations, row for row
         norm = P.sum(axis=1)
         PW = rows_times(P, dmp.weights)

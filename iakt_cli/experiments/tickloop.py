@@ -74,7 +74,7 @@ if TYPE_CHECKING:
     from iakt_cli.tasks.base import Task, TickPart
 
 RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
-HORIZON = 250  # steps of a DMP's free phase whose inputs are computed at once
+HORIZON = 3 * RUN  # steps of a DMP's free phase whose inputs are computed at once (whole runs)
 
 
 # the int64 settings of _ticks (``iv``), by index
