@@ -73,8 +73,12 @@ if TYPE_CHECKING:
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
-RUN = 100  # ticks per kernel call at most (with the inertia refreshed inside)
-HORIZON = 3 * RUN  # steps of a DMP's free phase whose inputs are computed at once (whole runs)
+# ticks per kernel call at most (with the inertia refreshed inside): each run costs Python ~1 ms
+# (arguments, the random draws, the hooks' state back, the log's rows, the DMP's free inputs; a
+# replay's 74 runs of 100 ticks took ~60 ms more CPU than 18 of 400); an interrupt waits for the
+# run's kernel, ~20 ms at 400
+RUN = 400
+HORIZON = RUN  # steps of a DMP's free phase whose inputs are computed at once (a whole run)
 
 
 # the int64 settings of _ticks (``iv``), by index
