@@ -414,8 +414,10 @@ def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch
         sims.append(self)
         return real_reset(self, *a, **k)
 
-    def check():  # the signal arrives once the second reenactment has run 300 ticks
-        if len(sims) == 2 and sims[-1].tick >= 300:
+    from iakt_cli.experiments.tickloop import RUN
+
+    def check():  # the signal arrives once the second reenactment has run one run of ticks
+        if len(sims) == 2 and sims[-1].tick >= RUN:
             raise Interrupted("SIGINT")
 
     monkeypatch.setattr(sim_module.Simulation, "reset", reset)
@@ -429,8 +431,8 @@ def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch
         with pytest.raises(Interrupted):
             pl.run_planing(PlaningConfig("both", 1, demo=demo, seed=2, n_weights=60), run)
         ran = kernel_ticks()
-        assert ran > 300 if compiled else ran == 0, ran
-        assert sims[-1].tick == 300
+        assert ran > RUN if compiled else ran == 0, ran
+        assert sims[-1].tick == RUN
         files[compiled] = {p.name: p.read_bytes() for p in sorted(run.iterdir())}
         run.rename(tmp_path / f"run_{compiled}")
     assert "reenact_fixed.incomplete.mcap" in files[True]
