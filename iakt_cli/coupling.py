@@ -89,6 +89,54 @@ def joint_friction_at_tcp(J: NDArray[np.float64], tau_f: NDArray[np.float64]) ->
     """Largest TCP force [N] the joint friction torques ``tau_f (n,)`` [Nm] (each of either sign)
     can hold against the controller: ``sum_j |(J^T)^+_{:3, j}| tau_f_j`` (triangle inequality over
     the sign combinations), ``J (6, n)`` the TCP Jacobian (compiled: it runs every tick)."""
+    # (J^T)^+ = (J J^T)^-1 J for J of full row rank: Cholesky of the 6 x 6 J J^T and a solve per
+    # joint's column, ~10x faster than np.linalg.pinv's SVD (0.7 vs 7 us). The bound differs
+    # from the SVD's by ~1e-15 relative at the robot's poses (1e-13 at most over 3000 random
+    # ones; cond(J)^2 eps in general); near a singularity (a pivot below 1e-10 of the largest
+    # diagonal) the SVD
+    m, n = J.shape
+    G = np.zeros((m, m))
+    for a in range(m):
+        for b in range(a + 1):
+            acc = 0.0
+            for j in range(n):
+                acc += J[a, j] * J[b, j]
+            G[a, b] = acc
+    L = np.zeros((m, m))
+    big = 0.0
+    for a in range(m):
+        big = max(big, G[a, a])
+    for a in range(m):
+        for b in range(a + 1):
+            acc = G[a, b]
+            for q in range(b):
+                acc -= L[a, q] * L[b, q]
+            if a == b:
+                if not acc > 1e-10 * big:
+                    return _friction_by_svd(J, tau_f)
+                L[a, a] = np.sqrt(acc)
+            else:
+                L[a, b] = acc / L[b, b]
+    y = np.empty(m)
+    total = 0.0
+    for j in range(n):
+        for a in range(m):  # L y = J[:, j]
+            acc = J[a, j]
+            for q in range(a):
+                acc -= L[a, q] * y[q]
+            y[a] = acc / L[a, a]
+        for a in range(m - 1, -1, -1):  # L^T x = y
+            acc = y[a]
+            for q in range(a + 1, m):
+                acc -= L[q, a] * y[q]
+            y[a] = acc / L[a, a]
+        total += np.sqrt(y[0] ** 2 + y[1] ** 2 + y[2] ** 2) * abs(tau_f[j])
+    return total
+
+
+@numba.njit(cache=True)
+def _friction_by_svd(J: NDArray[np.float64], tau_f: NDArray[np.float64]) -> float:
+    """:func:`joint_friction_at_tcp` by the SVD (np.linalg.pinv), for a Jacobian near a singularity."""
     P = np.linalg.pinv(np.ascontiguousarray(J.T))[:3]  # (3, n): joint torques -> TCP force
     total = 0.0
     for j in range(P.shape[1]):

@@ -228,3 +228,21 @@ def test_compiled_loop_model_gives_numpys_numbers(monkeypatch):
         assert lm[2] == ref_lm[2] and (lm[2] is None) == (not np.any(k[:3] > 0))
         assert np.array_equal(ma[0], ref_ma[0]) and np.array_equal(ma[1], ref_ma[1])
         assert ma[2] == ref_ma[2] or (np.isnan(ma[2]) and np.isnan(ref_ma[2]))
+
+
+def test_friction_bound_by_normal_equations_is_the_pseudo_inverses():
+    """The bound through (J J^T)^-1 J against NumPy's SVD pseudo-inverse, and a rank-deficient
+    Jacobian (a row repeated: J J^T singular) taken by the SVD itself."""
+    rng = np.random.default_rng(13)
+    for _ in range(200):
+        J = rng.normal(size=(6, 7)) * rng.uniform(0.05, 1.0)
+        tau = rng.uniform(0.0, 2.0, 7)
+        P = np.linalg.pinv(J.T)[:3]
+        ref = float(np.sum(np.linalg.norm(P, axis=0) * tau))
+        assert joint_friction_at_tcp(J, tau) == pytest.approx(ref, rel=1e-9)  # cond(J)^2 eps
+    J = rng.normal(size=(6, 7))
+    J[5] = J[4]
+    tau = rng.uniform(0.5, 1.2, 7)
+    P = np.linalg.pinv(J.T)[:3]
+    ref = float(np.sum(np.linalg.norm(P, axis=0) * tau))
+    assert joint_friction_at_tcp(J, tau) == pytest.approx(ref, rel=1e-9)
