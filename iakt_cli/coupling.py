@@ -289,10 +289,15 @@ def perturbation_tick(
     """:func:`perturbation_force` for a control tick, from the controller's and the robot's own
     arrays: the error ``x_des - x (3,)`` [m], the first ``n`` joints of the TCP Jacobian
     ``J (6, nv)`` and their friction torques now, ``frictionloss + viscous |qvel|`` [Nm]."""
-    tau_f = frictionloss[:n] + viscous[:n] * np.abs(qvel[:n])
-    return _perturbation_kernel(
-        x_des - x, v, a, np.ascontiguousarray(k[:3]), D, Lam, decay, J[:, :n], tau_f, env_prev, f_tip
-    )
+    tau_f = np.empty(n)
+    for j in range(n):  # the array expression's operations, element by element
+        tau_f[j] = frictionloss[j] + viscous[j] * abs(qvel[j])
+    e = np.empty(3)
+    kt = np.empty(3)
+    for i in range(3):
+        e[i] = x_des[i] - x[i]
+        kt[i] = k[i]
+    return _perturbation_kernel(e, v, a, kt, D, Lam, decay, J[:, :n], tau_f, env_prev, f_tip)
 
 
 def perturbation_force(

@@ -49,7 +49,7 @@ from iakt_cli.coupling import (
     loop_model,
     perturbation_tick,
 )
-from iakt_cli.dmp import DMP, DMPRunner, _transform_step, phase_toward, rollout
+from iakt_cli.dmp import DMP, DMPRunner, phase_toward, rollout
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, _runner_kernel, rollout_quat
 from iakt_cli.errors import RunFailed, SimulationFault, UsageError
 from iakt_cli.experiments.workcell import (
@@ -373,18 +373,22 @@ def free_tick(
     ax, xph, tau = fl[DF_AX], fl[DF_X], fl[DF_TAU]
     s = min(max(1.0 - C_c / (ax * max(xph, 1e-300)), 0.0), 1.0)
     ip = it[DI_IP]
-    vn_prev = z[ip : ip + 3] / tau
-    if s > 0.005:  # DMPRunner.step
+    # element by element, the operations of the hook's array expressions (no temporaries)
+    vp0, vp1, vp2 = z[ip] / tau, z[ip + 1] / tau, z[ip + 2] / tau  # the nominal velocity before
+    if s > 0.005:  # DMPRunner.step (_transform_step, in place)
         x_new = phase_toward(xph, C_c, ax, fl[DF_DECAY])
-        y1, z1 = _transform_step(Phi, Gam, y, z, u)
-        y[:] = y1
-        z[:] = z1
+        p00, p01, p10, p11, g0, g1 = Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Gam[0], Gam[1]
+        for i in range(y.size):
+            yi, zi, ui = y[i], z[i], u[i]
+            y[i] = p00 * yi + p01 * zi + g0 * ui
+            z[i] = p10 * yi + p11 * zi + g1 * ui
         fl[DF_X] = x_new
         fl[DF_TPHASE] += dt * s
-    vn = z[ip : ip + 3] / tau
-    v_des[:] = s * vn
-    a_des[:] = s * (vn - vn_prev) / dt
-    x_des[:] = y[ip : ip + 3]
+    for i, vp in ((0, vp0), (1, vp1), (2, vp2)):
+        vn = z[ip + i] / tau
+        v_des[i] = s * vn
+        a_des[i] = s * (vn - vp) / dt
+        x_des[i] = y[ip + i]
     iq = it[DI_QW]
     sub = it[DI_QSUB]
     if sub > 0:  # the orientation primitive, its clock slowed as the phase (QuatRunner.step)
@@ -396,20 +400,16 @@ def free_tick(
             q[j] = y[it[DI_QW + j]]
         q = q / np.sqrt(blas.dot(q, q))
         mjc.mju_quat2Mat(R_des.ctypes, q.ctypes)
-    k = k_base.copy()
-    f = np.zeros(6)
     force_on = it[DI_FORCE_ON] != 0
     if ifz >= 0:
         force_on = presses(y[ifz], force_on)
-    if force_on:
-        k[2] = 0.0
-        f[2] = -y[ifz]
     changed = False
-    for i in range(6):
-        changed |= k[i] != k_now[i]
-    k_out[:] = k
-    f_out[:] = f
-    k_now[:] = k
+    for i in range(6):  # k: k_base with z at 0 under force; f: the force commanded in z
+        ki = 0.0 if force_on and i == 2 else k_base[i]
+        changed |= ki != k_now[i]
+        k_out[i] = ki
+        k_now[i] = ki
+        f_out[i] = -y[ifz] if force_on and i == 2 else 0.0
     fl[DF_LAG], fl[DF_FU], fl[DF_CC], fl[DF_LOST] = lag, f_u, C_c, lost
     it[DI_TOUCHED], it[DI_FORCE_ON] = touched, force_on
     return 2 if changed else 0

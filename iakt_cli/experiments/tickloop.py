@@ -170,6 +170,9 @@ def _ticks(
     nc = 0
     nmsg = 0
     t_tick = t
+    # views into MuJoCo's arrays taken once (their memory is the data's for the whole run)
+    x_tcp, x_fts, R_tcp, R_fts = site_xpos[tcp], site_xpos[fts], site_xmat[tcp], site_xmat[fts]
+    q_tool = xquat[iv[I_TOOL]]
     for i in range(iv[I_N]):
         if i > 0 or inside:
             mjc.mj_step1(mp, dp)
@@ -179,7 +182,7 @@ def _ticks(
         # the other writes, and a tick handed back to the hooks has then changed nothing
         if driver:
             r = free_tick(
-                tick == 0, contact, site_xpos[tcp], qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
+                tick == 0, contact, x_tcp, qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
                 Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, R_des, k0, f_des, qq,
                 qeta, qmodel,
             )  # fmt: skip
@@ -194,18 +197,18 @@ def _ticks(
             if active:
                 _hand_step(
                     iv[I_KIND], knots, t_start, t_end, press_start, press_end, iv[I_HAS_PRESS] != 0,
-                    iv[I_FOLLOW] != 0, t, site_xpos[tcp], v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
+                    iv[I_FOLLOW] != 0, t, x_tcp, v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
                     hpar, m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist, handF,
                 )  # fmt: skip
             else:
                 handF[:] = 0.0
             _apply_hand(xfrc, hb, handF, support)
         # the robot (RobotHook): F/T, the task's contact detector, the controller
-        x = site_xpos[tcp]
+        x = x_tcp
         xs = xi[i, off_ft : off_ft + 6] if iv[I_FT_NOISE] != 0 else sd
         F_ext, F_tcp = _read_kernel(
-            sensordata, iv[I_ADR_F], iv[I_ADR_T], site_xmat[fts], m_tool, g, com, sd, xs,
-            iv[I_FT_NOISE] != 0, site_xpos[fts], x,
+            sensordata, iv[I_ADR_F], iv[I_ADR_T], R_fts, m_tool, g, com, sd, xs,
+            iv[I_FT_NOISE] != 0, x_fts, x,
         )  # fmt: skip
         io[IO_X : IO_X + 3] = x
         io[IO_F : IO_F + 6] = F_ext
@@ -217,7 +220,7 @@ def _ticks(
             refreshed = True
         nctrl += 1
         _control_step(
-            mp, dp, tcp, hb, J, Jh, qvel, site_xpos[tcp], site_xmat[tcp], x_des0, R_des, k0,
+            mp, dp, tcp, hb, J, Jh, qvel, x_tcp, R_tcp, x_des0, R_des, k0,
             lam_sqrt, f_des, F_filt, F_tcp, cpar, iv[I_FREE] != 0, iv[I_VTD] != 0,
             iv[I_HOLD] != 0 and contact, qfrc_bias, w_hand, iv[I_USE_HAND] != 0, hi, k_out, D_out,
             f_out, tau,
@@ -238,7 +241,7 @@ def _ticks(
             return i + 1, fault, jv, js, t_tick, nvv, nc, nmsg
         call_part(addr, AFTER, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         # the log (LogHook)
-        _record(rec[i], t, site_xpos[tcp], contact, io[IO_WORKING] != 0.0, handF, F_ext)
+        _record(rec[i], t, x_tcp, contact, io[IO_WORKING] != 0.0, handF, F_ext)
         if has_log:
             tn = np.int64(np.rint(t * 1e9))
             codes[nc, 0] = iv[I_CODE_GROUP]
@@ -249,11 +252,11 @@ def _ticks(
                 codes[nc, 1] = tn
                 nc += 1
             nmsg += 6 + tcodes.size
-            xd = x_des0 if iv[I_IMPEDANCE] != 0 else site_xpos[tcp]
+            xd = x_des0 if iv[I_IMPEDANCE] != 0 else x_tcp
             # LogHook.after_step's row, then its tail
             p = _gather(
                 vals, nvv, vals.size,
-                (site_xpos[tcp], xquat[iv[I_TOOL]], xd, mat_to_quat(R_des), F_ext, handF, qpos,
+                (x_tcp, q_tool, xd, mat_to_quat(R_des), F_ext, handF, qpos,
                  qvel, tau, k_out, D_out, f_out),
             )  # fmt: skip
             vals[p] = 1.0 if contact else 0.0
@@ -280,7 +283,7 @@ def _ticks(
                     p += 7
             nvv = p
         if iv[I_TRACK] != 0:  # |x_des - x| as np.linalg.norm computes it
-            e = x_des0 - site_xpos[tcp]
+            e = x_des0 - x_tcp
             trk[i] = np.sqrt(blas.dot(e, e))
         # the end rule (the run's until)
         if end == END_PHASE:
@@ -293,7 +296,7 @@ def _ticks(
             if (
                 np.isnan(fv[F_DONE])
                 and t >= fv[F_TAU]
-                and at_end(clock[0], fv[F_PLAN], knots[-1], site_xpos[tcp], hst[5])
+                and at_end(clock[0], fv[F_PLAN], knots[-1], x_tcp, hst[5])
             ):
                 fv[F_DONE] = t
         if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
