@@ -11,6 +11,7 @@ within ``step_m`` of the true ones.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
@@ -34,6 +35,17 @@ def project_to_polyline(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """Distance [m] of each point ``P (n, 2)`` to the polyline through ``V (m, 2)``, and the arc
     length [m] along the polyline of its nearest point (the foot)."""
+    P = np.ascontiguousarray(P, dtype=np.float64)
+    V = np.ascontiguousarray(V, dtype=np.float64)
+    if P.ndim != 2 or V.ndim != 2 or P.shape[1] != 2 or V.shape[1] != 2 or len(V) < 2:
+        return _project_numpy(P, V)
+    return _project(P, V)
+
+
+def _project_numpy(
+    P: NDArray[np.float64], V: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`project_to_polyline` in NumPy, for any dimension (the compiled one is planar)."""
     A, B = V[:-1], V[1:]
     AB = B - A
     L = np.sqrt(np.einsum("ij,ij->i", AB, AB))
@@ -44,6 +56,53 @@ def project_to_polyline(
     rows = np.arange(len(P))
     start = np.concatenate([[0.0], np.cumsum(L)[:-1]])
     return D[rows, j], start[j] + s[rows, j] * L[j]
+
+
+@numba.njit(cache=True)
+def _project(
+    P: NDArray[np.float64], V: NDArray[np.float64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
+    """:func:`_project_numpy` for planar points, point by point with NumPy's operations in its
+    order (its einsum of two terms is ``a0 b0 + a1 b1``, its norm ``sqrt(x0 x0 + x1 x1)``, clip
+    and maximum keep NaN, argmin takes the first minimum or NaN): the same numbers, without the
+    ``(n, m, 2)`` temporaries (tests/test_metrics.py compares them bit for bit)."""
+    k = V.shape[0] - 1
+    AB = np.empty((k, 2))
+    L = np.empty(k)
+    L2 = np.empty(k)
+    start = np.empty(k)
+    acc = 0.0
+    for i in range(k):
+        AB[i, 0] = V[i + 1, 0] - V[i, 0]
+        AB[i, 1] = V[i + 1, 1] - V[i, 1]
+        L[i] = np.sqrt(AB[i, 0] * AB[i, 0] + AB[i, 1] * AB[i, 1])
+        ll = L[i] * L[i]
+        L2[i] = ll if (ll > 1e-300 or ll != ll) else 1e-300
+        start[i] = acc  # [0, cumsum(L)[:-1]]
+        acc = L[i] if i == 0 else acc + L[i]
+    n = P.shape[0]
+    dist = np.empty(n)
+    arc = np.empty(n)
+    for r in range(n):
+        best, jb, sb, nan = np.inf, 0, 0.0, False
+        for i in range(k):
+            d0, d1 = P[r, 0] - V[i, 0], P[r, 1] - V[i, 1]
+            s = (d0 * AB[i, 0] + d1 * AB[i, 1]) / L2[i]
+            if s == s:
+                s = s if s > 0.0 else 0.0
+                s = s if s < 1.0 else 1.0
+            e0 = P[r, 0] - (V[i, 0] + s * AB[i, 0])
+            e1 = P[r, 1] - (V[i, 1] + s * AB[i, 1])
+            D = np.sqrt(e0 * e0 + e1 * e1)
+            if nan:
+                continue
+            if D != D:
+                best, jb, sb, nan = D, i, s, True
+            elif D < best or i == 0:
+                best, jb, sb = D, i, s
+        dist[r] = best
+        arc[r] = start[jb] + sb * L[jb]
+    return dist, arc
 
 
 def polyline_distance(

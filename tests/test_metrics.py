@@ -301,3 +301,25 @@ def test_turn_onset_counts_from_the_last_stretch_along_the_side():
     assert cm[3]["turn_onset_mm"] == pytest.approx(10.0, abs=HEADING_STEP_M * 1e3)
     assert cm[1]["turn_onset_mm"] is None and "never runs within 15 deg" in cm[1]["note"]
     assert cm[1]["cut_mm"] == pytest.approx(60 / math.sqrt(2), abs=1e-9)
+
+
+def test_the_compiled_projection_is_numpys_bit_for_bit():
+    # the point-by-point projection against the array expressions it stands for, on random
+    # polylines with zero-length sides, points on vertices and NaN (every metric rests on it)
+    from iakt_cli.metrics import _project, _project_numpy
+
+    rng = np.random.default_rng(3)
+    bad = 0
+    for trial in range(1500):
+        n, m = int(rng.integers(1, 40)), int(rng.integers(2, 7))
+        P = rng.standard_normal((n, 2)) * 10.0 ** rng.integers(-4, 2)
+        V = rng.standard_normal((m, 2)) * 10.0 ** rng.integers(-4, 2)
+        if trial % 5 == 0:
+            V[1] = V[0]
+        if trial % 7 == 0:
+            P[0] = V[rng.integers(0, m)]
+        if trial % 11 == 0:
+            P[-1, 0] = np.nan
+        for a, b in zip(_project(P, V), _project_numpy(P, V), strict=True):
+            bad += not (np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b)))
+    assert bad == 0
