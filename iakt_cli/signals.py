@@ -23,13 +23,30 @@ from iakt_cli.errors import Interrupted
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
 _pending: list[str] = []  # names of the signals received and not yet acted on
+_held = [0]  # depth of held() blocks: a second signal waits for the block's end
 
 
 def _handler(signum: int, frame: FrameType | None) -> None:
     name = signal.Signals(signum).name
-    if _pending:  # a second signal: the user insists
+    if _pending and not _held[0]:  # a second signal: the user insists
         raise Interrupted(name)
     _pending.append(name)
+
+
+@contextmanager
+def held() -> Iterator[None]:
+    """A block a second signal does not break into (the compiled loop's bookkeeping after a run
+    of ticks: the rows of the ticks already simulated reach the log); it raises at the block's
+    end instead. The first signal is left for :func:`check`, as everywhere."""
+    _held[0] += 1
+    try:
+        yield
+    finally:
+        _held[0] -= 1
+    if len(_pending) > 1 and not _held[0]:
+        name = _pending[-1]
+        _pending.clear()
+        raise Interrupted(name)
 
 
 def check() -> None:

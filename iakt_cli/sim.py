@@ -292,9 +292,10 @@ class Simulation:
         done = 0
         while done < n_ticks:
             signals.check()
-            k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
-            done += k
-            self.tick += k
+            with signals.held():  # a second Ctrl-C after the run's rows are logged
+                k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
+                done += k
+                self.tick += k
             self._fault(fault, jv, js, t_tick)  # HANDOFF and STOP are no faults
             if on_tick is not None and k:
                 on_tick(self)  # type: ignore[operator]

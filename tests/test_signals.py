@@ -162,3 +162,26 @@ def test_twenty_signals_at_random_times(tmp_path):
     outcomes = signal_runs(tmp_path, 20, seed=20)
     # every run was checked against the contract; at least half must have been hit mid-run
     assert outcomes.count("interrupted") >= 10, outcomes
+
+
+def test_a_second_signal_waits_for_a_held_block_and_the_first_for_the_check():
+    # the compiled loop's run of ticks and its bookkeeping: a second Ctrl-C arriving in it is
+    # raised where the block ends (the ticks simulated are logged first), not inside it
+    with signals.stop_at_tick_boundary():
+        with pytest.raises(Interrupted) as e:
+            with signals.held():
+                os.kill(os.getpid(), signal.SIGINT)
+                os.kill(os.getpid(), signal.SIGTERM)
+                finished = True  # reached: neither signal broke into the block
+        assert finished and e.value.signal_name == "SIGTERM"
+        assert not signals.pending()
+        with signals.held():  # one signal: left pending for check(), as outside a held block
+            os.kill(os.getpid(), signal.SIGINT)
+        assert signals.pending()
+        with pytest.raises(Interrupted):
+            signals.check()
+        # outside a held block a second signal raises at once
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.1)
