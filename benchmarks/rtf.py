@@ -63,6 +63,11 @@ def report(
     if also is not None:
         print(f"  {also[0]:<16}: {also[1]:.3f} s wall -> {sim_t / also[1]:.1f}x real time")
     goal = f"  (target: >= {target:g}x real time)" if target else ""
-    print(f"  ratio {label}/bare: {wall / bare:.2f}x slower{goal}")
+    print(f"  ratio {label}/bare: {_ratio(wall, bare)}{goal}")
     if also is not None:
-        print(f"  ratio {label}/{also[0]}: {wall / also[1]:.2f}x slower")
+        print(f"  ratio {label}/{also[0]}: {_ratio(wall, also[1])}")
+
+
+def _ratio(wall: float, peer: float) -> str:
+    """``wall`` against a peer's wall time, as 'N.NNx slower' or 'N.NNx faster'."""
+    return f"{wall / peer:.2f}x slower" if wall >= peer else f"{peer / wall:.2f}x faster"
