@@ -137,7 +137,10 @@ def test_interrupt_keeps_finished_and_partial_logs(tmp_path):
     part = tmp_path / "demo_02.incomplete.mcap"
     d = read_demo(part)
     assert d.metadata["status.complete"] == "false"
-    assert d.t[-1] == pytest.approx(0.5, abs=0.002)
+    # the progress callback runs after each run of compiled ticks: the first at or after 0.5 s
+    from iakt_cli.experiments.tickloop import RUN
+
+    assert 0.5 - 0.002 <= d.t[-1] < 0.5 + RUN * 1e-3 + 0.002
     assert not list(tmp_path.glob("*.part")) and not (tmp_path / "demo_03.mcap").exists()
     s = json.loads((tmp_path / "summary.json").read_text())
     assert s["status"] == "interrupted" and len(s["demos"]) == 1
