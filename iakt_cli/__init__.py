@@ -19,21 +19,11 @@ Sources for every physical value are named next to the value (see ``robot/lwr4.p
 ``human/profiles.py``) and collected in ``docs/PARAMETERS.md``.
 """
 
-import os as _os
+# OpenBLAS's settings before anything loads NumPy or SciPy (iakt_cli/openblas.py: idle workers
+# sleep soon, SciPy's library on one thread, NumPy's on two on every machine)
+from iakt_cli import openblas as _openblas
 
-# OpenBLAS (NumPy's and SciPy's each bundle one) keeps its worker threads spinning for 2^28 CPU
-# cycles (~0.1 s of CPU, measured) after every call it ran on them, before they sleep. A
-# simulation here calls BLAS only on tiny matrices, but a few calls before and during it take the
-# threaded path (a replay: the model check's rollout, P @ w; SciPy's are kept on one thread,
-# iakt_cli.robot.blas); each leaves a worker spinning on a core the simulation and the log's writer
-# thread need (~0.1 s of CPU in a 0.35 s replay). 2^20 cycles (~0.3 ms) keep the workers awake
-# between the back-to-back products of a DMP fit and let them sleep soon after. Only the waiting
-# changes: the thread count, and with it every number, stays (one thread would round NumPy's
-# large products differently, and change the learned models). OpenBLAS reads the variable when
-# it is loaded, so this comes before anything imports NumPy or SciPy (``iakt``'s entry point
-# imports this package first; a process that loaded NumPy before keeps its spinning). A value the
-# user set is left alone.
-_os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "20")
+_openblas.configure()
 
 from pathlib import Path as _Path  # noqa: E402
 

@@ -3,10 +3,13 @@ bit, so the compiled inertia refresh changes no number of the Python one."""
 
 from __future__ import annotations
 
+import os
+
 import mujoco
 import numpy as np
 import pytest
 
+from iakt_cli import openblas
 from iakt_cli.controller import inertia_sqrt, sqrtm_spd
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.robot import blas, mjc
@@ -104,3 +107,40 @@ def test_inertia_refresh_is_the_python_one():
         Jr = site_jacobian(m, d, cell.tcp)
         lam = np.linalg.inv(Jr @ np.linalg.solve(M, Jr.T))
         np.testing.assert_allclose(fast @ fast, lam, rtol=1e-6, atol=1e-9 * np.abs(lam).max())
+
+
+_FIT = """
+import hashlib, sys
+import numpy as np
+from iakt_cli import openblas
+from iakt_cli.dmp import DMPParams, fit_dmp
+if sys.argv[1] == "one":  # as an unpinned process on a one-core machine
+    openblas.set_threads(openblas.library(), "scipy_openblas_set_num_threads64_", 1)
+t = np.linspace(0, 9, 9000)
+Y = np.column_stack([np.sin(t * k) * (1 + 0.1 * k) + 0.01 * np.cos(7 * t * k) for k in range(1, 9)])
+d = fit_dmp([Y, Y * 1.01, Y * 0.99], 1e-3, DMPParams(n_weights=500))
+print(hashlib.md5(d.weights.tobytes()).hexdigest(), openblas.numpy_threads())
+"""
+
+
+@pytest.mark.skipif(openblas.numpy_threads() is None, reason="NumPy without its bundled OpenBLAS")
+def test_a_one_thread_machine_learns_this_machines_model(tmp_path):
+    # NumPy's OpenBLAS rounds a fit's large products differently on one thread: the package runs
+    # it on two whatever the machine says (OPENBLAS_NUM_THREADS=1 stands for a one-core machine)
+    import subprocess
+    import sys
+
+    def fit(how: str, env: dict[str, str]) -> tuple[str, str]:
+        out = subprocess.run(
+            [sys.executable, "-c", _FIT, how], env=env, capture_output=True, text=True, check=True
+        )
+        digest, threads = out.stdout.split()
+        return digest, threads
+
+    env = dict(os.environ)
+    here = fit("pinned", env)
+    one_core = fit("pinned", {**env, "OPENBLAS_NUM_THREADS": "1"})
+    unpinned = fit("one", {**env, "OPENBLAS_NUM_THREADS": "1"})
+    assert here[1] == one_core[1] == "2" and unpinned[1] == "1"
+    assert one_core[0] == here[0]
+    assert unpinned[0] != here[0]  # what the pin prevents (the check can tell them apart)

@@ -16,9 +16,6 @@ not found (then the callers keep NumPy's functions).
 from __future__ import annotations
 
 import ctypes
-import glob
-import importlib.util
-import os
 from typing import Any
 
 import llvmlite.binding as llvm
@@ -28,37 +25,7 @@ from numba import types
 from numpy.typing import NDArray
 
 from iakt_cli.compiled import link_local
-
-
-def _library(package: str = "numpy", pattern: str = "libscipy_openblas64_*.so") -> str | None:
-    """The first library ``pattern`` the wheel of ``package`` put beside it (``<package>.libs``),
-    found without importing the package; None: none."""
-    spec = importlib.util.find_spec(package)
-    if spec is None or spec.origin is None:
-        return None
-    here = os.path.join(os.path.dirname(spec.origin), os.pardir, package + ".libs")
-    found = sorted(glob.glob(os.path.join(here, pattern)))
-    return found[0] if found else None
-
-
-def _one_thread(path: str | None, name: str) -> None:
-    """Call ``name(1)`` (an OpenBLAS's set-number-of-threads) of the library at ``path`` if it
-    has one, the library opened as the process has it or will (``RTLD_LOCAL``)."""
-    fn = None if path is None else getattr(ctypes.CDLL(path, mode=ctypes.RTLD_LOCAL), name, None)
-    if fn is not None:
-        fn.argtypes = [ctypes.c_int]
-        fn(1)
-
-
-# SciPy's own OpenBLAS (scipy.libs: the LAPACK of scipy.linalg and of numba's np.linalg) on one
-# thread. Its matrices here are tiny, yet its getrs takes the threaded path even for expm's 3 x 3
-# (the DMP's step matrices, computed during a replay): the caller then waits for a worker thread
-# to be woken and scheduled (milliseconds on a busy machine), or the worker spins after it (see
-# the package's OPENBLAS_THREAD_TIMEOUT). One thread gives the same numbers (getrs's threads
-# split the right-hand sides, each solved alike; the reference runs' logs are unchanged).
-# NumPy's OpenBLAS keeps its threads: on one thread its large products (a DMP fit's P.T @ ...)
-# round differently, and learned models would change.
-_one_thread(_library("scipy", "libscipy_openblas-*.so"), "scipy_openblas_set_num_threads")
+from iakt_cli.openblas import library as _library
 
 
 class _UFunc(ctypes.Structure):
