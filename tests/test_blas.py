@@ -42,6 +42,16 @@ def test_dot_and_norm_are_numpys():
         assert np.sqrt(blas.dot(a, a)) == np.linalg.norm(a)
 
 
+def test_matrix_times_vector_is_numpys():
+    # the planing task's sole velocities (3 x nv Jacobians times qvel) among them
+    rng = np.random.default_rng(10)
+    for _ in range(3000):
+        m, n = int(rng.integers(1, 9)), int(rng.integers(1, 40))
+        A = rng.standard_normal((m, n)) * 10.0 ** rng.uniform(-4, 4)
+        v = rng.standard_normal(n) * 10.0 ** rng.integers(-5, 5, n)
+        assert np.array_equal(blas.matvec(A, v), A @ v)
+
+
 def test_vector_times_matrix_is_numpys():
     rng = np.random.default_rng(9)
     for _ in range(400):

@@ -119,6 +119,16 @@ def rows_times(P: NDArray[np.float64], W: NDArray[np.float64]) -> NDArray[np.flo
 
 
 @numba.njit(cache=True)
+def matvec(A: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
+    """``A @ v`` ``(m,)`` for C-contiguous ``A (m, n)``, ``v (n,)`` as NumPy computes it (its
+    ``gemv``)."""
+    m, n = A.shape
+    out = np.empty(m)
+    _dgemv(_ROW_MAJOR, _NO_TRANS, m, n, 1.0, A.ctypes, n, v.ctypes, 1, 0.0, out.ctypes, 1)
+    return out
+
+
+@numba.njit(cache=True)
 def dot(a: NDArray[np.float64], b: NDArray[np.float64]) -> float:  # pragma: no cover
     """``a.dot(b)`` of two C-contiguous ``(n,)`` as NumPy computes it (``np.linalg.norm(a)`` is
     ``sqrt(dot(a, a))``)."""

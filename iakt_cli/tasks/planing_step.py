@@ -75,15 +75,6 @@ N_I = 11
 
 
 @numba.njit(cache=True)
-def _matvec(A: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
-    """``A @ v`` ``(m,)`` for C-contiguous ``A (m, n)`` as NumPy computes it (its ``gemv``)."""
-    m, n = A.shape
-    out = np.empty(m)
-    blas._dgemv(blas._ROW_MAJOR, blas._NO_TRANS, m, n, 1.0, A.ctypes, n, v.ctypes, 1, 0.0, out.ctypes, 1)
-    return out
-
-
-@numba.njit(cache=True)
 def cut_before(
     mp: int,
     dp: int,
@@ -164,7 +155,7 @@ def cut_before(
         if not sole_N[k] > 0.0:
             continue
         mjc.mj_jac(mp, dp, jp.ctypes, 0, sole_p[k].ctypes, tool)
-        v = _matvec(jp, qvel)
+        v = blas.matvec(jp, qvel)
         n = sole_n[k]
         Ff = coulomb(v - blas.dot(v, n) * n, sole_N[k], S[S_MU], v_reg)
         F = F + Ff
