@@ -121,10 +121,13 @@ def rows_times(P: NDArray[np.float64], W: NDArray[np.float64]) -> NDArray[np.flo
 @numba.njit(cache=True)
 def matvec(A: NDArray[np.float64], v: NDArray[np.float64]) -> NDArray[np.float64]:  # pragma: no cover
     """``A @ v`` ``(m,)`` for C-contiguous ``A (m, n)``, ``v (n,)`` as NumPy computes it (its
-    ``gemv``)."""
+    ``gemv``; its ``dot`` for one row)."""
     m, n = A.shape
     out = np.empty(m)
-    _dgemv(_ROW_MAJOR, _NO_TRANS, m, n, 1.0, A.ctypes, n, v.ctypes, 1, 0.0, out.ctypes, 1)
+    if m == 1:
+        out[0] = _ddot(n, A.ctypes, 1, v.ctypes, 1)
+    else:
+        _dgemv(_ROW_MAJOR, _NO_TRANS, m, n, 1.0, A.ctypes, n, v.ctypes, 1, 0.0, out.ctypes, 1)
     return out
 
 
