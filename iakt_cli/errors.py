@@ -1,7 +1,8 @@
 """One exception hierarchy. The CLI turns every :class:`IaktError` into a one-line message.
 
 ``UsageError`` (and its subclasses) exit with code 2; a :class:`SimulationFault` exits with 1;
-:class:`Interrupted` (SIGINT, SIGTERM) with 130.
+:class:`Interrupted` (SIGINT, SIGTERM) with 130, as :class:`InterruptedAtOnce` (a second signal, a
+KeyboardInterrupt).
 """
 
 from __future__ import annotations
@@ -63,4 +64,17 @@ class Interrupted(IaktError):
 
     def __init__(self, signal_name: str = "", message: str = MESSAGE) -> None:
         super().__init__(message)
+        self.signal_name = signal_name
+
+
+class InterruptedAtOnce(KeyboardInterrupt):
+    """A second SIGINT or SIGTERM while the first is pending ("press Ctrl-C twice"): raised
+    wherever the program is, so, like Python's own KeyboardInterrupt, it is no :class:`Exception`:
+    an ``except Exception`` that names a file's error (a reader's, a library's) lets it through.
+    Exit code 130, as :class:`Interrupted`."""
+
+    exit_code = 130
+
+    def __init__(self, signal_name: str = "") -> None:
+        super().__init__(Interrupted.MESSAGE)
         self.signal_name = signal_name

@@ -5,7 +5,9 @@ Inside :func:`stop_at_tick_boundary` both signals only set a flag; the simulatio
 steps. Nothing is interrupted half-way (a numba kernel, a chunk being compressed, a rename), so
 the run closes its log as ``.incomplete.mcap`` with an ``iakt.status`` record, writes its summary
 with status ``"interrupted"`` and exits with 130. A second signal while the first is pending
-raises at once (the usual "press Ctrl-C twice"); SIGKILL cannot be caught.
+raises at once (the usual "press Ctrl-C twice") as :class:`~iakt_cli.errors.InterruptedAtOnce`, a
+KeyboardInterrupt no ``except Exception`` takes for an error of its own (an MCAP reader's "corrupt
+file"); SIGKILL cannot be caught.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import Any
 
-from iakt_cli.errors import Interrupted
+from iakt_cli.errors import Interrupted, InterruptedAtOnce
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 
@@ -29,7 +31,7 @@ _held = [0]  # depth of held() blocks: a second signal waits for the block's end
 def _handler(signum: int, frame: FrameType | None) -> None:
     name = signal.Signals(signum).name
     if _pending and not _held[0]:  # a second signal: the user insists
-        raise Interrupted(name)
+        raise InterruptedAtOnce(name)
     _pending.append(name)
 
 

@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 from test_teach import short_path
 
 from iakt_cli import signals
-from iakt_cli.errors import Interrupted
+from iakt_cli.errors import Interrupted, InterruptedAtOnce
 from iakt_cli.experiments.workcell import make_workcell
 from iakt_cli.recordings import read_demo
 from iakt_cli.sim import Hook, Simulation
@@ -182,6 +182,33 @@ def test_a_second_signal_waits_for_a_held_block_and_the_first_for_the_check():
             signals.check()
         # outside a held block a second signal raises at once
         os.kill(os.getpid(), signal.SIGINT)
-        with pytest.raises(Interrupted):
+        with pytest.raises(InterruptedAtOnce):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.1)
+
+
+def test_a_second_signal_inside_a_file_reader_is_an_interruption_not_a_corrupt_file(tmp_path, monkeypatch):
+    # iakt planing reads its demonstration's log between the runs; a second Ctrl-C landing in
+    # the MCAP reader was taken by its ``except Exception`` for the file's fault ("unreadable or
+    # corrupt MCAP", exit 2, the summary "stopped: InputFileError") or swallowed by its fast path
+    from test_recordings import _write_log
+
+    from iakt_cli import mcap_read
+
+    log = _write_log(tmp_path / "demo.mcap", 50)
+    messages = mcap_read._messages
+
+    def insisting(*a, **k):
+        for i, m in enumerate(messages(*a, **k)):
+            if i == 3:
+                os.kill(os.getpid(), signal.SIGINT)  # the second: the first is pending
+            yield m
+
+    monkeypatch.setattr(mcap_read, "_messages", insisting)
+    with signals.stop_at_tick_boundary():
+        os.kill(os.getpid(), signal.SIGINT)
+        with pytest.raises(KeyboardInterrupt) as e:
+            read_demo(log)
+    assert isinstance(e.value, InterruptedAtOnce) and e.value.signal_name == "SIGINT"
+    assert signals.run_status(e.value) == "interrupted"
+    assert signals.stop_reason(e.value) == "interrupted (SIGINT)"
