@@ -171,13 +171,17 @@ def test_both_conditions_end_to_end(tmp_path, cli):
         (["--demo", "NOFORCE"], "force columns"),
         (["--n-weights", "1"], "--n-weights"),
         (["--seed", "-1"], "--seed"),
+        # found once the output directory held the copied demonstration and a summary
+        (["--demo", "NOQUAT", "--orientation", "quaternion", "--n-weights", "20"], "qw, qx, qy, qz"),
     ],
 )
 def test_bad_input_is_one_line_exit_2_nothing_written(tmp_path, cli, args, words):
     csv = tmp_path / "noforce.csv"
     t = np.linspace(0, 1, 50)
     csv.write_text("t,x,y,z\n" + "\n".join(f"{a},{0.6},{0.0},{0.02}" for a in t))
-    args = [str(csv) if a == "NOFORCE" else a for a in args]
+    noquat = tmp_path / "noquat.csv"
+    noquat.write_text("t,x,y,z,fx,fy,fz\n" + "\n".join(f"{a},{0.6},{0.0},{0.02},0,0,5" for a in t))
+    args = [{"NOFORCE": str(csv), "NOQUAT": str(noquat)}.get(a, a) for a in args]
     out = tmp_path / "out"
     code, _, err = cli("planing", *args, "--out", str(out))
     assert code == 2

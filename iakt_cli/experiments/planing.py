@@ -98,6 +98,8 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
                 f"{demo}: a planing demonstration needs force columns fx, fy, fz "
                 f"(missing: {', '.join(missing)})"
             )
+        if cfg.orientation == "quaternion" and not all(c in recorded.columns for c in QUAT_COLS):
+            raise UsageError(f"{demo}: --orientation quaternion needs the columns qw, qx, qy, qz")
         _check_reach(recorded, cell)
         t = task_interval(recorded)[0].t
         if t[-1] - t[0] < TAU_MIN:  # the primitive learned from it could not be replayed
