@@ -183,13 +183,20 @@ def teach(
     for note in res.notes:
         err_console.print(f"note: {escape(note)}")
     if res.replication is not None:
-        rep = res.replication.to_dict()
-        out_console.print(
-            f"replication at 4000 N/m: template distance mean {rep['template_mean_mm']:.2f} mm, "
-            f"max {rep['template_max_mm']:.2f} mm, coverage {100 * (rep.get('coverage') or 0.0):.1f} %; "
-            f"tracking RMSE {rep['tracking_rmse_mm']:.2f} mm"
-        )
+        out_console.print(replication_line(res.replication.to_dict()))
     out_console.print(f"logs and summary.json in {out}")
+
+
+def replication_line(rep: dict[str, Any]) -> str:
+    """``iakt teach --learn``'s line on its replication (``Replication.to_dict()``): the template
+    distance only for a task with a template (the square; not the plank), the tracking RMSE."""
+    drawn = (
+        f"template distance mean {rep['template_mean_mm']:.2f} mm, max {rep['template_max_mm']:.2f} mm, "
+        f"coverage {100 * (rep.get('coverage') or 0.0):.1f} %; "
+        if rep.get("template_mean_mm") is not None
+        else ""
+    )
+    return f"replication at 4000 N/m: {drawn}tracking RMSE {rep['tracking_rmse_mm']:.2f} mm"
 
 
 @app.command()

@@ -137,3 +137,10 @@ def test_the_replication_runs_on_the_task_taught(tmp_path):
     with open(tmp_path / "p/replication.mcap", "rb") as fh:
         md = {r.name: dict(r.metadata) for r in make_reader(fh).iter_metadata()}
     assert json.loads(md["iakt"]["config"])["task"] == "planing", md["iakt"]
+    # iakt teach's line on it: its line asked for the square's template distance, so a planing
+    # replication (every file written, the summary "complete") ended in KeyError, exit 1
+    from iakt_cli.cli import replication_line
+
+    rep = res.replication.to_dict()
+    line = replication_line(rep)
+    assert line == f"replication at 4000 N/m: tracking RMSE {rep['tracking_rmse_mm']:.2f} mm", line
