@@ -81,7 +81,9 @@ def teach(
             show_default=False,
         ),
     ] = None,
-    task: Annotated[str | None, typer.Option(help="the task: square (paper A)")] = None,
+    task: Annotated[
+        str | None, typer.Option(help="the task: square (paper A) | planing (paper B: with --grasp wrist)")
+    ] = None,
     assist_vtd: Annotated[
         bool | None,
         typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
