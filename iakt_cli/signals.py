@@ -45,10 +45,10 @@ def held() -> Iterator[None]:
         yield
     finally:
         _held[0] -= 1
-    if len(_pending) > 1 and not _held[0]:
+    if len(_pending) > 1 and not _held[0]:  # the user insisted meanwhile
         name = _pending[-1]
         _pending.clear()
-        raise Interrupted(name)
+        raise InterruptedAtOnce(name)
 
 
 def check() -> None:

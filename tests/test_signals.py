@@ -168,7 +168,7 @@ def test_a_second_signal_waits_for_a_held_block_and_the_first_for_the_check():
     # the compiled loop's run of ticks and its bookkeeping: a second Ctrl-C arriving in it is
     # raised where the block ends (the ticks simulated are logged first), not inside it
     with signals.stop_at_tick_boundary():
-        with pytest.raises(Interrupted) as e:
+        with pytest.raises(InterruptedAtOnce) as e:
             with signals.held():
                 os.kill(os.getpid(), signal.SIGINT)
                 os.kill(os.getpid(), signal.SIGTERM)
