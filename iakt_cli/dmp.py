@@ -435,6 +435,25 @@ class DMPRunner:
 
 
 @numba.njit(cache=True)
+def transform_into(
+    Phi: NDArray[np.float64],
+    Gam: NDArray[np.float64],
+    y: NDArray[np.float64],
+    z: NDArray[np.float64],
+    u: NDArray[np.float64],
+    y_out: NDArray[np.float64],
+    z_out: NDArray[np.float64],
+) -> None:  # pragma: no cover
+    """One exact step of the transformation system (:func:`step_matrices`) into ``y_out``,
+    ``z_out (n_dims,)``, which may be ``y``, ``z`` themselves (in place)."""
+    p00, p01, p10, p11, g0, g1 = Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Gam[0], Gam[1]
+    for i in range(y.size):
+        yi, zi, ui = y[i], z[i], u[i]
+        y_out[i] = p00 * yi + p01 * zi + g0 * ui
+        z_out[i] = p10 * yi + p11 * zi + g1 * ui
+
+
+@numba.njit(cache=True)
 def _transform_step(
     Phi: NDArray[np.float64],
     Gam: NDArray[np.float64],
@@ -442,11 +461,8 @@ def _transform_step(
     z: NDArray[np.float64],
     u: NDArray[np.float64],
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
-    """One exact step of the transformation system (:func:`step_matrices`): the new ``y``, ``z``
-    ``(n_dims,)``, new arrays."""
+    """:func:`transform_into` new arrays: the new ``y``, ``z`` ``(n_dims,)``."""
     y1 = np.empty_like(y)
     z1 = np.empty_like(z)
-    for i in range(y.size):
-        y1[i] = Phi[0, 0] * y[i] + Phi[0, 1] * z[i] + Gam[0] * u[i]
-        z1[i] = Phi[1, 0] * y[i] + Phi[1, 1] * z[i] + Gam[1] * u[i]
+    transform_into(Phi, Gam, y, z, u, y1, z1)
     return y1, z1

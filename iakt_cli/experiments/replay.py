@@ -49,7 +49,7 @@ from iakt_cli.coupling import (
     loop_model,
     perturbation_tick,
 )
-from iakt_cli.dmp import DMP, DMPRunner, phase_toward, rollout
+from iakt_cli.dmp import DMP, DMPRunner, phase_toward, rollout, transform_into
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, _runner_kernel, rollout_quat
 from iakt_cli.errors import RunFailed, SimulationFault, UsageError
 from iakt_cli.experiments.workcell import (
@@ -375,13 +375,9 @@ def free_tick(
     ip = it[DI_IP]
     # element by element, the operations of the hook's array expressions (no temporaries)
     vp0, vp1, vp2 = z[ip] / tau, z[ip + 1] / tau, z[ip + 2] / tau  # the nominal velocity before
-    if s > 0.005:  # DMPRunner.step (_transform_step, in place)
+    if s > 0.005:  # DMPRunner.step, in place
         x_new = phase_toward(xph, C_c, ax, fl[DF_DECAY])
-        p00, p01, p10, p11, g0, g1 = Phi[0, 0], Phi[0, 1], Phi[1, 0], Phi[1, 1], Gam[0], Gam[1]
-        for i in range(y.size):
-            yi, zi, ui = y[i], z[i], u[i]
-            y[i] = p00 * yi + p01 * zi + g0 * ui
-            z[i] = p10 * yi + p11 * zi + g1 * ui
+        transform_into(Phi, Gam, y, z, u, y, z)
         fl[DF_X] = x_new
         fl[DF_TPHASE] += dt * s
     for i, vp in ((0, vp0), (1, vp1), (2, vp2)):
