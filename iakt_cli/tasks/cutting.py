@@ -100,11 +100,13 @@ def coulomb(v_t: NDArray[np.float64], N: float, mu: float, v_reg: float) -> NDAr
     return -mu * max(N, 0.0) * v_t / max(speed, v_reg)
 
 
+@numba.njit(cache=True)
 def regularisation(F: float, dt: float, m: float) -> float:
     """The regularisation speed [m/s] of a dry force ``F`` [N] applied explicitly every ``dt``
     [s] to an apparent mass ``m`` [kg]: its linear part, a damper ``F / v_reg``, must stay below
     ``m / (2 dt)`` to be stable, so ``v_reg >= 2 F dt / m`` (at least ``V_CUT``)."""
-    return max(V_CUT, 2.0 * F * dt / m)
+    v = 2.0 * F * dt / m
+    return v if v > V_CUT else V_CUT  # Python's max(V_CUT, v)
 
 
 @numba.njit(cache=True)
@@ -117,6 +119,7 @@ def chip_force(h: NDArray[np.float64], wy: NDArray[np.float64], rho_ratio: NDArr
     return Fc
 
 
+@numba.njit(cache=True)
 def normal_force(f_parallel: float) -> float:
     """The normal force [N] on the edge for a parallel force ``f_parallel`` [N]: ``NORMAL_RATIO``
     of its size, negative (into the wood; a 45 deg bed, PHYSICAL.md)."""

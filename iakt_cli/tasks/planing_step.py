@@ -42,15 +42,16 @@ from iakt_cli.pyfloat import np_sum
 from iakt_cli.robot import blas, mjc
 from iakt_cli.rotations import cross3
 from iakt_cli.tasks.cutting import (
-    NORMAL_RATIO,
     RHO_REF,
     V_CUT,
     chip_force,
     chip_thickness,
     coulomb,
     edge_rows,
+    normal_force,
+    regularisation,
 )
-from iakt_cli.tasks.plank import ELEVATION, lower_under_edge
+from iakt_cli.tasks.plank import hfield_level, lower_under_edge
 
 # the task's float state and constants, by index: the edge's x last tick [m], time slow [s],
 # removed volume [m^3] and mass [kg], the chip tendon's force along x last tick [N], this tick's
@@ -122,7 +123,7 @@ def cut_before(
     # pulled back out of the cut it is free (a chip does not hold an edge going backwards)
     tendon_friction[I[I_CHIP]] = Fc if v_x > -V_CUT else 0.0
     f_par = S[S_FPAR] if Fc > 0.0 else 0.0
-    f_n = -NORMAL_RATIO * abs(f_par)
+    f_n = normal_force(f_par)
     F = np.zeros(3)
     F[2] = f_n
     p = e0
@@ -144,13 +145,11 @@ def cut_before(
     T = cross3(p - com, F)
     N_sole = np_sum(sole_N)
     v_reg = V_CUT
-    if N_sole > 0.0:  # cutting.regularisation with the tool's apparent mass along x
+    if N_sole > 0.0:  # with the tool's apparent mass along x, 1 / (J_x M^-1 J_x^T)
         Jx = jac[:1].copy()
         X = np.zeros_like(Jx)
         mjc.mj_solveM(mp, dp, X.ctypes, Jx.ctypes, 1)
-        m_x = 1.0 / blas.dot(X[0], Jx[0])
-        v = 2.0 * (S[S_MU] * N_sole) * S[S_DT] / m_x
-        v_reg = v if v > V_CUT else V_CUT
+        v_reg = regularisation(S[S_MU] * N_sole, S[S_DT], 1.0 / blas.dot(X[0], Jx[0]))
     for k in range(sole_N.size):
         if not sole_N[k] > 0.0:
             continue
@@ -182,8 +181,7 @@ def cut_before(
                     for c in range(lo, hi + 1):
                         z = surface[r, c]
                         lowest = min(lowest, z)
-                        u = (z - S[S_ZGEOM]) / ELEVATION
-                        hfield[a + c] = min(max(u, 0.0), 1.0)
+                        hfield[a + c] = hfield_level(z, S[S_ZGEOM])
     S[S_LOWEST] = lowest
     S[S_XPREV] = e0[0]
     I[I_HAS_XPREV] = 1

@@ -77,7 +77,25 @@ class Plank:
 
     def hfield_values(self) -> NDArray[np.float32]:
         """The surface as MuJoCo's normalised elevation data ``(NROW * NCOL,)``."""
-        return np.clip((self.surface - self.z_geom) / ELEVATION, 0.0, 1.0).astype(np.float32).ravel()
+        return hfield_levels(np.ascontiguousarray(self.surface).ravel(), self.z_geom)
+
+
+@numba.njit(cache=True)
+def hfield_level(z: float, z_geom: float) -> float:
+    """A surface height ``z`` [m] as MuJoCo's normalised elevation (``np.clip`` to [0, 1] of its
+    height above the geom's frame ``z_geom`` [m] over ``ELEVATION``)."""
+    u = (z - z_geom) / ELEVATION
+    u = u if u > 0.0 else 0.0
+    return u if u < 1.0 else 1.0
+
+
+@numba.njit(cache=True)
+def hfield_levels(z: NDArray[np.float64], z_geom: float) -> NDArray[np.float32]:  # pragma: no cover
+    """:func:`hfield_level` of every height ``z (n,)`` [m]: ``(n,)`` float32, as MuJoCo keeps it."""
+    out = np.empty(z.size, dtype=np.float32)
+    for i in range(z.size):
+        out[i] = hfield_level(z[i], z_geom)
+    return out
 
 
 def trapezoid_weights(n: int, h: float) -> NDArray[np.float64]:
