@@ -330,18 +330,28 @@ class PlaningTask(Task):
         self._took_tick()
 
     def _took_tick(self) -> None:
-        """The Python side of a tick's state: history, what the person sees, the values logged."""
+        """The Python side of a tick's state: its history, then what the person sees and the
+        values logged (:meth:`_show`)."""
         S = self._S
-        chip, volume = float(S[ps.S_CHIP]), float(S[ps.S_VOLUME])
+        self._remember(float(S[ps.S_VOLUME]), float(S[ps.S_STALL]), float(S[ps.S_CHIP]))
+        self._show()
+
+    def _remember(self, volume: float, stall: float, chip: float) -> None:
+        """One tick's history: the volume removed [m^3], stalled (1.0/0.0), the chip [m]."""
         self.hist_volume.append(volume)
-        self.hist_stall.append(bool(S[ps.S_STALL] != 0.0))
+        self.hist_stall.append(stall != 0.0)
         self.hist_chip.append(chip)
+
+    def _show(self) -> None:
+        """The last tick's result as the task's state: working (what the person sees) and the
+        ``/task/state`` values."""
+        S = self._S
         self.state.working = bool(S[ps.S_WORKING] != 0.0)
         self.state.values = {
-            "chip_thickness": chip,
+            "chip_thickness": float(S[ps.S_CHIP]),
             "f_parallel": float(S[ps.S_CUT_FPAR]),
             "f_normal": float(S[ps.S_CUT_FN]),
-            "volume": volume,
+            "volume": float(S[ps.S_VOLUME]),
         }
 
     def after_step(self, sim: Simulation) -> None:
@@ -385,20 +395,11 @@ class PlaningTask(Task):
         A[ps.N_A :] = lay
 
         def sync() -> None:  # the ticks' history and the last tick's state to the Python side
-            S = self._S
             for vol, stall, chip in hist[: n_hist[0]].tolist():
-                self.hist_volume.append(vol)
-                self.hist_stall.append(stall != 0.0)
-                self.hist_chip.append(chip)
+                self._remember(vol, stall, chip)
             n_hist[0] = 0
             if len(self.hist_chip):
-                self.state.working = bool(S[ps.S_WORKING] != 0.0)
-                self.state.values = {
-                    "chip_thickness": float(S[ps.S_CHIP]),
-                    "f_parallel": float(S[ps.S_CUT_FPAR]),
-                    "f_normal": float(S[ps.S_CUT_FN]),
-                    "volume": float(S[ps.S_VOLUME]),
-                }
+                self._show()
 
         def load() -> None:  # the hooks' ticks wrote their history themselves
             n_hist[0] = 0
