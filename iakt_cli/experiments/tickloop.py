@@ -59,6 +59,8 @@ from iakt_cli.experiments.replay import (
     DF_TPHASE,
     DF_X,
     DI_MODEL,
+    DI_QSUB,
+    DI_QW,
     N_DF,
     N_DI,
     compiled_model_arrays,
@@ -90,14 +92,12 @@ HORIZON = RUN  # steps of a DMP's free phase whose inputs are computed at once (
 (
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
-    I_CODE_TASK, I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_INSIDE, I_N, I_EVERY,
-    I_NCTRL, I_HAND, I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0, I_ASKS,
-) = range(35)  # fmt: skip
+    I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_INSIDE, I_N, I_EVERY, I_NCTRL, I_HAND,
+    I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0, I_ASKS,
+) = range(34)  # fmt: skip
 # its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], end rule's
 # tau, settle, lost_max, done_at (NaN: not yet), the plan's duration [s]
 F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
-
-
 
 
 @numba.njit(cache=True, nogil=True)
@@ -173,6 +173,8 @@ def _ticks(
     # views into MuJoCo's arrays taken once (their memory is the data's for the whole run)
     x_tcp, x_fts, R_tcp, R_fts = site_xpos[tcp], site_xpos[fts], site_xmat[tcp], site_xmat[fts]
     q_tool = xquat[iv[I_TOOL]]
+    qR = mat_to_quat(R_des)  # the desired orientation, logged: anew where the DMP commands it
+    orients = driver and (dit[DI_QW] >= 0 or dit[DI_QSUB] > 0)
     for i in range(iv[I_N]):
         if i > 0 or inside:
             mjc.mj_step1(mp, dp)
@@ -190,6 +192,8 @@ def _ticks(
                 fv[F_T] = t
                 return i, HANDOFF, 0, 0, t_tick, nvv, nc, nmsg
             k_changed = r == 2
+            if orients:
+                qR = mat_to_quat(R_des)
         call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         if has_hand:  # the hand (HandHook)
             v, a = _tip_motion(mp, dp, tcp, Jp, qvel, v_prev, dt)
@@ -256,8 +260,7 @@ def _ticks(
             # LogHook.after_step's row, then its tail
             p = _gather(
                 vals, nvv, vals.size,
-                (x_tcp, q_tool, xd, mat_to_quat(R_des), F_ext, handF, qpos,
-                 qvel, tau, k_out, D_out, f_out),
+                (x_tcp, q_tool, xd, qR, F_ext, handF, qpos, qvel, tau, k_out, D_out, f_out),
             )  # fmt: skip
             vals[p] = 1.0 if contact else 0.0
             p += 1
@@ -379,7 +382,7 @@ class CompiledTicks:
         self.active = hh is not None and bool(hh.active)
         self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(35, dtype=np.int64)
+        iv = np.zeros(34, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
