@@ -144,10 +144,11 @@ def _friction_by_svd(J: NDArray[np.float64], tau_f: NDArray[np.float64]) -> floa
     return total
 
 
+@numba.njit(cache=True)
 def decay_time(k: float, m: float, d_c: float) -> float:
     """``1 / (zeta omega)`` [s] of the loop ``m xdd + 2 d_c sqrt(k m) xdot + k x``: how long its
     error takes to fall by ``1/e`` once the motion that caused it is over."""
-    return float(np.sqrt(m / k) / d_c)
+    return np.sqrt(m / k) / d_c
 
 
 def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
@@ -239,7 +240,7 @@ def compiled_loop_model(
             m = np.nan
         elif v > m:
             m = v
-    return D, Lam, np.sqrt(m / k_min) / d_c, True  # decay_time's numbers
+    return D, Lam, decay_time(k_min, m, d_c), True
 
 
 def envelope_decay(dt: float, t_decay: float) -> float:
