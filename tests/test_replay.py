@@ -12,8 +12,9 @@ from mcap.reader import make_reader
 
 from iakt_cli.config import LearnConfig, ReplayConfig
 from iakt_cli.errors import RunFailed
+from iakt_cli.experiments.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD
 from iakt_cli.experiments.learn import learn_files
-from iakt_cli.experiments.replay import FORCE_RELEASE, FORCE_THRESHOLD, replay
+from iakt_cli.experiments.replay import replay
 from iakt_cli.recordings import Demo, read_demo, write_csv
 from iakt_cli.tasks.square import square_template
 

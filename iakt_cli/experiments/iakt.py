@@ -25,8 +25,9 @@ from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams
+from iakt_cli.experiments.dmp_drive import DMPHook
 from iakt_cli.experiments.learn import LearnResult, learn_files
-from iakt_cli.experiments.replay import DMPHook, replay
+from iakt_cli.experiments.replay import replay
 from iakt_cli.experiments.teach import (
     DemoStats,
     TeachResult,
