@@ -264,12 +264,21 @@ def _runner_process(exp: Path, out: Path) -> subprocess.Popen[str]:
     )
 
 
+def _long_runs(text: str) -> str:
+    """The smoke experiment's runs with 8 demonstrations each (~1 s a run with the compiled tick
+    loop): a signal sent once a run has started lands in it on a loaded machine too (one
+    demonstration, 0.1 s, could be over before the signal arrived)."""
+    text = text.replace("demos = 1", "demos = 8")
+    return text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
+
+
 def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
     """Ctrl-C (SIGINT to the process group, workers included) during the second of two runs:
     exit 130 and one line saying the one finished run is kept; the run interrupted has no
     done.json, and the same command then redoes only that one."""
+    exp = _write(tmp_path, _long_runs(SMOKE.read_text()), "smoke.toml")
     out = tmp_path / "out"
-    proc = _runner_process(SMOKE, out)
+    proc = _runner_process(exp, out)
     second = out / "runs" / RUNS[1]
     deadline = time.monotonic() + 120
     # the second run starts once the first is done (one worker): its run.log says it started
@@ -283,7 +292,7 @@ def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
         "error: interrupted; finished runs are kept (1 of 2), rerun the same command to resume"
     ], err
     assert (out / "runs" / RUNS[0] / "done.json").exists() and not (second / "done.json").exists()
-    code, stdout, _ = cli("run", str(SMOKE), "--out", str(out), "--workers", "1")
+    code, stdout, _ = cli("run", str(exp), "--out", str(out), "--workers", "1")
     assert code == 0 and "1 already done, 1 run now, 0 failed" in stdout
 
 
@@ -291,8 +300,7 @@ def test_an_interrupt_of_the_runner_alone_starts_no_further_run(tmp_path, cli):
     """``kill -INT`` of the runner's pid only (hostile pass: queued runs still started after it,
     and the count said 3 of 8 with 5 done): the run under way (not signalled) finishes, no queued
     run starts, and the count is what is on disk when the runner exits (what a rerun skips)."""
-    text = SMOKE.read_text().replace("seeds = [1, 2]", "seeds = [1, 2, 3, 4]")
-    text = text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
+    text = _long_runs(SMOKE.read_text().replace("seeds = [1, 2]", "seeds = [1, 2, 3, 4]"))
     exp = _write(tmp_path, text, "four.toml")
     out = tmp_path / "out"
     proc = _runner_process(exp, out)
