@@ -47,7 +47,7 @@ def write_logs(folder: Path, n: int) -> list[Path]:
 
 def main(n: int = N_LOGS) -> None:
     from iakt_cli.config import EvaluateConfig
-    from iakt_cli.experiments.evaluate import evaluate
+    from iakt_cli.procedures.evaluate import evaluate
 
     cores = os.cpu_count() or 1
     with tempfile.TemporaryDirectory() as tmp:

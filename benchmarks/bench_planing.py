@@ -29,10 +29,10 @@ from rtf import bare_step_seconds, report, states_step_seconds
 from iakt_cli.config import PlaningConfig, ReplayConfig
 from iakt_cli.contract import META_STATUS
 from iakt_cli.errors import RunFailed, SimulationFault
-from iakt_cli.experiments import replay as rp
-from iakt_cli.experiments.planing import K_LIN, RATE, run_planing
-from iakt_cli.experiments.replay import replay
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures import replay as rp
+from iakt_cli.procedures.planing import K_LIN, RATE, run_planing
+from iakt_cli.procedures.replay import replay
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.planing import PlaningTask
 

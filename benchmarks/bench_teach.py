@@ -15,8 +15,8 @@ from rtf import bare_step_seconds, report
 
 from iakt_cli.config import LearnConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
-from iakt_cli.experiments.teach import demo_metadata, run_demo
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures.teach import demo_metadata, run_demo
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
 from iakt_cli.tasks.square import SquareTask
@@ -53,8 +53,8 @@ def bench(mode: str = "vtd", repeats: int = 3) -> dict[str, float]:
 
 def bench_replay(stiffness: float = 4000.0, repeats: int = 3) -> dict[str, float]:
     """A replay at ``stiffness`` of the DMP learned from one teach demonstration."""
-    from iakt_cli.experiments.learn import learn_files
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.learn import learn_files
+    from iakt_cli.procedures.replay import replay
 
     cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 0})
     cell = make_workcell(SquareTask(), EXPERT.hand_mass, "tool")

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from iakt_cli.experiments.align import cut_to_interval
+from iakt_cli.procedures.align import cut_to_interval
 from iakt_cli.recordings import Demo, read_demo, write_csv
 from iakt_cli.resample import resample
 

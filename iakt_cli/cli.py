@@ -108,8 +108,8 @@ def teach(
     """Run demonstrations of the simulated human through the simulated robot."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import load_teach_config, parse_schedule
-    from iakt_cli.experiments.iakt import run_iakt
-    from iakt_cli.experiments.teach import DemoStats, prepare_teach, run_teach
+    from iakt_cli.procedures.iakt import run_iakt
+    from iakt_cli.procedures.teach import DemoStats, prepare_teach, run_teach
 
     outdir.check_dir(out)
     cfg = load_teach_config(
@@ -220,7 +220,7 @@ def align(
 ) -> None:
     """Align demonstrations in time (L1 DTW on positions, crosswarping)."""
     from iakt_cli import outdir
-    from iakt_cli.experiments.align import align_files
+    from iakt_cli.procedures.align import align_files
 
     names = outdir.align_outputs(out) if overwrite else ()
     with (
@@ -278,7 +278,7 @@ def learn(
     """Learn a DMP from demonstrations by locally weighted regression."""
     from iakt_cli import outdir
     from iakt_cli.config import LearnConfig
-    from iakt_cli.experiments.learn import learn_files, parse_last
+    from iakt_cli.procedures.learn import learn_files, parse_last
 
     cfg = LearnConfig(
         tuple(demos), parse_last(last), not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
@@ -324,7 +324,7 @@ def replay(
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments import replay as rp
+    from iakt_cli.procedures import replay as rp
 
     if open_loop:
         given = [
@@ -418,7 +418,7 @@ def evaluate(
 
     from iakt_cli import outdir
     from iakt_cli.config import EvaluateConfig
-    from iakt_cli.experiments import evaluate as ev
+    from iakt_cli.procedures import evaluate as ev
 
     cfg = EvaluateConfig(
         tuple(logs or ()), template, reference, tuple(group or ()), paired, metric, workers, radius, strict
@@ -468,7 +468,7 @@ def evaluate(
                 r.add_row(escape(name), k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
         out_console.print(r)
     if res.groups is not None:
-        from iakt_cli.experiments.compare import TEST_KEY
+        from iakt_cli.procedures.compare import TEST_KEY
 
         g = res.groups
         tt = g[TEST_KEY]
@@ -516,7 +516,7 @@ def planing(
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import PlaningConfig
-    from iakt_cli.experiments.planing import prepare_planing, run_planing
+    from iakt_cli.procedures.planing import prepare_planing, run_planing
 
     cfg = PlaningConfig(condition, strokes, demo, seed, plank_distance, n_weights, orientation)
     setup = prepare_planing(cfg, out)
@@ -654,7 +654,7 @@ def _import_simulation() -> None:
         import mujoco  # noqa: F401
 
         import iakt_cli.controller  # noqa: F401
-        import iakt_cli.experiments.workcell  # noqa: F401
+        import iakt_cli.procedures.workcell  # noqa: F401
 
         if signals.pending():
             _fail(Interrupted.MESSAGE, 130)

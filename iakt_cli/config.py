@@ -399,7 +399,7 @@ class LearnConfig:
             raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
         if self.orientation not in ORIENTATIONS:
             raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
-        from iakt_cli.experiments.learn import parse_dims
+        from iakt_cli.procedures.learn import parse_dims
 
         parse_dims(self.dims)
 
@@ -504,8 +504,8 @@ class EvaluateConfig:
     strict: bool | None = None
 
     def __post_init__(self) -> None:
-        from iakt_cli.experiments.compare import parse_group_specs
-        from iakt_cli.experiments.evaluate import SCALARS
+        from iakt_cli.procedures.compare import parse_group_specs
+        from iakt_cli.procedures.evaluate import SCALARS
 
         parse_group_specs(self.groups)
         if self.metric not in SCALARS:

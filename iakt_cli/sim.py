@@ -5,7 +5,7 @@ every hook's ``before_step`` (controllers and the hand set ``ctrl`` and ``xfrc_a
 ``mj_step2`` (integration, sensors), then the remaining physics sub-steps of the control period
 with the command held (zero-order hold), then every hook's ``after_step`` (logging).
 
-The same ticks may run compiled, many per call (:mod:`iakt_cli.experiments.tickloop`: the
+The same ticks may run compiled, many per call (:mod:`iakt_cli.procedures.tickloop`: the
 workcell's hooks as one kernel, with the same numbers); the runner still owns time, the safety
 checks, the faults and the end of the run (:class:`EndRule`, confirmed by ``until``).
 """
@@ -61,7 +61,7 @@ def _healthy(qvel: np.ndarray, max_speed: float) -> bool:
     return True
 
 
-# what the compiled loop's run of ticks (iakt_cli.experiments.tickloop) ended with besides a fault:
+# what the compiled loop's run of ticks (iakt_cli.procedures.tickloop) ended with besides a fault:
 # the next tick is the hooks' (HANDOFF), the run's end rule holds (STOP)
 HANDOFF, STOP = 3, 4
 END_NONE, END_PHASE, END_DRAWN = 0, 1, 2  # EndRule kinds
@@ -230,7 +230,7 @@ class Simulation:
 
         ``on_tick(sim)`` (optional) is called after every tick. ``compiled(sim)`` (optional),
         called after the hooks' ``initialize``: the hooks' compiled form
-        (:class:`iakt_cli.experiments.tickloop.CompiledTicks`, standing for the hooks in its
+        (:class:`iakt_cli.procedures.tickloop.CompiledTicks`, standing for the hooks in its
         ``covers``; with any other hook it is not used) or None; it then runs the ticks in
         runs of several, with ``on_tick`` after each run; it checks ``until``'s condition itself
         (its :class:`EndRule`), ``until`` confirms where the run ends and decides on the ticks

@@ -11,7 +11,7 @@ import pytest
 
 from iakt_cli import openblas
 from iakt_cli.controller import inertia_sqrt, sqrtm_spd
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.robot import blas, mjc
 from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
 from iakt_cli.tasks.square import SquareTask

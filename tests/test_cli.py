@@ -189,8 +189,8 @@ def test_learn_and_replay_bad_input(cli, tmp_path):
 def test_learn_and_replay_build_one_config_and_call_one_procedure(cli, tmp_path, monkeypatch):
     """The CLI is thin: the options become one typed config, handed to the procedure the runner
     calls too (mocked here: nothing is simulated), and the printout is the procedure's result."""
-    import iakt_cli.experiments.learn as lm
-    import iakt_cli.experiments.replay as rm
+    import iakt_cli.procedures.learn as lm
+    import iakt_cli.procedures.replay as rm
     from iakt_cli.config import LearnConfig, ReplayConfig
 
     seen: list[object] = []
@@ -234,7 +234,7 @@ def _flat(text: str) -> str:
 def teach_result(cfg, **kw):
     """The result a teach run of ``cfg`` returns, for a mocked procedure (nothing simulated)."""
     from iakt_cli import __version__
-    from iakt_cli.experiments.teach import TeachResult
+    from iakt_cli.procedures.teach import TeachResult
     from iakt_cli.human.profiles import demonstrator
 
     human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
@@ -247,13 +247,13 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     the typed result. Through typer's CliRunner on the app itself."""
     from typer.testing import CliRunner
 
-    import iakt_cli.experiments.evaluate as em
-    import iakt_cli.experiments.iakt as im
-    import iakt_cli.experiments.planing as pm
-    import iakt_cli.experiments.teach as tm
+    import iakt_cli.procedures.evaluate as em
+    import iakt_cli.procedures.iakt as im
+    import iakt_cli.procedures.planing as pm
+    import iakt_cli.procedures.teach as tm
     from iakt_cli.cli import app, out_console
     from iakt_cli.config import EvaluateConfig, HumanConfig, PlaningConfig, SimConfig, TeachConfig
-    from iakt_cli.experiments.replay import ReplayResult
+    from iakt_cli.procedures.replay import ReplayResult
 
     seen: list[tuple[str, object]] = []
     session, setup = object(), object()  # what prepare_* hands on to the run, untouched
@@ -393,7 +393,7 @@ def test_a_log_marked_incomplete_is_noted_and_refused_when_strict(cli, tmp_path)
 def test_learn_dims_that_would_corrupt_the_model_are_refused(cli, tmp_path, dims, expect):
     """A partial or reordered quaternion was learned as if it were qw..qz and normalised as one
     (hostile pass: y = -0.999 in the rollout); now refused before the output is claimed."""
-    from iakt_cli.experiments.learn import parse_dims
+    from iakt_cli.procedures.learn import parse_dims
 
     a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
     one_line_error(*cli("learn", str(a), "--dims", dims, "--out", str(tmp_path / "m.json"))[::2], expect)
@@ -456,7 +456,7 @@ def test_aligned_logs_of_teach_runs_read_back_and_an_input_twice_is_refused(cli,
 def test_an_interrupt_inside_any_command_is_one_line_and_130(cli, tmp_path, monkeypatch):
     """typer turns a KeyboardInterrupt inside a command into a silent exit 130 (hostile pass: learn,
     align, evaluate and the start of teach said nothing); now the one line of every interrupt."""
-    import iakt_cli.experiments.learn as lm
+    import iakt_cli.procedures.learn as lm
 
     def interrupted(cfg, out):
         raise KeyboardInterrupt

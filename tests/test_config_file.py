@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from test_cli import one_line_error, teach_result
 
-import iakt_cli.experiments.teach as teach_mod
+import iakt_cli.procedures.teach as teach_mod
 from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import RATE_MIN, SETTLE_MAX, load_teach_config
 
@@ -25,7 +25,7 @@ def captured(monkeypatch):
         return teach_result(cfg)
 
     monkeypatch.setattr(teach_mod, "run_teach", fake)
-    import iakt_cli.experiments.iakt as iakt_mod
+    import iakt_cli.procedures.iakt as iakt_mod
 
     monkeypatch.setattr(iakt_mod, "run_iakt", fake)
     return seen

@@ -11,7 +11,7 @@ from iakt_cli.controller import (
     saturate_wrench,
     sqrtm_spd,
 )
-from iakt_cli.experiments.workcell import RobotHook, controller_for, make_workcell
+from iakt_cli.procedures.workcell import RobotHook, controller_for, make_workcell
 from iakt_cli.robot.ft import FT_NOISE_FORCE, FTSensor
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.square import SquareTask

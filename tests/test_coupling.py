@@ -23,7 +23,7 @@ from iakt_cli.coupling import (
     unexplained_force,
 )
 from iakt_cli.errors import ConfigError
-from iakt_cli.experiments.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD, model_arrays, presses
+from iakt_cli.procedures.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD, model_arrays, presses
 from iakt_cli.robot import blas
 
 D_C = 0.7

@@ -9,8 +9,8 @@ import pytest
 from scipy import stats
 
 from iakt_cli.config import EvaluateConfig
-from iakt_cli.experiments import evaluate as ev
-from iakt_cli.experiments.evaluate import group_test
+from iakt_cli.procedures import evaluate as ev
+from iakt_cli.procedures.evaluate import group_test
 from iakt_cli.recordings import Demo, write_csv
 
 
@@ -123,7 +123,7 @@ def test_evaluate_cli_json_groups_and_errors(cli, tmp_path):
 
 
 def test_pair_key_from_teach_or_replication_metadata():
-    from iakt_cli.experiments.evaluate import pair_key
+    from iakt_cli.procedures.evaluate import pair_key
 
     demo = Demo(
         "d",

@@ -217,8 +217,8 @@ def toml_text(draw: st.DrawFn) -> str:
 @FUZZ
 @given(text=toml_text())
 def test_fuzz_toml_configs(text: str) -> None:
-    import iakt_cli.experiments.iakt as iakt_mod
-    import iakt_cli.experiments.teach as teach_mod
+    import iakt_cli.procedures.iakt as iakt_mod
+    import iakt_cli.procedures.teach as teach_mod
 
     def fake_run(cfg, out, *a, **k):  # the simulation is not what is fuzzed here
         return teach_result(cfg)

@@ -218,7 +218,7 @@ def test_a_nan_torque_command_stops_the_run_as_unstable_at_its_tick(tmp_path, mo
     # MuJoCo replaces a NaN control by zero (mjWARN_BADCTRL) and goes on: a tiny-tau model's NaN
     # torque let the arm drop unpowered for 0.2 s until the safety monitor caught the fall
     from iakt_cli.errors import SimulationFault
-    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.procedures.workcell import make_workcell
     from iakt_cli.sim import Hook, Simulation
     from iakt_cli.tasks.square import SquareTask
 
@@ -329,7 +329,7 @@ def test_planing_refuses_more_basis_functions_than_any_model_can_hold_before_sim
 _INTERRUPTED_POOL = """
 import os, signal, sys, threading, time
 from pathlib import Path
-import iakt_cli.experiments.evaluate as ev
+import iakt_cli.procedures.evaluate as ev
 from iakt_cli.errors import UsageError
 
 def slow(p):  # a log takes 1 s; the log named 'bad' is refused

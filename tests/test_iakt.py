@@ -11,7 +11,7 @@ from mcap.reader import make_reader
 from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import ConfigError
-from iakt_cli.experiments.iakt import run_iakt, stiffness_schedule
+from iakt_cli.procedures.iakt import run_iakt, stiffness_schedule
 
 
 def logged_stiffness(path):
@@ -125,7 +125,7 @@ def test_the_replication_runs_on_the_task_taught(tmp_path):
     """Batch learning after a planing demonstration replicates on the planing task (its model
     says it was taught there; a replication on the default square was refused after the
     demonstrations had run)."""
-    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.procedures.teach import prepare_teach
     from iakt_cli.tasks.planing import PlaningTask
 
     over = {"mode": "gravity", "demos": 1, "seed": 1, "learn": True, "task": "planing",

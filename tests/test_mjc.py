@@ -7,7 +7,7 @@ import mujoco
 import numba
 import numpy as np
 
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.robot import mjc
 from iakt_cli.tasks.square import SquareTask
 

@@ -261,7 +261,7 @@ def test_a_single_output_overwritten_by_a_run_that_fails_late_is_kept(cli, tmp_p
     """``iakt replay --overwrite`` whose new run writes its log and then fails (a replay that
     leaves the paper): the earlier log survives byte for byte as ``NAME.previous.mcap`` beside
     the new ``NAME.incomplete.mcap``, and the one-line error names it."""
-    import iakt_cli.experiments.replay as rm
+    import iakt_cli.procedures.replay as rm
     from iakt_cli.errors import RunFailed
 
     model, out = tmp_path / "m.json", tmp_path / "r.mcap"

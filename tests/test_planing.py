@@ -1,4 +1,4 @@
-"""Paper B's planing task and procedure (iakt_cli.tasks.planing, iakt_cli.experiments.planing)."""
+"""Paper B's planing task and procedure (iakt_cli.tasks.planing, iakt_cli.procedures.planing)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pytest
 
 from iakt_cli.config import PlaningConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
-from iakt_cli.experiments.replay import replay
-from iakt_cli.experiments.teach import prepare_teach, run_demo
-from iakt_cli.experiments.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
+from iakt_cli.procedures.replay import replay
+from iakt_cli.procedures.teach import prepare_teach, run_demo
+from iakt_cli.procedures.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.plans import stroke_plan
 from iakt_cli.recordings import read_demo
@@ -272,8 +272,8 @@ def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
     # one stroke learned, then reenacted with a hand holding the plane down with 60 N for 0.6 s
     # as it lifts off the wood: off the wood the coupling allows nothing for the cut, so the
     # phase stops while held, resumes and completes when released (issue 13's rule, planing)
-    import iakt_cli.experiments.replay as rp
-    from iakt_cli.experiments.planing import K_LIN, run_planing
+    import iakt_cli.procedures.replay as rp
+    from iakt_cli.procedures.planing import K_LIN, run_planing
 
     s = run_planing(PlaningConfig("compliant", 1, seed=3, n_weights=60), tmp_path / "run")
     assert s.demonstration is not None and s.reenactments is not None

@@ -12,9 +12,9 @@ from mcap.reader import make_reader
 
 from iakt_cli.config import LearnConfig, ReplayConfig
 from iakt_cli.errors import RunFailed
-from iakt_cli.experiments.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD
-from iakt_cli.experiments.learn import learn_files
-from iakt_cli.experiments.replay import replay
+from iakt_cli.procedures.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD
+from iakt_cli.procedures.learn import learn_files
+from iakt_cli.procedures.replay import replay
 from iakt_cli.recordings import Demo, read_demo, write_csv
 from iakt_cli.tasks.square import square_template
 
@@ -161,7 +161,7 @@ def friction_at_tcp_brute(q: np.ndarray, qd: np.ndarray) -> float:
 
     import mujoco
 
-    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.procedures.workcell import make_workcell
     from iakt_cli.tasks.registry import make_task
 
     cell = friction_at_tcp_brute.__dict__.get("cell") or make_workcell(make_task("square"), 0.0, "tool")
@@ -243,7 +243,7 @@ class Push:
 
 
 def with_push(monkeypatch, push: Push) -> None:
-    import iakt_cli.experiments.replay as rp
+    import iakt_cli.procedures.replay as rp
 
     real = rp.Simulation
     monkeypatch.setattr(rp, "Simulation", lambda model, period, hooks: real(model, period, [*hooks, push]))

@@ -105,7 +105,7 @@ def test_apparent_mass_in_published_range():
     In the drawing plane (x, y) both values lie in that range; along the vertical, at the
     square's 0.6 m reach, the model gives ~8 kg (7.4 kg without rotor inertia), above the
     estimate: the posture, not the armature, sets it."""
-    from iakt_cli.experiments.workcell import make_workcell
+    from iakt_cli.procedures.workcell import make_workcell
 
     cell = make_workcell(SquareTask(), 0.0, "tool")
     m = cell.scene.model
@@ -162,7 +162,7 @@ def test_friction_holds_a_push_below_its_threshold_and_frictionless_does_not(axi
     the tool at least 10x better than the frictionless arm, at a creep, not an acceleration."""
     from iakt_cli.controller import ControllerConfig
     from iakt_cli.coupling import joint_friction_at_tcp
-    from iakt_cli.experiments.workcell import RobotHook, controller_for, make_workcell
+    from iakt_cli.procedures.workcell import RobotHook, controller_for, make_workcell
     from iakt_cli.robot.ft import FTSensor
     from iakt_cli.sim import Hook, Simulation
 

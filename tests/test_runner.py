@@ -417,7 +417,7 @@ def test_results_are_computed_from_the_runs_logs(tmp_path, cli, smoke_out):
 
 
 def test_repeated_trials_carry_the_internal_model_over(tmp_path, cli):
-    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.procedures.teach import prepare_teach
     from iakt_cli.runner.procedures import TEACH_PARAMS, RunContext, teach_config
 
     text = GOOD_HEAD + STEP.replace("demos = 1", "demos = 1\nrepeat = 2")
@@ -528,7 +528,7 @@ def test_bad_step_values_are_refused_when_the_file_is_validated(tmp_path, cli, e
 def test_learn_steps_take_last_as_the_cli_does(tmp_path):
     """``last = 0`` and ``last = "all"`` (also as grid values) learn from every demonstration,
     as ``iakt learn --last 0 / all`` do (parse_last); a count stays that count."""
-    from iakt_cli.experiments.learn import parse_last
+    from iakt_cli.procedures.learn import parse_last
     from iakt_cli.runner.procedures import learn_config
 
     text = GOOD_HEAD + STEP + LEARN + 'last = "all"\n[grid]\n"learn.last" = [0, "all", 2]\n'
@@ -562,7 +562,7 @@ def test_missing_experiment_file_is_one_line(tmp_path, cli):
 
 def test_hand_overrides_replace_the_profiles_values():
     from iakt_cli.config import load_teach_config
-    from iakt_cli.experiments.teach import prepare_teach
+    from iakt_cli.procedures.teach import prepare_teach
     from iakt_cli.human.profiles import EXPERT
 
     cfg = load_teach_config(None, {"human.stiffness": 250.0, "human.visual_delay": 0.2, "path": str(STROKE)})
@@ -591,7 +591,7 @@ def test_a_replay_step_simulates_the_replicated_steps_robot(tmp_path, monkeypatc
     """A replay step that replicates a teach step takes its joint friction fraction (from its
     summary's config) into the replay's config and refuses a different one; without either the
     config leaves it to the replay (the robot the model records, else the default)."""
-    import iakt_cli.experiments.replay as rp
+    import iakt_cli.procedures.replay as rp
     from iakt_cli.config import ReplayConfig
     from iakt_cli.errors import UsageError
     from iakt_cli.runner.procedures import REGISTRY, RunContext

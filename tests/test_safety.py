@@ -10,7 +10,7 @@ import pytest
 from test_cli import write_demo_csv
 
 from iakt_cli.errors import SimulationFault
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.recordings import read_demo
 from iakt_cli.robot.lwr4 import TORQUE_LIMIT, VEL_LIMIT_DEG
 from iakt_cli.sim import SAT_PERSIST, VEL_PERSIST, Hook, Simulation

@@ -21,7 +21,7 @@ from test_teach import short_path
 
 from iakt_cli import signals
 from iakt_cli.errors import Interrupted, InterruptedAtOnce
-from iakt_cli.experiments.workcell import make_workcell
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.recordings import read_demo
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.square import SquareTask

@@ -10,7 +10,7 @@ import pytest
 from mcap.reader import make_reader
 
 from iakt_cli.config import load_teach_config
-from iakt_cli.experiments.teach import prepare_teach, run_teach
+from iakt_cli.procedures.teach import prepare_teach, run_teach
 from iakt_cli.human.plans import stroke_plan
 from iakt_cli.tasks.base import Task, TaskScene
 from iakt_cli.tasks.square import B_NIB, K_NIB, K_STOP, MU_TIP, NIB_TRAVEL, V_STICK, marker_tool, nib_force
@@ -84,7 +84,7 @@ def test_static_press_compresses_the_nib_by_force_over_stiffness(tmp_path):
     """A steady 2 N press in gravity compensation: the nib carries the press (and the tool's
     weight is compensated), so its compression is F / K_NIB."""
     from iakt_cli.controller import ControllerConfig
-    from iakt_cli.experiments.workcell import RobotHook, TaskHook, controller_for, make_workcell
+    from iakt_cli.procedures.workcell import RobotHook, TaskHook, controller_for, make_workcell
     from iakt_cli.robot.ft import FTSensor
     from iakt_cli.sim import Hook, Simulation
     from iakt_cli.tasks.square import SquareTask

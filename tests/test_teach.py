@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
-from iakt_cli.experiments.teach import run_teach
+from iakt_cli.procedures.teach import run_teach
 from iakt_cli.logs import DEFAULT_TOPICS
 from iakt_cli.metrics import polyline_distance
 from iakt_cli.recordings import read_demo
@@ -138,7 +138,7 @@ def test_interrupt_keeps_finished_and_partial_logs(tmp_path):
     d = read_demo(part)
     assert d.metadata["status.complete"] == "false"
     # the progress callback runs after each run of compiled ticks: the first at or after 0.5 s
-    from iakt_cli.experiments.tickloop import RUN
+    from iakt_cli.procedures.tickloop import RUN
 
     assert 0.5 - 0.002 <= d.t[-1] < 0.5 + RUN * 1e-3 + 0.002
     assert not list(tmp_path.glob("*.part")) and not (tmp_path / "demo_03.mcap").exists()
@@ -148,7 +148,7 @@ def test_interrupt_keeps_finished_and_partial_logs(tmp_path):
 
 def test_simulation_fault_names_demo_and_time(tmp_path, monkeypatch):
     p = short_path(tmp_path)
-    import iakt_cli.experiments.teach as teach
+    import iakt_cli.procedures.teach as teach
 
     real = teach.run_demo
 

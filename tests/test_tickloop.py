@@ -14,8 +14,8 @@ from iakt_cli import sim as sim_module
 from iakt_cli.config import load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.errors import SimulationFault
-from iakt_cli.experiments.teach import demo_metadata, run_demo
-from iakt_cli.experiments.workcell import Recorder, make_workcell
+from iakt_cli.procedures.teach import demo_metadata, run_demo
+from iakt_cli.procedures.workcell import Recorder, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
 from iakt_cli.tasks.square import SquareTask
@@ -27,7 +27,7 @@ KERNEL = {"ticks": 0}  # control ticks the compiled kernel ran (the fixture belo
 def count_kernel_ticks(monkeypatch):
     """Every test here compares the kernel with the hooks: it must not pass because both ran
     the hooks. ``kernel_ticks()`` gives the ticks the kernel ran since the last call."""
-    from iakt_cli.experiments.tickloop import CompiledTicks
+    from iakt_cli.procedures.tickloop import CompiledTicks
 
     real = CompiledTicks.run
 
@@ -114,7 +114,7 @@ class _PushedSquare(SquareTask):
 @pytest.fixture(scope="module")
 def square_model(tmp_path_factory):
     from iakt_cli.config import LearnConfig
-    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.procedures.learn import learn_files
 
     tmp = tmp_path_factory.mktemp("model")
     cfg = load_teach_config(None, {"mode": "vtd", "demos": 1, "seed": 4})
@@ -142,7 +142,7 @@ def square_model(tmp_path_factory):
 @pytest.mark.parametrize("task", [SquareTask, _PushedSquare])
 def test_a_replay_gives_the_hooks_bytes(tmp_path, square_model, task):
     from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     out = {}
     for compiled in (False, True):
@@ -167,8 +167,8 @@ def test_an_iakt_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
     ended by the drawn square), the replication: the same logs and models either way."""
     from functools import partial
 
-    import iakt_cli.experiments.iakt as ia
-    from iakt_cli.experiments.replay import replay
+    import iakt_cli.procedures.iakt as ia
+    from iakt_cli.procedures.replay import replay
 
     cfg = load_teach_config(None, {"mode": "iakt", "demos": 2, "seed": 2})
     files = {}
@@ -191,7 +191,7 @@ def test_an_iakt_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
 def test_a_replay_with_a_learned_force_at_500_hz_gives_the_hooks_bytes(tmp_path, square_model):
     """x, y, z and f_z (the force switch in the kernel), at 500 Hz (two physics steps a tick)."""
     from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     out = {}
     for compiled in (False, True):
@@ -209,7 +209,7 @@ def test_a_replay_of_an_orientation_gives_the_hooks_bytes(tmp_path, square_model
     """The orientation commanded each tick: the quaternion's components renormalized, or the
     quaternion primitive's own integration (its clock slowed with the phase)."""
     from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     out = {}
     for compiled in (False, True):
@@ -230,7 +230,7 @@ def test_a_teach_run_on_a_recorded_path_gives_the_hooks_bytes(tmp_path, monkeypa
     rate so low that no /tf is written and no settling; the logs and the summary the same."""
     from functools import partial
 
-    import iakt_cli.experiments.teach as te
+    import iakt_cli.procedures.teach as te
 
     t = np.linspace(0.0, 0.6, 13)
     s = t / 0.6
@@ -297,9 +297,9 @@ def test_a_planing_run_gives_the_hooks_bytes(tmp_path, monkeypatch):
     learned force) through the planing task's compiled part, the same files either way."""
     from functools import partial
 
-    import iakt_cli.experiments.planing as pl
+    import iakt_cli.procedures.planing as pl
     from iakt_cli.config import PlaningConfig
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     files = {}
     for compiled in (True, False):
@@ -326,8 +326,8 @@ def test_the_planing_part_ends_a_run_where_the_plank_is_planed_through(tmp_path,
     the hooks see it: the compiled loop ends its run there and the replay fails the same way."""
     from iakt_cli.config import PlaningConfig, ReplayConfig
     from iakt_cli.errors import RunFailed
-    from iakt_cli.experiments.planing import K_LIN, RATE, run_planing
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.planing import K_LIN, RATE, run_planing
+    from iakt_cli.procedures.replay import replay
     from iakt_cli.tasks import planing as tp
 
     run_planing(PlaningConfig("compliant", 1, seed=2, n_weights=60), tmp_path / "run")
@@ -355,8 +355,8 @@ def planing_models(tmp_path_factory):
     """A one-stroke planing demonstration (seed 2) and the 8-D models learned from it: the
     orientation as the quaternion's components and as the quaternion primitive."""
     from iakt_cli.config import LearnConfig, PlaningConfig
-    from iakt_cli.experiments.learn import learn_files
-    from iakt_cli.experiments.planing import run_planing
+    from iakt_cli.procedures.learn import learn_files
+    from iakt_cli.procedures.planing import run_planing
 
     tmp = tmp_path_factory.mktemp("planing")
     run_planing(PlaningConfig("compliant", 1, seed=2, n_weights=60), tmp / "run")
@@ -377,7 +377,7 @@ def test_a_planing_replay_of_the_quaternion_primitive_gives_the_hooks_bytes(
     """The quaternion primitive on the plank at the other control rates (four physics steps a
     tick; one), the orientation free or held: the log, the result and the plank the same."""
     from iakt_cli.config import ReplayConfig
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
     from iakt_cli.tasks.planing import PlaningTask
 
     out = {}
@@ -400,11 +400,11 @@ def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch
     run's edge): the same incomplete log, the same files and summary ("interrupted")."""
     from functools import partial
 
-    import iakt_cli.experiments.planing as pl
+    import iakt_cli.procedures.planing as pl
     from iakt_cli import signals
     from iakt_cli.config import PlaningConfig
     from iakt_cli.errors import Interrupted
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     demo = planing_models / "run" / "demo.mcap"
     sims: list[sim_module.Simulation] = []
@@ -414,7 +414,7 @@ def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch
         sims.append(self)
         return real_reset(self, *a, **k)
 
-    from iakt_cli.experiments.tickloop import RUN
+    from iakt_cli.procedures.tickloop import RUN
 
     def check():  # the signal arrives once the second reenactment has run one run of ticks
         if len(sims) == 2 and sims[-1].tick >= RUN:

@@ -1,9 +1,9 @@
 """The analysis step: ``results.md``, ``results.csv`` and PNG figures from the runs' logs.
 
-Every metric comes from ``iakt evaluate``'s code: :func:`iakt_cli.experiments.evaluate.evaluate`
-on each log (the per-log numbers it prints, :data:`~iakt_cli.experiments.evaluate.SCALARS`, and
+Every metric comes from ``iakt evaluate``'s code: :func:`iakt_cli.procedures.evaluate.evaluate`
+on each log (the per-log numbers it prints, :data:`~iakt_cli.procedures.evaluate.SCALARS`, and
 the per-corner cut and turn onset, see :func:`log_metrics`) and
-:func:`~iakt_cli.experiments.evaluate.group_test` for the comparisons (Wilcoxon signed-rank when
+:func:`~iakt_cli.procedures.evaluate.group_test` for the comparisons (Wilcoxon signed-rank when
 the groups pair one to one by (seed, participant), else Mann-Whitney U). A log evaluate rejects
 is listed with its message, never dropped silently. Nothing here reads a clock: the same runs
 give the same bytes.
@@ -74,7 +74,7 @@ def log_metrics(row: dict[str, Any]) -> dict[str, float]:
     """The numbers of one of evaluate's per-log rows: every :data:`SCALARS` value it has (the
     names ``iakt evaluate`` prints), then corner K's cut and turn onset as ``corner_K.cut_mm``,
     ``corner_K.turn_onset_mm`` (K from 1, the template's order)."""
-    from iakt_cli.experiments.evaluate import scalars
+    from iakt_cli.procedures.evaluate import scalars
 
     out = {k: float(v) for k, v in scalars(row).items() if v is not None}
     for c in row.get("corners", []):
@@ -87,7 +87,7 @@ def log_metrics(row: dict[str, Any]) -> dict[str, float]:
 def member(spec: RunSpec, path: Path) -> Member:
     """Evaluate one log with ``iakt evaluate``'s code (one process: the runner is the pool)."""
     from iakt_cli.config import EvaluateConfig
-    from iakt_cli.experiments.evaluate import evaluate
+    from iakt_cli.procedures.evaluate import evaluate
 
     key = (spec.config["seed"], spec.config["participant"])
     try:
@@ -104,7 +104,7 @@ def member(spec: RunSpec, path: Path) -> Member:
 def metric_order(name: str) -> tuple[int, str]:
     """evaluate's scalars in its order (the headline first), then the per-corner values, then
     anything else (e.g. effort)."""
-    from iakt_cli.experiments.evaluate import SCALARS
+    from iakt_cli.procedures.evaluate import SCALARS
 
     names = list(SCALARS)
     if name in names:
@@ -148,7 +148,7 @@ def compare(
     evaluate's test per metric (``paired=None``: paired when the keys match one to one).
 
     ``extra``: further per-run values (``{run_id: {name: value}}``, e.g. effort from summaries)."""
-    from iakt_cli.experiments.evaluate import group_test
+    from iakt_cli.procedures.evaluate import group_test
 
     extra = extra or {}
     sec = Section(title)

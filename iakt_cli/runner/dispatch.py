@@ -24,7 +24,7 @@ from iakt_cli.runner.execute import execute_run
 
 Outcome = dict[str, Any]
 OnDone = Callable[[Outcome], None]
-PRELOAD = ["iakt_cli.runner.execute", "iakt_cli.experiments.iakt", "iakt_cli.experiments.learn"]
+PRELOAD = ["iakt_cli.runner.execute", "iakt_cli.procedures.iakt", "iakt_cli.procedures.learn"]
 
 
 def _lost(job: dict[str, Any], why: str) -> Outcome:

@@ -39,7 +39,7 @@ def _square_axes(ax: Any, template: np.ndarray | None, title: str) -> None:
 def _draw(ax: Any, path: Path, label: str | None, **kw: Any) -> None:
     """The drawn line solid; where the log says the marker was lifted (its pen-down signal) the
     tool's path is dotted, so a figure never shows a line that is not on the paper."""
-    from iakt_cli.experiments.log_metrics import pen_signal
+    from iakt_cli.procedures.log_metrics import pen_signal
 
     d = read_demo(path)
     P = d.positions * 1e3

@@ -293,7 +293,7 @@ def _variant_row(
     key: str, value: float, vals: dict[str, list[float]], members: dict[str, list[dict[str, Any]]]
 ) -> str:
     """One table row: the variant, mean ± SD per condition, IAKT − gravity and the test."""
-    from iakt_cli.experiments.evaluate import group_test
+    from iakt_cli.procedures.evaluate import group_test
 
     cells = [
         f"{_fmt(float(np.mean(v)))} ± {_fmt(_sd(v))} ({len(v)})" if v else "— (0)" for v in vals.values()

@@ -1,22 +1,22 @@
 """Paper B's analysis (METHODS.md, "Experiment set-ups", B): ``planing``.
 
-Per run, the directory of its ``planing`` step (:func:`iakt_cli.experiments.planing.run_planing`)
+Per run, the directory of its ``planing`` step (:func:`iakt_cli.procedures.planing.run_planing`)
 holds the demonstration ``demo.mcap``, the reenactments ``reenact_compliant.mcap`` /
 ``reenact_fixed.mcap`` and ``summary.json``. From the logs:
 
 - the RMSEs of each reenactment against the demonstration, by ``iakt evaluate LOG --reference
-  DEMO``'s code (:func:`iakt_cli.experiments.evaluate.evaluate`, which cuts both logs to their task
-  intervals and calls :func:`~iakt_cli.experiments.log_metrics.rmse_against`): position,
+  DEMO``'s code (:func:`iakt_cli.procedures.evaluate.evaluate`, which cuts both logs to their task
+  intervals and calls :func:`~iakt_cli.procedures.log_metrics.rmse_against`): position,
   orthogonal (f_z) and longitudinal (f_x) force, DTW-aligned (paper B's) and unaligned;
 - the angular deviation about the longitudinal axis by the planing command's own
-  :func:`~iakt_cli.experiments.planing.angular_deviation`;
+  :func:`~iakt_cli.procedures.planing.angular_deviation`;
 - the figures: paper B's fig. 3 in kind (longitudinal position and the angle about the
   longitudinal axis over time) and fig. 5 in kind (orthogonal and longitudinal force over time and
   over the longitudinal position), demonstration, reenactment and fixed orientation overlaid.
 
 The wood removed (volume, mass, strokes that cut) and the stalls are the plank model's
 bookkeeping, not in the logs: they are read from the step's ``summary.json``. Mean ± SD over the
-seeds; compliant vs fixed with evaluate's :func:`~iakt_cli.experiments.evaluate.group_test`
+seeds; compliant vs fixed with evaluate's :func:`~iakt_cli.procedures.evaluate.group_test`
 (paired by seed), when there are at least two seeds.
 """
 
@@ -77,7 +77,7 @@ def rmse_metrics(log: Path, demo: Path) -> tuple[dict[str, float], tuple[str, ..
     """``iakt evaluate LOG --reference DEMO``'s RMSEs of one reenactment, aligned (paper B's:
     ``position_rmse_mm`` ...) and unaligned (``..._unaligned``); with evaluate's notes."""
     from iakt_cli.config import EvaluateConfig
-    from iakt_cli.experiments.evaluate import evaluate
+    from iakt_cli.procedures.evaluate import evaluate
 
     row = evaluate(EvaluateConfig((log,), reference=demo, workers=1)).logs[0].to_dict()
     out: dict[str, float] = {}
@@ -105,7 +105,7 @@ def _tag(cond: str, step: str, n_steps: int) -> str:
 
 
 def _planing(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
-    from iakt_cli.experiments.planing import angular_deviation
+    from iakt_cli.procedures.planing import angular_deviation
     from iakt_cli.recordings import read_demo
 
     res = Results()
@@ -234,7 +234,7 @@ def motion_figure(d: Path, title: str) -> Any:
     axis [deg] over time, demonstration, reenactment and fixed orientation."""
     import matplotlib.pyplot as plt
 
-    from iakt_cli.experiments.planing import tilt_about
+    from iakt_cli.procedures.planing import tilt_about
     from iakt_cli.recordings import QUAT_COLS
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)

@@ -15,16 +15,16 @@ the step's output; the procedure returns a typed result, of which the step keeps
 =========  ==============================================  ==============  ==============
 kind       calls                                           config          output
 =========  ==============================================  ==============  ==============
-teach      ``experiments.teach.run_teach`` (gravity /      TeachConfig     directory
+teach      ``procedures.teach.run_teach`` (gravity /       TeachConfig     directory
            vtd demos)
-iakt       ``experiments.iakt.run_iakt`` (mode iakt, or    TeachConfig     directory
+iakt       ``procedures.iakt.run_iakt`` (mode iakt, or     TeachConfig     directory
            gravity/vtd with ``learn = true``: batch
            learning and a replication)
-learn      ``experiments.learn.learn_files``               LearnConfig     ``NAME.json``
-replay     ``experiments.replay.replay``                   ReplayConfig    ``NAME.mcap``
-evaluate   ``experiments.evaluate.evaluate`` (the result   EvaluateConfig  ``NAME.json``
+learn      ``procedures.learn.learn_files``                LearnConfig     ``NAME.json``
+replay     ``procedures.replay.replay``                    ReplayConfig    ``NAME.mcap``
+evaluate   ``procedures.evaluate.evaluate`` (the result    EvaluateConfig  ``NAME.json``
            written as ``iakt evaluate --json`` prints it)
-planing    ``experiments.planing.run_planing`` (paper B:   PlaningConfig   directory
+planing    ``procedures.planing.run_planing`` (paper B:    PlaningConfig   directory
            demonstration, 8-D DMP, reenactments)
 =========  ==============================================  ==============  ==============
 
@@ -62,7 +62,7 @@ from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param, ref_step
 
 if TYPE_CHECKING:  # the procedures import the simulation: at run time only where they run
-    from iakt_cli.experiments.teach import TeachResult
+    from iakt_cli.procedures.teach import TeachResult
 
 OUTPUTS = ("dir", "json", "mcap")
 
@@ -208,13 +208,13 @@ def _teach_summary(res: TeachResult) -> dict[str, Any]:
 
 
 def _run_teach(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.teach import run_teach
+    from iakt_cli.procedures.teach import run_teach
 
     return _teach_summary(run_teach(teach_config(params, ctx, DEFAULT_MODE["teach"]), out, ctx.command))
 
 
 def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.iakt import run_iakt
+    from iakt_cli.procedures.iakt import run_iakt
 
     return _teach_summary(run_iakt(teach_config(params, ctx, DEFAULT_MODE["iakt"]), out, ctx.command))
 
@@ -240,7 +240,7 @@ LEARN_PARAMS = {
 def learn_config(params: dict[str, Any]) -> LearnConfig:
     """The step's LearnConfig, as ``iakt learn`` builds it (``demos``: files, or at validation
     the ``@STEP/FILE`` references)."""
-    from iakt_cli.experiments.learn import parse_last
+    from iakt_cli.procedures.learn import parse_last
 
     p = params
     return LearnConfig(
@@ -261,7 +261,7 @@ def _check_learn(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dic
 
 
 def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.learn import learn_files
+    from iakt_cli.procedures.learn import learn_files
 
     return learn_files(learn_config(params), out).to_dict()
 
@@ -321,7 +321,7 @@ def _check_replay(params: dict[str, Any], ctx: RunContext, earlier: dict[str, di
 def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     import json
 
-    from iakt_cli.experiments.replay import replay
+    from iakt_cli.procedures.replay import replay
 
     meta: dict[str, Any] = {}
     taught = None
@@ -355,7 +355,7 @@ def _check_evaluate(params: dict[str, Any], ctx: RunContext, earlier: dict[str, 
 
 def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
     from iakt_cli.atomic import write_json_atomic
-    from iakt_cli.experiments.evaluate import evaluate
+    from iakt_cli.procedures.evaluate import evaluate
 
     res = evaluate(evaluate_config(params))
     write_json_atomic(out, res.to_dict())
@@ -394,7 +394,7 @@ def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, d
 
 
 def _run_planing(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, Any]:
-    from iakt_cli.experiments.planing import run_planing
+    from iakt_cli.procedures.planing import run_planing
 
     res = run_planing(planing_config(params, ctx), out, ctx.command)
     return {

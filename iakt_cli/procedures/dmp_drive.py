@@ -1,8 +1,8 @@
 """A learned DMP driving the Cartesian impedance controller, one step per control tick: the
 hook (:class:`DMPHook`: desired pose, stiffness, hybrid z force, the phase coupling) and the
 compiled form of its free-phase tick (:func:`free_tick`, for the compiled tick loop,
-:mod:`iakt_cli.experiments.tickloop`), on the same state. Used by ``iakt replay``
-(:mod:`iakt_cli.experiments.replay`, which describes the rules) and by IAKT's assisted
+:mod:`iakt_cli.procedures.tickloop`), on the same state. Used by ``iakt replay``
+(:mod:`iakt_cli.procedures.replay`, which describes the rules) and by IAKT's assisted
 demonstrations.
 """
 
@@ -28,7 +28,7 @@ from iakt_cli.coupling import (
 )
 from iakt_cli.dmp import DMP, DMPRunner, phase_toward, transform_into
 from iakt_cli.dmp_quat import QuatDMP, QuatRunner, _runner_kernel
-from iakt_cli.experiments.workcell import RobotHook
+from iakt_cli.procedures.workcell import RobotHook
 from iakt_cli.robot import blas, mjc
 from iakt_cli.sim import Hook, Simulation
 
@@ -172,7 +172,7 @@ class DMPHook(Hook):
         ctrl.f_des = f
         self.k_now = k
 
-    # --- the compiled loop's view of this hook (iakt_cli.experiments.tickloop) --------------
+    # --- the compiled loop's view of this hook (iakt_cli.procedures.tickloop) --------------
     def compilable(self) -> bool:
         """Whether :func:`free_tick` can stand for :meth:`before_step`: position from x, y, z in a
         row (the orientation from components or from a quaternion primitive)."""

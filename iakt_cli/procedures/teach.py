@@ -21,9 +21,9 @@ from iakt_cli.controller import (
     check_vtd_rate,
 )
 from iakt_cli.errors import SimulationFault, UsageError
-from iakt_cli.experiments.replay import ReplayResult
-from iakt_cli.experiments.tickloop import CompiledTicks, compiled_for
-from iakt_cli.experiments.workcell import (
+from iakt_cli.procedures.replay import ReplayResult
+from iakt_cli.procedures.tickloop import CompiledTicks, compiled_for
+from iakt_cli.procedures.workcell import (
     HandHook,
     LogHook,
     Recorder,
@@ -145,7 +145,7 @@ def run_demo(
     hand's and the robot's. ``duration`` overrides the plan's; ``until(sim)`` may end
     the demonstration earlier; ``task_end()`` tells when the task itself ended [s] (default: the
     end of the plan) — the log marks that interval and the statistics cover it. ``compiled``:
-    run the ticks through the compiled loop (:mod:`iakt_cli.experiments.tickloop`) where it
+    run the ticks through the compiled loop (:mod:`iakt_cli.procedures.tickloop`) where it
     applies (the task has a compiled part; a driver, if any, names a DMP hook the loop can step;
     an ``until``, if any, has its end rule) (False: the hooks every tick; the same bytes)."""
     hm = hand.p.hand_mass
@@ -165,7 +165,7 @@ def run_demo(
     cb = (lambda s: on_tick(s.t)) if on_tick is not None else None
 
     def fast(s: Simulation) -> CompiledTicks | None:
-        """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies:
+        """The compiled loop for these hooks (iakt_cli.procedures.tickloop), where it applies:
         also a driver that names the DMP hook it runs (``compiled_driver``) and an ``until``
         with the end rule it checks (``rule``)."""
         if not compiled:

@@ -58,8 +58,8 @@ import numpy as np
 from iakt_cli.atomic import atomic_path, strict_json
 from iakt_cli.config import EvaluateConfig
 from iakt_cli.errors import InputFileError, UsageError
-from iakt_cli.experiments.compare import TEST_KEY, group_test, pair_key, resolve_groups
-from iakt_cli.experiments.log_metrics import (
+from iakt_cli.procedures.compare import TEST_KEY, group_test, pair_key, resolve_groups
+from iakt_cli.procedures.log_metrics import (
     parse_template,
     pen_signal,
     rmse_against,

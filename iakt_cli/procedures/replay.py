@@ -38,8 +38,8 @@ from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.dmp import rollout
 from iakt_cli.dmp_quat import rollout_quat
 from iakt_cli.errors import RunFailed, SimulationFault, UsageError
-from iakt_cli.experiments.dmp_drive import ROT_STIFFNESS, DMPHook
-from iakt_cli.experiments.workcell import (
+from iakt_cli.procedures.dmp_drive import ROT_STIFFNESS, DMPHook
+from iakt_cli.procedures.workcell import (
     LogHook,
     Recorder,
     RobotHook,
@@ -142,7 +142,7 @@ def replay(
     ``task``: an instance of ``cfg.task`` to work on (e.g. a planing task on a plank of a given
     seed, whose final state the caller reads); by default a fresh one of the registered name
     (unknown names: one line listing the registered tasks). ``compiled``: run the ticks through
-    the compiled loop where it applies (:mod:`iakt_cli.experiments.tickloop`; False: the hooks
+    the compiled loop where it applies (:mod:`iakt_cli.procedures.tickloop`; False: the hooks
     every tick; the same bytes)."""
     model_path, stiffness, fixed_orientation = cfg.model, cfg.stiffness, cfg.fixed_orientation
     rate, seed, settle = cfg.rate, cfg.seed, cfg.settle
@@ -243,8 +243,8 @@ def replay(
         return rule.done_at is not None and s.t >= rule.done_at + settle
 
     def fast(s: Simulation) -> Any:
-        """The compiled loop for these hooks (iakt_cli.experiments.tickloop), where it applies."""
-        from iakt_cli.experiments.tickloop import compiled_for
+        """The compiled loop for these hooks (iakt_cli.procedures.tickloop), where it applies."""
+        from iakt_cli.procedures.tickloop import compiled_for
 
         return compiled_for(
             s,

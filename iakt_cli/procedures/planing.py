@@ -6,14 +6,14 @@
    columns) instead.
 2. Learning: paper B's 8-D DMP (x, y, z, qw, qx, qy, qz, f_z; ``N_w`` 500, ``alpha_z`` 2000,
    ``beta_z = alpha_z / 4``, ``alpha_x`` 1.1, amplitude scaling) through ``iakt learn``'s
-   :func:`iakt_cli.experiments.learn.learn_files` on the demonstration's log.
-3. Reenactment at 500 Hz through :func:`iakt_cli.experiments.replay.replay` (k_c 2000 N/m, the
+   :func:`iakt_cli.procedures.learn.learn_files` on the demonstration's log.
+3. Reenactment at 500 Hz through :func:`iakt_cli.procedures.replay.replay` (k_c 2000 N/m, the
    rotational stiffnesses of paper B, d_c 0.7, 200 N / 15 Nm, hybrid z force, coupling), on a
    fresh plank of the same seed: ``compliant`` (the DMP's orientation) and/or ``fixed`` (the
    orientation held parallel to the plank, maximally stiff).
    4. Summary: position and orthogonal (z) / longitudinal (x) force RMSE of each reenactment
    against the demonstration after DTW alignment and without, exactly as ``iakt evaluate LOG
-   --reference DEMO`` computes them (:func:`iakt_cli.experiments.log_metrics.rmse_against` on the
+   --reference DEMO`` computes them (:func:`iakt_cli.procedures.log_metrics.rmse_against` on the
    logs cut to their task intervals), the share of ticks with the phase coupling active, the
    angular deviation about the longitudinal axis, the wood removed (volume, mass, per stroke) and
    the stalls of every run; the planks' final height fields as ``.npy``.
@@ -37,11 +37,11 @@ from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import UsageError
-from iakt_cli.experiments.learn import LearnResult, learn_files, uniform
-from iakt_cli.experiments.log_metrics import rmse_against
-from iakt_cli.experiments.replay import replay
-from iakt_cli.experiments.teach import TeachSession, demo_metadata, prepare_teach, run_demo
-from iakt_cli.experiments.workcell import Workcell, make_workcell
+from iakt_cli.procedures.learn import LearnResult, learn_files, uniform
+from iakt_cli.procedures.log_metrics import rmse_against
+from iakt_cli.procedures.replay import replay
+from iakt_cli.procedures.teach import TeachSession, demo_metadata, prepare_teach, run_demo
+from iakt_cli.procedures.workcell import Workcell, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.model_file import TAU_MIN
 from iakt_cli.outdir import check_dir
@@ -186,7 +186,7 @@ def angular_deviation(run: Demo, ref: Demo, axis: int = 0) -> dict[str, float]:
 def tracking(run: Demo, ref: Demo) -> dict[str, Any]:
     """Paper B's RMSEs: position [m], orthogonal (f_z) and longitudinal (f_x) force [N]; the
     logs as ``iakt evaluate LOG --reference DEMO`` reads them (cut to their task intervals),
-    through the same :func:`~iakt_cli.experiments.log_metrics.rmse_against`."""
+    through the same :func:`~iakt_cli.procedures.log_metrics.rmse_against`."""
     run, ref = task_interval(run)[0], task_interval(ref)[0]
     r = rmse_against(run, ref)
     out: dict[str, Any] = {}

@@ -1,6 +1,6 @@
 """What one log supports, as plain functions of a :class:`Demo`: its template, its pen-down
 signal, its task interval, the template metrics against it, and the RMSE against a reference.
-Used by :mod:`iakt_cli.experiments.evaluate`."""
+Used by :mod:`iakt_cli.procedures.evaluate`."""
 
 from __future__ import annotations
 

@@ -1,10 +1,10 @@
 """The workcell's hooks as one compiled loop over a run of control ticks.
 
-:class:`CompiledTicks` does, tick for tick, what :class:`~iakt_cli.experiments.workcell.TaskHook`,
-a DMP driving the robot (:class:`~iakt_cli.experiments.dmp_drive.DMPHook`, while its phase runs
-freely), :class:`~iakt_cli.experiments.workcell.HandHook`,
-:class:`~iakt_cli.experiments.workcell.RobotHook` and
-:class:`~iakt_cli.experiments.workcell.LogHook` do through Python, and the run's end conditions
+:class:`CompiledTicks` does, tick for tick, what :class:`~iakt_cli.procedures.workcell.TaskHook`,
+a DMP driving the robot (:class:`~iakt_cli.procedures.dmp_drive.DMPHook`, while its phase runs
+freely), :class:`~iakt_cli.procedures.workcell.HandHook`,
+:class:`~iakt_cli.procedures.workcell.RobotHook` and
+:class:`~iakt_cli.procedures.workcell.LogHook` do through Python, and the run's end conditions
 (:class:`EndRule`), with the same compiled steps (the hand's, the F/T read, the controller's, the
 DMP's) called from one kernel, :func:`_ticks`, that also calls MuJoCo (``mj_step1``,
 ``mj_step2``, ``mj_step``) and the task's compiled part (:mod:`iakt_cli.compiled`). The numbers
@@ -14,7 +14,7 @@ A run of ticks ends where Python has work to do: at the run's end, a fault or an
 and before a tick on which the phase coupling acts (its phase and step matrices are NumPy's):
 that tick, and the next while the coupling keeps acting, run through the hooks. After each
 inertia refresh and stiffness change the kernel computes the coupling's loop model with NumPy's
-own product, eigenvalues and exp (:func:`~iakt_cli.experiments.dmp_drive.compiled_model_arrays`,
+own product, eigenvalues and exp (:func:`~iakt_cli.procedures.dmp_drive.compiled_model_arrays`,
 the hooks' numbers; no call back into Python). Without NumPy's own BLAS at hand
 (:mod:`iakt_cli.robot.blas`) the refresh is Python's and every run ends before it (and no DMP
 runs in the kernel). The random
@@ -49,7 +49,7 @@ from iakt_cli.compiled import (
     call_part,
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
-from iakt_cli.experiments.dmp_drive import (
+from iakt_cli.procedures.dmp_drive import (
     _NO_QUAT,
     DF_CC,
     DF_DC,
@@ -66,7 +66,7 @@ from iakt_cli.experiments.dmp_drive import (
     compiled_model_arrays,
     free_tick,
 )
-from iakt_cli.experiments.workcell import _apply_hand, _record, _tip_motion
+from iakt_cli.procedures.workcell import _apply_hand, _record, _tip_motion
 from iakt_cli.human.hand import _hand_step, at_end
 from iakt_cli.logs import _gather
 from iakt_cli.robot import blas, mjc
@@ -75,8 +75,8 @@ from iakt_cli.rotations import mat_to_quat
 from iakt_cli.sim import END_DRAWN, END_NONE, END_PHASE, HANDOFF, STOP, EndRule, _tick_checks
 
 if TYPE_CHECKING:
-    from iakt_cli.experiments.dmp_drive import DMPHook
-    from iakt_cli.experiments.workcell import HandHook, LogHook, RobotHook
+    from iakt_cli.procedures.dmp_drive import DMPHook
+    from iakt_cli.procedures.workcell import HandHook, LogHook, RobotHook
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
@@ -127,9 +127,9 @@ def _ticks(
     ``fv`` (``F_*``): ``fv[F_T]`` is left at the time reached (MuJoCo's own sum of physics
     steps, checked against ``d.time``), ``fv[F_DONE]`` at the end rule's done time. Per tick
     ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). With
-    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.experiments.dmp_drive.free_tick`'s arrays and
+    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.procedures.dmp_drive.free_tick`'s arrays and
     the step inputs ``U (n, n_dims)``) sets the controller's targets. Writes a
-    :class:`~iakt_cli.experiments.workcell.Recorder` row per tick into ``rec``, with
+    :class:`~iakt_cli.procedures.workcell.Recorder` row per tick into ``rec``, with
     ``iv[I_TRACK]`` the tracking error ``|x_des - x|`` [m] into ``trk``, and with a log the
     messages' values into ``vals`` and their (template code, time [ns]) into ``codes``.
 
@@ -343,7 +343,7 @@ class CompiledTicks:
     """The compiled form of one run's hooks (module docstring), bound to ``sim``'s data after
     the hooks' ``initialize``: :meth:`span` ticks at a time through :meth:`run`. ``hh``: the
     hand's hook (None: no hand, a replay); ``driver``: the DMP driving the robot (its
-    :meth:`~iakt_cli.experiments.dmp_drive.DMPHook.compilable` must hold); ``end``: the run's end
+    :meth:`~iakt_cli.procedures.dmp_drive.DMPHook.compilable` must hold); ``end``: the run's end
     rule; ``track``: a list the tracking error of every tick is appended to; ``dmp_dims``: the
     ``/dmp/state`` message's dims (None: not logged)."""
 
@@ -586,7 +586,7 @@ def compiled_for(
     """The compiled loop for these hooks (:class:`CompiledTicks`, ``options`` its keywords) where
     it applies: a task with a compiled part (that says when its status may turn, for a run that
     asks it: ``asks_status``), a DMP driver it can step
-    (NumPy's BLAS at hand, :meth:`~iakt_cli.experiments.dmp_drive.DMPHook.compilable`), no extra
+    (NumPy's BLAS at hand, :meth:`~iakt_cli.procedures.dmp_drive.DMPHook.compilable`), no extra
     log topics but the DMP's; else None (the hooks run every tick)."""
     from iakt_cli.tasks.base import Task as BaseTask
 

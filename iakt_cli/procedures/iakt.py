@@ -25,10 +25,10 @@ from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams
-from iakt_cli.experiments.dmp_drive import DMPHook
-from iakt_cli.experiments.learn import LearnResult, learn_files
-from iakt_cli.experiments.replay import replay
-from iakt_cli.experiments.teach import (
+from iakt_cli.procedures.dmp_drive import DMPHook
+from iakt_cli.procedures.learn import LearnResult, learn_files
+from iakt_cli.procedures.replay import replay
+from iakt_cli.procedures.teach import (
     DemoStats,
     TeachResult,
     TeachSession,
@@ -38,7 +38,7 @@ from iakt_cli.experiments.teach import (
     run_demo,
     start_result,
 )
-from iakt_cli.experiments.workcell import Recorder, RobotHook
+from iakt_cli.procedures.workcell import Recorder, RobotHook
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.model_file import load_model
 from iakt_cli.signals import summary_status
