@@ -55,4 +55,4 @@ reproduce-figures: install
 	if [ -n "$$failed" ]; then echo "reproduce-figures: runs failed in:$$failed (see their results.md)" >&2; exit 1; fi
 
 clean:
-	rm -rf $(VENV) runs .pytest_cache
+	rm -rf $(VENV) runs .pytest_cache iakt_cli/__pycache__/numba-* $(HOME)/.cache/iakt

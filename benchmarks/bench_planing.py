@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-import iakt_cli  # noqa: F401  # isort: skip  (before NumPy, as `iakt` imports it: OpenBLAS's settings)
+import iakt_cli  # noqa: F401  # isort: skip  (first, as `iakt` imports it: numba's cache)
 import mujoco
 import numpy as np
 from rtf import bare_step_seconds, report, states_step_seconds

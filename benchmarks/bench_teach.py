@@ -9,16 +9,16 @@ import tempfile
 import time
 from pathlib import Path
 
-import iakt_cli  # noqa: F401  # isort: skip  (before NumPy, as `iakt` imports it: OpenBLAS's settings)
+import iakt_cli  # noqa: F401  # isort: skip  (first, as `iakt` imports it: numba's cache)
 import numpy as np
 from rtf import bare_step_seconds, report
 
 from iakt_cli.config import LearnConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
-from iakt_cli.procedures.teach import demo_metadata, run_demo
-from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
+from iakt_cli.procedures.teach import demo_metadata, run_demo
+from iakt_cli.procedures.workcell import make_workcell
 from iakt_cli.tasks.square import SquareTask
 
 

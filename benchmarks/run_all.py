@@ -7,7 +7,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import iakt_cli  # noqa: E402, F401  # isort: skip  (first, as `iakt` imports it: OpenBLAS's settings)
+import iakt_cli  # noqa: E402, F401  # isort: skip  (first, as `iakt` imports it: numba.s cache)
 import bench_dmp  # noqa: E402
 import bench_dtw  # noqa: E402
 import bench_evaluate  # noqa: E402

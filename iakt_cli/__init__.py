@@ -19,15 +19,9 @@ Sources for every physical value are named next to the value (see ``robot/lwr4.p
 ``human/profiles.py``) and collected in ``docs/PARAMETERS.md``.
 """
 
-# OpenBLAS's settings before anything loads NumPy or SciPy (iakt_cli/openblas.py: idle workers
-# sleep soon, SciPy's library on one thread, NumPy's on two on every machine)
-from iakt_cli import openblas as _openblas
+from pathlib import Path as _Path
 
-_openblas.configure()
-
-from pathlib import Path as _Path  # noqa: E402
-
-from iakt_cli import numba_cache as _numba_cache  # noqa: E402
+from iakt_cli import numba_cache as _numba_cache
 
 __version__ = "0.1.0"
 

@@ -357,7 +357,6 @@ def check_n_weights(n: int) -> int:
     return n
 
 
-
 ORIENTATIONS = ("components", "quaternion")
 STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 

@@ -32,8 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import ConfigError, InvalidChoiceError
-from iakt_cli.robot import blas, mjc
-from iakt_cli.robot.kinematics import operational_inertia, site_jacobian
+from iakt_cli.robot import mjc
 from iakt_cli.rotations import orientation_error
 
 MODES = ("gravity", "vtd", "impedance")
@@ -205,12 +204,11 @@ def inertia_sqrt(
 ) -> NDArray[np.float64]:  # pragma: no cover
     """``Lambda^(1/2)`` ``(6, 6)`` at ``site`` after ``mj_step1`` (``mjModel* mp``, ``mjData*
     dp``): the site's Jacobian into ``J (6, nv)``, ``X = J M^-1`` (rows, ``(6, nv)``),
-    ``Lambda = (J X^T)^-1``; the product and the inverse by NumPy's own BLAS and LAPACK
-    (:mod:`iakt_cli.robot.blas`), so the same numbers as
-    :func:`iakt_cli.robot.kinematics.operational_inertia`."""
+    ``Lambda = (J X^T)^-1`` (:func:`iakt_cli.robot.kinematics.operational_inertia`'s, in
+    compiled code)."""
     mjc.mj_jacSite(mp, dp, J.ctypes, J[3:].ctypes, site)
     mjc.mj_solveM(mp, dp, X.ctypes, J.ctypes, 6)
-    return sqrtm_spd(blas.inv(blas.gemm_nt(J, X)))
+    return sqrtm_spd(np.linalg.inv(J @ X.T))
 
 
 def vtd_pole(alpha: float, filter_hz: float, period: float) -> float:
@@ -239,9 +237,7 @@ def check_vtd_rate(alpha: float, filter_hz: float, period: float) -> None:
         )
 
 
-def sampling_margin(
-    k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float
-) -> float:
+def sampling_margin(k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float) -> float:
     """``d_c omega_max T`` of the sampled impedance loop; ``k (6,)``, ``lam (6, 6)`` [kg, kg m^2].
 
     Per mode ``lam x'' = -k x - d x'`` with ``d = 2 d_c sqrt(k lam)`` (the factorization design),
@@ -256,9 +252,7 @@ def sampling_margin(
     return d_c * float(np.sqrt(max(w2, 0.0))) * period
 
 
-def check_impedance_rate(
-    k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float
-) -> None:
+def check_impedance_rate(k: NDArray[np.float64], lam: NDArray[np.float64], d_c: float, period: float) -> None:
     """Refuse a control period at which the impedance loop is unstable (``d_c omega T >= 1``)."""
     m = sampling_margin(k, lam, d_c, period)
     w = m / (d_c * period)
@@ -373,12 +367,8 @@ class CartesianImpedance:
         """At every ``lambda_every``-th step (before it is counted): the operational inertia's
         square root ``lam_sqrt`` for the current posture (after ``mj_step1``)."""
         if self._n % self.cfg.lambda_every == 0:
-            if blas.AVAILABLE:
-                mp, dp = mjc.pointers(self.m, data)
-                self.lam_sqrt = inertia_sqrt(mp, dp, self.site, self.J, self._X)
-            else:
-                site_jacobian(self.m, data, self.site, self.J)
-                self.lam_sqrt = sqrtm_spd(operational_inertia(self.m, data, self.J))
+            mp, dp = mjc.pointers(self.m, data)
+            self.lam_sqrt = inertia_sqrt(mp, dp, self.site, self.J, self._X)
 
     def compute(
         self, data: mujoco.MjData, F_ext_tcp: NDArray[np.float64], contact: bool = False

@@ -40,12 +40,9 @@ from numba.core.errors import NumbaPerformanceWarning
 from numpy.typing import NDArray
 
 from iakt_cli.controller import damping
-from iakt_cli.robot import blas
 
-# commanded_lag multiplies the (3, 3) blocks of the 6x6 matrices as the views they are: numba
-# then uses its own loop instead of BLAS and says so once per compilation. The loop is what the
-# byte-identity checks were run against (BLAS may round differently); the note is no news to a
-# user, so it is not printed.
+# commanded_lag multiplies (3, 3) blocks of 6x6 matrices, views: numba uses its own loop instead
+# of BLAS and says so once per compilation; the note is no news to a user, so it is not printed.
 warnings.filterwarnings(
     "ignore", message="'@' is faster on contiguous arrays", category=NumbaPerformanceWarning
 )
@@ -193,54 +190,23 @@ def coupling_term(
     return coupling_between(f_u, x, alpha_x, f_slow, f_stop)
 
 
+@numba.njit(cache=True)
 def loop_model(
     k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float | None]:
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:  # pragma: no cover
     """What :func:`perturbation_force` needs of the controller's loop: translational damping
-    ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (None: no axis is
+    ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (NaN: no axis is
     position-controlled). It changes only with ``k (6,)`` and ``lam_sqrt (6, 6)`` (refreshed
-    every few control steps), so a caller may keep it between ticks. Compiled with NumPy's own
-    BLAS and LAPACK where they are at hand (:func:`compiled_loop_model`, the same numbers)."""
-    if blas.AVAILABLE:
-        D, Lam, t_dec, positioned = compiled_loop_model(
-            np.ascontiguousarray(k, dtype=np.float64), np.ascontiguousarray(lam_sqrt, dtype=np.float64), d_c
-        )
-        return D, Lam, (t_dec if positioned else None)
-    D = damping(k, lam_sqrt, d_c)[:3, :3]
-    Lam = (lam_sqrt @ lam_sqrt)[:3, :3]
-    kt = np.asarray(k[:3], dtype=np.float64)
-    pos = kt[kt > 0]
-    if not pos.size:
-        return D, Lam, None
-    return D, Lam, decay_time(float(pos.min()), float(np.linalg.eigvalsh(Lam).max()), d_c)
-
-
-@numba.njit(cache=True)
-def compiled_loop_model(
-    k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
-) -> tuple[NDArray[np.float64], NDArray[np.float64], float, bool]:  # pragma: no cover
-    """:func:`loop_model` of C-contiguous ``k (6,)``, ``lam_sqrt (6, 6)`` with NumPy's own
-    product and eigenvalues (:mod:`iakt_cli.robot.blas`): ``D``, ``Lam`` ``(3, 3)`` (views), the
-    decay time [s] and whether any translational axis is position-controlled (else the decay
-    time is NaN)."""
-    D = damping(k, lam_sqrt, d_c)[:3, :3]
-    Lam = blas.gemm_nn(lam_sqrt, lam_sqrt)[:3, :3]
-    positioned = False
+    every few control steps), so a caller may keep it between ticks."""
+    D = np.ascontiguousarray(damping(k, lam_sqrt, d_c)[:3, :3])
+    Lam = np.ascontiguousarray((lam_sqrt @ lam_sqrt)[:3, :3])
     k_min = np.inf
     for i in range(3):  # the positive translational stiffnesses' min
         if k[i] > 0:
-            positioned = True
             k_min = min(k_min, k[i])
-    if not positioned:
-        return D, Lam, np.nan, False
-    w = blas.eigvalsh(np.ascontiguousarray(Lam))
-    m = w[0]
-    for v in w:  # their max, NaN if any is (as NumPy's max)
-        if np.isnan(v) or np.isnan(m):
-            m = np.nan
-        elif v > m:
-            m = v
-    return D, Lam, decay_time(k_min, m, d_c), True
+    if k_min == np.inf:
+        return D, Lam, np.nan
+    return D, Lam, decay_time(k_min, np.linalg.eigvalsh(Lam).max(), d_c)
 
 
 def envelope_decay(dt: float, t_decay: float) -> float:
@@ -313,7 +279,7 @@ def perturbation_force(
     env_prev: float,
     dt: float,
     f_tip: float = F_TIP,
-    model: tuple[NDArray[np.float64], NDArray[np.float64], float | None] | None = None,
+    model: tuple[NDArray[np.float64], NDArray[np.float64], float] | None = None,
 ) -> tuple[float, float]:
     """One tick of the rule: ``(F_u [N], lag envelope [m])``.
 
@@ -326,7 +292,7 @@ def perturbation_force(
     :func:`loop_model` of ``k``, ``lam_sqrt``, ``d_c`` if the caller kept it.
     """
     D, Lam, t_dec = loop_model(k, lam_sqrt, d_c) if model is None else model
-    if t_dec is None:
+    if np.isnan(t_dec):
         return 0.0, env_prev
     kt = np.ascontiguousarray(k[:3], dtype=np.float64)
     return _perturbation_kernel(

@@ -293,22 +293,6 @@ def phase_toward(x: float, C_c: float, alpha_x: float, decay: float) -> float:
     return xs + (x - xs) * decay
 
 
-@numba.njit(cache=True)
-def free_phases(
-    x: float, alpha_x: float, decay_half: float, decay: float, n: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
-    """The free phase (``C_c = 0``) from ``x`` over ``n`` steps: each step's midpoint and the
-    phase after it ``(n,)``, by :func:`phase_toward` with the decays to the midpoint and over
-    the step."""
-    xm = np.empty(n)
-    after = np.empty(n)
-    for i in range(n):
-        xm[i] = phase_toward(x, 0.0, alpha_x, decay_half)
-        x = phase_toward(x, 0.0, alpha_x, decay)
-        after[i] = x
-    return xm, after
-
-
 def phase_step(x: float, C_c: float, alpha_x: float, tau: float, dt: float) -> float:
     """Exact phase update over ``dt`` with the coupling term ``C_c`` held constant."""
     return phase_toward(x, C_c, alpha_x, phase_decay(alpha_x, tau, dt))
@@ -347,21 +331,71 @@ def rollout(
     return t, Y, x
 
 
-def rows_times(P: NDArray[np.float64], W: NDArray[np.float64]) -> NDArray[np.float64]:
-    """``P[i] @ W`` for every row ``i``: ``(n, d)`` for ``P (n, k)``, ``W (k, d)``, each row as
-    NumPy computes the vector product (not as the matrix product ``P @ W`` rounds); compiled
-    with NumPy's own BLAS where it is at hand (:func:`iakt_cli.robot.blas.rows_times`)."""
-    from iakt_cli.robot import blas
+# the slowing factor s of a coupled step is quantized to 1 %: step matrices for s = 0.00 ... 1.00
+N_SPEEDS = 101
 
-    P = np.ascontiguousarray(P, dtype=np.float64)
-    W = np.ascontiguousarray(W, dtype=np.float64)
-    if blas.AVAILABLE:
-        return blas.rows_times(P, W)
-    return np.array([P[i] @ W for i in range(len(P))]).reshape(len(P), W.shape[1])
+
+def speed_matrices(
+    alpha_z: float, beta_z: float, tau: float, dt: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`step_matrices` over ``s dt`` for every quantized speed ``s = i / 100``:
+    ``Phis (N_SPEEDS, 2, 2)``, ``Gams (N_SPEEDS, 2)``."""
+    Phis = np.empty((N_SPEEDS, 2, 2))
+    Gams = np.empty((N_SPEEDS, 2))
+    for i in range(N_SPEEDS):
+        Phis[i], Gams[i] = step_matrices(alpha_z, beta_z, tau, dt * i / (N_SPEEDS - 1))
+    return Phis, Gams
+
+
+@numba.njit(cache=True)
+def advance(
+    x: float,
+    C_c: float,
+    ph: NDArray[np.float64],
+    centres: NDArray[np.float64],
+    two_s2: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    xi: NDArray[np.float64],
+    u_goal: NDArray[np.float64],
+    Phis: NDArray[np.float64],
+    Gams: NDArray[np.float64],
+    y: NDArray[np.float64],
+    z: NDArray[np.float64],
+) -> tuple[float, float]:  # pragma: no cover
+    """One control step of the DMP with the coupling term ``C_c`` (:class:`DMPRunner`), ``y``,
+    ``z (n_dims,)`` in place: the phase ``x`` slowed by ``s = clip(1 - C_c / (alpha_x x), 0,
+    1)``, the transformation system by the same slowed time (stopped for ``s <= 0.005``), its
+    input ``u_goal + f(x_mid)`` at the step's midpoint phase (the basis ``centres (K,)``, ``2
+    widths^2 (K,)``, ``weights (K, n_dims)``, the scaling ``xi (n_dims,)``), its matrices those of
+    the quantized ``s`` (:func:`speed_matrices`). ``ph``: ``alpha_x``, the free phase's decay
+    over the step and to its midpoint. Returns the new phase and ``s``."""
+    ax, decay, decay_half = ph[0], ph[1], ph[2]
+    s = min(max(1.0 - C_c / (ax * max(x, 1e-300)), 0.0), 1.0)
+    if s <= 0.005:
+        return x, s
+    xm = phase_toward(x, C_c, ax, decay_half)
+    K, n = weights.shape
+    norm = 0.0
+    f = np.zeros(n)
+    for k in range(K):
+        d = xm - centres[k]
+        p = np.exp(-(d * d) / two_s2[k])
+        norm += p
+        for j in range(n):
+            f[j] += p * weights[k, j]
+    if not norm > 1e-300:
+        norm = 1.0
+    u = np.empty(n)
+    for j in range(n):
+        u[j] = u_goal[j] + f[j] / norm * (xm * xi[j])
+    i = int(np.rint(s * (Phis.shape[0] - 1)))
+    transform_into(Phis[i], Gams[i], y, z, u, y, z)
+    return phase_toward(x, C_c, ax, decay), s
 
 
 class DMPRunner:
-    """Online integration of a DMP inside a control loop (state holder; the maths is above).
+    """Online integration of a DMP inside a control loop: its state (phase ``x``, ``y``, ``z``,
+    the slowed clock ``t_phase``) and what every step shares; :func:`advance` steps it.
 
     ``step(C_c)`` advances by one control period ``dt`` with coupling term ``C_c`` and returns
     the desired state ``(n_dims,)``. ``C_c`` slows the phase by the factor
@@ -375,63 +409,28 @@ class DMPRunner:
         self.tau = dmp.tau if tau is None else tau
         self.dt = dt
         p = dmp.params
-        self._mats: dict[int, tuple[NDArray[np.float64], NDArray[np.float64]]] = {}
         self.x = p.x0
         self.y = dmp.y0.copy()
         self.z = dmp.tau * (dmp.yd0 if dmp.yd0.size else np.zeros_like(dmp.y0))
         self.t_phase = 0.0  # time elapsed on the DMP's own (slowed) clock [s]
-        # what every step shares, computed as forcing computes it: the phase's decay over the
-        # step and to its midpoint, the basis' 2 s^2, the goal attractor's input
         self._decay = phase_decay(p.alpha_x, self.tau, dt)
         self._decay_half = phase_decay(p.alpha_x, self.tau, 0.5 * dt)
-        self._two_s2 = 2.0 * dmp.widths**2
-        self._u_goal = p.alpha_z * p.beta * dmp.goal
-        self._xi = dmp.goal - dmp.y0 if p.scaling == "goal" else dmp.amplitude
+        self.ph = np.array([p.alpha_x, self._decay, self._decay_half])
+        xi = dmp.goal - dmp.y0 if p.scaling == "goal" else dmp.amplitude
+        self.Phis, self.Gams = speed_matrices(p.alpha_z, p.beta, self.tau, dt)
+        # advance's basis, weights and scaling (C-contiguous float64)
+        self.arrays = tuple(
+            np.ascontiguousarray(a, dtype=np.float64)
+            for a in (dmp.centres, 2.0 * dmp.widths**2, dmp.weights, xi, p.alpha_z * p.beta * dmp.goal)
+        )
 
-    def _matrices(self, s: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        key = int(round(s * 100))  # the slowing factor is quantized to 1 %
-        if key not in self._mats:
-            p = self.dmp.params
-            self._mats[key] = step_matrices(p.alpha_z, p.beta, self.tau, self.dt * key / 100)
-        return self._mats[key]
-
-    def forcing_at(self, x: float) -> NDArray[np.float64]:
-        """:func:`forcing` at the one phase ``x``: ``(n_dims,)``, the same numbers."""
-        dmp = self.dmp
-        P = np.exp(-((x - dmp.centres) ** 2) / self._two_s2)
-        norm = P.sum()
-        return (P @ dmp.weights) / (norm if norm > 1e-300 else 1.0) * (x * self._xi)
-
-    def free_inputs(self, n: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The transformation system's inputs ``u (n, n_dims)`` of the next ``n`` steps without
-        coupling (``C_c = 0``: the phase runs freely), each as :meth:`step` computes it (its
-        forcing by :meth:`forcing_at`'s operations on a block of phases; the product with the
-        weights row by row, as NumPy's vector product rounds), and the phase after each step
-        ``(n,)``."""
-        dmp = self.dmp
-        xm, after = free_phases(self.x, dmp.params.alpha_x, self._decay_half, self._decay, n)
-        P = _psi(xm, dmp.centres, dmp.widths)  # forcing_at's activations, row for row
-        norm = P.sum(axis=1)
-        PW = rows_times(P, dmp.weights)
-        norm = np.where(norm > 1e-300, norm, 1.0)
-        return self._u_goal + PW / norm[:, None] * (xm[:, None] * self._xi[None, :]), after
-
-    def step(self, C_c: float = 0.0, copy: bool = True) -> NDArray[np.float64]:
-        """The desired state ``(n_dims,)`` after one step (``copy=False``: the runner's own array,
-        which the next step replaces, not changes)."""
-        p = self.dmp.params
-        nominal = p.alpha_x * max(self.x, 1e-300)
-        s = min(max(1.0 - C_c / nominal, 0.0), 1.0)  # np.clip's value, without its overhead
-        if s <= 0.005:
-            return self.y.copy() if copy else self.y
-        x_new = phase_toward(self.x, C_c, p.alpha_x, self._decay)
-        xm = phase_toward(self.x, C_c, p.alpha_x, self._decay_half)  # the step's midpoint
-        u = self._u_goal + self.forcing_at(xm)
-        Phi, Gam = self._matrices(s)
-        self.y, self.z = _transform_step(Phi, Gam, self.y, self.z, u)
-        self.x = x_new
-        self.t_phase += self.dt * s
-        return self.y.copy() if copy else self.y
+    def step(self, C_c: float = 0.0) -> NDArray[np.float64]:
+        """The desired state ``(n_dims,)`` after one step (the runner's own array, stepped in
+        place)."""
+        self.x, s = advance(self.x, C_c, self.ph, *self.arrays, self.Phis, self.Gams, self.y, self.z)
+        if s > 0.005:
+            self.t_phase += self.dt * s
+        return self.y
 
 
 @numba.njit(cache=True)
@@ -451,18 +450,3 @@ def transform_into(
         yi, zi, ui = y[i], z[i], u[i]
         y_out[i] = p00 * yi + p01 * zi + g0 * ui
         z_out[i] = p10 * yi + p11 * zi + g1 * ui
-
-
-@numba.njit(cache=True)
-def _transform_step(
-    Phi: NDArray[np.float64],
-    Gam: NDArray[np.float64],
-    y: NDArray[np.float64],
-    z: NDArray[np.float64],
-    u: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
-    """:func:`transform_into` new arrays: the new ``y``, ``z`` ``(n_dims,)``."""
-    y1 = np.empty_like(y)
-    z1 = np.empty_like(z)
-    transform_into(Phi, Gam, y, z, u, y1, z1)
-    return y1, z1

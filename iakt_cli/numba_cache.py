@@ -5,15 +5,14 @@ compiled functions of other modules (the tick loop calls the hand's, the control
 and the task's) keeps their old code, and the constants they read, after their files changed:
 an edited parameter would silently not take effect in the compiled loop while the Python hooks
 used it. So the cache directory is named by a hash of all the package's sources: a changed file
-means a fresh directory (and one compilation), and the other versions' directories are removed.
-A ``NUMBA_CACHE_DIR`` the user set is left alone.
+means a fresh directory (and one compilation); ``make clean`` removes the old ones. A
+``NUMBA_CACHE_DIR`` the user set is left alone.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import sys
 from pathlib import Path
 
@@ -38,9 +37,9 @@ def cache_dir(root: Path, digest: str) -> Path:
 
 
 def use(root: Path) -> None:
-    """Point numba at :func:`cache_dir` for the current sources; when that directory is new,
-    remove the other versions' directories and numba's files beside the sources (what numba
-    wrote before this module). Nothing when the user set ``NUMBA_CACHE_DIR``."""
+    """Point numba at :func:`cache_dir` for the current sources (nothing when the user set
+    ``NUMBA_CACHE_DIR``). Other versions' directories are left alone: ``make clean`` removes
+    them."""
     if os.environ.get("NUMBA_CACHE_DIR"):
         return
     here = cache_dir(root, sources_digest(root))
@@ -48,15 +47,3 @@ def use(root: Path) -> None:
     numba = sys.modules.get("numba")
     if numba is not None:  # imported before this package: its configuration is already read
         numba.config.CACHE_DIR = str(here)
-    if here.exists():
-        return
-    try:  # a new version: the other versions' directories, and numba's files beside the sources
-        for old in here.parent.glob(f"{PREFIX}*"):
-            if old.is_dir():
-                shutil.rmtree(old, ignore_errors=True)
-        for pattern in ("*.nbi", "*.nbc"):
-            for f in root.rglob(f"__pycache__/{pattern}"):
-                if f.parent.name == "__pycache__":
-                    f.unlink(missing_ok=True)
-    except OSError:
-        pass

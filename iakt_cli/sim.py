@@ -5,15 +5,14 @@ every hook's ``before_step`` (controllers and the hand set ``ctrl`` and ``xfrc_a
 ``mj_step2`` (integration, sensors), then the remaining physics sub-steps of the control period
 with the command held (zero-order hold), then every hook's ``after_step`` (logging).
 
-The same ticks may run compiled, many per call (:mod:`iakt_cli.procedures.tickloop`: the
-workcell's hooks as one kernel, with the same numbers); the runner still owns time, the safety
-checks, the faults and the end of the run (:class:`EndRule`, confirmed by ``until``).
+The same ticks may run compiled, many per call (:mod:`iakt_cli.procedures.tickloop`: one kernel
+calling the compiled functions the hooks call); the runner still owns time, the safety checks,
+the faults and the end of the run (:func:`end_rule`, which the kernel and ``until`` both call).
 """
 
 from __future__ import annotations
 
 import warnings
-from dataclasses import dataclass
 from typing import Any
 
 import mujoco
@@ -22,6 +21,7 @@ import numpy as np
 
 from iakt_cli import signals
 from iakt_cli.errors import ConfigError, SimulationFault
+from iakt_cli.human.hand import at_end
 from iakt_cli.robot.lwr4 import VEL_LIMIT_DEG
 
 MAX_JOINT_SPEED = 50.0  # [rad/s] beyond any LWR4+ joint's limit by 10x: the simulation blew up
@@ -61,26 +61,66 @@ def _healthy(qvel: np.ndarray, max_speed: float) -> bool:
     return True
 
 
-# what the compiled loop's run of ticks (iakt_cli.procedures.tickloop) ended with besides a fault:
-# the next tick is the hooks' (HANDOFF), the run's end rule holds (STOP)
-HANDOFF, STOP = 3, 4
+# what the compiled loop's run of ticks (iakt_cli.procedures.tickloop) ended with besides a
+# fault: the run's end rule holds, or the task's part says its status may have turned (STOP)
+STOP = 4
 END_NONE, END_PHASE, END_DRAWN = 0, 1, 2  # EndRule kinds
+END_DONE, END_LOST = 1, 2  # end_rule's verdicts besides 0 (go on)
 
 
-@dataclass
 class EndRule:
-    """A run's end condition the kernel checks after every tick, as the ``until`` callables of
-    the replay and the assisted demonstrations do. ``kind``: :data:`END_PHASE` (the DMP's clock
-    has covered ``tau``: done, then ``settle`` [s] more; stop at once when the tool has been off
-    the surface longer than ``lost_max`` [s]) or :data:`END_DRAWN` (from ``tau`` on, the person's
-    hand sees the task drawn, :func:`iakt_cli.human.hand.at_end`: done, then ``settle`` more).
-    ``done_at`` [s]: when it was done (None: not yet), kept up to date by the loop."""
+    """A run's end condition, checked after every tick by :func:`end_rule` (from the compiled
+    loop and from the replay's and the assisted demonstrations' ``until`` alike). ``kind``:
+    :data:`END_PHASE` (the DMP's clock has covered ``tau``: done, then ``settle`` [s] more; stop
+    at once when the tool has been off the surface longer than ``lost_max`` [s]) or
+    :data:`END_DRAWN` (from ``tau`` on, the person's hand sees the task drawn,
+    :func:`iakt_cli.human.hand.at_end`: done, then ``settle`` more). ``v``: ``tau``, ``settle``,
+    ``lost_max``, the time it was done (NaN: not yet), which :func:`end_rule` keeps."""
 
-    kind: int
-    tau: float
-    settle: float
-    lost_max: float = np.inf
-    done_at: float | None = None
+    def __init__(self, kind: int, tau: float, settle: float, lost_max: float = np.inf) -> None:
+        self.kind = kind
+        self.v = np.array([tau, settle, lost_max, np.nan])
+
+    tau = property(lambda self: float(self.v[0]))
+    settle = property(lambda self: float(self.v[1]))
+
+    @property
+    def done_at(self) -> float | None:
+        """When the run's task was done [s] (None: not yet)."""
+        return None if np.isnan(self.v[3]) else float(self.v[3])
+
+
+@numba.njit(cache=True)
+def end_rule(
+    rule: np.ndarray,
+    kind: int,
+    t: float,
+    t_phase: float,
+    lost: float,
+    clock: float,
+    plan_duration: float,
+    end: np.ndarray,
+    tip: np.ndarray,
+    speed: float,
+) -> int:  # pragma: no cover
+    """After a tick ending at ``t`` [s]: :class:`EndRule` ``kind``'s verdict, 0 (go on),
+    :data:`END_DONE` (done and settled) or :data:`END_LOST` (the tool off the surface too long),
+    with ``rule`` (:attr:`EndRule.v`) keeping when it was done. ``t_phase`` [s], ``lost`` [s]: the
+    DMP's clock and its time off the surface (:data:`END_PHASE`); ``clock``, ``plan_duration``
+    [s], ``end (3,)``, ``tip (3,)`` [m], ``speed`` [m/s]: the hand's plan and what it sees
+    (:data:`END_DRAWN`, :func:`iakt_cli.human.hand.at_end`). Calling it twice after the same tick
+    gives the same verdict."""
+    if kind == END_PHASE:
+        if np.isnan(rule[3]) and t_phase >= rule[0]:
+            rule[3] = t
+        if lost > rule[2]:
+            return END_LOST
+    elif kind == END_DRAWN:
+        if np.isnan(rule[3]) and t >= rule[0] and at_end(clock, plan_duration, end, tip, speed):
+            rule[3] = t
+    if kind != END_NONE and not np.isnan(rule[3]) and t >= rule[3] + rule[1]:
+        return END_DONE
+    return 0
 
 
 class Hook:
@@ -232,9 +272,9 @@ class Simulation:
         called after the hooks' ``initialize``: the hooks' compiled form
         (:class:`iakt_cli.procedures.tickloop.CompiledTicks`, standing for the hooks in its
         ``covers``; with any other hook it is not used) or None; it then runs the ticks in
-        runs of several, with ``on_tick`` after each run; it checks ``until``'s condition itself
-        (its :class:`EndRule`), ``until`` confirms where the run ends and decides on the ticks
-        the loop hands back to the hooks."""
+        runs of several, with ``on_tick`` after each run; it checks the run's end rule itself
+        (:func:`end_rule`) and, where it stops, ``until`` gives the run's verdict (the same rule,
+        and the task's status)."""
         d = self.data
         for h in self.hooks:
             h.initialize(self)
@@ -250,7 +290,7 @@ class Simulation:
             SAT_PERSIST + 1e-12,
         )  # fmt: skip
         if loop is not None:
-            self._run_compiled(loop, n_ticks, checks[:5] + checks[6:], checks, on_tick, until)
+            self._run_compiled(loop, n_ticks, checks[:5] + checks[6:], on_tick, until)
             return
         for _ in range(n_ticks):
             signals.check()
@@ -278,17 +318,11 @@ class Simulation:
         return until is not None and bool(until(self))  # type: ignore[operator]
 
     def _run_compiled(
-        self,
-        loop: Any,
-        n_ticks: int,
-        checks: tuple[Any, ...],
-        tick_checks: tuple[Any, ...],
-        on_tick: object,
-        until: object,
+        self, loop: Any, n_ticks: int, checks: tuple[Any, ...], on_tick: object, until: object
     ) -> None:
-        """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults; a tick
-        the loop hands back runs through the hooks; the loop's end rule is confirmed by
-        ``until``."""
+        """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults; where
+        the loop stops, ``until`` says whether the run ends (a task's part may stop a run where
+        its status may have turned and has not)."""
         done = 0
         while done < n_ticks:
             signals.check()
@@ -296,18 +330,8 @@ class Simulation:
                 k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
                 done += k
                 self.tick += k
-            self._fault(fault, jv, js, t_tick)  # HANDOFF and STOP are no faults
+            self._fault(fault, jv, js, t_tick)  # STOP is no fault
             if on_tick is not None and k:
                 on_tick(self)  # type: ignore[operator]
-            if fault == STOP:
-                if until is None or not until(self):  # type: ignore[operator]
-                    raise RuntimeError("the compiled loop's end rule held where the run's until does not")
+            if fault == STOP and (until is None or until(self)):  # type: ignore[operator]
                 return
-            if fault == HANDOFF:  # the hooks' tick, and theirs while the loop asks for them
-                while True:
-                    done += 1
-                    if self._hook_tick(tick_checks, on_tick, until):
-                        return
-                    if done >= n_ticks or not loop.hooks_next():
-                        break
-                    signals.check()

@@ -234,8 +234,8 @@ def _flat(text: str) -> str:
 def teach_result(cfg, **kw):
     """The result a teach run of ``cfg`` returns, for a mocked procedure (nothing simulated)."""
     from iakt_cli import __version__
-    from iakt_cli.procedures.teach import TeachResult
     from iakt_cli.human.profiles import demonstrator
+    from iakt_cli.procedures.teach import TeachResult
 
     human = demonstrator(cfg.human.demonstrator, cfg.seed, cfg.human.participant)
     return TeachResult(__version__, cfg, human, {"task": cfg.task}, 1.0, 0.5, 0.5, status="complete", **kw)

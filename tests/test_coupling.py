@@ -23,8 +23,7 @@ from iakt_cli.coupling import (
     unexplained_force,
 )
 from iakt_cli.errors import ConfigError
-from iakt_cli.procedures.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD, model_arrays, presses
-from iakt_cli.robot import blas
+from iakt_cli.procedures.dmp_drive import FORCE_RELEASE, FORCE_THRESHOLD, presses
 
 D_C = 0.7
 
@@ -208,26 +207,27 @@ def test_one_tick_of_the_rule_reads_a_held_push_as_its_force():
     assert f_u == 0.0
 
 
-@pytest.mark.skipif(not blas.AVAILABLE, reason="NumPy is not built on its bundled OpenBLAS")
-def test_compiled_loop_model_gives_numpys_numbers(monkeypatch):
-    """The loop model compiled with NumPy's own BLAS, LAPACK and exp (what the compiled tick loop
-    runs) against NumPy's operations themselves (the path without NumPy's BLAS), bit for bit;
-    with no translational axis position-controlled: no decay time."""
+def test_loop_model_is_its_definition():
+    """The compiled loop model against its definition in NumPy: D = d_c (L^1/2 K^1/2 + (.)^T),
+    Lambda = (Lambda^1/2)^2 (translational blocks), decay time sqrt(max eig(Lambda) / k_min) / d_c
+    over the position-controlled axes, NaN without any (to 1e-12 relative)."""
     rng = np.random.default_rng(12)
-    cases = []
     for _ in range(300):
         A = rng.standard_normal((6, 6))
-        lam_sqrt = sqrtm_spd(A @ A.T + 0.1 * np.eye(6))
+        ls = sqrtm_spd(A @ A.T + 0.1 * np.eye(6))
         k = np.concatenate([rng.choice([0.0, 500.0, 2000.0, 4000.0], 3), [400.0, 400.0, 300.0]])
-        cases.append((k * rng.uniform(0.5, 2.0, 6), lam_sqrt, float(rng.uniform(0.3, 1.0))))
-    fast = [(loop_model(k, ls, dc), model_arrays(k, ls, dc, 1e-3)) for k, ls, dc in cases]
-    monkeypatch.setattr(blas, "AVAILABLE", False)
-    for (k, ls, dc), (lm, ma) in zip(cases, fast, strict=True):
-        ref_lm, ref_ma = loop_model(k, ls, dc), model_arrays(k, ls, dc, 1e-3)
-        assert np.array_equal(lm[0], ref_lm[0]) and np.array_equal(lm[1], ref_lm[1])
-        assert lm[2] == ref_lm[2] and (lm[2] is None) == (not np.any(k[:3] > 0))
-        assert np.array_equal(ma[0], ref_ma[0]) and np.array_equal(ma[1], ref_ma[1])
-        assert ma[2] == ref_ma[2] or (np.isnan(ma[2]) and np.isnan(ref_ma[2]))
+        k = k * rng.uniform(0.5, 2.0, 6)
+        dc = float(rng.uniform(0.3, 1.0))
+        D, Lam, t_dec = loop_model(k, ls, dc)
+        B = ls * np.sqrt(k)[None, :]
+        np.testing.assert_allclose(D, (dc * (B + B.T))[:3, :3], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(Lam, (ls @ ls)[:3, :3], rtol=1e-12, atol=1e-12)
+        pos = k[:3][k[:3] > 0]
+        if pos.size == 0:
+            assert np.isnan(t_dec)
+        else:
+            ref = np.sqrt(np.linalg.eigvalsh((ls @ ls)[:3, :3]).max() / pos.min()) / dc
+            assert t_dec == pytest.approx(ref, rel=1e-12)
 
 
 def test_friction_bound_by_normal_equations_is_the_pseudo_inverses():

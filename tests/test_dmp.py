@@ -102,7 +102,7 @@ def test_online_runner_matches_open_loop_rollout():
     dmp = fit_dmp([Y], DT, DMPParams(n_weights=100))
     _, Yr, _ = rollout(dmp)
     run = DMPRunner(dmp, DT)
-    online = np.array([run.step() for _ in range(len(Yr) - 1)])
+    online = np.array([run.step().copy() for _ in range(len(Yr) - 1)])
     np.testing.assert_allclose(online, Yr[1:], atol=1e-9)
 
 
@@ -132,9 +132,10 @@ def test_dmp_is_frozen():
         dmp.tau = 3.0  # type: ignore[misc]
 
 
-def test_runner_forcing_at_one_phase_is_forcing_bit_for_bit() -> None:
-    """DMPRunner.forcing_at (the per-tick path) computes forcing()'s numbers exactly, for both
-    scalings and any number of basis functions, and its kept phase decays are phase_step's."""
+def test_runner_step_is_forcing_at_the_midpoint_and_the_exact_transform() -> None:
+    """One coupled step of DMPRunner (the compiled per-tick path) is forcing() at the step's
+    midpoint phase and step_matrices() over the slowed step s dt; the phase relaxes with C_c held
+    (phase_step), for both scalings and basis sizes."""
     from iakt_cli.dmp import DMPRunner, forcing, phase_step
 
     rng = np.random.default_rng(3)
@@ -142,15 +143,22 @@ def test_runner_forcing_at_one_phase_is_forcing_bit_for_bit() -> None:
     Y = np.hstack([np.sin(2 * np.pi * (k + 1.3) * t + k) * (0.1 + k) for k in range(3)])
     for scaling, nw in (("amplitude", 500), ("goal", 37)):
         dmp = fit_dmp([Y], 1e-3, DMPParams(n_weights=nw, scaling=scaling))
-        r = DMPRunner(dmp, 1e-3)
-        xs = np.concatenate([rng.uniform(0.0, 1.0, 300), [0.0, 1e-310, 1.0]])
-        assert all(np.array_equal(forcing(dmp, np.array([x]))[0], r.forcing_at(float(x))) for x in xs)
-        assert np.abs(r.forcing_at(0.5)).max() > 1.0  # not a trivially zero forcing
-        for C in (0.0, 0.4, 3.0):
-            for x in rng.uniform(0.0, 1.0, 20):
-                c = C / dmp.params.alpha_x
-                assert phase_step(x, C, dmp.params.alpha_x, r.tau, r.dt) == c + (x - c) * r._decay
-                assert phase_step(x, C, dmp.params.alpha_x, r.tau, 0.5 * r.dt) == c + (x - c) * r._decay_half
+        p = dmp.params
+        for s_want in (1.0, 0.37, 0.02):
+            r = DMPRunner(dmp, 1e-3)
+            r.x = float(rng.uniform(0.4, 0.95))  # inside the basis
+            r.y, r.z = rng.normal(size=3), rng.normal(size=3)
+            x0, y0, z0 = r.x, r.y.copy(), r.z.copy()
+            C = (1.0 - s_want) * p.alpha_x * x0
+            r.step(C)
+            xm = phase_step(x0, C, p.alpha_x, r.tau, 0.5 * r.dt)
+            u = p.alpha_z * p.beta * dmp.goal + forcing(dmp, np.array([xm]))[0]
+            Phi, Gam = step_matrices(p.alpha_z, p.beta, r.tau, r.dt * s_want)
+            assert np.abs(u - p.alpha_z * p.beta * dmp.goal).max() > 1.0  # a forcing that acts
+            np.testing.assert_allclose(r.y, Phi[0, 0] * y0 + Phi[0, 1] * z0 + Gam[0] * u, rtol=1e-11)
+            np.testing.assert_allclose(r.z, Phi[1, 0] * y0 + Phi[1, 1] * z0 + Gam[1] * u, rtol=1e-11)
+            assert r.x == pytest.approx(phase_step(x0, C, p.alpha_x, r.tau, r.dt), rel=1e-14)
+            assert r.t_phase == pytest.approx(s_want * r.dt, rel=1e-12)
 
 
 def _psi_formula(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

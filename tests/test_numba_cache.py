@@ -24,7 +24,7 @@ def _package(root: Path, k: float) -> Path:
     return pkg
 
 
-def test_the_directory_changes_with_any_source_and_the_others_go(tmp_path, monkeypatch):
+def test_the_directory_changes_with_any_source_and_importing_deletes_nothing(tmp_path, monkeypatch):
     pkg = _package(tmp_path, 2.0)
     d1 = numba_cache.cache_dir(pkg, numba_cache.sources_digest(pkg))
     assert d1 == pkg / "__pycache__" / d1.name and d1.name.startswith("numba-")
@@ -40,8 +40,8 @@ def test_the_directory_changes_with_any_source_and_the_others_go(tmp_path, monke
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setitem(sys.modules, "numba", None)  # as if numba were not imported yet
     numba_cache.use(pkg)
-    assert os.environ["NUMBA_CACHE_DIR"] == str(d2) and not d1.exists()
-    assert not beside.exists() and kept.exists()
+    assert os.environ["NUMBA_CACHE_DIR"] == str(d2)
+    assert d1.exists() and beside.exists() and kept.exists()  # an import removes no files
 
 
 def test_a_constant_edited_in_a_callee_module_reaches_the_cached_caller(tmp_path):

@@ -9,11 +9,11 @@ import pytest
 
 from iakt_cli.config import PlaningConfig, ReplayConfig, load_teach_config
 from iakt_cli.controller import ControllerConfig
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.human.plans import stroke_plan
 from iakt_cli.procedures.replay import replay
 from iakt_cli.procedures.teach import prepare_teach, run_demo
 from iakt_cli.procedures.workcell import Recorder, RobotHook, TaskHook, controller_for, make_workcell
-from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.human.plans import stroke_plan
 from iakt_cli.recordings import read_demo
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation

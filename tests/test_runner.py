@@ -562,8 +562,8 @@ def test_missing_experiment_file_is_one_line(tmp_path, cli):
 
 def test_hand_overrides_replace_the_profiles_values():
     from iakt_cli.config import load_teach_config
-    from iakt_cli.procedures.teach import prepare_teach
     from iakt_cli.human.profiles import EXPERT
+    from iakt_cli.procedures.teach import prepare_teach
 
     cfg = load_teach_config(None, {"human.stiffness": 250.0, "human.visual_delay": 0.2, "path": str(STROKE)})
     h = prepare_teach(cfg).human

@@ -10,8 +10,8 @@ import pytest
 from mcap.reader import make_reader
 
 from iakt_cli.config import load_teach_config
-from iakt_cli.procedures.teach import prepare_teach, run_teach
 from iakt_cli.human.plans import stroke_plan
+from iakt_cli.procedures.teach import prepare_teach, run_teach
 from iakt_cli.tasks.base import Task, TaskScene
 from iakt_cli.tasks.square import B_NIB, K_NIB, K_STOP, MU_TIP, NIB_TRAVEL, V_STICK, marker_tool, nib_force
 

@@ -12,9 +12,9 @@ from mcap.reader import make_reader
 from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
-from iakt_cli.procedures.teach import run_teach
 from iakt_cli.logs import DEFAULT_TOPICS
 from iakt_cli.metrics import polyline_distance
+from iakt_cli.procedures.teach import run_teach
 from iakt_cli.recordings import read_demo
 
 

@@ -14,10 +14,10 @@ from iakt_cli import sim as sim_module
 from iakt_cli.config import load_teach_config
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.errors import SimulationFault
-from iakt_cli.procedures.teach import demo_metadata, run_demo
-from iakt_cli.procedures.workcell import Recorder, make_workcell
 from iakt_cli.human.hand import SimulatedHand
 from iakt_cli.human.profiles import EXPERT
+from iakt_cli.procedures.teach import demo_metadata, run_demo
+from iakt_cli.procedures.workcell import Recorder, make_workcell
 from iakt_cli.tasks.square import SquareTask
 
 KERNEL = {"ticks": 0}  # control ticks the compiled kernel ran (the fixture below counts them)

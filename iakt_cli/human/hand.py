@@ -43,13 +43,13 @@ Nothing here knows the outcome: what is drawn is what this force and the robot p
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
 from iakt_cli.human.plans import Plan, aim_error, sample_into, stroke_at
 from iakt_cli.human.profiles import HumanParams
-from iakt_cli.pyfloat import dot2, py_hypot
-from iakt_cli.robot import blas
 
 NOISE_BANDWIDTH = 5.0  # [Hz] motor noise is low-frequency (est.; Jones et al. 2002)
 # An assisted demonstration is over when the tool is back within this distance of the end point
@@ -246,8 +246,8 @@ def _hand_step(
         k = stroke_at(t_end, clock[0])
         u0 = knots[k + 1, 0] - knots[k, 0]
         u1 = knots[k + 1, 1] - knots[k, 1]
-        L = np.sqrt(dot2(u0, u1, u0, u1))
-        f_t = -dot2(st[6], st[7], u0, u1) / L if L > 1e-9 else 0.0
+        L = math.hypot(u0, u1)
+        f_t = -(st[6] * u0 + st[7] * u1) / L if L > 1e-9 else 0.0
         rate = min(max(1.0 + f_t / F_FOLLOW, FOLLOW_RATE_MIN), FOLLOW_RATE_MAX)
         clock[0] += rate * dt
         sample_into(kind, knots, t_start, t_end, clock[0], smp)
@@ -262,7 +262,7 @@ def _hand_step(
     stroke = stroke_at(t_end, clock[0])
     s = _hand_seen(tip, tip_vel, visible, seen, seen_ok, stroke, c, st, ist)
     ex, ey = aim_error(kind, knots, stroke, s)
-    ne = py_hypot(ex, ey)
+    ne = math.hypot(ex, ey)
     w = 0.0
     if has_press:
         p_start, p_end = press_start[stroke], press_end[stroke]
@@ -281,12 +281,8 @@ def _hand_step(
 def at_end(clock: float, duration: float, end: np.ndarray, tip: np.ndarray, speed: float) -> bool:
     """The plan's clock [s] has reached its ``duration`` and the tip ``(3,)`` [m] is within
     ``END_TOLERANCE`` of the plan's ``end (3,)`` in x, y, or within ``END_REST_DISTANCE`` and
-    slower than ``REST_SPEED`` (the tip speed [m/s] the eye saw); the distance as
-    ``np.linalg.norm`` computes it (:func:`iakt_cli.robot.blas.dot`)."""
-    d = np.empty(2)
-    d[0] = tip[0] - end[0]
-    d[1] = tip[1] - end[1]
-    dist = np.sqrt(blas.dot(d, d) if blas.AVAILABLE else dot2(d[0], d[1], d[0], d[1]))
+    slower than ``REST_SPEED`` (the tip speed [m/s] the eye saw)."""
+    dist = math.hypot(tip[0] - end[0], tip[1] - end[1])
     near = dist < END_TOLERANCE or (dist < END_REST_DISTANCE and speed < REST_SPEED)
     return clock >= duration and near
 

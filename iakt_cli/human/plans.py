@@ -17,7 +17,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli.errors import InputFileError
-from iakt_cli.pyfloat import cpow
 
 
 @dataclass(frozen=True)
@@ -114,10 +113,12 @@ def sample_into(
         return
     T = t1 - t0
     s = (t - t0) / T
-    s2, s3, s4 = cpow(s, 2.0), cpow(s, 3.0), cpow(s, 4.0)
-    pos = 10 * s3 - 15 * s4 + 6 * cpow(s, 5.0)
+    s2 = s * s
+    s3 = s2 * s
+    s4 = s3 * s
+    pos = 10 * s3 - 15 * s4 + 6 * (s4 * s)
     vel = (30 * s2 - 60 * s3 + 30 * s4) / T
-    acc = (60 * s - 180 * s2 + 120 * s3) / cpow(T, 2.0)
+    acc = (60 * s - 180 * s2 + 120 * s3) / (T * T)
     for i in range(3):
         D = knots[k + 1, i] - knots[k, i]
         out[0, i] = knots[k, i] + D * pos

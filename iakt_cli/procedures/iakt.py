@@ -25,6 +25,8 @@ from iakt_cli.atomic import write_json_atomic
 from iakt_cli.config import LearnConfig, ReplayConfig, TeachConfig
 from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMP, DMPParams
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.model_file import load_model
 from iakt_cli.procedures.dmp_drive import DMPHook
 from iakt_cli.procedures.learn import LearnResult, learn_files
 from iakt_cli.procedures.replay import replay
@@ -39,10 +41,8 @@ from iakt_cli.procedures.teach import (
     start_result,
 )
 from iakt_cli.procedures.workcell import Recorder, RobotHook
-from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.model_file import load_model
 from iakt_cli.signals import summary_status
-from iakt_cli.sim import END_DRAWN, EndRule, Hook, Simulation
+from iakt_cli.sim import END_DONE, END_DRAWN, EndRule, Hook, Simulation, end_rule
 
 K_BASE = 100.0  # [N/m] k_c = 2^(i-1) * 100 N/m (paper A, V)
 K_Z_HOLD = 2000.0  # [N/m] z held here until k_c reaches it (paper A)
@@ -69,9 +69,12 @@ class AssistHook(Hook):
     def before_step(self, sim: Simulation) -> None:
         self.inner.before_step(sim)
 
-    def compiled_driver(self) -> DMPHook | None:
-        """The DMP hook the compiled loop steps in this hook's place (None: it cannot)."""
-        return self.inner if self.inner.compilable() else None
+    def initialize(self, sim: Simulation) -> None:
+        self.inner.initialize(sim)
+
+    def compiled_driver(self) -> DMPHook:
+        """The DMP hook the compiled loop steps in this hook's place."""
+        return self.inner
 
 
 MAX_STRETCH = 2.0  # an assisted demonstration may take up to twice the primitive's duration
@@ -92,10 +95,11 @@ class _DrawnEnd:
         return self.rule.done_at
 
     def __call__(self, sim: Simulation) -> bool:
-        r = self.rule
-        if r.done_at is None and sim.t >= r.tau and self.hand.at_end(sim.data.site_xpos[self.tcp]):
-            r.done_at = sim.t
-        return r.done_at is not None and sim.t >= r.done_at + r.settle
+        r, h = self.rule, self.hand
+        assert h.plan is not None
+        tip = sim.data.site_xpos[self.tcp]
+        return end_rule(r.v, r.kind, sim.t, 0.0, 0.0, h.clock, h.plan.duration, h.plan.knots[-1],
+                        tip, h._speed) == END_DONE  # fmt: skip
 
 
 def learn_logs(paths: list[Path], out: Path, retain: int | None = RETAIN) -> LearnResult:

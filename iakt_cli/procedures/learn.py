@@ -16,8 +16,8 @@ from iakt_cli.config import LearnConfig
 from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
-from iakt_cli.procedures.align import align_demos, load_demos
 from iakt_cli.model_file import check_dims, quat_block, save_model
+from iakt_cli.procedures.align import align_demos, load_demos
 from iakt_cli.recordings import Demo
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import continuous

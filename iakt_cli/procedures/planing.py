@@ -37,14 +37,14 @@ from iakt_cli.controller import ControllerConfig
 from iakt_cli.dmp import DMPParams
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import UsageError
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.model_file import TAU_MIN
+from iakt_cli.outdir import check_dir
 from iakt_cli.procedures.learn import LearnResult, learn_files, uniform
 from iakt_cli.procedures.log_metrics import rmse_against
 from iakt_cli.procedures.replay import replay
 from iakt_cli.procedures.teach import TeachSession, demo_metadata, prepare_teach, run_demo
 from iakt_cli.procedures.workcell import Workcell, make_workcell
-from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.model_file import TAU_MIN
-from iakt_cli.outdir import check_dir
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_interval
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import summary_status
@@ -349,7 +349,11 @@ def run_planing(
             log = out / f"reenact_{cond}.mcap"
             rep = replay(
                 ReplayConfig(
-                    model, stiffness=K_LIN, fixed_orientation=cond == "fixed", rate=RATE, task=task.name,
+                    model,
+                    stiffness=K_LIN,
+                    fixed_orientation=cond == "fixed",
+                    rate=RATE,
+                    task=task.name,
                     seed=cfg.seed,
                 ),
                 log,

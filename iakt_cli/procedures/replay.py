@@ -38,7 +38,10 @@ from iakt_cli.controller import D_C, ControllerConfig, check_impedance_rate
 from iakt_cli.dmp import rollout
 from iakt_cli.dmp_quat import rollout_quat
 from iakt_cli.errors import RunFailed, SimulationFault, UsageError
+from iakt_cli.logs import McapLog
+from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.procedures.dmp_drive import ROT_STIFFNESS, DMPHook
+from iakt_cli.procedures.tickloop import track_error
 from iakt_cli.procedures.workcell import (
     LogHook,
     Recorder,
@@ -47,13 +50,11 @@ from iakt_cli.procedures.workcell import (
     controller_for,
     make_workcell,
 )
-from iakt_cli.logs import McapLog
-from iakt_cli.model_file import load_model, load_quat_block
 from iakt_cli.recordings import Demo, write_csv, write_demo_mcap
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.signals import stop_reason
-from iakt_cli.sim import END_PHASE, EndRule, Hook, Simulation
+from iakt_cli.sim import END_DONE, END_LOST, END_PHASE, EndRule, Hook, Simulation, end_rule
 from iakt_cli.tasks.base import Task
 from iakt_cli.tasks.registry import make_task
 
@@ -212,7 +213,7 @@ def replay(
     log = McapLog(out, md, extra_topics=cell.task.extra_topics)
     lh = LogHook(cell, log, robot, None, "replay", 50.0, rec)
     dims = "[" + ",".join(f'"{c}"' for c in dmp.dims) + "]"
-    lh.extra = lambda sim, lg: lg.dmp(sim.t_ns, dh.runner.x, dh.y, dims, dh.C_c)
+    lh.extra = lambda sim, lg: lg.dmp(sim.t_ns, dh.phase, dh.y, dims, dh.C_c)
     track: list[float] = []
     lh2 = _TrackHook(robot, track)
     th = TaskHook(cell.task, rng)
@@ -223,24 +224,22 @@ def replay(
     cap = 3.0 * dmp.tau + settle
     rule = EndRule(END_PHASE, dmp.tau, settle, CONTACT_LOST_MAX)
     failure: list[str] = []
-    n_coupled = [0]
+    no3 = np.zeros(3)
 
     def finished(s: Simulation) -> bool:
-        n_coupled[0] += dh.C_c > 0.0
-        if rule.done_at is None and dh.runner.t_phase >= dmp.tau:
-            rule.done_at = s.t
+        verdict = end_rule(rule.v, rule.kind, s.t, dh.t_phase, dh.lost_for, 0.0, 0.0, no3, no3, 0.0)
         reason = cell.task.status(s)
         if reason is not None:
             failure.append(reason)
             return True
-        if dh.lost_for > CONTACT_LOST_MAX:
+        if verdict == END_LOST:
             pressing = " while the learned force pressed" if dh.lost_while_pressing else ""
             failure.append(
                 f"the tool left the surface for more than {CONTACT_LOST_MAX:g} s after touching it{pressing} "
-                f"(t = {s.t:.2f} s, phase at {dh.runner.t_phase / dmp.tau:.0%} of tau): it left the task"
+                f"(t = {s.t:.2f} s, phase at {dh.t_phase / dmp.tau:.0%} of tau): it left the task"
             )
             return True
-        return rule.done_at is not None and s.t >= rule.done_at + settle
+        return verdict == END_DONE
 
     def fast(s: Simulation) -> Any:
         """The compiled loop for these hooks (iakt_cli.procedures.tickloop), where it applies."""
@@ -269,8 +268,8 @@ def replay(
         raise
     if not failure and rule.done_at is None:
         failure.append(
-            f"the phase did not reach its end: {dh.runner.t_phase / dmp.tau:.0%} of tau "
-            f"({dh.runner.t_phase:.2f} of {dmp.tau:.2f} s) when the time cap of {cap:.2f} s "
+            f"the phase did not reach its end: {dh.t_phase / dmp.tau:.0%} of tau "
+            f"({dh.t_phase:.2f} of {dmp.tau:.2f} s) when the time cap of {cap:.2f} s "
             f"(3 tau + settle) ran out"
         )
     if failure:
@@ -284,7 +283,7 @@ def replay(
         out=str(path),
         duration=float(rec.t[-1]),
         phase_end_s=float(rule.done_at),
-        coupling_fraction=n_coupled[0] / max(sim.tick, 1),
+        coupling_fraction=dh.n_coupled / max(sim.tick, 1),
         tracking_rmse_mm=float(np.sqrt(np.mean(tr**2)) * 1e3),
         tracking_max_mm=float(tr.max() * 1e3),
         contact_fraction=float(contact.mean()),
@@ -298,4 +297,4 @@ class _TrackHook(Hook):
 
     def after_step(self, sim: Simulation) -> None:
         c = self.robot.ctrl
-        self.out.append(float(np.linalg.norm(c.x_des - sim.data.site_xpos[c.site])))
+        self.out.append(track_error(c.x_des, sim.data.site_xpos[c.site]))

@@ -21,6 +21,10 @@ from iakt_cli.controller import (
     check_vtd_rate,
 )
 from iakt_cli.errors import SimulationFault, UsageError
+from iakt_cli.human.hand import SimulatedHand
+from iakt_cli.human.plans import Plan, read_path_csv
+from iakt_cli.human.profiles import HumanParams, demonstrator
+from iakt_cli.logs import McapLog
 from iakt_cli.procedures.replay import ReplayResult
 from iakt_cli.procedures.tickloop import CompiledTicks, compiled_for
 from iakt_cli.procedures.workcell import (
@@ -33,10 +37,6 @@ from iakt_cli.procedures.workcell import (
     controller_for,
     make_workcell,
 )
-from iakt_cli.human.hand import SimulatedHand
-from iakt_cli.human.plans import Plan, read_path_csv
-from iakt_cli.human.profiles import HumanParams, demonstrator
-from iakt_cli.logs import McapLog
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.signals import stop_reason, summary_status
 from iakt_cli.sim import Hook, Simulation

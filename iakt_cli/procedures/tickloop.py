@@ -1,30 +1,22 @@
-"""The workcell's hooks as one compiled loop over a run of control ticks.
+"""The workcell's tick, compiled, over a run of control ticks.
 
-:class:`CompiledTicks` does, tick for tick, what :class:`~iakt_cli.procedures.workcell.TaskHook`,
-a DMP driving the robot (:class:`~iakt_cli.procedures.dmp_drive.DMPHook`, while its phase runs
-freely), :class:`~iakt_cli.procedures.workcell.HandHook`,
-:class:`~iakt_cli.procedures.workcell.RobotHook` and
-:class:`~iakt_cli.procedures.workcell.LogHook` do through Python, and the run's end conditions
-(:class:`EndRule`), with the same compiled steps (the hand's, the F/T read, the controller's, the
-DMP's) called from one kernel, :func:`_ticks`, that also calls MuJoCo (``mj_step1``,
-``mj_step2``, ``mj_step``) and the task's compiled part (:mod:`iakt_cli.compiled`). The numbers
-are the same bit for bit (tests/test_tickloop.py compares the logs byte for byte).
+One kernel, :func:`_ticks`, calls per tick MuJoCo (``mj_step1``, ``mj_step2``, ``mj_step``), the
+DMP driving the robot (:func:`~iakt_cli.procedures.dmp_drive.dmp_tick`, its phase coupling
+included), the task's compiled part (:mod:`iakt_cli.compiled`), the hand's step, the F/T read,
+the controller's step with its inertia refresh, the safety checks and the run's end rule
+(:func:`iakt_cli.sim.end_rule`). The Python hooks of :mod:`iakt_cli.procedures.workcell` call
+the same compiled functions one at a time, for a task that brings no compiled part; the two
+drivers agree by construction, not by a second copy of the arithmetic.
 
-A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition,
-and before a tick on which the phase coupling acts (its phase and step matrices are NumPy's):
-that tick, and the next while the coupling keeps acting, run through the hooks. After each
-inertia refresh and stiffness change the kernel computes the coupling's loop model with NumPy's
-own product, eigenvalues and exp (:func:`~iakt_cli.procedures.dmp_drive.compiled_model_arrays`,
-the hooks' numbers; no call back into Python). Without NumPy's own BLAS at hand
-(:mod:`iakt_cli.robot.blas`) the refresh is Python's and every run ends before it (and no DMP
-runs in the kernel). The random
-numbers of a run's ticks (the hand's motor noise and the F/T noise, in the order the hooks draw
-them) are drawn beforehand in one call; a run cut short gives the stream back to where the
-hooks would have left it.
+A run of ticks ends where Python has work to do: at the run's end, a fault or an end condition.
+The random numbers of a run's ticks (the hand's motor noise and the F/T noise, in the order the
+hooks draw them) are drawn beforehand in one call; a run cut short gives the stream back to
+where the hooks would have left it.
 """
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 import mujoco
@@ -49,30 +41,15 @@ from iakt_cli.compiled import (
     call_part,
 )
 from iakt_cli.controller import _control_step, inertia_sqrt
-from iakt_cli.procedures.dmp_drive import (
-    _NO_QUAT,
-    DF_CC,
-    DF_DC,
-    DF_DT,
-    DF_ENV,
-    DF_LOST,
-    DF_TPHASE,
-    DF_X,
-    DI_MODEL,
-    DI_QSUB,
-    DI_QW,
-    N_DF,
-    N_DI,
-    compiled_model_arrays,
-    free_tick,
-)
-from iakt_cli.procedures.workcell import _apply_hand, _record, _tip_motion
-from iakt_cli.human.hand import _hand_step, at_end
+from iakt_cli.dmp import N_SPEEDS
+from iakt_cli.human.hand import _hand_step
 from iakt_cli.logs import _gather
-from iakt_cli.robot import blas, mjc
+from iakt_cli.procedures.dmp_drive import _NO_QUAT, DMP_STATE, dmp_tick
+from iakt_cli.procedures.workcell import _apply_hand, _record, _tip_motion
+from iakt_cli.robot import mjc
 from iakt_cli.robot.ft import _read_kernel
 from iakt_cli.rotations import mat_to_quat
-from iakt_cli.sim import END_DRAWN, END_NONE, END_PHASE, HANDOFF, STOP, EndRule, _tick_checks
+from iakt_cli.sim import END_NONE, STOP, EndRule, _tick_checks, end_rule
 
 if TYPE_CHECKING:
     from iakt_cli.procedures.dmp_drive import DMPHook
@@ -80,24 +57,28 @@ if TYPE_CHECKING:
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
-# ticks per kernel call at most (with the inertia refreshed inside; compiled.MAX_TICKS, a task
-# part's per-tick buffers): each run costs Python ~1 ms (arguments, the random draws, the hooks'
-# state back, the log's rows, the DMP's free inputs; a replay's 74 runs of 100 ticks took ~60 ms
-# more CPU than 18 of 400); an interrupt waits for the run's kernel, ~20 ms at 400
+# ticks per kernel call at most (compiled.MAX_TICKS, a task part's per-tick buffers): each run
+# costs Python a fixed overhead (arguments, the random draws, the hooks' state back, the log's
+# rows), so runs are long; an interrupt waits for the run's kernel
 RUN = MAX_TICKS
-HORIZON = RUN  # steps of a DMP's free phase whose inputs are computed at once (a whole run)
 
 
 # the int64 settings of _ticks (``iv``), by index
 (
     I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
     I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
-    I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_INSIDE, I_N, I_EVERY, I_NCTRL, I_HAND,
+    I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_N, I_EVERY, I_NCTRL, I_HAND,
     I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0, I_ASKS,
-) = range(34)  # fmt: skip
-# its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], end rule's
-# tau, settle, lost_max, done_at (NaN: not yet), the plan's duration [s]
-F_DT, F_STEP, F_T, F_MHAT, F_TAU, F_SETTLE, F_LOSTMAX, F_DONE, F_PLAN = range(9)
+) = range(33)  # fmt: skip
+# its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], the plan's
+# duration [s]
+F_DT, F_STEP, F_T, F_MHAT, F_PLAN = range(5)
+
+
+@numba.njit(cache=True)
+def track_error(x_des: NDArray[np.float64], x: NDArray[np.float64]) -> float:
+    """``|x_des - x|`` [m] of two ``(3,)`` positions."""
+    return math.sqrt((x_des[0] - x[0]) ** 2 + (x_des[1] - x[1]) ** 2 + (x_des[2] - x[2]) ** 2)
 
 
 @numba.njit(cache=True, nogil=True)
@@ -120,24 +101,24 @@ def _ticks(
     vals: NDArray[np.float64],
     codes: NDArray[np.int64],
     trk: NDArray[np.float64],
+    erule: NDArray[np.float64],
 ) -> tuple[int, int, int, int, float, int, int, int]:  # pragma: no cover
-    """Up to ``iv[I_N]`` control ticks; with ``iv[I_INSIDE]`` each from ``mj_step1`` and the
-    controller's inertia refreshed at every ``iv[I_EVERY]``-th controller step (counted from
-    ``iv[I_NCTRL]``) into ``lam_sqrt``, else the first tick's ``mj_step1`` and refresh done.
-    ``fv`` (``F_*``): ``fv[F_T]`` is left at the time reached (MuJoCo's own sum of physics
-    steps, checked against ``d.time``), ``fv[F_DONE]`` at the end rule's done time. Per tick
+    """Up to ``iv[I_N]`` control ticks, each from ``mj_step1``, the controller's inertia
+    refreshed at every ``iv[I_EVERY]``-th controller step (counted from ``iv[I_NCTRL]``) into
+    ``lam_sqrt``. ``fv`` (``F_*``): ``fv[F_T]`` is left at the time reached (MuJoCo's own sum of
+    physics steps, checked against ``d.time``); ``erule``: the run's end rule
+    (:class:`~iakt_cli.sim.EndRule`'s array, its done time kept up to date). Per tick
     ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). With
-    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.procedures.dmp_drive.free_tick`'s arrays and
-    the step inputs ``U (n, n_dims)``) sets the controller's targets. Writes a
+    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.procedures.dmp_drive.dmp_tick`'s arrays
+    after the controller's) sets the controller's targets. Writes a
     :class:`~iakt_cli.procedures.workcell.Recorder` row per tick into ``rec``, with
     ``iv[I_TRACK]`` the tracking error ``|x_des - x|`` [m] into ``trk``, and with a log the
     messages' values into ``vals`` and their (template code, time [ns]) into ``codes``.
 
     Returns (ticks done, fault, jv, js, the last tick's start time [s], values written, codes
     written, messages written): fault as :func:`iakt_cli.sim._tick_checks` (the faulting tick is
-    counted, nothing of it is recorded or logged), or :data:`iakt_cli.sim.HANDOFF` (the tick
-    after the ticks done is the hooks': the coupling acts on it) or :data:`iakt_cli.sim.STOP`
-    (the end rule holds after the last tick done)."""
+    counted, nothing of it is recorded or logged), or :data:`iakt_cli.sim.STOP` (the end rule
+    holds after the last tick done, or the task's part says its status may have turned)."""
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
      tau) = ctl  # fmt: skip
@@ -145,8 +126,7 @@ def _ticks(
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
     addr, ip, fpp, io = part
-    (dfl, dit, y, z, U, Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, floss, fvisc, qq, qeta,
-     qmodel) = drv  # fmt: skip
+    dst, y = drv[0], drv[1]
     (max_speed, warnings, bad, bad0, safety, n_arm, vel_limit, over, tau_max, sat, period,
      vel_persist, sat_persist) = chk  # fmt: skip
     tcp = iv[I_TCP]
@@ -162,7 +142,6 @@ def _ticks(
     off_ft = 3 if active else 0
     dt, step, t, m_hat = fv[F_DT], fv[F_STEP], fv[F_T], fv[F_MHAT]
     tick = iv[I_TICK0]
-    inside = iv[I_INSIDE] != 0
     every = iv[I_EVERY]
     nctrl = iv[I_NCTRL]
     contact = iv[I_CONTACT0] != 0  # the controller's contact on the last tick
@@ -174,24 +153,14 @@ def _ticks(
     x_tcp, x_fts, R_tcp, R_fts = site_xpos[tcp], site_xpos[fts], site_xmat[tcp], site_xmat[fts]
     q_tool = xquat[iv[I_TOOL]]
     qR = mat_to_quat(R_des)  # the desired orientation, logged: anew where the DMP commands it
-    orients = driver and (dit[DI_QW] >= 0 or dit[DI_QSUB] > 0)
+    orients = driver and (dst[0].iq[0] >= 0 or dst[0].qsub > 0)
     for i in range(iv[I_N]):
-        if i > 0 or inside:
-            mjc.mj_step1(mp, dp)
+        mjc.mj_step1(mp, dp)
         t_tick = t
-        k_changed = False
         # the DMP (DMPHook) before the task's part, which the hooks call first: neither reads what
-        # the other writes, and a tick handed back to the hooks has then changed nothing
+        # the other writes
         if driver:
-            r = free_tick(
-                tick == 0, contact, x_tcp, qvel, J, floss, fvisc, dfl, dit, y, z, U[i],
-                Phi, Gam, k_base, k_now, v_des, a_des, Dm, Lam, x_des0, R_des, k0, f_des, qq,
-                qeta, qmodel,
-            )  # fmt: skip
-            if r == 1:
-                fv[F_T] = t
-                return i, HANDOFF, 0, 0, t_tick, nvv, nc, nmsg
-            k_changed = r == 2
+            dmp_tick(tick == 0, contact, x_tcp, qvel, J, lam_sqrt, x_des0, R_des, k0, f_des, *drv)
             if orients:
                 qR = mat_to_quat(R_des)
         call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
@@ -219,7 +188,7 @@ def _ticks(
         call_part(addr, CONTACT, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         contact = io[IO_CONTACT] != 0.0
         refreshed = False
-        if inside and nctrl % every == 0:  # CartesianImpedance.refresh
+        if nctrl % every == 0:  # CartesianImpedance.refresh
             lam_sqrt[:, :] = inertia_sqrt(mp, dp, tcp, J, X)
             refreshed = True
         nctrl += 1
@@ -271,9 +240,9 @@ def _ticks(
                 codes[nc, 1] = tn
                 nc += 1
                 nmsg += 1
-                vals[p] = dfl[DF_X]
+                vals[p] = dst[0].x
                 vals[p + 1 : p + 1 + y.size] = y
-                vals[p + 1 + y.size] = dfl[DF_CC]
+                vals[p + 1 + y.size] = dst[0].C_c
                 p += 2 + y.size
             if tick % iv[I_TF_EVERY] == 0:
                 codes[nc, 0] = iv[I_CODE_TF]
@@ -285,33 +254,18 @@ def _ticks(
                     vals[p + 3 : p + 7] = xquat[b]
                     p += 7
             nvv = p
-        if iv[I_TRACK] != 0:  # |x_des - x| as np.linalg.norm computes it
-            e = x_des0 - x_tcp
-            trk[i] = np.sqrt(blas.dot(e, e))
+        if iv[I_TRACK] != 0:  # |x_des - x|
+            trk[i] = track_error(x_des0, x_tcp)
         # the end rule (the run's until)
-        if end == END_PHASE:
-            if np.isnan(fv[F_DONE]) and dfl[DF_TPHASE] >= fv[F_TAU]:
-                fv[F_DONE] = t
-            if dfl[DF_LOST] > fv[F_LOSTMAX]:
-                fv[F_T] = t
-                return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
-        elif end == END_DRAWN:
-            if (
-                np.isnan(fv[F_DONE])
-                and t >= fv[F_TAU]
-                and at_end(clock[0], fv[F_PLAN], knots[-1], x_tcp, hst[5])
-            ):
-                fv[F_DONE] = t
-        if end != END_NONE and not np.isnan(fv[F_DONE]) and t >= fv[F_DONE] + fv[F_SETTLE]:
+        if end_rule(erule, end, t, dst[0].t_phase, dst[0].lost, clock[0], fv[F_PLAN], knots[-1],
+                    x_tcp, hst[5]) != 0:  # fmt: skip
             fv[F_T] = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
         if iv[I_ASKS] != 0 and io[IO_STOP] != 0.0:  # the task's status may have turned: ask it
             fv[F_T] = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
-        if driver and (k_changed or refreshed):  # a new loop model for the next tick
-            Dm, Lam, dec = compiled_model_arrays(k_now, lam_sqrt, dfl[DF_DC], dfl[DF_DT])
-            dit[DI_MODEL] = 0 if np.isnan(dec) else 1
-            dfl[DF_ENV] = 0.0 if np.isnan(dec) else dec
+        if driver and refreshed:  # a new Lambda: a new loop model for the coupling
+            dst[0].stale = True
     fv[F_T] = t
     return iv[I_N], 0, 0, 0, t_tick, nvv, nc, nmsg
 
@@ -339,11 +293,21 @@ _NO_HAND = (
 )  # fmt: skip
 
 
+def _no_driver(m: mujoco.MjModel) -> tuple[Any, ...]:
+    """Placeholders of :meth:`~iakt_cli.procedures.dmp_drive.DMPHook.args`'s types for a run
+    without a DMP driving the robot."""
+    z1, z3, z6 = np.zeros(1), np.zeros(3), np.zeros(6)
+    return (
+        np.zeros(1, dtype=DMP_STATE), z1, z1, z3, z1, np.ones(1), np.zeros((1, 1)), z1, z1,
+        np.zeros((N_SPEEDS, 2, 2)), np.zeros((N_SPEEDS, 2)), z6, z6, z3, z3, np.zeros((3, 3)),
+        np.zeros((3, 3)), np.zeros(m.nv), np.zeros(m.nv), *_NO_QUAT,
+    )  # fmt: skip
+
+
 class CompiledTicks:
     """The compiled form of one run's hooks (module docstring), bound to ``sim``'s data after
     the hooks' ``initialize``: :meth:`span` ticks at a time through :meth:`run`. ``hh``: the
-    hand's hook (None: no hand, a replay); ``driver``: the DMP driving the robot (its
-    :meth:`~iakt_cli.procedures.dmp_drive.DMPHook.compilable` must hold); ``end``: the run's end
+    hand's hook (None: no hand, a replay); ``driver``: the DMP driving the robot; ``end``: the run's end
     rule; ``track``: a list the tracking error of every tick is appended to; ``dmp_dims``: the
     ``/dmp/state`` message's dims (None: not logged)."""
 
@@ -373,16 +337,13 @@ class CompiledTicks:
         hand = hh.hand if hh is not None else None
         cell = robot.cell
         self.every = ctrl.cfg.lambda_every
-        # the inertia refreshed inside the kernel where NumPy's BLAS is at hand (runs of up to
-        # RUN ticks); else by Python before every run (runs up to the next refresh)
-        self.inside = blas.AVAILABLE
-        self.max_run = RUN if self.inside else self.every
+        self.max_run = RUN
         self.lam = np.zeros((6, 6))
         self.ft_noise = bool(ft.noise and ft.rng is not None)
         self.active = hh is not None and bool(hh.active)
         self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(34, dtype=np.int64)
+        iv = np.zeros(33, dtype=np.int64)
         iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
         iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
         iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
@@ -391,14 +352,12 @@ class CompiledTicks:
         iv[I_HOLD] = ctrl._vtd_hold and ctrl.contact_z is not None
         iv[I_USE_HAND], iv[I_IMPEDANCE] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
         iv[I_NLOG], iv[I_HAND], iv[I_DRIVER] = part.n_log, hh is not None, driver is not None
-        iv[I_INSIDE], iv[I_EVERY] = self.inside, self.every
+        iv[I_EVERY] = self.every
         iv[I_TRACK], iv[I_END] = track is not None, END_NONE if end is None else end.kind
         iv[I_ASKS] = asks_status
-        fv = np.zeros(9)
+        fv = np.zeros(5)
         fv[F_DT], fv[F_STEP] = sim.control_period, float(m.opt.timestep)
-        if end is not None:
-            fv[F_TAU], fv[F_SETTLE], fv[F_LOSTMAX] = end.tau, end.settle, end.lost_max
-            fv[F_DONE] = np.nan if end.done_at is None else end.done_at
+        self.erule = end.v if end is not None else EndRule(0, 0.0, 0.0).v
         if hand is not None:
             assert hand.plan is not None
             plan = hand.plan
@@ -420,10 +379,7 @@ class CompiledTicks:
         n = self.max_run
         self.rec = np.empty((n, 15))
         self.trk = np.zeros(n)
-        self.kov = np.zeros(6)
-        self._free: tuple[NDArray[np.float64], NDArray[np.float64], int] | None = None
-        self.floss = np.ascontiguousarray(m.dof_frictionloss, dtype=np.float64)
-        self.fvisc = np.ascontiguousarray(m.dof_damping, dtype=np.float64)
+        self.drv = driver.args() if driver is not None else _no_driver(m)
         per_tick = 0
         if log is not None:
             log.threaded = logs.WRITER_THREAD  # the log encoded and written beside the kernel
@@ -447,69 +403,25 @@ class CompiledTicks:
         self.codes = np.empty(((3 + len(part.log_keys)) * n, 2), dtype=np.int64)
 
     def span(self, remaining: int) -> int:
-        """Ticks in the next run: at most ``RUN`` where the kernel refreshes the inertia, else up
-        to the controller's next inertia refresh."""
-        if self.inside:
-            return min(remaining, self.max_run)
-        return min(remaining, self.every - self.robot.ctrl._n % self.every)
-
-    def hooks_next(self) -> bool:
-        """After a tick the hooks ran: whether the next is theirs too (the phase coupling acted
-        on it, and acts on a run of ticks: the kernel would hand each back at once)."""
-        return self.driver is not None and self.driver.C_c != 0.0
-
-    def _driver_args(self, n: int) -> tuple[Any, ...]:
-        """The DMP's arrays for :func:`free_tick` (with the step inputs of ``n`` ticks)."""
-        dh = self.driver
-        if dh is None:
-            z0 = np.zeros(1)
-            return (np.zeros(N_DF), np.zeros(N_DI, dtype=np.int64), z0, z0, np.zeros((n, 1)),
-                    np.eye(2), np.zeros(2), np.zeros(6), np.zeros(6), np.zeros(3), np.zeros(3),
-                    np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], self.floss,
-                    self.fvisc, *_NO_QUAT)  # fmt: skip
-        if self.sim.tick == 0:  # no perturbation on the first tick (the hook's rule), no Lambda yet
-            D, Lam, decay = np.zeros((6, 6))[:3, :3], np.zeros((6, 6))[:3, :3], None
-        else:
-            D, Lam, decay = dh.loop_model_now()
-        fl, it = dh.free_state()
-        fl[DF_ENV] = 0.0 if decay is None else decay
-        it[DI_MODEL] = decay is not None
-        r = dh.runner
-        Phi, Gam = r._matrices(1.0)
-        self._dfl, self._dit = fl, it
-        # the step inputs of the free phase, computed HORIZON steps ahead and used while the
-        # runner's phase is where that run of steps has it
-        f = self._free
-        if f is None or f[2] + n > len(f[0]) or f[1][f[2]] != r.x:
-            U, after = r.free_inputs(max(HORIZON, n))
-            f = self._free = (U, np.concatenate([[r.x], after]), 0)
-        U_n = f[0][f[2] : f[2] + n]
-        return (fl, it, r.y, r.z, U_n, Phi, Gam, dh.k, dh.k_now, dh.v_des,
-                dh.a_des, D, Lam, self.floss, self.fvisc, *dh.orientation_args())  # fmt: skip
+        """Ticks in the next run: at most ``RUN``."""
+        return min(remaining, self.max_run)
 
     def run(self, n: int, checks: tuple[Any, ...]) -> tuple[int, int, int, int, float]:
         """``n`` ticks (at most :meth:`span`); ``checks``: the kernel's arguments of
         :func:`iakt_cli.sim._tick_checks` after ``qvel`` and without ``ctrl``. Returns (ticks
-        done, fault or :data:`~iakt_cli.sim.HANDOFF` or :data:`~iakt_cli.sim.STOP`, jv, js, the
+        done, fault or :data:`~iakt_cli.sim.STOP`, jv, js, the
         last tick's start time [s])."""
         sim, robot, hh, lh = self.sim, self.robot, self.hh, self.lh
         m, d = sim.model, sim.data
         ctrl, ft = robot.ctrl, robot.ft
         hand = hh.hand if hh is not None else None
         n0 = ctrl._n
-        if not self.inside:
-            mujoco.mj_step1(m, d)
-            ctrl.refresh(d)
-        if self.driver is not None and (self.driver.iq is not None or self.driver.qrun is not None):
-            # the orientation is written in place by the loop
-            ctrl.R_des = np.array(ctrl.R_des)
+        if self.driver is not None:  # the orientation is written in place by the loop
+            ctrl.R_des = np.ascontiguousarray(ctrl.R_des)
         lam = self.lam
         lam[:] = ctrl.lam_sqrt
         st = ctrl.state
-        if self.driver is not None:
-            k0 = self.kov
-        else:
-            k0 = ctrl._k_cfg if ctrl.k_override is None else ctrl.k_override
+        k0 = ctrl._k_cfg if ctrl.k_override is None else ctrl.k_override
         ctl = (
             ctrl.J, ctrl.Jh, lam, ctrl._X, ctrl.x_des, ctrl.R_des, k0, ctrl.f_des, ctrl.F_filt,
             ctrl._par, ctrl._w_hand, ctrl._hi, st.stiffness, st.damping, st.f_fwd, ctrl.tau,
@@ -521,13 +433,11 @@ class CompiledTicks:
             )  # fmt: skip
         else:
             hnd = (*_NO_HAND, self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
-        drv = self._driver_args(n)
+        drv = self.drv
         self.part.load()  # the hooks' ticks since the last run (a handed-back tick) moved it on
         self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
         self.iv[I_CONTACT0] = st.contact
         self.fv[F_T] = float(d.time)
-        if self.end is not None:  # the hooks' ticks may have found it done
-            self.fv[F_DONE] = np.nan if self.end.done_at is None else self.end.done_at
         if self.shared:
             s_h, xi = _draws(hand.rng if hand is not None else None, n, 9)
             s_f = None
@@ -540,7 +450,7 @@ class CompiledTicks:
         mp, dp = mjc.pointers(m, d)
         done, fault, jv, js, t_tick, nv, nc, nmsg = _ticks(
             mp, dp, self.iv, self.fv, self.dat, ctl, hnd, self.ft_args, self.part_args, drv, checks,
-            self.tf_ids, self.tcodes, xi, self.rec, self.vals, self.codes, self.trk,
+            self.tf_ids, self.tcodes, xi, self.rec, self.vals, self.codes, self.trk, self.erule,
         )  # fmt: skip
         if done < n:  # the draws of the ticks not run go back to the stream
             if self.shared:
@@ -549,16 +459,8 @@ class CompiledTicks:
                 _give_back(hand.rng if self.active and hand is not None else None, s_h, done, 3)
                 _give_back(ft.rng if self.ft_noise else None, s_f, done, 6)
         ctrl._n += done
-        if self.inside and done and (n0 + done - 1) // self.every * self.every >= n0:
+        if done and (n0 + done - 1) // self.every * self.every >= n0:
             ctrl.lam_sqrt = lam.copy()  # refreshed in the run: a new array, as refresh() makes
-        if self.driver is not None and (done or fault == HANDOFF):
-            self.driver.take_free_state(self._dfl, self._dit)
-            if self._free is not None:  # every tick done stepped the free phase once
-                U, before, off = self._free
-                self._free = (U, before, off + done)
-            if done:
-                ctrl.k_override = self.kov.copy()
-                self.driver.k_now = ctrl.k_override
         st.contact = bool(self.io[IO_CONTACT] != 0.0)
         robot.F_ext = self.io[IO_F : IO_F + 6].copy()
         robot.tau = ctrl.tau
@@ -569,14 +471,12 @@ class CompiledTicks:
             raise RuntimeError(
                 f"the compiled loop's clock {self.fv[F_T]!r} s is not MuJoCo's {float(d.time)!r} s"
             )
-        kept = done - 1 if 0 < fault < HANDOFF or fault < 0 else done
+        kept = done - 1 if 0 < fault < STOP or fault < 0 else done
         lh.rec.extend(self.rec[:kept])
         if self.track is not None:
             self.track.extend(self.trk[:kept].tolist())
         if lh.log is not None and nc:
             lh.log.rows(self.codes[:nc], self.vals[:nv], nmsg)
-        if self.end is not None:
-            self.end.done_at = None if np.isnan(self.fv[F_DONE]) else float(self.fv[F_DONE])
         return done, fault, jv, js, t_tick
 
 
@@ -585,14 +485,10 @@ def compiled_for(
 ) -> CompiledTicks | None:
     """The compiled loop for these hooks (:class:`CompiledTicks`, ``options`` its keywords) where
     it applies: a task with a compiled part (that says when its status may turn, for a run that
-    asks it: ``asks_status``), a DMP driver it can step
-    (NumPy's BLAS at hand, :meth:`~iakt_cli.procedures.dmp_drive.DMPHook.compilable`), no extra
-    log topics but the DMP's; else None (the hooks run every tick)."""
+    asks it: ``asks_status``), no extra log topics but the DMP's; else None (the hooks run every tick)."""
     from iakt_cli.tasks.base import Task as BaseTask
 
     driver = options.get("driver")
-    if driver is not None and not (blas.AVAILABLE and driver.compilable()):
-        return None
     if lh.extra is not None and (options.get("dmp_dims") is None or driver is None):
         return None
     # a run that asks the task's own status: where its part says when it may have turned

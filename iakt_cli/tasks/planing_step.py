@@ -4,10 +4,6 @@ the sole's forces after it (:func:`cut_after`). The task's Python hooks call the
 and so does its compiled part (:func:`planing_part`, for the compiled tick loop), on the same
 state arrays: one code path, the same numbers.
 
-They compute what NumPy computed when the hooks were NumPy code, bit for bit: sums as NumPy's
-pairwise sum (:func:`iakt_cli.pyfloat.np_sum`), vector and matrix products with NumPy's own BLAS
-(:mod:`iakt_cli.robot.blas`), Python's ``max``/``min`` on their first argument's side.
-
 State: ``S`` (float64, ``S_*``) and ``I`` (int64, ``I_*``), the task's arrays; the sole's last
 normal forces ``sole_N (4,)`` [N], their centres of pressure ``sole_p (4, 3)`` [m] and normals
 ``sole_n (4, 3)``.
@@ -38,8 +34,7 @@ from iakt_cli.compiled import (
     i32_at,
     i64_at,
 )
-from iakt_cli.pyfloat import np_sum
-from iakt_cli.robot import blas, mjc
+from iakt_cli.robot import mjc
 from iakt_cli.rotations import cross3
 from iakt_cli.tasks.cutting import (
     RHO_REF,
@@ -117,7 +112,7 @@ def cut_before(
     for r in range(n_row):
         rho_ratio[r] = rho[max(col[r], 0)] / RHO_REF if col[r] >= 0 else 1.0
     mjc.mj_jacSite(mp, dp, jac.ctypes, 0, tcp)
-    v_x = blas.dot(jac[0], qvel)
+    v_x = np.dot(jac[0], qvel)
     Fc = chip_force(h, wy, rho_ratio)
     # the wood holds the edge with up to the chip's force while it moves forward or stands;
     # pulled back out of the cut it is free (a chip does not hold an edge going backwards)
@@ -136,27 +131,27 @@ def cut_before(
                 wx_r[r] = 0.0
             if np.isnan(wz_r[r]):
                 wz_r[r] = 0.0
-        total = np_sum(wgt)
+        total = np.sum(wgt)
         p = np.empty(3)
-        p[0] = np_sum(wx_r) / total
-        p[1] = blas.dot(wgt, y_rows) / total
-        p[2] = np_sum(wz_r) / total
+        p[0] = np.sum(wx_r) / total
+        p[1] = np.dot(wgt, y_rows) / total
+        p[2] = np.sum(wz_r) / total
     com = xipos[tool]
     T = cross3(p - com, F)
-    N_sole = np_sum(sole_N)
+    N_sole = np.sum(sole_N)
     v_reg = V_CUT
     if N_sole > 0.0:  # with the tool's apparent mass along x, 1 / (J_x M^-1 J_x^T)
         Jx = jac[:1].copy()
         X = np.zeros_like(Jx)
         mjc.mj_solveM(mp, dp, X.ctypes, Jx.ctypes, 1)
-        v_reg = regularisation(S[S_MU] * N_sole, S[S_DT], 1.0 / blas.dot(X[0], Jx[0]))
+        v_reg = regularisation(S[S_MU] * N_sole, S[S_DT], 1.0 / np.dot(X[0], Jx[0]))
     for k in range(sole_N.size):
         if not sole_N[k] > 0.0:
             continue
         mjc.mj_jac(mp, dp, jp.ctypes, 0, sole_p[k].ctypes, tool)
-        v = blas.matvec(jp, qvel)
+        v = jp @ qvel
         n = sole_n[k]
-        Ff = coulomb(v - blas.dot(v, n) * n, sole_N[k], S[S_MU], v_reg)
+        Ff = coulomb(v - np.dot(v, n) * n, sole_N[k], S[S_MU], v_reg)
         F = F + Ff
         T = T + cross3(sole_p[k] - com, Ff)
     xfrc[tool, :3] = F
@@ -193,7 +188,7 @@ def cut_before(
     if stall and S[S_STALL] == 0.0:
         I[I_STALLS] += 1
     S[S_STALL] = 1.0 if stall else 0.0
-    S[S_CHIP] = blas.dot(wy, h) / S[S_WIDTH]
+    S[S_CHIP] = np.dot(wy, h) / S[S_WIDTH]
     S[S_CUT_FPAR], S[S_CUT_FN] = f_par, f_n
 
 
@@ -232,7 +227,7 @@ def cut_after(
     f_par = 0.0
     if n_rows:
         u = site_xpos[I[I_FAR]] - site_xpos[I[I_TCP]]
-        f_par = -np_sum(rows[:n_rows]) * (u[0] / np.sqrt(blas.dot(u, u)))
+        f_par = -np.sum(rows[:n_rows]) * (u[0] / np.sqrt(np.dot(u, u)))
     S[S_FPAR] = f_par
     N_prev, p_prev, n_prev = sole_N.copy(), sole_p.copy(), sole_n.copy()
     sole_N[:] = 0.0
@@ -256,7 +251,7 @@ def cut_after(
     for j in range(sole_N.size):
         if sole_N[j] > 0.0:
             sole_p[j] /= sole_N[j]
-            sole_n[j] /= np.sqrt(blas.dot(sole_n[j], sole_n[j]))
+            sole_n[j] /= np.sqrt(np.dot(sole_n[j], sole_n[j]))
         else:  # keep where a capsule last touched
             sole_p[j] = p_prev[j]
             sole_n[j] = n_prev[j]
