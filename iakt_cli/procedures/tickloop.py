@@ -63,16 +63,24 @@ if TYPE_CHECKING:
 RUN = MAX_TICKS
 
 
-# the int64 settings of _ticks (``iv``), by index
-(
-    I_TCP, I_HAND_BODY, I_FT_SITE, I_ADR_F, I_ADR_T, I_TOOL, I_NSUB, I_TF_EVERY, I_TICK0, I_LOG,
-    I_ACTIVE, I_FT_NOISE, I_FREE, I_VTD, I_HOLD, I_USE_HAND, I_IMPEDANCE, I_CODE_GROUP,
-    I_CODE_TF, I_NLOG, I_KIND, I_HAS_PRESS, I_FOLLOW, I_N, I_EVERY, I_NCTRL, I_HAND,
-    I_DRIVER, I_END, I_TRACK, I_CODE_DMP, I_CONTACT0, I_ASKS,
-) = range(33)  # fmt: skip
-# its floats (``fv``): control period, physics step, time [s], hand m_hat [kg], the plan's
-# duration [s]
-F_DT, F_STEP, F_T, F_MHAT, F_PLAN = range(5)
+# The kernel's settings and clock for a run of ticks (one record): the TCP site, the hand's
+# body, the F/T site and its sensor addresses (force, torque), the tool's body, physics steps per
+# tick, ticks per /tf message, the first tick's number, switches (a log, an active hand, F/T
+# noise, the controller's free/VTD/VTD-hold/hand-weight/impedance modes, a hand, a DMP driver, a
+# tracking record, the task asks its status), the log's template codes (the tick's group, /tf,
+# /dmp/state), the task part's logged values, the hand's plan (kind, pressing, following), the
+# ticks to run, the inertia refresh's period and the controller steps so far, the end rule's
+# kind, the controller's contact on the last tick; the control period, the physics step, the
+# time [s] (left at the time reached), the hand's m_hat [kg] and its plan's duration [s].
+TICK = np.dtype(
+    [(n, "i8") for n in (
+        "tcp", "hand_body", "ft_site", "adr_f", "adr_t", "tool", "nsub", "tf_every", "tick0",
+        "log", "active", "ft_noise", "free", "vtd", "hold", "use_hand", "impedance", "code_group",
+        "code_tf", "nlog", "kind", "has_press", "follow", "n", "every", "nctrl", "hand", "driver",
+        "end", "track", "code_dmp", "contact0", "asks",
+    )]
+    + [(n, "f8") for n in ("dt", "step", "t", "m_hat", "plan")]
+)  # fmt: skip
 
 
 @numba.njit(cache=True)
@@ -85,8 +93,7 @@ def track_error(x_des: NDArray[np.float64], x: NDArray[np.float64]) -> float:
 def _ticks(
     mp: int,
     dp: int,
-    iv: NDArray[np.int64],
-    fv: NDArray[np.float64],
+    cfg: NDArray[Any],
     dat: tuple[Any, ...],
     ctl: tuple[Any, ...],
     hnd: tuple[Any, ...],
@@ -103,22 +110,23 @@ def _ticks(
     trk: NDArray[np.float64],
     erule: NDArray[np.float64],
 ) -> tuple[int, int, int, int, float, int, int, int]:  # pragma: no cover
-    """Up to ``iv[I_N]`` control ticks, each from ``mj_step1``, the controller's inertia
-    refreshed at every ``iv[I_EVERY]``-th controller step (counted from ``iv[I_NCTRL]``) into
-    ``lam_sqrt``. ``fv`` (``F_*``): ``fv[F_T]`` is left at the time reached (MuJoCo's own sum of
-    physics steps, checked against ``d.time``); ``erule``: the run's end rule
+    """Up to ``cf.n`` control ticks, each from ``mj_step1``, the controller's inertia
+    refreshed at every ``cf.every``-th controller step (counted from ``cf.nctrl``) into
+    ``lam_sqrt``. ``cfg``: the settings (one :data:`TICK` record), its ``t`` left at the time
+    reached (MuJoCo's own sum of physics steps, checked against ``d.time``); ``erule``: the run's end rule
     (:class:`~iakt_cli.sim.EndRule`'s array, its done time kept up to date). Per tick
     ``xi[i]``: the hand's 3 normals (if active) then the F/T's 6 (with noise). With
-    ``iv[I_DRIVER]`` the DMP (``drv``: :func:`iakt_cli.procedures.dmp_drive.dmp_tick`'s arrays
+    ``cf.driver`` the DMP (``drv``: :func:`iakt_cli.procedures.dmp_drive.dmp_tick`'s arrays
     after the controller's) sets the controller's targets. Writes a
     :class:`~iakt_cli.procedures.workcell.Recorder` row per tick into ``rec``, with
-    ``iv[I_TRACK]`` the tracking error ``|x_des - x|`` [m] into ``trk``, and with a log the
+    ``cf.track`` the tracking error ``|x_des - x|`` [m] into ``trk``, and with a log the
     messages' values into ``vals`` and their (template code, time [ns]) into ``codes``.
 
     Returns (ticks done, fault, jv, js, the last tick's start time [s], values written, codes
     written, messages written): fault as :func:`iakt_cli.sim._tick_checks` (the faulting tick is
     counted, nothing of it is recorded or logged), or :data:`iakt_cli.sim.STOP` (the end rule
     holds after the last tick done, or the task's part says its status may have turned)."""
+    cf = cfg[0]
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
      tau) = ctl  # fmt: skip
@@ -129,32 +137,32 @@ def _ticks(
     dst, y = drv[0], drv[1]
     (max_speed, warnings, bad, bad0, safety, n_arm, vel_limit, over, tau_max, sat, period,
      vel_persist, sat_persist) = chk  # fmt: skip
-    tcp = iv[I_TCP]
-    hb = iv[I_HAND_BODY]
-    fts = iv[I_FT_SITE]
-    n_sub = iv[I_NSUB]
-    n_log = iv[I_NLOG]
-    has_log = iv[I_LOG] != 0
-    has_hand = iv[I_HAND] != 0
-    active = iv[I_ACTIVE] != 0
-    driver = iv[I_DRIVER] != 0
-    end = iv[I_END]
+    tcp = cf.tcp
+    hb = cf.hand_body
+    fts = cf.ft_site
+    n_sub = cf.nsub
+    n_log = cf.nlog
+    has_log = cf.log != 0
+    has_hand = cf.hand != 0
+    active = cf.active != 0
+    driver = cf.driver != 0
+    end = cf.end
     off_ft = 3 if active else 0
-    dt, step, t, m_hat = fv[F_DT], fv[F_STEP], fv[F_T], fv[F_MHAT]
-    tick = iv[I_TICK0]
-    every = iv[I_EVERY]
-    nctrl = iv[I_NCTRL]
-    contact = iv[I_CONTACT0] != 0  # the controller's contact on the last tick
+    dt, step, t, m_hat = cf.dt, cf.step, cf.t, cf.m_hat
+    tick = cf.tick0
+    every = cf.every
+    nctrl = cf.nctrl
+    contact = cf.contact0 != 0  # the controller's contact on the last tick
     nvv = 0
     nc = 0
     nmsg = 0
     t_tick = t
     # views into MuJoCo's arrays taken once (their memory is the data's for the whole run)
     x_tcp, x_fts, R_tcp, R_fts = site_xpos[tcp], site_xpos[fts], site_xmat[tcp], site_xmat[fts]
-    q_tool = xquat[iv[I_TOOL]]
+    q_tool = xquat[cf.tool]
     qR = mat_to_quat(R_des)  # the desired orientation, logged: anew where the DMP commands it
     orients = driver and (dst[0].iq[0] >= 0 or dst[0].qsub > 0)
-    for i in range(iv[I_N]):
+    for i in range(cf.n):
         mjc.mj_step1(mp, dp)
         t_tick = t
         # the DMP (DMPHook) before the task's part, which the hooks call first: neither reads what
@@ -169,8 +177,8 @@ def _ticks(
             v_prev[:] = v
             if active:
                 _hand_step(
-                    iv[I_KIND], knots, t_start, t_end, press_start, press_end, iv[I_HAS_PRESS] != 0,
-                    iv[I_FOLLOW] != 0, t, x_tcp, v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
+                    cf.kind, knots, t_start, t_end, press_start, press_end, cf.has_press != 0,
+                    cf.follow != 0, t, x_tcp, v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
                     hpar, m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist, handF,
                 )  # fmt: skip
             else:
@@ -178,10 +186,10 @@ def _ticks(
             _apply_hand(xfrc, hb, handF, support)
         # the robot (RobotHook): F/T, the task's contact detector, the controller
         x = x_tcp
-        xs = xi[i, off_ft : off_ft + 6] if iv[I_FT_NOISE] != 0 else sd
+        xs = xi[i, off_ft : off_ft + 6] if cf.ft_noise != 0 else sd
         F_ext, F_tcp = _read_kernel(
-            sensordata, iv[I_ADR_F], iv[I_ADR_T], R_fts, m_tool, g, com, sd, xs,
-            iv[I_FT_NOISE] != 0, x_fts, x,
+            sensordata, cf.adr_f, cf.adr_t, R_fts, m_tool, g, com, sd, xs,
+            cf.ft_noise != 0, x_fts, x,
         )  # fmt: skip
         io[IO_X : IO_X + 3] = x
         io[IO_F : IO_F + 6] = F_ext
@@ -194,8 +202,8 @@ def _ticks(
         nctrl += 1
         _control_step(
             mp, dp, tcp, hb, J, Jh, qvel, x_tcp, R_tcp, x_des0, R_des, k0,
-            lam_sqrt, f_des, F_filt, F_tcp, cpar, iv[I_FREE] != 0, iv[I_VTD] != 0,
-            iv[I_HOLD] != 0 and contact, qfrc_bias, w_hand, iv[I_USE_HAND] != 0, hi, k_out, D_out,
+            lam_sqrt, f_des, F_filt, F_tcp, cpar, cf.free != 0, cf.vtd != 0,
+            cf.hold != 0 and contact, qfrc_bias, w_hand, cf.use_hand != 0, hi, k_out, D_out,
             f_out, tau,
         )  # fmt: skip
         ctrl[:] = tau
@@ -210,14 +218,14 @@ def _ticks(
             sat, period, vel_persist, sat_persist,
         )  # fmt: skip
         if fault != 0:
-            fv[F_T] = t
+            cf.t = t
             return i + 1, fault, jv, js, t_tick, nvv, nc, nmsg
         call_part(addr, AFTER, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
         # the log (LogHook)
         _record(rec[i], t, x_tcp, contact, io[IO_WORKING] != 0.0, handF, F_ext)
         if has_log:
             tn = np.int64(np.rint(t * 1e9))
-            codes[nc, 0] = iv[I_CODE_GROUP]
+            codes[nc, 0] = cf.code_group
             codes[nc, 1] = tn
             nc += 1
             for tc in tcodes:  # the task's messages
@@ -225,7 +233,7 @@ def _ticks(
                 codes[nc, 1] = tn
                 nc += 1
             nmsg += 6 + tcodes.size
-            xd = x_des0 if iv[I_IMPEDANCE] != 0 else x_tcp
+            xd = x_des0 if cf.impedance != 0 else x_tcp
             # LogHook.after_step's row, then its tail
             p = _gather(
                 vals, nvv, vals.size,
@@ -235,8 +243,8 @@ def _ticks(
             p += 1
             vals[p : p + n_log] = io[IO_LOG : IO_LOG + n_log]
             p += n_log
-            if iv[I_CODE_DMP] != 0:  # /dmp/state: phase, desired, C_c
-                codes[nc, 0] = iv[I_CODE_DMP]
+            if cf.code_dmp != 0:  # /dmp/state: phase, desired, C_c
+                codes[nc, 0] = cf.code_dmp
                 codes[nc, 1] = tn
                 nc += 1
                 nmsg += 1
@@ -244,8 +252,8 @@ def _ticks(
                 vals[p + 1 : p + 1 + y.size] = y
                 vals[p + 1 + y.size] = dst[0].C_c
                 p += 2 + y.size
-            if tick % iv[I_TF_EVERY] == 0:
-                codes[nc, 0] = iv[I_CODE_TF]
+            if tick % cf.tf_every == 0:
+                codes[nc, 0] = cf.code_tf
                 codes[nc, 1] = tn
                 nc += 1
                 nmsg += 1
@@ -254,20 +262,20 @@ def _ticks(
                     vals[p + 3 : p + 7] = xquat[b]
                     p += 7
             nvv = p
-        if iv[I_TRACK] != 0:  # |x_des - x|
+        if cf.track != 0:  # |x_des - x|
             trk[i] = track_error(x_des0, x_tcp)
         # the end rule (the run's until)
-        if end_rule(erule, end, t, dst[0].t_phase, dst[0].lost, clock[0], fv[F_PLAN], knots[-1],
+        if end_rule(erule, end, t, dst[0].t_phase, dst[0].lost, clock[0], cf.plan, knots[-1],
                     x_tcp, hst[5]) != 0:  # fmt: skip
-            fv[F_T] = t
+            cf.t = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
-        if iv[I_ASKS] != 0 and io[IO_STOP] != 0.0:  # the task's status may have turned: ask it
-            fv[F_T] = t
+        if cf.asks != 0 and io[IO_STOP] != 0.0:  # the task's status may have turned: ask it
+            cf.t = t
             return i + 1, STOP, 0, 0, t_tick, nvv, nc, nmsg
         if driver and refreshed:  # a new Lambda: a new loop model for the coupling
             dst[0].stale = True
-    fv[F_T] = t
-    return iv[I_N], 0, 0, 0, t_tick, nvv, nc, nmsg
+    cf.t = t
+    return cf.n, 0, 0, 0, t_tick, nvv, nc, nmsg
 
 
 def _draws(rng: np.random.Generator | None, n: int, k: int) -> tuple[Any, NDArray[np.float64]]:
@@ -343,29 +351,29 @@ class CompiledTicks:
         self.active = hh is not None and bool(hh.active)
         self.shared = self.active and self.ft_noise and hand is not None and hand.rng is ft.rng
         log = lh.log
-        iv = np.zeros(33, dtype=np.int64)
-        iv[I_TCP], iv[I_HAND_BODY], iv[I_FT_SITE] = cell.tcp, cell.hand_body, ft.site
-        iv[I_ADR_F], iv[I_ADR_T], iv[I_TOOL] = ft.adr_f, ft.adr_t, lh.tool_body
-        iv[I_NSUB], iv[I_TF_EVERY] = sim.n_sub, lh.tf_every
-        iv[I_LOG], iv[I_ACTIVE], iv[I_FT_NOISE] = log is not None, self.active, self.ft_noise
-        iv[I_FREE], iv[I_VTD] = ctrl._free, ctrl._vtd
-        iv[I_HOLD] = ctrl._vtd_hold and ctrl.contact_z is not None
-        iv[I_USE_HAND], iv[I_IMPEDANCE] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
-        iv[I_NLOG], iv[I_HAND], iv[I_DRIVER] = part.n_log, hh is not None, driver is not None
-        iv[I_EVERY] = self.every
-        iv[I_TRACK], iv[I_END] = track is not None, END_NONE if end is None else end.kind
-        iv[I_ASKS] = asks_status
-        fv = np.zeros(5)
-        fv[F_DT], fv[F_STEP] = sim.control_period, float(m.opt.timestep)
+        cfg = np.zeros(1, dtype=TICK)
+        c = cfg[0]  # a view of the record
+        c["tcp"], c["hand_body"], c["ft_site"] = cell.tcp, cell.hand_body, ft.site
+        c["adr_f"], c["adr_t"], c["tool"] = ft.adr_f, ft.adr_t, lh.tool_body
+        c["nsub"], c["tf_every"] = sim.n_sub, lh.tf_every
+        c["log"], c["active"], c["ft_noise"] = log is not None, self.active, self.ft_noise
+        c["free"], c["vtd"] = ctrl._free, ctrl._vtd
+        c["hold"] = ctrl._vtd_hold and ctrl.contact_z is not None
+        c["use_hand"], c["impedance"] = ctrl._use_hand, ctrl.cfg.mode == "impedance"
+        c["nlog"], c["hand"], c["driver"] = part.n_log, hh is not None, driver is not None
+        c["every"] = self.every
+        c["track"], c["end"] = track is not None, END_NONE if end is None else end.kind
+        c["asks"] = asks_status
+        c["dt"], c["step"] = sim.control_period, float(m.opt.timestep)
         self.erule = end.v if end is not None else EndRule(0, 0.0, 0.0).v
         if hand is not None:
             assert hand.plan is not None
             plan = hand.plan
             ps, pe, has = hand._press
-            iv[I_KIND], iv[I_HAS_PRESS], iv[I_FOLLOW] = plan.kind_code, has, hand.follow
-            fv[F_MHAT], fv[F_PLAN] = hand.m_hat, plan.duration
+            c["kind"], c["has_press"], c["follow"] = plan.kind_code, has, hand.follow
+            c["m_hat"], c["plan"] = hand.m_hat, plan.duration
             self.hnd0: tuple[Any, ...] = (plan.knots, plan.t_start, plan.t_end, ps, pe, hand._par)
-        self.iv, self.fv = iv, fv
+        self.cfg, self.c = cfg, c
         self.dat = (
             d.site_xpos, d.site_xmat, d.xpos, d.xquat, d.xfrc_applied, d.qpos, d.qvel, d.ctrl,
             d.sensordata, d.qfrc_bias,
@@ -384,13 +392,13 @@ class CompiledTicks:
         if log is not None:
             log.threaded = logs.WRITER_THREAD  # the log encoded and written beside the kernel
             code = lh.row_group(log, d)
-            iv[I_CODE_GROUP] = code
+            c["code_group"] = code
             self.tcodes = np.array([log.template_code(k) for k in part.log_keys], dtype=np.int64)
-            iv[I_CODE_TF] = log.template_code(lh.tf_key())
+            c["code_tf"] = log.template_code(lh.tf_key())
             per_tick = log.group_values(code) + part.n_log + 7 * len(self.tf_ids)
             if dmp_dims is not None and driver is not None:
                 n_dims = driver.runner.y.size
-                iv[I_CODE_DMP] = log.template_code(("dmp", dmp_dims, n_dims))
+                c["code_dmp"] = log.template_code(("dmp", dmp_dims, n_dims))
                 per_tick += n_dims + 2
             expect = 26 + m.nq + 2 * m.nv + 19
             if log.group_values(code) != expect:
@@ -435,9 +443,9 @@ class CompiledTicks:
             hnd = (*_NO_HAND, self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
         drv = self.drv
         self.part.load()  # the hooks' ticks since the last run (a handed-back tick) moved it on
-        self.iv[I_N], self.iv[I_TICK0], self.iv[I_NCTRL] = n, sim.tick, n0
-        self.iv[I_CONTACT0] = st.contact
-        self.fv[F_T] = float(d.time)
+        self.c["n"], self.c["tick0"], self.c["nctrl"] = n, sim.tick, n0
+        self.c["contact0"] = st.contact
+        self.c["t"] = float(d.time)
         if self.shared:
             s_h, xi = _draws(hand.rng if hand is not None else None, n, 9)
             s_f = None
@@ -449,7 +457,7 @@ class CompiledTicks:
             xi = np.ascontiguousarray(np.concatenate([xh, xf], axis=1)) if n else np.zeros((0, 9))
         mp, dp = mjc.pointers(m, d)
         done, fault, jv, js, t_tick, nv, nc, nmsg = _ticks(
-            mp, dp, self.iv, self.fv, self.dat, ctl, hnd, self.ft_args, self.part_args, drv, checks,
+            mp, dp, self.cfg, self.dat, ctl, hnd, self.ft_args, self.part_args, drv, checks,
             self.tf_ids, self.tcodes, xi, self.rec, self.vals, self.codes, self.trk, self.erule,
         )  # fmt: skip
         if done < n:  # the draws of the ticks not run go back to the stream
@@ -467,9 +475,9 @@ class CompiledTicks:
         if hh is not None:
             hh.F = self.handF.copy()
         self.part.sync()
-        if float(d.time) != self.fv[F_T]:
+        if float(d.time) != self.c["t"]:
             raise RuntimeError(
-                f"the compiled loop's clock {self.fv[F_T]!r} s is not MuJoCo's {float(d.time)!r} s"
+                f"the compiled loop's clock {self.c['t']!r} s is not MuJoCo's {float(d.time)!r} s"
             )
         kept = done - 1 if 0 < fault < STOP or fault < 0 else done
         lh.rec.extend(self.rec[:kept])
