@@ -51,12 +51,11 @@ import signal
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from iakt_cli.atomic import atomic_path, strict_json
-from iakt_cli.config import EvaluateConfig
 from iakt_cli.errors import InputFileError, UsageError
 from iakt_cli.procedures.compare import TEST_KEY, group_test, pair_key, resolve_groups
 from iakt_cli.procedures.log_metrics import (
@@ -67,6 +66,9 @@ from iakt_cli.procedures.log_metrics import (
     template_of,
 )
 from iakt_cli.recordings import read_demo, task_interval
+
+if TYPE_CHECKING:  # annotations only: config imports this module to check its values
+    from iakt_cli.config import EvaluateConfig
 
 _CTX: dict[str, Any] = {}
 

@@ -8,11 +8,10 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from iakt_cli.config import LearnConfig
 from iakt_cli.dmp import DMPParams, fit_dmp
 from iakt_cli.dmp_quat import fit_quat_dmp
 from iakt_cli.errors import InvalidChoiceError, ShapeError, UsageError
@@ -21,6 +20,9 @@ from iakt_cli.model_file import check_dims, quat_block, save_model
 from iakt_cli.recordings import Demo
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import continuous
+
+if TYPE_CHECKING:  # annotations only: config imports this module to check its values
+    from iakt_cli.config import LearnConfig
 
 ALL_DIMS = ("x", "y", "z", "qw", "qx", "qy", "qz", "fz")
 

@@ -25,9 +25,8 @@ import numpy as np
 from iakt_cli.atomic import atomic_path, write_text_atomic
 from iakt_cli.errors import IaktError, UsageError
 from iakt_cli.runner.execute import is_done, run_dir
-from iakt_cli.runner.expand import RunSpec
+from iakt_cli.runner.expand import Experiment, RunSpec
 from iakt_cli.runner.procedures import REGISTRY
-from iakt_cli.runner.schema import Experiment
 
 
 @dataclass(frozen=True)
@@ -61,13 +60,6 @@ class Analysis:
     name: str
     check: Callable[[Experiment], None]
     run: Callable[[Experiment, list[RunSpec], Path], Results]
-
-
-ANALYSES: dict[str, Analysis] = {}
-
-
-def register_analysis(a: Analysis) -> None:
-    ANALYSES[a.name] = a
 
 
 def log_metrics(row: dict[str, Any]) -> dict[str, float]:
@@ -237,8 +229,8 @@ def _shown(p: Path) -> str:
         return str(p)
 
 
-def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list[str]]:
-    """Run the experiment's analysis over its finished runs; write results.md/.csv and figures."""
+def analyse(exp: Experiment, runs: list[RunSpec], out: Path, analysis: Analysis) -> tuple[Path, list[str]]:
+    """Run ``analysis`` (the experiment's) over its finished runs; write results.md/.csv and figures."""
     try:
         import matplotlib
     except ImportError:
@@ -255,7 +247,7 @@ def analyse(exp: Experiment, runs: list[RunSpec], out: Path) -> tuple[Path, list
         raise IaktError(
             f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse"
         )
-    res = ANALYSES[exp.analysis].run(exp, done, out)
+    res = analysis.run(exp, done, out)
     md = [
         f"# {exp.name}",
         "",
@@ -305,6 +297,4 @@ def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     return res
 
 
-register_analysis(Analysis("summary", any_experiment, _summary))
-
-from iakt_cli.runner import paper_a, paper_b  # noqa: E402,F401  (register papers A's and B's analyses)
+SUMMARY = Analysis("summary", any_experiment, _summary)

@@ -1,4 +1,4 @@
-"""An :class:`~iakt_cli.runner.schema.Experiment` as a list of independent runs.
+"""An experiment (:class:`Experiment`, read by :mod:`iakt_cli.runner.schema`) as a list of independent runs.
 
 A run's config (written as ``config.json`` before anything else) holds everything needed to
 redo it: the seed, the person, the variant and the fully resolved steps. Its id names its
@@ -16,7 +16,39 @@ from typing import Any
 from iakt_cli.errors import UsageError
 from iakt_cli.runner.params import fail
 from iakt_cli.runner.procedures import REGISTRY, RunContext
-from iakt_cli.runner.schema import Experiment, Person, Step
+
+
+@dataclass(frozen=True)
+class Step:
+    condition: str
+    name: str
+    kind: str
+    params: dict[str, Any]
+    index: int = 0  # its table's position in the file's [[conditions.NAME]] array
+
+
+@dataclass(frozen=True)
+class Person:
+    demonstrator: str
+    participant: int | None
+
+    @property
+    def tag(self) -> str:
+        return self.demonstrator if self.participant is None else f"{self.demonstrator}{self.participant:02d}"
+
+
+@dataclass(frozen=True)
+class Experiment:
+    source: Path
+    name: str
+    description: str
+    analysis: str
+    seeds: tuple[int, ...]
+    people: tuple[Person, ...]
+    conditions: dict[str, tuple[Step, ...]]
+    session: tuple[str, ...] | None
+    counterbalance: tuple[int, ...] | None
+    variants: tuple[dict[str, Any], ...]  # each {"STEP.PARAM": value}; ({},) without grid/list
 
 
 @dataclass(frozen=True)

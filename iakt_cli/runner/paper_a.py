@@ -22,15 +22,13 @@ from iakt_cli.runner.analysis import (
     compare,
     member,
     presence_notes,
-    register_analysis,
     result_log,
     rows_of,
     step_output,
 )
-from iakt_cli.runner.expand import RunSpec
+from iakt_cli.runner.expand import Experiment, RunSpec
 from iakt_cli.runner.figures import overlay_figure, paired_figure, paths_figure
 from iakt_cli.runner.params import fail
-from iakt_cli.runner.schema import Experiment
 
 DISTANCE = "template_distance_mm"
 COVERAGE = "coverage"
@@ -381,7 +379,9 @@ def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     return res
 
 
-register_analysis(Analysis("dtw", _check_dtw, _dtw))
-register_analysis(Analysis("expert", _check_expert, _expert))
-register_analysis(Analysis("users", _check_users, _users))
-register_analysis(Analysis("sensitivity", _check_sensitivity, _sensitivity))
+ANALYSES = (
+    Analysis("dtw", _check_dtw, _dtw),
+    Analysis("expert", _check_expert, _expert),
+    Analysis("users", _check_users, _users),
+    Analysis("sensitivity", _check_sensitivity, _sensitivity),
+)

@@ -35,13 +35,11 @@ from iakt_cli.runner.analysis import (
     Results,
     Section,
     compare,
-    register_analysis,
     rows_of,
     step_output,
 )
-from iakt_cli.runner.expand import RunSpec
+from iakt_cli.runner.expand import Experiment, RunSpec
 from iakt_cli.runner.params import fail
-from iakt_cli.runner.schema import Experiment
 
 CONDS = ("compliant", "fixed")
 LABELS = {"demo": "demonstration", "compliant": "reenactment", "fixed": "fixed orientation"}
@@ -278,4 +276,4 @@ def forces_figure(d: Path, title: str) -> Any:
     return fig
 
 
-register_analysis(Analysis("planing", _check, _planing))
+ANALYSES = (Analysis("planing", _check, _planing),)

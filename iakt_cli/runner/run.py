@@ -85,6 +85,7 @@ def run_experiment(
 ) -> RunReport:
     """Run the experiment file ``path`` into ``out`` (default ``runs/<name>``) and analyse it."""
     from iakt_cli.runner import analysis
+    from iakt_cli.runner.analyses import ANALYSES
     from iakt_cli.runner.dispatch import run_dask, run_local
     from iakt_cli.runner.expand import expand
     from iakt_cli.runner.schema import load_experiment
@@ -126,5 +127,5 @@ def run_experiment(
                 run_dask(jobs, scheduler, on_done)
             else:
                 run_local(jobs, workers or os.cpu_count() or 1, on_done)
-        report.results, report.notes = analysis.analyse(exp, runs, out)
+        report.results, report.notes = analysis.analyse(exp, runs, out, ANALYSES[exp.analysis])
     return report

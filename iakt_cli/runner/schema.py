@@ -5,7 +5,7 @@ file is one :class:`~iakt_cli.runner.params.ExperimentFileError` naming the key 
 
     name = "dtw"                      # [A-Za-z0-9_-]+
     description = "..."               # optional
-    analysis = "dtw"                  # a registered analysis (iakt_cli.runner.analysis)
+    analysis = "dtw"                  # a registered analysis (iakt_cli.runner.analyses)
     seeds = [1, 2, 3]                 # or { start = 1, count = 10 }; each run's seed
     participants = { demonstrator = "expert" }
     # or { demonstrator = "novice", count = 25 } / { ..., ids = [1, 4] }, or an array of these
@@ -35,11 +35,12 @@ from __future__ import annotations
 import itertools
 import re
 import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from iakt_cli.human.profiles import DEMONSTRATORS
+from iakt_cli.runner.analyses import ANALYSES
+from iakt_cli.runner.expand import Experiment, Person, Step
 from iakt_cli.runner.params import (
     ExperimentFileError,
     Param,
@@ -63,39 +64,6 @@ TOP_KEYS = (
     "grid",
     "list",
 )
-
-
-@dataclass(frozen=True)
-class Step:
-    condition: str
-    name: str
-    kind: str
-    params: dict[str, Any]
-    index: int = 0  # its table's position in the file's [[conditions.NAME]] array
-
-
-@dataclass(frozen=True)
-class Person:
-    demonstrator: str
-    participant: int | None
-
-    @property
-    def tag(self) -> str:
-        return self.demonstrator if self.participant is None else f"{self.demonstrator}{self.participant:02d}"
-
-
-@dataclass(frozen=True)
-class Experiment:
-    source: Path
-    name: str
-    description: str
-    analysis: str
-    seeds: tuple[int, ...]
-    people: tuple[Person, ...]
-    conditions: dict[str, tuple[Step, ...]]
-    session: tuple[str, ...] | None
-    counterbalance: tuple[int, ...] | None
-    variants: tuple[dict[str, Any], ...]  # each {"STEP.PARAM": value}; ({},) without grid/list
 
 
 def _name(v: Any, source: Path, key: str) -> str:
@@ -260,8 +228,6 @@ def _session(
 
 def load_experiment(path: Path) -> Experiment:
     """Read and validate ``path``; every problem is one :class:`ExperimentFileError`."""
-    from iakt_cli.runner.analysis import ANALYSES
-
     try:
         raw_bytes = Path(path).read_bytes()
     except FileNotFoundError:
