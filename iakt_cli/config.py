@@ -4,8 +4,7 @@ validated per field with the field's name in the error."""
 from __future__ import annotations
 
 import math
-import tomllib
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -17,9 +16,21 @@ from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
 from iakt_cli.metrics import COVER_RADIUS_M
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
+from iakt_cli.runner.params import REQUIRED, Param, check_value, read_toml
 
 MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
+
+
+def opt(default: Any = MISSING, *, step: str | None = None, kind: str | None = None, **meta: Any) -> Any:
+    """A config field declared once: its default and what an experiment file's step may set.
+    ``step``: the step parameter's name (``""``: the field's own; None: no step sets it);
+    ``kind``: its :class:`~iakt_cli.runner.params.Param` kind (default: from the annotation);
+    ``meta``: ``minimum``, ``choices``, ``help`` (for the step's :class:`Param` too)."""
+    md = {"step": step, "kind": kind, **meta}
+    if callable(default) and isinstance(default, type):
+        return field(default_factory=default, metadata=md)
+    return field(default=default, metadata=md)
 
 
 # Bounds of the [sim] values (docs/PARAMETERS.md):
@@ -86,7 +97,7 @@ MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB o
 class SimConfig:
     """``control_rate`` [Hz]: 1000 (paper A's 1 ms cycle) by default; paper B used 500 Hz."""
 
-    control_rate: float = 1000.0
+    control_rate: float = opt(1000.0, step="rate", help="control rate [Hz], a divisor of 1000")
     settle_time: float = 0.5  # [s] simulated after the plan ends (the hand holds still)
     tf_rate: float = 50.0  # [Hz] /tf decimation (at most one /tf per control tick)
 
@@ -118,12 +129,13 @@ class HumanConfig:
 
     demonstrator: str = "expert"
     participant: int | None = None
-    grasp: str = "tool"
+    grasp: str = opt("tool", step="", choices=GRASPS)
     internal_model_kg: float | None = None
-    stiffness: float | None = None
-    visual_delay: float | None = None
-    correction_gain: float | None = None
-    press_force: float | None = None
+    # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
+    stiffness: float | None = opt(None, step="hand_stiffness", help="hand endpoint stiffness [N/m]")
+    visual_delay: float | None = opt(None, step="", help="visual feedback delay [s]")
+    correction_gain: float | None = opt(None, step="", help="visual correction gain [1/s]")
+    press_force: float | None = opt(None, step="", help="pressing force [N]")
 
     def __post_init__(self) -> None:
         if self.demonstrator not in DEMONSTRATORS:
@@ -152,23 +164,30 @@ class HumanConfig:
 
 @dataclass(frozen=True)
 class TeachConfig:
-    mode: str = "vtd"
-    demos: int = 1
+    mode: str = opt("vtd", step="", choices=MODES, help="gravity | vtd | iakt")
+    demos: int = opt(1, step="", minimum=1, help="number of demonstrations")
     seed: int = 0
-    task: str = "square"  # a registered task (iakt_cli.tasks.registry)
-    path: str | None = None
-    schedule: tuple[float, ...] | None = None  # stiffness [N/m] of demonstrations 2..N (iakt)
-    learn: bool = False  # gravity/vtd: batch-learn one DMP from all demos and replicate it
-    assist_vtd: bool = True  # iakt: VTD on in the assisted demonstrations (paper A eq. 4)
+    task: str = opt("square", step="", help="a registered task (iakt_cli.tasks.registry)")
+    path: str | None = opt(
+        None, step="", kind="input", help="recorded path CSV (t,x,y,z) instead of the square"
+    )
+    schedule: tuple[float, ...] | None = opt(
+        None, step="", help="iakt: stiffness [N/m] of demonstrations 2..N"
+    )
+    learn: bool = opt(False, step="", help="gravity/vtd: batch-learn and replicate (kind iakt only)")
+    assist_vtd: bool = opt(True, step="", help="iakt: VTD on in the assisted demonstrations (paper A eq. 4)")
     # 0: one session, random stream default_rng(seed); k >= 1: trial k of a series by the same
     # person (the person is still drawn from seed), stream default_rng([seed, k])
     trial: int = 0
     # the joints' residual friction as a fraction of the identified values (robot/lwr4.py): the
     # teaching robot's and its replication's
-    joint_friction_fraction: float = RESIDUAL_FRACTION
-    alpha: float = ALPHA_VTD  # VTD's force-feedforward gain (paper A: 2.5); gravity mode has no VTD
-    sim: SimConfig = field(default_factory=SimConfig)
-    human: HumanConfig = field(default_factory=HumanConfig)
+    joint_friction_fraction: float = opt(
+        RESIDUAL_FRACTION, step="", help="joints' residual friction, fraction of the identified values [0, 1]"
+    )
+    # VTD's force-feedforward gain (paper A: 2.5); gravity mode has no VTD
+    alpha: float = opt(ALPHA_VTD, step="", help="VTD's force-feedforward gain (vtd, iakt)")
+    sim: SimConfig = opt(SimConfig, step="")
+    human: HumanConfig = opt(HumanConfig, step="")
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
@@ -230,34 +249,50 @@ def parse_schedule(text: str) -> tuple[float, ...]:
     return vals
 
 
-def _type_error(src: str, section: str, key: str, want: str, value: Any) -> ConfigError:
-    return ConfigError(f"{src}: [{section}] {key} must be {want}, got {value!r}")
+# a field's annotation -> the kind of its TOML value (runner.params.check_value)
+_KINDS = {"bool": "bool", "int": "int", "float": "float", "str": "str", "tuple[float, ...]": "floats"}
+_KINDS |= {"Path": "input", "tuple[Path, ...]": "inputs"}  # a step's files (TOML config files have none)
 
 
-def _typed(src: str, section: str, key: str, annotation: str, value: Any) -> Any:
-    """``value`` from the TOML file checked against the field's annotation (a string)."""
-    base = annotation.removesuffix(" | None")
-    is_num = isinstance(value, int | float) and not isinstance(value, bool)
-    if base == "bool":
-        if not isinstance(value, bool):
-            raise _type_error(src, section, key, "true or false", value)
-    elif base == "int":
-        if not isinstance(value, int) or isinstance(value, bool):
-            raise _type_error(src, section, key, "an integer", value)
-    elif base == "float":
-        if not is_num:
-            raise _type_error(src, section, key, "a number", value)
-        return float(value)
-    elif base == "str":
-        if not isinstance(value, str):
-            raise _type_error(src, section, key, "a string", value)
-    elif base == "tuple[float, ...]":
-        if not isinstance(value, list) or not all(
-            isinstance(v, int | float) and not isinstance(v, bool) for v in value
-        ):
-            raise _type_error(src, section, key, "a list of numbers", value)
-        return tuple(float(v) for v in value)
-    return value
+def _sections(cls: type) -> Any:
+    """``(field, its section's class or None)`` for the fields a runner step may set."""
+    for f in fields(cls):
+        if f.metadata.get("step") is not None:
+            yield f, f.default_factory if isinstance(f.default_factory, type) else None
+
+
+def step_params(cls: type, unset: bool) -> dict[str, Param]:
+    """The parameters an experiment file's step may set, from the fields of ``cls`` (and of its
+    sections): name, kind, default, bounds. ``unset``: a parameter the step leaves out is None
+    (the config's own default applies); else the field's default."""
+    out: dict[str, Param] = {}
+    for f, section in _sections(cls):
+        if section is not None:
+            out |= step_params(section, unset)
+            continue
+        md = f.metadata
+        required = md.get("required") or (f.default is MISSING and f.default_factory is MISSING)
+        default = REQUIRED if required else None if unset else f.default
+        kind = md["kind"] or _KINDS[str(f.type).removesuffix(" | None")]
+        out[md["step"] or f.name] = Param(
+            kind, default, md.get("minimum"), md.get("choices"), md.get("help", "")
+        )
+    return out
+
+
+def step_values(cls: type, params: dict[str, Any]) -> dict[str, Any]:
+    """The checked step parameters ``params`` as the fields of ``cls`` they set (a section's as
+    ``section.field``, the overrides of :func:`load_teach_config`); files as paths."""
+    out: dict[str, Any] = {}
+    for f, section in _sections(cls):
+        if section is not None:
+            out |= {f"{f.name}.{k}": v for k, v in step_values(section, params).items()}
+            continue
+        v = params[f.metadata["step"] or f.name]
+        if v is not None and "Path" in str(f.type):
+            v = tuple(map(Path, v)) if isinstance(v, list) else Path(v)
+        out[f.name] = tuple(v) if isinstance(v, list) else v
+    return out
 
 
 SECTIONS: dict[str, type] = {"teach": TeachConfig, "sim": SimConfig, "human": HumanConfig}
@@ -272,27 +307,23 @@ def _section(cls: type, data: dict[str, Any], name: str, src: str) -> dict[str, 
         raise ConfigError(
             f"{src}: unknown key(s) in [{name}]: {', '.join(unknown)}; valid: {', '.join(sorted(ann))}"
         )
-    return {k: _typed(src, name, k, ann[k], v) for k, v in data.items()}
+
+    def typed(k: str, v: Any) -> Any:
+        def mismatch(want: str, v: Any) -> ConfigError:
+            return ConfigError(f"{src}: [{name}] {k} must be {want}, got {v!r}")
+
+        kind = _KINDS[ann[k].removesuffix(" | None")]
+        v = check_value(Param(kind), v, Path(src), k, mismatch)
+        return tuple(v) if kind == "floats" else v
+
+    return {k: typed(k, v) for k, v in data.items()}
 
 
 def read_config_file(path: Path) -> dict[str, dict[str, Any]]:
     """The TOML file's tables, checked: only ``[teach]``, ``[sim]``, ``[human]`` with known keys
     of the right types. :class:`ConfigError` names file, section and key."""
     p = Path(path)
-    try:
-        raw_bytes = p.read_bytes()
-    except FileNotFoundError:
-        raise ConfigError(f"{p}: no such config file") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{p}: is a directory, not a TOML config file") from None
-    except OSError as exc:
-        raise ConfigError(f"{p}: cannot read the config file ({exc.strerror})") from None
-    try:
-        raw = tomllib.loads(raw_bytes.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ConfigError(f"{p}: not a text TOML config file (not UTF-8)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{p}: invalid TOML ({exc})") from None
+    raw = read_toml(p, "config file", ConfigError)
     unknown = sorted(set(raw) - set(SECTIONS))
     if unknown:
         raise ConfigError(
@@ -357,7 +388,6 @@ def check_n_weights(n: int) -> int:
     return n
 
 
-
 ORIENTATIONS = ("components", "quaternion")
 STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 
@@ -369,15 +399,21 @@ class LearnConfig:
     ``alpha_z``, ``alpha_x``, ``scaling``: the DMP's (paper B's by default); ``dims``: a comma
     list or ``'auto'``; ``orientation``: ``components`` (the papers) or ``quaternion``."""
 
-    demos: tuple[Path, ...]
-    last: int | None = 3
-    aligned: bool = True
-    n_weights: int = 500
-    alpha_z: float = 2000.0
-    alpha_x: float = 1.1
-    scaling: str = "amplitude"
-    dims: str = "auto"
-    orientation: str = "components"
+    demos: tuple[Path, ...] = opt(step="", help="demonstrations (.mcap/.csv or @STEP/FILE)")
+    last: int | None = opt(
+        3,
+        step="",
+        minimum=0,
+        choices=("all",),
+        help="the last K demonstrations (paper A: 3); 0 or 'all': all",
+    )
+    aligned: bool = opt(True, step="align", help="crosswarp (DTW) before learning")
+    n_weights: int = opt(500, step="", minimum=2)
+    alpha_z: float = opt(2000.0, step="")
+    alpha_x: float = opt(1.1, step="")
+    scaling: str = opt("amplitude", step="", choices=("amplitude", "goal"))
+    dims: str = opt("auto", step="", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto")
+    orientation: str = opt("components", step="", choices=ORIENTATIONS)
 
     def __post_init__(self) -> None:
         from iakt_cli.dmp import SCALINGS
@@ -415,17 +451,19 @@ class ReplayConfig:
     sensor noise; ``settle`` [s] is simulated after the primitive's phase has run out;
     ``joint_friction_fraction``: the simulated arm's residual joint friction."""
 
-    model: Path
-    stiffness: float = 4000.0
-    fixed_orientation: bool = False
-    rate: float = 1000.0
-    task: str = "square"
+    model: Path = opt(step="", kind="input", help="model file (@STEP of a learn step, or a file)")
+    stiffness: float = opt(4000.0, step="", help="translational stiffness k_c [N/m]")
+    fixed_orientation: bool = opt(False, step="")
+    rate: float = opt(1000.0, step="", help="control rate [Hz]")
+    task: str = opt("square", step="", help="square | planing")
     seed: int = 0
-    settle: float = 0.5
+    settle: float = opt(0.5, step="", minimum=0, help="hold after the primitive ends [s]")
     # the robot's residual joint friction (robot/lwr4.py); a replication simulates the robot its
     # demonstrations had: None takes the model's (``iakt learn`` records it when its demonstrations
     # agree), else RESIDUAL_FRACTION; ``iakt teach`` and the runner pass the taught value
-    joint_friction_fraction: float | None = None
+    joint_friction_fraction: float | None = opt(
+        None, step="", help="joints' residual friction [0, 1] (default: the replicated step's, else 0.1)"
+    )
 
     def __post_init__(self) -> None:
         if self.joint_friction_fraction is not None:
@@ -463,13 +501,15 @@ class PlaningConfig:
     range, and the reach when the workcell is built: ``prepare_planing``); ``n_weights`` and
     ``orientation``: the DMP's (paper B: 500 basis functions, the quaternion as 4 components)."""
 
-    condition: str = "both"
-    strokes: int = 3
-    demo: Path | None = None
+    condition: str = opt("both", step="", choices=PLANING_CONDITIONS)
+    strokes: int = opt(3, step="", minimum=1, help="strokes of the simulated demonstration")
+    demo: Path | None = opt(None, step="", help="recorded demonstration (CSV/MCAP with fx, fy, fz)")
     seed: int = 0
-    plank_distance: float | None = None
-    n_weights: int = 500
-    orientation: str = "components"
+    plank_distance: float | None = opt(
+        None, step="", minimum=0, help="the plank's near end from the base axis [m]"
+    )
+    n_weights: int = opt(500, step="", minimum=2, help="basis functions per DMP dimension")
+    orientation: str = opt("components", step="", choices=ORIENTATIONS)
 
     def __post_init__(self) -> None:
         if self.condition not in PLANING_CONDITIONS:
@@ -493,9 +533,9 @@ class EvaluateConfig:
     ``radius_mm`` [mm]: a template point is drawn within it (coverage); ``strict``: refuse
     truncated MCAP logs (None: the enclosing read policy)."""
 
-    logs: tuple[Path, ...] = ()
-    template: str = "square"
-    reference: Path | None = None
+    logs: tuple[Path, ...] = opt((), step="", required=True, help="logs (.mcap/.csv or @STEP/FILE)")
+    template: str = opt("square", step="")
+    reference: Path | None = opt(None, step="", help="demonstration to compare against (RMSE after DTW)")
     groups: tuple[str, ...] = ()
     paired: bool | None = None
     metric: str = "template_distance_mm"

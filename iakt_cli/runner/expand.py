@@ -11,6 +11,7 @@ directory ``runs/<id>`` below the output directory:
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from iakt_cli.errors import UsageError

@@ -1,4 +1,7 @@
-"""Typed parameter tables: every key known, every value of its declared type.
+"""TOML files and typed parameter tables: every key known, every value of its declared type.
+
+:func:`read_toml` reads a TOML file (experiment files, ``iakt teach --config`` files) and
+:func:`check_value` checks one value against a :class:`Param` for both.
 
 A step's parameters (and the experiment file's own keys) are checked against a table of
 :class:`Param`; the first problem becomes one :class:`ExperimentFileError` naming the file and
@@ -10,6 +13,8 @@ earlier step and is stored as ``@STEP``.
 
 from __future__ import annotations
 
+import tomllib
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -42,6 +47,26 @@ def fail(source: Path, key: str, message: str) -> ExperimentFileError:
     return ExperimentFileError(f"{source}: {key}: {message}")
 
 
+def read_toml(path: Path, what: str, error: type[Exception] = ExperimentFileError) -> dict[str, Any]:
+    """The TOML file's top-level table; a missing, unreadable, non-UTF-8 or invalid file is one
+    ``error`` naming the file and the problem (``what``: the file's kind, e.g. "config file")."""
+    p = Path(path)
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except FileNotFoundError:
+        raise error(f"{p}: no such {what}") from None
+    except IsADirectoryError:
+        raise error(f"{p}: is a directory, not a TOML {what}") from None
+    except OSError as exc:
+        raise error(f"{p}: cannot read the {what} ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise error(f"{p}: not a text {what} (TOML; not UTF-8)") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{p}: invalid TOML ({exc})") from None
+
+
 def _type_name(v: Any) -> str:
     return {bool: "boolean", int: "integer", float: "float", str: "string", list: "array", dict: "table"}.get(
         type(v), type(v).__name__
@@ -65,50 +90,55 @@ def _input(v: Any, source: Path, key: str) -> str:
     return str(p)
 
 
-def check_value(p: Param, v: Any, source: Path, key: str) -> Any:
-    """``v`` as the parameter's type (ints accepted for floats), or :class:`ExperimentFileError`."""
+Mismatch = Callable[[str, Any], Exception]  # (what was expected, the value) -> the error
+
+
+def check_value(p: Param, v: Any, source: Path, key: str, mismatch: Mismatch | None = None) -> Any:
+    """``v`` as the parameter's type (ints accepted for floats), or :class:`ExperimentFileError`
+    (``mismatch`` words a value of the wrong type otherwise, e.g. a config file's error)."""
+
+    def wrong(want: str) -> Exception:
+        if mismatch is not None:
+            return mismatch(want, v)
+        return fail(source, key, f"expected {want}, got {_type_name(v)} {v!r}")
+
     k = p.kind
     if k in ("int", "float"):
         if p.choices is not None and v in p.choices:
             return v
         if not _number(v, k):
-            words = "".join(f" or {c!r}" for c in p.choices or ())
-            raise fail(
-                source,
-                key,
-                f"expected {'an integer' if k == 'int' else 'a number'}{words}, got {_type_name(v)} {v!r}",
+            raise wrong(
+                ("an integer" if k == "int" else "a number") + "".join(f" or {c!r}" for c in p.choices or ())
             )
         if p.minimum is not None and v < p.minimum:
             raise fail(source, key, f"must be >= {p.minimum:g}, got {v}")
         return int(v) if k == "int" else float(v)
     if k == "bool":
         if not isinstance(v, bool):
-            raise fail(source, key, f"expected true or false, got {_type_name(v)} {v!r}")
+            raise wrong("true or false")
         return v
     if k in ("str", "step"):
         if not isinstance(v, str) or (k == "step" and (not v or "/" in v or v.startswith("@"))):
-            raise fail(
-                source,
-                key,
-                f"expected a {'step name' if k == 'step' else 'string'}, got {_type_name(v)} {v!r}",
-            )
+            raise wrong("a step name" if k == "step" else "a string")
         if p.choices is not None and v not in p.choices:
             raise fail(source, key, f"unknown value {v!r}; valid: {', '.join(p.choices)}")
         return "@" + v if k == "step" else v
     if k == "ints":
         if not isinstance(v, list) or not v:
-            raise fail(source, key, f"expected a non-empty array of integers, got {_type_name(v)} {v!r}")
+            raise wrong("a non-empty array of integers")
         item = Param("int", minimum=p.minimum)
         return [check_value(item, x, source, f"{key}[{i}]") for i, x in enumerate(v)]
     if k == "floats":
-        if not isinstance(v, list) or not v or not all(_number(x, "float") for x in v):
-            raise fail(source, key, f"expected a non-empty array of numbers, got {v!r}")
+        if not isinstance(v, list) or not all(_number(x, "float") for x in v):
+            raise wrong("a list of numbers")
+        if not v:
+            raise wrong("a non-empty list of numbers")
         return [float(x) for x in v]
     if k == "input":
         return _input(v, source, key)
     if k == "inputs":
         if not isinstance(v, list) or not v:
-            raise fail(source, key, f"expected a non-empty array of file names, got {_type_name(v)} {v!r}")
+            raise wrong("a non-empty array of file names")
         return [_input(x, source, f"{key}[{i}]") for i, x in enumerate(v)]
     raise AssertionError(f"parameter kind {k!r} not in {KINDS}")
 

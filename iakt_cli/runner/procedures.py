@@ -31,11 +31,13 @@ planing    ``procedures.planing.run_planing`` (paper B:    PlaningConfig   direc
 Adding a procedure is one call, here or in the procedure's own module imported before the
 experiment file is read::
 
-    register(Procedure("planing", {"strokes": Param("int", 3, minimum=1), ...}, "dir", run_fn))
+    register(Procedure("planing", step_params(PlaningConfig, unset=False), "dir", run_fn))
 
-where ``run_fn(params, out, ctx) -> dict`` builds the procedure's config from ``params`` (the
-checked table, ``@STEP`` references already resolved to paths) and ``ctx``, runs it into
-``out`` and returns a small JSON-able summary. Nothing else in the runner changes.
+where the parameter table comes from the config's fields (``config.opt``: a field a step may
+set declares its step name, bounds and help once) and ``run_fn(params, out, ctx) -> dict``
+builds the config from ``params`` (the checked table, ``@STEP`` references already resolved to
+paths; ``config.step_values``) and ``ctx``, runs it into ``out`` and returns a small JSON-able
+summary. Nothing else in the runner changes.
 """
 
 from __future__ import annotations
@@ -46,17 +48,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from iakt_cli.config import (
-    GRASPS,
-    MODES,
-    ORIENTATIONS,
-    PLANING_CONDITIONS,
     EvaluateConfig,
     LearnConfig,
     PlaningConfig,
     ReplayConfig,
     TeachConfig,
+    load_teach_config,
+    step_params,
+    step_values,
 )
-from iakt_cli.dmp import DMPParams
 from iakt_cli.errors import UsageError
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION
 from iakt_cli.runner.params import Param, ref_step
@@ -124,59 +124,21 @@ def output_path(proc: Procedure, base: Path, name: str) -> Path:
 
 # --- teach and iakt: one TeachConfig, built as the CLI builds it -----------------------------
 
-TEACH_PARAMS = {
-    "mode": Param("str", None, choices=MODES, help="gravity | vtd | iakt"),
-    "task": Param("str", None, help="a registered task (iakt_cli.tasks.registry)"),
-    "demos": Param("int", None, minimum=1, help="number of demonstrations"),
-    "grasp": Param("str", None, choices=GRASPS),
-    "path": Param("input", None, help="recorded path CSV (t,x,y,z) instead of the square"),
-    "rate": Param("float", None, help="control rate [Hz], a divisor of 1000"),
-    "schedule": Param("floats", None, help="iakt: stiffness [N/m] of demonstrations 2..N"),
-    "learn": Param("bool", None, help="gravity/vtd: batch-learn and replicate (kind iakt only)"),
-    "assist_vtd": Param("bool", None, help="iakt: VTD on in the assisted demonstrations"),
-    # the robot (a sensitivity study; docs/PARAMETERS.md): its replication simulates the same arm
-    "joint_friction_fraction": Param(
-        "float", None, help="joints' residual friction, fraction of the identified values [0, 1]"
-    ),
-    "alpha": Param("float", None, help="VTD's force-feedforward gain (vtd, iakt)"),
-    # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
-    "hand_stiffness": Param("float", None, help="hand endpoint stiffness [N/m]"),
-    "visual_delay": Param("float", None, help="visual feedback delay [s]"),
-    "correction_gain": Param("float", None, help="visual correction gain [1/s]"),
-    "press_force": Param("float", None, help="pressing force [N]"),
-}
+TEACH_PARAMS = step_params(TeachConfig, unset=True)
 PERSON_KINDS = ("teach", "iakt")  # the steps where the person demonstrates (a trial)
 
 
 def teach_config(params: dict[str, Any], ctx: RunContext, default_mode: str) -> TeachConfig:
-    from iakt_cli.config import load_teach_config
-
-    mode = params["mode"] or default_mode
-    return load_teach_config(
-        None,
-        {
-            "mode": mode,
-            "demos": params["demos"],
-            "seed": ctx.seed,
-            "path": params["path"],
-            "schedule": None if params["schedule"] is None else tuple(params["schedule"]),
-            "learn": params["learn"],
-            "task": params["task"],
-            "assist_vtd": params["assist_vtd"],
-            "joint_friction_fraction": params["joint_friction_fraction"],
-            "alpha": params["alpha"],
-            "trial": ctx.trial,
-            "human.demonstrator": ctx.demonstrator,
-            "human.participant": ctx.participant,
-            "human.grasp": params["grasp"],
-            "human.internal_model_kg": ctx.internal_model_kg,
-            "human.stiffness": params["hand_stiffness"],
-            "human.visual_delay": params["visual_delay"],
-            "human.correction_gain": params["correction_gain"],
-            "human.press_force": params["press_force"],
-            "sim.control_rate": params["rate"],
-        },
-    )
+    overrides = {
+        **step_values(TeachConfig, params),
+        "mode": params["mode"] or default_mode,
+        "seed": ctx.seed,
+        "trial": ctx.trial,
+        "human.demonstrator": ctx.demonstrator,
+        "human.participant": ctx.participant,
+        "human.internal_model_kg": ctx.internal_model_kg,
+    }
+    return load_teach_config(None, overrides)
 
 
 DEFAULT_MODE = {"teach": "vtd", "iakt": "iakt"}  # a teaching step's mode when it sets none
@@ -221,20 +183,7 @@ def _run_iakt(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, A
 
 # --- learn, replay, evaluate -----------------------------------------------------------------
 
-_DMP = DMPParams()
-LEARN_PARAMS = {
-    "demos": Param("inputs", help="demonstrations (.mcap/.csv or @STEP/FILE)"),
-    "last": Param(
-        "int", 3, minimum=0, choices=("all",), help="the last K demonstrations (paper A: 3); 0 or 'all': all"
-    ),
-    "align": Param("bool", True, help="crosswarp (DTW) before learning"),
-    "n_weights": Param("int", _DMP.n_weights, minimum=2),
-    "alpha_z": Param("float", _DMP.alpha_z),
-    "alpha_x": Param("float", _DMP.alpha_x),
-    "scaling": Param("str", _DMP.scaling, choices=("amplitude", "goal")),
-    "dims": Param("str", "auto", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto"),
-    "orientation": Param("str", "components", choices=ORIENTATIONS),
-}
+LEARN_PARAMS = step_params(LearnConfig, unset=False)
 
 
 def learn_config(params: dict[str, Any]) -> LearnConfig:
@@ -242,18 +191,7 @@ def learn_config(params: dict[str, Any]) -> LearnConfig:
     the ``@STEP/FILE`` references)."""
     from iakt_cli.procedures.learn import parse_last
 
-    p = params
-    return LearnConfig(
-        tuple(Path(d) for d in p["demos"]),
-        parse_last(p["last"]),
-        p["align"],
-        p["n_weights"],
-        p["alpha_z"],
-        p["alpha_x"],
-        p["scaling"],
-        p["dims"],
-        p["orientation"],
-    )
+    return LearnConfig(**{**step_values(LearnConfig, params), "last": parse_last(params["last"])})
 
 
 def _check_learn(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
@@ -267,16 +205,8 @@ def _run_learn(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str, 
 
 
 REPLAY_PARAMS = {
-    "model": Param("input", help="model file (@STEP of a learn step, or a file)"),
-    "stiffness": Param("float", None, help="translational stiffness k_c [N/m]"),
-    "fixed_orientation": Param("bool", None),
-    "rate": Param("float", None, help="control rate [Hz]"),
-    "task": Param("str", None, help="square | planing"),
-    "settle": Param("float", None, minimum=0, help="hold after the primitive ends [s]"),
+    **step_params(ReplayConfig, unset=True),
     "replicates": Param("step", None, help="teach/iakt step whose config the log names (pairing)"),
-    "joint_friction_fraction": Param(
-        "float", None, help="joints' residual friction [0, 1] (default: the replicated step's, else 0.1)"
-    ),
 }
 
 
@@ -285,12 +215,8 @@ def replay_config(params: dict[str, Any], ctx: RunContext, taught: float | None)
     the ``@STEP`` reference). ``taught``: the joint friction fraction of the replicated teaching
     step (None: the step replicates none); a replication simulates the robot its demonstrations
     had, so a different value of the step's own is refused."""
-    kw = {
-        k: params[k]
-        for k in ("stiffness", "fixed_orientation", "rate", "task", "settle")
-        if params[k] is not None
-    }
-    friction = params["joint_friction_fraction"]
+    kw = {k: v for k, v in step_values(ReplayConfig, params).items() if v is not None}
+    friction = kw.pop("joint_friction_fraction", None)
     if taught is not None:
         if friction is not None and friction != taught:
             raise UsageError(
@@ -300,7 +226,7 @@ def replay_config(params: dict[str, Any], ctx: RunContext, taught: float | None)
         friction = taught
     if friction is not None:
         kw["joint_friction_fraction"] = friction
-    return ReplayConfig(Path(params["model"]), seed=ctx.seed, **kw)
+    return ReplayConfig(seed=ctx.seed, **kw)
 
 
 def _check_replay(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
@@ -335,18 +261,13 @@ def _run_replay(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[str,
     return replay(cfg, out, metadata=meta, command=ctx.command).to_dict()
 
 
-EVALUATE_PARAMS = {
-    "logs": Param("inputs", help="logs (.mcap/.csv or @STEP/FILE)"),
-    "template": Param("str", "square"),
-    "reference": Param("input", None, help="demonstration to compare against (RMSE after DTW)"),
-}
+EVALUATE_PARAMS = step_params(EvaluateConfig, unset=False)
 
 
 def evaluate_config(params: dict[str, Any]) -> EvaluateConfig:
     """The step's EvaluateConfig, as ``iakt evaluate`` builds it (``logs`` and ``reference``:
     files, or at validation the ``@STEP`` references)."""
-    ref = None if params["reference"] is None else Path(params["reference"])
-    return EvaluateConfig(tuple(Path(p) for p in params["logs"]), params["template"], ref)
+    return EvaluateConfig(**step_values(EvaluateConfig, params))
 
 
 def _check_evaluate(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:
@@ -364,23 +285,12 @@ def _run_evaluate(params: dict[str, Any], out: Path, ctx: RunContext) -> dict[st
 
 # --- planing: paper B, the same setup the CLI's ``iakt planing`` builds ------------------------
 
-PLANING_PARAMS = {
-    "condition": Param("str", "both", choices=PLANING_CONDITIONS),
-    "strokes": Param("int", 3, minimum=1, help="strokes of the simulated demonstration"),
-    "demo": Param("input", None, help="recorded demonstration (CSV/MCAP with fx, fy, fz)"),
-    "plank_distance": Param("float", None, minimum=0, help="the plank's near end from the base axis [m]"),
-    "n_weights": Param("int", _DMP.n_weights, minimum=2, help="basis functions per DMP dimension"),
-    "orientation": Param("str", "components", choices=ORIENTATIONS),
-}
+PLANING_PARAMS = step_params(PlaningConfig, unset=False)
 
 
 def planing_config(params: dict[str, Any], ctx: RunContext) -> PlaningConfig:
     """The step's PlaningConfig, as ``iakt planing`` builds it (the run's seed)."""
-    p = params
-    demo = None if p["demo"] is None else Path(p["demo"])
-    return PlaningConfig(
-        p["condition"], p["strokes"], demo, ctx.seed, p["plank_distance"], p["n_weights"], p["orientation"]
-    )
+    return PlaningConfig(**step_values(PlaningConfig, params), seed=ctx.seed)
 
 
 def _check_planing(params: dict[str, Any], ctx: RunContext, earlier: dict[str, dict[str, Any]]) -> None:

@@ -34,7 +34,6 @@ from __future__ import annotations
 
 import itertools
 import re
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -42,11 +41,11 @@ from iakt_cli.human.profiles import DEMONSTRATORS
 from iakt_cli.runner.analyses import ANALYSES
 from iakt_cli.runner.expand import Experiment, Person, Step
 from iakt_cli.runner.params import (
-    ExperimentFileError,
     Param,
     check_table,
     check_value,
     fail,
+    read_toml,
     ref_step,
     refs_of,
 )
@@ -228,20 +227,7 @@ def _session(
 
 def load_experiment(path: Path) -> Experiment:
     """Read and validate ``path``; every problem is one :class:`ExperimentFileError`."""
-    try:
-        raw_bytes = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise ExperimentFileError(f"{path}: no such experiment file") from None
-    except IsADirectoryError:
-        raise ExperimentFileError(f"{path}: is a directory, not an experiment file") from None
-    except OSError as exc:
-        raise ExperimentFileError(f"{path}: cannot read the experiment file ({exc.strerror})") from None
-    try:
-        raw = tomllib.loads(raw_bytes.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ExperimentFileError(f"{path}: not a text experiment file (TOML; not UTF-8)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ExperimentFileError(f"{path}: invalid TOML ({exc})") from None
+    raw = read_toml(path, "experiment file")
     source = Path(path)
     unknown = sorted(set(raw) - set(TOP_KEYS))
     if unknown:
