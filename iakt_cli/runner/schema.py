@@ -5,7 +5,7 @@ file is one :class:`~iakt_cli.runner.params.ExperimentFileError` naming the key 
 
     name = "dtw"                      # [A-Za-z0-9_-]+
     description = "..."               # optional
-    analysis = "dtw"                  # a registered analysis (iakt_cli.runner.analysis)
+    analysis = "dtw"                  # a registered analysis (iakt_cli.runner.analyses)
     seeds = [1, 2, 3]                 # or { start = 1, count = 10 }; each run's seed
     participants = { demonstrator = "expert" }
     # or { demonstrator = "novice", count = 25 } / { ..., ids = [1, 4] }, or an array of these
@@ -34,18 +34,18 @@ from __future__ import annotations
 
 import itertools
 import re
-import tomllib
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from iakt_cli.human.profiles import DEMONSTRATORS
+from iakt_cli.runner.analyses import ANALYSES
+from iakt_cli.runner.expand import Experiment, Person, Step
 from iakt_cli.runner.params import (
-    ExperimentFileError,
     Param,
     check_table,
     check_value,
     fail,
+    read_toml,
     ref_step,
     refs_of,
 )
@@ -63,39 +63,6 @@ TOP_KEYS = (
     "grid",
     "list",
 )
-
-
-@dataclass(frozen=True)
-class Step:
-    condition: str
-    name: str
-    kind: str
-    params: dict[str, Any]
-    index: int = 0  # its table's position in the file's [[conditions.NAME]] array
-
-
-@dataclass(frozen=True)
-class Person:
-    demonstrator: str
-    participant: int | None
-
-    @property
-    def tag(self) -> str:
-        return self.demonstrator if self.participant is None else f"{self.demonstrator}{self.participant:02d}"
-
-
-@dataclass(frozen=True)
-class Experiment:
-    source: Path
-    name: str
-    description: str
-    analysis: str
-    seeds: tuple[int, ...]
-    people: tuple[Person, ...]
-    conditions: dict[str, tuple[Step, ...]]
-    session: tuple[str, ...] | None
-    counterbalance: tuple[int, ...] | None
-    variants: tuple[dict[str, Any], ...]  # each {"STEP.PARAM": value}; ({},) without grid/list
 
 
 def _name(v: Any, source: Path, key: str) -> str:
@@ -260,22 +227,7 @@ def _session(
 
 def load_experiment(path: Path) -> Experiment:
     """Read and validate ``path``; every problem is one :class:`ExperimentFileError`."""
-    from iakt_cli.runner.analysis import ANALYSES
-
-    try:
-        raw_bytes = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise ExperimentFileError(f"{path}: no such experiment file") from None
-    except IsADirectoryError:
-        raise ExperimentFileError(f"{path}: is a directory, not an experiment file") from None
-    except OSError as exc:
-        raise ExperimentFileError(f"{path}: cannot read the experiment file ({exc.strerror})") from None
-    try:
-        raw = tomllib.loads(raw_bytes.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise ExperimentFileError(f"{path}: not a text experiment file (TOML; not UTF-8)") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ExperimentFileError(f"{path}: invalid TOML ({exc})") from None
+    raw = read_toml(path, "experiment file")
     source = Path(path)
     unknown = sorted(set(raw) - set(TOP_KEYS))
     if unknown:
