@@ -172,6 +172,12 @@ META_RUN = "iakt"
 META_STATUS = "iakt.status"
 META_INTERVAL = "iakt.interval"
 
+# the columns of a recording (iakt_cli.recordings.Demo) /tcp/pose and /ft/wrench give
+POSE_COLS = ("x", "y", "z")
+QUAT_COLS = ("qw", "qx", "qy", "qz")
+FORCE_COLS = ("fx", "fy", "fz")
+TORQUE_COLS = ("tx", "ty", "tz")
+
 # schema names a reader accepts on /tcp/pose (Foxglove's own, JSON or protobuf)
 POSE_SCHEMAS = ("foxglove.PoseInFrame", "foxglove.Pose")
 

@@ -1,5 +1,6 @@
-"""Reading an MCAP log into a :class:`~iakt_cli.recordings.Demo`: the topic contract's topics,
-Foxglove's own pose schemas (JSON or protobuf), and truncated files.
+"""Reading an MCAP log into columns (:class:`Decoded`, which :func:`iakt_cli.recordings.read_demo`
+makes a :class:`~iakt_cli.recordings.Demo`): the topic contract's topics, Foxglove's own pose
+schemas (JSON or protobuf), and truncated files.
 
 A complete file (ending in the MCAP magic) is read through its summary with CRCs checked. A file
 without its footer (a ``.part`` left by a killed run, a cut copy) is read by the streaming
@@ -20,9 +21,17 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from iakt_cli.contract import META_INTERVAL, META_RUN, META_STATUS, POSE_SCHEMAS
+from iakt_cli.contract import (
+    FORCE_COLS,
+    META_INTERVAL,
+    META_RUN,
+    META_STATUS,
+    POSE_COLS,
+    POSE_SCHEMAS,
+    QUAT_COLS,
+    TORQUE_COLS,
+)
 from iakt_cli.errors import InputFileError
-from iakt_cli.recordings import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS, Demo
 
 MAGIC = b"\x89MCAP0\r\n"
 POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC = (
@@ -38,6 +47,16 @@ _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "dem
 _EXPECTED = "_expected_counts"  # the summary's message counts per read topic (internal)
 
 
+class Decoded(NamedTuple):
+    """A log's recording: time ``t (n,)`` [s] from its first ``/tcp/pose`` message, the named
+    ``columns`` of ``values (n, c)``, and its ``metadata``."""
+
+    t: np.ndarray
+    columns: list[str]
+    values: np.ndarray
+    metadata: dict[str, Any]
+
+
 def read_bytes(p: Path) -> bytes:
     """The file's bytes; :class:`InputFileError` naming it when it cannot be read."""
     try:
@@ -48,7 +67,7 @@ def read_bytes(p: Path) -> bytes:
 
 def read_mcap_demo(
     p: Path, strict: bool, on_note: Callable[[str], None] | None, raw: bytes | None = None
-) -> Demo:
+) -> Decoded:
     """Read ``p`` (its bytes ``raw`` if the caller has them); a truncated file is recovered (or,
     ``strict``, refused). Named errors only."""
     raw = read_bytes(p) if raw is None else raw
@@ -451,7 +470,7 @@ def _values(p: Path, topic: str, rows: list[tuple[int, list[float]]]) -> np.ndar
     return V
 
 
-def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict[str, Any]) -> Demo:
+def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict[str, Any]) -> Decoded:
     pose = rows[POSE_TOPIC]
     if len(pose) < 2:
         raise InputFileError(f"{p}: topic /tcp/pose missing or has fewer than 2 messages")
@@ -482,4 +501,4 @@ def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict
         except (TypeError, ValueError):
             raise InputFileError(f"{p}: metadata {META_INTERVAL} has bad start_ns/end_ns") from None
         meta["interval"] = ((a - int(t_ns[0])) * 1e-9, (b - int(t_ns[0])) * 1e-9)
-    return Demo(str(p), (t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta, "mcap")
+    return Decoded((t_ns - t_ns[0]) * 1e-9, cols, np.hstack(blocks), meta)

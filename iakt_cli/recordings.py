@@ -17,14 +17,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli import mcap_read
 from iakt_cli.atomic import atomic_path
+from iakt_cli.contract import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS
 from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
-
-POSE_COLS = ("x", "y", "z")
-QUAT_COLS = ("qw", "qx", "qy", "qz")
-FORCE_COLS = ("fx", "fy", "fz")
-TORQUE_COLS = ("tx", "ty", "tz")
 
 
 @dataclass
@@ -118,9 +115,7 @@ def read_demo(
         raise InputFileError(f"{p}: is a directory, not a recording")
     suffixes = [x.lower() for x in p.suffixes[-2:]]
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
-        from iakt_cli.mcap_read import read_bytes, read_mcap_demo
-
-        raw = read_bytes(p)
+        raw = mcap_read.read_bytes(p)
         key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict))
         kept = _READ.get(key)
         if kept is not None:
@@ -133,7 +128,8 @@ def read_demo(
             if on_note is not None:
                 on_note(n)
 
-        demo = _plausible(read_mcap_demo(p, strict, note, raw))
+        dec = mcap_read.read_mcap_demo(p, strict, note, raw)
+        demo = _plausible(Demo(str(p), dec.t, dec.columns, dec.values, dec.metadata, "mcap"))
         if not notes:  # a log read without remarks is kept (a note is said again on every read)
             _READ[key] = copy.deepcopy(demo)
             while len(_READ) > READ_CACHE:
