@@ -15,8 +15,8 @@ from iakt_cli.checks import check_distinct_inputs
 from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
-from iakt_cli.metrics import COVER_RADIUS_M
 from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
+from iakt_cli.tasks.square_metrics import COVER_RADIUS_M
 
 MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")

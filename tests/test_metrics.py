@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from iakt_cli.metrics import polyline_distance, template_distance
 from iakt_cli.rotations import quat_angle
+from iakt_cli.tasks.square_metrics import polyline_distance, template_distance
 
 SQ = np.array([[0.6, -0.05, 0.0], [0.5, -0.05, 0.0], [0.5, 0.05, 0.0], [0.6, 0.05, 0.0]])
 
@@ -89,7 +89,7 @@ def test_whole_path_arc_length_mean_of_square_enlarged_by_2mm():
     """Each side of the 104 mm path is 2 mm off the template for 100 mm and sqrt(4 + u^2) mm off
     on its 2 mm overhangs: mean = (200 + 2 I) / 104, I = int_0^2 sqrt(4 + u^2) du
     = 2 sqrt 2 + 2 ln(1 + sqrt 2); mean square = (400 + 2 * 32/3) / 104."""
-    from iakt_cli.metrics import template_distance_mm
+    from iakt_cli.tasks.square_metrics import template_distance_mm
 
     I = 2 * math.sqrt(2) + 2 * math.log(1 + math.sqrt(2))  # noqa: E741
     mean = (200 + 2 * I) / 104
@@ -105,7 +105,7 @@ def test_whole_path_arc_length_mean_of_square_enlarged_by_2mm():
 def test_arc_length_weighting_ignores_holds_and_sampling():
     """A 5 s hold at the path's worst point and uneven sampling change the sample mean, not the
     arc-length mean."""
-    from iakt_cli.metrics import template_distance_mm
+    from iakt_cli.tasks.square_metrics import template_distance_mm
 
     V = closed(enlarged(0.002))
     P = dense(V)
@@ -145,7 +145,7 @@ def rounded_offset(by_m, n_arc=200):
 
 
 def test_constant_offset_path_has_that_distance_everywhere():
-    from iakt_cli.metrics import hausdorff_mm, template_distance_mm
+    from iakt_cli.tasks.square_metrics import hausdorff_mm, template_distance_mm
 
     P = rounded_offset(0.002)
     d = template_distance_mm(P, SQ)
@@ -158,7 +158,7 @@ def test_constant_offset_path_has_that_distance_everywhere():
 
 
 def test_hausdorff_of_enlarged_square_and_of_a_missing_side():
-    from iakt_cli.metrics import STEP_M, hausdorff_mm
+    from iakt_cli.tasks.square_metrics import STEP_M, hausdorff_mm
 
     h = hausdorff_mm(closed(enlarged(0.002)), SQ)
     assert h["path_to_template"] == pytest.approx(2 * math.sqrt(2), abs=1e-9)
@@ -178,7 +178,7 @@ def square_path(step=0.5e-3):
 
 
 def test_coverage_of_a_square_with_one_side_lifted_is_three_quarters():
-    from iakt_cli.metrics import coverage
+    from iakt_cli.tasks.square_metrics import coverage
 
     P, s = square_path()
     drawing = s <= 300 + 1e-9
@@ -195,7 +195,7 @@ def test_coverage_of_a_square_with_one_side_lifted_is_three_quarters():
 def test_coverage_sees_a_short_gap_and_the_lifted_distance_separately():
     """A 15 mm lift is not bridged by the 10 mm radius; the lifted stretch, 3 mm outside the
     template, gives a lifted distance of exactly 3 mm."""
-    from iakt_cli.metrics import coverage
+    from iakt_cli.tasks.square_metrics import coverage
 
     P, s = square_path()
     lifted = (s > 140) & (s < 155)  # on side 2, which runs along x = 0.5
@@ -209,7 +209,7 @@ def test_coverage_sees_a_short_gap_and_the_lifted_distance_separately():
 
 
 def test_coverage_radius_separates_near_and_far_lines():
-    from iakt_cli.metrics import coverage
+    from iakt_cli.tasks.square_metrics import coverage
 
     for by, expect in ((0.008, 1.0), (0.012, 0.0)):
         P = dense(closed(enlarged(by)))
@@ -238,7 +238,7 @@ def corner_path(shape, size_m):
 def test_rounded_corner_cut_and_turn_onset():
     """Radius r: the cut is r (sqrt 2 - 1); the heading is 15 deg off at phi = 15 deg, that is
     r (1 - sin 15 deg) before the corner."""
-    from iakt_cli.metrics import HEADING_STEP_M, corner_metrics
+    from iakt_cli.tasks.square_metrics import HEADING_STEP_M, corner_metrics
 
     for r in (0.005, 0.012):
         cm = corner_metrics(corner_path("round", r), SQ)
@@ -250,7 +250,7 @@ def test_rounded_corner_cut_and_turn_onset():
 
 
 def test_chamfered_corner_turns_a_known_distance_early():
-    from iakt_cli.metrics import HEADING_STEP_M, corner_metrics
+    from iakt_cli.tasks.square_metrics import HEADING_STEP_M, corner_metrics
 
     for a in (0.004, 0.020):
         for row in corner_metrics(corner_path("chamfer", a), SQ):
@@ -261,7 +261,7 @@ def test_chamfered_corner_turns_a_known_distance_early():
 def test_corner_cut_uses_the_drawn_path_and_skips_the_start_corner():
     """Traversed from corner 0 round to corner 0: corner 0 is where the path starts and ends (no
     passage); the marker lifted within 5 mm of corner 2 puts its cut at 5 mm."""
-    from iakt_cli.metrics import HEADING_STEP_M, corner_metrics
+    from iakt_cli.tasks.square_metrics import HEADING_STEP_M, corner_metrics
 
     P, s = square_path()
     drawing = np.abs(s - 200) >= 5 - 1e-9
@@ -274,7 +274,7 @@ def test_corner_cut_uses_the_drawn_path_and_skips_the_start_corner():
 
 
 def test_old_contact_metric_keeps_only_contact_samples():
-    from iakt_cli.metrics import template_distance_contact_mm
+    from iakt_cli.tasks.square_metrics import template_distance_contact_mm
 
     P, s = square_path()
     contact = s < 200
@@ -290,7 +290,7 @@ def test_turn_onset_counts_from_the_last_stretch_along_the_side():
     """A 60 mm chamfer at corner 1 rejoins side 2 only 40 mm before corner 2, which is then
     chamfered at 10 mm: corner 2's onset is 10 mm, not the 45 mm where its visit begins on the
     slanted line; corner 1's visit begins on its chamfer, so its onset cannot be had."""
-    from iakt_cli.metrics import HEADING_STEP_M, corner_metrics
+    from iakt_cli.tasks.square_metrics import HEADING_STEP_M, corner_metrics
 
     u = [(SQ[(j + 1) % 4] - SQ[j]) / 0.1 for j in range(4)]  # side j runs from corner j along u[j]
     pts = [SQ[0] + 0.01 * u[0], SQ[1] - 0.06 * u[0], SQ[1] + 0.06 * u[1]]
@@ -306,7 +306,7 @@ def test_turn_onset_counts_from_the_last_stretch_along_the_side():
 def test_the_compiled_projection_is_numpys_bit_for_bit():
     # the point-by-point projection against the array expressions it stands for, on random
     # polylines with zero-length sides, points on vertices and NaN (every metric rests on it)
-    from iakt_cli.metrics import _project, _project_numpy
+    from iakt_cli.tasks.square_metrics import _project, _project_numpy
 
     rng = np.random.default_rng(3)
     bad = 0

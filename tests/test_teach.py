@@ -12,10 +12,10 @@ from mcap.reader import make_reader
 from iakt_cli.atomic import strict_json
 from iakt_cli.config import load_teach_config
 from iakt_cli.errors import SimulationFault
-from iakt_cli.procedures.teach import run_teach
 from iakt_cli.logs import DEFAULT_TOPICS
-from iakt_cli.metrics import polyline_distance
+from iakt_cli.procedures.teach import run_teach
 from iakt_cli.recordings import read_demo
+from iakt_cli.tasks.square_metrics import polyline_distance
 
 
 def short_path(tmp_path: Path) -> Path:

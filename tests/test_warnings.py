@@ -11,8 +11,8 @@ import pytest
 from test_cli import one_line_error, write_demo_csv
 
 from iakt_cli.errors import ShapeError
-from iakt_cli.metrics import polyline_distance
 from iakt_cli.rotations import quat_angle
+from iakt_cli.tasks.square_metrics import polyline_distance
 
 TRI = "0.5,0,0;0.6,0,0;0.6,0.1,0"
 

@@ -4,8 +4,9 @@ Each log gets what it supports: the template metrics when a template is known (t
 metadata, or ``--template``), coverage when it also has a pen-down signal (the ``drawing`` column
 from ``/task/state``, else ``contact``), the RMSE against ``--reference`` for any log. What cannot
 be computed is named in the log's ``notes``; it never stops the batch. Distances are planar
-(x-y, the drawing plane); see :mod:`iakt_cli.metrics` for the definitions. A log that marks its
-task interval (``iakt.interval``) is evaluated on that interval (the reference too).
+(x-y, the drawing plane); see :mod:`iakt_cli.tasks.square_metrics` for the definitions. A log
+that marks its task interval (``iakt.interval``) is evaluated on that interval (the reference
+too).
 
 JSON output (``--json``); a key is absent when its metric does not apply (the notes say why)::
 

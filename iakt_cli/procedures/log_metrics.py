@@ -11,17 +11,16 @@ import numpy as np
 
 from iakt_cli.dtw import dtw_align, warp_to_reference
 from iakt_cli.errors import InputFileError, UsageError
-from iakt_cli.metrics import (
-    corner_metrics,
-    coverage,
-    hausdorff_mm,
-    rmse,
-    template_distance_contact_mm,
-    template_distance_mm,
-)
 from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo
 from iakt_cli.resample import resample
 from iakt_cli.rotations import quat_angle
+from iakt_cli.tasks.square_metrics import (
+    corner_metrics,
+    coverage,
+    hausdorff_mm,
+    template_distance_contact_mm,
+    template_distance_mm,
+)
 
 
 def parse_template(spec: str) -> np.ndarray | None:
@@ -95,6 +94,11 @@ def pen_signal(demo: Demo) -> tuple[str | None, np.ndarray | None]:
         if name in demo.columns:
             return name, demo.col(name) > 0.5
     return None, None
+
+
+def rmse(A: np.ndarray, B: np.ndarray) -> float:
+    """Root-mean-square of the row-wise Euclidean distance between ``A, B: (n, d)``."""
+    return float(np.sqrt(np.mean(np.sum((A - B) ** 2, axis=1))))
 
 
 def rmse_block(ref: Demo, A: np.ndarray, cols: list[str]) -> dict[str, float]:

@@ -43,12 +43,18 @@ from iakt_cli.compiled import (
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, recorded_plan, square_plan
 from iakt_cli.human.profiles import HumanParams
-from iakt_cli.metrics import corner_metrics, coverage, hausdorff_mm, template_distance, template_distance_mm
 from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.rotations import cross3
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks.base import Task, TaskScene, TickPart
+from iakt_cli.tasks.square_metrics import (
+    corner_metrics,
+    coverage,
+    hausdorff_mm,
+    template_distance,
+    template_distance_mm,
+)
 
 PAPER_THICKNESS = 0.0002  # [m] 80 g/m^2 office paper is ~0.1 mm; 0.2 mm keeps the geom resolvable
 PAPER_HALF = (0.1485, 0.105)  # [m] A4 sheet half sizes
@@ -339,7 +345,7 @@ class SquareTask(Task):
         self, t: NDArray[np.float64], tip: NDArray[np.float64], working: NDArray[np.bool_]
     ) -> dict[str, Any]:
         """Paper A's metrics of the whole drawn path, with ``iakt evaluate``'s functions
-        (iakt_cli.metrics): the arc-length template distance (the headline), coverage by the
+        (iakt_cli.tasks.square_metrics): the arc-length template distance (the headline), coverage by the
         part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the old
         in-contact time-weighted mean under its own name."""
         whole = template_distance_mm(tip, self.template)

@@ -1,5 +1,5 @@
-"""The papers' metrics as pure functions (paper A: the drawn path against its template; paper B:
-RMSE). Positions in [m], results in [mm] where the name says so.
+"""The square's metrics (paper A) as pure functions: the drawn path against its template.
+Positions in [m], results in [mm] where the name says so.
 
 Paths and templates are measured in the drawing plane (x-y; the tip's height is ignored). A
 path ``P (n, 3)`` is the polyline through its samples; the template is the polyline through its
@@ -370,8 +370,3 @@ def corner_metrics(
         else:
             row["note"] = why if "note" not in row else f"{row['note']}; {why}"
     return out
-
-
-def rmse(A: NDArray[np.float64], B: NDArray[np.float64]) -> float:
-    """Root-mean-square of the row-wise Euclidean distance between ``A, B: (n, d)``."""
-    return float(np.sqrt(np.mean(np.sum((A - B) ** 2, axis=1))))
