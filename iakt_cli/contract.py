@@ -1,8 +1,9 @@
-"""The data contract of iakt's MCAP logs: one table, topic -> schema name -> JSON schema.
+"""The data contract of iakt's MCAP logs: topic -> schema name -> JSON schema, for the topics
+of the robot and the loop (the tasks declare theirs).
 
 :mod:`iakt_cli.logs` writes every channel with the schema named here (encoding ``jsonschema``,
-messages ``json``); :mod:`iakt_cli.recordings` reads the same topics back; tests/test_contract.py
-validates real messages written by :class:`iakt_cli.logs.McapLog` against this table.
+messages ``json``); :mod:`iakt_cli.mcap_read` reads the same topics back; tests/test_contract.py
+validates real messages written by :class:`iakt_cli.logs.McapLog` against the table.
 Log time = simulation time [ns]. Units: SI (m, rad, N, Nm, kg, m^3) unless a field says otherwise.
 
 ==================== ========================= ===============================================
@@ -16,12 +17,12 @@ topic                schema                    content
 /controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
 /dmp/state           iakt.DMPState             phase, desired[], C_c (replay only)
 /tf                  foxglove.FrameTransforms  links and tool (decimated, 50 Hz)
-/task/state          iakt.TaskState            drawing, nib_force [N], nib_compression [m],
-                                               extra{name: number} for other tasks (opt-in)
-/plane/cut           iakt.PlaneCut             chip_thickness [m], f_parallel, f_normal [N],
-                                               volume_removed [m^3], mass_removed [kg], stall
-                                               (planing, opt-in)
 ==================== ========================= ===============================================
+
+A task adds its own topics (:class:`iakt_cli.tasks.base.TaskTopic`: topic, schema, message
+template, the columns a reader takes), e.g. ``/task/state`` (every task) and ``/plane/cut``
+(planing); :func:`iakt_cli.tasks.registry.topics` is the whole table, this one and the
+registered tasks'.
 
 Metadata records (name: keys, all values strings): ``iakt``: version, command line, mode, task,
 seed, demo index, template (JSON), demonstrator parameters and full config (JSON);
@@ -37,28 +38,28 @@ from __future__ import annotations
 import json
 from typing import Any
 
-_NUM = {"type": "number"}
+NUMBER = {"type": "number"}
 _VEC3 = {
     "type": "object",
-    "properties": {k: _NUM for k in "xyz"},
+    "properties": {k: NUMBER for k in "xyz"},
     "required": list("xyz"),
 }
 _QUAT = {
     "type": "object",
-    "properties": {k: _NUM for k in "xyzw"},
+    "properties": {k: NUMBER for k in "xyzw"},
     "required": list("xyzw"),
 }
-_TIME = {
+TIME = {
     "type": "object",
     "properties": {"sec": {"type": "integer", "minimum": 0}, "nsec": {"type": "integer", "minimum": 0}},
     "required": ["sec", "nsec"],
 }
-_ARR = {"type": "array", "items": _NUM}
+_ARR = {"type": "array", "items": NUMBER}
 _STR = {"type": "string"}
-_BOOL = {"type": "boolean"}
+BOOLEAN = {"type": "boolean"}
 
 
-def _obj(props: dict[str, Any], open_: bool = False) -> dict[str, Any]:
+def object_schema(props: dict[str, Any], open_: bool = False) -> dict[str, Any]:
     """An object schema whose listed properties are all required; closed unless ``open_``."""
     return {
         "type": "object",
@@ -69,49 +70,49 @@ def _obj(props: dict[str, Any], open_: bool = False) -> dict[str, Any]:
 
 
 SCHEMAS: dict[str, dict[str, Any]] = {
-    "foxglove.PoseInFrame": _obj(
+    "foxglove.PoseInFrame": object_schema(
         {
-            "timestamp": _TIME,
+            "timestamp": TIME,
             "frame_id": _STR,
-            "pose": _obj({"position": _VEC3, "orientation": _QUAT}),
+            "pose": object_schema({"position": _VEC3, "orientation": _QUAT}),
         }
     ),
-    "iakt.Wrench": _obj({"timestamp": _TIME, "frame_id": _STR, "force": _VEC3, "torque": _VEC3}),
-    "iakt.JointState": _obj(
+    "iakt.Wrench": object_schema({"timestamp": TIME, "frame_id": _STR, "force": _VEC3, "torque": _VEC3}),
+    "iakt.JointState": object_schema(
         {
-            "timestamp": _TIME,
+            "timestamp": TIME,
             "name": {"type": "array", "items": _STR},
             "position": _ARR,
             "velocity": _ARR,
             "effort": _ARR,
         }
     ),
-    "iakt.ControllerState": _obj(
+    "iakt.ControllerState": object_schema(
         {
-            "timestamp": _TIME,
+            "timestamp": TIME,
             "mode": _STR,
             "stiffness": _ARR,
             "damping": _ARR,
             "f_fwd": _ARR,
-            "contact": _BOOL,
+            "contact": BOOLEAN,
         }
     ),
-    "iakt.DMPState": _obj(
+    "iakt.DMPState": object_schema(
         {
-            "timestamp": _TIME,
-            "phase": _NUM,
+            "timestamp": TIME,
+            "phase": NUMBER,
             "desired": _ARR,
             "dims": {"type": "array", "items": _STR},
-            "C_c": _NUM,
+            "C_c": NUMBER,
         }
     ),
-    "foxglove.FrameTransforms": _obj(
+    "foxglove.FrameTransforms": object_schema(
         {
             "transforms": {
                 "type": "array",
-                "items": _obj(
+                "items": object_schema(
                     {
-                        "timestamp": _TIME,
+                        "timestamp": TIME,
                         "parent_frame_id": _STR,
                         "child_frame_id": _STR,
                         "translation": _VEC3,
@@ -119,26 +120,6 @@ SCHEMAS: dict[str, dict[str, Any]] = {
                     }
                 ),
             }
-        }
-    ),
-    "iakt.TaskState": _obj(
-        {
-            "timestamp": _TIME,
-            "drawing": _BOOL,
-            "nib_force": _NUM,  # [N]
-            "nib_compression": _NUM,  # [m]
-            "extra": {"type": "object", "additionalProperties": _NUM},
-        }
-    ),
-    "iakt.PlaneCut": _obj(
-        {
-            "timestamp": _TIME,
-            "chip_thickness": _NUM,  # [m]
-            "f_parallel": _NUM,  # [N]
-            "f_normal": _NUM,  # [N]
-            "volume_removed": _NUM,  # [m^3]
-            "mass_removed": _NUM,  # [kg]
-            "stall": _BOOL,
         }
     ),
 }
@@ -152,11 +133,9 @@ TOPICS: dict[str, str] = {
     "/controller/state": "iakt.ControllerState",
     "/dmp/state": "iakt.DMPState",
     "/tf": "foxglove.FrameTransforms",
-    "/task/state": "iakt.TaskState",
-    "/plane/cut": "iakt.PlaneCut",
 }
 
-# what a log writes unless told otherwise; task topics are added with ``extra_topics``
+# what a log writes unless told otherwise; a task's topics are added with ``extra_topics``
 DEFAULT_TOPICS: tuple[str, ...] = (
     "/tcp/pose",
     "/tcp/desired",
@@ -182,6 +161,6 @@ TORQUE_COLS = ("tx", "ty", "tz")
 POSE_SCHEMAS = ("foxglove.PoseInFrame", "foxglove.Pose")
 
 
-def schema_bytes(name: str) -> bytes:
-    """The JSON schema ``name`` as stored in the MCAP schema record (compact, key order kept)."""
-    return json.dumps(SCHEMAS[name], separators=(",", ":")).encode()
+def schema_bytes(schema: dict[str, Any]) -> bytes:
+    """A JSON schema as stored in the MCAP schema record (compact, key order kept)."""
+    return json.dumps(schema, separators=(",", ":")).encode()

@@ -1,7 +1,8 @@
 """MCAP logs (the topic contract) and CSV recordings: writing, reading, crash-safe finishing.
 
 The topic contract (topics, schemas, metadata records) is the table in :mod:`iakt_cli.contract`;
-every log writes its default topics, and task topics (``/task/state``, ``/plane/cut``) on request.
+every log writes its default topics, and the topics a task declares
+(:class:`iakt_cli.tasks.base.TaskTopic`, looked up in :mod:`iakt_cli.tasks.registry`) on request.
 
 Reading logs back (and CSV recordings) lives in :mod:`iakt_cli.recordings`.
 
@@ -24,14 +25,12 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STATUS, SCHEMAS, schema_bytes
-from iakt_cli.contract import TOPICS as CONTRACT_TOPICS
+from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, META_RUN, META_STATUS, schema_bytes
 from iakt_cli.mcap_writer import FastMcapWriter
-from iakt_cli.msgfmt import MSG_HEADER, OP_LIT, compile_template, encode, field
+from iakt_cli.msgfmt import MSG_HEADER, OP_LIT, STAMP, compile_template, encode, field
+from iakt_cli.tasks import registry
 
-__all__ = ["DEFAULT_TOPICS", "McapLog", "SCHEMAS", "TOPICS"]
-
-TOPICS = CONTRACT_TOPICS  # every contract topic -> its schema name (the contract's table)
+__all__ = ["DEFAULT_TOPICS", "McapLog"]
 
 
 def _arr(first: int, n: int, precision: int = 9) -> str:
@@ -39,20 +38,15 @@ def _arr(first: int, n: int, precision: int = 9) -> str:
     return "[" + ",".join(field("f", first + i, precision) for i in range(n)) + "]"
 
 
-_STAMP = '{"timestamp":{"sec":' + field("sec") + ',"nsec":' + field("nsec") + "}"
 # values: x, y, z, qw, qx, qy, qz (the orientation printed x, y, z, w)
 _POSE = (
-    _STAMP + ',"frame_id":"world","pose":{"position":{"x":%s,"y":%s,"z":%s},"orientation":'
+    STAMP + ',"frame_id":"world","pose":{"position":{"x":%s,"y":%s,"z":%s},"orientation":'
     '{"x":%s,"y":%s,"z":%s,"w":%s}}}' % tuple(field("f", i, 9) for i in (0, 1, 2, 4, 5, 6, 3))
 )
 _WRENCH = (
-    _STAMP
+    STAMP
     + ',"frame_id":"world","force":{"x":%s,"y":%s,"z":%s},"torque":{"x":%s,"y":%s,"z":%s}}'
     % tuple(field("f", i, 6) for i in range(6))
-)
-_PLANE_CUT = (
-    _STAMP + ',"chip_thickness":%s,"f_parallel":%s,"f_normal":%s,"volume_removed":%s,'
-    '"mass_removed":%s,"stall":%s}' % (*(field("f", i, 9) for i in range(5)), field("b", 5))
 )
 
 
@@ -60,8 +54,9 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
     """The topic and template text (:func:`iakt_cli.msgfmt.field` placeholders) of a message
     kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, nq, nqd, ntau)``,
     ``("controller", mode, nk, nD, nf)``, ``("dmp", dims, n)``, ``("tf", (parent, child), ...)``,
-    ``("task_state", *extra names)``, ``("plane_cut",)``; the values in the order of the
-    corresponding :class:`McapLog` method's arguments."""
+    and a task topic's ``(kind, ...)`` (:class:`iakt_cli.tasks.base.TaskTopic`); the values in
+    the order of the corresponding :class:`McapLog` method's arguments (:meth:`McapLog.message`
+    for a task topic's)."""
     kind = key[0]
     if kind == "pose":
         return key[1], _POSE
@@ -69,19 +64,19 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
         return key[1], _WRENCH
     if kind == "joints":
         _, names, nq, nqd, ntau = key
-        text = _STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
+        text = STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
             names, _arr(0, nq), _arr(nq, nqd), _arr(nq + nqd, ntau)
         )  # fmt: skip
         return "/joint_states", text
     if kind == "controller":
         _, mode, nk, nD, nf = key
-        text = _STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
+        text = STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
             mode, _arr(0, nk), _arr(nk, nD), _arr(nk + nD, nf), field("b", nk + nD + nf)
         )  # fmt: skip
         return "/controller/state", text
     if kind == "dmp":
         _, dims, n = key
-        text = _STAMP + ',"phase":%s,"desired":%s,"dims":%s,"C_c":%s}' % (
+        text = STAMP + ',"phase":%s,"desired":%s,"dims":%s,"C_c":%s}' % (
             field("f", 0), _arr(1, n), dims, field("f", n + 1)
         )  # fmt: skip
         return "/dmp/state", text
@@ -90,19 +85,14 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
         for j, (par, ch) in enumerate(key[1:]):
             o = 7 * j
             items.append(
-                _STAMP + ',"parent_frame_id":"%s","child_frame_id":"%s","translation":'
+                STAMP + ',"parent_frame_id":"%s","child_frame_id":"%s","translation":'
                 '{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,"w":%s}}'
                 % (par, ch, *(field("f", o + i, 7) for i in (0, 1, 2, 4, 5, 6, 3)))
             )
         return "/tf", '{"transforms":[' + ",".join(items) + "]}"
-    if kind == "task_state":
-        ex = ",".join("%s:%s" % (json.dumps(k), field("f", 3 + i)) for i, k in enumerate(key[1:]))
-        text = _STAMP + ',"drawing":%s,"nib_force":%s,"nib_compression":%s,"extra":{%s}}' % (
-            field("b", 0), field("f", 1), field("f", 2), ex
-        )  # fmt: skip
-        return "/task/state", text
-    if kind == "plane_cut":
-        return "/plane/cut", _PLANE_CUT
+    for topic in registry.task_topics().values():
+        if topic.kind == kind:
+            return topic.name, topic.text(key)
     raise ValueError(f"unknown message kind {kind!r}")
 
 
@@ -133,11 +123,12 @@ class McapLog:
         extra_topics: tuple[str, ...] | list[str] = (),
     ) -> None:
         """``topics``: the channels to open (default: the contract's default topics);
-        ``extra_topics``: contract topics beyond those, e.g. ``("/task/state",)``."""
+        ``extra_topics``: topics beyond those, e.g. a task's (:attr:`Task.extra_topics`)."""
         chosen = list(dict.fromkeys([*(topics or DEFAULT_TOPICS), *extra_topics]))
-        unknown = [t for t in chosen if t not in CONTRACT_TOPICS]
+        table = registry.topics()
+        unknown = [t for t in chosen if t not in table]
         if unknown:
-            raise ValueError(f"topic(s) {unknown} not in the contract; valid: {', '.join(CONTRACT_TOPICS)}")
+            raise ValueError(f"topic(s) {unknown} not in the contract; valid: {', '.join(table)}")
         self.final_path = Path(path)
         self.part_path = self.final_path.with_name(self.final_path.name + ".part")
         self.final_path.parent.mkdir(parents=True, exist_ok=True)
@@ -150,10 +141,10 @@ class McapLog:
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
         for topic in chosen:
-            sname = CONTRACT_TOPICS[topic]
+            sname, schema = table[topic]
             if sname not in schema_ids:
                 schema_ids[sname] = self.w.register_schema(
-                    name=sname, encoding="jsonschema", data=schema_bytes(sname)
+                    name=sname, encoding="jsonschema", data=schema_bytes(schema)
                 )
             self._ch[topic] = self.w.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[sname]
@@ -493,35 +484,11 @@ class McapLog:
             v[7 * i + 3 : 7 * i + 7] = q
         self._push(self._id(("tf", *((par, ch) for par, ch, _, _ in frames))), t_ns)
 
-    def task_state(
-        self,
-        t_ns: int,
-        drawing: bool,
-        nib_force: float,
-        nib_compression: float,
-        extra: dict[str, float] | None = None,
-    ) -> None:
-        """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
-        if extra:
-            self._extend((1.0 if drawing else 0.0, nib_force, nib_compression, *extra.values()))
-            self._push(self._id(("task_state", *extra)), t_ns)
-        else:
-            self._extend((1.0 if drawing else 0.0, nib_force, nib_compression))
-            self._push(self._id(("task_state",)), t_ns)
-
-    def plane_cut(
-        self,
-        t_ns: int,
-        chip_thickness: float,
-        f_parallel: float,
-        f_normal: float,
-        volume: float,
-        mass: float,
-        stall: bool,
-    ) -> None:
-        """``/plane/cut``: chip thickness [m], cutting forces [N], removed volume [m^3] and mass [kg]."""
-        self._extend((chip_thickness, f_parallel, f_normal, volume, mass, 1.0 if stall else 0.0))
-        self._push(self._id(("plane_cut",)), t_ns)
+    def message(self, key: tuple[Any, ...], t_ns: int, values: tuple[float, ...]) -> None:
+        """One message of a task topic's kind ``key`` (:class:`iakt_cli.tasks.base.TaskTopic`)
+        at ``t_ns``: its ``values`` in the order of its template's fields (a boolean as 1.0/0.0)."""
+        self._extend(values)
+        self._push(self._id(key), t_ns)
 
     def interval(self, start_ns: int, end_ns: int) -> None:
         """Metadata record ``iakt.interval``: the demonstration's task interval in log time [ns]."""

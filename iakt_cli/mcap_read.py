@@ -1,6 +1,7 @@
 """Reading an MCAP log into columns (:class:`Decoded`, which :func:`iakt_cli.recordings.read_demo`
-makes a :class:`~iakt_cli.recordings.Demo`): the topic contract's topics, Foxglove's own pose
-schemas (JSON or protobuf), and truncated files.
+makes a :class:`~iakt_cli.recordings.Demo`): the topic contract's topics, the columns the tasks'
+topics declare (:attr:`iakt_cli.tasks.base.TaskTopic.columns`), Foxglove's own pose schemas
+(JSON or protobuf), and truncated files.
 
 A complete file (ending in the MCAP magic) is read through its summary with CRCs checked. A file
 without its footer (a ``.part`` left by a killed run, a cut copy) is read by the streaming
@@ -32,15 +33,25 @@ from iakt_cli.contract import (
     TORQUE_COLS,
 )
 from iakt_cli.errors import InputFileError
+from iakt_cli.msgfmt import RE_ARR, RE_NUM, RE_STAMP, RE_STR
+from iakt_cli.tasks import registry
+from iakt_cli.tasks.base import TaskTopic
 
 MAGIC = b"\x89MCAP0\r\n"
-POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC = (
-    "/tcp/pose",
-    "/ft/wrench",
-    "/controller/state",
-    "/task/state",
-)
-_READ = (POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC, TASK_TOPIC)
+POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC = ("/tcp/pose", "/ft/wrench", "/controller/state")
+_OWN = (POSE_TOPIC, WRENCH_TOPIC, CONTROLLER_TOPIC)
+
+
+def _task_reads() -> dict[str, TaskTopic]:
+    """The registered tasks' topics that give columns, by name."""
+    return {n: t for n, t in registry.task_topics().items() if t.columns and n not in _OWN}
+
+
+def read_topics() -> tuple[str, ...]:
+    """The topics a recording is read from: the contract's, then the tasks' with columns."""
+    return (*_OWN, *_task_reads())
+
+
 _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "demo_index")
 
 
@@ -120,7 +131,7 @@ def _read_general(
 ) -> tuple[dict[str, list[tuple[int, list[float]]]], int]:
     """The rows of the read topics and the number of messages read, every message decoded with
     its channel's decoder (json.loads, protobuf) and :func:`_extract`. Named errors only."""
-    rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in _READ}
+    rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in read_topics()}
     decoders: dict[int, Callable[[bytes], Any]] = {}
     n_msgs = 0
     try:
@@ -146,33 +157,34 @@ def _read_general(
 
 
 # JSON messages laid out as iakt's logs write them (no white space, these keys in this order,
-# printable ASCII strings), each matched whole: json.loads would give the same objects, and
-# _extract of them exactly the numbers captured here, converted by float() as json.loads and
-# _extract convert them. _NUM is JSON's number grammar less what float() would read otherwise
-# than json.loads' int: "-0" (int 0, so 0.0) and integers of over 300 digits (float() of the int
-# overflows). Anything else, however valid, is read the general way.
-_NUM = rb"(?:-?+[1-9][0-9]{0,299}+|-?+0(?=[.eE])|0)(?>\.[0-9]++)?+(?>[eE][-+]?+[0-9]++)?+"
-_STR = rb'"[\x20\x21\x23-\x5b\x5d-\x7e]*+"'
-_ARR = rb"\[(?:%s(?:,%s)*+)?+\]" % (_NUM, _NUM)
-_STAMP = rb'(?:^|(?<=\n))\{"timestamp":\{"sec":%s,"nsec":%s\}' % (_NUM, _NUM)
-_XYZ = rb'\{"x":(%s),"y":(%s),"z":(%s)' % (_NUM, _NUM, _NUM)
+# printable ASCII strings; iakt_cli.msgfmt's patterns), each matched whole: json.loads would
+# give the same objects, and _extract of them exactly the numbers captured here, converted by
+# float() as json.loads and _extract convert them. Anything else, however valid, is read the
+# general way.
+_START = rb"(?:^|(?<=\n))"
+_STAMP = _START + RE_STAMP
+_XYZ = rb'\{"x":(%s),"y":(%s),"z":(%s)' % (RE_NUM, RE_NUM, RE_NUM)
 _PLAIN: dict[str, re.Pattern[bytes]] = {
     POSE_TOPIC: re.compile(
         _STAMP
         + rb',"frame_id":%s,"pose":\{"position":%s\},"orientation":%s,"w":(%s)\}\}\}\n'
-        % (_STR, _XYZ, _XYZ, _NUM)
+        % (RE_STR, _XYZ, _XYZ, RE_NUM)
     ),
-    WRENCH_TOPIC: re.compile(_STAMP + rb',"frame_id":%s,"force":%s\},"torque":%s\}\}\n' % (_STR, _XYZ, _XYZ)),
+    WRENCH_TOPIC: re.compile(
+        _STAMP + rb',"frame_id":%s,"force":%s\},"torque":%s\}\}\n' % (RE_STR, _XYZ, _XYZ)
+    ),
     CONTROLLER_TOPIC: re.compile(
         _STAMP
         + rb',"mode":%s,"stiffness":%s,"damping":%s,"f_fwd":%s,"contact":(true|false)\}\n'
-        % (_STR, _ARR, _ARR, _ARR)
-    ),
-    TASK_TOPIC: re.compile(
-        _STAMP + rb',"drawing":(true|false),"nib_force":(%s),"nib_compression":%s,"extra":'
-        rb"\{(?:%s:%s(?:,%s:%s)*+)?+\}\}\n" % (_NUM, _NUM, _STR, _NUM, _STR, _NUM)
+        % (RE_STR, RE_ARR, RE_ARR, RE_ARR)
     ),
 }
+
+
+def _plain(topic: str) -> re.Pattern[bytes]:
+    """The pattern of ``topic``'s messages, as iakt writes them, one after the other."""
+    own = _PLAIN.get(topic)
+    return own if own is not None else re.compile(_START + _task_reads()[topic].plain + rb"\n")
 
 
 def _plain_values(topic: str, found: list[Any]) -> list[Any]:
@@ -184,7 +196,11 @@ def _plain_values(topic: str, found: list[Any]) -> list[Any]:
         return [list(map(f, g)) for g in found]
     if topic == CONTROLLER_TOPIC:
         return [[1.0 if g == b"true" else 0.0] for g in found]
-    return [[1.0 if g[0] == b"true" else 0.0, f(g[1])] for g in found]
+    kinds = [k for _c, _f, k in _task_reads()[topic].columns]
+    return [
+        [(1.0 if v == b"true" else 0.0) if k == "bool" else f(v) for k, v in zip(kinds, g, strict=True)]
+        for g in (x if isinstance(x, tuple) else (x,) for x in found)
+    ]
 
 
 def _read_plain(
@@ -197,7 +213,7 @@ def _read_plain(
         msgs = list(_messages(raw, complete, meta))
     except Exception:
         return None
-    got: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in _READ}
+    got: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in read_topics()}
     for _schema, channel, msg in msgs:
         into = got.get(channel.topic)
         if into is not None:
@@ -210,7 +226,7 @@ def _read_plain(
         text = b"\n".join(datas) + b"\n" if datas else b""
         if text.count(b"\n") != len(datas):
             return None
-        found = _PLAIN[topic].findall(text)
+        found = _plain(topic).findall(text)
         if len(found) != len(datas):
             return None
         rows[topic] = list(zip(times, _plain_values(topic, found), strict=True))
@@ -224,6 +240,7 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
+    reads = read_topics()
     if complete:
         reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
         for meta_rec in reader.iter_metadata():
@@ -232,13 +249,13 @@ def _messages(raw: bytes, complete: bool, meta: dict[str, Any]) -> Iterator[tupl
         if summary is not None and summary.statistics is not None:
             counts = summary.statistics.channel_message_counts
             meta[_EXPECTED] = {
-                ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items() if ch.topic in _READ
+                ch.topic: counts.get(cid, 0) for cid, ch in summary.channels.items() if ch.topic in reads
             }
-        fast = _chunk_messages(raw, summary, frozenset(_READ)) if summary is not None else None
+        fast = _chunk_messages(raw, summary, frozenset(reads)) if summary is not None else None
         if fast is not None:
             yield from fast
             return
-        yield from reader.iter_messages(topics=list(_READ), log_time_order=False)
+        yield from reader.iter_messages(topics=list(reads), log_time_order=False)
         return
     end = _last_complete_record_end(raw)
     schemas: dict[int, Any] = {}
@@ -440,7 +457,10 @@ def _extract(topic: str, d: Any) -> list[float]:
         return [_num(f, k, 0.0) for k in "xyz"] + [_num(tq, k, 0.0) for k in "xyz"]
     if topic == CONTROLLER_TOPIC:
         return [1.0 if d.get("contact") else 0.0]
-    return [1.0 if d["drawing"] else 0.0, _num(d, "nib_force", 0.0)]
+    return [
+        (1.0 if d[key] else 0.0) if kind == "bool" else _num(d, key, 0.0)
+        for _col, key, kind in _task_reads()[topic].columns
+    ]
 
 
 def _has(d: Any, key: str) -> bool:
@@ -480,7 +500,7 @@ def _to_demo(p: Path, rows: dict[str, list[tuple[int, list[float]]]], meta: dict
     for topic, names in (
         (WRENCH_TOPIC, FORCE_COLS + TORQUE_COLS),
         (CONTROLLER_TOPIC, ("contact",)),
-        (TASK_TOPIC, ("drawing", "nib_force")),
+        *((n, tuple(c for c, _f, _k in t.columns)) for n, t in _task_reads().items()),
     ):
         if rows[topic]:
             ts = _times(p, topic, rows[topic])

@@ -48,6 +48,19 @@ def field(kind: str, index: int = 0, precision: int = 9) -> str:
     return f"\x00{kind}\x00"
 
 
+# every message opens with its time (a template's first field)
+STAMP = '{"timestamp":{"sec":' + field("sec") + ',"nsec":' + field("nsec") + "}"
+
+# The layout the templates give, as regular expressions (iakt_cli.mcap_read matches messages
+# with them): RE_NUM is JSON's number grammar less what float() would read otherwise than
+# json.loads' int: "-0" (int 0, so 0.0) and integers of over 300 digits (float() of the int
+# overflows); RE_STR a printable ASCII string; RE_ARR an array of numbers; RE_STAMP the time.
+RE_NUM = rb"(?:-?+[1-9][0-9]{0,299}+|-?+0(?=[.eE])|0)(?>\.[0-9]++)?+(?>[eE][-+]?+[0-9]++)?+"
+RE_STR = rb'"[\x20\x21\x23-\x5b\x5d-\x7e]*+"'
+RE_ARR = rb"\[(?:%s(?:,%s)*+)?+\]" % (RE_NUM, RE_NUM)
+RE_STAMP = rb'\{"timestamp":\{"sec":%s,"nsec":%s\}' % (RE_NUM, RE_NUM)
+
+
 def compile_template(text: str) -> tuple[list[tuple[int, int, int]], bytes, int, int]:
     """``text`` with :func:`field` placeholders -> (ops, literal bytes, number of values, the
     longest message it can give [bytes])."""

@@ -22,6 +22,7 @@ from iakt_cli.atomic import atomic_path
 from iakt_cli.contract import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS
 from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
+from iakt_cli.tasks.base import TASK_STATE, log_task_state
 
 
 @dataclass
@@ -228,7 +229,7 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
     # the marker's pen-down signal travels with its samples (coverage reads it, not the contact)
     has_d = "drawing" in demo.columns
     if has_d:
-        topics.append("/task/state")
+        topics.append(TASK_STATE.name)
     log = McapLog(path, metadata, topics)
     try:
         Q = demo.cols(QUAT_COLS)
@@ -248,7 +249,7 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
                 log.controller(tn, "recorded", z6, z6, z6, bool(demo.col("contact")[i] > 0.5))
             if has_d:
                 nib = float(demo.col("nib_force")[i]) if "nib_force" in demo.columns else 0.0
-                log.task_state(tn, bool(demo.col("drawing")[i] > 0.5), nib, 0.0)
+                log_task_state(log, tn, bool(demo.col("drawing")[i] > 0.5), nib, 0.0)
     except BaseException:
         log.close(False, "interrupted while writing")
         raise

@@ -11,6 +11,7 @@ import pytest
 from iakt_cli.errors import UsageError
 from iakt_cli.recordings import read_demo
 from iakt_cli.tasks import registry
+from iakt_cli.tasks.base import log_task_state
 
 
 def write_demo_csv(path: Path, n: int, warp: float, seed: int, extra: bool = True) -> Path:
@@ -433,7 +434,7 @@ def test_aligned_logs_of_teach_runs_read_back_and_an_input_twice_is_refused(cli,
         for i in range(600):
             x = np.array([0.6 - 1e-4 * i * (1 + 0.1 * k), -0.05, 0.002])
             log.pose("/tcp/pose", i * 1_000_000, x, np.array([0.0, 1.0, 0.0, 0.0]))
-            log.task_state(i * 1_000_000, i % 100 < 80, 1.5, 0.0005)
+            log_task_state(log, i * 1_000_000, i % 100 < 80, 1.5, 0.0005)
         paths.append(log.close(True))
     out = tmp_path / "al"
     code, _o, err = cli("align", *map(str, paths), "--out", str(out))

@@ -1,4 +1,5 @@
-"""The data contract: real messages written by McapLog validate against the one schema table."""
+"""The data contract: real messages written by McapLog validate against the schema table (the
+contract's topics and the registered tasks')."""
 
 from __future__ import annotations
 
@@ -9,12 +10,18 @@ import numpy as np
 import pytest
 from mcap.reader import SeekingReader
 
-from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL, SCHEMAS, TOPICS
+from iakt_cli.contract import DEFAULT_TOPICS, META_INTERVAL
 from iakt_cli.logs import McapLog
+from iakt_cli.tasks.base import log_task_state
+from iakt_cli.tasks.registry import topics
+
+TABLE = topics()
+TOPICS = {t: name for t, (name, _schema) in TABLE.items()}
+SCHEMAS = dict(TABLE.values())
 
 
 def _write_every_topic(path, rng):
-    """One log with every contract topic, values drawn at random (finite)."""
+    """One log with every topic, the contract's and the tasks', values drawn at random (finite)."""
     log = McapLog(path, {"seed": 7, "task": "square"}, extra_topics=("/task/state", "/plane/cut"))
     names = json.dumps([f"j{i}" for i in range(7)])
     for i in range(50):
@@ -29,11 +36,20 @@ def _write_every_topic(path, rng):
         log.controller(t, "iakt", np.abs(v[:6]), np.abs(v[6:12]), v[12:18], bool(i % 2))
         log.dmp(t, float(abs(v[0])), v[1:4], '["x","y","z"]', float(v[5]))
         log.tf(t, [("world", "link1", v[:3], q), ("link1", "tool", v[3:6], q)])
-        log.task_state(
-            t, bool(i % 3), float(v[0]), float(v[1] * 1e-3), {"ink": float(v[2])} if i % 2 else None
+        log_task_state(
+            log, t, bool(i % 3), float(v[0]), float(v[1] * 1e-3), {"ink": float(v[2])} if i % 2 else None
         )
-        log.plane_cut(
-            t, float(v[0] * 1e-4), float(v[1]), float(v[2]), float(v[3] * 1e-9), float(v[4]), i == 3
+        log.message(  # /plane/cut
+            ("plane_cut",),
+            t,
+            (
+                float(v[0] * 1e-4),
+                float(v[1]),
+                float(v[2]),
+                float(v[3] * 1e-9),
+                float(v[4]),
+                1.0 if i == 3 else 0.0,
+            ),
         )
     log.interval(5_000_000, 40_000_000)
     return log.close(True)

@@ -12,6 +12,7 @@ from iakt_cli.config import EvaluateConfig
 from iakt_cli.procedures import evaluate as ev
 from iakt_cli.procedures.evaluate import group_test
 from iakt_cli.recordings import Demo, write_csv
+from iakt_cli.tasks.base import log_task_state
 
 
 def evaluate(logs, template="square", reference=None, group_specs=(), **kw):
@@ -266,7 +267,7 @@ def test_mcap_log_drawing_from_task_state_and_its_task_interval(tmp_path):
         for i, p in enumerate(P):
             log.pose("/tcp/pose", i * dt, p, np.array([1.0, 0, 0, 0]))
             log.controller(i * dt, "gravity", z6, z6, z6, True)
-            log.task_state(i * dt, bool(i < 4001 and s[i] <= 300 + 1e-9), 2.0, 0.0)
+            log_task_state(log, i * dt, bool(i < 4001 and s[i] <= 300 + 1e-9), 2.0, 0.0)
         log.interval(0, 4000 * dt)
     (r,) = evaluate([path], workers=1)["logs"]
     assert r["pen_signal"] == "drawing" and r["coverage"]["coverage"] == pytest.approx(0.75, abs=1e-9)

@@ -13,6 +13,7 @@ from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
 from iakt_cli.mcap_writer import FastMcapWriter
 from iakt_cli.recordings import Demo, read_demo, write_csv
+from iakt_cli.tasks.base import log_task_state
 
 
 def test_fast_writer_reads_back_with_official_reader_seeking_and_streaming():
@@ -216,7 +217,7 @@ def test_log_messages_are_the_percent_formatted_json(tmp_path):
         F = np.array([np.nan, np.inf, -np.inf, 2.5e-301, 0.0, 1e305]) if i == 900 else rng.normal(size=6)
         log.pose("/tcp/pose", t, x, q)
         log.wrench("/ft/wrench", t, F)
-        log.task_state(t, i % 3 == 0, float(x[0]), 1e-4, {"ink": float(x[1]), "k": 2})
+        log_task_state(log, t, i % 3 == 0, float(x[0]), 1e-4, {"ink": float(x[1]), "k": 2})
         s, n = divmod(t, 1_000_000_000)
         stamp = '{"timestamp":{"sec":%d,"nsec":%d}' % (s, n)
         want.append(
@@ -270,13 +271,13 @@ def test_the_readers_own_chunk_parsing_yields_what_the_official_reader_yields(tm
     """mcap_read parses a clean file's chunks itself (twice as fast): the same schema, channel
     and message (times, sequence, bytes) in the same order as the official SeekingReader's
     iter_messages; a chunk it cannot vouch for (a flipped bit, lz4) leaves it to the official."""
-    from iakt_cli.mcap_read import _READ, _chunk_messages
+    from iakt_cli.mcap_read import _chunk_messages, read_topics
 
     raw = _real_log(tmp_path / "r.mcap", 1500).read_bytes()
     reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
     summary = reader.get_summary()
     assert len(summary.chunk_indexes) > 1
-    for topics in (frozenset(_READ), frozenset({"/ft/wrench"}), frozenset({"/tf"})):
+    for topics in (frozenset(read_topics()), frozenset({"/ft/wrench"}), frozenset({"/tf"})):
         fast = _chunk_messages(raw, summary, topics)
         official = reader.iter_messages(topics=list(topics), log_time_order=False)
 
@@ -288,7 +289,7 @@ def test_the_readers_own_chunk_parsing_yields_what_the_official_reader_yields(tm
     ci = summary.chunk_indexes[1]
     flipped = bytearray(raw)
     flipped[ci.chunk_start_offset + ci.chunk_length - 10] ^= 4  # inside the compressed records
-    assert _chunk_messages(bytes(flipped), summary, frozenset(_READ)) is None
+    assert _chunk_messages(bytes(flipped), summary, frozenset(read_topics())) is None
 
 
 def _pose_log(path, threaded: bool, n: int = 4000) -> McapLog:

@@ -21,6 +21,7 @@ from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
 from iakt_cli.mcap_writer import FastMcapWriter
 from iakt_cli.recordings import read_demo, read_policy
+from iakt_cli.tasks.base import log_task_state
 
 N_TICKS = 3000
 
@@ -39,7 +40,7 @@ def _write_log(path: Path, n: int = N_TICKS) -> Path:
         log.wrench("/ft/wrench", t, rng.normal(size=6))
         log.joints(t, '["a","b"]', rng.normal(size=7), rng.normal(size=7), rng.normal(size=7))
         log.controller(t, "vtd", np.ones(6), np.ones(6), np.zeros(6), True)
-        log.task_state(t, i % 10 != 0, 2.0 + 1e-3 * i, 1e-4)
+        log_task_state(log, t, i % 10 != 0, 2.0 + 1e-3 * i, 1e-4)
     return log.close(True)
 
 
@@ -137,7 +138,7 @@ def test_task_state_columns_and_interval_on_the_demo_time_base(tmp_path):
     for i in range(100):
         t = t0 + 2_000_000 * i
         log.pose("/tcp/pose", t, np.array([1e-3 * i, 0, 0]), np.array([1.0, 0, 0, 0]))
-        log.task_state(t, 20 <= i < 70, 0.01 * i, 1e-5 * i, {"ink": 1.0})
+        log_task_state(log, t, 20 <= i < 70, 0.01 * i, 1e-5 * i, {"ink": 1.0})
     log.interval(t0 + 40_000_000, t0 + 140_000_000)
     d = read_demo(log.close(True))
     assert d.metadata["interval"] == pytest.approx((0.040, 0.140), abs=1e-12)

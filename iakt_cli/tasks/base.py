@@ -4,7 +4,7 @@ A :class:`Task` owns everything that is specific to one experiment: its scene ad
 tool below the F/T sensor, the workpiece, where the hand grasps), the start pose, the robot's
 contact detector, the per-tick process model (the marker's nib force; the plane's cutting force
 and the height field it lowers), what the person sees of the result, when the task is done or has
-failed, what it logs beyond the topic contract, and its metrics. The runner
+failed, the topics it logs beyond the topic contract (:class:`TaskTopic`), and its metrics. The runner
 (:mod:`iakt_cli.sim`) owns time and calls the hooks in a fixed order; the controller, the hand
 and the loop know no task.
 
@@ -19,6 +19,7 @@ Adding a task: a module with a :class:`Task` subclass, registered with
 
 from __future__ import annotations
 
+import json
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -28,6 +29,9 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli import msgfmt
+from iakt_cli.contract import BOOLEAN, NUMBER, TIME, object_schema
+from iakt_cli.msgfmt import RE_NUM, RE_STAMP, RE_STR, STAMP
 from iakt_cli.robot.lwr4 import ToolSpec
 
 if TYPE_CHECKING:
@@ -85,6 +89,74 @@ class TickPart:
     stops: bool = False
 
 
+@dataclass(frozen=True)
+class TaskTopic:
+    """A topic a task logs beyond the contract's (:mod:`iakt_cli.contract`).
+
+    ``name``: the topic; ``schema_name`` and ``schema``: its JSON schema. ``kind``: the message
+    kind, the first item of its :class:`iakt_cli.logs.McapLog` keys ``(kind, *args)``, and
+    ``text(key)``: the template text of a key (:data:`iakt_cli.msgfmt.STAMP` then the fields,
+    :func:`iakt_cli.msgfmt.field` placeholders); :meth:`McapLog.message` writes one. For readers
+    (:mod:`iakt_cli.mcap_read`): ``columns``, the recording's columns the topic gives, each
+    ``(column, JSON field, "bool" | "number")``, and ``plain``, a message as the template writes
+    it as a regular expression whose groups are those fields (messages that do not match it are
+    read by ``json.loads``). Tasks share a topic by sharing its object.
+    """
+
+    name: str
+    schema_name: str
+    schema: dict[str, Any]
+    kind: str
+    text: Callable[[tuple[Any, ...]], str]
+    columns: tuple[tuple[str, str, str], ...] = ()
+    plain: bytes = b""
+
+
+def _task_state_text(key: tuple[Any, ...]) -> str:
+    """``("task_state", *extra names)``: drawing, nib force, nib compression, the extra values."""
+    f = msgfmt.field
+    ex = ",".join("%s:%s" % (json.dumps(k), f("f", 3 + i)) for i, k in enumerate(key[1:]))
+    return STAMP + ',"drawing":%s,"nib_force":%s,"nib_compression":%s,"extra":{%s}}' % (
+        f("b", 0), f("f", 1), f("f", 2), ex
+    )  # fmt: skip
+
+
+TASK_STATE = TaskTopic(
+    "/task/state",
+    "iakt.TaskState",
+    object_schema(
+        {
+            "timestamp": TIME,
+            "drawing": BOOLEAN,
+            "nib_force": NUMBER,  # [N]
+            "nib_compression": NUMBER,  # [m]
+            "extra": {"type": "object", "additionalProperties": NUMBER},
+        }
+    ),
+    "task_state",
+    _task_state_text,
+    (("drawing", "drawing", "bool"), ("nib_force", "nib_force", "number")),
+    RE_STAMP + rb',"drawing":(true|false),"nib_force":(%s),"nib_compression":%s,"extra":'
+    rb"\{(?:%s:%s(?:,%s:%s)*+)?+\}\}" % (RE_NUM, RE_NUM, RE_STR, RE_NUM, RE_STR, RE_NUM),
+)
+
+
+def log_task_state(
+    log: McapLog,
+    t_ns: int,
+    drawing: bool,
+    nib_force: float,
+    nib_compression: float,
+    extra: dict[str, float] | None = None,
+) -> None:
+    """``/task/state``: marker down, nib force [N], nib compression [m], other tasks' numbers."""
+    head = (1.0 if drawing else 0.0, nib_force, nib_compression)
+    if extra:
+        log.message(("task_state", *extra), t_ns, (*head, *extra.values()))
+    else:
+        log.message(("task_state",), t_ns, head)
+
+
 @dataclass
 class TaskState:
     """What the task reports each tick (logged on ``/task/state``)."""
@@ -97,14 +169,19 @@ class Task(ABC):
     """Base class of the experiment tasks. Subclasses override what their task needs."""
 
     name: str = "task"
-    #: contract topics the task writes beyond the default set (see iakt_cli.logs)
-    extra_topics: tuple[str, ...] = ("/task/state",)
+    #: the topics the task writes beyond the contract's (its :meth:`log`, its compiled part)
+    topics: tuple[TaskTopic, ...] = (TASK_STATE,)
     #: the task's demonstrations lift the tool off the surface on purpose (between strokes);
     #: a replay then fails for lost contact only while its learned force presses
     lifts_between_strokes: bool = False
 
     def __init__(self) -> None:
         self.state = TaskState()
+
+    @property
+    def extra_topics(self) -> tuple[str, ...]:
+        """The names of :attr:`topics` (a log's ``extra_topics``)."""
+        return tuple(t.name for t in self.topics)
 
     # --- scene ----------------------------------------------------------------------------
     @abstractmethod
@@ -152,7 +229,8 @@ class Task(ABC):
     def log(self, log: McapLog, t_ns: int) -> None:
         """Write the task's own topics (default: ``/task/state``)."""
         v = self.state.values
-        log.task_state(
+        log_task_state(
+            log,
             t_ns,
             self.state.working,
             float(v.get("nib_force", 0.0)),

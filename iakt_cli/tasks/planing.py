@@ -41,15 +41,18 @@ import mujoco
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli import msgfmt
 from iakt_cli.compiled import MAX_TICKS
+from iakt_cli.contract import BOOLEAN, NUMBER, TIME, object_schema
 from iakt_cli.errors import UsageError
 from iakt_cli.human.plans import Plan, stroke_plan
 from iakt_cli.human.profiles import HumanParams
+from iakt_cli.msgfmt import STAMP
 from iakt_cli.robot import mjc
 from iakt_cli.robot.lwr4 import ToolSpec
 from iakt_cli.sim import Simulation
 from iakt_cli.tasks import planing_step as ps
-from iakt_cli.tasks.base import Task, TaskScene, TickPart
+from iakt_cli.tasks.base import TASK_STATE, Task, TaskScene, TaskTopic, TickPart, log_task_state
 from iakt_cli.tasks.cutting import RHO_REF, chip_force
 from iakt_cli.tasks.plank import (
     BASE_DEPTH,
@@ -152,11 +155,40 @@ def plane_tool() -> ToolSpec:
     return ToolSpec("plane", xml, mass, (0.0, 0.0, com_z), (0.0, 0.0, EDGE_Z), (0.0, 0.0, z_body))
 
 
+def _plane_cut_text(key: tuple[Any, ...]) -> str:
+    """``("plane_cut",)``: chip thickness [m], f_parallel, f_normal [N], volume removed [m^3],
+    mass removed [kg], stall."""
+    f = msgfmt.field
+    return STAMP + (
+        ',"chip_thickness":%s,"f_parallel":%s,"f_normal":%s,"volume_removed":%s,"mass_removed":%s,'
+        '"stall":%s}' % (*(f("f", i, 9) for i in range(5)), f("b", 5))
+    )
+
+
+PLANE_CUT = TaskTopic(
+    "/plane/cut",
+    "iakt.PlaneCut",
+    object_schema(
+        {
+            "timestamp": TIME,
+            "chip_thickness": NUMBER,  # [m]
+            "f_parallel": NUMBER,  # [N]
+            "f_normal": NUMBER,  # [N]
+            "volume_removed": NUMBER,  # [m^3]
+            "mass_removed": NUMBER,  # [kg]
+            "stall": BOOLEAN,
+        }
+    ),
+    "plane_cut",
+    _plane_cut_text,
+)
+
+
 class PlaningTask(Task):
     """Plane the plank: strokes away from the base along the plank, lifted on the way back."""
 
     name = "planing"
-    extra_topics = ("/task/state", "/plane/cut")
+    topics = (TASK_STATE, PLANE_CUT)
     lifts_between_strokes = True  # the plane is lifted on the way back (PHYSICAL.md technique)
     #: paper B's reenactment stiffness about the world axes [Nm/rad]: 300 about the longitudinal
     #: axis (the plank, x), 400 about the transversal (y) and orthogonal (z) axes
@@ -415,10 +447,11 @@ class PlaningTask(Task):
 
     def log(self, log: McapLog, t_ns: int) -> None:
         S = self._S
-        log.task_state(t_ns, self.state.working, 0.0, 0.0, self.state.values)
-        log.plane_cut(
-            t_ns, float(S[ps.S_CHIP]), float(S[ps.S_CUT_FPAR]), float(S[ps.S_CUT_FN]), self.volume,
-            self.mass, bool(S[ps.S_STALL] != 0.0),
+        log_task_state(log, t_ns, self.state.working, 0.0, 0.0, self.state.values)
+        # /plane/cut: chip thickness [m], cutting forces [N], removed volume [m^3], mass [kg], stall
+        log.message(
+            ("plane_cut",), t_ns, (float(S[ps.S_CHIP]), float(S[ps.S_CUT_FPAR]), float(S[ps.S_CUT_FN]),
+            self.volume, self.mass, 1.0 if S[ps.S_STALL] != 0.0 else 0.0),
         )  # fmt: skip
 
     def expected_tip_force(self, contact: bool) -> float:

@@ -234,7 +234,6 @@ class SquareTask(Task):
     """Draw the square (or a recorded path on the sheet) with the felt-tip marker."""
 
     name = "square"
-    extra_topics = ("/task/state",)
 
     def __init__(self, path: NDArray[np.float64] | None = None, source: str = "path") -> None:
         super().__init__()
