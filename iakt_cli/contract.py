@@ -135,17 +135,9 @@ TOPICS: dict[str, str] = {
     "/tf": "foxglove.FrameTransforms",
 }
 
-# what a log writes unless told otherwise; a task's topics are added with ``extra_topics``
-DEFAULT_TOPICS: tuple[str, ...] = (
-    "/tcp/pose",
-    "/tcp/desired",
-    "/ft/wrench",
-    "/human/wrench",
-    "/joint_states",
-    "/controller/state",
-    "/dmp/state",
-    "/tf",
-)
+# what a log writes unless told otherwise (all of the above); a task's topics are added with
+# ``extra_topics``
+DEFAULT_TOPICS: tuple[str, ...] = tuple(TOPICS)
 
 META_RUN = "iakt"
 META_STATUS = "iakt.status"
