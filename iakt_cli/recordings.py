@@ -17,14 +17,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from iakt_cli import mcap_read
 from iakt_cli.atomic import atomic_path
+from iakt_cli.contract import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS
 from iakt_cli.errors import InputFileError
 from iakt_cli.logs import McapLog
-
-POSE_COLS = ("x", "y", "z")
-QUAT_COLS = ("qw", "qx", "qy", "qz")
-FORCE_COLS = ("fx", "fy", "fz")
-TORQUE_COLS = ("tx", "ty", "tz")
+from iakt_cli.tasks.base import TASK_STATE, log_task_state
 
 
 @dataclass
@@ -118,9 +116,7 @@ def read_demo(
         raise InputFileError(f"{p}: is a directory, not a recording")
     suffixes = [x.lower() for x in p.suffixes[-2:]]
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
-        from iakt_cli.mcap_read import read_bytes, read_mcap_demo
-
-        raw = read_bytes(p)
+        raw = mcap_read.read_bytes(p)
         key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict))
         kept = _READ.get(key)
         if kept is not None:
@@ -133,7 +129,8 @@ def read_demo(
             if on_note is not None:
                 on_note(n)
 
-        demo = _plausible(read_mcap_demo(p, strict, note, raw))
+        dec = mcap_read.read_mcap_demo(p, strict, note, raw)
+        demo = _plausible(Demo(str(p), dec.t, dec.columns, dec.values, dec.metadata, "mcap"))
         if not notes:  # a log read without remarks is kept (a note is said again on every read)
             _READ[key] = copy.deepcopy(demo)
             while len(_READ) > READ_CACHE:
@@ -232,7 +229,7 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
     # the marker's pen-down signal travels with its samples (coverage reads it, not the contact)
     has_d = "drawing" in demo.columns
     if has_d:
-        topics.append("/task/state")
+        topics.append(TASK_STATE.name)
     log = McapLog(path, metadata, topics)
     try:
         Q = demo.cols(QUAT_COLS)
@@ -252,7 +249,7 @@ def write_demo_mcap(path: Path, demo: Demo, metadata: dict[str, Any]) -> None:
                 log.controller(tn, "recorded", z6, z6, z6, bool(demo.col("contact")[i] > 0.5))
             if has_d:
                 nib = float(demo.col("nib_force")[i]) if "nib_force" in demo.columns else 0.0
-                log.task_state(tn, bool(demo.col("drawing")[i] > 0.5), nib, 0.0)
+                log_task_state(log, tn, bool(demo.col("drawing")[i] > 0.5), nib, 0.0)
     except BaseException:
         log.close(False, "interrupted while writing")
         raise
