@@ -10,11 +10,6 @@ from pathlib import Path
 import iakt_cli
 
 PACKAGE = Path(iakt_cli.__file__).parent
-# another branch removes this one (mcap_read.py, recordings.py are its files); the allowance
-# must go with it: test_pending_cycles_still_exist fails once the circle is gone
-PENDING = [["iakt_cli.mcap_read", "iakt_cli.recordings"]]
-
-
 def _modules() -> dict[str, Path]:
     out = {}
     for p in PACKAGE.rglob("*.py"):
@@ -90,10 +85,6 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def _pending(cycle: list[str]) -> bool:
-    return any(set(cycle) <= set(p) for p in PENDING)
-
-
 def test_the_graph_sees_module_and_function_level_imports():
     g = import_graph()
     assert "iakt_cli.errors" in g["iakt_cli.config"]  # module level
@@ -104,11 +95,5 @@ def test_the_graph_sees_module_and_function_level_imports():
 
 
 def test_no_import_cycles():
-    found = [c for c in cycles(import_graph()) if not _pending(c)]
-    assert not found, "import cycle(s): " + "; ".join(" -> ".join(c) for c in found)
-
-
-def test_pending_cycles_still_exist():
     found = cycles(import_graph())
-    for p in PENDING:
-        assert any(set(c) <= set(p) for c in found), f"{p} is no cycle any more: remove it from PENDING"
+    assert not found, "import cycle(s): " + "; ".join(" -> ".join(c) for c in found)
