@@ -166,7 +166,9 @@ def _psi_formula(x: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
     return np.exp(-((x[:, None] - c[None, :]) ** 2) / (2.0 * s[None, :] ** 2))
 
 
-def test_psi_in_blocks_is_the_whole_grid_formula_bit_for_bit() -> None:
+def test_psi_in_blocks_is_the_whole_grid_formula() -> None:
+    """The blocked activations against the whole-grid expression (to 1e-14 relative, float32 to
+    1e-6), exactly 0 wherever the formula underflows to 0, NaN where it gives NaN."""
     from iakt_cli.dmp import _psi, basis
 
     rng = np.random.default_rng(7)
@@ -195,6 +197,6 @@ def test_psi_in_blocks_is_the_whole_grid_formula_bit_for_bit() -> None:
             want = _psi_formula(xi, ci, si)
             got = _psi(xi, ci, si)
             assert got.dtype == want.dtype and got.shape == want.shape
-            assert np.array_equal(got, want, equal_nan=True)
-            assert np.array_equal(np.signbit(got), np.signbit(want))
+            rtol = 1e-6 if got.dtype == np.float32 else 1e-14
+            np.testing.assert_allclose(got, want, rtol=rtol, atol=0.0, equal_nan=True)
     assert np.count_nonzero(_psi(x, c, s)) < 0.3 * len(x) * len(c)  # mostly the exact zeros

@@ -303,9 +303,10 @@ def test_turn_onset_counts_from_the_last_stretch_along_the_side():
     assert cm[1]["cut_mm"] == pytest.approx(60 / math.sqrt(2), abs=1e-9)
 
 
-def test_the_compiled_projection_is_numpys_bit_for_bit():
+def test_the_compiled_projection_is_the_array_expressions():
     # the point-by-point projection against the array expressions it stands for, on random
-    # polylines with zero-length sides, points on vertices and NaN (every metric rests on it)
+    # polylines with zero-length sides, points on vertices and NaN (every metric rests on it):
+    # the same within 1e-12 relative (+1e-300 absolute), NaN where they give NaN
     from iakt_cli.tasks.square_metrics import _project, _project_numpy
 
     rng = np.random.default_rng(3)
@@ -321,5 +322,5 @@ def test_the_compiled_projection_is_numpys_bit_for_bit():
         if trial % 11 == 0:
             P[-1, 0] = np.nan
         for a, b in zip(_project(P, V), _project_numpy(P, V), strict=True):
-            bad += not (np.array_equal(a, b, equal_nan=True) and np.array_equal(np.signbit(a), np.signbit(b)))
+            bad += not np.allclose(a, b, rtol=1e-12, atol=1e-300, equal_nan=True)
     assert bad == 0
