@@ -3,15 +3,29 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: install test lint bench demo reproduce-figures clean
+.PHONY: install lock test lint bench demo reproduce-figures clean
 
 install: $(STAMP)
 
-$(STAMP): pyproject.toml
+# the versions are constraints.txt's (`make lock` regenerates it)
+$(STAMP): pyproject.toml constraints.txt
 	python3 -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
-	$(VENV)/bin/pip install -q -e '.[dev]'
+	$(VENV)/bin/pip install -q -c constraints.txt -e '.[dev]'
 	touch $(STAMP)
+
+# constraints.txt anew: the newest versions the project and its dev and bench extras pull into a
+# fresh venv (a temporary one; .venv is left alone), exactly what pip freeze says of it
+lock:
+	@set -e; tmp=$$(mktemp -d); trap 'rm -rf "$$tmp"' EXIT; \
+	python3 -m venv "$$tmp/venv"; \
+	"$$tmp/venv/bin/pip" install -q --upgrade pip; \
+	"$$tmp/venv/bin/pip" install -q -e '.[dev,bench]'; \
+	{ echo '# The exact versions `make install` and `make bench` install (pip install -c constraints.txt):'; \
+	  echo "# the project's dependencies and its dev and bench extras'. Regenerate with \`make lock\`."; \
+	  "$$tmp/venv/bin/pip" freeze --exclude-editable; } > "$$tmp/constraints.txt"; \
+	mv "$$tmp/constraints.txt" constraints.txt; \
+	echo "constraints.txt: $$(grep -vc '^#' constraints.txt) packages pinned; make install to use them"
 
 # the tests are independent (each its own temporary directory): one worker process per core;
 # loadgroup keeps the tests sharing a module fixture on one worker (tests/conftest.py)
@@ -23,7 +37,7 @@ lint: install
 	$(VENV)/bin/mypy iakt_cli
 
 bench: install
-	$(VENV)/bin/pip install -q -e '.[bench]'
+	$(VENV)/bin/pip install -q -c constraints.txt -e '.[bench]'
 	$(PY) benchmarks/run_all.py
 
 demo: install
