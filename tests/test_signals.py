@@ -2,7 +2,9 @@
 demonstration intact, the current one ``.incomplete.mcap`` and readable, ``summary.json`` says
 "interrupted", exit 130 with the documented message.
 
-The subprocess test runs 4 signals by default; ``pytest -m slow`` runs the issue's 20."""
+The subprocess tests send their signal once the run is observed at the point meant (a file it
+writes has appeared or grown), never after a sleep; 4 signals by default, ``pytest -m slow`` runs
+the issue's 20."""
 
 from __future__ import annotations
 
@@ -12,6 +14,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -97,71 +100,128 @@ def check_interrupted_run(out: Path, code: int, err: str, sig_name: str, n_demos
     return "interrupted"
 
 
+LONG_S = 60.0  # [s] the stroke SIGKILL cuts: 60 000 ticks, seconds of wall time even unloaded
+LONG_TICKS = int(LONG_S * 1000)
+
+
+def long_path(tmp_path: Path) -> Path:
+    """short_path's side of the square, taken in ``LONG_S`` seconds."""
+    t = np.linspace(0.0, LONG_S, 25)
+    s = t / LONG_S
+    x = 0.60 - 0.05 * (10 * s**3 - 15 * s**4 + 6 * s**5)
+    p = tmp_path / "long_path.csv"
+    np.savetxt(p, np.column_stack([t, x, np.full_like(t, -0.05), np.full_like(t, 0.0022)]),
+               delimiter=",", header="t,x,y,z", comments="")  # fmt: skip
+    return p
+
+
+def wait_for(
+    proc: subprocess.Popen[str], what: str, seen: Callable[[], bool], timeout: float = 120.0
+) -> None:
+    """Poll until ``seen()`` (a file the run writes); fail if the process ended first or the
+    deadline passed (the run never got there)."""
+    deadline = time.monotonic() + timeout
+    while not seen():
+        assert proc.poll() is None, f"the run ended (exit {proc.returncode}) before {what}"
+        assert time.monotonic() < deadline, f"no {what} in {timeout:.0f} s"
+        time.sleep(0.002)
+
+
+def grown(part: Path, nbytes: int, finished: Path | None = None) -> Callable[[], bool]:
+    """``part`` has ``nbytes`` bytes or more, or ``finished`` exists (it was renamed onto it)."""
+
+    def seen() -> bool:
+        try:
+            if part.stat().st_size >= nbytes:
+                return True
+        except FileNotFoundError:  # not there yet, or just renamed
+            pass
+        return finished is not None and finished.exists()
+
+    return seen
+
+
 def test_sigkill_leaves_a_part_file_iakt_reads(tmp_path):
     """Item 2: SIGKILL cannot be caught; the ``.part`` holds every message up to its last flushed
-    chunk and ``iakt`` reads it (as a truncated log, with a note)."""
-    p = short_path(tmp_path)
+    chunk and ``iakt`` reads it (as a truncated log, with a note). The kill is sent once the
+    ``.part`` is past its header and a first chunk, early in a 60 s demonstration."""
+    p = long_path(tmp_path)
     cfg = tmp_path / "fast.toml"
     cfg.write_text("[sim]\nsettle_time = 0.0\n")
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", "3",
+        [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", "1",
          "--config", str(cfg), "--out", str(out)],
         env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+        text=True,
     )  # fmt: skip
     part = out / "demo_01.mcap.part"
-    deadline = time.monotonic() + 60
-    # past the header and at least one 256 kB chunk (compressed, so well over one chunk's messages)
-    while not (part.exists() and part.stat().st_size > 64 * 1024) and time.monotonic() < deadline:
-        time.sleep(0.005)
-    proc.kill()
-    proc.wait(timeout=30)
+    try:
+        # past the header and at least one 256 kB chunk (compressed, so well over one chunk's messages)
+        wait_for(proc, "a 64 kB demo_01.mcap.part", grown(part, 64 * 1024))
+    finally:
+        proc.kill()
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL  # killed, not ended by itself
     assert part.exists() and not (out / "demo_01.mcap").exists(), sorted(os.listdir(out))
     notes: list[str] = []
     d = read_demo(part, on_note=notes.append)
     assert d.metadata["recovered"]["complete"] is False and len(notes) == 1, notes
     n = len(d.t)
-    assert 0 < n < SHORT_TICKS
+    assert 0 < n < LONG_TICKS
     # what was recovered is the start of the demonstration, tick after tick
     np.testing.assert_allclose(d.t - d.t[0], np.arange(n) * 1e-3, atol=1e-9)
 
 
 def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
+    """``n_runs`` teach runs of ``N_DEMOS`` short demonstrations, SIGINT and SIGTERM in turn, each
+    sent at a random point of the run's first ``SIGNAL_BY`` demonstrations: once demonstration k's
+    ``.part`` has a random number of bytes (the start of it, or a chunk or more into it) or k is
+    already finished (the poll missed the ``.part`` on a loaded machine: the signal lands in a
+    later demonstration). The run has ``N_DEMOS - SIGNAL_BY`` demonstrations more to go then
+    (seconds, unloaded), so the signal always lands in it."""
     rng = np.random.default_rng(seed)
     p = short_path(tmp_path)
     cfg = tmp_path / "fast.toml"
     cfg.write_text("[sim]\nsettle_time = 0.0\n")
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    n_demos = 20  # about 2 s in all: the signal's window below falls inside the run
     outcomes = []
     for k in range(n_runs):
         sig = (signal.SIGINT, signal.SIGTERM)[k % 2]
         out = tmp_path / f"run{k}"
+        demo = int(rng.integers(1, SIGNAL_BY + 1))
+        nbytes = int(rng.integers(0, 400_000))  # a complete short demonstration is ~530 kB
+        part, done = out / f"demo_{demo:02d}.mcap.part", out / f"demo_{demo:02d}.mcap"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", str(n_demos),
+            [sys.executable, "-m", "iakt_cli.cli", "teach", "--path", str(p), "--demos", str(N_DEMOS),
              "--config", str(cfg), "--out", str(out)],
             env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
         )  # fmt: skip
-        deadline = time.monotonic() + 60
-        while not (out / "demo_01.mcap.part").exists() and time.monotonic() < deadline:
-            time.sleep(0.01)
-        time.sleep(float(rng.uniform(0.0, 1.5)))  # somewhere in the demos
+        try:
+            wait_for(proc, f"{part.name} of {nbytes} bytes", grown(part, nbytes, finished=done))
+        except BaseException:
+            proc.kill()
+            proc.communicate()
+            raise
         proc.send_signal(sig)
         _, err = proc.communicate(timeout=60)
-        outcomes.append(check_interrupted_run(out, proc.returncode, err, sig.name, n_demos))
+        outcomes.append(check_interrupted_run(out, proc.returncode, err, sig.name, N_DEMOS))
     return outcomes
 
 
-def test_signals_at_random_times_keep_every_log(tmp_path):
+N_DEMOS = 36  # ~0.13 s each unloaded: 30 or more to go when the signal is sent
+SIGNAL_BY = 6  # the signal is sent in one of the first 6 demonstrations
+
+
+def test_signals_at_random_points_keep_every_log(tmp_path):
     outcomes = signal_runs(tmp_path, 4, seed=12)
-    assert outcomes.count("interrupted") >= 3, outcomes
+    assert outcomes == ["interrupted"] * 4, outcomes  # each signal was sent mid-run
 
 
 @pytest.mark.slow
-def test_twenty_signals_at_random_times(tmp_path):
+def test_twenty_signals_at_random_points(tmp_path):
     outcomes = signal_runs(tmp_path, 20, seed=20)
-    # every run was checked against the contract; at least half must have been hit mid-run
-    assert outcomes.count("interrupted") >= 10, outcomes
+    assert outcomes == ["interrupted"] * 20, outcomes
 
 
 def test_a_second_signal_waits_for_a_held_block_and_the_first_for_the_check():
@@ -184,7 +244,8 @@ def test_a_second_signal_waits_for_a_held_block_and_the_first_for_the_check():
         os.kill(os.getpid(), signal.SIGINT)
         with pytest.raises(InterruptedAtOnce):
             os.kill(os.getpid(), signal.SIGINT)
-            time.sleep(0.1)
+            for _ in range(10_000):  # until the handler has run (at once unless it went to another thread)
+                time.sleep(0.001)
 
 
 def test_a_second_signal_inside_a_file_reader_is_an_interruption_not_a_corrupt_file(tmp_path, monkeypatch):
