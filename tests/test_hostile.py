@@ -327,51 +327,74 @@ def test_planing_refuses_more_basis_functions_than_any_model_can_hold_before_sim
 
 
 _INTERRUPTED_POOL = """
-import os, signal, sys, threading, time
+import sys, time
 from pathlib import Path
 import iakt_cli.procedures.evaluate as ev
 from iakt_cli.errors import UsageError
 
-def slow(p):  # a log takes 1 s; the log named 'bad' is refused
-    time.sleep(1.0)
-    if p.name == "bad":
-        raise UsageError("bad log")
-    return p.name
+marks = Path(sys.argv[1])
 
-ev.evaluate_log = slow  # the forked workers inherit it
-paths = [Path("a"), Path("b"), Path("c"), Path("bad")] + [Path(f"q{i}") for i in range(12)]
-timer = threading.Timer(2.5, lambda: os.kill(os.getpid(), signal.SIGINT))
-timer.daemon = True
-timer.start()
+def stuck(p):  # a worker marks the log it is on; a log never finishes, the log 'bad' is refused
+    (marks / p.name).touch()
+    if p.name == "bad":  # once the other worker is on its log
+        while not any(m.name != "bad" for m in marks.iterdir()):
+            time.sleep(0.01)
+        raise UsageError("bad log")
+    time.sleep(3600)
+
+ev.evaluate_log = stuck  # the forked workers inherit it
 try:
-    ev._map_logs(paths, {}, 2)
+    ev._map_logs([Path(n) for n in sys.argv[2].split(",")], {}, 2)
 except (UsageError, KeyboardInterrupt) as exc:
-    timer.cancel()
     print("raised", type(exc).__name__, flush=True)
 """
 
 
-def test_evaluate_workers_stop_when_a_log_fails_or_the_run_is_interrupted():
-    # a refused log on one worker, then SIGINT while the pool waited for the other's: the process
-    # printed its one line and then hung at exit (ProcessPoolExecutor's shutdown interrupted, its
-    # workers waiting for work); with Ctrl-C's SIGINT for the whole group the same
+@pytest.mark.parametrize(
+    "logs, send, raised",
+    [
+        ("bad,a,b,c", None, "UsageError"),  # a log refused while the other worker is on its log
+        ("a,b,c,d", "pid", "KeyboardInterrupt"),  # kill -INT of the process, both workers busy
+        ("a,b,c,d", "group", "KeyboardInterrupt"),  # Ctrl-C: SIGINT for the process group
+    ],
+)
+def test_evaluate_workers_stop_when_a_log_fails_or_the_run_is_interrupted(tmp_path, logs, send, raised):
+    # a refused log on one worker, or SIGINT while the pool waited for its workers' logs: the
+    # process printed its one line and then hung at exit (ProcessPoolExecutor's shutdown
+    # interrupted, its workers waiting for work). Its workers' logs never finish, so only the
+    # refusal or the interrupt ends it; the signal is sent once both workers are on a log.
     import os
     import signal
     import subprocess
     import sys
+    import time
 
     from conftest import ROOT
 
+    marks = tmp_path / "marks"
+    marks.mkdir()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    cmd = [sys.executable, "-c", _INTERRUPTED_POOL]
+    cmd = [sys.executable, "-c", _INTERRUPTED_POOL, str(marks), logs]
     p = subprocess.Popen(
         cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, start_new_session=True
     )
     try:
+        if send is not None:
+            deadline = time.monotonic() + 120
+            while len(list(marks.iterdir())) < 2:  # both workers on a log, the parent waiting
+                assert p.poll() is None, p.communicate()
+                assert time.monotonic() < deadline, "the workers never started on the logs"
+                time.sleep(0.005)
+            if send == "pid":
+                os.kill(p.pid, signal.SIGINT)
+            else:
+                os.killpg(p.pid, signal.SIGINT)
         out, err = p.communicate(timeout=120)
-    except subprocess.TimeoutExpired:
+    except BaseException as exc:
         os.killpg(p.pid, signal.SIGKILL)  # the hung process and its workers
         p.communicate()
-        pytest.fail("the interrupted pool did not end")
-    assert p.returncode == 0 and out.startswith("raised "), (out, err)
+        if isinstance(exc, subprocess.TimeoutExpired):
+            pytest.fail("the interrupted pool did not end")
+        raise
+    assert p.returncode == 0 and out == f"raised {raised}\n", (out, err)
     assert "Traceback" not in err, err
