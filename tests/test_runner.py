@@ -264,34 +264,48 @@ def _runner_process(exp: Path, out: Path) -> subprocess.Popen[str]:
     )
 
 
-def _long_runs(text: str) -> str:
-    """The smoke experiment's runs with 8 demonstrations each (~1 s a run with the compiled tick
-    loop): a signal sent once a run has started lands in it on a loaded machine too (one
-    demonstration, 0.1 s, could be over before the signal arrived)."""
-    text = text.replace("demos = 1", "demos = 8")
-    return text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
+LONG = 16  # demonstrations of a run signalled while under way: ~2 s unloaded with the compiled loop
+
+
+def _runs_of(demos: list[int]) -> tuple[str, list[str]]:
+    """The smoke experiment with one seed and one run per entry of ``demos`` (its number of
+    demonstrations: a grid over the teach step's), run in this order by one worker; the text and
+    the run ids. The run a test signals while under way takes ``LONG`` demonstrations, so the
+    signal sent once its run.log says it started lands in it even on a loaded machine (a
+    one-demonstration run, 0.1 s, could be over first); the others take one."""
+    text = SMOKE.read_text().replace("seeds = [1, 2]", "seeds = [1]")
+    text = text.replace('path = "data/smoke_stroke.csv"', f'path = "{STROKE}"')
+    text += f'\n[grid]\n"teach.demos" = {demos}\n'
+    return text, [f"vtd-s1-expert-v{i + 1:02d}" for i in range(len(demos))]
+
+
+def _wait_until_started(proc: subprocess.Popen[str], run: Path) -> None:
+    """Until the run's run.log says its step started (the runner's one worker is on it)."""
+    log = run / "run.log"
+    deadline = time.monotonic() + 120
+    while not (log.exists() and "started" in log.read_text()):
+        assert proc.poll() is None, f"the runner ended before {run.name} started: {proc.communicate()}"
+        assert time.monotonic() < deadline, f"{run.name} did not start in 120 s"
+        time.sleep(0.005)
 
 
 def test_an_interrupted_runner_says_what_is_kept_and_resumes(tmp_path, cli):
     """Ctrl-C (SIGINT to the process group, workers included) during the second of two runs:
     exit 130 and one line saying the one finished run is kept; the run interrupted has no
     done.json, and the same command then redoes only that one."""
-    exp = _write(tmp_path, _long_runs(SMOKE.read_text()), "smoke.toml")
+    text, runs = _runs_of([1, LONG])
+    exp = _write(tmp_path, text, "smoke.toml")
     out = tmp_path / "out"
     proc = _runner_process(exp, out)
-    second = out / "runs" / RUNS[1]
-    deadline = time.monotonic() + 120
-    # the second run starts once the first is done (one worker): its run.log says it started
-    while not ((second / "run.log").exists() and "started" in (second / "run.log").read_text()):
-        assert proc.poll() is None and time.monotonic() < deadline, "the runner ended before its second run"
-        time.sleep(0.005)
+    second = out / "runs" / runs[1]
+    _wait_until_started(proc, second)  # the first is done then (one worker)
     os.killpg(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.splitlines() == [
         "error: interrupted; finished runs are kept (1 of 2), rerun the same command to resume"
     ], err
-    assert (out / "runs" / RUNS[0] / "done.json").exists() and not (second / "done.json").exists()
+    assert (out / "runs" / runs[0] / "done.json").exists() and not (second / "done.json").exists()
     code, stdout, _ = cli("run", str(exp), "--out", str(out), "--workers", "1")
     assert code == 0 and "1 already done, 1 run now, 0 failed" in stdout
 
@@ -300,24 +314,20 @@ def test_an_interrupt_of_the_runner_alone_starts_no_further_run(tmp_path, cli):
     """``kill -INT`` of the runner's pid only (hostile pass: queued runs still started after it,
     and the count said 3 of 8 with 5 done): the run under way (not signalled) finishes, no queued
     run starts, and the count is what is on disk when the runner exits (what a rerun skips)."""
-    text = _long_runs(SMOKE.read_text().replace("seeds = [1, 2]", "seeds = [1, 2, 3, 4]"))
+    text, runs = _runs_of([1, LONG, 1, 1])
     exp = _write(tmp_path, text, "four.toml")
     out = tmp_path / "out"
     proc = _runner_process(exp, out)
-    second = out / "runs" / "vtd-s2-expert"
-    deadline = time.monotonic() + 120
-    while not ((second / "run.log").exists() and "started" in (second / "run.log").read_text()):
-        assert proc.poll() is None and time.monotonic() < deadline, "the runner ended before its second run"
-        time.sleep(0.005)
+    _wait_until_started(proc, out / "runs" / runs[1])
     os.kill(proc.pid, signal.SIGINT)  # the runner only, not its worker
     _, err = proc.communicate(timeout=120)
     done = sorted(p.parent.name for p in (out / "runs").glob("*/done.json"))
     assert proc.returncode == 130, err
-    assert done == ["vtd-s1-expert", "vtd-s2-expert"], done
+    assert done == runs[:2], done
     assert err.splitlines() == [
         "error: interrupted; finished runs are kept (2 of 4), rerun the same command to resume"
     ], err
-    assert not (out / "runs" / "vtd-s3-expert").exists() and not (out / "runs" / "vtd-s4-expert").exists()
+    assert not (out / "runs" / runs[2]).exists() and not (out / "runs" / runs[3]).exists()
     code, stdout, _ = cli("run", str(exp), "--out", str(out), "--workers", "1")
     assert code == 0 and "2 already done, 2 run now, 0 failed" in stdout
 
