@@ -209,8 +209,8 @@ def signal_runs(tmp_path: Path, n_runs: int, seed: int) -> list[str]:
     return outcomes
 
 
-N_DEMOS = 36  # ~0.13 s each unloaded: 30 or more to go when the signal is sent
-SIGNAL_BY = 6  # the signal is sent in one of the first 6 demonstrations
+N_DEMOS = 36  # ~0.13 s each unloaded: 33 or more to go when the signal is sent
+SIGNAL_BY = 3  # the signal is sent in one of the first 3 demonstrations (few finished logs to check)
 
 
 def test_signals_at_random_points_keep_every_log(tmp_path):
