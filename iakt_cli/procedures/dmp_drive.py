@@ -154,9 +154,10 @@ class DMPHook(Hook):
             self._lam_seen = ctrl.lam_sqrt
         d = sim.data
         lam = np.ascontiguousarray(ctrl.lam_sqrt, dtype=np.float64)
+        out = (ctrl.x_des, ctrl.R_des, self.k_out, self.f_out)
         dmp_tick(
-            sim.tick == 0, bool(ctrl.state.contact), d.site_xpos[ctrl.site], d.qvel, ctrl.J, lam,
-            ctrl.x_des, ctrl.R_des, self.k_out, self.f_out, *self.args(),
+            sim.tick == 0, bool(ctrl.state.contact), d.site_xpos[ctrl.site], d.qvel, ctrl.J, lam, out,
+            self.args(),
         )  # fmt: skip
 
 
@@ -168,32 +169,8 @@ def dmp_tick(
     qvel: np.ndarray,
     J: np.ndarray,
     lam_sqrt: np.ndarray,
-    x_des: np.ndarray,
-    R_des: np.ndarray,
-    k_out: np.ndarray,
-    f_out: np.ndarray,
-    state: np.ndarray,
-    y: np.ndarray,
-    z: np.ndarray,
-    ph: np.ndarray,
-    centres: np.ndarray,
-    two_s2: np.ndarray,
-    weights: np.ndarray,
-    xi: np.ndarray,
-    u_goal: np.ndarray,
-    Phis: np.ndarray,
-    Gams: np.ndarray,
-    k_base: np.ndarray,
-    k_now: np.ndarray,
-    v_des: np.ndarray,
-    a_des: np.ndarray,
-    D: np.ndarray,
-    Lam: np.ndarray,
-    frictionloss: np.ndarray,
-    viscous: np.ndarray,
-    qq: np.ndarray,
-    qeta: np.ndarray,
-    qmodel: tuple[Any, ...],
+    out: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    drv: tuple[Any, ...],
 ) -> bool:  # pragma: no cover
     """One control tick of the DMP driving the controller (module docstring, and
     :mod:`iakt_cli.procedures.replay` for the rules), in place on ``state`` (:data:`DMP_STATE`,
@@ -203,8 +180,12 @@ def dmp_tick(
     ``x_des (3,)``, ``R_des (3, 3)`` (with an orientation: the DMP's quaternion components, or the
     primitive ``qq``, ``qeta``, ``qmodel``), ``k_out``, ``f_out (6,)``. ``first``: the
     simulation's first tick (no perturbation yet); ``contact``: the controller's on the last
-    tick; ``x``: the TCP [m]; ``J (6, nv)``: the TCP Jacobian. Returns whether the commanded
-    stiffness changed."""
+    tick; ``x``: the TCP [m]; ``J (6, nv)``: the TCP Jacobian; ``out``: the controller's
+    ``x_des``, ``R_des``, ``k_out``, ``f_out``; ``drv``: :meth:`DMPHook.args`. Returns whether the
+    commanded stiffness changed."""
+    x_des, R_des, k_out, f_out = out
+    (state, y, z, ph, centres, two_s2, weights, xi, u_goal, Phis, Gams, k_base, k_now, v_des,
+     a_des, D, Lam, frictionloss, viscous, qq, qeta, qmodel) = drv  # fmt: skip
     r = state[0]
     dt = r.dt
     ifz = r.ifz

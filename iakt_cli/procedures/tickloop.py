@@ -168,7 +168,7 @@ def _ticks(
         # the DMP (DMPHook) before the task's part, which the hooks call first: neither reads what
         # the other writes
         if driver:
-            dmp_tick(tick == 0, contact, x_tcp, qvel, J, lam_sqrt, x_des0, R_des, k0, f_des, *drv)
+            dmp_tick(tick == 0, contact, x_tcp, qvel, J, lam_sqrt, (x_des0, R_des, k0, f_des), drv)
             if orients:
                 qR = mat_to_quat(R_des)
         call_part(addr, BEFORE, mp, dp, ip.ctypes, fpp.ctypes, io.ctypes)
