@@ -25,6 +25,7 @@ motion; we keep it in, as the physics does.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numba
@@ -136,41 +137,29 @@ def _control_step(
     dp: int,
     site: int,
     hand_body: int,
-    J: NDArray[np.float64],
-    Jh: NDArray[np.float64],
-    qvel: NDArray[np.float64],
-    x: NDArray[np.float64],
-    xmat: NDArray[np.float64],
-    x_des0: NDArray[np.float64],
-    R_des: NDArray[np.float64],
-    k0: NDArray[np.float64],
-    lam_sqrt: NDArray[np.float64],
-    f_des: NDArray[np.float64],
-    F_filt: NDArray[np.float64],
-    F_ext_tcp: NDArray[np.float64],
-    par: NDArray[np.float64],
-    free: bool,
-    vtd: bool,
-    hold_z: bool,
-    qfrc_bias: NDArray[np.float64],
-    w_hand: NDArray[np.float64],
-    use_hand: bool,
-    hi: NDArray[np.float64],
-    k_out: NDArray[np.float64],
-    D_out: NDArray[np.float64],
-    f_out: NDArray[np.float64],
-    tau_out: NDArray[np.float64],
+    sensed: tuple[Any, ...],
+    ctl: tuple[Any, ...],
+    modes: tuple[bool, bool, bool, bool],
 ) -> None:  # pragma: no cover
-    """One step of :meth:`CartesianImpedance.compute`: the TCP's Jacobian ``J (6, nv)`` (and
-    with ``use_hand`` the hand's COM Jacobian ``Jh (3, nv)``) from MuJoCo's C functions on
-    ``mjModel* mp``, ``mjData* dp``; then ``tau`` into ``tau_out (nv,)``, ``diag(D)``, ``k`` and
-    ``f_fwd`` into ``D_out``, ``k_out``, ``f_out (6,)``. ``xmat (9,)``: the TCP's rotation.
-    ``free``: translation free (gravity, VTD); ``vtd``: the filtered feedforward (the filter
-    state ``F_filt`` in place); ``hold_z``: z held stiff at the contact height. The bias ``f_dyn``
-    is gravity, Coriolis and centrifugal torques of the robot and tool only: MuJoCo's
-    ``qfrc_bias`` also holds the hand's weight, which the human carries; with ``use_hand`` its
-    share ``J_h^T w_hand`` is taken out so the robot does not compensate the human's arm.
-    ``par`` = (beta, alpha, d_c, f_max, t_max, z contact stiffness, contact height)."""
+    """One step of :meth:`CartesianImpedance.compute` at the TCP ``site``: the TCP's Jacobian
+    ``J (6, nv)`` (and with ``use_hand`` the hand's COM Jacobian ``Jh (3, nv)`` of
+    ``hand_body``) from MuJoCo's C functions on ``mjModel* mp``, ``mjData* dp``; then ``tau``
+    into ``tau_out (nv,)``, ``diag(D)``, ``k`` and ``f_fwd`` into ``D_out``, ``k_out``, ``f_out
+    (6,)``. ``sensed``: ``qvel (nv,)``, the TCP ``x (3,)`` and its rotation ``xmat (9,)``,
+    MuJoCo's ``qfrc_bias (nv,)``, the F/T's wrench at the TCP ``F_ext_tcp (6,)``. ``ctl``: ``J``,
+    ``Jh``, ``lam_sqrt (6, 6)``, the desired ``x_des0 (3,)``, ``R_des (3, 3)``, stiffness ``k0
+    (6,)``, force ``f_des (6,)``, the VTD filter's state ``F_filt (6,)`` (in place), ``par`` =
+    (beta, alpha, d_c, f_max, t_max, z contact stiffness, contact height), the hand's weight
+    ``w_hand (3,)``, the torque limits ``hi (nv,)`` and the four outputs. ``modes``: ``free``
+    (translation free: gravity, VTD), ``vtd`` (the filtered feedforward), ``hold_z`` (z held
+    stiff at the contact height), ``use_hand``. The bias ``f_dyn`` is gravity, Coriolis and
+    centrifugal torques of the robot and tool only: MuJoCo's ``qfrc_bias`` also holds the
+    hand's weight, which the human carries; with ``use_hand`` its share ``J_h^T w_hand`` is
+    taken out so the robot does not compensate the human's arm."""
+    qvel, x, xmat, qfrc_bias, F_ext_tcp = sensed
+    (J, Jh, lam_sqrt, x_des0, R_des, k0, f_des, F_filt, par, w_hand, hi, k_out, D_out, f_out,
+     tau_out) = ctl  # fmt: skip
+    free, vtd, hold_z, use_hand = modes
     mjc.mj_jacSite(mp, dp, J.ctypes, J[3:].ctypes, site)
     if use_hand:
         mjc.mj_jacBodyCom(mp, dp, Jh.ctypes, 0, hand_body)
@@ -381,12 +370,14 @@ class CartesianImpedance:
         st = self.state
         st.contact = contact
         mp, dp = mjc.pointers(m, data)
-        _control_step(
-            mp, dp, self.site, self.hand_body, self.J, self.Jh, data.qvel,
-            data.site_xpos[self.site], data.site_xmat[self.site], self.x_des, self.R_des,
-            self._k_cfg if self.k_override is None else self.k_override, self.lam_sqrt,
-            self.f_des, self.F_filt, F_ext_tcp, self._par, self._free, self._vtd,
-            self._vtd_hold and contact and self.contact_z is not None, data.qfrc_bias,
-            self._w_hand, self._use_hand, self._hi, st.stiffness, st.damping, st.f_fwd, self.tau,
+        k = self._k_cfg if self.k_override is None else self.k_override
+        sensed = (data.qvel, data.site_xpos[self.site], data.site_xmat[self.site], data.qfrc_bias, F_ext_tcp)
+        ctl = (
+            self.J, self.Jh, self.lam_sqrt, self.x_des, self.R_des, k, self.f_des, self.F_filt,
+            self._par, self._w_hand, self._hi, st.stiffness, st.damping, st.f_fwd, self.tau,
         )  # fmt: skip
+        hold = self._vtd_hold and contact and self.contact_z is not None
+        _control_step(
+            mp, dp, self.site, self.hand_body, sensed, ctl, (self._free, self._vtd, hold, self._use_hand)
+        )
         return self.tau

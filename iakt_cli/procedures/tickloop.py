@@ -130,6 +130,7 @@ def _ticks(
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
      tau) = ctl  # fmt: skip
+    sctl = (J, Jh, lam_sqrt, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out, tau)
     (knots, t_start, t_end, press_start, press_end, hpar, clock, seen, seen_ok, c, noise, acc, hst,
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
@@ -200,12 +201,8 @@ def _ticks(
             lam_sqrt[:, :] = inertia_sqrt(mp, dp, tcp, J, X)
             refreshed = True
         nctrl += 1
-        _control_step(
-            mp, dp, tcp, hb, J, Jh, qvel, x_tcp, R_tcp, x_des0, R_des, k0,
-            lam_sqrt, f_des, F_filt, F_tcp, cpar, cf.free != 0, cf.vtd != 0,
-            cf.hold != 0 and contact, qfrc_bias, w_hand, cf.use_hand != 0, hi, k_out, D_out,
-            f_out, tau,
-        )  # fmt: skip
+        modes = (cf.free != 0, cf.vtd != 0, cf.hold != 0 and contact, cf.use_hand != 0)
+        _control_step(mp, dp, tcp, hb, (qvel, x_tcp, R_tcp, qfrc_bias, F_tcp), sctl, modes)
         ctrl[:] = tau
         mjc.mj_step2(mp, dp)
         t = t + step
