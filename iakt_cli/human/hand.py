@@ -44,6 +44,7 @@ Nothing here knows the outcome: what is drawn is what this force and the robot p
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numba
 import numpy as np
@@ -209,37 +210,27 @@ def _hand_press(
 
 @numba.njit(cache=True)
 def _hand_step(
-    kind: int,
-    knots: np.ndarray,
-    t_start: np.ndarray,
-    t_end: np.ndarray,
-    press_start: np.ndarray,
-    press_end: np.ndarray,
-    has_press: bool,
-    follow: bool,
+    plan: tuple[Any, ...],
     t: float,
     tip: np.ndarray,
     tip_vel: np.ndarray,
     tip_acc: np.ndarray,
     visible: bool,
     xi: np.ndarray,
-    par: np.ndarray,
-    m_hat: float,
-    clock: np.ndarray,
-    seen: np.ndarray,
-    seen_ok: np.ndarray,
-    c: np.ndarray,
-    noise: np.ndarray,
-    acc: np.ndarray,
-    st: np.ndarray,
-    ist: np.ndarray,
+    state: tuple[Any, ...],
     out: np.ndarray,
 ) -> None:  # pragma: no cover
     """One step of :meth:`SimulatedHand.force` (module docstring), in place: the plan's clock
     ``clock[0]`` [s] (the simulation time ``t``, or with ``follow`` advanced at the felt pace),
-    the intended motion from the plan (``kind``, ``knots (K, 3)``, stroke times, the pressing
-    wrenches ``(K-1, 6)`` if ``has_press``), what the eye sees (:func:`_hand_seen`), the
-    deviation from the line aimed at, and the force (:func:`_hand_press`) into ``out (6,)``."""
+    the intended motion from the plan (``plan``: ``kind``, ``knots (K, 3)``, stroke start and end
+    times, the pressing wrenches ``(K-1, 6)`` at their start and end, ``has_press``,
+    ``follow``), what the eye sees (:func:`_hand_seen`: the tip, its velocity and acceleration,
+    the task's ``visible`` result, the motor noise's normals ``xi (3,)``), the deviation from the
+    line aimed at, and the force (:func:`_hand_press`) into ``out (6,)``. ``state``: ``par``,
+    ``m_hat`` [kg], ``clock``, ``seen``, ``seen_ok``, ``c``, ``noise``, ``acc``, ``st``, ``ist``
+    (:class:`SimulatedHand`'s arrays, in place)."""
+    kind, knots, t_start, t_end, press_start, press_end, has_press, follow = plan
+    par, m_hat, clock, seen, seen_ok, c, noise, acc, st, ist = state
     dt = par[5]
     smp = np.empty((3, 3))
     if follow:
@@ -378,12 +369,13 @@ class SimulatedHand:
         plan = self.plan
         ps, pe, has = self._press
         out = np.empty(6)
-        _hand_step(
-            plan.kind_code, plan.knots, plan.t_start, plan.t_end, ps, pe, has, self.follow,
-            float(t), tip, tip_vel, tip_acc, bool(visible), self.rng.standard_normal(3), self._par,
-            self.m_hat, self._clock, self._seen, self._seen_ok, self.c, self._noise, self._acc,
-            self._st, self._ist, out,
+        course = (plan.kind_code, plan.knots, plan.t_start, plan.t_end, ps, pe, has, self.follow)
+        state = (
+            self._par, self.m_hat, self._clock, self._seen, self._seen_ok, self.c, self._noise,
+            self._acc, self._st, self._ist,
         )  # fmt: skip
+        xi = self.rng.standard_normal(3)
+        _hand_step(course, float(t), tip, tip_vel, tip_acc, bool(visible), xi, state, out)
         return out
 
     def at_end(self, tip: np.ndarray) -> bool:

@@ -130,7 +130,6 @@ def _ticks(
     site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
      tau) = ctl  # fmt: skip
-    sctl = (J, Jh, lam_sqrt, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out, tau)
     (knots, t_start, t_end, press_start, press_end, hpar, clock, seen, seen_ok, c, noise, acc, hst,
      hist, handF, Jp, v_prev, support) = hnd  # fmt: skip
     g, com, sd, m_tool = ft
@@ -163,6 +162,9 @@ def _ticks(
     q_tool = xquat[cf.tool]
     qR = mat_to_quat(R_des)  # the desired orientation, logged: anew where the DMP commands it
     orients = driver and (dst[0].iq[0] >= 0 or dst[0].qsub > 0)
+    course = (cf.kind, knots, t_start, t_end, press_start, press_end, cf.has_press != 0, cf.follow != 0)
+    hstate = (hpar, m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist)
+    sctl = (J, Jh, lam_sqrt, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out, tau)
     for i in range(cf.n):
         mjc.mj_step1(mp, dp)
         t_tick = t
@@ -177,11 +179,7 @@ def _ticks(
             v, a = _tip_motion(mp, dp, tcp, Jp, qvel, v_prev, dt)
             v_prev[:] = v
             if active:
-                _hand_step(
-                    cf.kind, knots, t_start, t_end, press_start, press_end, cf.has_press != 0,
-                    cf.follow != 0, t, x_tcp, v, a, io[IO_VISIBLE] != 0.0, xi[i, :3],
-                    hpar, m_hat, clock, seen, seen_ok, c, noise, acc, hst, hist, handF,
-                )  # fmt: skip
+                _hand_step(course, t, x_tcp, v, a, io[IO_VISIBLE] != 0.0, xi[i, :3], hstate, handF)
             else:
                 handF[:] = 0.0
             _apply_hand(xfrc, hb, handF, support)
