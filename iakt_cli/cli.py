@@ -6,10 +6,13 @@ stderr and its exit code (2 for usage errors); set ``IAKT_DEBUG=1`` to see trace
 
 from __future__ import annotations
 
+import functools
+import inspect
 import json
 import os
 import sys
 import warnings
+from dataclasses import Field, fields
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -20,6 +23,15 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
 from iakt_cli.errors import IaktError, Interrupted, UsageError
+from iakt_cli.options import (
+    EvaluateFields,
+    HumanFields,
+    LearnFields,
+    PlaningFields,
+    ReplayFields,
+    SimFields,
+    TeachFields,
+)
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -52,52 +64,78 @@ def _progress(*columns: Any) -> Progress:
 
 
 OVERWRITE_HELP = "replace the output of an earlier run (only the files this command writes)"
+_TYPES = {"str": str, "int": int, "float": float, "bool": bool, "Path": Path}
+
+
+def _flag(f: Field) -> str:
+    """The CLI option config field ``f`` declares (``options.opt``), e.g. ``--learn/--no-learn``."""
+    return f.metadata["flag"] or "--" + f.name.replace("_", "-")
+
+
+def _option(f: Field, unset: bool) -> inspect.Parameter:
+    """The typer parameter of the option field ``f`` declares; ``unset``: it defaults to None (a
+    config file's value or the field's default applies, named in the help)."""
+    ann, help, d = str(f.type).removesuffix(" | None"), f.metadata["help"], f.default
+    t: Any
+    default: Any
+    if unset and d is not None and not isinstance(d, bool):
+        help += f"  [default: {d:g}]" if isinstance(d, float) else f"  [default: {d}]"
+    if _flag(f).startswith("--no-") and "/" not in _flag(f):  # a flag that sets the field False
+        t, default = bool, False
+    elif ann.startswith("tuple["):  # numbers: one comma-separated option; else a repeated one
+        t, default = str if ann == "tuple[float, ...]" else list[_TYPES[ann[6:-6]]], None  # type: ignore[misc]
+    else:  # a number that may be a word instead (--last 3 | all) is text
+        word = f.metadata.get("choices") and ann in ("int", "float")
+        t = Path if f.metadata.get("kind") == "input" else str if word else _TYPES[ann]
+        default = None if unset else str(d) if word else d
+    t = t if default is not None else t | None
+    typed = Annotated[t, typer.Option(_flag(f), help=help)]
+    return inspect.Parameter(f.name, inspect.Parameter.KEYWORD_ONLY, default=default, annotation=typed)
+
+
+def _value(f: Field, v: Any) -> Any:
+    """The value given for the option of field ``f`` as the field takes it."""
+    from iakt_cli.config import parse_schedule
+
+    ann = str(f.type).removesuffix(" | None")
+    if _flag(f).startswith("--no-") and "/" not in _flag(f):
+        return not v
+    if ann == "tuple[float, ...]":
+        return None if v is None else parse_schedule(v)
+    if ann.startswith("tuple["):
+        return tuple(v or ())
+    return str(v) if ann == "str" and v is not None else v
+
+
+def _declared(*sections: tuple[str, type], unset: bool = False) -> Any:
+    """A command whose parameter ``opts`` stands for the options the fields of ``sections``
+    declare (``(prefix, fields class)`` of iakt_cli.options, the fields with a ``flag``): they
+    come in its place in ``--help`` and reach it as ``{prefix + field name: value}`` (the
+    dotted overrides of ``config.load_teach_config``)."""
+
+    def wrap(fn: Any) -> Any:
+        declared = [
+            (p + f.name, f) for p, c in sections for f in fields(c) if f.metadata.get("flag") is not None
+        ]
+
+        @functools.wraps(fn)
+        def command(**kw: Any) -> Any:
+            return fn(opts={key: _value(f, kw.pop(f.name)) for key, f in declared}, **kw)
+
+        params = []
+        for p in inspect.signature(fn).parameters.values():
+            keyword = [p.replace(kind=inspect.Parameter.KEYWORD_ONLY)]
+            params += [_option(f, unset) for _, f in declared] if p.name == "opts" else keyword
+        command.__signature__ = inspect.Signature(params)  # type: ignore[attr-defined]
+        return command
+
+    return wrap
 
 
 @app.command()
+@_declared(("", TeachFields), ("sim.", SimFields), ("human.", HumanFields), unset=True)
 def teach(
-    mode: Annotated[str | None, typer.Option(help="gravity | vtd | iakt  [default: vtd]")] = None,
-    demos: Annotated[int | None, typer.Option(help="number of demonstrations (>= 1)  [default: 1]")] = None,
-    demonstrator: Annotated[str | None, typer.Option(help="expert | novice  [default: expert]")] = None,
-    participant: Annotated[int | None, typer.Option(help="novice K of the population (>= 1)")] = None,
-    grasp: Annotated[
-        str | None, typer.Option(help="tool (below the F/T sensor) | wrist (above it)  [default: tool]")
-    ] = None,
-    path: Annotated[
-        Path | None, typer.Option(help="recorded path CSV (t,x,y,z) instead of the square")
-    ] = None,
-    seed: Annotated[int | None, typer.Option(help="random seed (>= 0)  [default: 0]")] = None,
-    rate: Annotated[
-        float | None, typer.Option(help="control rate [Hz], a divisor of 1000 in [10, 1000]  [default: 1000]")
-    ] = None,
-    schedule: Annotated[
-        str | None, typer.Option(help="iakt: stiffness [N/m] of demos 2..N, e.g. 200,400,800")
-    ] = None,
-    learn: Annotated[
-        bool | None,
-        typer.Option(
-            "--learn/--no-learn",
-            help="gravity/vtd: batch-learn one DMP from all demos and replicate it at 4000 N/m",
-            show_default=False,
-        ),
-    ] = None,
-    task: Annotated[
-        str | None, typer.Option(help="the task: square (paper A) | planing (paper B: with --grasp wrist)")
-    ] = None,
-    assist_vtd: Annotated[
-        bool | None,
-        typer.Option("--assist-vtd/--no-assist-vtd", help="iakt: VTD in the assisted demos (default on)"),
-    ] = None,
-    joint_friction: Annotated[
-        float | None,
-        typer.Option(
-            help="the joints' residual friction as a fraction of the identified values, in [0, 1] "
-            "(0: frictionless)  [default: 0.1]"
-        ),
-    ] = None,
-    alpha: Annotated[
-        float | None, typer.Option(help="VTD's force-feedforward gain (vtd, iakt)  [default: 2.5]")
-    ] = None,
+    opts: dict[str, Any],
     config: Annotated[
         Path | None,
         typer.Option(help="TOML config ([teach], [sim], [human]); options given here override it"),
@@ -107,31 +145,13 @@ def teach(
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
     from iakt_cli import outdir, signals
-    from iakt_cli.config import load_teach_config, parse_schedule
+    from iakt_cli.config import load_teach_config
     from iakt_cli.procedures.iakt import run_iakt
     from iakt_cli.procedures.teach import DemoStats, prepare_teach, run_teach
 
     outdir.check_dir(out)
-    cfg = load_teach_config(
-        config,
-        {
-            "mode": mode,
-            "demos": demos,
-            "seed": seed,
-            "path": None if path is None else str(path),
-            "schedule": None if schedule is None else parse_schedule(schedule),
-            "learn": learn,
-            "task": task,
-            "assist_vtd": assist_vtd,
-            "joint_friction_fraction": joint_friction,
-            "alpha": alpha,
-            "human.demonstrator": demonstrator,
-            "human.participant": participant,
-            "human.grasp": grasp,
-            "sim.control_rate": rate,
-        },
-    )
-    if alpha is not None and cfg.mode == "gravity":  # an option without effect is refused
+    cfg = load_teach_config(config, opts)
+    if opts["alpha"] is not None and cfg.mode == "gravity":  # an option without effect is refused
         raise UsageError("--alpha is VTD's gain: it applies to modes vtd and iakt, gravity mode has no VTD")
     # the output directory is claimed (locked, checked for an earlier run's files) before any work
     with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
@@ -252,24 +272,11 @@ def align(
 
 
 @app.command()
+@_declared(("", LearnFields))
 def learn(
     demos: Annotated[list[Path], typer.Argument(help="demonstrations: .mcap or .csv")],
     out: Annotated[Path, typer.Option(help="model file to write (.json)")],
-    last: Annotated[
-        str, typer.Option(help="learn from the last K demonstrations (paper A: 3); 0 or 'all': every one")
-    ] = "3",
-    no_align: Annotated[bool, typer.Option("--no-align", help="learn from unaligned trajectories")] = False,
-    n_weights: Annotated[int, typer.Option(help="basis functions per dimension")] = 500,
-    alpha_z: Annotated[float, typer.Option(help="transformation gain alpha_z")] = 2000.0,
-    alpha_x: Annotated[float, typer.Option(help="canonical system gain alpha_x")] = 1.1,
-    scaling: Annotated[str, typer.Option(help="amplitude (paper B) | goal (paper A)")] = "amplitude",
-    dims: Annotated[
-        str,
-        typer.Option(help="comma list of dimensions among x,y,z,qw,qx,qy,qz,fz; 'auto' = all present"),
-    ] = "auto",
-    orientation: Annotated[
-        str, typer.Option(help="components (the papers: 4 independent dims) | quaternion (Ude et al. 2014)")
-    ] = "components",
+    opts: dict[str, Any],
     strict: Annotated[
         bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
     ] = False,
@@ -280,9 +287,7 @@ def learn(
     from iakt_cli.config import LearnConfig
     from iakt_cli.procedures.learn import learn_files, parse_last
 
-    cfg = LearnConfig(
-        tuple(demos), parse_last(last), not no_align, n_weights, alpha_z, alpha_x, scaling, dims, orientation
-    )
+    cfg = LearnConfig(**{**opts, "demos": tuple(demos), "last": parse_last(opts["last"])})
     with _reading(strict), outdir.claim_file(out, overwrite, suffixes=(".json",), inputs=tuple(demos)):
         info = learn_files(cfg, out)
     out_console.print(
@@ -293,30 +298,16 @@ def learn(
 
 
 @app.command()
+@_declared(("", ReplayFields))
 def replay(
     model: Annotated[Path, typer.Argument(help="model file written by iakt learn")],
     out: Annotated[
         Path, typer.Option(help="REPLAY.mcap (simulated) or, with --open-loop, FILE.csv|FILE.mcap")
     ],
-    stiffness: Annotated[float, typer.Option(help="translational stiffness k_c [N/m]")] = 4000.0,
-    fixed_orientation: Annotated[
-        bool,
-        typer.Option("--fixed-orientation", help="hold the start orientation, maximally stiff"),
-    ] = False,
-    rate: Annotated[float, typer.Option(help="control rate [Hz], a divisor of 1000")] = 1000.0,
-    task: Annotated[str, typer.Option(help="square | planing")] = "square",
+    opts: dict[str, Any],
     open_loop: Annotated[
         bool, typer.Option("--open-loop", help="write the model's own trajectory, no simulation")
     ] = False,
-    seed: Annotated[int, typer.Option(help="random seed (sensor noise, >= 0)")] = 0,
-    joint_friction: Annotated[
-        float | None,
-        typer.Option(
-            help="the joints' residual friction as a fraction of the identified values, in [0, 1]  "
-            "[default: the robot the model's demonstrations were taught on, else 0.1]",
-            show_default=False,
-        ),
-    ] = None,
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="replace an existing log or rollout")
     ] = False,
@@ -327,28 +318,14 @@ def replay(
     from iakt_cli.procedures import replay as rp
 
     if open_loop:
-        given = [
-            n
-            for n, v, d in (
-                ("--stiffness", stiffness, 4000.0),
-                ("--rate", rate, 1000.0),
-                ("--seed", seed, 0),
-                ("--joint-friction", joint_friction, None),
-                ("--task", task, "square"),
-            )
-            if v != d
-        ]
-        if fixed_orientation:
-            given.append("--fixed-orientation")
+        given = [_flag(f) for f in fields(ReplayFields) if f.name in opts and opts[f.name] != f.default]
         if given:
             raise UsageError(f"{', '.join(given)}: only for a simulated replay, not with --open-loop")
         with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap"), inputs=(model,)):
             info = rp.open_loop(model, out, " ".join(sys.argv))
         out_console.print(f"open-loop rollout: {info['samples']} samples, {info['duration']:.3f} s -> {out}")
         return
-    cfg = ReplayConfig(
-        model, stiffness, fixed_orientation, rate, task, seed, joint_friction_fraction=joint_friction
-    )
+    cfg = ReplayConfig(model, **opts)
     with (
         outdir.claim_file(out, overwrite, suffixes=(".mcap",), inputs=(model,)),
         signals.stop_at_tick_boundary(),
@@ -378,32 +355,11 @@ def replay(
 
 
 @app.command()
+@_declared(("", EvaluateFields))
 def evaluate(
     logs: Annotated[list[Path] | None, typer.Argument(help="logs: .mcap or .csv")] = None,
-    template: Annotated[
-        str,
-        typer.Option(help="'square' (from the log's metadata), a file of x,y,z rows, or 'x,y,z;x,y,z;...'"),
-    ] = "square",
-    reference: Annotated[
-        Path | None, typer.Option(help="demonstration to compare against (RMSE after DTW), any task")
-    ] = None,
-    group: Annotated[list[str] | None, typer.Option(help="NAME=GLOB; give two to compare them")] = None,
-    paired: Annotated[
-        bool | None,
-        typer.Option(
-            "--paired/--unpaired",
-            help="force the pairing (default: from the logs' seed/participant)",
-        ),
-    ] = None,
-    metric: Annotated[
-        str, typer.Option(help="per-log value the group test compares, e.g. coverage, hausdorff_mm")
-    ] = "template_distance_mm",
-    radius: Annotated[
-        float, typer.Option(help="coverage: a template point is drawn within this distance [mm]")
-    ] = 10.0,
-    workers: Annotated[
-        int | None, typer.Option(help="processes evaluating logs in parallel (default: all cores)")
-    ] = None,
+    *,
+    opts: dict[str, Any],
     as_json: Annotated[bool, typer.Option("--json", help="machine-readable result on stdout")] = False,
     csv: Annotated[Path | None, typer.Option(help="also write one row per log to this CSV")] = None,
     strict: Annotated[
@@ -420,10 +376,9 @@ def evaluate(
     from iakt_cli.config import EvaluateConfig
     from iakt_cli.procedures import evaluate as ev
 
-    cfg = EvaluateConfig(
-        tuple(logs or ()), template, reference, tuple(group or ()), paired, metric, workers, radius, strict
-    )
-    read = (*cfg.logs, *([reference] if reference is not None else []), Path(template))
+    cfg = EvaluateConfig(tuple(logs or ()), **opts, strict=strict)
+    reference = cfg.reference
+    read = (*cfg.logs, *([reference] if reference is not None else []), Path(cfg.template))
     claim = outdir.claim_file(csv, overwrite, "--csv", inputs=read) if csv is not None else nullcontext()
     with _reading(strict), claim:
         res = ev.evaluate(cfg)
@@ -492,25 +447,10 @@ def _reading(strict: bool) -> Any:
 
 
 @app.command()
+@_declared(("", PlaningFields))
 def planing(
     out: Annotated[Path, typer.Option(help="output directory")],
-    condition: Annotated[str, typer.Option(help="compliant | fixed | both")] = "both",
-    strokes: Annotated[int, typer.Option(help="strokes of the simulated demonstration (>= 1)")] = 3,
-    demo: Annotated[
-        Path | None,
-        typer.Option(help="recorded demonstration (CSV/MCAP with fx, fy, fz) instead of a simulated one"),
-    ] = None,
-    seed: Annotated[int, typer.Option(help="random seed: demonstrator noise and the plank (>= 0)")] = 0,
-    plank_distance: Annotated[
-        float | None, typer.Option(help="the plank's near end from the base axis [m] (paper B: 0.45)")
-    ] = None,
-    n_weights: Annotated[int, typer.Option(help="basis functions per DMP dimension (paper B: 500)")] = 500,
-    orientation: Annotated[
-        str,
-        typer.Option(
-            help="components (paper B: qw..qz as four DMP dimensions) | quaternion (Ude et al. 2014)"
-        ),
-    ] = "components",
+    opts: dict[str, Any],
     overwrite: Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)] = False,
 ) -> None:
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
@@ -518,7 +458,8 @@ def planing(
     from iakt_cli.config import PlaningConfig
     from iakt_cli.procedures.planing import prepare_planing, run_planing
 
-    cfg = PlaningConfig(condition, strokes, demo, seed, plank_distance, n_weights, orientation)
+    cfg = PlaningConfig(**opts)
+    demo = cfg.demo
     setup = prepare_planing(cfg, out)
     with (
         outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite, inputs=(demo,) if demo is not None else ()),

@@ -4,34 +4,32 @@ validated per field with the field's name in the error."""
 from __future__ import annotations
 
 import math
-from dataclasses import MISSING, asdict, dataclass, field, fields, replace
+from dataclasses import MISSING, asdict, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from iakt_cli.checks import check_distinct_inputs
-from iakt_cli.controller import ALPHA_VTD, VTD_FILTER_HZ, vtd_alpha_limit
+from iakt_cli.controller import VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
-from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION, RESIDUAL_FRACTION_MAX
+from iakt_cli.options import (
+    GRASPS,
+    MODES,
+    ORIENTATIONS,
+    PLANING_CONDITIONS,
+    EvaluateFields,
+    HumanFields,
+    LearnFields,
+    PlaningFields,
+    ReplayFields,
+    SimFields,
+    TeachFields,
+    opt,
+)
+from iakt_cli.robot.lwr4 import RESIDUAL_FRACTION_MAX
 from iakt_cli.runner.params import REQUIRED, Param, check_value, read_toml
-from iakt_cli.tasks.square_metrics import COVER_RADIUS_M
-
-MODES = ("gravity", "vtd", "iakt")
-GRASPS = ("tool", "wrist")
-
-
-def opt(default: Any = MISSING, *, step: str | None = None, kind: str | None = None, **meta: Any) -> Any:
-    """A config field declared once: its default and what an experiment file's step may set.
-    ``step``: the step parameter's name (``""``: the field's own; None: no step sets it);
-    ``kind``: its :class:`~iakt_cli.runner.params.Param` kind (default: from the annotation);
-    ``meta``: ``minimum``, ``choices``, ``help`` (for the step's :class:`Param` too)."""
-    md = {"step": step, "kind": kind, **meta}
-    if callable(default) and isinstance(default, type):
-        return field(default_factory=default, metadata=md)
-    return field(default=default, metadata=md)
-
 
 # Bounds of the [sim] values (docs/PARAMETERS.md):
 RATE_MIN, RATE_MAX = 10.0, 1000.0  # [Hz] control rate: FRI cycle times 1-100 ms (est.); 1 ms physics
@@ -94,12 +92,8 @@ MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB o
 
 
 @dataclass(frozen=True)
-class SimConfig:
+class SimConfig(SimFields):
     """``control_rate`` [Hz]: 1000 (paper A's 1 ms cycle) by default; paper B used 500 Hz."""
-
-    control_rate: float = opt(1000.0, step="rate", help="control rate [Hz], a divisor of 1000")
-    settle_time: float = 0.5  # [s] simulated after the plan ends (the hand holds still)
-    tf_rate: float = 50.0  # [Hz] /tf decimation (at most one /tf per control tick)
 
     def __post_init__(self) -> None:
         check_control_rate(self.control_rate)
@@ -121,21 +115,11 @@ INTERNAL_MODEL_MAX = 50.0  # [kg] an internal model of the tool's inertia beyond
 
 
 @dataclass(frozen=True)
-class HumanConfig:
+class HumanConfig(HumanFields):
     """Who demonstrates. ``internal_model_kg``: the person's internal model of the felt inertia at
     the start (None: the profile's ``model_fraction0`` x the apparent mass); a series of trials by
     one person passes on what the previous trial ended with. ``stiffness`` .. ``press_force``:
     override the profile's value (None: the profile's)."""
-
-    demonstrator: str = "expert"
-    participant: int | None = None
-    grasp: str = opt("tool", step="", choices=GRASPS)
-    internal_model_kg: float | None = None
-    # the demonstrator's values instead of the profile's (a sensitivity study; HAND_OVERRIDES)
-    stiffness: float | None = opt(None, step="hand_stiffness", help="hand endpoint stiffness [N/m]")
-    visual_delay: float | None = opt(None, step="", help="visual feedback delay [s]")
-    correction_gain: float | None = opt(None, step="", help="visual correction gain [1/s]")
-    press_force: float | None = opt(None, step="", help="pressing force [N]")
 
     def __post_init__(self) -> None:
         if self.demonstrator not in DEMONSTRATORS:
@@ -163,29 +147,7 @@ class HumanConfig:
 
 
 @dataclass(frozen=True)
-class TeachConfig:
-    mode: str = opt("vtd", step="", choices=MODES, help="gravity | vtd | iakt")
-    demos: int = opt(1, step="", minimum=1, help="number of demonstrations")
-    seed: int = 0
-    task: str = opt("square", step="", help="a registered task (iakt_cli.tasks.registry)")
-    path: str | None = opt(
-        None, step="", kind="input", help="recorded path CSV (t,x,y,z) instead of the square"
-    )
-    schedule: tuple[float, ...] | None = opt(
-        None, step="", help="iakt: stiffness [N/m] of demonstrations 2..N"
-    )
-    learn: bool = opt(False, step="", help="gravity/vtd: batch-learn and replicate (kind iakt only)")
-    assist_vtd: bool = opt(True, step="", help="iakt: VTD on in the assisted demonstrations (paper A eq. 4)")
-    # 0: one session, random stream default_rng(seed); k >= 1: trial k of a series by the same
-    # person (the person is still drawn from seed), stream default_rng([seed, k])
-    trial: int = 0
-    # the joints' residual friction as a fraction of the identified values (robot/lwr4.py): the
-    # teaching robot's and its replication's
-    joint_friction_fraction: float = opt(
-        RESIDUAL_FRACTION, step="", help="joints' residual friction, fraction of the identified values [0, 1]"
-    )
-    # VTD's force-feedforward gain (paper A: 2.5); gravity mode has no VTD
-    alpha: float = opt(ALPHA_VTD, step="", help="VTD's force-feedforward gain (vtd, iakt)")
+class TeachConfig(TeachFields):
     sim: SimConfig = opt(SimConfig, step="")
     human: HumanConfig = opt(HumanConfig, step="")
 
@@ -273,7 +235,7 @@ def step_params(cls: type, unset: bool) -> dict[str, Param]:
         md = f.metadata
         required = md.get("required") or (f.default is MISSING and f.default_factory is MISSING)
         default = REQUIRED if required else None if unset else f.default
-        kind = md["kind"] or _KINDS[str(f.type).removesuffix(" | None")]
+        kind = md.get("kind") or _KINDS[str(f.type).removesuffix(" | None")]
         out[md["step"] or f.name] = Param(
             kind, default, md.get("minimum"), md.get("choices"), md.get("help", "")
         )
@@ -388,32 +350,15 @@ def check_n_weights(n: int) -> int:
     return n
 
 
-ORIENTATIONS = ("components", "quaternion")
 STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 
 
 @dataclass(frozen=True)
-class LearnConfig:
+class LearnConfig(LearnFields):
     """``iakt learn``: a DMP from ``demos`` (paths, in order). ``last``: learn from the last K
     (paper A: 3; None: every one); ``aligned``: crosswarp them first (DTW); ``n_weights``,
     ``alpha_z``, ``alpha_x``, ``scaling``: the DMP's (paper B's by default); ``dims``: a comma
     list or ``'auto'``; ``orientation``: ``components`` (the papers) or ``quaternion``."""
-
-    demos: tuple[Path, ...] = opt(step="", help="demonstrations (.mcap/.csv or @STEP/FILE)")
-    last: int | None = opt(
-        3,
-        step="",
-        minimum=0,
-        choices=("all",),
-        help="the last K demonstrations (paper A: 3); 0 or 'all': all",
-    )
-    aligned: bool = opt(True, step="align", help="crosswarp (DTW) before learning")
-    n_weights: int = opt(500, step="", minimum=2)
-    alpha_z: float = opt(2000.0, step="")
-    alpha_x: float = opt(1.1, step="")
-    scaling: str = opt("amplitude", step="", choices=("amplitude", "goal"))
-    dims: str = opt("auto", step="", help="comma list among x,y,z,qw,qx,qy,qz,fz or auto")
-    orientation: str = opt("components", step="", choices=ORIENTATIONS)
 
     def __post_init__(self) -> None:
         from iakt_cli.dmp import SCALINGS
@@ -444,26 +389,12 @@ class LearnConfig:
 
 
 @dataclass(frozen=True)
-class ReplayConfig:
+class ReplayConfig(ReplayFields):
     """``iakt replay``: reenact ``model`` (a file of ``iakt learn``) at translational stiffness
     ``stiffness`` [N/m] (paper A's final reproduction: 4000), the orientation held maximally stiff
     with ``fixed_orientation``, at ``rate`` [Hz] on the registered ``task``; ``seed`` drives the
     sensor noise; ``settle`` [s] is simulated after the primitive's phase has run out;
     ``joint_friction_fraction``: the simulated arm's residual joint friction."""
-
-    model: Path = opt(step="", kind="input", help="model file (@STEP of a learn step, or a file)")
-    stiffness: float = opt(4000.0, step="", help="translational stiffness k_c [N/m]")
-    fixed_orientation: bool = opt(False, step="")
-    rate: float = opt(1000.0, step="", help="control rate [Hz]")
-    task: str = opt("square", step="", help="square | planing")
-    seed: int = 0
-    settle: float = opt(0.5, step="", minimum=0, help="hold after the primitive ends [s]")
-    # the robot's residual joint friction (robot/lwr4.py); a replication simulates the robot its
-    # demonstrations had: None takes the model's (``iakt learn`` records it when its demonstrations
-    # agree), else RESIDUAL_FRACTION; ``iakt teach`` and the runner pass the taught value
-    joint_friction_fraction: float | None = opt(
-        None, step="", help="joints' residual friction [0, 1] (default: the replicated step's, else 0.1)"
-    )
 
     def __post_init__(self) -> None:
         if self.joint_friction_fraction is not None:
@@ -485,14 +416,13 @@ class ReplayConfig:
 
 
 # --- planing and evaluate ----------------------------------------------------------------------
-PLANING_CONDITIONS = ("compliant", "fixed", "both")
 # one planing session: paper B's demonstration is a few strokes; more than this is a typo (each
 # stroke is ~2.6 s of 500 Hz log, ~0.6 MB; the plan of 10^9 strokes filled 24 GB before a tick)
 MAX_STROKES = 100
 
 
 @dataclass(frozen=True)
-class PlaningConfig:
+class PlaningConfig(PlaningFields):
     """``iakt planing``: paper B's experiment. ``condition``: the reenactments (``compliant``: the
     DMP's orientation; ``fixed``: held parallel to the plank, maximally stiff; or ``both``);
     ``strokes`` of the simulated demonstration, or a recorded ``demo`` (CSV/MCAP with fx, fy, fz)
@@ -500,16 +430,6 @@ class PlaningConfig:
     plank's near end from the base axis (None: paper B's, the task's default; the task checks its
     range, and the reach when the workcell is built: ``prepare_planing``); ``n_weights`` and
     ``orientation``: the DMP's (paper B: 500 basis functions, the quaternion as 4 components)."""
-
-    condition: str = opt("both", step="", choices=PLANING_CONDITIONS)
-    strokes: int = opt(3, step="", minimum=1, help="strokes of the simulated demonstration")
-    demo: Path | None = opt(None, step="", help="recorded demonstration (CSV/MCAP with fx, fy, fz)")
-    seed: int = 0
-    plank_distance: float | None = opt(
-        None, step="", minimum=0, help="the plank's near end from the base axis [m]"
-    )
-    n_weights: int = opt(500, step="", minimum=2, help="basis functions per DMP dimension")
-    orientation: str = opt("components", step="", choices=ORIENTATIONS)
 
     def __post_init__(self) -> None:
         if self.condition not in PLANING_CONDITIONS:
@@ -524,7 +444,7 @@ class PlaningConfig:
 
 
 @dataclass(frozen=True)
-class EvaluateConfig:
+class EvaluateConfig(EvaluateFields):
     """``iakt evaluate``: the metrics of ``logs`` and of the members of ``groups`` (``NAME=GLOB``,
     two to compare them). ``template``: ``'square'`` (each log's own, from its metadata), a file
     of x,y,z rows or ``'x,y,z;x,y,z;...'``; ``reference``: a demonstration to compute the RMSE
@@ -532,16 +452,6 @@ class EvaluateConfig:
     ``metric``: the per-log value the groups compare; ``workers``: processes (None: every core);
     ``radius_mm`` [mm]: a template point is drawn within it (coverage); ``strict``: refuse
     truncated MCAP logs (None: the enclosing read policy)."""
-
-    logs: tuple[Path, ...] = opt((), step="", required=True, help="logs (.mcap/.csv or @STEP/FILE)")
-    template: str = opt("square", step="")
-    reference: Path | None = opt(None, step="", help="demonstration to compare against (RMSE after DTW)")
-    groups: tuple[str, ...] = ()
-    paired: bool | None = None
-    metric: str = "template_distance_mm"
-    workers: int | None = None
-    radius_mm: float = COVER_RADIUS_M * 1e3
-    strict: bool | None = None
 
     def __post_init__(self) -> None:
         from iakt_cli.procedures.compare import parse_group_specs
