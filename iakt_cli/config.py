@@ -312,26 +312,18 @@ def load_teach_config(path: Path | None, overrides: dict[str, Any]) -> TeachConf
     """TOML file (sections ``[teach]``, ``[sim]``, ``[human]``), then the overrides that are not
     ``None`` (the options the user gave on the command line); defaults from the dataclasses.
 
-    Override keys: ``mode, demos, seed, path, schedule, learn`` and ``sim.<field>``,
-    ``human.<field>``.
+    Override keys: a field's name, ``sim.<field>``, ``human.<field>`` (as ``iakt teach`` builds them).
     """
     raw = read_config_file(path) if path is not None else {s: {} for s in SECTIONS}
-    teach, sim, human = dict(raw["teach"]), dict(raw["sim"]), dict(raw["human"])
     for k, v in overrides.items():
-        if v is None:
-            continue
-        if k.startswith("sim."):
-            sim[k[4:]] = v
-        elif k.startswith("human."):
-            human[k[6:]] = v
-        else:
-            teach[k] = v
-    cfg = _build(
-        TeachConfig,
-        {**teach, "sim": _build(SimConfig, sim, "sim"), "human": _build(HumanConfig, human, "human")},
-        "teach",
-    )
-    return replace(cfg)
+        if v is not None:
+            section, _, key = k.rpartition(".")
+            raw[section or "teach"][key] = v
+    sections = {
+        "sim": _build(SimConfig, raw["sim"], "sim"),
+        "human": _build(HumanConfig, raw["human"], "human"),
+    }
+    return replace(_build(TeachConfig, {**raw["teach"], **sections}, "teach"))
 
 
 # --- learn and replay: one typed config each (the CLI and the runner build them) -------------
@@ -355,10 +347,8 @@ STIFFNESS_MAX = 5000.0  # [N/m] the LWR4+'s Cartesian stiffness range (0, 5000]
 
 @dataclass(frozen=True)
 class LearnConfig(LearnFields):
-    """``iakt learn``: a DMP from ``demos`` (paths, in order). ``last``: learn from the last K
-    (paper A: 3; None: every one); ``aligned``: crosswarp them first (DTW); ``n_weights``,
-    ``alpha_z``, ``alpha_x``, ``scaling``: the DMP's (paper B's by default); ``dims``: a comma
-    list or ``'auto'``; ``orientation``: ``components`` (the papers) or ``quaternion``."""
+    """``iakt learn``: a DMP from ``demos`` (paths, in order); ``last`` None: every one. The
+    fields and their help: options.LearnFields."""
 
     def __post_init__(self) -> None:
         from iakt_cli.dmp import SCALINGS
@@ -390,11 +380,8 @@ class LearnConfig(LearnFields):
 
 @dataclass(frozen=True)
 class ReplayConfig(ReplayFields):
-    """``iakt replay``: reenact ``model`` (a file of ``iakt learn``) at translational stiffness
-    ``stiffness`` [N/m] (paper A's final reproduction: 4000), the orientation held maximally stiff
-    with ``fixed_orientation``, at ``rate`` [Hz] on the registered ``task``; ``seed`` drives the
-    sensor noise; ``settle`` [s] is simulated after the primitive's phase has run out;
-    ``joint_friction_fraction``: the simulated arm's residual joint friction."""
+    """``iakt replay``: reenact ``model`` (a file of ``iakt learn``); ``settle`` [s] is simulated
+    after the primitive's phase has run out. The fields and their help: options.ReplayFields."""
 
     def __post_init__(self) -> None:
         if self.joint_friction_fraction is not None:
@@ -423,13 +410,9 @@ MAX_STROKES = 100
 
 @dataclass(frozen=True)
 class PlaningConfig(PlaningFields):
-    """``iakt planing``: paper B's experiment. ``condition``: the reenactments (``compliant``: the
-    DMP's orientation; ``fixed``: held parallel to the plank, maximally stiff; or ``both``);
-    ``strokes`` of the simulated demonstration, or a recorded ``demo`` (CSV/MCAP with fx, fy, fz)
-    instead; ``seed`` drives the demonstrator's noise and the plank; ``plank_distance`` [m]: the
-    plank's near end from the base axis (None: paper B's, the task's default; the task checks its
-    range, and the reach when the workcell is built: ``prepare_planing``); ``n_weights`` and
-    ``orientation``: the DMP's (paper B: 500 basis functions, the quaternion as 4 components)."""
+    """``iakt planing``: paper B's experiment (``compliant``: the DMP's orientation; ``fixed``:
+    held parallel to the plank, maximally stiff); ``plank_distance`` None: the task's default (the
+    task checks its range, and the reach in ``prepare_planing``). The fields: options.PlaningFields."""
 
     def __post_init__(self) -> None:
         if self.condition not in PLANING_CONDITIONS:
@@ -445,13 +428,8 @@ class PlaningConfig(PlaningFields):
 
 @dataclass(frozen=True)
 class EvaluateConfig(EvaluateFields):
-    """``iakt evaluate``: the metrics of ``logs`` and of the members of ``groups`` (``NAME=GLOB``,
-    two to compare them). ``template``: ``'square'`` (each log's own, from its metadata), a file
-    of x,y,z rows or ``'x,y,z;x,y,z;...'``; ``reference``: a demonstration to compute the RMSE
-    against; ``paired``: force the group test's pairing (None: from the logs' seed/participant);
-    ``metric``: the per-log value the groups compare; ``workers``: processes (None: every core);
-    ``radius_mm`` [mm]: a template point is drawn within it (coverage); ``strict``: refuse
-    truncated MCAP logs (None: the enclosing read policy)."""
+    """``iakt evaluate``: the metrics of ``logs`` and of the members of ``groups``; ``strict``:
+    refuse truncated MCAP logs (None: the enclosing read policy). The fields: options.EvaluateFields."""
 
     def __post_init__(self) -> None:
         from iakt_cli.procedures.compare import parse_group_specs

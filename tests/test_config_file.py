@@ -188,3 +188,20 @@ def test_summary_json_is_strict_json(tmp_path):
         "d": {"e": None, "f": 1.5},
         "g": "NaN",
     }
+
+
+def test_options_are_declared_where_the_cli_loads_them_without_the_simulation():
+    """iakt_cli.options holds the option declarations the CLI reads at load (no MuJoCo, numba,
+    NumPy, config); its defaults are the simulation's constants."""
+    import subprocess
+    import sys
+
+    from iakt_cli.config import EvaluateConfig, TeachConfig
+    from iakt_cli.controller import ALPHA_VTD
+    from iakt_cli.tasks.square_metrics import COVER_RADIUS_M
+
+    heavy = ("numpy", "mujoco", "numba", "iakt_cli.config")
+    code = f"import sys, iakt_cli.cli; print(*[m for m in {heavy} if m in sys.modules])"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == ""
+    assert TeachConfig().alpha == ALPHA_VTD and EvaluateConfig().radius_mm == COVER_RADIUS_M * 1e3

@@ -33,7 +33,7 @@ experiment file is read::
 
     register(Procedure("planing", step_params(PlaningConfig, unset=False), "dir", run_fn))
 
-where the parameter table comes from the config's fields (``config.opt``: a field a step may
+where the parameter table comes from the config's fields (``options.opt``: a field a step may
 set declares its step name, bounds and help once) and ``run_fn(params, out, ctx) -> dict``
 builds the config from ``params`` (the checked table, ``@STEP`` references already resolved to
 paths; ``config.step_values``) and ``ctx``, runs it into ``out`` and returns a small JSON-able
