@@ -15,10 +15,6 @@ from iakt_cli.controller import VTD_FILTER_HZ, vtd_alpha_limit
 from iakt_cli.errors import ConfigError, InvalidChoiceError, UsageError
 from iakt_cli.human.profiles import DEMONSTRATORS
 from iakt_cli.options import (
-    GRASPS,
-    MODES,
-    ORIENTATIONS,
-    PLANING_CONDITIONS,
     EvaluateFields,
     HumanFields,
     LearnFields,
@@ -88,6 +84,14 @@ def check_task(name: str) -> str:
     return name
 
 
+def check_choices(cfg: Any) -> None:
+    """Every text field of ``cfg`` that declares ``choices`` (options.opt) holds one of them."""
+    for f in fields(cfg):
+        v, valid = getattr(cfg, f.name), f.metadata.get("choices")
+        if valid and isinstance(v, str) and v not in valid:
+            raise InvalidChoiceError(f.name, v, valid)
+
+
 MAX_DEMOS = 1000  # one teach run; more is a typo (each demonstration is ~3 MB of log)
 
 
@@ -124,8 +128,7 @@ class HumanConfig(HumanFields):
     def __post_init__(self) -> None:
         if self.demonstrator not in DEMONSTRATORS:
             raise InvalidChoiceError("demonstrator", self.demonstrator, DEMONSTRATORS)
-        if self.grasp not in GRASPS:
-            raise InvalidChoiceError("grasp", self.grasp, GRASPS)
+        check_choices(self)
         if self.participant is not None and self.participant < 1:
             raise ConfigError(f"human.participant must be >= 1, got {self.participant}")
         if self.participant is not None and self.demonstrator == "expert":  # an option without effect
@@ -152,8 +155,7 @@ class TeachConfig(TeachFields):
     human: HumanConfig = opt(HumanConfig, step="")
 
     def __post_init__(self) -> None:
-        if self.mode not in MODES:
-            raise InvalidChoiceError("mode", self.mode, MODES)
+        check_choices(self)
         if not 1 <= self.demos <= MAX_DEMOS:
             raise ConfigError(f"teach.demos must be in [1, {MAX_DEMOS}], got {self.demos}")
         if self.seed < 0:
@@ -351,7 +353,6 @@ class LearnConfig(LearnFields):
     fields and their help: options.LearnFields."""
 
     def __post_init__(self) -> None:
-        from iakt_cli.dmp import SCALINGS
         from iakt_cli.model_file import ALPHA_X_MAX, ALPHA_X_MIN, ALPHA_Z_MAX
 
         if not self.demos:
@@ -366,10 +367,7 @@ class LearnConfig(LearnFields):
             raise UsageError(
                 f"alpha_x: --alpha-x must be in [{ALPHA_X_MIN:g}, {ALPHA_X_MAX:g}], got {self.alpha_x}"
             )
-        if self.scaling not in SCALINGS:
-            raise InvalidChoiceError("scaling", self.scaling, SCALINGS)
-        if self.orientation not in ORIENTATIONS:
-            raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
+        check_choices(self)
         from iakt_cli.procedures.learn import parse_dims
 
         parse_dims(self.dims)
@@ -415,15 +413,12 @@ class PlaningConfig(PlaningFields):
     task checks its range, and the reach in ``prepare_planing``). The fields: options.PlaningFields."""
 
     def __post_init__(self) -> None:
-        if self.condition not in PLANING_CONDITIONS:
-            raise InvalidChoiceError("condition", self.condition, PLANING_CONDITIONS)
+        check_choices(self)
         if not 1 <= self.strokes <= MAX_STROKES:
             raise UsageError(f"strokes: --strokes must be in [1, {MAX_STROKES}], got {self.strokes}")
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
         check_n_weights(self.n_weights)
-        if self.orientation not in ORIENTATIONS:
-            raise InvalidChoiceError("orientation", self.orientation, ORIENTATIONS)
 
 
 @dataclass(frozen=True)
