@@ -116,10 +116,11 @@ def long_path(tmp_path: Path) -> Path:
 
 
 def wait_for(
-    proc: subprocess.Popen[str], what: str, seen: Callable[[], bool], timeout: float = 120.0
+    proc: subprocess.Popen[str], what: str, seen: Callable[[], bool], timeout: float = 900.0
 ) -> None:
     """Poll until ``seen()`` (a file the run writes); fail if the process ended first or the
-    deadline passed (the run never got there)."""
+    deadline passed (the run never got there: a hang guard, long enough for a cold numba cache
+    compiled on a loaded machine)."""
     deadline = time.monotonic() + timeout
     while not seen():
         assert proc.poll() is None, f"the run ended (exit {proc.returncode}) before {what}"
