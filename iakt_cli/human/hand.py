@@ -288,7 +288,6 @@ class SimulatedHand:
         self.rng = rng
         self.dt = control_dt
         self.m_hat = params.model_fraction0 * apparent_mass
-        self.repetition = 0
         self.plan: Plan | None = None
         self._rho = float(np.exp(-2 * np.pi * NOISE_BANDWIDTH * control_dt))
         self.follow = False  # True: go with a robot that moves on its own (assisted demonstration)
@@ -319,11 +318,6 @@ class SimulatedHand:
                 p.correction_gain,
             ]
         )
-
-    @property
-    def extra_press(self) -> float:
-        """[N] pressing added after seeing the result fail."""
-        return float(self._st[0])
 
     @property
     def work(self) -> float:
@@ -392,5 +386,4 @@ class SimulatedHand:
         felt = max(felt, 0.0)
         if not self.follow:
             self.m_hat += self.p.learning_rate * (felt - self.m_hat)
-        self.repetition += 1
         return felt

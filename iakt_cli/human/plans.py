@@ -56,12 +56,6 @@ class Plan:
         ex, ey = aim_error(self.kind_code, self.knots, k, p)
         return float(ex), float(ey)
 
-    def sample(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """Position [m], velocity [m/s], acceleration [m/s^2] at time ``t``, each ``(3,)``."""
-        out = np.empty((3, 3))
-        sample_into(self.kind_code, self.knots, self.t_start, self.t_end, t, out)
-        return out[0], out[1], out[2]
-
 
 MINJERK, LINEAR = 0, 1  # Plan.kind for compiled code
 
@@ -83,8 +77,8 @@ def sample_into(
     t: float,
     out: NDArray[np.float64],
 ) -> None:
-    """:meth:`Plan.sample` into ``out (3, 3)``: position [m], velocity [m/s], acceleration
-    [m/s^2] at ``t`` [s] of the plan ``kind`` through ``knots (K, 3)``. A minimum-jerk stroke
+    """The plan ``kind`` through ``knots (K, 3)`` at ``t`` [s] into ``out (3, 3)``: position
+    [m], velocity [m/s], acceleration [m/s^2]. A minimum-jerk stroke
     ``a + D (10 s^3 - 15 s^4 + 6 s^5)`` (the powers as C's ``pow``, as Python computes them); a
     recorded path linear between its samples, at rest before its first and after its last."""
     out[1:] = 0.0

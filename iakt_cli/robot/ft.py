@@ -120,5 +120,3 @@ class FTSensor:
             v[1], self.adr_f, self.adr_t, v[2], self.m_tool, self.g, self.com_local, self._sd, xi,
             self.noise, v[3], p,
         )  # fmt: skip
-
-    to_point = staticmethod(shift_wrench)

@@ -77,8 +77,6 @@ ARMATURE = (0.06, 0.06, 0.03, 0.03, 0.01, 0.005, 0.005)  # [kg m^2] (est.)
 FT_RADIUS = 0.0225  # 45 mm diameter
 FT_HEIGHT = 0.0157
 FT_MASS = 0.09  # (est.)
-FT_RANGE_FORCE = (290.0, 290.0, 580.0)  # [N]
-FT_RANGE_TORQUE = (10.0, 10.0, 10.0)  # [Nm]
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,6 @@ from iakt_cli.runner.analysis import (
 from iakt_cli.runner.expand import Experiment, RunSpec
 from iakt_cli.runner.params import fail
 
-CONDS = ("compliant", "fixed")
 LABELS = {"demo": "demonstration", "compliant": "reenactment", "fixed": "fixed orientation"}
 MAX_FIGURES = 3  # runs drawn (the first seeds)
 # evaluate's rmse keys -> the names in results.md / results.csv, with the unit conversion

@@ -319,11 +319,6 @@ class PlaningTask(Task):
         """... and its mass [kg]."""
         return float(self._S[ps.S_MASS])
 
-    @property
-    def stall_count(self) -> int:
-        """Stalls begun so far."""
-        return int(self._I[ps.I_STALLS])
-
     # --- lifecycle -----------------------------------------------------------------------------
     def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
         """A fresh plank (the same for every run of this seed) written into the height field."""

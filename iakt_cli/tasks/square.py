@@ -240,7 +240,6 @@ class SquareTask(Task):
         self.template = square_template()
         self.path = path
         self.surface = PAPER_THICKNESS + TIP_RADIUS  # TCP height with the nib just touching [m]
-        self._z_prev: float | None = None
         if path is not None:
             self._check_path(path, source)
 
@@ -299,7 +298,6 @@ class SquareTask(Task):
 
     # --- lifecycle -----------------------------------------------------------------------------
     def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
-        self._z_prev = None
         self._contact = False
         self.state.working = False
         self.state.values = {"nib_force": 0.0, "nib_compression": 0.0}
