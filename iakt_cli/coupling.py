@@ -18,16 +18,16 @@ The rule used here (replay and planing alike):
    the chip at the blade's projection and the sole's friction under the press, on the wood). This
    is what the controller predicts for the commanded motion (:func:`commanded_lag`).
 2. The error of a second-order loop decays with ``exp(-zeta omega t)`` after the motion that caused
-   it; the bound is held with that decay (:func:`lag_envelope`), so a deceleration does not
+   it; the bound is held with that decay (:func:`held_bound`), so a deceleration does not
    shrink the bound faster than the physical error can shrink.
 3. What the model does not explain, ``F_u = k_min max(0, |e| - lag)`` [N], is the perturbation
    force (:func:`unexplained_force`). From ``F_SLOW`` on the phase slows, at ``F_STOP`` it stops:
-   ``C_c = alpha_x x clip((F_u - F_SLOW) / (F_STOP - F_SLOW), 0, 1)`` (:func:`coupling_term`).
+   ``C_c = alpha_x x clip((F_u - F_SLOW) / (F_STOP - F_SLOW), 0, 1)`` (:func:`coupling_between`).
    When the push is released ``F_u`` falls back and the phase resumes.
 
 The thresholds are forces so that the same push slows the phase whatever the stiffness. Values
-and reasons in docs/PARAMETERS.md ("Phase coupling"). :func:`perturbation_force` is the whole
-rule for one control tick (the replay's DMP hook and planing call it).
+and reasons in docs/PARAMETERS.md ("Phase coupling"). :func:`perturbation_tick` is the whole
+rule for one control tick (the DMP driver calls it, :mod:`iakt_cli.procedures.dmp_drive`).
 """
 
 from __future__ import annotations
@@ -77,7 +77,6 @@ def commanded_lag(
     if not act.any():
         return np.inf
     per_axis = (np.abs(D @ v) + np.abs(Lam @ a))[act] / k[act]
-    # |per_axis| as np.linalg.norm computes it (compiled: it runs every tick)
     return np.sqrt(per_axis.dot(per_axis)) + f_res / k[act].min()
 
 
@@ -87,10 +86,8 @@ def joint_friction_at_tcp(J: NDArray[np.float64], tau_f: NDArray[np.float64]) ->
     can hold against the controller: ``sum_j |(J^T)^+_{:3, j}| tau_f_j`` (triangle inequality over
     the sign combinations), ``J (6, n)`` the TCP Jacobian (compiled: it runs every tick)."""
     # (J^T)^+ = (J J^T)^-1 J for J of full row rank: Cholesky of the 6 x 6 J J^T and a solve per
-    # joint's column, ~10x faster than np.linalg.pinv's SVD (0.7 vs 7 us). The bound differs
-    # from the SVD's by ~1e-15 relative at the robot's poses (1e-13 at most over 3000 random
-    # ones; cond(J)^2 eps in general); near a singularity (a pivot below 1e-10 of the largest
-    # diagonal) the SVD
+    # joint's column (error ~cond(J)^2 eps); near a singularity (a pivot below 1e-10 of the
+    # largest diagonal) the SVD's pseudo-inverse (:func:`_friction_by_svd`)
     m, n = J.shape
     G = np.zeros((m, m))
     for a in range(m):
@@ -148,11 +145,6 @@ def decay_time(k: float, m: float, d_c: float) -> float:
     return np.sqrt(m / k) / d_c
 
 
-def lag_envelope(prev: float, lag: float, dt: float, t_decay: float) -> float:
-    """The lag bound held with the loop's decay: ``max(lag, prev exp(-dt / t_decay))`` [m]."""
-    return held_bound(prev, lag, envelope_decay(dt, t_decay))
-
-
 @numba.njit(cache=True)
 def held_bound(prev: float, lag: float, decay: float) -> float:
     """``max(lag, prev decay)`` [m] (Python's ``max``: ``lag`` unless the held bound exceeds it)."""
@@ -176,25 +168,16 @@ def unexplained_force(e: NDArray[np.float64], lag: float, k: NDArray[np.float64]
 @numba.njit(cache=True)
 def coupling_between(f_u: float, x: float, alpha_x: float, f_slow: float, f_stop: float) -> float:
     """``C_c = alpha_x x clip((F_u - f_slow) / (f_stop - f_slow), 0, 1)``: 0 leaves the phase
-    alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D); compiled code calls
-    it, Python :func:`coupling_term` (a compiled function called from Python with arguments
-    left to their defaults takes numba's slow dispatch, ~0.1 ms a call)."""
+    alone, ``alpha_x x`` stops it (and with it the whole DMP, paper B II-D)."""
     w = (f_u - f_slow) / (f_stop - f_slow)
-    return float(alpha_x * x * min(max(w, 0.0), 1.0))  # np.clip's value, without its overhead
-
-
-def coupling_term(
-    f_u: float, x: float, alpha_x: float, f_slow: float = F_SLOW, f_stop: float = F_STOP
-) -> float:
-    """:func:`coupling_between` with the thresholds ``F_SLOW``, ``F_STOP`` by default."""
-    return coupling_between(f_u, x, alpha_x, f_slow, f_stop)
+    return float(alpha_x * x * min(max(w, 0.0), 1.0))
 
 
 @numba.njit(cache=True)
 def loop_model(
     k: NDArray[np.float64], lam_sqrt: NDArray[np.float64], d_c: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:  # pragma: no cover
-    """What :func:`perturbation_force` needs of the controller's loop: translational damping
+    """What the rule needs of the controller's loop: translational damping
     ``D (3, 3)``, apparent mass ``Lam (3, 3)`` and the decay time [s] (NaN: no axis is
     position-controlled). It changes only with ``k (6,)`` and ``lam_sqrt (6, 6)`` (refreshed
     every few control steps), so a caller may keep it between ticks."""
@@ -207,11 +190,6 @@ def loop_model(
     if k_min == np.inf:
         return D, Lam, np.nan
     return D, Lam, decay_time(k_min, np.linalg.eigvalsh(Lam).max(), d_c)
-
-
-def envelope_decay(dt: float, t_decay: float) -> float:
-    """The factor :func:`lag_envelope` decays the held bound by per tick: ``exp(-dt / t_decay)``."""
-    return float(np.exp(-dt / t_decay))
 
 
 @numba.njit(cache=True)
@@ -228,7 +206,8 @@ def _perturbation_kernel(
     env_prev: float,
     f_tip: float,
 ) -> tuple[float, float]:  # pragma: no cover
-    """:func:`perturbation_force` once the loop model is known (``decay``: :func:`envelope_decay`)."""
+    """``(F_u [N], lag envelope [m])`` of one tick (module docstring) once the loop model is known
+    (``decay``: ``exp(-dt / decay time)``, :func:`loop_model`)."""
     f_res = joint_friction_at_tcp(J, tau_f) + f_tip
     lag = commanded_lag(v, a, D, Lam, kt, f_res)
     env = held_bound(env_prev, lag, decay)
@@ -253,11 +232,12 @@ def perturbation_tick(
     env_prev: float,
     f_tip: float,
 ) -> tuple[float, float]:  # pragma: no cover
-    """:func:`perturbation_force` for a control tick, from the controller's and the robot's own
-    arrays: the error ``x_des - x (3,)`` [m], the first ``n`` joints of the TCP Jacobian
-    ``J (6, nv)`` and their friction torques now, ``frictionloss + viscous |qvel|`` [Nm]."""
+    """``(F_u [N], lag envelope [m])`` of one control tick (module docstring), from the
+    controller's and the robot's own arrays: the error ``x_des - x (3,)`` [m], the first ``n``
+    joints of the TCP Jacobian ``J (6, nv)`` and their friction torques now,
+    ``frictionloss + viscous |qvel|`` [Nm]; ``D``, ``Lam``: :func:`loop_model`."""
     tau_f = np.empty(n)
-    for j in range(n):  # the array expression's operations, element by element
+    for j in range(n):
         tau_f[j] = frictionloss[j] + viscous[j] * abs(qvel[j])
     e = np.empty(3)
     kt = np.empty(3)
@@ -265,37 +245,3 @@ def perturbation_tick(
         e[i] = x_des[i] - x[i]
         kt[i] = k[i]
     return _perturbation_kernel(e, v, a, kt, D, Lam, decay, J[:, :n], tau_f, env_prev, f_tip)
-
-
-def perturbation_force(
-    e: NDArray[np.float64],
-    v: NDArray[np.float64],
-    a: NDArray[np.float64],
-    k: NDArray[np.float64],
-    lam_sqrt: NDArray[np.float64],
-    d_c: float,
-    J: NDArray[np.float64],
-    tau_f: NDArray[np.float64],
-    env_prev: float,
-    dt: float,
-    f_tip: float = F_TIP,
-    model: tuple[NDArray[np.float64], NDArray[np.float64], float] | None = None,
-) -> tuple[float, float]:
-    """One tick of the rule: ``(F_u [N], lag envelope [m])``.
-
-    ``e (3,)`` [m]: ``x_des - x``; ``v, a (3,)``: commanded velocity [m/s] and acceleration
-    [m/s^2]; ``k (6,)``: the stiffness commanded (translational ``k = 0``: force-controlled);
-    ``lam_sqrt (6, 6)``: the controller's square root of the operational inertia; ``d_c``:
-    normalized damping; ``J (6, n)``: TCP Jacobian of the arm's joints; ``tau_f (n,)`` [Nm]: their
-    friction torques now; ``env_prev`` [m]: the envelope of the last tick; ``dt`` [s]: the tick;
-    ``f_tip`` [N]: the resistance the task's tool meets in its normal work; ``model``:
-    :func:`loop_model` of ``k``, ``lam_sqrt``, ``d_c`` if the caller kept it.
-    """
-    D, Lam, t_dec = loop_model(k, lam_sqrt, d_c) if model is None else model
-    if np.isnan(t_dec):
-        return 0.0, env_prev
-    kt = np.ascontiguousarray(k[:3], dtype=np.float64)
-    return _perturbation_kernel(
-        np.asarray(e, dtype=np.float64), v, a, kt, D, Lam, envelope_decay(dt, t_dec), J, tau_f,
-        env_prev, f_tip,
-    )  # fmt: skip

@@ -15,10 +15,10 @@ from iakt_cli.coupling import (
     F_SLOW,
     F_STOP,
     commanded_lag,
-    coupling_term,
+    coupling_between,
     decay_time,
+    held_bound,
     joint_friction_at_tcp,
-    lag_envelope,
     loop_model,
     unexplained_force,
 )
@@ -79,7 +79,7 @@ def test_held_lag_bounds_the_error_of_a_fast_minimum_jerk_reach(k):
         lag = commanded_lag(
             np.array([vd(s), 0, 0]), np.array([ad(s), 0, 0]), D * np.eye(3), m * np.eye(3), np.full(3, k), 0.0
         )
-        env = lag_envelope(env, lag, dt, decay_time(k, m, D_C))
+        env = held_bound(env, lag, np.exp(-dt / decay_time(k, m, D_C)))
         bound.append(env)
     assert e.max() > 0.02  # a lag of centimetres, which the old 5/10 mm thresholds called a push
     # the first-order bound holds to the next order in the motion's frequency (a few um), far
@@ -110,17 +110,17 @@ def test_friction_bound_covers_every_sign_combination():
     assert joint_friction_at_tcp(J1, np.array([1.0])) == pytest.approx(2.0)
 
 
-def test_unexplained_force_and_coupling_term_follow_their_definition():
+def test_unexplained_force_and_coupling_between_follow_their_definition():
     k = np.array([4000.0, 4000.0, 0.0])  # z force-controlled: its error is not a perturbation
     e = np.array([0.006, 0.008, 0.5])
     assert unexplained_force(e, 0.004, k) == pytest.approx(4000 * (0.010 - 0.004))
     assert unexplained_force(e, 0.02, k) == 0.0
     x, ax = 0.6, 1.1
-    assert coupling_term(F_SLOW, x, ax) == 0.0
-    assert coupling_term(F_STOP, x, ax) == pytest.approx(ax * x)  # stops the phase
-    assert coupling_term(5 * F_STOP, x, ax) == pytest.approx(ax * x)
+    assert coupling_between(F_SLOW, x, ax, F_SLOW, F_STOP) == 0.0
+    assert coupling_between(F_STOP, x, ax, F_SLOW, F_STOP) == pytest.approx(ax * x)  # stops the phase
+    assert coupling_between(5 * F_STOP, x, ax, F_SLOW, F_STOP) == pytest.approx(ax * x)
     mid = 0.5 * (F_SLOW + F_STOP)
-    assert coupling_term(mid, x, ax) == pytest.approx(0.5 * ax * x)
+    assert coupling_between(mid, x, ax, F_SLOW, F_STOP) == pytest.approx(0.5 * ax * x)
 
 
 def test_hybrid_switch_only_for_a_press_with_hysteresis():
@@ -189,21 +189,26 @@ def test_impedance_sampling_margin_predicts_the_zoh_loops_stability():
 def test_one_tick_of_the_rule_reads_a_held_push_as_its_force():
     # tool at rest, held 15 mm off its set-point at 4000 N/m: the model explains only the tip
     # friction (no joint friction here), so F_u = k e - F_TIP
-    from iakt_cli.coupling import F_TIP, perturbation_force
+    from iakt_cli.coupling import F_TIP, perturbation_tick
 
     k = np.array([4000.0, 4000.0, 4000.0, 400.0, 400.0, 300.0])
     lam_sqrt = np.diag(np.sqrt([5.0, 5.0, 5.0, 0.01, 0.01, 0.004]))
     J = np.hstack([np.eye(6), np.zeros((6, 1))])
-    f_u, env = perturbation_force(
-        np.array([0.015, 0, 0]), np.zeros(3), np.zeros(3), k, lam_sqrt, D_C, J, np.zeros(7), 0.0, 1e-3
-    )
+    z7 = np.zeros(7)
+
+    def tick(e):
+        D, Lam, t_dec = loop_model(k, lam_sqrt, D_C)
+        decay = np.exp(-1e-3 / t_dec)
+        return perturbation_tick(
+            e, np.zeros(3), np.zeros(3), np.zeros(3), k, D, Lam, decay, J, 7, z7, z7, z7, 0.0, F_TIP
+        )
+
+    f_u, env = tick(np.array([0.015, 0, 0]))
     assert env == pytest.approx(F_TIP / 4000.0)
     assert f_u == pytest.approx(60.0 - F_TIP)
     # z force-controlled (k_z = 0): a z error is no perturbation
     k[2] = 0.0
-    f_u, _ = perturbation_force(
-        np.array([0, 0, 0.05]), np.zeros(3), np.zeros(3), k, lam_sqrt, D_C, J, np.zeros(7), 0.0, 1e-3
-    )
+    f_u, _ = tick(np.array([0, 0, 0.05]))
     assert f_u == 0.0
 
 

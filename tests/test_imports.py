@@ -10,6 +10,8 @@ from pathlib import Path
 import iakt_cli
 
 PACKAGE = Path(iakt_cli.__file__).parent
+
+
 def _modules() -> dict[str, Path]:
     out = {}
     for p in PACKAGE.rglob("*.py"):
