@@ -70,8 +70,8 @@ def link_local(path: str, names: tuple[str, ...]) -> bool:
     """Make the C functions ``names`` of the shared library at ``path`` callable from compiled
     code under their names (``types.ExternalFunction``), for the compiled code only: the
     library is opened as the process already has it (``RTLD_LOCAL``), never promoted to the
-    global namespace, where its symbols would take the place of another library's (two
-    OpenBLAS builds, NumPy's and SciPy's, share internal names). False if one is missing."""
+    global namespace, where its symbols could take the place of another library's of the same
+    name. False if one is missing."""
     lib = ctypes.CDLL(path, mode=ctypes.RTLD_LOCAL)
     for name in names:
         try:

@@ -98,8 +98,7 @@ _REACH = 40.0
 def _psi(x: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
     """Basis activations ``(len(x), n_weights)``: ``exp(-(x - c)^2 / (2 s^2))``.
 
-    The numbers of that formula evaluated at once, bit for bit: the same NumPy operations on
-    each element, in row blocks of :data:`_PSI_ROWS`, each over only the columns whose basis
+    Evaluated in row blocks of :data:`_PSI_ROWS`, each over only the columns whose basis
     functions can reach the block's phases; the others are exactly the 0.0 that exp gives there.
     With a non-finite input or a width whose square could under- or overflow every column is
     evaluated.

@@ -93,8 +93,7 @@ def _substep(
     tau: float,
 ) -> None:  # pragma: no cover
     """One sub-step of length ``h`` [s] at phase ``x``; updates ``q (4,)`` and ``eta (3,)`` in
-    place: ``eta`` semi-implicitly, then ``q <- exp(h eta / (2 tau)) * q``. The same operations
-    in the same order as the vectorized formulas (:func:`qmul`, :func:`qlog`, :func:`qexp`)."""
+    place: ``eta`` semi-implicitly, then ``q <- exp(h eta / (2 tau)) * q``."""
     den = 0.0
     f0 = f1 = f2 = 0.0
     for i in range(c.shape[0]):

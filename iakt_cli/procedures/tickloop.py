@@ -57,9 +57,8 @@ if TYPE_CHECKING:
     from iakt_cli.sim import Simulation
     from iakt_cli.tasks.base import Task, TickPart
 
-# ticks per kernel call at most (compiled.MAX_TICKS, a task part's per-tick buffers): each run
-# costs Python a fixed overhead (arguments, the random draws, the hooks' state back, the log's
-# rows), so runs are long; an interrupt waits for the run's kernel
+# ticks per kernel call at most (compiled.MAX_TICKS, a task part's per-tick buffers); an
+# interrupt waits for the run's kernel
 RUN = MAX_TICKS
 
 
@@ -437,7 +436,7 @@ class CompiledTicks:
         else:
             hnd = (*_NO_HAND, self.handF, np.zeros((3, m.nv)), np.zeros(3), np.zeros(3))
         drv = self.drv
-        self.part.load()  # the hooks' ticks since the last run (a handed-back tick) moved it on
+        self.part.load()
         self.c["n"], self.c["tick0"], self.c["nctrl"] = n, sim.tick, n0
         self.c["contact0"] = st.contact
         self.c["t"] = float(d.time)

@@ -72,9 +72,8 @@ class TickPart:
     ``address``, its state and constants ``ints (k,)`` int64 and ``floats (m,)`` float64 (bound
     to one simulation's data), the keys of its log messages (``log_keys``, each a
     :meth:`iakt_cli.logs.McapLog.group` kind, their ``n_log`` values in all), ``sync``, which
-    hands the part's state back to the task's Python side after a run of ticks, and ``load``,
-    which takes the Python side's state into the part before a run (the ticks between two runs
-    may have been the hooks': a tick the compiled loop hands back). ``stops``: the part raises
+    gives the part's state to the task's Python side after a run of ticks, and ``load``, which
+    takes the Python side's state into the part before a run. ``stops``: the part raises
     ``io[IO_STOP]`` on every tick after which the task's :meth:`Task.status` may have turned
     (a task that overrides ``status`` needs it to run in the compiled loop)."""
 
@@ -252,8 +251,8 @@ class Task(ABC):
         """This task's per-tick hooks (:meth:`before_step`, :meth:`contact`,
         :meth:`after_step`, :meth:`log`) as one compiled part bound to ``sim``'s data (called
         after :meth:`initialize_episode`), for the compiled tick loop; None (the default): the
-        loop calls the Python hooks every tick. The part must give the same numbers, bit for
-        bit, as the hooks."""
+        loop calls the Python hooks every tick. The part calls the compiled functions the hooks
+        call."""
         return None
 
     def status(self, sim: Simulation) -> str | None:

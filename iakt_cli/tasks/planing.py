@@ -428,7 +428,7 @@ class PlaningTask(Task):
             if len(self.hist_chip):
                 self._show()
 
-        def load() -> None:  # the hooks' ticks wrote their history themselves
+        def load() -> None:
             n_hist[0] = 0
 
         keys = (("task_state", "chip_thickness", "f_parallel", "f_normal", "volume"), ("plane_cut",))

@@ -62,10 +62,8 @@ def _project_numpy(
 def _project(
     P: NDArray[np.float64], V: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:  # pragma: no cover
-    """:func:`_project_numpy` for planar points, point by point with NumPy's operations in its
-    order (its einsum of two terms is ``a0 b0 + a1 b1``, its norm ``sqrt(x0 x0 + x1 x1)``, clip
-    and maximum keep NaN, argmin takes the first minimum or NaN): the same numbers, without the
-    ``(n, m, 2)`` temporaries (tests/test_metrics.py compares them)."""
+    """:func:`_project_numpy` for planar points, point by point (NaN kept, the first minimum
+    taken), without the ``(n, m, 2)`` temporaries (tests/test_metrics.py compares the two)."""
     k = V.shape[0] - 1
     AB = np.empty((k, 2))
     L = np.empty(k)
