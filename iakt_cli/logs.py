@@ -135,8 +135,7 @@ class McapLog:
         self._fh: IO[bytes] = open(self.part_path, "wb")
         # small chunks: an abrupt kill loses at most ~0.25 MB of the newest data (+ PENDING)
         self.chunk_size = 256 * 1024
-        # zstd level 1: on these JSON chunks 1.5x faster than the default 3 and smaller (ratio
-        # 5.6 against 5.2 on a teach log's 256 KiB chunks)
+        # zstd level 1: on these JSON chunks faster than the default 3, and no larger
         self.w = FastMcapWriter(self._fh, chunk_size=self.chunk_size, level=ZSTD_LEVEL)
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}

@@ -87,11 +87,9 @@ def read_policy(strict: bool, on_note: Callable[[str], None] | None = None) -> I
         _POLICY.reset(token)
 
 
-# MCAP logs decoded in this process, by path and content (size and CRC-32 of the bytes, a
-# millisecond for a demonstration): a procedure that learns from its last demonstrations after
-# each one (IAKT) reads each log several times, and decoding a square demonstration's 53 k JSON
-# messages takes a quarter of a second. Each read returns its own copy; a changed file is read
-# again.
+# MCAP logs decoded in this process, by path and content (size and CRC-32 of the bytes): a
+# procedure that learns from its last demonstrations after each one (IAKT) reads each log
+# several times. Each read returns its own copy; a changed file is read again.
 READ_CACHE = 8
 _READ: OrderedDict[tuple[Any, ...], Demo] = OrderedDict()
 

@@ -343,7 +343,7 @@ class SquareTask(Task):
     ) -> dict[str, Any]:
         """Paper A's metrics of the whole drawn path, with ``iakt evaluate``'s functions
         (iakt_cli.tasks.square_metrics): the arc-length template distance (the headline), coverage by the
-        part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the old
+        part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the
         in-contact time-weighted mean under its own name."""
         whole = template_distance_mm(tip, self.template)
         cov = coverage(tip, working, self.template)

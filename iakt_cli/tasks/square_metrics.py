@@ -178,8 +178,8 @@ def template_distance(P: NDArray[np.float64], corners: NDArray[np.float64]) -> d
 def template_distance_contact_mm(
     P: NDArray[np.float64], corners: NDArray[np.float64], contact: NDArray[np.bool_]
 ) -> dict[str, float]:
-    """The project's earlier metric, kept for comparison: the time-weighted distance [mm] of the
-    samples in contact (``contact (n,)``) only; ``n`` and ``fraction`` say how many were kept."""
+    """The time-weighted distance [mm] of the samples in contact (``contact (n,)``) only;
+    ``n`` and ``fraction`` say how many were kept."""
     out = template_distance(P[contact], corners)
     out["fraction"] = float(np.mean(contact)) if len(contact) else 0.0
     return out
