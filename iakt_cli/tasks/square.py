@@ -240,7 +240,6 @@ class SquareTask(Task):
         self.template = square_template()
         self.path = path
         self.surface = PAPER_THICKNESS + TIP_RADIUS  # TCP height with the nib just touching [m]
-        self._z_prev: float | None = None
         if path is not None:
             self._check_path(path, source)
 
@@ -299,7 +298,6 @@ class SquareTask(Task):
 
     # --- lifecycle -----------------------------------------------------------------------------
     def initialize_episode(self, sim: Simulation, rng: np.random.Generator) -> None:
-        self._z_prev = None
         self._contact = False
         self.state.working = False
         self.state.values = {"nib_force": 0.0, "nib_compression": 0.0}
@@ -345,7 +343,7 @@ class SquareTask(Task):
     ) -> dict[str, Any]:
         """Paper A's metrics of the whole drawn path, with ``iakt evaluate``'s functions
         (iakt_cli.tasks.square_metrics): the arc-length template distance (the headline), coverage by the
-        part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the old
+        part drawn with the marker down, Hausdorff, per-corner cut and turn onset, and the
         in-contact time-weighted mean under its own name."""
         whole = template_distance_mm(tip, self.template)
         cov = coverage(tip, working, self.template)
