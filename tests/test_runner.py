@@ -164,6 +164,32 @@ BAD = {
         "joint_friction_fraction = -0.1\n",
         "joint_friction_fraction",
     ),
+    # 10^11 seeds, people or trials filled the memory (MemoryError: an internal error, exit 1; the
+    # repeated trials were killed by the OOM killer after minutes at 22 GB)
+    "a huge seed count": (
+        GOOD_HEAD.replace("[1]", "{ start = 0, count = 100000000000 }") + STEP,
+        "seeds.count",
+    ),
+    "a huge participant count": (
+        GOOD_HEAD + 'participants = { demonstrator = "novice", count = 100000000000 }\n' + STEP,
+        "participants.count",
+    ),
+    "a huge repeat": (GOOD_HEAD + STEP + "repeat = 1000000000\n", "conditions.vtd[0].repeat"),
+    "too many runs in all": (
+        GOOD_HEAD.replace("[1]", "{ start = 0, count = 100000 }")
+        + 'participants = { demonstrator = "novice", count = 100000 }\n'
+        + STEP,
+        "seeds",
+    ),
+    "too large a grid": (  # 100^3 combinations
+        GOOD_HEAD
+        + STEP
+        + "[grid]\n"
+        + f'"teach.demos" = {list(range(1, 101))}\n'
+        + f'"teach.alpha" = {[0.01 * i for i in range(1, 101)]}\n'
+        + f'"teach.joint_friction_fraction" = {[0.001 * i for i in range(1, 101)]}\n',
+        "grid",
+    ),
     "unknown planing key": (
         'name = "bad"\nanalysis = "planing"\nseeds = [1]\n'
         + '[[conditions.planing]]\nkind = "planing"\nstrokez = 1\n',

@@ -32,15 +32,16 @@ KINDS = ("int", "float", "bool", "str", "ints", "floats", "input", "inputs", "st
 
 @dataclass(frozen=True)
 class Param:
-    """One key: ``kind`` among :data:`KINDS`, a default (or :data:`REQUIRED`), an optional lower
-    bound for numbers (counts) and a fixed set of choices for strings (for a number: the words
-    accepted instead of one, e.g. ``last = "all"``)."""
+    """One key: ``kind`` among :data:`KINDS`, a default (or :data:`REQUIRED`), optional lower and
+    upper bounds for numbers (counts) and a fixed set of choices for strings (for a number: the
+    words accepted instead of one, e.g. ``last = "all"``)."""
 
     kind: str
     default: Any = REQUIRED
     minimum: float | None = None
     choices: tuple[str, ...] | None = None
     help: str = ""
+    maximum: float | None = None
 
 
 def fail(source: Path, key: str, message: str) -> ExperimentFileError:
@@ -112,6 +113,8 @@ def check_value(p: Param, v: Any, source: Path, key: str, mismatch: Mismatch | N
             )
         if p.minimum is not None and v < p.minimum:
             raise fail(source, key, f"must be >= {p.minimum:g}, got {v}")
+        if p.maximum is not None and v > p.maximum:
+            raise fail(source, key, f"must be <= {p.maximum:g}, got {v}")
         return int(v) if k == "int" else float(v)
     if k == "bool":
         if not isinstance(v, bool):
@@ -126,7 +129,7 @@ def check_value(p: Param, v: Any, source: Path, key: str, mismatch: Mismatch | N
     if k == "ints":
         if not isinstance(v, list) or not v:
             raise wrong("a non-empty array of integers")
-        item = Param("int", minimum=p.minimum)
+        item = Param("int", minimum=p.minimum, maximum=p.maximum)
         return [check_value(item, x, source, f"{key}[{i}]") for i, x in enumerate(v)]
     if k == "floats":
         if not isinstance(v, list) or not all(_number(x, "float") for x in v):

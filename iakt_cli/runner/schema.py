@@ -52,6 +52,11 @@ from iakt_cli.runner.params import (
 from iakt_cli.runner.procedures import PERSON_KINDS, REGISTRY
 
 NAME_RE = re.compile(r"^[A-Za-z0-9_-]+$")
+# An experiment of more runs, or a teaching step repeated more often, is a typo: the file is
+# refused before anything is expanded (10^11 seeds or repeats filled the memory: MemoryError, or
+# the kernel's OOM killer after minutes).
+MAX_RUNS = 100_000
+MAX_REPEAT = 1000  # as teach's MAX_DEMOS
 TOP_KEYS = (
     "name",
     "description",
@@ -74,7 +79,7 @@ def _name(v: Any, source: Path, key: str) -> str:
 
 def _seeds(v: Any, source: Path) -> tuple[int, ...]:
     if isinstance(v, dict):
-        spec = {"start": Param("int", 0, minimum=0), "count": Param("int", minimum=1)}
+        spec = {"start": Param("int", 0, minimum=0), "count": Param("int", minimum=1, maximum=MAX_RUNS)}
         t = check_table(v, spec, source, "seeds.")
         return tuple(range(t["start"], t["start"] + t["count"]))
     seeds = tuple(check_value(Param("ints", minimum=0), v, source, "seeds"))
@@ -85,7 +90,7 @@ def _seeds(v: Any, source: Path) -> tuple[int, ...]:
 
 _PEOPLE = {
     "demonstrator": Param("str", choices=DEMONSTRATORS),
-    "count": Param("int", None, minimum=1),
+    "count": Param("int", None, minimum=1, maximum=MAX_RUNS),
     "ids": Param("ints", None, minimum=1),
 }
 
@@ -124,7 +129,9 @@ def _steps(cond: str, v: Any, source: Path) -> tuple[Step, ...]:
             Param("str", choices=tuple(sorted(REGISTRY))), t.get("kind"), source, where + "kind"
         )
         name = _name(t.get("name", kind), source, where + "name")
-        repeat = check_value(Param("int", minimum=1), t.get("repeat", 1), source, where + "repeat")
+        repeat = check_value(
+            Param("int", minimum=1, maximum=MAX_REPEAT), t.get("repeat", 1), source, where + "repeat"
+        )
         if repeat > 1 and kind not in PERSON_KINDS:
             raise fail(
                 source, where + "repeat", f"only teaching steps ({', '.join(PERSON_KINDS)}) repeat as trials"
@@ -176,6 +183,11 @@ def _variants(
             if not isinstance(vals, list) or not vals:
                 raise fail(source, f"grid.{k}", f"expected a non-empty array of values, got {vals!r}")
             axes.append([(k, checked(k, x, f"grid.{k}[{i}]")) for i, x in enumerate(vals)])
+        n = 1
+        for a in axes:
+            n *= len(a)
+        if n > MAX_RUNS:
+            raise fail(source, "grid", f"{n} combinations; at most {MAX_RUNS} runs")
         return tuple(dict(c) for c in itertools.product(*axes))
     if "list" in raw:
         items = raw["list"]
@@ -244,8 +256,15 @@ def load_experiment(path: Path) -> Experiment:
         raise fail(source, "conditions", "expected at least one [[conditions.NAME]] step")
     conds = {_name(c, source, f"conditions.{c}"): _steps(c, v, source) for c, v in raw["conditions"].items()}
     session, cb = _session(raw["session"], conds, len(people), source) if "session" in raw else (None, None)
-    exp = Experiment(
-        source, name, description, analysis, seeds, people, conds, session, cb, _variants(raw, conds, source)
-    )
+    variants = _variants(raw, conds, source)
+    n_runs = len(seeds) * len(people) * (1 if session else len(conds)) * len(variants)
+    if n_runs > MAX_RUNS:
+        raise fail(
+            source,
+            "seeds",
+            f"{len(seeds)} seeds x {len(people)} participants x {1 if session else len(conds)} "
+            f"condition(s) x {len(variants)} variant(s) = {n_runs} runs; at most {MAX_RUNS}",
+        )
+    exp = Experiment(source, name, description, analysis, seeds, people, conds, session, cb, variants)
     ANALYSES[analysis].check(exp)
     return exp
