@@ -73,11 +73,18 @@ def commanded_lag(
     ``k (3,)`` [N/m]: stiffness (axes with ``k = 0`` are force-controlled and left out);
     ``f_res`` [N]: unmodelled friction. Returns ``inf`` if no axis is position-controlled.
     """
-    act = k > 0
-    if not act.any():
+    sq = 0.0
+    k_min = np.inf
+    for i in range(3):  # |D v| + |Lam a| per position-controlled axis, over its stiffness
+        if k[i] > 0:
+            dv = D[i, 0] * v[0] + D[i, 1] * v[1] + D[i, 2] * v[2]
+            la = Lam[i, 0] * a[0] + Lam[i, 1] * a[1] + Lam[i, 2] * a[2]
+            e = (abs(dv) + abs(la)) / k[i]
+            sq += e * e
+            k_min = min(k_min, k[i])
+    if k_min == np.inf:
         return np.inf
-    per_axis = (np.abs(D @ v) + np.abs(Lam @ a))[act] / k[act]
-    return np.sqrt(per_axis.dot(per_axis)) + f_res / k[act].min()
+    return np.sqrt(sq) + f_res / k_min
 
 
 @numba.njit(cache=True)

@@ -330,6 +330,9 @@ def rollout(
     return t, Y, x
 
 
+# exp(-q) of a float64 is exactly 0 beyond q = 745.13 (half the least subnormal); the margin keeps
+# a term whose q the product test puts beyond it from being a subnormal that would count
+EXP_ZERO = 746.0
 # the slowing factor s of a coupled step is quantized to 1 %: step matrices for s = 0.00 ... 1.00
 N_SPEEDS = 101
 
@@ -378,6 +381,8 @@ def advance(
     f = np.zeros(n)
     for k in range(K):
         d = xm - centres[k]
+        if d * d > EXP_ZERO * two_s2[k]:  # exp(-d^2 / 2 w^2) is exactly 0: a term that adds nothing
+            continue
         p = np.exp(-(d * d) / two_s2[k])
         norm += p
         for j in range(n):
