@@ -43,7 +43,8 @@ DMP_STATE = np.dtype(
         ("tip_off", "f8"), ("d_c", "f8"), ("q_t", "f8"), ("touched", "?"), ("force_on", "?"),
         ("coupling", "?"), ("lwp", "?"), ("stale", "?"), ("model", "?"), ("ifz", "i8"),
         ("nu", "i8"), ("qsub", "i8"), ("n_coupled", "i8"), ("ip", "i8", (3,)), ("iq", "i8", (4,)),
-    ]
+    ],
+    align=True,
 )  # fmt: skip
 
 _NO_QUAT = (

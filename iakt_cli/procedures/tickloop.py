@@ -78,7 +78,8 @@ TICK = np.dtype(
         "code_tf", "nlog", "kind", "has_press", "follow", "n", "every", "nctrl", "hand", "driver",
         "end", "track", "code_dmp", "contact0", "asks",
     )]
-    + [(n, "f8") for n in ("dt", "step", "t", "m_hat", "plan")]
+    + [(n, "f8") for n in ("dt", "step", "t", "m_hat", "plan")],
+    align=True,
 )  # fmt: skip
 
 
