@@ -93,6 +93,7 @@ def basis(params: DMPParams, tau: float) -> tuple[NDArray[np.float64], NDArray[n
 # below -_REACH^2 / 2 = -800, where exp is exactly 0.0 (it underflows below -745.13)
 _PSI_ROWS = 128
 _REACH = 40.0
+_ZERO_AT = 0.5 * _REACH * _REACH  # the exponent's magnitude there: (x - c)^2 / (2 s^2) = 800
 
 
 def _psi(x: NDArray[np.float64], c: NDArray[np.float64], s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -330,9 +331,6 @@ def rollout(
     return t, Y, x
 
 
-# exp(-q) of a float64 is exactly 0 beyond q = 745.13 (half the least subnormal); the margin keeps
-# a term whose q the product test puts beyond it from being a subnormal that would count
-EXP_ZERO = 746.0
 # the slowing factor s of a coupled step is quantized to 1 %: step matrices for s = 0.00 ... 1.00
 N_SPEEDS = 101
 
@@ -381,7 +379,7 @@ def advance(
     f = np.zeros(n)
     for k in range(K):
         d = xm - centres[k]
-        if d * d > EXP_ZERO * two_s2[k]:  # exp(-d^2 / 2 w^2) is exactly 0: a term that adds nothing
+        if d * d > _ZERO_AT * two_s2[k]:  # beyond _REACH widths: exp is exactly 0, the term adds nothing
             continue
         p = np.exp(-(d * d) / two_s2[k])
         norm += p

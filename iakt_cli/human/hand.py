@@ -372,12 +372,6 @@ class SimulatedHand:
         _hand_step(course, float(t), tip, tip_vel, tip_acc, bool(visible), xi, state, out)
         return out
 
-    def at_end(self, tip: np.ndarray) -> bool:
-        """The person's plan has run its course and they see the tool at its end point, or come
-        to rest close to it: the task is done (:func:`at_end`)."""
-        assert self.plan is not None
-        return bool(at_end(self.clock, self.plan.duration, self.plan.knots[-1], tip, self._speed))
-
     def end_repetition(self) -> float:
         """Adapt the internal model from what this repetition felt; returns the felt mass.
 
