@@ -355,3 +355,43 @@ def test_unloading_response_begins_at_its_latency_and_releases_the_push():
     m = np.arange(onset, n)
     released = p.unload_fraction * (1.0 - np.exp(-(m - onset + 1) * dt / p.unload_release_time))
     assert np.allclose(fa[m], fb[m] * (1.0 - released), rtol=1e-9, atol=1e-9)
+
+
+def test_unloading_follows_the_push_when_the_plan_has_moved_on_to_its_lift():
+    """A plane stuck in the cut while the plan went on: the plan is lifting (a vertical segment)
+    and the hand's spring pushes the tool along +x towards the plan's end. When the tool breaks
+    loose (a 6 m/s^2 step along +x) the loaded muscles are the pushing ones: the push is released
+    by fraction * (1 - exp(-t / release time)), as at the end of a stroke, although the plan's
+    own direction is vertical."""
+    from iakt_cli.human.plans import stroke_plan
+
+    dt = 0.002
+    p = replace(EXPERT, noise_cv=0.0, noise_floor=0.0)
+    knots = np.array([[0.5, 0.0, 0.0], [0.7, 0.0, 0.0], [0.7, 0.0, 0.03]])
+    push = np.array([40.0, 0.0, -30.0, 0.0, 0.0, 0.0])
+    plan = stroke_plan(
+        knots, np.array([0.6, 0.3]), 0.0, 0.0, np.array([push, np.zeros(6)]), np.array([push, np.zeros(6)])
+    )
+    hands = []
+    for _ in range(2):
+        h = SimulatedHand(p, np.random.default_rng(0), apparent_mass=3.0, control_dt=dt)
+        h.use_plan(plan)
+        hands.append(h)
+    a_hand, b_hand = hands
+    t0 = float(plan.t_start[1]) + 0.05  # in the lift
+    tip, zero = np.array([0.55, 0.0, 0.0]), np.zeros(3)  # 0.15 m behind the plan
+    step = np.array([6.0, 0.0, 0.0])
+    n0, n = 20, 100
+    fa, fb = [], []
+    for i in range(n):
+        t = t0 + i * dt
+        fa.append(a_hand.force(t, tip, zero, step if i >= n0 else zero)[0])
+        fb.append(b_hand.force(t, tip, zero, zero)[0])
+    fa, fb = np.array(fa), np.array(fb)
+    assert fb.min() > 20.0  # the spring pushes along +x throughout
+    assert b_hand.unload_onsets == 0 and a_hand.unload_onsets == 1
+    onset = int(np.argmax(fa < fb))
+    assert onset > n0
+    m = np.arange(onset, n)
+    released = p.unload_fraction * (1.0 - np.exp(-(m - onset + 1) * dt / p.unload_release_time))
+    assert np.allclose(fa[m], fb[m] * (1.0 - released), rtol=1e-9, atol=1e-9)

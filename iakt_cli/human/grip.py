@@ -19,8 +19,10 @@ with ``theta`` the rotation vector from the tool's orientation back to the held 
 
 Unloading (:func:`grip_reflex`). Muscle spindles feel the arm accelerate when the load it
 pushes gives way: the tool's acceleration (low-passed at ``SPINDLE_BANDWIDTH``) along the
-stroke beyond the plan's own acceleration, above ``unload_threshold``, silences the push after
-``unload_latency``: ``unload_fraction`` of the hand's force along the stroke is released with
+push (the hand's force over the surface, whatever the plan's segment: a plane that stuck in the
+cut while the plan went on is pushed towards where the plan is now) beyond the plan's own
+acceleration, above ``unload_threshold``, silences the push after ``unload_latency``:
+``unload_fraction`` of the hand's force along the push is released with
 time constant ``unload_release_time``, held ``unload_hold`` after the last such feel and taken
 up again over ``unload_recover_time``.
 """
@@ -100,17 +102,24 @@ def grip_reflex(
     kind, knots, t_start, t_end = plan
     gpar, handles, gst, gist, tilt, trig = grip
     dt = gpar[GP_DT]
-    # --- the unloading response: the felt acceleration along the stroke beyond the plan's
+    # --- the unloading response: the felt acceleration along the push beyond the plan's. The
+    # loaded muscles are the ones pushing, so the direction is the hand's own force over the
+    # surface (its horizontal part); with none, the stroke's direction (over the surface, or the
+    # stroke's own for a lift or a lowering).
     smp = np.empty((3, 3))
     sample_into(kind, knots, t_start, t_end, clock, smp)
-    k = stroke_at(t_end, clock)
-    u = knots[k + 1] - knots[k]
-    uh = math.hypot(u[0], u[1])
-    un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
-    if uh > 1e-9:  # a stroke over the surface: its direction over it
-        u = np.array([u[0] / uh, u[1] / uh, 0.0])
-    elif un > 1e-9:
-        u = u / un
+    fh = math.hypot(out[0], out[1])
+    if fh > 1e-9:
+        u = np.array([out[0] / fh, out[1] / fh, 0.0])
+    else:
+        k = stroke_at(t_end, clock)
+        u = knots[k + 1] - knots[k]
+        uh = math.hypot(u[0], u[1])
+        un = math.sqrt(u[0] * u[0] + u[1] * u[1] + u[2] * u[2])
+        if uh > 1e-9:
+            u = np.array([u[0] / uh, u[1] / uh, 0.0])
+        elif un > 1e-9:
+            u = u / un
     rho = gpar[GP_RHO]
     felt = 0.0
     for i in range(3):
