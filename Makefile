@@ -49,15 +49,18 @@ demo: install
 # the experiment files (experiments/*.toml), each run by
 # `iakt run` into runs/figures/NAME (resumable: a rerun redoes only unfinished runs); all results
 # into runs/results.md; the wall time of each and of the whole printed at the end.
-# WORKERS: local worker processes (the machine's cores by default).
+# WORKERS: local worker processes (the machine's cores by default); FIGURE_FORMAT: the figures'
+# formats, png (300 dpi), pdf, svg or a comma list (make reproduce-figures FIGURE_FORMAT=png,pdf).
 EXPERIMENTS := dtw expert users sensitivity planing
 WORKERS ?= $(shell nproc)
+FIGURE_FORMAT ?= png
 
 reproduce-figures: install
 	@start=$$(date +%s); times=""; failed=""; \
 	for x in $(EXPERIMENTS); do \
 		t0=$$(date +%s); \
-		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x --workers $(WORKERS); rc=$$?; \
+		$(VENV)/bin/iakt run experiments/$$x.toml --out runs/figures/$$x --workers $(WORKERS) \
+			--figure-format $(FIGURE_FORMAT); rc=$$?; \
 		if [ $$rc -eq 2 ] || [ $$rc -ge 128 ]; then exit $$rc; fi; \
 		if [ $$rc -ne 0 ]; then failed="$$failed $$x"; fi; \
 		times="$$times $$x $$(( $$(date +%s) - t0 )) s;"; \

@@ -612,6 +612,9 @@ def run(
             "nothing else is touched",
         ),
     ] = False,
+    figure_format: Annotated[
+        str, typer.Option("--figure-format", help="figure files: png (300 dpi), pdf, svg, or a comma list")
+    ] = "png",
 ) -> None:
     """Run an experiment file: independent runs in parallel (resumable), then results and figures."""
     from iakt_cli.runner.run import RunEvent, RunsFailedError, run_experiment
@@ -634,7 +637,7 @@ def run(
                 prog.console.print(f"[red]run {ev.run_id} failed[/red]: {escape(ev.message)}", soft_wrap=True)
 
         report = run_experiment(
-            experiment, out, workers, scheduler, figures_only, on_event, _command(), overwrite
+            experiment, out, workers, scheduler, figures_only, on_event, _command(), overwrite, figure_format
         )
     if as_json:
         _print_json(report.to_dict())

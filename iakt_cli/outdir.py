@@ -58,7 +58,7 @@ PLANING_PATTERNS = (
 )
 ALIGN_REPORT = "align_report.json"
 # what ``iakt run`` writes beside its ``runs/`` directory: the results and the figures
-RUN_PATTERNS = _and_parts("results.md", "results.csv", "*.png")
+RUN_PATTERNS = _and_parts("results.md", "results.csv", "*.png", "*.pdf", "*.svg")
 SUMMARY = "summary.json"
 
 

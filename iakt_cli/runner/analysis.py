@@ -1,4 +1,4 @@
-"""The analysis step: ``results.md``, ``results.csv`` and PNG figures from the runs' logs.
+"""The analysis step: ``results.md``, ``results.csv`` and figures from the runs' logs.
 
 Every metric comes from ``iakt evaluate``'s code: :func:`iakt_cli.procedures.evaluate.evaluate`
 on each log (the per-log numbers it prints, :data:`~iakt_cli.procedures.evaluate.SCALARS`, and
@@ -51,7 +51,7 @@ class Section:
 class Results:
     sections: list[Section] = field(default_factory=list)
     rows: list[dict[str, Any]] = field(default_factory=list)  # results.csv, one per (run, log)
-    figures: dict[str, Any] = field(default_factory=dict)  # file name -> matplotlib figure
+    figures: dict[str, Any] = field(default_factory=dict)  # file stem -> matplotlib figure
     notes: list[str] = field(default_factory=list)
 
 
@@ -102,6 +102,16 @@ def metric_order(name: str) -> tuple[int, str]:
     if name in names:
         return (names.index(name), "")
     return (len(names) + (0 if name.startswith("corner_") else 1), name)
+
+
+def run_label(spec: RunSpec) -> str:
+    """A run as a figure names it: who (the demonstrator, numbered if a participant) and the
+    seed, e.g. ``expert, seed 1`` or ``novice 3, seed 7``."""
+    c = spec.config
+    who = str(c.get("demonstrator") or "")
+    if c.get("participant") is not None:
+        who = f"{who} {c['participant']}".strip()
+    return f"{who}, seed {c['seed']}" if who else f"seed {c['seed']}"
 
 
 def step_output(out: Path, spec: RunSpec, condition: str, step: str) -> Path:
@@ -221,16 +231,19 @@ def presence_notes(groups: dict[str, list[Member]]) -> list[str]:
     return notes
 
 
-def _save(fig: Any, path: Path) -> None:
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=120, metadata={"Software": None})
-
-
 def analyse(
-    exp: Experiment, runs: list[RunSpec], out: Path, analysis: Analysis, command: str
+    exp: Experiment,
+    runs: list[RunSpec],
+    out: Path,
+    analysis: Analysis,
+    command: str,
+    formats: tuple[str, ...] = ("png",),
 ) -> tuple[Path, list[str]]:
     """Run ``analysis`` (the experiment's) over its finished runs; write results.md/.csv and
-    figures. ``command``: the command line that ran it, as results.md records it."""
+    figures (each in every one of ``formats``, :mod:`~iakt_cli.runner.figure_files`).
+    ``command``: the command line that ran it, as results.md records it."""
+    from iakt_cli.runner.figure_files import figure_style, save_figure
+
     try:
         import matplotlib
     except ImportError:
@@ -247,7 +260,11 @@ def analyse(
         raise IaktError(
             f"{out}: none of the {len(runs)} runs of {exp.name!r} has finished; nothing to analyse"
         )
-    res = analysis.run(exp, done, out)
+    with figure_style():
+        res = analysis.run(exp, done, out)
+        for name, fig in res.figures.items():
+            save_figure(fig, out / name, formats)
+            plt.close(fig)
     md = [
         f"# {exp.name}",
         "",
@@ -263,10 +280,8 @@ def analyse(
     if res.notes:
         md += ["", "## Notes", "", *[f"- {n}" for n in res.notes]]
     if res.figures:
-        md += ["", "## Figures", "", *[f"- `{n}`" for n in sorted(res.figures)]]
-    for name, fig in res.figures.items():
-        _save(fig, out / name)
-        plt.close(fig)
+        files = [f"`{n}.{f}`" for n in sorted(res.figures) for f in formats]
+        md += ["", "## Figures", "", *[f"- {f}" for f in files]]
     with atomic_path(out / "results.csv") as tmp:
         pd.DataFrame(res.rows).to_csv(tmp, index=False)
     write_text_atomic(out / "results.md", "\n".join(md) + "\n")
@@ -291,8 +306,11 @@ def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res.sections.append(compare("Per condition (last step's log)", groups, None, out))
     res.rows = rows_of(groups, out)
     res.notes = presence_notes(groups)
-    res.figures["paths.png"] = paths_figure(
-        {g: [m.path for m in ms if not m.error] for g, ms in groups.items()}
+    label = {r.run_id: run_label(r) for r in done}
+    res.figures["paths"] = paths_figure(
+        {g: [(label[m.run_id], m.path) for m in ms if not m.error] for g, ms in groups.items()},
+        f"{exp.name}: the last step's paths per condition",
+        "run",
     )
     return res
 

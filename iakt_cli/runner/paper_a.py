@@ -25,6 +25,7 @@ from iakt_cli.runner.analysis import (
     presence_notes,
     result_log,
     rows_of,
+    run_label,
     step_output,
     test_cells,
 )
@@ -60,10 +61,6 @@ def _values(groups: dict[str, list[Member]], key: str) -> dict[str, dict[Any, fl
     return {g: {m.key: m.metrics[key] for m in ms if key in m.metrics} for g, ms in groups.items()}
 
 
-def _ok(ms: list[Member]) -> list[Path]:
-    return [m.path for m in ms if not m.error]
-
-
 # --- A1: DTW --------------------------------------------------------------------------------
 
 
@@ -85,15 +82,15 @@ def _dtw(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
         res.rows += [{"condition": cond, **row} for row in rows_of(groups, out)]
         res.notes += presence_notes(groups)
         panels = [  # each group holds one member per run, its log the step's result_log
-            (r.run_id, {g: m.path for g, ms in groups.items() for m in ms if m.run_id == r.run_id})
+            (run_label(r), {g: m.path for g, ms in groups.items() for m in ms if m.run_id == r.run_id})
             for r in runs[:MAX_PANELS]
             if all(not m.error for g in groups.values() for m in g if m.run_id == r.run_id)
         ]
-        res.figures[f"dtw_{cond}_overlay.png"] = overlay_figure(
-            panels, "A1: primitive from the last three demonstrations"
+        res.figures[f"dtw_{cond}_overlay"] = overlay_figure(
+            panels, "A1: replications at 4000 N/m of the primitive from the last three demonstrations"
         )
-        res.figures[f"dtw_{cond}_distance.png"] = paired_figure(
-            _values(groups, DISTANCE), "template distance [mm]", "A1: DTW vs no DTW (paired by run)"
+        res.figures[f"dtw_{cond}_distance"] = paired_figure(
+            _values(groups, DISTANCE), "template distance [mm]", "A1: DTW vs no DTW", pair="run"
         )
         res.sections.append(_timing_spread(out, runs, cond))
     res.notes.append(
@@ -141,6 +138,9 @@ def _trial_steps(exp: Experiment, cond: str) -> list[str]:
     ]
 
 
+EXPERT_NAMES = {"gravity": "gravity compensation", "iakt": "IAKT"}
+
+
 def _check_expert(exp: Experiment) -> None:
     for c in ("gravity", "iakt"):
         _require(exp, (c,), {})
@@ -175,13 +175,16 @@ def _expert(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     extra = {m.run_id: {"trial": float(trial_of[m.run_id])} for ms in groups.values() for m in ms}
     res.rows = rows_of(groups, out, extra)
     res.notes += presence_notes(groups)
-    for c, ms in groups.items():
-        how = "gravity compensation" if c == "gravity" else "IAKT"
-        title = f"A2: the expert's replications at 4000 N/m\n{how}"
-        res.figures[f"expert_{c}.png"] = paths_figure({c: _ok(ms)}, title)
-    res.figures["expert_trials.png"] = trials_figure(
+    res.figures["expert_paths"] = paths_figure(  # side by side, on one range
         {
-            c: [(trial_of[m.run_id], m.metrics[DISTANCE]) for m in ms if DISTANCE in m.metrics]
+            EXPERT_NAMES[c]: [(f"trial {trial_of[m.run_id]}", m.path) for m in ms if not m.error]
+            for c, ms in groups.items()
+        },
+        "A2: the expert's replications at 4000 N/m",
+    )
+    res.figures["expert_trials"] = trials_figure(
+        {
+            EXPERT_NAMES[c]: [(trial_of[m.run_id], m.metrics[DISTANCE]) for m in ms if DISTANCE in m.metrics]
             for c, ms in groups.items()
         },
         "template distance [mm]",
@@ -197,6 +200,9 @@ def _expert(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
 
 
 # --- A3: the novices --------------------------------------------------------------------------
+
+
+CASES = {"A": "case A (gravity, batch)", "B": "case B (IAKT)"}
 
 
 def _check_users(exp: Experiment) -> None:
@@ -251,14 +257,25 @@ def _users(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     )
     res.rows = rows_of(per_case, out, extra)
     res.notes += presence_notes(groups)
-    res.figures["users_paths.png"] = paths_figure(
-        {f"case {c}": _ok(ms) for c, ms in groups.items()}, "A3: all participants' learned trajectories"
+    res.figures["users_paths"] = paths_figure(
+        {
+            CASES[c]: [(f"participant {m.key[1]}", m.path) for m in ms if not m.error]
+            for c, ms in groups.items()
+        },
+        "A3: every participant's executed result",
     )
-    res.figures["users_distance.png"] = paired_figure(
-        _values(groups, DISTANCE), "template distance [mm]", "A3: novices"
+    res.figures["users_distance"] = paired_figure(
+        {CASES[c]: v for c, v in _values(groups, DISTANCE).items()},
+        "template distance [mm]",
+        "A3: novices",
+        pair="participant",
     )
-    work = {c: {m.key: extra[m.run_id]["effort.work_positive_J"] for m in ms} for c, ms in per_case.items()}
-    res.figures["users_effort.png"] = paired_figure(work, "positive hand work [J]", "A3: effort per case")
+    work = {
+        CASES[c]: {m.key: extra[m.run_id]["effort.work_positive_J"] for m in ms} for c, ms in per_case.items()
+    }
+    res.figures["users_effort"] = paired_figure(
+        work, "positive hand work [J]", "A3: effort per case", pair="participant"
+    )
     warm = {c: [s.name for s in exp.conditions[c] if s.name != "teach"] for c in ("A", "B")}
     res.notes.append(
         "Each participant is one run: the cases in the counterbalanced order (each run's `order`), "
@@ -377,7 +394,7 @@ def _sensitivity(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
             panels.setdefault(param, {})[label] = pts
     res.sections.append(verdicts)
     for param, by_label in panels.items():  # one figure per parameter, a panel per metric
-        res.figures[f"sensitivity_{param}.png"] = sensitivity_figure(by_label, param)
+        res.figures[f"sensitivity_{param}"] = sensitivity_figure(by_label, param, EXPERT_NAMES)
     res.notes.append(
         "Each variant moves one estimated parameter (the demonstrator's or the robot's, "
         "docs/PARAMETERS.md) away from the profile and the robot's defaults; the baseline row is "

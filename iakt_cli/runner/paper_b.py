@@ -10,9 +10,11 @@ holds the demonstration ``demo.mcap``, the reenactments ``reenact_compliant.mcap
   orthogonal (f_z) and longitudinal (f_x) force, DTW-aligned (paper B's) and unaligned;
 - the angular deviation about the longitudinal axis by the planing command's own
   :func:`~iakt_cli.procedures.planing.angular_deviation`;
-- the figures: paper B's fig. 3 in kind (longitudinal position and the angle about the
-  longitudinal axis over time) and fig. 5 in kind (orthogonal and longitudinal force over time and
-  over the longitudinal position), demonstration, reenactment and fixed orientation overlaid.
+- the figures (:mod:`~iakt_cli.runner.figures_b`), for the first seeds: paper B's fig. 3 in kind
+  (longitudinal position, the angle about the longitudinal axis and the orthogonal force over
+  time; demonstration, learned model's reproduction, reenactment and fixed orientation overlaid)
+  and fig. 5 in kind (orthogonal and longitudinal force over time and over the longitudinal
+  position); across all seeds: the wood removed per stroke and in total, and the force profiles.
 
 The wood removed (volume, mass, strokes that cut) and the stalls are the plank model's
 bookkeeping, not in the logs: they are read from the step's ``summary.json``. Mean ± SD over the
@@ -31,9 +33,16 @@ import numpy as np
 from iakt_cli.errors import IaktError
 from iakt_cli.runner.analysis import Analysis, Member, Results, Section, compare, rows_of, step_output
 from iakt_cli.runner.expand import Experiment, RunSpec
+from iakt_cli.runner.figures_b import (
+    ROLES,
+    Trace,
+    force_profiles_figure,
+    forces_figure,
+    motion_figure,
+    removal_figure,
+)
 from iakt_cli.runner.params import fail
 
-LABELS = {"demo": "demonstration", "compliant": "reenactment", "fixed": "fixed orientation"}
 MAX_FIGURES = 3  # runs drawn (the first seeds)
 # evaluate's rmse keys -> the names in results.md / results.csv, with the unit conversion
 RMSE = {
@@ -107,17 +116,23 @@ def _planing(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     groups: dict[str, list[Member]] = {}
     removal: dict[str, list[Member]] = {}
     per_run: list[str] = []
-    drawn: list[tuple[str, str, Path]] = []
+    drawn: list[tuple[int, str, Path]] = []  # (seed, step, directory) of the runs drawn one by one
+    # across seeds, per planing step: role -> seed -> wood removed per stroke [mm³], and the dirs
+    strokes: dict[str, dict[str, dict[int, list[float]]]] = {}
+    dirs: dict[str, dict[int, Path]] = {}
     for spec in done:
         key = (spec.config["seed"], spec.config["participant"])
         for cond, step, d in _planing_dirs(exp, spec, out):
-            tag = f"{spec.run_id} {cond}/{step}"
             s = json.loads((d / "summary.json").read_text())
             demo = d / Path(s["demonstration"]["path"]).name  # the run directory may have moved since
+            seed = int(spec.config["seed"])
+            sname = step if n_steps == 1 else f"{cond}_{step}"
             if len(drawn) < MAX_FIGURES:
-                drawn.append((spec.run_id if n_steps == 1 else f"{spec.run_id}_{cond}_{step}", tag, d))
+                drawn.append((seed, sname, d))
+            dirs.setdefault(sname, {})[seed] = d
             dr = s["demonstration"].get("removed")
             if dr is not None:
+                strokes.setdefault(sname, {}).setdefault("demo", {})[seed] = _per_stroke(dr)
                 g = _tag("demonstration", step, n_steps)
                 removal.setdefault(g, []).append(Member(spec.run_id, key, demo, _removed(dr)))
             for rc in s["conditions"]:
@@ -133,9 +148,9 @@ def _planing(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
                     )
                     continue
                 groups.setdefault(g, []).append(Member(spec.run_id, key, log, m, notes=notes))
-                removal.setdefault(g, []).append(
-                    Member(spec.run_id, key, log, _removed(s["reenactments"][rc]["removed"]))
-                )
+                rr = s["reenactments"][rc]["removed"]
+                removal.setdefault(g, []).append(Member(spec.run_id, key, log, _removed(rr)))
+                strokes.setdefault(sname, {}).setdefault(rc, {})[seed] = _per_stroke(rr)
                 cells = " | ".join(f"{m[n]:.6g}" if n in m else "—" for n in PER_RUN)
                 per_run.append(f"| {spec.run_id} | {rc} | {cells} |")
     rmse_names = tuple(n + sfx for n, _ in RMSE.values() for sfx in ("", "_unaligned"))
@@ -163,9 +178,10 @@ def _planing(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     for row in rows:
         row.update(removed.get((row["run"], row["group"]), {}))
     res.rows = rows + [r for r in rows_of(removal, out) if r["group"].endswith("demonstration")]
-    for name, tag, d in drawn:
-        res.figures[f"planing_motion_{name}.png"] = motion_figure(d, tag)
-        res.figures[f"planing_forces_{name}.png"] = forces_figure(d, tag)
+    for seed, sname, d in drawn:
+        res.figures.update(per_seed_figures(d, seed, sname if n_steps > 1 else None))
+    for sname, per_role in strokes.items():
+        res.figures.update(across_seed_figures(sname if n_steps > 1 else None, per_role, dirs[sname]))
     res.notes.append(
         "RMSEs by `iakt evaluate`'s code on the logs (both cut to their task intervals), the same "
         "numbers `iakt planing` writes into summary.json; the angular deviation by the planing "
@@ -184,66 +200,111 @@ PER_RUN = (
 )
 
 
-def _series(d: Path) -> dict[str, Any]:
-    """The demonstration and the reenactments of a planing directory, cut to their task
-    intervals: ``{label: Demo}``."""
-    from iakt_cli.recordings import read_demo, task_interval
-
-    out = {}
-    for key, label in LABELS.items():
-        f = d / ("demo.mcap" if key == "demo" else f"reenact_{key}.mcap")
-        if f.exists():
-            out[label] = task_interval(read_demo(f))[0]
-    return out
-
-
-def motion_figure(d: Path, title: str) -> Any:
-    """Paper B's fig. 3 in kind: longitudinal position [mm] and the angle about the longitudinal
-    axis [deg] over time, demonstration, reenactment and fixed orientation."""
-    import matplotlib.pyplot as plt
-
+def _trace(dm: Any) -> Trace:
+    """A log (a :class:`~iakt_cli.recordings.Demo` cut to its task interval) as a figure series:
+    the sole on the wood where its ``contact`` column says so."""
     from iakt_cli.procedures.planing import tilt_about
     from iakt_cli.recordings import QUAT_COLS
 
-    fig, (a1, a2) = plt.subplots(2, 1, figsize=(7, 5.5), sharex=True)
-    for label, dm in _series(d).items():
-        t = dm.t - dm.t[0]
-        a1.plot(t, dm.positions[:, 0] * 1e3, lw=0.9, label=label)
-        Q = dm.cols(QUAT_COLS)
-        if Q is not None:
-            a2.plot(t, np.degrees(tilt_about(Q, 0)), lw=0.9, label=label)
-    a1.set_ylabel("longitudinal position x [mm]")
-    a2.set_ylabel("angle about the longitudinal axis [deg]")
-    a2.set_xlabel("time [s] (from the start of the task interval)")
-    a1.legend(fontsize=8)
-    a1.set_title(f"planing: {title}", fontsize=9)
-    fig.tight_layout()
-    return fig
+    Q = dm.cols(QUAT_COLS)
+    return Trace(
+        t=dm.t - dm.t[0],
+        x_mm=dm.positions[:, 0] * 1e3,
+        angle_deg=None if Q is None else np.degrees(tilt_about(Q, 0)),
+        fz=dm.col("fz") if "fz" in dm.columns else None,
+        fx=dm.col("fx") if "fx" in dm.columns else None,
+        cutting=dm.col("contact") > 0.5 if "contact" in dm.columns else None,
+    )
 
 
-def forces_figure(d: Path, title: str) -> Any:
-    """Paper B's fig. 5 in kind: orthogonal (f_z) and longitudinal (f_x) force [N] over time and
-    over the longitudinal position, demonstration, reenactment and fixed orientation."""
-    import matplotlib.pyplot as plt
+def model_trace(model: Path) -> Trace:
+    """The modelled trajectory: the learned DMP's open-loop reproduction (``model.json``), from
+    the start of the demonstration's task interval it was learned from: its x, its orientation
+    (the quaternion primitive's if the model has one, else its quaternion components,
+    renormalized as the reenactment does) and its f_z."""
+    from iakt_cli.dmp import rollout
+    from iakt_cli.dmp_quat import rollout_quat
+    from iakt_cli.model_file import load_model, load_quat_block
+    from iakt_cli.procedures.planing import tilt_about
+    from iakt_cli.recordings import QUAT_COLS
 
-    fig, axs = plt.subplots(2, 2, figsize=(11, 6.5))
-    for label, dm in _series(d).items():
-        t = dm.t - dm.t[0]
-        x = dm.positions[:, 0] * 1e3
-        for row, col in enumerate(("fz", "fx")):
-            if col not in dm.columns:
-                continue
-            f = dm.col(col)
-            axs[row, 0].plot(t, f, lw=0.8, label=label)
-            axs[row, 1].plot(x, f, lw=0.8, label=label)
-    for row, what in enumerate(("orthogonal force f_z [N]", "longitudinal force f_x [N]")):
-        axs[row, 0].set_ylabel(what)
-    axs[1, 0].set_xlabel("time [s] (from the start of the task interval)")
-    axs[1, 1].set_xlabel("longitudinal position x [mm]")
-    axs[0, 0].legend(fontsize=8)
-    fig.suptitle(f"planing: {title} (F/T sensor)", fontsize=9)
-    fig.tight_layout()
-    return fig
+    dmp, obj = load_model(model)
+    t, Y, _ = rollout(dmp)
+    dims = list(dmp.dims)
+    qdmp = load_quat_block(obj, dmp, model)
+    Q: np.ndarray | None = None
+    if qdmp is not None:
+        Q = rollout_quat(qdmp, dt=dmp.dt, duration=dmp.tau)[1]
+    elif all(c in dims for c in QUAT_COLS):
+        Q = Y[:, [dims.index(c) for c in QUAT_COLS]]
+        Q = Q / np.linalg.norm(Q, axis=1, keepdims=True)
+    n = len(t) if Q is None else min(len(t), len(Q))  # both step dt for tau: equal lengths
+    return Trace(
+        t=t[:n],
+        x_mm=Y[:n, dims.index("x")] * 1e3,
+        angle_deg=None if Q is None else np.degrees(tilt_about(Q[:n], 0)),
+        fz=Y[:n, dims.index("fz")] if "fz" in dims else None,
+        sets_range=False,
+    )
+
+
+def traces(d: Path) -> dict[str, Trace]:
+    """The series of a planing directory: its demonstration, reenactments (each cut to its task
+    interval) and the learned model's reproduction, by role (:data:`~figures_b.ROLES`)."""
+    from iakt_cli.recordings import read_demo, task_interval
+
+    out: dict[str, Trace] = {}
+    files = {"demo": "demo.mcap", "model": "model.json"}
+    for role in ROLES:
+        f = d / files.get(role, f"reenact_{role}.mcap")
+        if not f.exists():
+            continue
+        out[role] = model_trace(f) if role == "model" else _trace(task_interval(read_demo(f))[0])
+    return out
+
+
+def _per_stroke(removed: dict[str, Any]) -> list[float]:
+    """The wood removed per stroke [mm³] of a summary.json ``removed`` block."""
+    return [float(v) * 1e9 for v in removed.get("volume_per_stroke_m3", [])]
+
+
+def per_seed_figures(d: Path, seed: int, step: str | None) -> dict[str, Any]:
+    """Paper B's figs. 3 and 5 in kind for one planing directory ``d`` (seed ``seed``; ``step``:
+    the planing step's name when the experiment has several), by file stem."""
+    tr = traces(d)
+    where = f"seed {seed}" + (f", {step}" if step else "")
+    stem = f"seed{seed}" + (f"_{step}" if step else "")
+    return {
+        f"planing_fig3_motion_{stem}": motion_figure(
+            tr, f"B, fig. 3 in kind — {where}: longitudinal position, angle and orthogonal force"
+        ),
+        f"planing_fig5_forces_{stem}": forces_figure(
+            {r: v for r, v in tr.items() if r != "model"},
+            f"B, fig. 5 in kind — {where}: forces over time and over the longitudinal position (F/T sensor)",
+        ),
+    }
+
+
+def across_seed_figures(
+    step: str | None, per_stroke: dict[str, dict[int, list[float]]], dirs: dict[int, Path]
+) -> dict[str, Any]:
+    """The across-seed figures of one planing step (``step``: its name when the experiment has
+    several): wood removed per stroke and in total per series (``per_stroke``: role -> seed ->
+    [mm³]), and every seed's force profiles (its directory ``dirs[seed]``), by file stem."""
+    seeds = sorted(dirs)
+    where = f"seeds {', '.join(map(str, seeds))}" + (f", {step}" if step else "")
+    stem = "" if not step else f"_{step}"
+    profiles: dict[str, dict[int, Trace]] = {}
+    for seed in seeds:
+        for role, tr in traces(dirs[seed]).items():
+            if role != "model":
+                profiles.setdefault(role, {})[seed] = tr
+    return {
+        f"planing_removed{stem}": removal_figure(per_stroke, f"B: wood removed — {where}"),
+        f"planing_force_profiles{stem}": force_profiles_figure(
+            profiles, f"B: forces over the longitudinal position — {where}"
+        ),
+    }
 
 
 ANALYSES = (Analysis("planing", _check, _planing),)

@@ -143,16 +143,20 @@ def run_experiment(
     progress: Callable[[RunEvent], None] | None = None,
     command: str | None = None,
     overwrite: bool = False,
+    figure_format: str = "png",
 ) -> RunReport:
     """Run the experiment file ``path`` into ``out`` (default ``runs/<name>``) and analyse it;
     ``command``: the command line results.md records (default ``iakt run PATH``); ``overwrite``:
-    also into a directory :func:`check_own` refuses."""
+    also into a directory :func:`check_own` refuses; ``figure_format``: the figures' formats,
+    one or a comma list (:func:`~iakt_cli.runner.figure_files.parse_formats`)."""
     from iakt_cli.runner import analysis
     from iakt_cli.runner.analyses import ANALYSES
     from iakt_cli.runner.dispatch import run_dask, run_local
     from iakt_cli.runner.expand import expand
+    from iakt_cli.runner.figure_files import parse_formats
     from iakt_cli.runner.schema import load_experiment
 
+    formats = parse_formats(figure_format)  # a bad value stops here, before any run
     if workers is not None and workers < 1:
         raise UsageError(f"--workers must be >= 1, got {workers}")
     if figures_only and (scheduler is not None or workers is not None):
@@ -199,5 +203,7 @@ def run_experiment(
                 else:
                     run_local(jobs, workers or os.cpu_count() or 1, on_done)
         command = shlex.join(["iakt", "run", str(path)]) if command is None else command
-        report.results, report.notes = analysis.analyse(exp, runs, out, ANALYSES[exp.analysis], command)
+        report.results, report.notes = analysis.analyse(
+            exp, runs, out, ANALYSES[exp.analysis], command, formats
+        )
     return report
