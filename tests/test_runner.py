@@ -759,8 +759,8 @@ def test_planing_experiment_reports_the_planing_commands_rmses(tmp_path, cli):
     assert csv.loc["demonstration", "mass_removed_mg"] == pytest.approx(
         s["demonstration"]["removed"]["mass_removed_kg"] * 1e6, rel=1e-12
     )
-    for fig in ("planing_motion_planing-s1-expert.png", "planing_forces_planing-s1-expert.png"):
-        assert (out / fig).stat().st_size > 0
+    for fig in ("planing_fig3_motion_seed1", "planing_fig5_forces_seed1", "planing_removed"):
+        assert (out / f"{fig}.png").stat().st_size > 0 and f"`{fig}.png`" in md
 
 
 def test_dtw_timing_spread_is_the_durations_cv_of_the_demos_learned_from(tmp_path):
