@@ -310,7 +310,6 @@ def _summary(exp: Experiment, done: list[RunSpec], out: Path) -> Results:
     res.figures["paths"] = paths_figure(
         {g: [(label[m.run_id], m.path) for m in ms if not m.error] for g, ms in groups.items()},
         f"{exp.name}: the last step's paths per condition",
-        "run",
     )
     return res
 

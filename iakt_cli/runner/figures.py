@@ -36,21 +36,21 @@ def _square_axes(ax: Any, template: np.ndarray | None, title: str) -> None:
     ax.set_title(title)
 
 
-def _draw(ax: Any, path: Path, color: Any) -> bool:
+def _draw(ax: Any, path: Path, color: Any, width: float = 1.0) -> bool:
     """The drawn line solid; where the log says the marker was lifted (its pen-down signal) the
-    tool's path is dotted, so a figure never shows a line that is not on the paper. Returns
-    whether a lifted part was drawn."""
+    tool's path is dotted, so a figure never shows a line that is not on the paper. ``width``
+    scales the line widths. Returns whether a lifted part was drawn."""
     from iakt_cli.procedures.log_metrics import pen_signal
 
     d = read_demo(path)
     P = d.positions * 1e3
     _name, down = pen_signal(d)
     if down is None:  # no pen signal: the path as it is
-        ax.plot(P[:, 1], P[:, 0], lw=0.8, color=color)
+        ax.plot(P[:, 1], P[:, 0], lw=0.8 * width, color=color)
         return False
-    ax.plot(P[:, 1], P[:, 0], lw=0.5, ls=":", color=color)
+    ax.plot(P[:, 1], P[:, 0], lw=0.5 * width, ls=":", color=color)
     drawn = np.where(down[:, None], P, np.nan)
-    ax.plot(drawn[:, 1], drawn[:, 0], lw=0.9, color=color)
+    ax.plot(drawn[:, 1], drawn[:, 0], lw=0.9 * width, color=color)
     return bool((~down).any())
 
 
@@ -77,10 +77,13 @@ def style_key(template: bool, lifted: bool) -> list[Any]:
     return out
 
 
-def color_key(labels: list[str], cols: list[Any]) -> list[Any]:
+def color_key(labels: list[str], cols: list[Any], widths: list[float] | None = None) -> list[Any]:
     from matplotlib.lines import Line2D
 
-    return [Line2D([], [], color=c, lw=1.5, label=lab) for lab, c in zip(labels, cols, strict=True)]
+    ws = widths or [1.0] * len(labels)
+    return [
+        Line2D([], [], color=c, lw=1.5 * w, label=lab) for lab, c, w in zip(labels, cols, ws, strict=True)
+    ]
 
 
 def _panel_grid(n: int, cols: int, size: float = 3.6) -> tuple[Any, Any]:
@@ -89,11 +92,13 @@ def _panel_grid(n: int, cols: int, size: float = 3.6) -> tuple[Any, Any]:
 
     rows = (n + cols - 1) // cols
     fig, axs = plt.subplots(
-        rows, cols, figsize=(size * cols + 2.2, size * rows + 0.6), squeeze=False,
+        rows, cols, figsize=(size * cols + 3.0, size * rows + 0.6), squeeze=False,
         sharex=True, sharey=True, layout="constrained",
     )  # fmt: skip
     for ax in axs.flat[n:]:
         ax.axis("off")
+    for ax in axs.flat[:n]:  # every panel keeps its tick labels (a row may end above an empty one)
+        ax.tick_params(labelbottom=True, labelleft=True)
     return fig, axs
 
 
@@ -134,13 +139,16 @@ def overlay_figure(panels: list[tuple[str, dict[str, Path]]], suptitle: str = ""
     labels = list(dict.fromkeys(lab for _, logs in panels for lab in logs))
     cols = dict(zip(labels, colors(len(labels)), strict=True))
     template = lifted = False
+    # the first label's lines widest, so a later one drawn on top of it leaves it visible
+    widths = {lab: 2.0 - i / max(1, len(labels) - 1) for i, lab in enumerate(labels)}
     for ax, (title, logs) in zip(axs.flat, panels, strict=False):
         t = _template(list(logs.values()))
         template |= t is not None
         _square_axes(ax, t, title)
         for lab, p in logs.items():
-            lifted |= _draw(ax, p, cols[lab])
-    _key(fig, style_key(template, lifted) + color_key(labels, list(cols.values())))
+            lifted |= _draw(ax, p, cols[lab], widths[lab])
+    key = color_key(labels, list(cols.values()), [widths[lab] for lab in labels])
+    _key(fig, style_key(template, lifted) + key)
     if suptitle:
         fig.suptitle(suptitle)
     return fig
