@@ -438,7 +438,8 @@ MAX_STROKES = 100
 class PlaningConfig(PlaningFields):
     """``iakt planing``: paper B's experiment (``compliant``: the DMP's orientation; ``fixed``:
     held parallel to the plank, maximally stiff); ``plank_distance`` None: the task's default (the
-    task checks its range, and the reach in ``prepare_planing``). The fields: options.PlaningFields."""
+    task checks its range, and the reach in ``prepare_planing``); ``plank_layout``: the plank
+    across or along the arm's reach (:data:`iakt_cli.tasks.planing.LAYOUTS`). The fields: options.PlaningFields."""
 
     def __post_init__(self) -> None:
         check_choices(self)
@@ -448,9 +449,9 @@ class PlaningConfig(PlaningFields):
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
         check_n_weights(self.n_weights)
         if self.plank_distance is not None:
-            from iakt_cli.tasks.planing import check_near
+            from iakt_cli.tasks.planing import check_distance
 
-            check_near(self.plank_distance)
+            check_distance(self.plank_distance)
 
     @property
     def conditions(self) -> tuple[str, ...]:

@@ -18,6 +18,7 @@ MODES = ("gravity", "vtd", "iakt")
 GRASPS = ("tool", "wrist")
 ORIENTATIONS = ("components", "quaternion")
 PLANING_CONDITIONS = ("compliant", "fixed", "both")
+PLANK_LAYOUTS = ("radial", "tangential")  # iakt_cli.tasks.planing.LAYOUTS (tested equal)
 ALPHA_VTD = 2.5  # VTD's force-feedforward gain, paper A IV-A (controller.ALPHA_VTD)
 
 
@@ -182,7 +183,19 @@ class PlaningFields:
     )
     seed: int = opt(0, "random seed: demonstrator noise and the plank (>= 0)", flag="")
     plank_distance: float | None = opt(
-        None, "the plank's near end from the base axis [m] (paper B: 0.45)", flag="", step="", minimum=0
+        None,
+        "the plank's distance from the base axis [m] (paper B: 0.45): its nearest point (tangential) "
+        "or its near end (radial)",
+        flag="",
+        step="",
+        minimum=0,
+    )
+    plank_layout: str = opt(
+        "radial",
+        "radial (the plank along the arm's reach) | tangential (across it)",
+        flag="",
+        step="",
+        choices=PLANK_LAYOUTS,
     )
     n_weights: int = opt(500, "basis functions per DMP dimension (paper B: 500)", flag="", step="", minimum=2)
     orientation: str = opt(

@@ -20,7 +20,7 @@ from iakt_cli.recordings import read_demo
 from iakt_cli.robot.ft import FTSensor
 from iakt_cli.sim import Hook, Simulation
 from iakt_cli.tasks.cutting import RHO_REF
-from iakt_cli.tasks.planing import PROJECTION, PlaningTask
+from iakt_cli.tasks.planing import NEAR_END, PROJECTION, PlaningTask
 from iakt_cli.tasks.plank import make_plank, removed_between
 
 RATE = 500.0
@@ -123,7 +123,8 @@ def test_both_conditions_end_to_end(tmp_path, cli):
     assert code == 0, err
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "complete"
-    fresh = make_plank(2, s["plank_near_end_m"], 0.0)
+    assert s["plank_layout"] == "radial" and s["plank_distance_m"] == 0.45
+    fresh = make_plank(2, NEAR_END, 0.0)
     runs = {"demo": s["demonstration"]["removed"], **{c: v["removed"] for c, v in s["reenactments"].items()}}
     assert set(runs) == {"demo", "compliant", "fixed"}
     # paper B's demonstration is plain gravity compensation (no orientation lock in the
@@ -327,3 +328,61 @@ def test_the_coupling_still_stops_a_held_plane(tmp_path, monkeypatch):
     assert info["phase_end_s"] > free.phase_end_s + 0.3  # ... and the phase waited
     # unheld, the coupling barely delays the phase (paper B: negligible in normal execution)
     assert free.phase_end_s < 1.05 * s.demonstration.duration_s
+
+
+def test_plank_layouts_put_the_plank_at_the_papers_distance():
+    """Paper B's plank "at a minimum distance of about 450 mm from the base's vertical axis":
+    across the reach (tangential) the plank's line passes the base axis at that distance, its
+    nearest point mid-stroke; along it (radial) the base stands on the plank's axis with the near
+    end at that distance. The CLI's choices are the task's."""
+    import mujoco
+
+    from iakt_cli.options import PLANK_LAYOUTS
+    from iakt_cli.procedures.workcell import make_workcell
+    from iakt_cli.tasks.planing import LAYOUTS, STROKE_END, STROKE_START
+
+    assert PLANK_LAYOUTS == LAYOUTS
+    assert PlaningTask().layout == "radial"  # the default (module comment)
+    for layout, d in (("tangential", 0.45), ("radial", 0.45), ("tangential", 0.5)):
+        cell = make_workcell(PlaningTask(layout=layout, distance=d), 0.0, "tool")
+        m = cell.scene.model
+        data = mujoco.MjData(m)
+        mujoco.mj_forward(m, data)
+        b = data.xpos[m.body("base").id]
+        if layout == "tangential":  # the plank's line is y = 0, along x
+            assert abs(b[1]) == pytest.approx(d, abs=1e-12)
+            assert b[0] == pytest.approx(NEAR_END + (STROKE_START + STROKE_END) / 2, abs=1e-12)
+        else:
+            assert b[1] == pytest.approx(0.0, abs=1e-12)
+            assert NEAR_END - b[0] == pytest.approx(d, abs=1e-12)
+
+
+def test_a_stroke_across_the_reach_asks_less_of_the_joints():
+    """The kinematics behind the default layout: the minimum-norm joint velocities that move the
+    TCP along the plank at 0.57 m/s with the orientation held (the pseudo-inverse of the 6 x 7
+    Jacobian), at five points of the stroke. Along the reach the elbow (j4) passes its 128 deg/s
+    limit from mid-stroke on; across it no joint needs more than 75 % of its limit."""
+    import mujoco
+
+    from iakt_cli.procedures.workcell import make_workcell
+    from iakt_cli.robot.lwr4 import VEL_LIMIT_DEG
+    from iakt_cli.tasks.planing import STROKE_END, STROKE_START
+
+    limit = np.radians(VEL_LIMIT_DEG)
+    worst = {}
+    for layout in ("radial", "tangential"):
+        task = PlaningTask(layout=layout)
+        cell = make_workcell(task, 0.0, "tool")
+        m = cell.scene.model
+        data = mujoco.MjData(m)
+        ratios = []
+        for s in np.linspace(STROKE_START, STROKE_END, 5):
+            data.qpos[:] = cell.ik(task.stroke_point(s))
+            mujoco.mj_forward(m, data)
+            jp, jr = np.zeros((3, m.nv)), np.zeros((3, m.nv))
+            mujoco.mj_jacSite(m, data, jp, jr, cell.tcp)
+            qd = np.linalg.pinv(np.vstack([jp, jr])[:, :7]) @ np.array([0.57, 0, 0, 0, 0, 0])
+            ratios.append(np.abs(qd) / limit)
+        worst[layout] = np.array(ratios)
+    assert worst["radial"][2:, 3].min() > 1.0  # j4 from mid-stroke on
+    assert worst["tangential"].max() < 0.75

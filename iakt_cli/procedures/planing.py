@@ -50,7 +50,7 @@ from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_int
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import summary_status
-from iakt_cli.tasks.planing import CONTACT_ON, NEAR_END, R_TOOL_DOWN, PlaningTask
+from iakt_cli.tasks.planing import CONTACT_ON, PLANK_DISTANCE, R_TOOL_DOWN, PlaningTask
 
 RATE = 500.0  # [Hz] paper B's control loop
 K_LIN = 2000.0  # [N/m] paper B's reenactment stiffness
@@ -63,7 +63,7 @@ class PlaningSetup:
 
     cfg: PlaningConfig
     conditions: tuple[str, ...]  # the reenactments, in order
-    near: float  # [m] the plank's near end from the base axis
+    distance: float  # [m] the plank from the base axis (its layout: cfg.plank_layout)
     demo: Demo | None  # a recorded demonstration, else None (simulate one)
     session: TeachSession | None  # the simulated demonstration's
 
@@ -71,13 +71,15 @@ class PlaningSetup:
 def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
     """Check every input (one-line errors) and build the demonstration's workcell."""
     check_dir(out)
-    near = NEAR_END if cfg.plank_distance is None else cfg.plank_distance
-    task = PlaningTask(seed=cfg.seed, near=near, strokes=cfg.strokes)
+    distance = PLANK_DISTANCE if cfg.plank_distance is None else cfg.plank_distance
+    task = PlaningTask(seed=cfg.seed, strokes=cfg.strokes, distance=distance, layout=cfg.plank_layout)
+    where = f"{task.layout}, {task.distance:.3f} m from the base axis"
+
     try:
         cell = make_workcell(task, 0.0, "tool")
     except UsageError:
         raise UsageError(
-            f"the plank (near end {task.near:.3f} m from the base axis) is out of the arm's reach: "
+            f"the plank ({where}) is out of the arm's reach: "
             "the stroke's start has no IK solution with the tool down"
         ) from None
     for p in task.reach_points():
@@ -85,7 +87,7 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
             cell.ik(p)
         except UsageError:
             raise UsageError(
-                f"the plank (near end {task.near:.3f} m from the base axis) is out of the arm's reach: "
+                f"the plank ({where}) is out of the arm's reach: "
                 f"the stroke point {np.round(p, 3).tolist()} has no IK solution with the tool down"
             ) from None
     recorded = None
@@ -133,7 +135,7 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
             },
         )
         session = prepare_teach(teach, task=task)
-    return PlaningSetup(cfg, cfg.conditions, task.near, recorded, session)
+    return PlaningSetup(cfg, cfg.conditions, task.distance, recorded, session)
 
 
 def _check_reach(d: Demo, cell: Workcell) -> None:
@@ -276,7 +278,8 @@ class Reenactment:
 @dataclass(frozen=True)
 class PlaningResult:
     """A planing run as its ``summary.json`` records it, while it runs (``status`` "running")
-    and when it ended: the ``config``, the plank's near end ``plank_near_end_m`` [m], the
+    and when it ended: the ``config``, the plank's distance from the base axis
+    ``plank_distance_m`` [m] and its ``plank_layout``, the
     reenactment ``conditions``; then as they are done the ``demonstration``, the ``model``
     learned from it (written to ``model_path``) and the ``reenactments`` by condition (None:
     not reached, no such key)."""
@@ -284,7 +287,8 @@ class PlaningResult:
     version: str
     command: str
     config: PlaningConfig
-    plank_near_end_m: float  # [m]
+    plank_distance_m: float  # [m]
+    plank_layout: str
     conditions: tuple[str, ...]
     status: str = "running"
     demonstration: PlaningDemonstration | None = None
@@ -299,7 +303,8 @@ class PlaningResult:
             "command": self.command,
             "seed": self.config.seed,
             "strokes": self.config.strokes,
-            "plank_near_end_m": self.plank_near_end_m,
+            "plank_distance_m": self.plank_distance_m,
+            "plank_layout": self.plank_layout,
             "conditions": list(self.conditions),
             "status": self.status,
         }
@@ -326,7 +331,7 @@ def run_planing(
     setup = prepare_planing(cfg, out) if setup is None else setup
     out.mkdir(parents=True, exist_ok=True)
     say = on_stage or (lambda s: None)
-    res = PlaningResult(__version__, command, cfg, setup.near, setup.conditions)
+    res = PlaningResult(__version__, command, cfg, setup.distance, cfg.plank_layout, setup.conditions)
     summary = out / SUMMARY
     with summary_status(summary, lambda status: replace(res, status=status).to_dict()):
         if setup.demo is None:
@@ -352,7 +357,7 @@ def run_planing(
         res = replace(res, model_path=str(model), model=learned, reenactments={})
         for cond in setup.conditions:
             say(f"reenactment ({cond})")
-            task = PlaningTask(seed=cfg.seed, near=setup.near, strokes=cfg.strokes)
+            task = PlaningTask(seed=cfg.seed, strokes=cfg.strokes, distance=setup.distance, layout=cfg.plank_layout)
             log = out / reenactment(cond)
             rep = replay(
                 ReplayConfig(

@@ -128,6 +128,7 @@ def arm_xml(
     grasp: str,
     grasp_above: tuple[float, float, float] = WRIST_GRASP,
     friction_fraction: float = RESIDUAL_FRACTION,
+    base: tuple[float, float, float] = (0.0, 0.0, 0.0),
 ) -> str:
     """The arm from the base up: links, flange, F/T sensor, tool and (optionally) the hand body.
 
@@ -135,7 +136,8 @@ def arm_xml(
     at ``grasp_above`` in link 7's frame: on the wrist, or on handles mounted on the flange). The
     hand is a welded point mass ``hand_mass`` [kg]: the effective mass of hand and forearm that
     rides with the tool (Selen et al. 2009: 1-2 kg). ``friction_fraction``: the joints' residual
-    friction as a fraction of the identified values (:func:`residual_friction`).
+    friction as a fraction of the identified values (:func:`residual_friction`). ``base``: the
+    base's ``x, y`` [m] on the floor and its yaw [deg] in the world.
     """
     hand = (
         f'<body name="hand" pos="{{pos}}"><inertial pos="0 0 0" mass="{hand_mass}" '
@@ -160,10 +162,16 @@ def arm_xml(
     for i in reversed(range(7)):
         inner = _link_xml(i, inner, coulomb[i], viscous[i])
     return f"""
-  <body name="base" pos="0 0 0">
+  <body name="base" {_base_pose(base)}>
     <geom type="cylinder" pos="0 0 0.055" size="0.07 0.055" mass="{BASE_MASS}" rgba="0.3 0.3 0.3 1"
           contype="0" conaffinity="0"/>{inner}
   </body>"""
+
+
+def _base_pose(base: tuple[float, float, float]) -> str:
+    """The base body's pose attributes: at ``x, y`` [m], turned ``yaw`` [deg] about the vertical."""
+    x, y, yaw = base
+    return f'pos="{x!r} {y!r} 0" euler="0 0 {yaw!r}"' if any(base) else 'pos="0 0 0"'
 
 
 def actuators_xml() -> str:

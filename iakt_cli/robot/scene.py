@@ -1,7 +1,8 @@
 """The workcell's MJCF: the arm of :mod:`iakt_cli.robot.lwr4` with a task's additions.
 
-The robot stands at the world origin; the task adds its tool below the F/T sensor, its workpiece
-and where the hand grasps (:class:`iakt_cli.tasks.base.TaskScene`).
+The robot stands at the world origin unless the task places it (:attr:`TaskScene.base`); the task
+adds its tool below the F/T sensor, its workpiece and where the hand grasps
+(:class:`iakt_cli.tasks.base.TaskScene`).
 """
 
 from __future__ import annotations
@@ -50,7 +51,7 @@ def scene_xml(
   <worldbody>
     <light pos="0.5 0 2" dir="0 0 -1"/>
     {ts.worldbody_xml}
-    {arm_xml(ts.tool, hand_mass, grasp, above, friction_fraction)}
+    {arm_xml(ts.tool, hand_mass, grasp, above, friction_fraction, ts.base)}
   </worldbody>
   <tendon>{ts.tendon_xml}</tendon>
   <actuator>

@@ -54,6 +54,8 @@ class TaskScene:
     ``<mujoco>`` (e.g. ``<default>`` classes). ``tendon_xml``: tendons (e.g. planing's chip,
     a spatial tendon whose friction holds the edge). ``grasp_above``: the hand's grasp point in the
     flange frame when the task grasps above the sensor (paper B's handles) [m], else None.
+    ``base``: where the robot stands in the task's (world) frame: ``x, y`` [m] and the yaw about
+    the vertical [deg] (the origin, facing +x, unless the task's set-up places it elsewhere).
     """
 
     name: str
@@ -62,6 +64,7 @@ class TaskScene:
     asset_xml: str = ""
     tendon_xml: str = ""
     grasp_above: tuple[float, float, float] | None = None
+    base: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

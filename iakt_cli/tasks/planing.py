@@ -51,7 +51,7 @@ from iakt_cli import foxglove_scene as fs
 from iakt_cli import msgfmt
 from iakt_cli.compiled import MAX_TICKS
 from iakt_cli.contract import BOOLEAN, GRID, NUMBER, POSE_COLS, QUAT_COLS, TIME, object_schema
-from iakt_cli.errors import UsageError
+from iakt_cli.errors import InvalidChoiceError, UsageError
 from iakt_cli.human.plans import Plan, stroke_plan
 from iakt_cli.human.profiles import HumanParams
 from iakt_cli.msgfmt import STAMP
@@ -104,12 +104,24 @@ CHIP_SOLREF = (0.002, 1.0)  # [s], damping ratio
 R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])  # tool z down, tool x along world -x (as the square)
 
 # --- the set-up -----------------------------------------------------------------------------
-NEAR_END = 0.45  # [m] paper B: the plank's near end about 450 mm from the base axis
-NEAR_MAX = 2.0  # [m] beyond the arm's reach (~1.1 m); whether the strokes are reached is IK's
+# Paper B: the plank lies "at a minimum distance of about 450 mm from the robot base's vertical
+# axis". Two layouts fit the words: across the arm's reach (``tangential``: the plank passes the
+# base at that distance, its nearest point in the middle of the strokes, its whole 1000 mm
+# within the arm's ~1.1 m reach) or along it (``radial``: its near end at that distance, the far
+# end 1.45 m away, out of reach beyond its first ~0.35 m). Along the reach a stroke is the
+# elbow's (j4 turns ~3.8 rad per m of radial travel: 0.57 m/s is its 128 deg/s limit), across it
+# the base joint's (j1 at 0.45 m: 1.3 rad/s at 0.57 m/s, limit 1.92). Across the reach the plane
+# on the 20 mm edge is held upright about the plank's axis by the grip alone, whose wrists' roll
+# stiffness (est.) the press's toppling moment nearly cancels; along it the arm's joints help.
+# The default stays radial; which reading is paper B's is open (README, "Wood planing").
+PLANK_DISTANCE = 0.45  # [m] paper B
+LAYOUTS = ("radial", "tangential")
+DISTANCE_MAX = 2.0  # [m] beyond the arm's reach (~1.1 m); whether the strokes are reached is IK's
+NEAR_END = 0.45  # [m] the plank's near end along x, the task's frame (the plank runs along +x)
 Z_TOP = 0.0  # [m] the face's nominal height (the robot stands level with it, est.)
 # The stroke starts with the whole sole on the wood (heel 5 mm inside the near end: a heel over
-# the end would drop and strike the end grain) and ends where the arm still reaches (IK: 0.71 m
-# from the base axis with the tool down, 0.80 m is out of reach).
+# the end would drop and strike the end grain); its length is one the radial layout reaches (IK:
+# 0.71 m from the base axis with the tool down, 0.80 m is out of reach), kept for both.
 STROKE_START = SOLE_LENGTH / 2 + 0.005  # [m] the edge past the near end at the stroke's start
 STROKE_LENGTH = 0.165  # [m] edge travel per stroke (est., IK)
 STROKE_END = STROKE_START + STROKE_LENGTH  # [m] the edge past the near end at the stroke's end
@@ -200,11 +212,22 @@ PLANE_CUT = TaskTopic(
 SURFACE = TaskTopic("/plank/surface", "foxglove.Grid", GRID)
 
 
-def check_near(near: float) -> float:
-    """The plank's near end [m] from the base axis, in ``(0, NEAR_MAX)`` (NaN fails too)."""
-    if not (0.0 < near < NEAR_MAX):
-        raise UsageError(f"the plank's near end must be 0-{NEAR_MAX:g} m from the base axis, got {near} m")
-    return float(near)
+def check_distance(distance: float) -> float:
+    """The plank's distance [m] from the base axis, in ``(0, DISTANCE_MAX)`` (NaN fails too)."""
+    if not (0.0 < distance < DISTANCE_MAX):
+        raise UsageError(f"the plank's distance from the base axis must be 0-{DISTANCE_MAX:g} m, got {distance} m")
+    return float(distance)
+
+
+def base_pose(layout: str, distance: float) -> tuple[float, float, float]:
+    """Where the robot stands for the plank's ``layout`` (:data:`LAYOUTS`) at ``distance`` [m]
+    from its base axis: ``x, y`` [m] and yaw [deg] in the task's frame (the plank along +x at
+    ``y = 0`` from :data:`NEAR_END`)."""
+    if layout == "radial":  # the base on the plank's axis, the near end ``distance`` ahead
+        return (NEAR_END - distance, 0.0, 0.0)
+    if layout == "tangential":  # beside the plank, facing it across the strokes' middle
+        return (NEAR_END + (STROKE_START + STROKE_END) / 2, -distance, 90.0)
+    raise InvalidChoiceError("plank layout", layout, LAYOUTS)
 
 
 class PlaningTask(Task):
@@ -221,11 +244,15 @@ class PlaningTask(Task):
     #: axis (the plank, x), 400 about the transversal (y) and orthogonal (z) axes
     rot_stiffness = (300.0, 400.0, 400.0)
 
-    def __init__(self, seed: int = 0, near: float = NEAR_END, strokes: int = 3) -> None:
+    def __init__(
+        self, seed: int = 0, strokes: int = 3, distance: float = PLANK_DISTANCE, layout: str = LAYOUTS[0]
+    ) -> None:
         super().__init__()
         if strokes < 1:
             raise UsageError(f"--strokes must be >= 1, got {strokes}")
-        self.seed, self.near, self.strokes = int(seed), check_near(near), int(strokes)
+        self.seed, self.near, self.strokes = int(seed), NEAR_END, int(strokes)
+        self.distance, self.layout = check_distance(distance), layout
+        self.base = base_pose(layout, self.distance)
         self.plank = make_plank(self.seed, self.near, Z_TOP)
         self._tip_force: float | None = None
         self._surface0 = self.plank.surface.copy()
@@ -258,7 +285,7 @@ class PlaningTask(Task):
             f'solreffriction="{CHIP_SOLREF[0]} {CHIP_SOLREF[1]}" width="0.0005" rgba="0 0 0 0">'
             '<site site="edge"/><site site="chip_far"/></spatial>'
         )
-        return TaskScene("planing", plane_tool(), world, asset, tendon, grasp_above=GRASP_ABOVE)
+        return TaskScene("planing", plane_tool(), world, asset, tendon, grasp_above=GRASP_ABOVE, base=self.base)
 
     def bind(self, model: mujoco.MjModel) -> None:
         self._model = model
@@ -533,7 +560,8 @@ class PlaningTask(Task):
         return {
             **super().metadata(),
             "plank_seed": self.seed,
-            "plank_near_end_m": self.near,
+            "plank_distance_m": self.distance,
+            "plank_layout": self.layout,
             "plank_mean_density": float(self.plank.rho.mean()),
             "strokes_planned": self.strokes,
         }
