@@ -112,7 +112,7 @@ R_TOOL_DOWN = np.diag([-1.0, 1.0, -1.0])  # tool z down, tool x along world -x (
 # elbow's (j4 turns ~3.8 rad per m of radial travel: 0.57 m/s is its 128 deg/s limit), across it
 # the base joint's (j1 at 0.45 m: 1.3 rad/s at 0.57 m/s, limit 1.92). Across the reach the plane
 # on the 20 mm edge is held upright about the plank's axis by the grip alone, whose wrists' roll
-# stiffness (est.) the press's toppling moment nearly cancels (it rolls 3-4 deg; along the reach
+# stiffness (est.) the press's toppling moment two-thirds cancels (it rolls 3-4 deg; along the reach
 # 0.07 deg).
 # The default stays radial; which reading is paper B's is open (README, "Wood planing").
 PLANK_DISTANCE = 0.45  # [m] paper B
