@@ -142,7 +142,42 @@ Overwrite = Annotated[bool, typer.Option("--overwrite", help=OVERWRITE_HELP)]
 Strict = Annotated[
     bool, typer.Option("--strict", help="refuse truncated MCAP logs instead of reading what they hold")
 ]
+# the live view (iakt_cli.live): options of the interactive commands only (teach, replay,
+# planing; an experiment file's runs have none)
+Live = Annotated[
+    bool, typer.Option("--live", help="serve the run's topics to Foxglove (WebSocket) while it runs")
+]
+Port = Annotated[
+    int | None, typer.Option(help="the --live server's TCP port (0: any free port)  [default: 8765]")
+]
+Pace = Annotated[
+    float | None,
+    typer.Option(help="with --live: simulate at this multiple of real time at most  [default: 1]"),
+]
 _TYPES = {"str": str, "int": int, "float": float, "bool": bool, "Path": Path}
+
+
+@contextmanager
+def _live_view(cfg: Any) -> Iterator[None]:
+    """The live server of ``cfg`` (:func:`iakt_cli.live.live_config`'s; None: none) for the
+    block: its address on stderr when it starts, the pace the runs kept when it ends."""
+    from iakt_cli import live
+
+    with live.serving(cfg) as server:
+        if server is None:
+            yield
+            return
+        err_console.print(f"live: {server.url} (pace {cfg.pace:g}x real time)", highlight=False)
+        try:
+            yield
+        finally:
+            sim, wall = server.pacer.achieved()
+            if wall > 0:
+                err_console.print(
+                    f"live: {sim:.2f} s simulated in {wall:.2f} s: {sim / wall:.2f}x real time "
+                    f"(pace {cfg.pace:g})",
+                    highlight=False,
+                )
 
 
 def _flag(f: Field) -> str:
@@ -221,17 +256,27 @@ def teach(
     out: Annotated[Path, typer.Option(help="output directory")] = Path("runs/teach"),
     as_json: AsJson = False,
     overwrite: Overwrite = False,
+    live: Live = False,
+    port: Port = None,
+    pace: Pace = None,
 ) -> None:
     """Run demonstrations of the simulated human through the simulated robot."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import load_teach_config
+    from iakt_cli.live import live_config
     from iakt_cli.procedures.iakt import run_iakt
     from iakt_cli.procedures.teach import DemoStats, prepare_teach, run_teach
 
     outdir.check_dir(out)
     cfg = load_teach_config(config, opts)
-    # the output directory is claimed (locked, checked for an earlier run's files) before any work
-    with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
+    view = live_config(live, port, pace)
+    # the output directory is claimed (locked, checked for an earlier run's files) and the live
+    # server started before any work
+    with (
+        outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite),
+        _live_view(view),
+        signals.stop_at_tick_boundary(),
+    ):
         session = prepare_teach(cfg)
         table = _Table(
             f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}",
@@ -369,14 +414,20 @@ def replay(
     overwrite: Annotated[
         bool, typer.Option("--overwrite", help="replace an existing log or rollout")
     ] = False,
+    live: Live = False,
+    port: Port = None,
+    pace: Pace = None,
 ) -> None:
     """Reenact a learned DMP through the Cartesian impedance controller (or roll it out open loop)."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import ReplayConfig
+    from iakt_cli.live import live_config
     from iakt_cli.procedures import replay as rp
 
+    view = live_config(live, port, pace)
     if open_loop:
         given = [_flag(f) for f in fields(ReplayFields) if f.name in opts and opts[f.name] != f.default]
+        given += ["--live"] if view is not None else []
         if given:
             raise UsageError(f"{', '.join(given)}: only for a simulated replay, not with --open-loop")
         with outdir.claim_file(out, overwrite, suffixes=(".csv", ".mcap"), inputs=(model,)):
@@ -386,6 +437,7 @@ def replay(
     cfg = ReplayConfig(model, **opts)
     with (
         outdir.claim_file(out, overwrite, suffixes=(".mcap",), inputs=(model,)),
+        _live_view(view),
         signals.stop_at_tick_boundary(),
     ):
         info = rp.replay(cfg, out, command=_command()).to_dict()
@@ -541,17 +593,23 @@ def planing(
     opts: dict[str, Any],
     as_json: AsJson = False,
     overwrite: Overwrite = False,
+    live: Live = False,
+    port: Port = None,
+    pace: Pace = None,
 ) -> None:
     """Paper B: plane a pine plank — demonstration, 8-D DMP, 500 Hz reenactments, summary."""
     from iakt_cli import outdir, signals
     from iakt_cli.config import PlaningConfig
+    from iakt_cli.live import live_config
     from iakt_cli.procedures.planing import prepare_planing, run_planing
 
     cfg = PlaningConfig(**opts)
+    view = live_config(live, port, pace)
     demo = cfg.demo
     setup = prepare_planing(cfg, out)
     with (
         outdir.claim_dir(out, outdir.PLANING_PATTERNS, overwrite, inputs=(demo,) if demo is not None else ()),
+        _live_view(view),
         signals.stop_at_tick_boundary(),
     ):
         with err_console.status("planing") as st:

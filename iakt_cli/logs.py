@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from iakt_cli import __version__
+from iakt_cli import __version__, live
 from iakt_cli.contract import (
     DEFAULT_TOPICS,
     LOG_START,
@@ -160,6 +160,7 @@ class McapLog:
         )
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
+        channels: list[tuple[int, str, str, bytes]] = []
         for topic in chosen:
             sname, schema = table[topic]
             if sname not in schema_ids:
@@ -169,6 +170,10 @@ class McapLog:
             self._ch[topic] = self.w.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[sname]
             )
+            channels.append((self._ch[topic], topic, sname, schema_bytes(schema)))
+        # the live view's side of this log (iakt_cli.live), chosen once: None without --live
+        server = live.current()
+        self._live: live.LiveLog | None = server.open_log(channels) if server is not None else None
         run = {**metadata, "start_time": start_time}
         self.w.add_metadata(META_RUN, {k: v if isinstance(v, str) else json.dumps(v) for k, v in run.items()})
         self._seq = 0
@@ -373,6 +378,8 @@ class McapLog:
             self._pos = pos  # first, so the index never points beyond the chunk's records
             if nxt > start:
                 self._ix.append((t_chan[tm[start:nxt]], tt[start:nxt], off[start:nxt]))
+                if self._live is not None:  # the same records to the live view
+                    self._live.records(self._out, off[start:nxt], pos, t_chan[tm[start:nxt]], tt[start:nxt])
             start = nxt
             if amb >= 0:  # a value at a rounding boundary: Python's own %-formatting decides
                 overrides[amb] = ("%.*g" % (prec, float(vals[amb]))).encode()
@@ -521,6 +528,8 @@ class McapLog:
                 self._out = np.empty(rec.size, dtype=np.uint8)
         self._out[self._pos : self._pos + rec.size] = rec
         self._ix.append((np.array([ch]), np.array([t]), np.array([self._pos])))
+        if self._live is not None:
+            self._live.message(ch, data, t)
         self._pos += rec.size
         if self._pos >= self.chunk_size:
             self._write_chunk()
@@ -550,6 +559,9 @@ class McapLog:
                 self._jobs.put(None)
                 self._thread.join()
                 self._thread = None
+            if self._live is not None:  # every message sent: the log's live channels end
+                self._live.close()
+                self._live = None
         status = {"complete": json.dumps(complete), "reason": reason, "t": "" if t is None else f"{t:.6f}"}
         self.w.add_metadata(META_STATUS, status)
         self.w.finish()

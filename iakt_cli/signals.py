@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -41,6 +42,7 @@ from iakt_cli.errors import Interrupted, InterruptedAtOnce
 
 HANDLED = (signal.SIGINT, signal.SIGTERM)
 RECHECK_S = 0.01  # [s] how often a signal deferred to an import's end looks whether it ended
+PAUSE_SLICE_S = 0.02  # [s] the longest sleep of pause() between two looks at the pending signals
 
 _pending: list[str] = []  # names of the signals received and not yet acted on
 _complete = [False]  # a run of this command has written its summary as complete
@@ -157,6 +159,20 @@ def check() -> None:
 
 def pending() -> bool:
     return bool(_pending)
+
+
+def pause(seconds: float) -> None:
+    """Sleep ``seconds`` [s] (a live run's pacing, :mod:`iakt_cli.live`), ending early once a
+    signal is pending or this thread's run was asked to stop: the caller's next :func:`check`
+    takes it. (A signal at a tick boundary only sets a flag, and the sleep it cuts into goes on
+    for the rest of its slice, :data:`PAUSE_SLICE_S` at most.)"""
+    end = time.monotonic() + seconds
+    me = threading.get_ident()
+    while not _pending and me not in _requests:
+        left = end - time.monotonic()
+        if left <= 0:
+            return
+        time.sleep(min(left, PAUSE_SLICE_S))
 
 
 def request_stop(thread_id: int, why: str) -> None:

@@ -19,7 +19,7 @@ import mujoco
 import numba
 import numpy as np
 
-from iakt_cli import signals
+from iakt_cli import live, signals
 from iakt_cli.errors import ConfigError, SimulationFault
 from iakt_cli.human.hand import at_end
 from iakt_cli.robot.lwr4 import VEL_LIMIT_DEG
@@ -263,13 +263,20 @@ class Simulation:
             self._over, self._tau_max, self._sat, self.control_period, VEL_PERSIST + 1e-12,
             SAT_PERSIST + 1e-12,
         )  # fmt: skip
+        # a live view's pacer (iakt_cli.live), looked up once: None without --live
+        server = live.current()
+        pacer = server.pacer if server is not None else None
+        if pacer is not None:
+            pacer.start(float(d.time))
         if loop is not None:
-            self._run_compiled(loop, n_ticks, checks, on_tick, until)
+            self._run_compiled(loop, n_ticks, checks, on_tick, until, pacer)
             return
         for _ in range(n_ticks):
             signals.check()
             if self._hook_tick(checks, on_tick, until):
                 break
+            if pacer is not None:
+                pacer.wait(float(d.time))
 
     def _hook_tick(self, checks: tuple[Any, ...], on_tick: object, until: object) -> bool:
         """One control tick through the hooks (:meth:`run`); True when ``until`` ends the run."""
@@ -292,16 +299,24 @@ class Simulation:
         return until is not None and bool(until(self))  # type: ignore[operator]
 
     def _run_compiled(
-        self, loop: Any, n_ticks: int, checks: tuple[Any, ...], on_tick: object, until: object
+        self,
+        loop: Any,
+        n_ticks: int,
+        checks: tuple[Any, ...],
+        on_tick: object,
+        until: object,
+        pacer: live.Pacer | None = None,
     ) -> None:
         """``n_ticks`` ticks through ``loop`` (:meth:`run`), the same checks and faults; where
         the loop stops, ``until`` says whether the run ends (a task's part may stop a run where
-        its status may have turned and has not)."""
+        its status may have turned and has not). With a ``pacer`` (a live view) the runs of ticks
+        are short and each is followed by its wait."""
         done = 0
+        most = n_ticks if pacer is None else pacer.max_ticks(self.control_period)
         while done < n_ticks:
             signals.check()
             with signals.held():  # a second Ctrl-C after the run's rows are logged
-                k, fault, jv, js, t_tick = loop.run(loop.span(n_ticks - done), checks)
+                k, fault, jv, js, t_tick = loop.run(min(loop.span(n_ticks - done), most), checks)
                 done += k
                 self.tick += k
             self._fault(fault, jv, js, t_tick)  # STOP is no fault
@@ -309,3 +324,5 @@ class Simulation:
                 on_tick(self)  # type: ignore[operator]
             if fault == STOP and (until is None or until(self)):  # type: ignore[operator]
                 return
+            if pacer is not None:
+                pacer.wait(float(self.data.time))
