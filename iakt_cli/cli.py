@@ -162,8 +162,9 @@ def _live_view(cfg: Any) -> Iterator[None]:
     """The live server of ``cfg`` (:func:`iakt_cli.live.live_config`'s; None: none) for the
     block: its address on stderr when it starts, the pace the runs kept when it ends."""
     from iakt_cli import live
+    from iakt_cli.tasks.registry import topics
 
-    with live.serving(cfg) as server:
+    with live.serving(cfg, topics()) as server:
         if server is None:
             yield
             return

@@ -1,13 +1,18 @@
 """Live view: a run's log topics served over Foxglove's WebSocket protocol while it runs.
 
 ``iakt teach``, ``iakt replay`` and ``iakt planing`` with ``--live`` start a foxglove-sdk
-WebSocket server (:func:`serving`) before any work and stop it on every way out. While it runs,
-every :class:`~iakt_cli.logs.McapLog` opened gets a :class:`LiveLog`: one foxglove-sdk channel per
-log channel (the same topic, schema name, schema and ``json`` encoding), closed with the log. The
-log's writer hands each message it encodes to the live log as the bytes it writes to the file
-(:meth:`LiveLog.records`, :meth:`LiveLog.message`): the viewer and the file get the same
-messages at the same log times. The ``/scene`` message (written once, at time 0) is sent again
-to each client that subscribes to it later.
+WebSocket server (:func:`serving`) before any work and stop it on every way out. The server
+advertises one channel per topic of the contract (the table it is given,
+:func:`iakt_cli.tasks.registry.topics`: the topic, its schema name and JSON schema, ``json``
+encoding), all of them at its start, before a
+client can connect (foxglove-sdk 0.30 advertises a channel made later a moment before it takes
+subscriptions to it: a client that subscribes at once is told "Unknown channel ID"). Every
+:class:`~iakt_cli.logs.McapLog` opened while it runs gets a :class:`LiveLog`, which maps the log's
+channels onto the server's: the log's writer hands each message it encodes to it as the bytes it
+writes to the file (:meth:`LiveLog.records`, :meth:`LiveLog.message`), so the viewer and the
+file get the same messages at the same log times (each log's from its start time: a command
+that writes several logs starts the viewer's clock again with each). The last ``/scene`` message
+(a log writes it once, at time 0) is sent again to each client that subscribes to it later.
 
 Pacing (:class:`Pacer`): a simulation run sleeps at its tick boundaries so that its simulation
 time does not run ahead of the wall time since its start times the pace (``--pace``, real time
@@ -32,6 +37,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from iakt_cli import signals
+from iakt_cli.contract import schema_bytes
 from iakt_cli.errors import UsageError
 
 if TYPE_CHECKING:
@@ -130,9 +136,10 @@ def _listener(server: LiveServer, base: type) -> Any:
 
 
 class LiveServer:
-    """The foxglove-sdk WebSocket server of one command (:func:`serving`) and its pacer."""
+    """The foxglove-sdk WebSocket server of one command (:func:`serving`) and its pacer; ``topics``:
+    the contract's table, topic -> (schema name, JSON schema)."""
 
-    def __init__(self, cfg: LiveConfig) -> None:
+    def __init__(self, cfg: LiveConfig, topics: dict[str, tuple[str, dict[str, Any]]]) -> None:
         try:
             import foxglove
         except ImportError:
@@ -141,7 +148,6 @@ class LiveServer:
         self.pacer = Pacer(cfg.pace)
         # channel id -> (channel, its latched message, its log time)
         self.latched: dict[int, tuple[foxglove.Channel, bytes, int]] = {}
-        self._foxglove = foxglove
         self._context = foxglove.Context()  # this server's channels only
         try:
             self._server = foxglove.start_server(
@@ -154,31 +160,35 @@ class LiveServer:
         except RuntimeError as exc:  # foxglove-sdk's: "FoxgloveError: Failed to bind port: ..."
             text = str(exc).removeprefix("FoxgloveError: ")
             raise UsageError(f"--port {cfg.port}: the live server cannot listen on {HOST} ({text})") from None
-        self.port = int(self._server.port)
-        self.url = f"ws://{HOST}:{self.port}"
-
-    def open_log(self, channels: list[tuple[int, str, str, bytes]]) -> LiveLog:
-        """The live side of a log whose ``channels`` are (its channel id, topic, schema name, JSON
-        schema): a foxglove-sdk channel each, advertised to the clients."""
-        fg = self._foxglove
-        by_id: dict[int, foxglove.Channel] = {}
-        for cid, topic, name, schema in channels:
-            by_id[cid] = fg.Channel(
+        self.channels: dict[str, foxglove.Channel] = {
+            topic: foxglove.Channel(
                 topic,
-                schema=fg.Schema(name=name, encoding="jsonschema", data=schema),
+                schema=foxglove.Schema(name=name, encoding="jsonschema", data=schema_bytes(schema)),
                 message_encoding="json",
                 context=self._context,
             )
-        return LiveLog(self, by_id)
+            for topic, (name, schema) in topics.items()
+        }
+        self.port = int(self._server.port)
+        self.url = f"ws://{HOST}:{self.port}"
+
+    def open_log(self, channels: dict[int, str]) -> LiveLog:
+        """The live side of a log whose ``channels`` are its channel ids and their topics."""
+        return LiveLog(self, {cid: self.channels[topic] for cid, topic in channels.items()})
 
     def stop(self) -> None:
         self.latched.clear()
-        self._server.stop()
+        try:
+            self._server.stop()
+        finally:
+            for ch in self.channels.values():
+                ch.close()
 
 
 class LiveLog:
-    """The live side of one :class:`~iakt_cli.logs.McapLog`: its channels on the server; each
-    message the log's writer encodes is logged on its channel with its log time."""
+    """The live side of one :class:`~iakt_cli.logs.McapLog`: its channel ids and the server's
+    channels of their topics; each message the log's writer encodes is logged on its channel with
+    its log time."""
 
     def __init__(self, server: LiveServer, channels: dict[int, foxglove.Channel]) -> None:
         self.server = server
@@ -214,10 +224,8 @@ class LiveLog:
             self.server.latched[ch.id()] = (ch, data, log_time)
 
     def close(self) -> None:
-        """The log is finished: its channels are closed (the clients see them unadvertised)."""
-        for ch in self.channels.values():
-            self.server.latched.pop(ch.id(), None)
-            ch.close()
+        """The log is finished: nothing more of it is sent (the server keeps its channels and
+        the last scene)."""
         self.channels = {}
 
 
@@ -230,13 +238,16 @@ def current() -> LiveServer | None:
 
 
 @contextmanager
-def serving(cfg: LiveConfig | None) -> Iterator[LiveServer | None]:
-    """The live server of ``cfg`` for the block (None: none), stopped however the block ends.
-    A port in use or foxglove-sdk missing: a :class:`UsageError` before the block runs."""
+def serving(
+    cfg: LiveConfig | None, topics: dict[str, tuple[str, dict[str, Any]]]
+) -> Iterator[LiveServer | None]:
+    """The live server of ``cfg`` for the block (None: none) with a channel for each of
+    ``topics`` (:class:`LiveServer`), stopped however the block ends. A port in use or
+    foxglove-sdk missing: a :class:`UsageError` before the block runs."""
     if cfg is None:
         yield None
         return
-    server = LiveServer(cfg)
+    server = LiveServer(cfg, topics)
     _current.append(server)
     try:
         yield server

@@ -160,7 +160,6 @@ class McapLog:
         )
         self._ch: dict[str, int] = {}
         schema_ids: dict[str, int] = {}
-        channels: list[tuple[int, str, str, bytes]] = []
         for topic in chosen:
             sname, schema = table[topic]
             if sname not in schema_ids:
@@ -170,10 +169,11 @@ class McapLog:
             self._ch[topic] = self.w.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[sname]
             )
-            channels.append((self._ch[topic], topic, sname, schema_bytes(schema)))
         # the live view's side of this log (iakt_cli.live), chosen once: None without --live
         server = live.current()
-        self._live: live.LiveLog | None = server.open_log(channels) if server is not None else None
+        self._live: live.LiveLog | None = None
+        if server is not None:
+            self._live = server.open_log({cid: topic for topic, cid in self._ch.items()})
         run = {**metadata, "start_time": start_time}
         self.w.add_metadata(META_RUN, {k: v if isinstance(v, str) else json.dumps(v) for k, v in run.items()})
         self._seq = 0
