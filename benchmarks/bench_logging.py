@@ -40,7 +40,8 @@ def _fill(log: McapLog, n_ticks: int) -> None:
         log.pose("/tcp/desired", t, x, q)
         log.wrench("/ft/wrench", t, rng.normal(0, 1, 6))
         log.wrench("/human/wrench", t, rng.normal(0, 1, 6))
-        log.joints(t, names, rng.normal(0, 1, 7), rng.normal(0, 0.1, 7), rng.normal(0, 5, 7))
+        q_, qd, qdd, tau = (rng.normal(0, s, 7) for s in (1.0, 0.1, 1.0, 5.0))
+        log.joints(t, names, q_, qd, qdd, tau)
         log.controller(t, "vtd", np.full(6, 4000.0), np.full(6, 40.0), rng.normal(0, 1, 6), True)
         if i % 20 == 0:
             log.tf(t, [(f"link{k}", f"link{k + 1}", x, q) for k in range(8)])
@@ -54,14 +55,14 @@ def _fill_rows(log: McapLog, n_ticks: int) -> None:
     q = np.array([0.0, 1.0, 0.0, 0.0])
     group = log.group(
         [("pose", "/tcp/pose"), ("pose", "/tcp/desired"), ("wrench", "/ft/wrench"),
-         ("wrench", "/human/wrench"), ("joints", names, 7, 7, 7), ("controller", "vtd", 6, 6, 6)]
+         ("wrench", "/human/wrench"), ("joints", names, 7), ("controller", "vtd", 6, 6, 6)]
     )  # fmt: skip
     k, D = np.full(6, 4000.0), np.full(6, 40.0)
     for i in range(n_ticks):
         t = 1_000_000 * i
         x = np.array([0.5 + 1e-5 * i, 0.05 * np.sin(1e-3 * i), 0.002])
         arrays = (x + rng.normal(0, 1e-5, 3), q, x, q, rng.normal(0, 1, 6), rng.normal(0, 1, 6),
-                  rng.normal(0, 1, 7), rng.normal(0, 0.1, 7), rng.normal(0, 5, 7), k, D,
+                  rng.normal(0, 1, 7), rng.normal(0, 0.1, 7), rng.normal(0, 1, 7), rng.normal(0, 5, 7), k, D,
                   rng.normal(0, 1, 6))  # fmt: skip
         log.row(group, t, arrays, (1.0,))
         if i % 20 == 0:

@@ -16,7 +16,9 @@ topic                schema                    content
 /tcp/desired         foxglove.PoseInFrame      the controller's x_des
 /ft/wrench           iakt.Wrench               F_ext on the tool, world frame [N, Nm]
 /human/wrench        iakt.Wrench               what the simulated hand applies, world frame
-/joint_states        iakt.JointState           name[], position[], velocity[], effort[]
+/joint_states        foxglove.JointStates      per joint: name, position [rad], velocity [rad/s],
+                                               acceleration [rad/s^2] (of the tick's last physics
+                                               step), effort [Nm] (the commanded torque)
 /controller/state    iakt.ControllerState      mode, stiffness[6], damping[6], f_fwd[6], contact
 /dmp/state           iakt.DMPState             phase, desired[], C_c (replay only, not a default)
 /tf                  foxglove.FrameTransforms  the model's kinematic tree: every body relative to
@@ -39,7 +41,9 @@ demonstrator parameters and full config (JSON);
 end_ns, the demonstration's task interval in log time [ns].
 
 Readers also accept ``/tcp/pose`` as Foxglove writes it: ``foxglove.PoseInFrame`` or
-``foxglove.Pose`` in JSON or protobuf (the schema record carrying a FileDescriptorSet).
+``foxglove.Pose`` in JSON or protobuf (the schema record carrying a FileDescriptorSet); and
+``/joint_states`` as logs before foxglove.JointStates wrote it (:data:`OLD_JOINT_STATE`: arrays
+``name``, ``position``, ``velocity``, ``effort``).
 """
 
 from __future__ import annotations
@@ -146,11 +150,14 @@ GRID = message_schema(
     data={"type": "string", "contentEncoding": "base64"},
 )
 _POSE = object_schema({"position": _VEC3, "orientation": _QUAT})
+_JOINT = ("position", "velocity", "acceleration", "effort")  # foxglove.JointState's numbers
 _TRANSFORM = message_schema(parent_frame_id=_STR, child_frame_id=_STR, translation=_VEC3, rotation=_QUAT)
 SCHEMAS: dict[str, dict[str, Any]] = {
     "foxglove.PoseInFrame": message_schema(frame_id=_STR, pose=_POSE),
     "iakt.Wrench": message_schema(frame_id=_STR, force=_VEC3, torque=_VEC3),
-    "iakt.JointState": message_schema(name=_NAMES, position=_ARR, velocity=_ARR, effort=_ARR),
+    "foxglove.JointStates": message_schema(
+        joints=_items(object_schema({"name": _STR, **dict.fromkeys(_JOINT, NUMBER)}))
+    ),
     "iakt.ControllerState": message_schema(
         mode=_STR, stiffness=_ARR, damping=_ARR, f_fwd=_ARR, contact=BOOLEAN
     ),
@@ -164,7 +171,7 @@ TOPICS: dict[str, str] = {
     "/tcp/desired": "foxglove.PoseInFrame",
     "/ft/wrench": "iakt.Wrench",
     "/human/wrench": "iakt.Wrench",
-    "/joint_states": "iakt.JointState",
+    "/joint_states": "foxglove.JointStates",
     "/controller/state": "iakt.ControllerState",
     "/dmp/state": "iakt.DMPState",
     "/tf": "foxglove.FrameTransforms",
@@ -205,6 +212,8 @@ TORQUE_COLS = ("tx", "ty", "tz")
 
 # schema names a reader accepts on /tcp/pose (Foxglove's own, JSON or protobuf)
 POSE_SCHEMAS = ("foxglove.PoseInFrame", "foxglove.Pose")
+# /joint_states as earlier logs wrote it: arrays name[], position[], velocity[], effort[]
+OLD_JOINT_STATE = "iakt.JointState"
 
 
 def schema_bytes(schema: dict[str, Any]) -> bytes:

@@ -66,7 +66,8 @@ TF_DIGITS = 12
 
 def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
     """The topic and template text (:func:`iakt_cli.msgfmt.field` placeholders) of a message
-    kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, nq, nqd, ntau)``,
+    kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, n)`` (``names``: the
+    ``n`` joints' names, a JSON array),
     ``("controller", mode, nk, nD, nf)``, ``("dmp", dims, n)``, ``("tf", (parent, child), ...)``,
     and a task topic's ``(kind, ...)`` (:class:`iakt_cli.tasks.base.TaskTopic`); the values in
     the order of the corresponding :class:`McapLog` method's arguments (:meth:`McapLog.message`
@@ -76,12 +77,17 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
         return key[1], _POSE
     if kind == "wrench":
         return key[1], _WRENCH
-    if kind == "joints":
-        _, names, nq, nqd, ntau = key
-        text = STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
-            names, _arr(0, nq), _arr(nq, nqd), _arr(nq + nqd, ntau)
-        )  # fmt: skip
-        return "/joint_states", text
+    if kind == "joints":  # foxglove.JointStates: per joint its position, velocity, acceleration, effort
+        _, names, n = key
+        joint_names = json.loads(names)
+        if len(joint_names) != n:
+            raise ValueError(f"joint states of {n} joints named {names}")
+        joints = ",".join(
+            '{"name":%s,"position":%s,"velocity":%s,"acceleration":%s,"effort":%s}'
+            % (json.dumps(name), *(field("f", k * n + i) for k in range(4)))
+            for i, name in enumerate(joint_names)
+        )
+        return "/joint_states", STAMP + ',"joints":[' + joints + "]}"
     if kind == "controller":
         _, mode, nk, nD, nf = key
         text = STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
@@ -470,10 +476,19 @@ class McapLog:
         self._push(self.template_code(("wrench", topic)), t_ns)
 
     def joints(
-        self, t_ns: int, names: str, q: NDArray[np.float64], qd: NDArray[np.float64], tau: NDArray[np.float64]
+        self,
+        t_ns: int,
+        names: str,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        qdd: NDArray[np.float64],
+        tau: NDArray[np.float64],
     ) -> None:
-        self._extend(np.concatenate([q, qd, tau]))
-        self._push(self.template_code(("joints", names, len(q), len(qd), len(tau))), t_ns)
+        """/joint_states: the joints ``names`` (a JSON array) and their positions ``q (n,)``
+        [rad], velocities ``qd`` [rad/s], accelerations ``qdd`` [rad/s^2] and efforts ``tau``
+        [Nm]."""
+        self._extend(np.concatenate([q, qd, qdd, tau]))
+        self._push(self.template_code(("joints", names, len(q))), t_ns)
 
     def controller(
         self,

@@ -16,7 +16,8 @@ works on the tool's Cartesian path, and a bag holding only those is refused, nam
 Out (:func:`write_bag`): an iakt MCAP log as a rosbag2 (MCAP storage, zstd chunks, profile
 ``ros2``, CDR, metadata version 8 as ROS 2 Jazzy writes it) with the topic contract's names:
 ``/tcp/pose`` and ``/tcp/desired`` as PoseStamped, ``/ft/wrench`` and ``/human/wrench`` as
-WrenchStamped, ``/joint_states`` as ``sensor_msgs/msg/JointState``, ``/tf`` as
+WrenchStamped, ``/joint_states`` as ``sensor_msgs/msg/JointState`` (from foxglove.JointStates,
+or an earlier log's ``iakt.JointState``; ROS's message has no acceleration), ``/tf`` as
 ``tf2_msgs/msg/TFMessage``; every stamp (header and bag time) the message's log time; the log's
 metadata records (its run's, status, task interval) as the bag's custom data, which the reader
 takes back (so an exported log learns and evaluates as the log does). The controller's, DMP's
@@ -261,16 +262,18 @@ class _Builder:
         if msgtype == JOINTS_TYPE:
             import numpy as np
 
-            def arr(key: str) -> Any:
-                return np.asarray(list(_get(d, key, [])), dtype=np.float64)
-
-            names = [str(n) for n in _get(d, "name", [])]
+            keys = ("position", "velocity", "effort")
+            joints = _get(d, "joints")
+            if joints is not None:  # foxglove.JointStates: one object per joint
+                names = [str(_get(j, "name", "")) for j in joints]
+                cols = {k: [float(_get(j, k, 0.0)) for j in joints] for k in keys}
+            else:  # an earlier log's iakt.JointState: one array per quantity
+                names = [str(n) for n in _get(d, "name", [])]
+                cols = {k: list(_get(d, k, [])) for k in keys}
             return T[JOINTS_TYPE](
                 header=self.header(t_ns, ""),
                 name=names,
-                position=arr("position"),
-                velocity=arr("velocity"),
-                effort=arr("effort"),
+                **{k: np.asarray(v, dtype=np.float64) for k, v in cols.items()},
             )
         transforms = []
         for tr in _get(d, "transforms", []):

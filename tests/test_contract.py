@@ -36,7 +36,7 @@ def _write_every_topic(path, rng):
         log.pose("/tcp/desired", t, v[7:10], q)
         log.wrench("/ft/wrench", t, v[10:16])
         log.wrench("/human/wrench", t, v[16:22])
-        log.joints(t, names, v[:7], v[7:14], v[14:21])
+        log.joints(t, names, v[:7], v[7:14], v[14:21], v[21:28])
         log.controller(t, "iakt", np.abs(v[:6]), np.abs(v[6:12]), v[12:18], bool(i % 2))
         log.dmp(t, float(abs(v[0])), v[1:4], '["x","y","z"]', float(v[5]))
         log.tf(t, [("world", "link1", v[:3], q), ("link1", "tool", v[3:6], q)])
@@ -84,7 +84,8 @@ def test_every_message_of_every_topic_validates_against_the_contract(tmp_path):
         if name.startswith("foxglove.")
     }
     assert set(official) == {
-        "foxglove.PoseInFrame", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.Grid"
+        "foxglove.PoseInFrame", "foxglove.FrameTransforms", "foxglove.SceneUpdate", "foxglove.Grid",
+        "foxglove.JointStates",
     }  # fmt: skip
     for schema, ch, msg in r.iter_messages():
         assert TOPICS[ch.topic] == schema.name and schema.encoding == "jsonschema"

@@ -15,6 +15,8 @@ from iakt_cli.mcap_writer import FastMcapWriter
 from iakt_cli.recordings import Demo, read_demo, write_csv
 from iakt_cli.tasks.base import log_task_state
 
+NAMES7 = json.dumps([f"j{i}" for i in range(1, 8)])  # seven joints
+
 
 def test_fast_writer_reads_back_with_official_reader_seeking_and_streaming():
     buf = io.BytesIO()
@@ -113,7 +115,8 @@ def _real_log(path, n_ticks=1500):
         log.pose("/tcp/desired", t, x, q)
         log.wrench("/ft/wrench", t, rng.normal(0, 1, 6))
         log.wrench("/human/wrench", t, rng.normal(0, 1, 6))
-        log.joints(t, names, rng.normal(0, 1, 7), rng.normal(0, 1, 7), rng.normal(0, 5, 7))
+        q_, qd, qdd, tau = rng.normal(0, 1, 7), rng.normal(0, 1, 7), rng.normal(0, 10, 7), rng.normal(0, 5, 7)
+        log.joints(t, names, q_, qd, qdd, tau)
         log.controller(t, "vtd", np.full(6, 4000.0), np.full(6, 40.0), rng.normal(0, 1, 6), True)
         if i % 20 == 0:
             log.tf(t, [("world", "tool", x, q)])
@@ -255,13 +258,13 @@ def test_a_row_of_a_group_writes_what_the_single_calls_write(tmp_path):
     for t, x, q, F, j in ticks:
         a.pose("/tcp/pose", t, x, q)
         a.wrench("/ft/wrench", t, F)
-        a.joints(t, '["a"]', j, j, j)
+        a.joints(t, NAMES7, j, j, -j, j)
         if t % 7 == 0:
             a.wrench("/ft/wrench", t, -F)
     b = McapLog(tmp_path / "b.mcap", {}, ["/tcp/pose", "/ft/wrench", "/joint_states"])
-    g = b.group([("pose", "/tcp/pose"), ("wrench", "/ft/wrench"), ("joints", '["a"]', 7, 7, 7)])
+    g = b.group([("pose", "/tcp/pose"), ("wrench", "/ft/wrench"), ("joints", NAMES7, 7)])
     for t, x, q, F, j in ticks:
-        b.row(g, t, (x, q, F, j, j), tuple(j.tolist()))
+        b.row(g, t, (x, q, F, j, j, -j), tuple(j.tolist()))
         if t % 7 == 0:
             b.wrench("/ft/wrench", t, -F)
     assert read(a.close(True)) == read(b.close(True))

@@ -38,7 +38,7 @@ def _write_log(path: Path, n: int = N_TICKS) -> Path:
         log.pose("/tcp/pose", t, np.array(_x(i)), np.array([0.0, 1.0, 0.0, 0.0]))
         log.pose("/tcp/desired", t, np.array(_x(i)), np.array([0.0, 1.0, 0.0, 0.0]))
         log.wrench("/ft/wrench", t, rng.normal(size=6))
-        log.joints(t, '["a","b"]', rng.normal(size=7), rng.normal(size=7), rng.normal(size=7))
+        log.joints(t, '["a","b"]', *rng.normal(size=(4, 2)))
         log.controller(t, "vtd", np.ones(6), np.ones(6), np.zeros(6), True)
         log_task_state(log, t, i % 10 != 0, 2.0 + 1e-3 * i, 1e-4)
     return log.close(True)

@@ -147,8 +147,8 @@ def replay_log(log: Path) -> dict[str, np.ndarray]:
                 p = d["pose"]["position"]
                 out["tip"].append([p["x"], p["y"], p["z"]])
             else:
-                out["q"].append(d["position"])
-                out["qd"].append(d["velocity"])
+                out["q"].append([j["position"] for j in d["joints"]])
+                out["qd"].append([j["velocity"] for j in d["joints"]])
     return {k: np.array(v) for k, v in out.items()}
 
 

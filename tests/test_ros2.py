@@ -43,7 +43,7 @@ def _log(path: Path, n: int = 400, complete: bool = True) -> Path:
             log.pose(topic, t, rng.normal(0.5, 0.1, 3), q / np.linalg.norm(q))
         log.wrench("/ft/wrench", t, rng.normal(0, 5, 6))
         log.wrench("/human/wrench", t, rng.normal(0, 5, 6))
-        log.joints(t, '["j1","j2","j3"]', rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
+        log.joints(t, '["j1","j2","j3"]', *rng.normal(size=(4, 3)))
         log.controller(t, "vtd", np.ones(6), np.ones(6), np.zeros(6), True)
         if i % 20 == 0:
             log.tf(t, [(p, c, rng.normal(size=3), rng.normal(size=4)) for p, c in frames])
@@ -120,10 +120,10 @@ def test_export_round_trips_through_rosbags(cli, tmp_path):
                     np.testing.assert_allclose([r.x, r.y, r.z, r.w], _xyzw(e["rotation"]), **close)
                 continue
             assert _ns(m.header.stamp) == t_log
-            if topic == "/joint_states":
-                assert list(m.name) == d["name"]
+            if topic == "/joint_states":  # foxglove.JointStates: one object per joint
+                assert list(m.name) == [j["name"] for j in d["joints"]]
                 for k in ("position", "velocity", "effort"):
-                    np.testing.assert_allclose(getattr(m, k), d[k], **close)
+                    np.testing.assert_allclose(getattr(m, k), [j[k] for j in d["joints"]], **close)
             elif "pose" in topic or "desired" in topic:
                 assert m.header.frame_id == d["frame_id"]
                 p, q = m.pose.position, m.pose.orientation
@@ -137,6 +137,62 @@ def test_export_round_trips_through_rosbags(cli, tmp_path):
                 )
     # the message counts it prints are the bag's
     assert f"/tcp/pose {len(want['/tcp/pose'])}" in " ".join(out.split())
+
+
+def _with_old_joint_states(log: Path, out: Path) -> Path:
+    """``log`` rewritten by the mcap library as logs before foxglove.JointStates were: its
+    /joint_states in the schema ``iakt.JointState`` (arrays name, position, velocity, effort), the
+    other channels, messages and metadata as they are."""
+    from mcap.writer import Writer as McapWriter
+
+    from iakt_cli.contract import OLD_JOINT_STATE, message_schema
+
+    arr = {"type": "array", "items": {"type": "number"}}
+    names = {"type": "array", "items": {"type": "string"}}
+    old = message_schema(name=names, position=arr, velocity=arr, effort=arr)
+    keys = ("position", "velocity", "effort")
+    with open(log, "rb") as fh, open(out, "wb") as fo:
+        r = make_reader(fh)
+        w = McapWriter(fo)
+        w.start()
+        ids: dict[int, int] = {}
+        for sch, ch, m in r.iter_messages(log_time_order=False):
+            data = m.data
+            if ch.topic == "/joint_states":
+                d = json.loads(data)
+                js = d.pop("joints")
+                d.update(name=[j["name"] for j in js], **{k: [j[k] for j in js] for k in keys})
+                data = json.dumps(d, separators=(",", ":")).encode()
+            if ch.id not in ids:
+                joints = ch.topic == "/joint_states"
+                name, sdata = (OLD_JOINT_STATE, json.dumps(old).encode()) if joints else (sch.name, sch.data)
+                sid = w.register_schema(name, "jsonschema", sdata)
+                ids[ch.id] = w.register_channel(ch.topic, "json", sid)
+            w.add_message(ids[ch.id], m.log_time, data, m.publish_time, m.sequence)
+        for rec in r.iter_metadata():
+            w.add_metadata(rec.name, dict(rec.metadata))
+        w.finish()
+    return out
+
+
+def test_a_log_with_the_old_joint_states_exports_as_the_new_one(cli, tmp_path):
+    log = _log(tmp_path / "demo.mcap")
+    old = _with_old_joint_states(log, tmp_path / "old.mcap")
+    with open(old, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    joints = [c for c in summary.channels.values() if c.topic == "/joint_states"]
+    assert [summary.schemas[c.schema_id].name for c in joints] == ["iakt.JointState"]
+    bags = {}
+    for name, src in (("new", log), ("old", old)):
+        code, _out, err = cli("export", str(src), "--ros2", str(tmp_path / name))
+        assert code == 0, err
+        bags[name] = _bag_messages(tmp_path / name)[0]["/joint_states"]
+    assert len(bags["old"]) == len(bags["new"]) == 400
+    for (t_old, a), (t_new, b) in zip(bags["old"], bags["new"], strict=True):
+        assert t_old == t_new and list(a.name) == list(b.name) == ["j1", "j2", "j3"]
+        for k in ("position", "velocity", "effort"):
+            np.testing.assert_array_equal(getattr(a, k), getattr(b, k))
+    assert read_demo(old).metadata["status.complete"] == "true"  # and it reads as a demonstration
 
 
 def test_an_exported_log_reads_and_learns_as_the_log_does(cli, tmp_path):

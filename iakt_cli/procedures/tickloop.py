@@ -130,7 +130,7 @@ def _ticks(
     cfg, dat, ctl, hnd, ft, part, drv, chk, arrays = borrow((cfg, dat, ctl, hnd, ft, part, drv, chk, arrays))
     tf_ids, tf_parents, tcodes, xi, rec, vals, codes, trk, erule = arrays
     cf = cfg[0]
-    site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias = dat
+    site_xpos, site_xmat, xpos, xquat, xfrc, qpos, qvel, ctrl, sensordata, qfrc_bias, qacc = dat
     (J, Jh, lam_sqrt, X, x_des0, R_des, k0, f_des, F_filt, cpar, w_hand, hi, k_out, D_out, f_out,
      tau) = ctl  # fmt: skip
     (knots, t_start, t_end, press_start, press_end, hpar, clock, seen, seen_ok, c, noise, acc, hst,
@@ -225,7 +225,7 @@ def _ticks(
             # LogHook.after_step's row, then its tail
             p = _gather(
                 vals, nvv, vals.size,
-                (x_tcp, q_tool, xd, qR, F_ext, handF, qpos, qvel, tau, k_out, D_out, f_out),
+                (x_tcp, q_tool, xd, qR, F_ext, handF, qpos, qvel, qacc, tau, k_out, D_out, f_out),
             )  # fmt: skip
             vals[p] = 1.0 if contact else 0.0
             p += 1
@@ -371,7 +371,7 @@ class CompiledTicks:
         self.cfg, self.c = cfg, c
         self.dat = (
             d.site_xpos, d.site_xmat, d.xpos, d.xquat, d.xfrc_applied, d.qpos, d.qvel, d.ctrl,
-            d.sensordata, d.qfrc_bias,
+            d.sensordata, d.qfrc_bias, d.qacc,
         )  # fmt: skip
         self.handF = np.zeros(6)
         self.io = np.zeros(IO_SIZE)
@@ -396,7 +396,7 @@ class CompiledTicks:
                 n_dims = driver.runner.y.size
                 c["code_dmp"] = log.template_code(("dmp", dmp_dims, n_dims))
                 per_tick += n_dims + 2
-            expect = 26 + m.nq + 2 * m.nv + 19
+            expect = 26 + m.nq + 3 * m.nv + 19
             if log.group_values(code) != expect:
                 raise RuntimeError(
                     f"the log row takes {log.group_values(code)} values, the loop writes {expect}"

@@ -8,6 +8,7 @@ detector); after it the task's state update, then the log.
 
 from __future__ import annotations
 
+import json
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -320,12 +321,12 @@ class LogHook(Hook):
         tau = self.robot.tau
         group = self.row_group(log, d)
         xd = ctrl.x_des if ctrl.cfg.mode == "impedance" else x
-        # the TCP site carries the tool body's orientation
+        # the TCP site carries the tool body's orientation; qacc: the tick's last physics step's
         log.row(
             group,
             tn,
             (x, d.xquat[self.tool_body], xd, mat_to_quat(ctrl.R_des), self.robot.F_ext, hand_F,
-             d.qpos, d.qvel, tau, st.stiffness, st.damping, st.f_fwd),
+             d.qpos, d.qvel, d.qacc, tau, st.stiffness, st.damping, st.f_fwd),
             (1.0 if st.contact else 0.0,),
         )  # fmt: skip
         task.log(log, tn)
@@ -359,13 +360,19 @@ class LogHook(Hook):
         """The log's group of this hook's per-tick messages (made on the first call)."""
         if self._group is None:
             st = self.robot.ctrl.state
+            n = len(d.qpos)
+            if not n == len(d.qvel) == len(self.robot.ctrl.tau) == len(json.loads(JOINT_NAMES)):
+                raise ValueError(  # foxglove.JointStates: one position, velocity, effort per joint
+                    f"joint states of {n} positions, {len(d.qvel)} velocities, "
+                    f"{len(self.robot.ctrl.tau)} efforts for the joints {JOINT_NAMES}"
+                )
             self._group = log.group(
                 [
                     ("pose", "/tcp/pose"),
                     ("pose", "/tcp/desired"),
                     ("wrench", "/ft/wrench"),
                     ("wrench", "/human/wrench"),
-                    ("joints", JOINT_NAMES, len(d.qpos), len(d.qvel), len(self.robot.ctrl.tau)),
+                    ("joints", JOINT_NAMES, n),
                     ("controller", self.mode, len(st.stiffness), len(st.damping), len(st.f_fwd)),
                 ]
             )
