@@ -87,7 +87,10 @@ def attached_model(log: dict) -> mujoco.MjModel:
     return mujoco.MjModel.from_xml_string(att.data.decode())
 
 
-FOXGLOVE = ("foxglove.SceneUpdate", "foxglove.FrameTransforms", "foxglove.Grid", "foxglove.PoseInFrame")
+FOXGLOVE = (
+    "foxglove.SceneUpdate", "foxglove.FrameTransforms", "foxglove.Grid", "foxglove.PoseInFrame",
+    "foxglove.JointStates",
+)  # fmt: skip
 
 
 def test_every_foxglove_message_validates_against_foxglove_and_the_contract(square_demo, planing_run):
@@ -108,7 +111,7 @@ def test_every_foxglove_message_validates_against_foxglove_and_the_contract(squa
                     data = base64.b64decode(msg["data"], validate=True)
                     assert len(data) == msg["row_stride"] * (len(data) // msg["row_stride"]) > 0
             seen.add(topic)
-    assert {"/scene", "/tf", "/task/scene", "/plank/surface", "/tcp/pose"} <= seen
+    assert {"/scene", "/tf", "/task/scene", "/plank/surface", "/tcp/pose", "/joint_states"} <= seen
 
 
 def test_the_official_definitions_have_teeth():
