@@ -273,10 +273,11 @@ class Simulation:
             return
         for _ in range(n_ticks):
             signals.check()
-            if self._hook_tick(checks, on_tick, until):
-                break
+            ends = self._hook_tick(checks, on_tick, until)
             if pacer is not None:
                 pacer.wait(float(d.time))
+            if ends:
+                break
 
     def _hook_tick(self, checks: tuple[Any, ...], on_tick: object, until: object) -> bool:
         """One control tick through the hooks (:meth:`run`); True when ``until`` ends the run."""
@@ -322,7 +323,7 @@ class Simulation:
             self._fault(fault, jv, js, t_tick)  # STOP is no fault
             if on_tick is not None and k:
                 on_tick(self)  # type: ignore[operator]
-            if fault == STOP and (until is None or until(self)):  # type: ignore[operator]
-                return
             if pacer is not None:
                 pacer.wait(float(self.data.time))
+            if fault == STOP and (until is None or until(self)):  # type: ignore[operator]
+                return
