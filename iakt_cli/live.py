@@ -12,7 +12,10 @@ channels onto the server's: the log's writer hands each message it encodes to it
 writes to the file (:meth:`LiveLog.records`, :meth:`LiveLog.message`), so the viewer and the
 file get the same messages at the same log times (each log's from its start time: a command
 that writes several logs starts the viewer's clock again with each). The last ``/scene`` message
-(a log writes it once, at time 0) is sent again to each client that subscribes to it later.
+(a log writes it once, at time 0) is sent again to each client that subscribes to it later (from
+foxglove-sdk's subscribe callback, which may run a moment before the client takes messages on
+that channel: such a client may miss it). The model attachment (``model.xml``) has no live
+counterpart: the WebSocket protocol carries messages only.
 
 Pacing (:class:`Pacer`): a simulation run sleeps at its tick boundaries so that its simulation
 time does not run ahead of the wall time since its start times the pace (``--pace``, real time
