@@ -25,7 +25,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from iakt_cli import __version__
+from iakt_cli import __version__, live
 from iakt_cli.contract import (
     DEFAULT_TOPICS,
     LOG_START,
@@ -66,7 +66,8 @@ TF_DIGITS = 12
 
 def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
     """The topic and template text (:func:`iakt_cli.msgfmt.field` placeholders) of a message
-    kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, nq, nqd, ntau)``,
+    kind: ``("pose", topic)``, ``("wrench", topic)``, ``("joints", names, n)`` (``names``: the
+    ``n`` joints' names, a JSON array),
     ``("controller", mode, nk, nD, nf)``, ``("dmp", dims, n)``, ``("tf", (parent, child), ...)``,
     and a task topic's ``(kind, ...)`` (:class:`iakt_cli.tasks.base.TaskTopic`); the values in
     the order of the corresponding :class:`McapLog` method's arguments (:meth:`McapLog.message`
@@ -76,12 +77,17 @@ def _template_text(key: tuple[Any, ...]) -> tuple[str, str]:
         return key[1], _POSE
     if kind == "wrench":
         return key[1], _WRENCH
-    if kind == "joints":
-        _, names, nq, nqd, ntau = key
-        text = STAMP + ',"name":%s,"position":%s,"velocity":%s,"effort":%s}' % (
-            names, _arr(0, nq), _arr(nq, nqd), _arr(nq + nqd, ntau)
-        )  # fmt: skip
-        return "/joint_states", text
+    if kind == "joints":  # foxglove.JointStates: per joint its position, velocity, acceleration, effort
+        _, names, n = key
+        joint_names = json.loads(names)
+        if len(joint_names) != n:
+            raise ValueError(f"joint states of {n} joints named {names}")
+        joints = ",".join(
+            '{"name":%s,"position":%s,"velocity":%s,"acceleration":%s,"effort":%s}'
+            % (json.dumps(name), *(field("f", k * n + i) for k in range(4)))
+            for i, name in enumerate(joint_names)
+        )
+        return "/joint_states", STAMP + ',"joints":[' + joints + "]}"
     if kind == "controller":
         _, mode, nk, nD, nf = key
         text = STAMP + ',"mode":"%s","stiffness":%s,"damping":%s,"f_fwd":%s,"contact":%s}' % (
@@ -169,6 +175,11 @@ class McapLog:
             self._ch[topic] = self.w.register_channel(
                 topic=topic, message_encoding="json", schema_id=schema_ids[sname]
             )
+        # the live view's side of this log (iakt_cli.live), chosen once: None without --live
+        server = live.current()
+        self._live: live.LiveLog | None = None
+        if server is not None:
+            self._live = server.open_log({cid: topic for topic, cid in self._ch.items()})
         run = {**metadata, "start_time": start_time}
         self.w.add_metadata(META_RUN, {k: v if isinstance(v, str) else json.dumps(v) for k, v in run.items()})
         self._seq = 0
@@ -373,6 +384,8 @@ class McapLog:
             self._pos = pos  # first, so the index never points beyond the chunk's records
             if nxt > start:
                 self._ix.append((t_chan[tm[start:nxt]], tt[start:nxt], off[start:nxt]))
+                if self._live is not None:  # the same records to the live view
+                    self._live.records(self._out, off[start:nxt], pos, t_chan[tm[start:nxt]], tt[start:nxt])
             start = nxt
             if amb >= 0:  # a value at a rounding boundary: Python's own %-formatting decides
                 overrides[amb] = ("%.*g" % (prec, float(vals[amb]))).encode()
@@ -463,10 +476,19 @@ class McapLog:
         self._push(self.template_code(("wrench", topic)), t_ns)
 
     def joints(
-        self, t_ns: int, names: str, q: NDArray[np.float64], qd: NDArray[np.float64], tau: NDArray[np.float64]
+        self,
+        t_ns: int,
+        names: str,
+        q: NDArray[np.float64],
+        qd: NDArray[np.float64],
+        qdd: NDArray[np.float64],
+        tau: NDArray[np.float64],
     ) -> None:
-        self._extend(np.concatenate([q, qd, tau]))
-        self._push(self.template_code(("joints", names, len(q), len(qd), len(tau))), t_ns)
+        """/joint_states: the joints ``names`` (a JSON array) and their positions ``q (n,)``
+        [rad], velocities ``qd`` [rad/s], accelerations ``qdd`` [rad/s^2] and efforts ``tau``
+        [Nm]."""
+        self._extend(np.concatenate([q, qd, qdd, tau]))
+        self._push(self.template_code(("joints", names, len(q))), t_ns)
 
     def controller(
         self,
@@ -521,6 +543,8 @@ class McapLog:
                 self._out = np.empty(rec.size, dtype=np.uint8)
         self._out[self._pos : self._pos + rec.size] = rec
         self._ix.append((np.array([ch]), np.array([t]), np.array([self._pos])))
+        if self._live is not None:
+            self._live.message(ch, data, t)
         self._pos += rec.size
         if self._pos >= self.chunk_size:
             self._write_chunk()
@@ -550,6 +574,9 @@ class McapLog:
                 self._jobs.put(None)
                 self._thread.join()
                 self._thread = None
+            if self._live is not None:  # every message sent: the log's live channels end
+                self._live.close()
+                self._live = None
         status = {"complete": json.dumps(complete), "reason": reason, "t": "" if t is None else f"{t:.6f}"}
         self.w.add_metadata(META_STATUS, status)
         self.w.finish()
