@@ -190,13 +190,6 @@ class PlaningFields:
         step="",
         minimum=0,
     )
-    plank_layout: str = opt(
-        "radial",
-        "radial (the plank along the arm's reach) | tangential (across it)",
-        flag="",
-        step="",
-        choices=PLANK_LAYOUTS,
-    )
     n_weights: int = opt(500, "basis functions per DMP dimension (paper B: 500)", flag="", step="", minimum=2)
     orientation: str = opt(
         "components",
@@ -204,6 +197,13 @@ class PlaningFields:
         flag="",
         step="",
         choices=ORIENTATIONS,
+    )
+    plank_layout: str = opt(
+        "radial",
+        "radial (the plank along the arm's reach) | tangential (across it)",
+        flag="",
+        step="",
+        choices=PLANK_LAYOUTS,
     )
 
 
