@@ -27,7 +27,7 @@ from rich.segment import Segment
 from rich.table import Table
 from rich.text import Text
 
-from iakt_cli.errors import IaktError, Interrupted, UsageError
+from iakt_cli.errors import IaktError, Interrupted, UsageError, resource_error
 from iakt_cli.options import (
     BagFields,
     EvaluateFields,
@@ -115,11 +115,33 @@ def _show(t: _Table) -> None:
     out_console.print(_markdown(t), highlight=False)
 
 
+_JSON_SHOWN = [False]  # the command printed its --json result (a failure after it adds none)
+
+
 def _print_json(obj: Any) -> None:
     """``obj`` on stdout as the strict JSON the result files hold (NaN as null)."""
     from iakt_cli.atomic import json_text
 
-    print(json_text(obj))
+    print(json_text(obj), flush=True)
+    _JSON_SHOWN[0] = True
+
+
+def _wants_json(args: list[str]) -> bool:
+    """Whether the command line ``args`` asks for ``--json`` of a command that takes it."""
+    given = args[1 : args.index("--")] if "--" in args else args[1:]
+    if not args or "--json" not in given:
+        return False
+    sub = getattr(typer.main.get_command(app), "commands", {}).get(args[0])
+    return sub is not None and any("--json" in p.opts for p in sub.params)
+
+
+def _json_failure(message: str, code: int, kind: str) -> None:
+    """A failed command's ``--json`` result, when it asked for one and printed none: its status
+    ("interrupted" or "failed"), the error's class and message, the exit code."""
+    if _JSON_SHOWN[0] or _ARGS is None or not _wants_json(_ARGS):
+        return
+    status = "interrupted" if code == 130 else "failed"
+    _print_json({"status": status, "error": kind, "message": message, "exit_code": code})
 
 
 def _command() -> str:
@@ -439,7 +461,8 @@ def evaluate(
         for note in row.notes:
             print(f"note: {row.path}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
-        print(ev.dumps(res))
+        print(ev.dumps(res), flush=True)
+        _JSON_SHOWN[0] = True
         return
     values = [r.scalars() for r in res.logs]
     shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
@@ -674,13 +697,16 @@ def _with_notes(message: str, exc: BaseException) -> str:
     return "; ".join([message, *notes])
 
 
-def _fail(message: str, code: int) -> None:
+def _fail(message: str, code: int, kind: str = "UsageError") -> None:
     """One line on stderr, then exit with ``code`` (signals ignored from here: the outcome is
-    decided, and a signal now would cut the line or add a traceback to it)."""
+    decided, and a signal now would cut the line or add a traceback to it); with ``--json``
+    also :func:`_json_failure` on stdout (``kind``: the error's class)."""
     from iakt_cli import signals
 
     signals.ignore()
-    print("error: " + " ".join(message.split()), file=sys.stderr)
+    line = " ".join(message.split())
+    _json_failure(line, code, kind)
+    print("error: " + line, file=sys.stderr)
     sys.exit(code)
 
 
@@ -710,7 +736,7 @@ def _interrupted(message: str) -> None:
 
     if signals.completed():
         _exit(0, interrupted=True)
-    _fail(message, 130)
+    _fail(message, 130, Interrupted.__name__)
 
 
 LATE_NOTE = "note: interrupted after the run had finished; its results are complete"
@@ -798,6 +824,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = sys.argv[1:] if argv is None else argv
     _ARGS = list(args)
+    _JSON_SHOWN[0] = False
     try:
         with signals.installed():
             try:
@@ -824,7 +851,7 @@ def _main(args: list[str]) -> None:
                 _import_simulation()
             rv = app(args=args, standalone_mode=False)
     except IaktError as exc:
-        _fail(_with_notes(str(exc), exc), exc.exit_code)
+        _fail(_with_notes(str(exc), exc), exc.exit_code, exc.__class__.__name__)
     except KeyboardInterrupt as exc:
         _interrupted(_with_notes(Interrupted.MESSAGE, exc))
     except typer.Abort:  # click's form of a KeyboardInterrupt outside a simulation
@@ -834,9 +861,15 @@ def _main(args: list[str]) -> None:
     except _ClickException as exc:
         _fail(exc.format_message(), exc.exit_code)
     except Exception as exc:  # a bug: still one line unless IAKT_DEBUG asks for the traceback
+        if (res := resource_error(exc)) is not None:  # the system's limit (no space, ...), no bug
+            _fail(_with_notes(str(res), exc), res.exit_code, res.__class__.__name__)
         if os.environ.get("IAKT_DEBUG"):
             raise
-        _fail(f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a traceback", 1)
+        _fail(
+            f"internal error ({exc.__class__.__name__}: {exc}); rerun with IAKT_DEBUG=1 for a traceback",
+            1,
+            "InternalError",
+        )
     if rv == 130:  # typer returns a KeyboardInterrupt inside a command as the code 130
         _interrupted(Interrupted.MESSAGE)
     _exit(rv if isinstance(rv, int) else 0)

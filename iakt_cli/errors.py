@@ -1,11 +1,13 @@
 """One exception hierarchy. The CLI turns every :class:`IaktError` into a one-line message.
 
-``UsageError`` (and its subclasses) exit with code 2; a :class:`SimulationFault` exits with 1;
-:class:`Interrupted` (SIGINT, SIGTERM) with 130, as :class:`InterruptedAtOnce` (a second signal, a
-KeyboardInterrupt).
+``UsageError`` (and its subclasses, :class:`ResourceError` among them) exit with code 2; a
+:class:`SimulationFault` exits with 1; :class:`Interrupted` (SIGINT, SIGTERM) with 130, as
+:class:`InterruptedAtOnce` (a second signal, a KeyboardInterrupt).
 """
 
 from __future__ import annotations
+
+import errno
 
 
 class IaktError(Exception):
@@ -59,6 +61,33 @@ class RunFailed(IaktError):
 
 class OutputPathError(UsageError):
     """An output path that cannot be written, is in use, or would mix with an earlier run."""
+
+
+class ResourceError(UsageError):
+    """The system refused a resource the command needed: no space left on the device, a disk
+    quota or file-size limit, a name too long, memory (:func:`resource_error`). Exit code 2; the
+    logs written so far are kept (an MCAP log as ``.incomplete.mcap``)."""
+
+
+# the OSErrors that are the system's limits, not a fault of iakt's, and what each means
+RESOURCE_ERRNOS = {
+    errno.ENOSPC: "no space left on the device",
+    errno.EDQUOT: "disk quota exceeded",
+    errno.EFBIG: "file too large for the file-size limit",
+    errno.ENAMETOOLONG: "file name too long",
+    errno.ENOMEM: "out of memory",
+}
+
+
+def resource_error(exc: BaseException) -> ResourceError | None:
+    """``exc`` as a :class:`ResourceError` naming the limit (and the file, when the OSError names
+    one), or None when it is no resource fault."""
+    if isinstance(exc, MemoryError):
+        return ResourceError("out of memory (MemoryError)")
+    if isinstance(exc, OSError) and exc.errno in RESOURCE_ERRNOS:
+        where = f": {exc.filename}" if exc.filename else ""
+        return ResourceError(f"{RESOURCE_ERRNOS[exc.errno]} ({errno.errorcode[exc.errno]}){where}")
+    return None
 
 
 class Interrupted(IaktError):

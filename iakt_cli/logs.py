@@ -8,11 +8,14 @@ Reading logs back (and CSV recordings) lives in :mod:`iakt_cli.recordings`.
 
 Files are written as ``NAME.mcap.part`` and renamed to ``NAME.mcap`` when complete, or to
 ``NAME.incomplete.mcap`` (still a valid, finished MCAP file) when the run failed or was
-interrupted — no half-written file looks complete.
+interrupted — no half-written file looks complete. When the file system refuses a write (no
+space, a file-size limit) the bytes written so far are kept as ``NAME.incomplete.mcap`` without
+a footer: a truncated MCAP the readers recover up to its last complete chunk.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import queue
@@ -544,19 +547,33 @@ class McapLog:
         if self.closed:
             return self.final_path
         try:
-            self.flush()
-        finally:
-            if self._thread is not None:  # the writer thread ends (also when a job failed)
-                self._jobs.put(None)
-                self._thread.join()
-                self._thread = None
-        status = {"complete": json.dumps(complete), "reason": reason, "t": "" if t is None else f"{t:.6f}"}
-        self.w.add_metadata(META_STATUS, status)
-        self.w.finish()
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
+            try:
+                self.flush()
+            finally:
+                if self._thread is not None:  # the writer thread ends (also when a job failed)
+                    self._jobs.put(None)
+                    self._thread.join()
+                    self._thread = None
+            at = "" if t is None else f"{t:.6f}"
+            self.w.add_metadata(META_STATUS, {"complete": json.dumps(complete), "reason": reason, "t": at})
+            self.w.finish()
+            self._fh.flush()
+            os.fsync(self._fh.fileno())
+        except OSError as exc:
+            # the file system refused a write (no space, a file-size limit): what reached the file
+            # is a truncated MCAP (no footer), which the readers recover up to its last complete
+            # chunk; it is kept under the incomplete name, never the complete one
+            with contextlib.suppress(OSError):
+                self._fh.close()
+            self.closed = True
+            exc.add_note(f"the log written so far is kept as {self._finish_as(False)} (truncated)")
+            raise
         self._fh.close()
         self.closed = True
+        return self._finish_as(complete)
+
+    def _finish_as(self, complete: bool) -> Path:
+        """Move the closed file to its final name, or its ``.incomplete.mcap`` name."""
         stem = self.final_path.name.removesuffix(".mcap")
         target = self.final_path if complete else self.final_path.with_name(stem + ".incomplete.mcap")
         os.replace(self.part_path, target)

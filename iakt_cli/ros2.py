@@ -383,6 +383,10 @@ def write_bag(log: Path, out: Path) -> dict[str, int]:
             with open(f, "rb+") as fh:
                 os.fsync(fh.fileno())
             os.replace(f, out if single else out / f.name)
+    except OSError as exc:
+        if exc.filename is None:  # a write's error names no file
+            exc.add_note(f"while writing {out}")
+        raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return counts

@@ -135,6 +135,9 @@ def align_files(
         out_dir.mkdir(parents=True, exist_ok=True)
         for f in tmp.iterdir():
             f.replace(out_dir / f.name)
+    except OSError as exc:  # a write refused (no space, ...): what was written went with tmp
+        exc.__notes__ = [f"while writing the aligned demonstrations; nothing was written to {out_dir}"]
+        raise
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     return report
