@@ -331,7 +331,7 @@ def align(
 
     names = outdir.align_outputs(out) if overwrite else ()
     with (
-        _reading(strict, opts),
+        _reading(strict, opts, tuple(demos)),
         outdir.claim_dir(
             out, (outdir.ALIGN_REPORT, f"{outdir.ALIGN_REPORT}.part"), overwrite, names, inputs=tuple(demos)
         ),
@@ -365,7 +365,7 @@ def learn(
     from iakt_cli.config import LearnConfig
     from iakt_cli.procedures.learn import learn_files, parse_last
 
-    reading = _reading(strict, opts)  # takes the bag options out of opts
+    reading = _reading(strict, opts, tuple(demos))  # takes the bag options out of opts
     cfg = LearnConfig(**{**opts, "demos": tuple(demos), "last": parse_last(opts["last"])})
     with reading, outdir.claim_file(out, overwrite, suffixes=(".json",), inputs=tuple(demos)):
         info = learn_files(cfg, out)
@@ -446,7 +446,9 @@ def evaluate(
 
     if overwrite and csv is None:  # an option without effect is refused
         raise UsageError("--overwrite replaces an existing --csv file; evaluate writes no other file")
-    reading = _reading(strict, opts)  # takes the bag options out of opts
+    reference = opts.get("reference")
+    given = (*(logs or ()), *([Path(reference)] if reference is not None else []))
+    reading = _reading(strict, opts, given)  # takes the bag options out of opts
     cfg = EvaluateConfig(tuple(logs or ()), **opts, strict=strict)
     reference = cfg.reference
     read = (*cfg.logs, *([reference] if reference is not None else []), Path(cfg.template))
@@ -510,15 +512,17 @@ def evaluate(
         )
 
 
-def _reading(strict: bool, opts: dict[str, Any] | None = None) -> Any:
+def _reading(strict: bool, opts: dict[str, Any] | None = None, inputs: tuple[Path, ...] = ()) -> Any:
     """Log reading for one command: truncated MCAP logs refused, or read with a note on stderr;
-    ROS 2 bags read with the topics of the ``bag.`` options, which are taken out of ``opts``."""
-    from iakt_cli.recordings import read_policy
-    from iakt_cli.ros2 import BagTopics
+    ROS 2 bags and MCAP recordings read with the topics of the ``bag.`` options, which are taken
+    out of ``opts`` (refused for ``inputs`` that are all CSV recordings)."""
+    from iakt_cli.mcap_read import BagTopics
+    from iakt_cli.recordings import check_topics_apply, read_policy
 
     opts = {} if opts is None else opts
     bag = {k.removeprefix("bag."): opts.pop(k) for k in [k for k in opts if k.startswith("bag.")]}
     topics = BagTopics(bag.get("pose_topic"), bag.get("wrench_topic"))
+    check_topics_apply(topics, inputs)
     return read_policy(strict, lambda note: print("note: " + note, file=sys.stderr), topics)
 
 

@@ -11,6 +11,7 @@ Messages are decoded with the schema the file carries; protobuf schemas are File
 
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import re
@@ -52,6 +53,39 @@ def read_topics() -> tuple[str, ...]:
     return (*_OWN, *_task_reads())
 
 
+NO_WRENCH = "none"  # BagTopics.wrench: read no wrench (no force columns)
+_HIDDEN = ""  # a file's topic read as none (the contract's name, when another topic stands for it)
+
+
+class BagTopics(NamedTuple):
+    """The topics the tool pose and the F/T sensor's wrench are read from, as the options
+    ``--pose-topic`` and ``--wrench-topic`` name them: for a ROS 2 bag (:mod:`iakt_cli.ros2`) and
+    an MCAP recording (another tool's topic names, Foxglove's schemas); None: found as usual."""
+
+    pose: str | None = None
+    wrench: str | None = None  # NO_WRENCH: none
+
+
+def renames(topics: BagTopics | None) -> dict[str, str]:
+    """The file's topic -> the read topic it is read as, for an MCAP recording read with
+    ``topics``: the topic given for the pose read as ``/tcp/pose`` (the file's own
+    ``/tcp/pose``, if any, then read as none), likewise the wrench; ``none`` hides the wrench."""
+    chosen = topics or BagTopics()
+    out: dict[str, str] = {}
+    for given, own in (chosen.pose, POSE_TOPIC), (chosen.wrench, WRENCH_TOPIC):
+        if given is None or given == own:
+            continue
+        out[own] = _HIDDEN
+        if given != NO_WRENCH or own != WRENCH_TOPIC:
+            out[given] = own
+    return out
+
+
+def _file_topics(reads: tuple[str, ...], rename: dict[str, str]) -> tuple[str, ...]:
+    """The file's topics read as ``reads`` under ``rename``."""
+    return tuple(dict.fromkeys(f for f in (*reads, *rename) if rename.get(f, f) in reads))
+
+
 _JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "demo_index", "learned_dims")
 
 
@@ -77,11 +111,19 @@ def read_bytes(p: Path) -> bytes:
 
 
 def read_mcap_demo(
-    p: Path, strict: bool, on_note: Callable[[str], None] | None, raw: bytes | None = None
+    p: Path,
+    strict: bool,
+    on_note: Callable[[str], None] | None,
+    raw: bytes | None = None,
+    topics: BagTopics | None = None,
 ) -> Decoded:
-    """Read ``p`` (its bytes ``raw`` if the caller has them); a truncated file is recovered (or,
-    ``strict``, refused). Named errors only."""
+    """Read ``p`` (its bytes ``raw`` if the caller has them), the pose and wrench from the
+    ``topics`` given (:func:`renames`); a truncated file is recovered (or, ``strict``, refused).
+    Named errors only."""
     raw = read_bytes(p) if raw is None else raw
+    rename = renames(topics)
+    shown = {r: f for f, r in rename.items() if r != _HIDDEN}  # a read topic's name in the file
+    pose_name = shown.get(POSE_TOPIC, POSE_TOPIC)
     if not raw.startswith(MAGIC):
         raise InputFileError(f"{p}: not an MCAP file (no MCAP magic at the start)")
     complete = is_complete(raw)
@@ -93,22 +135,30 @@ def read_mcap_demo(
             "statistics or index record was changed after the file was written)"
         )
     meta: dict[str, Any] = {}
-    plain = _read_plain(raw, complete, meta)
+    plain = _read_plain(raw, complete, meta, rename)
     if plain is not None:
         rows, n_msgs = plain
     else:  # read again the general way: the same rows, or the first message's or record's error
         meta = {}
-        rows, n_msgs = _read_general(p, raw, complete, meta)
+        rows, n_msgs = _read_general(p, raw, complete, meta, rename)
+    chosen = topics or BagTopics()
+    for given, own, option in (
+        (chosen.pose, POSE_TOPIC, "--pose-topic"),
+        (chosen.wrench, WRENCH_TOPIC, "--wrench-topic"),
+    ):
+        if given not in (None, NO_WRENCH) and not rows[own]:
+            found = ", ".join(meta.get(_FOUND, ())) or "none"
+            raise InputFileError(f"{p}: {option} {given}: no such topic with messages; topics found: {found}")
     if not complete and len(rows[POSE_TOPIC]) < 2:
         raise InputFileError(
-            f"{p}: truncated MCAP; its complete chunks hold {len(rows[POSE_TOPIC])} /tcp/pose "
+            f"{p}: truncated MCAP; its complete chunks hold {len(rows[POSE_TOPIC])} {pose_name} "
             "message(s), at least 2 are needed"
         )
     expected = meta.pop(_EXPECTED, {})
     short = {t: (len(rows[t]), n) for t, n in expected.items() if len(rows[t]) < n}
     if short:  # a damaged chunk the reader skipped: never a silently shorter recording
         t, (got, n) = next(iter(short.items()))
-        what = f"its summary lists {n} {t} messages, {got} could be read (a damaged chunk)"
+        what = f"its summary lists {n} {shown.get(t, t)} messages, {got} could be read (a damaged chunk)"
         if strict:
             raise InputFileError(f"{p}: corrupt MCAP: {what}; refused in strict mode")
         if on_note is not None:
@@ -117,14 +167,15 @@ def read_mcap_demo(
         reason = meta.get("status.reason") or "no reason recorded"
         raise EmptyLogError(
             f"{p}: the log is marked incomplete ({reason}) and holds no recorded path "
-            f"({len(rows[POSE_TOPIC])} /tcp/pose messages)"
+            f"({len(rows[POSE_TOPIC])} {pose_name} messages)"
         )
     if complete and not short and not _data_section_intact(raw):
         raise InputFileError(
             f"{p}: corrupt MCAP: the data section's CRC does not match though every chunk's does "
             "(a metadata, schema or channel record was changed after the file was written)"
         )
-    demo = to_decoded(p, rows, meta)
+    meta.pop(_FOUND, None)
+    demo = to_decoded(p, rows, meta, shown)
     check_status(p, demo.metadata, strict, on_note)
     if short or not complete:
         demo.metadata["recovered"] = {"messages": n_msgs, "complete": False}
@@ -205,13 +256,19 @@ def is_complete(raw: bytes) -> bool:
 
 
 def _decoding(
-    p: Path, raw: bytes, complete: bool, meta: dict[str, Any], topics: tuple[str, ...]
+    p: Path,
+    raw: bytes,
+    complete: bool,
+    meta: dict[str, Any],
+    topics: tuple[str, ...],
+    rename: dict[str, str] | None = None,
 ) -> Iterator[tuple[Any, Any, Callable[[bytes], Any] | None]]:
-    """(channel, message, its channel's decoder) of each message :func:`_messages` yields; the
-    decoder is None for a topic not in ``topics``. Named errors only."""
+    """(channel, message, its channel's decoder) of each message :func:`_messages` yields (its
+    topics as ``rename`` reads them); the decoder is None for a topic not in ``topics``. Named
+    errors only."""
     decoders: dict[int, Callable[[bytes], Any]] = {}
     try:
-        for schema, channel, msg in _messages(raw, complete, meta, topics):
+        for schema, channel, msg in _messages(raw, complete, meta, topics, rename):
             if channel.topic not in topics:
                 yield channel, msg, None
                 continue
@@ -232,19 +289,19 @@ def _decoded(p: Path, channel: Any, msg: Any, dec: Callable[[bytes], Any], numbe
         return extract(channel.topic, dec(msg.data)) if numbers else dec(msg.data)
     except Exception as exc:
         raise InputFileError(
-            f"{p}: {channel.topic} message at log time {msg.log_time} ns is malformed "
+            f"{p}: {_file_name(channel)} message at log time {msg.log_time} ns is malformed "
             f"({exc.__class__.__name__}: {exc})"
         ) from None
 
 
 def _read_general(
-    p: Path, raw: bytes, complete: bool, meta: dict[str, Any]
+    p: Path, raw: bytes, complete: bool, meta: dict[str, Any], rename: dict[str, str] | None = None
 ) -> tuple[dict[str, list[tuple[int, list[float]]]], int]:
     """The rows of the read topics and the number of messages read, every message decoded with
     its channel's decoder (json.loads, protobuf) and :func:`extract`. Named errors only."""
     rows: dict[str, list[tuple[int, list[float]]]] = {t: [] for t in read_topics()}
     n_msgs = 0
-    for channel, msg, dec in _decoding(p, raw, complete, meta, tuple(rows)):
+    for channel, msg, dec in _decoding(p, raw, complete, meta, tuple(rows), rename):
         n_msgs += 1
         if dec is not None:
             rows[channel.topic].append((msg.log_time, _decoded(p, channel, msg, dec, numbers=True)))
@@ -261,6 +318,7 @@ def decoded_messages(
     for channel, msg, dec in _decoding(p, raw, is_complete(raw), meta, topics):
         if dec is not None:
             yield channel.topic, msg.log_time, _decoded(p, channel, msg, dec)
+    meta.pop(_FOUND, None)
 
 
 # JSON messages laid out as iakt's logs write them (no white space, these keys in this order,
@@ -311,13 +369,13 @@ def _plain_values(topic: str, found: list[Any]) -> list[Any]:
 
 
 def _read_plain(
-    raw: bytes, complete: bool, meta: dict[str, Any]
+    raw: bytes, complete: bool, meta: dict[str, Any], rename: dict[str, str] | None = None
 ) -> tuple[dict[str, list[tuple[int, list[float]]]], int] | None:
     """What :func:`_read_general` returns, for a file whose every message on the read topics is
     JSON as :data:`_PLAIN` lays it out, each topic's messages matched in one pass over them
     joined by newlines (no message holds one); None for any other file, or any error."""
     try:
-        msgs = list(_messages(raw, complete, meta))
+        msgs = list(_messages(raw, complete, meta, rename=rename))
     except Exception:
         return None
     got: dict[str, tuple[list[int], list[bytes]]] = {t: ([], []) for t in read_topics()}
@@ -340,22 +398,59 @@ def _read_plain(
     return rows, len(msgs)
 
 
+_FOUND = "_topics_found"  # the file's topics, for an error naming a topic given (internal)
+_FILE_TOPIC = "iakt.file_topic"  # a renamed channel's metadata key: its topic in the file
+
+
+def _file_name(channel: Any) -> str:
+    """``channel``'s topic as the file names it (:func:`_messages` may read it as another)."""
+    return str((channel.metadata or {}).get(_FILE_TOPIC, channel.topic))
+
+
 def _messages(
-    raw: bytes, complete: bool, meta: dict[str, Any], topics: tuple[str, ...] | None = None
+    raw: bytes,
+    complete: bool,
+    meta: dict[str, Any],
+    topics: tuple[str, ...] | None = None,
+    rename: dict[str, str] | None = None,
 ) -> Iterator[tuple[Any, Any, Any]]:
     """(schema, channel, message) in file order, of ``topics`` (default :func:`read_topics`; a
-    truncated file's of every topic); metadata records go into ``meta``."""
+    truncated file's of every topic); metadata records go into ``meta``. ``rename`` (file topic
+    -> read topic, :func:`renames`): each channel as the topic it is read as, its own name in its
+    metadata (:func:`_file_name`)."""
+    reads = read_topics() if topics is None else topics
+    if not rename:
+        yield from _file_messages(raw, complete, meta, reads)
+        return
+    as_read: dict[int, Any] = {}
+    for schema, ch, msg in _file_messages(raw, complete, meta, _file_topics(reads, rename)):
+        read = as_read.get(ch.id)
+        if read is None:
+            topic = rename.get(ch.topic, ch.topic)
+            md = {**(ch.metadata or {}), _FILE_TOPIC: ch.topic}
+            read = as_read[ch.id] = dataclasses.replace(ch, topic=topic, metadata=md) if topic else ch
+        yield schema, read, msg
+    if _EXPECTED in meta:
+        counts = {rename.get(t, t): n for t, n in meta[_EXPECTED].items()}
+        meta[_EXPECTED] = {t: n for t, n in counts.items() if t in reads}
+
+
+def _file_messages(
+    raw: bytes, complete: bool, meta: dict[str, Any], reads: tuple[str, ...]
+) -> Iterator[tuple[Any, Any, Any]]:
+    """:func:`_messages` of the file's own topics ``reads``; the file's topics listed in ``meta``."""
     from mcap.exceptions import EndOfFile
     from mcap.reader import SeekingReader
     from mcap.records import Channel, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
 
-    reads = read_topics() if topics is None else topics
     if complete:
         reader = SeekingReader(io.BytesIO(raw), validate_crcs=True)
         for meta_rec in reader.iter_metadata():
             metadata_into(meta, meta_rec.name, meta_rec.metadata)
         summary = reader.get_summary()
+        if summary is not None:
+            meta[_FOUND] = sorted({ch.topic for ch in summary.channels.values()})
         if summary is not None and summary.statistics is not None:
             counts = summary.statistics.channel_message_counts
             meta[_EXPECTED] = {
@@ -380,6 +475,7 @@ def _messages(
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel):
                 channels[rec.id] = rec
+                meta[_FOUND] = sorted({*meta.get(_FOUND, ()), rec.topic})
             elif isinstance(rec, Metadata):
                 metadata_into(meta, rec.name, rec.metadata)
     except EndOfFile:
@@ -497,15 +593,15 @@ def _decoder(p: Path, schema: Any, channel: Any) -> Callable[[bytes], Any]:
     foreign = schema is not None and schema.name not in POSE_SCHEMAS
     if channel.topic == POSE_TOPIC and enc == "protobuf" and foreign:
         raise InputFileError(
-            f"{p}: {POSE_TOPIC} has schema {schema.name!r}; readable: {', '.join(POSE_SCHEMAS)}"
+            f"{p}: {_file_name(channel)} has schema {schema.name!r}; readable: {', '.join(POSE_SCHEMAS)}"
         )
     if enc == "json":
         return json.loads
     if enc == "protobuf":
         if schema is None or schema.encoding != "protobuf":
-            raise InputFileError(f"{p}: {channel.topic} is protobuf but has no protobuf schema")
+            raise InputFileError(f"{p}: {_file_name(channel)} is protobuf but has no protobuf schema")
         return _protobuf_class(p, schema.name, schema.data).FromString
-    raise InputFileError(f"{p}: {channel.topic} has message encoding {enc!r}; readable: json, protobuf")
+    raise InputFileError(f"{p}: {_file_name(channel)} has message encoding {enc!r}; readable: json, protobuf")
 
 
 def _protobuf_class(p: Path, name: str, fds_bytes: bytes) -> Any:

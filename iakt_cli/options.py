@@ -222,17 +222,20 @@ class EvaluateFields:
 
 @dataclass(frozen=True)
 class BagFields:
-    """What ``align``, ``learn`` and ``evaluate`` read of a ROS 2 bag (:mod:`iakt_cli.ros2`)."""
+    """What ``align``, ``learn`` and ``evaluate`` read of a ROS 2 bag (:mod:`iakt_cli.ros2`) or an
+    MCAP recording (:func:`iakt_cli.mcap_read.renames`); a CSV recording refuses them."""
 
     pose_topic: str | None = opt(
         None,
-        "ROS 2 bags: the geometry_msgs/msg/PoseStamped topic of the tool pose  [default: /tcp/pose, "
-        "/tool_pose, /ee_pose or /tcp_pose, else the bag's only PoseStamped topic]",
+        "the tool pose's topic: a ROS 2 bag's geometry_msgs/msg/PoseStamped topic, or an MCAP "
+        "recording's (Foxglove PoseInFrame or Pose, JSON or protobuf)  [default: bags /tcp/pose, "
+        "/tool_pose, /ee_pose or /tcp_pose, else the bag's only PoseStamped topic; MCAP /tcp/pose]",
         flag="",
     )
     wrench_topic: str | None = opt(
         None,
-        "ROS 2 bags: the geometry_msgs/msg/WrenchStamped topic of the F/T sensor, or 'none'  [default: "
-        "/ft/wrench, /wrench or /ft_sensor/wrench, else the bag's only WrenchStamped topic]",
+        "the F/T sensor's topic, or 'none': a ROS 2 bag's geometry_msgs/msg/WrenchStamped topic, or "
+        "an MCAP recording's (force and torque)  [default: bags /ft/wrench, /wrench or "
+        "/ft_sensor/wrench, else the bag's only WrenchStamped topic; MCAP /ft/wrench]",
         flag="",
     )

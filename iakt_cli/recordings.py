@@ -21,9 +21,9 @@ from iakt_cli import mcap_read, ros2
 from iakt_cli.atomic import atomic_path
 from iakt_cli.checks import DURATION_MAX_S, special_file
 from iakt_cli.contract import FORCE_COLS, POSE_COLS, QUAT_COLS, TORQUE_COLS
-from iakt_cli.errors import EmptyLogError, InputFileError
+from iakt_cli.errors import EmptyLogError, InputFileError, UsageError
 from iakt_cli.logs import McapLog
-from iakt_cli.ros2 import BagTopics
+from iakt_cli.mcap_read import BagTopics
 from iakt_cli.tasks.base import TASK_STATE, log_task_state
 
 
@@ -93,6 +93,22 @@ def read_policy(
         _POLICY.reset(token)
 
 
+TOPIC_OPTIONS = ("--pose-topic", "--wrench-topic")  # the options BagTopics' fields come from
+
+
+def check_topics_apply(topics: BagTopics, inputs: tuple[Path, ...]) -> None:
+    """Refuse topic options given for ``inputs`` that are all CSV recordings (columns, not
+    topics: the options would do nothing); among MCAP recordings or bags a CSV one (a reference,
+    say) is read as it is."""
+    given = [f"{o} {v}" for o, v in zip(TOPIC_OPTIONS, topics, strict=True) if v is not None]
+    if given and inputs and all(Path(i).suffix.lower() == ".csv" for i in inputs):
+        what = "input is a CSV recording" if len(inputs) == 1 else "inputs are CSV recordings"
+        raise UsageError(
+            f"{', '.join(given)}: the {what}, with columns, not topics (the option is for MCAP "
+            "recordings and ROS 2 bags)"
+        )
+
+
 def bag_topics() -> BagTopics | None:
     """The ROS 2 bag topics of the enclosing :func:`read_policy` (for a worker process's reads)."""
     return _POLICY.get(_DEFAULT_POLICY).topics
@@ -128,8 +144,9 @@ def read_demo(
     on_note: Callable[[str], None] | None = None,
     topics: BagTopics | None = None,
 ) -> Demo:
-    """Read an MCAP log (topic contract), a ROS 2 bag (:mod:`iakt_cli.ros2`: its ``topics``) or
-    a CSV recording; :class:`InputFileError` on failure.
+    """Read an MCAP log (topic contract; or another tool's, its pose and wrench from ``topics``),
+    a ROS 2 bag (:mod:`iakt_cli.ros2`: its ``topics``) or a CSV recording (no topics);
+    :class:`InputFileError` on failure.
 
     A truncated MCAP log (no footer: a ``.part`` left by a killed run, a cut copy) is read up to
     its last complete chunk; ``metadata["recovered"]`` then says how many messages, and
@@ -156,7 +173,7 @@ def read_demo(
     suffixes = [x.lower() for x in p.suffixes[-2:]]
     if suffixes[-1:] == [".mcap"] or suffixes == [".mcap", ".part"]:
         raw = mcap_read.read_bytes(p)
-        key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict))
+        key = (str(p.resolve()), len(raw), zlib.crc32(raw), bool(strict), topics)
         kept = _READ.get(key)
         if kept is not None:
             _READ.move_to_end(key)
@@ -168,7 +185,7 @@ def read_demo(
             if on_note is not None:
                 on_note(n)
 
-        dec = mcap_read.read_mcap_demo(p, strict, note, raw)
+        dec = mcap_read.read_mcap_demo(p, strict, note, raw, topics)
         demo = _plausible(Demo(str(p), dec.t, dec.columns, dec.values, dec.metadata, "mcap"))
         if not notes:  # a log read without remarks is kept (a note is said again on every read)
             _READ[key] = copy.deepcopy(demo)

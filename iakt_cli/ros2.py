@@ -8,7 +8,7 @@ single ``.db3`` file, or a single ``.mcap`` file with the ``ros2`` profile. The 
 ``/tcp/pose`` and ``/ft/wrench`` give, and :func:`iakt_cli.mcap_read.to_decoded` makes the same
 recording of them as of a log (the wrench sampled onto the pose's times). The topics are found
 by name (:data:`POSE_TOPICS`, :data:`WRENCH_TOPICS`), else as the bag's only topic of that
-type, or named by :class:`BagTopics`. Time is each message's ``header.stamp``; where every
+type, or named by :class:`~iakt_cli.mcap_read.BagTopics`. Time is each message's ``header.stamp``; where every
 message of a topic read carries the same stamp (a driver that leaves it unset), the bag's
 receive times of every topic read instead. Joint states and ``/tf`` are not read: the pipeline
 works on the tool's Cartesian path, and a bag holding only those is refused, naming its topics.
@@ -30,15 +30,17 @@ import shutil
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 from iakt_cli import signals
 from iakt_cli.contract import META_INTERVAL, META_RUN, META_STATUS
 from iakt_cli.errors import InputFileError, UsageError
 from iakt_cli.mcap_read import (
     MAGIC,
+    NO_WRENCH,
     POSE_TOPIC,
     WRENCH_TOPIC,
+    BagTopics,
     Decoded,
     decoded_messages,
     extract,
@@ -56,7 +58,6 @@ TF_TYPE = "tf2_msgs/msg/TFMessage"
 # the names looked for, in this order: iakt's own (an exported log), then common drivers'
 POSE_TOPICS = ("/tcp/pose", "/tool_pose", "/ee_pose", "/tcp_pose")
 WRENCH_TOPICS = ("/ft/wrench", "/wrench", "/ft_sensor/wrench")
-NO_WRENCH = "none"  # BagTopics.wrench: read no wrench (no force columns)
 # what write_bag writes: a log's topic -> its ROS 2 message type
 EXPORTS = {
     "/tcp/pose": POSE_TYPE,
@@ -67,13 +68,6 @@ EXPORTS = {
     "/tf": TF_TYPE,
 }
 BAG_VERSION = 8  # rosbag2 metadata version: ROS 2 Jazzy's
-
-
-class BagTopics(NamedTuple):
-    """The topics to read from a bag; None: found by name or type (module docstring)."""
-
-    pose: str | None = None
-    wrench: str | None = None  # NO_WRENCH: none
 
 
 def _rosbags() -> Any:

@@ -414,3 +414,61 @@ def test_evaluate_workers_stop_when_a_log_fails_or_the_run_is_interrupted(tmp_pa
         raise
     assert p.returncode == 0 and out == f"raised {raised}\n", (out, err)
     assert "Traceback" not in err, err
+
+
+def _foreign_log(path, topics):
+    """An MCAP recorded by another tool: Foxglove PoseInFrame on ``topics[0]`` (x = 0.5 + k / 1e4
+    plus the topic's index / 10), a force/torque wrench on the topic named "wrench" if any."""
+    with open(path, "wb") as fh:
+        w = FastMcapWriter(fh)
+        sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        ids = {t: w.register_channel(t, "json", sid) for t in topics}
+        for k in range(200):
+            t = 1_000_000 * (k + 1)
+            for j, topic in enumerate(topics):
+                if "wrench" in topic:
+                    msg = {
+                        "force": {"x": 0.0, "y": 0.0, "z": 2.0 + k / 100},
+                        "torque": {"x": 0, "y": 0, "z": 0},
+                    }
+                else:
+                    msg = {"pose": {"position": {"x": 0.5 + k / 1e4 + j / 10, "y": 0.0, "z": 0.002}}}
+                w.add_message(ids[topic], t, json.dumps(msg).encode(), t)
+        w.finish()
+    return path
+
+
+def test_the_topic_options_choose_an_mcap_recordings_pose_and_wrench(cli, tmp_path):
+    # another tool's MCAP with its own topic names: the options name them as for a ROS 2 bag
+    p = _foreign_log(tmp_path / "arm.mcap", ["/tcp/pose", "/arm/pose", "/arm/wrench"])
+    d = read_demo(p)  # no options: the contract's /tcp/pose, no wrench
+    np.testing.assert_allclose(d.col("x"), 0.5 + np.arange(200) / 1e4, rtol=0, atol=1e-12)
+    assert "fz" not in d.columns
+    from iakt_cli.mcap_read import BagTopics
+
+    d = read_demo(p, topics=BagTopics("/arm/pose", "/arm/wrench"))
+    np.testing.assert_allclose(d.col("x"), 0.6 + np.arange(200) / 1e4, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(d.col("fz"), 2.0 + np.arange(200) / 100, rtol=0, atol=1e-12)
+    topics = ["--pose-topic", "/arm/pose", "--wrench-topic", "/arm/wrench"]
+    code, _o, err = cli("learn", str(p), *topics, "--dims", "x,y,z,fz", "--n-weights", "20",
+                        "--out", str(tmp_path / "m.json"))  # fmt: skip
+    assert code == 0, err
+    model = json.loads((tmp_path / "m.json").read_text())
+    assert model["dims"] == ["x", "y", "z", "fz"], model["dims"]
+    code, _o, err = cli("evaluate", str(p), "--pose-topic", "/arm/pos", "--template", SQ)
+    one_line_error(code, err, "--pose-topic /arm/pos: no such topic with messages; topics found: /arm/pose")
+
+
+def test_the_topic_options_are_refused_for_csv_recordings_alone(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    b = write_demo_csv(tmp_path / "b.csv", 300, 1.1, 1)
+    for args in (["--pose-topic", "/arm/pose"], ["--wrench-topic", "none"]):
+        code, _o, err = cli("evaluate", str(a), *args, "--template", SQ)
+        one_line_error(code, err, f"{' '.join(args)}: the input is a CSV recording, with columns, not topics")
+    code, _o, err = cli("align", str(a), str(b), "--pose-topic", "/p", "--out", str(tmp_path / "al"))
+    one_line_error(code, err, "--pose-topic /p: the inputs are CSV recordings, with columns")
+    assert not (tmp_path / "al").exists()
+    # beside an MCAP recording a CSV one (the reference here) is read as it is
+    p = _foreign_log(tmp_path / "arm.mcap", ["/arm/pose"])
+    code, out, err = cli("evaluate", str(p), "--pose-topic", "/arm/pose", "--reference", str(a), "--json")
+    assert code == 0, err
