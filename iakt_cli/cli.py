@@ -786,6 +786,25 @@ def _empty_option(args: list[str]) -> str | None:
     return None
 
 
+# the options naming a file a command writes, and the endings that name a file there (export's
+# --ros2 names a bag directory otherwise)
+FILE_OUTPUTS = {"learn": ("--out",), "replay": ("--out",), "evaluate": ("--csv",), "export": ("--ros2",)}
+FILE_ENDINGS = (".json", ".mcap", ".csv")
+
+
+def _slashed_file(args: list[str]) -> str | None:
+    """``OPTION VALUE`` of the first file output of ``args`` given as ``FILE.json/`` (a path
+    reads it as ``FILE.json``: the '/' that asked for a directory would be dropped), or None."""
+    options = FILE_OUTPUTS.get(args[0], ())
+    for i, a in enumerate(args[1:], 1):
+        name, eq, value = a.partition("=")
+        if name in options and not eq and i + 1 < len(args):
+            value = args[i + 1]
+        if name in options and value.endswith("/") and Path(value).suffix.lower() in FILE_ENDINGS:
+            return f"{name} {value}"
+    return None
+
+
 @contextmanager
 def _compile_notice(args: list[str]) -> Iterator[None]:
     """On a cold numba cache (:func:`iakt_cli.numba_cache.cold`), one note on stderr when numba
@@ -847,6 +866,8 @@ def _main(args: list[str]) -> None:
         _fail(f"no command given; valid: {names} (iakt --help)", 2)
     if (empty := _empty_option(args)) is not None:
         _fail(f"{empty} is empty; give a value", 2)
+    if (slashed := _slashed_file(args)) is not None:
+        _fail(f"{slashed}: a file to write, named as a directory (the trailing '/'); give FILE without it", 2)
     warnings.formatwarning = _one_line_warning
     signals.new_command()
     try:

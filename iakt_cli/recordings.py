@@ -245,6 +245,9 @@ def _plausible(d: Demo) -> Demo:
     return d
 
 
+FLAG_COLS = ("contact", "drawing")  # a recording's 0/1 columns (Demo)
+
+
 def _read_csv(p: Path) -> Demo:
     import pandas as pd
 
@@ -269,6 +272,13 @@ def _read_csv(p: Path) -> Demo:
     t = V[:, ti]
     if np.any(np.diff(t) <= 0):
         raise InputFileError(f"{p}: time column t must increase strictly")
+    for flag in FLAG_COLS:  # 0/1 signals: another value is no state of the robot's
+        if flag in cols:
+            c = V[:, cols.index(flag)]
+            bad = np.flatnonzero((c != 0.0) & (c != 1.0))
+            if bad.size:
+                r = int(bad[0])
+                raise InputFileError(f"{p}: {flag} = {c[r]:g} in row {r + 2}; {flag} is 0 or 1")
     keep = [i for i in range(len(cols)) if i != ti]
     return Demo(str(p), t, [cols[i] for i in keep], V[:, keep], {}, "csv")
 

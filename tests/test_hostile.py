@@ -4,6 +4,7 @@ is one line and exit 2, nothing is written over what is read, nothing silently w
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -472,3 +473,38 @@ def test_the_topic_options_are_refused_for_csv_recordings_alone(cli, tmp_path):
     p = _foreign_log(tmp_path / "arm.mcap", ["/arm/pose"])
     code, out, err = cli("evaluate", str(p), "--pose-topic", "/arm/pose", "--reference", str(a), "--json")
     assert code == 0, err
+
+
+def test_a_zero_quaternion_learned_is_named_by_file_and_time(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 600, 1.0, 0)
+    df = pd.read_csv(a)
+    df.loc[100, ["qw", "qx", "qy", "qz"]] = 0.0
+    df.to_csv(a, index=False, float_format="%.17g")
+    code, _o, err = cli("learn", str(a), "--out", str(tmp_path / "m.json"))
+    one_line_error(code, err, f"{a}: the orientation at t = 0.2 s (sample 101) is a zero quaternion")
+    assert not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize("flag, value", [("contact", 2.0), ("contact", 0.5), ("drawing", -1.0)])
+def test_a_0_1_column_with_another_value_is_refused(cli, tmp_path, flag, value):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    df = pd.read_csv(a)
+    df[flag] = 1.0
+    df.loc[5, flag] = value
+    df.to_csv(a, index=False)
+    code, _o, err = cli("evaluate", str(a), "--template", SQ)
+    one_line_error(code, err, f"{a}: {flag} = {value:g} in row 7; {flag} is 0 or 1")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["export", "LOG", "--ros2", "x.mcap/"], ["export", "LOG", "--ros2=x.mcap/"],
+     ["learn", "A", "--out", "m.json/"], ["evaluate", "A", "--template", SQ, "--csv", "r.csv/"]],
+)  # fmt: skip
+def test_a_file_output_named_as_a_directory_is_refused(cli, tmp_path, args, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    args = [{"LOG": "a.csv", "A": "a.csv"}.get(a, a) for a in args]
+    code, _o, err = cli(*args)
+    one_line_error(code, err, "a file to write, named as a directory (the trailing '/')")
+    assert sorted(os.listdir(tmp_path)) == ["a.csv"]

@@ -171,6 +171,22 @@ class LearnResult:
         return asdict(self)
 
 
+def _check_quaternions(d: Demo) -> None:
+    """A recording's orientation learned: no sample of it may be the zero quaternion (no
+    orientation at all), named by file and time."""
+    Q = d.cols(QUAT)
+    if Q is None:
+        return
+    zero = np.flatnonzero(~np.any(Q != 0.0, axis=1))
+    if zero.size:
+        i = int(zero[0])
+        raise ShapeError(
+            f"{d.path}: the orientation at t = {d.t[i]:.6g} s (sample {i + 1}) is a zero quaternion "
+            "(qw = qx = qy = qz = 0), no orientation; learn the position alone (--dims x,y,z) or "
+            "fix the recording"
+        )
+
+
 def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
     """Learn the DMP ``cfg`` describes and write it to ``out`` (.json)."""
     keep, aligned, n_weights, orientation = cfg.last, cfg.aligned, cfg.n_weights, cfg.orientation
@@ -190,6 +206,8 @@ def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
     arrays = []
     dt = None
     for d in demos:
+        if "qw" in names or orientation == "quaternion":
+            _check_quaternions(d)
         step, V = uniform_grid(d.t, d.values)  # linear resampling if needed
         dt = step if dt is None else dt
         cols = [d.columns.index(n) for n in names]
