@@ -444,6 +444,12 @@ class PlaningConfig(PlaningFields):
         check_choices(self)
         if not 1 <= self.strokes <= MAX_STROKES:
             raise UsageError(f"strokes: --strokes must be in [1, {MAX_STROKES}], got {self.strokes}")
+        default = next(f.default for f in fields(PlaningFields) if f.name == "strokes")
+        if self.demo is not None and self.strokes != default:  # an option without effect is refused
+            raise UsageError(
+                f"strokes: --strokes {self.strokes} is for the simulated demonstration; the recorded "
+                f"--demo {self.demo} has its own strokes"
+            )
         if self.seed < 0:
             raise UsageError(f"seed: --seed must be >= 0, got {self.seed}")
         check_n_weights(self.n_weights)

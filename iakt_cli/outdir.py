@@ -11,7 +11,9 @@
   when it succeeds, put back when it fails before writing anything (bad input found late, an
   interrupt during start-up), and kept in view beside what the failed run wrote when it fails
   later (``DIR/previous-run/``, ``NAME.previous.mcap``; the error names where): a failed run
-  never costs an earlier result, and the two are never mixed under the same names.
+  never costs an earlier result, and the two are never mixed under the same names. What a run
+  killed while replacing (SIGKILL) left set aside is found by the next run on that output: put
+  back where the killed run wrote nothing, else kept in view as above, said in a note.
 - An output that is also an input (``--csv`` naming a recording, an ``--out`` directory holding
   the recordings given) is refused: nothing is ever written over what is being read.
 
@@ -26,6 +28,7 @@ import fcntl
 import os
 import shutil
 import stat
+import sys
 import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -152,10 +155,21 @@ def _check_name_length(p: Path, what: str) -> None:
             )
 
 
+def _check_not_dangling(p: Path, what: str) -> None:
+    """A symlink to nothing is no place to write: it would be replaced (a file) or fail to be
+    made (a directory) without a word about the link."""
+    if p.is_symlink() and not p.exists():
+        raise OutputPathError(
+            f"{what} {p} is a symlink to {os.readlink(p)}, which does not exist; remove the link or "
+            f"choose another {what}"
+        )
+
+
 def check_dir(path: Path, what: str = "--out") -> Path:
     """``path`` can serve as an output directory (existing or to be created)."""
     p = Path(path)
     _check_name_length(p, what)
+    _check_not_dangling(p, what)
     if p.exists():
         if not p.is_dir():
             raise OutputPathError(f"{what} {p} exists and is not a directory")
@@ -170,6 +184,7 @@ def check_file(path: Path, what: str = "--out", suffixes: tuple[str, ...] = ()) 
     """``path`` can be written as a regular file (``suffixes``: allowed endings, lower case)."""
     p = Path(path)
     _check_name_length(p, what)
+    _check_not_dangling(p, what)
     if suffixes and p.suffix.lower() not in suffixes:
         raise OutputPathError(f"{what} must end in {' or '.join(suffixes)}, got {p.name!r}")
     if p.exists():
@@ -354,6 +369,54 @@ def _set_aside(
     _discard([d for _s, d in moves])
 
 
+def _note(text: str) -> None:
+    """One line on stderr about an output (an earlier result found set aside)."""
+    print(f"note: {text}", file=sys.stderr)
+
+
+def _recover_dir(p: Path, patterns: tuple[str, ...], names: tuple[str, ...]) -> None:
+    """Files a run set aside in ``p/.iakt-previous`` and never took back (it was killed: SIGKILL
+    runs no clean-up): put back where that run wrote nothing of its own, else kept in view as
+    ``previous-run``; said in a note either way (never deleted, never mixed)."""
+    prev = p / PREVIOUS
+    left = sorted(prev.iterdir()) if prev.is_dir() else []
+    if not left:
+        return
+    if not _outputs(p, patterns, names):
+        for f in left:
+            os.replace(f, p / f.name)
+        prev.rmdir()
+        _note(f"{p}: an earlier run's files, set aside by a run that was killed, are put back")
+        return
+    where = free_name(p / KEPT_DIR)
+    os.replace(prev, where)
+    _note(f"{p}: an earlier run's files, set aside by a run that was killed, are kept in {where}")
+
+
+def _kept_name(f: Path) -> Path:
+    """Where the earlier version of output file ``f`` is kept in view: ``STEM.previous.SUFFIXES``."""
+    stem, dot, rest = f.name.partition(".")
+    return free_name(f.with_name(f"{stem}.previous{dot}{rest}"))
+
+
+def _recover_file(p: Path) -> None:
+    """:func:`_recover_dir` for a single output file: its ``.NAME.iakt-previous`` files."""
+    left = [(f, f.with_name(f".{f.name}{PREVIOUS}")) for f in related_files(p)]
+    left = [(f, h) for f, h in left if h.exists()]
+    if not left:
+        return
+    if not any(f.exists() for f in related_files(p)):
+        for f, h in left:
+            os.replace(h, f)
+        _note(f"{p}: the earlier result, set aside by a run that was killed, is put back")
+        return
+    kept = []
+    for f, h in left:
+        kept.append(_kept_name(f))
+        os.replace(h, kept[-1])
+    _note(f"{p}: the earlier result, set aside by a run that was killed, is kept as {kept[0]}")
+
+
 def _discard(paths: list[Path]) -> None:
     for d in paths:
         d.unlink(missing_ok=True)
@@ -398,6 +461,7 @@ def claim_dir(
     p = check_dir(path, what)
     check_not_an_input(p, inputs, what, directory=True)
     with _made(p), _locked(p / LOCK_NAME, p):
+        _recover_dir(p, patterns, names)
         present = sorted(f.name for f in p.iterdir() if f.name not in (LOCK_NAME, PREVIOUS))
         if present and not overwrite:
             shown = ", ".join(present[:3]) + (", ..." if len(present) > 3 else "")
@@ -406,7 +470,7 @@ def claim_dir(
                 f"give --overwrite to replace the output of an earlier run, or choose another {what}"
             )
         prev = p / PREVIOUS
-        shutil.rmtree(prev, ignore_errors=True)  # left by a run that was killed
+        shutil.rmtree(prev, ignore_errors=True)  # empty: what a killed run left was recovered above
         old = _outputs(p, patterns, names)
         if old:
             prev.mkdir()
@@ -470,6 +534,7 @@ def claim_file(
     for f in related_files(p):
         check_not_an_input(f, inputs, what, directory=False)
     with _made(p.parent), _locked(p.with_name(f".{p.name}.iakt.lock"), p):
+        _recover_file(p)
         existing = [f for f in related_files(p) if f.exists()]
         if existing and not overwrite:
             raise OutputPathError(
@@ -483,8 +548,7 @@ def claim_file(
         def keep() -> Path:
             first = None
             for src, dst in moves:
-                stem, dot, rest = src.name.partition(".")
-                where = free_name(src.with_name(f"{stem}.previous{dot}{rest}"))
+                where = _kept_name(src)
                 os.replace(dst, where)
                 first = first or where
             assert first is not None

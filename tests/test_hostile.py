@@ -508,3 +508,19 @@ def test_a_file_output_named_as_a_directory_is_refused(cli, tmp_path, args, monk
     code, _o, err = cli(*args)
     one_line_error(code, err, "a file to write, named as a directory (the trailing '/')")
     assert sorted(os.listdir(tmp_path)) == ["a.csv"]
+
+
+def test_planing_refuses_strokes_for_a_recorded_demo_and_a_square_demo_before_any_file(cli, tmp_path):
+    from iakt_cli.logs import McapLog
+
+    log = McapLog(tmp_path / "demo.mcap", {"seed": 0, "task": "square"})
+    for i in range(200):
+        t = 1_000_000 * (i + 1)
+        log.pose("/tcp/pose", t, np.array([0.6 + 1e-4 * i, 0.0, 0.06]), np.array([0.0, 0.0, 1.0, 0.0]))
+        log.wrench("/ft/wrench", t, np.array([-20.0, 0.0, 30.0, 0.0, 0.0, 0.0]))
+    d = log.close(True)
+    out = tmp_path / "p"
+    args = ("planing", "--demo", str(d), "--n-weights", "20", "--out", str(out))
+    one_line_error(*cli(*args, "--strokes", "5")[::2], "--strokes 5 is for the simulated demonstration")
+    one_line_error(*cli(*args)[::2], "a demonstration of task 'square' (its log's metadata)")
+    assert not out.exists()

@@ -315,3 +315,38 @@ def test_a_path_component_beyond_the_name_limit_is_refused_before_any_work(tmp_p
     ok = "n" * (limit - DERIVED_EXTRA)
     check_file(tmp_path / ok)
     (tmp_path / f".{ok}.iakt-previous").write_text("")  # the longest derived name fits
+
+
+def test_a_dangling_symlink_as_output_is_refused_not_replaced(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    (tmp_path / "m.json").symlink_to(tmp_path / "nowhere" / "m.json")
+    code, _o, err = cli("learn", str(a), "--n-weights", "50", "--out", str(tmp_path / "m.json"))
+    one_line_error(code, err, f"--out {tmp_path / 'm.json'} is a symlink to {tmp_path / 'nowhere'}")
+    assert (tmp_path / "m.json").is_symlink()  # the link is as it was
+    (tmp_path / "run").symlink_to(tmp_path / "gone")
+    code, _o, err = cli("teach", "--path", str(a), "--out", str(tmp_path / "run"))
+    one_line_error(code, err, "which does not exist; remove the link or choose another --out")
+    assert (tmp_path / "run").is_symlink() and not (tmp_path / "gone").exists()
+
+
+def test_what_a_killed_overwrite_set_aside_is_named_by_the_next_run(cli, tmp_path):
+    # SIGKILL during --overwrite runs no clean-up: the earlier result stays in the hidden names
+    # the replacement set it aside under; the next run puts it back or keeps it in view, and says so
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    (tmp_path / ".m.json.iakt-previous").write_text('{"old": 1}')  # killed before writing anything
+    code, _o, err = cli("learn", str(a), "--n-weights", "50", "--out", str(m))
+    assert code == 2 and "earlier result, set aside by a run that was killed, is put back" in err, err
+    assert m.read_text() == '{"old": 1}'  # and it refused to replace it without --overwrite
+    (tmp_path / ".m.json.iakt-previous").write_text('{"older": 1}')  # killed after writing m.json
+    code, _o, err = cli("learn", str(a), "--n-weights", "50", "--out", str(m), "--overwrite")
+    assert code == 0 and f"is kept as {tmp_path / 'm.previous.json'}" in err, err
+    assert (tmp_path / "m.previous.json").read_text() == '{"older": 1}' and "weights" in m.read_text()
+    out = tmp_path / "dir"
+    (out / outdir.PREVIOUS).mkdir(parents=True)
+    (out / outdir.PREVIOUS / "summary.json").write_text('{"status": "complete"}')
+    (out / "demo_01.mcap.part").write_bytes(b"the killed run's log")
+    with outdir.claim_dir(out, outdir.TEACH_PATTERNS, True):  # the killed run's .part set aside
+        assert (out / outdir.PREVIOUS / "demo_01.mcap.part").exists()
+    assert tree(out) == {"previous-run", "previous-run/summary.json"}
+    assert (out / "previous-run" / "summary.json").read_text() == '{"status": "complete"}'

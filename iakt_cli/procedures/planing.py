@@ -95,6 +95,12 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
         recorded = read_demo(demo)
         if failed := incomplete(recorded.metadata):  # its run said it failed
             raise UsageError(f"{demo}: {failed}; planing learns from a finished demonstration")
+        taught = recorded.metadata.get("task")
+        if isinstance(taught, str) and taught != "planing":  # its model would be refused after the copy
+            raise UsageError(
+                f"{demo}: a demonstration of task {taught!r} (its log's metadata); planing learns from "
+                "a planing demonstration"
+            )
         if recorded.source == "ros2" and Path(demo).suffix.lower() != ".mcap":  # it is copied as demo.*
             raise UsageError(
                 f"{demo}: planing --demo takes a file that is kept beside the results: .csv, .mcap or "
