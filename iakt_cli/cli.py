@@ -752,8 +752,11 @@ def _exit(code: int, interrupted: bool = False) -> None:
     run's tick-boundary block) is said in one note: the exit status says what the results are."""
     from iakt_cli import signals
 
-    signals.ignore()
-    if interrupted or (code == 0 and signals.late()):
+    noted = interrupted or (code == 0 and signals.late())
+    # a signal from here to the process's end (the interpreter's shutdown takes ~0.5 s after a
+    # simulation) changes nothing of a finished command's results: said in the same note
+    signals.ignore(LATE_NOTE if code == 0 and not noted else None)
+    if noted:
         print(LATE_NOTE, file=sys.stderr)
     sys.exit(code)
 
@@ -900,5 +903,7 @@ def _main(args: list[str]) -> None:
     _exit(rv if isinstance(rv, int) else 0)
 
 
-if __name__ == "__main__":
-    main()
+if __name__ == "__main__":  # python -m iakt_cli.cli: as the iakt script, signals taken from its start
+    from iakt_cli.__main__ import main as script
+
+    script()

@@ -29,6 +29,7 @@ SIGKILL cannot be caught.
 
 from __future__ import annotations
 
+import os
 import signal
 import threading
 from collections.abc import Callable, Iterator
@@ -120,12 +121,24 @@ def installed() -> Iterator[None]:
             signal.signal(s, h)
 
 
-def ignore() -> None:
+def ignore(late_note: str | None = None) -> None:
     """Ignore both signals from here on: the command's outcome is decided and its last line is
-    being printed (a command run in-process gets its handlers back from :func:`installed`)."""
-    if threading.current_thread() is threading.main_thread():
-        for s in HANDLED:
-            signal.signal(s, signal.SIG_IGN)
+    being printed, or the interpreter is shutting down (a command run in-process gets its
+    handlers back from :func:`installed`). ``late_note``: a signal that comes now still writes it
+    on stderr, once (a finished command's "interrupted after the run had finished")."""
+    if threading.current_thread() is not threading.main_thread():
+        return
+    handler: Any = signal.SIG_IGN
+    if late_note is not None:
+        said = [False]
+
+        def handler(signum: int, frame: FrameType | None) -> None:
+            if not said[0]:
+                said[0] = True
+                os.write(2, f"{late_note}\n".encode())
+
+    for s in HANDLED:
+        signal.signal(s, handler)
 
 
 @contextmanager

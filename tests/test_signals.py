@@ -458,3 +458,40 @@ def test_a_stop_request_stops_the_run_of_the_thread_it_names_only():
     signals.check()  # this thread was not asked
     assert [(type(e), e.signal_name) for e in seen] == [(Interrupted, "cancelled")]
     assert signals.stop_reason(seen[0]) == "interrupted (cancelled)"
+
+
+# ``python -m iakt_cli.cli ARGS`` with an exit handler registered before the command's, which
+# (exit handlers run last-registered first) would be the last to run: it prints "ended"
+AFTER_THE_END = (
+    "import atexit, runpy, sys; atexit.register(lambda: print('ended', flush=True)); "
+    "sys.argv = ['iakt', *sys.argv[1:]]; runpy.run_module('iakt_cli.cli', run_name='__main__')"
+)
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_after_teachs_end_leaves_it_finished_with_exit_0(tmp_path, sig):
+    """A signal once teach has printed its last line and exited, when only the interpreter's
+    teardown was left: there the default handlers were back and the signal killed the finished
+    command with its own status (-2, -15). The process now ends with its status when its exit
+    handlers are done (no teardown: the handler printing "ended" never runs); a signal after the
+    last line is the note and exit 0."""
+    from iakt_cli.cli import LATE_NOTE
+
+    out, path = tmp_path / "run", short_path(tmp_path)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", AFTER_THE_END, "teach", "--path", str(path), "--out", str(out)],
+        env=dict(os.environ, PYTHONPATH=str(ROOT)), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    try:
+        assert proc.stdout is not None
+        lines = []
+        for line in proc.stdout:  # the events: the command's last line, then the end of its handlers
+            lines.append(line)
+            if line.startswith("logs and summary.json in") or line == "ended\n":
+                proc.send_signal(sig)
+        _, err = proc.communicate(timeout=HANG_S)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0 and err in ("", LATE_NOTE + "\n"), (proc.returncode, err)
+    assert "ended\n" not in lines and json.loads((out / "summary.json").read_text())["status"] == "complete"
+    assert sorted(os.listdir(out)) == ["demo_01.mcap", "summary.json"]
