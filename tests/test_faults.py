@@ -137,3 +137,24 @@ def test_json_of_a_run_that_fails_or_is_interrupted_says_so(cli, tmp_path, monke
         "status": "interrupted", "error": "Interrupted",
         "message": "interrupted; the logs written so far are kept", "exit_code": 130,
     }  # fmt: skip
+
+
+def test_a_file_size_limit_in_the_runs_of_an_experiment_is_exit_2_naming_it(cli, tmp_path):
+    p = short_path(tmp_path)
+    code, _o, err = cli("teach", "--path", str(p), "--out", str(tmp_path / "warm"))  # kernels cached
+    assert code == 0, err
+    exp = tmp_path / "one.toml"
+    exp.write_text(
+        'name = "one"\nanalysis = "summary"\nseeds = [1]\nparticipants = { demonstrator = "expert" }\n'
+        f'[[conditions.vtd]]\nname = "teach"\nkind = "teach"\nmode = "vtd"\ndemos = 1\npath = "{p}"\n'
+    )
+    r = _limited(150_000, ["run", str(exp), "--workers", "1", "--out", str(tmp_path / "x")])
+    kept = tmp_path / "x" / "runs" / "vtd-s1-expert" / "vtd" / "teach" / "demo_01.incomplete.mcap"
+    lines = [ln for ln in r.stderr.splitlines() if ln.startswith("error:")]
+    assert r.returncode == 2 and len(lines) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert lines[0].startswith("error: 1 of 1 run(s) failed; run vtd-s1-expert: step vtd/teach (teach): ")
+    assert (
+        f"file too large for the file-size limit (EFBIG); the log written so far is kept as {kept}"
+        in lines[0]
+    )
+    assert kept.exists() and not (tmp_path / "x" / "results.md").exists()

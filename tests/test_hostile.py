@@ -524,3 +524,15 @@ def test_planing_refuses_strokes_for_a_recorded_demo_and_a_square_demo_before_an
     one_line_error(*cli(*args, "--strokes", "5")[::2], "--strokes 5 is for the simulated demonstration")
     one_line_error(*cli(*args)[::2], "a demonstration of task 'square' (its log's metadata)")
     assert not out.exists()
+
+
+def test_other_task_without_another_task_is_refused(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    assert cli("learn", str(a), "--n-weights", "50", "--out", str(m))[0] == 0
+    code, _o, err = cli("replay", str(m), "--other-task", "--out", str(tmp_path / "r.mcap"))
+    one_line_error(code, err, "--other-task: ")
+    assert "the option is for --task naming another" in err and sorted(os.listdir(tmp_path)) == [
+        "a.csv",
+        "m.json",
+    ]

@@ -152,6 +152,11 @@ def replay(
     dmp, obj = load_model(model_path)
     taught_on = obj.get("task") if isinstance(obj.get("task"), str) else None
     name = cfg.task or taught_on or DEFAULT_TASK
+    if cfg.other_task and (taught_on is None or taught_on == name):  # an option without effect
+        on = f"its own task {name!r}" if taught_on is not None else f"{name!r}; the model names no task"
+        raise UsageError(
+            f"--other-task: {model_path} is replayed on {on}: the option is for --task naming another"
+        )
     if taught_on is not None and taught_on != name and not cfg.other_task:
         raise UsageError(
             f"{model_path}: the model was taught on task {taught_on!r} (its demonstrations' logs), "

@@ -48,7 +48,7 @@ from typing import Any
 
 from iakt_cli import outdir, signals
 from iakt_cli.atomic import write_json_atomic
-from iakt_cli.errors import IaktError, Interrupted, OutputPathError
+from iakt_cli.errors import IaktError, Interrupted, OutputPathError, resource_error
 from iakt_cli.runner.params import resolve_ref
 from iakt_cli.runner.procedures import PERSON_KINDS, REGISTRY, RunContext, output_path
 
@@ -242,13 +242,16 @@ def _execute(job: dict[str, Any], d: Path, t0: float) -> dict[str, Any]:
                 msg = f"{where}: interrupted ({exc.signal_name}); a rerun redoes the run"
                 _note(log, msg)
                 return _outcome(job, "interrupted", msg, t0)
-            if isinstance(exc, IaktError):
+            fault = resource_error(exc)  # the system's limit (no space, ...), named as the CLI does
+            if fault is not None:
+                msg = f"{where}: {'; '.join([str(fault), *getattr(exc, '__notes__', [])])}"
+            elif isinstance(exc, IaktError):
                 msg = f"{where}: {' '.join(str(exc).split())}"
             else:
                 msg = f"{where}: internal error {exc.__class__.__name__}: {' '.join(str(exc).split())}"
                 log.write(traceback.format_exc())
             _note(log, "failed: " + msg)
-            res = _outcome(job, "failed", msg, t0)
+            res = {**_outcome(job, "failed", msg, t0), "resource": fault is not None}
             write_json_atomic(d / FAILED, {"status": "failed", "message": msg, "seconds": res["seconds"]})
             return res
         res = _outcome(job, "complete", "", t0)

@@ -27,7 +27,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from iakt_cli import outdir, signals
-from iakt_cli.errors import IaktError, Interrupted, OutputPathError, UsageError
+from iakt_cli.errors import IaktError, Interrupted, OutputPathError, ResourceError, UsageError
 from iakt_cli.runner.execute import CONFIG, is_done, refuse_runs_being_written, run_dir, writer_of
 
 if TYPE_CHECKING:
@@ -198,6 +198,12 @@ def run_experiment(
                     run_dask(jobs, scheduler, on_done)
                 else:
                     run_local(jobs, workers or os.cpu_count() or 1, on_done)
+        faults = [o for o in report.failed if o.get("resource")]
+        if faults:  # the system's limit: the analysis would meet it too; exit 2 as the CLI's commands
+            raise ResourceError(
+                f"{len(report.failed)} of {len(runs)} run(s) failed; run {faults[0]['run_id']}: "
+                f"{faults[0]['message']}"
+            )
         command = shlex.join(["iakt", "run", str(path)]) if command is None else command
         report.results, report.notes = analysis.analyse(exp, runs, out, ANALYSES[exp.analysis], command)
     return report
