@@ -1,7 +1,8 @@
 """The ``iakt`` command line: thin typer commands that build a config and call one function.
 
-rich is used here only (progress bars, tables). Every :class:`IaktError` becomes one line on
-stderr and its exit code (2 for usage errors); set ``IAKT_DEBUG=1`` to see tracebacks.
+rich is used here (progress bars) and in :mod:`iakt_cli.output` (tables, ``--json``) only. Every
+:class:`IaktError` becomes one line on stderr and its exit code (2 for usage errors); set
+``IAKT_DEBUG=1`` to see tracebacks.
 """
 
 from __future__ import annotations
@@ -14,19 +15,15 @@ import sys
 import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
-from dataclasses import Field, dataclass, field, fields
+from dataclasses import Field, fields
 from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.cells import cell_len
-from rich.console import Console
 from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.segment import Segment
-from rich.table import Table
-from rich.text import Text
 
+from iakt_cli import output
 from iakt_cli.errors import IaktError, Interrupted, UsageError, resource_error
 from iakt_cli.options import (
     BagFields,
@@ -38,6 +35,7 @@ from iakt_cli.options import (
     SimFields,
     TeachFields,
 )
+from iakt_cli.output import Table, err_console, fmt, out_console, print_json, show
 
 try:  # typer >= 0.20 vendors click
     from typer._click.exceptions import ClickException as _ClickException
@@ -53,77 +51,7 @@ app = typer.Typer(
     rich_markup_mode="markdown",
     help="Kinesthetic teaching experiments (IAKT, wood planing) on a simulated KUKA LWR4+.",
 )
-# stdout: never wrapped by rich (a long path or line stays one line) and never read as markup
-out_console = Console(soft_wrap=True, markup=False)
-err_console = Console(stderr=True)
 _ARGS: list[str] | None = None  # the arguments main() was given (None: sys.argv's)
-
-
-def _fmt(v: Any, nd: int = 2) -> str:
-    if isinstance(v, float):
-        return f"{v:.{nd}f}"
-    return str(v)
-
-
-@dataclass
-class _Table:
-    """A table the CLI prints (:func:`_show`): a title, column headers, rows of text; the first
-    ``names`` columns hold names (left-justified), the others numbers (right-justified)."""
-
-    title: str
-    columns: tuple[str, ...]
-    names: int = 0
-    rows: list[tuple[str, ...]] = field(default_factory=list)
-
-    def add_row(self, *cells: str) -> None:
-        self.rows.append(cells)
-
-
-def _markdown(t: _Table) -> str:
-    """``t`` as its title and a markdown table, columns padded to their widest cell, nothing cut."""
-    cells = [[c.replace("|", "\\|").replace("\n", "\\n") for c in row] for row in (t.columns, *t.rows)]
-    widths = [max(3, *(len(row[i]) for row in cells)) for i in range(len(t.columns))]
-    left = [i < t.names for i in range(len(widths))]
-
-    def line(row: list[str]) -> str:
-        padded = (c.ljust(w) if lf else c.rjust(w) for c, w, lf in zip(row, widths, left, strict=True))
-        return "| " + " | ".join(padded) + " |"
-
-    rule = line(
-        [":" + "-" * (w - 1) if lf else "-" * (w - 1) + ":" for w, lf in zip(widths, left, strict=True)]
-    )
-    return "\n".join([t.title, "", line(cells[0]), rule, *map(line, cells[1:])])
-
-
-def _show(t: _Table) -> None:
-    """Print ``t`` on stdout: a rich table on a terminal wide enough for every cell and header
-    word whole; else (a pipe, a file, a narrow terminal) :func:`_markdown`."""
-    if out_console.is_terminal:
-        table = Table()
-        for i, c in enumerate(t.columns):
-            widest = max([cell_len(r[i]) for r in t.rows] + [cell_len(w) for w in c.split()])
-            table.add_column(
-                Text(c), justify="left" if i < t.names else "right", min_width=widest, overflow="fold"
-            )
-        for r in t.rows:
-            table.add_row(*map(Text, r))
-        lines = Segment.split_lines(out_console.render(table))
-        if all(Segment.get_line_length(ln) <= out_console.width for ln in lines):
-            out_console.print(Text(t.title, style="bold"))
-            out_console.print(table)
-            return
-    out_console.print(_markdown(t), highlight=False)
-
-
-_JSON_SHOWN = [False]  # the command printed its --json result (a failure after it adds none)
-
-
-def _print_json(obj: Any) -> None:
-    """``obj`` on stdout as the strict JSON the result files hold (NaN as null)."""
-    from iakt_cli.atomic import json_text
-
-    print(json_text(obj), flush=True)
-    _JSON_SHOWN[0] = True
 
 
 def _wants_json(args: list[str]) -> bool:
@@ -136,12 +64,10 @@ def _wants_json(args: list[str]) -> bool:
 
 
 def _json_failure(message: str, code: int, kind: str) -> None:
-    """A failed command's ``--json`` result, when it asked for one and printed none: its status
-    ("interrupted" or "failed"), the error's class and message, the exit code."""
-    if _JSON_SHOWN[0] or _ARGS is None or not _wants_json(_ARGS):
-        return
-    status = "interrupted" if code == 130 else "failed"
-    _print_json({"status": status, "error": kind, "message": message, "exit_code": code})
+    """A failed command's ``--json`` result (:func:`iakt_cli.output.print_failure`), when it
+    asked for one and printed none."""
+    if not output.json_shown() and _ARGS is not None and _wants_json(_ARGS):
+        output.print_failure(message, code, kind)
 
 
 def _command() -> str:
@@ -255,7 +181,7 @@ def teach(
     # the output directory is claimed (locked, checked for an earlier run's files) before any work
     with outdir.claim_dir(out, outdir.TEACH_PATTERNS, overwrite), signals.stop_at_tick_boundary():
         session = prepare_teach(cfg)
-        table = _Table(
+        table = Table(
             f"iakt teach — {cfg.mode}, {cfg.human.demonstrator}",
             ("demo", "k_xy [N/m]", "duration [s]", "mean dist [mm]", "max dist [mm]", "drawing [%]",
              "coverage [%]", "corner cut [mm]", "peak F_h [N]", "mean F_h [N]", "work [J]"),
@@ -275,10 +201,10 @@ def teach(
                 k = "free" if not st.stiffness or st.stiffness[0] == 0 else f"{st.stiffness[0]:.0f}"
                 m, nan = st.metrics, float("nan")
                 table.add_row(
-                    str(st.index), k, _fmt(st.duration), _fmt(m.get("template_mean_mm", "—")),
-                    _fmt(m.get("template_max_mm", "—")), _fmt(100 * m.get("drawing_fraction", nan), 0),
-                    _fmt(100 * (m.get("coverage") or nan), 1), _fmt(m.get("corner_cut_mean_mm") or "—"),
-                    _fmt(st.human_force_peak), _fmt(st.human_force_mean), _fmt(st.human_work_positive),
+                    str(st.index), k, fmt(st.duration), fmt(m.get("template_mean_mm", "—")),
+                    fmt(m.get("template_max_mm", "—")), fmt(100 * m.get("drawing_fraction", nan), 0),
+                    fmt(100 * (m.get("coverage") or nan), 1), fmt(m.get("corner_cut_mean_mm") or "—"),
+                    fmt(st.human_force_peak), fmt(st.human_force_mean), fmt(st.human_work_positive),
                 )  # fmt: skip
 
             run = run_iakt if cfg.mode == "iakt" or cfg.learn else run_teach
@@ -286,9 +212,9 @@ def teach(
     for note in res.notes:
         err_console.print(f"note: {escape(note)}")
     if as_json:
-        _print_json(res.to_dict())
+        print_json(res.to_dict())
         return
-    _show(table)
+    show(table)
     if res.replication is not None:
         out_console.print(replication_line(res.replication.to_dict()))
     out_console.print(f"logs and summary.json in {out}")
@@ -338,13 +264,13 @@ def align(
     ):
         report = align_files(demos, out, reference, window, not no_crosswarp)
     if as_json:
-        _print_json(report)
+        print_json(report)
         return
-    t = _Table("iakt align", ("demo", "samples", "DTW before", "L1 after", "path length"), names=1)
+    t = Table("iakt align", ("demo", "samples", "DTW before", "L1 after", "path length"), names=1)
     for row in report["demos"]:
-        before, after = (_fmt(row.get(k, "—"), 4) for k in ("dtw_distance", "distance_after"))
+        before, after = (fmt(row.get(k, "—"), 4) for k in ("dtw_distance", "distance_after"))
         t.add_row(row["path"], str(row["samples"]), before, after, str(row.get("path_length", "reference")))
-    _show(t)
+    show(t)
     out_console.print(
         f"mean pairwise L1 distance between aligned demos: "
         f"{report['mean_pairwise_distance']:.6g} (per sample, m)"
@@ -418,9 +344,9 @@ def replay(
     )  # fmt: skip
     # only what applies: no template columns for a replay that never touched the paper
     shown = tuple(k for k in keys if k in info and info[k] is not None and info[k] == info[k])
-    t = _Table("iakt replay", shown)
-    t.add_row(*(_fmt(info[k]) for k in shown))
-    _show(t)
+    t = Table("iakt replay", shown)
+    t.add_row(*(fmt(info[k]) for k in shown))
+    show(t)
     out_console.print(f"log: {info['out']}")
 
 
@@ -463,8 +389,7 @@ def evaluate(
         for note in row.notes:
             print(f"note: {row.path}: {' '.join(note.split())}", file=sys.stderr)
     if as_json:
-        print(ev.dumps(res), flush=True)
-        _JSON_SHOWN[0] = True
+        output.print_json_text(ev.dumps(res))
         return
     values = [r.scalars() for r in res.logs]
     shown = [n for n in ev.TABLE_COLUMNS if any(v[n] is not None for v in values)]
@@ -472,16 +397,14 @@ def evaluate(
     if len(set(names)) < len(names):
         names = [r.path for r in res.logs]
     if shown:
-        t = _Table(
+        t = Table(
             "iakt evaluate — the whole path against the template, planar, in mm",
             ("log", *(ev.TABLE_COLUMNS[n] for n in shown)),
             names=1,
         )
         for name, v in zip(names, values, strict=True):
-            t.add_row(
-                name, *("—" if v[n] is None else _fmt(v[n], 3 if n == "coverage" else 2) for n in shown)
-            )
-        _show(t)
+            t.add_row(name, *("—" if v[n] is None else fmt(v[n], 3 if n == "coverage" else 2) for n in shown))
+        show(t)
         for n in ("template_distance_mm", "coverage"):
             s = res.summary.get(n)
             if s is not None and s["n"] > 1:
@@ -490,13 +413,13 @@ def evaluate(
                     + (f" ({s['missing']} without)" if s["missing"] else "")
                 )
     if reference is not None:
-        r = _Table(f"RMSE against {reference}", ("log", "metric", "aligned (DTW)", "unaligned"), names=2)
+        r = Table(f"RMSE against {reference}", ("log", "metric", "aligned (DTW)", "unaligned"), names=2)
         for name, row in zip(names, res.logs, strict=True):
             rm: dict[str, Any] = row.metrics.get("rmse") or {}
             for k, v in rm.get("aligned", {}).items():
                 u = rm["unaligned"].get(k)
                 r.add_row(name, k, f"{v:.4g}", "—" if u is None else f"{u:.4g}")
-        _show(r)
+        show(r)
     if res.groups is not None:
         from iakt_cli.procedures.compare import TEST_KEY
 
@@ -584,9 +507,9 @@ def planing(
         with err_console.status("planing") as st:
             res = run_planing(cfg, out, _command(), lambda s: st.update(f"planing: {s}"), setup)
     if as_json:
-        _print_json(res.to_dict())
+        print_json(res.to_dict())
         return
-    t = _Table(
+    t = Table(
         "iakt planing — reenactments against the demonstration (DTW-aligned)",
         ("run", "pos RMSE [mm]", "F_orth RMSE [N]", "F_long RMSE [N]", "roll dev [deg]",
          "pitch on wood [deg]", "removed [mm^3]", "mass [mg]", "cuts", "stalls", "C_c≠0 [%]"),
@@ -594,7 +517,7 @@ def planing(
     )  # fmt: skip
 
     def removed(r: dict[str, Any]) -> tuple[str, ...]:  # the plank's bookkeeping: the last columns but one
-        vol, mass = _fmt(r["volume_removed_m3"] * 1e9, 1), _fmt(r["mass_removed_kg"] * 1e6, 1)
+        vol, mass = fmt(r["volume_removed_m3"] * 1e9, 1), fmt(r["mass_removed_kg"] * 1e6, 1)
         return vol, mass, str(r["strokes_cutting"]), str(r["stalls"])
 
     reen = res.reenactments or {}
@@ -602,16 +525,16 @@ def planing(
     r = None if res.demonstration is None else res.demonstration.removed
     if r is not None:
         pd = None if first is None else first.angular_deviation_transversal.get("reference_on_wood_rms_deg")
-        t.add_row("demo", "", "", "", "", _fmt(pd, 3) if pd is not None else "", *removed(r), "")
+        t.add_row("demo", "", "", "", "", fmt(pd, 3) if pd is not None else "", *removed(r), "")
     for cond, v in reen.items():
         a = v.rmse["aligned"]
         dev = v.angular_deviation_longitudinal.get("aligned_rms_difference_deg", float("nan"))
         pitch = v.angular_deviation_transversal.get("on_wood_rms_deg", float("nan"))
         t.add_row(
-            cond, _fmt(a["position_m"] * 1e3), _fmt(a["orthogonal_force_N"]), _fmt(a["longitudinal_force_N"]),
-            _fmt(dev, 3), _fmt(pitch, 3), *removed(v.removed), _fmt(100.0 * v.coupling_fraction, 1),
+            cond, fmt(a["position_m"] * 1e3), fmt(a["orthogonal_force_N"]), fmt(a["longitudinal_force_N"]),
+            fmt(dev, 3), fmt(pitch, 3), *removed(v.removed), fmt(100.0 * v.coupling_fraction, 1),
         )  # fmt: skip
-    _show(t)
+    show(t)
     out_console.print(f"logs, model, height fields and summary.json in {out}")
 
 
@@ -664,7 +587,7 @@ def run(
             experiment, out, workers, scheduler, figures_only, on_event, _command(), overwrite
         )
     if as_json:
-        _print_json(report.to_dict())
+        print_json(report.to_dict())
     else:
         out_console.print(
             f"{report.experiment}: {report.total} run(s); {len(report.skipped)} already done, "
@@ -850,7 +773,7 @@ def main(argv: list[str] | None = None) -> None:
 
     args = sys.argv[1:] if argv is None else argv
     _ARGS = list(args)
-    _JSON_SHOWN[0] = False
+    output.new_command()
     try:
         with signals.installed():
             try:

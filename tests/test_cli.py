@@ -674,17 +674,17 @@ def test_a_terminal_table_is_rich_when_it_fits_and_markdown_when_it_does_not(mon
 
     from rich.console import Console
 
-    import iakt_cli.cli as cli_mod
+    from iakt_cli import output
 
     rows = [("a_long_log_name_of_the_first_demonstration.mcap", "22.4567", "1234567.89"), ("b", "0.1", "—")]
-    t = cli_mod._Table("title", ("log", "dist mean [mm]", "Hausdorff"), names=1, rows=list(rows))
+    t = output.Table("title", ("log", "dist mean [mm]", "Hausdorff"), names=1, rows=list(rows))
     for width, boxed in ((120, True), (50, False)):
         buf = io.StringIO()
         con = Console(
             file=buf, width=width, force_terminal=True, color_system=None, soft_wrap=True, markup=False
         )
-        monkeypatch.setattr(cli_mod, "out_console", con)
-        cli_mod._show(t)
+        monkeypatch.setattr(output, "out_console", con)
+        output.show(t)
         text = buf.getvalue()
         body = [ln for ln in text.splitlines() if ln.startswith("│")]
         if boxed:

@@ -343,7 +343,7 @@ def signalling(fn):
 if where == "start-up":  # the command's first look at its output path (config and imports done)
     outdir.check_dir = signalling(outdir.check_dir)
 else:  # printing the table, once the run is complete
-    cli._show = signalling(cli._show)
+    cli.show = signalling(cli.show)
 cli.main(args)
 """
 
