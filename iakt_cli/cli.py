@@ -826,7 +826,7 @@ def _main(args: list[str]) -> None:
     _exit(rv if isinstance(rv, int) else 0)
 
 
-if __name__ == "__main__":  # python -m iakt_cli.cli: as the iakt script, signals taken from its start
-    from iakt_cli.__main__ import main as script
+if __name__ == "__main__":  # python -m iakt_cli.cli: as python -m iakt_cli, the iakt script
+    import runpy
 
-    script()
+    runpy.run_module("iakt_cli", run_name="__main__")

@@ -321,11 +321,11 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     demo = tmp_path / "demo.csv"
     demo.write_text("t,x\n")
     seen.clear()
-    r = runner.invoke(app, ["planing", "--condition", "fixed", "--strokes", "2", "--demo", str(demo),
+    r = runner.invoke(app, ["planing", "--condition", "fixed", "--demo", str(demo),
                             "--seed", "7", "--plank-distance", "0.5", "--n-weights", "60",
                             "--orientation", "quaternion", "--out", str(tmp_path / "plane")])  # fmt: skip
     assert r.exit_code == 0, r.output
-    want_p = PlaningConfig("fixed", 2, demo, 7, 0.5, 60, "quaternion")
+    want_p = PlaningConfig("fixed", 3, demo, 7, 0.5, 60, "quaternion")  # a recording: --strokes refused
     assert seen == [("prepare_planing", want_p), ("run_planing", want_p)]
     row = next(ln for ln in r.stdout.splitlines() if "fixed" in ln).split("|")  # a pipe: markdown
     assert [c.strip() for c in row[2:4]] == ["4.30", "33.00"]  # position [mm], orthogonal force [N]
