@@ -487,7 +487,7 @@ def test_an_interrupted_planing_run_leaves_the_hooks_files(tmp_path, monkeypatch
         sims.clear()
         run = tmp_path / "run"  # one path for both: the logs and the summary record it
         with pytest.raises(Interrupted):
-            pl.run_planing(PlaningConfig("both", 1, demo=demo, seed=2, n_weights=60), run)
+            pl.run_planing(PlaningConfig("both", demo=demo, seed=2, n_weights=60), run)
         ran = kernel_ticks()
         assert ran > RUN if compiled else ran == 0, ran
         assert sims[-1].tick == RUN
