@@ -321,11 +321,11 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
     demo = tmp_path / "demo.csv"
     demo.write_text("t,x\n")
     seen.clear()
-    r = runner.invoke(app, ["planing", "--condition", "fixed", "--strokes", "2", "--demo", str(demo),
+    r = runner.invoke(app, ["planing", "--condition", "fixed", "--demo", str(demo),
                             "--seed", "7", "--plank-distance", "0.5", "--n-weights", "60",
                             "--orientation", "quaternion", "--out", str(tmp_path / "plane")])  # fmt: skip
     assert r.exit_code == 0, r.output
-    want_p = PlaningConfig("fixed", 2, demo, 7, 0.5, 60, "quaternion")
+    want_p = PlaningConfig("fixed", 3, demo, 7, 0.5, 60, "quaternion")  # a recording: --strokes refused
     assert seen == [("prepare_planing", want_p), ("run_planing", want_p)]
     row = next(ln for ln in r.stdout.splitlines() if "fixed" in ln).split("|")  # a pipe: markdown
     assert [c.strip() for c in row[2:4]] == ["4.30", "33.00"]  # position [mm], orthogonal force [N]
@@ -674,17 +674,17 @@ def test_a_terminal_table_is_rich_when_it_fits_and_markdown_when_it_does_not(mon
 
     from rich.console import Console
 
-    import iakt_cli.cli as cli_mod
+    from iakt_cli import output
 
     rows = [("a_long_log_name_of_the_first_demonstration.mcap", "22.4567", "1234567.89"), ("b", "0.1", "—")]
-    t = cli_mod._Table("title", ("log", "dist mean [mm]", "Hausdorff"), names=1, rows=list(rows))
+    t = output.Table("title", ("log", "dist mean [mm]", "Hausdorff"), names=1, rows=list(rows))
     for width, boxed in ((120, True), (50, False)):
         buf = io.StringIO()
         con = Console(
             file=buf, width=width, force_terminal=True, color_system=None, soft_wrap=True, markup=False
         )
-        monkeypatch.setattr(cli_mod, "out_console", con)
-        cli_mod._show(t)
+        monkeypatch.setattr(output, "out_console", con)
+        output.show(t)
         text = buf.getvalue()
         body = [ln for ln in text.splitlines() if ln.startswith("│")]
         if boxed:

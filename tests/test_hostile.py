@@ -4,6 +4,7 @@ is one line and exit 2, nothing is written over what is read, nothing silently w
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pandas as pd
@@ -414,3 +415,124 @@ def test_evaluate_workers_stop_when_a_log_fails_or_the_run_is_interrupted(tmp_pa
         raise
     assert p.returncode == 0 and out == f"raised {raised}\n", (out, err)
     assert "Traceback" not in err, err
+
+
+def _foreign_log(path, topics):
+    """An MCAP recorded by another tool: Foxglove PoseInFrame on ``topics[0]`` (x = 0.5 + k / 1e4
+    plus the topic's index / 10), a force/torque wrench on the topic named "wrench" if any."""
+    with open(path, "wb") as fh:
+        w = FastMcapWriter(fh)
+        sid = w.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        ids = {t: w.register_channel(t, "json", sid) for t in topics}
+        for k in range(200):
+            t = 1_000_000 * (k + 1)
+            for j, topic in enumerate(topics):
+                if "wrench" in topic:
+                    msg = {
+                        "force": {"x": 0.0, "y": 0.0, "z": 2.0 + k / 100},
+                        "torque": {"x": 0, "y": 0, "z": 0},
+                    }
+                else:
+                    msg = {"pose": {"position": {"x": 0.5 + k / 1e4 + j / 10, "y": 0.0, "z": 0.002}}}
+                w.add_message(ids[topic], t, json.dumps(msg).encode(), t)
+        w.finish()
+    return path
+
+
+def test_the_topic_options_choose_an_mcap_recordings_pose_and_wrench(cli, tmp_path):
+    # another tool's MCAP with its own topic names: the options name them as for a ROS 2 bag
+    p = _foreign_log(tmp_path / "arm.mcap", ["/tcp/pose", "/arm/pose", "/arm/wrench"])
+    d = read_demo(p)  # no options: the contract's /tcp/pose, no wrench
+    np.testing.assert_allclose(d.col("x"), 0.5 + np.arange(200) / 1e4, rtol=0, atol=1e-12)
+    assert "fz" not in d.columns
+    from iakt_cli.mcap_read import BagTopics
+
+    d = read_demo(p, topics=BagTopics("/arm/pose", "/arm/wrench"))
+    np.testing.assert_allclose(d.col("x"), 0.6 + np.arange(200) / 1e4, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(d.col("fz"), 2.0 + np.arange(200) / 100, rtol=0, atol=1e-12)
+    topics = ["--pose-topic", "/arm/pose", "--wrench-topic", "/arm/wrench"]
+    code, _o, err = cli("learn", str(p), *topics, "--dims", "x,y,z,fz", "--n-weights", "20",
+                        "--out", str(tmp_path / "m.json"))  # fmt: skip
+    assert code == 0, err
+    model = json.loads((tmp_path / "m.json").read_text())
+    assert model["dims"] == ["x", "y", "z", "fz"], model["dims"]
+    code, _o, err = cli("evaluate", str(p), "--pose-topic", "/arm/pos", "--template", SQ)
+    one_line_error(code, err, "--pose-topic /arm/pos: no such topic with messages; topics found: /arm/pose")
+
+
+def test_the_topic_options_are_refused_for_csv_recordings_alone(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    b = write_demo_csv(tmp_path / "b.csv", 300, 1.1, 1)
+    for args in (["--pose-topic", "/arm/pose"], ["--wrench-topic", "none"]):
+        code, _o, err = cli("evaluate", str(a), *args, "--template", SQ)
+        one_line_error(code, err, f"{' '.join(args)}: the input is a CSV recording, with columns, not topics")
+    code, _o, err = cli("align", str(a), str(b), "--pose-topic", "/p", "--out", str(tmp_path / "al"))
+    one_line_error(code, err, "--pose-topic /p: the inputs are CSV recordings, with columns")
+    assert not (tmp_path / "al").exists()
+    # beside an MCAP recording a CSV one (the reference here) is read as it is
+    p = _foreign_log(tmp_path / "arm.mcap", ["/arm/pose"])
+    code, out, err = cli("evaluate", str(p), "--pose-topic", "/arm/pose", "--reference", str(a), "--json")
+    assert code == 0, err
+
+
+def test_a_zero_quaternion_learned_is_named_by_file_and_time(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 600, 1.0, 0)
+    df = pd.read_csv(a)
+    df.loc[100, ["qw", "qx", "qy", "qz"]] = 0.0
+    df.to_csv(a, index=False, float_format="%.17g")
+    code, _o, err = cli("learn", str(a), "--out", str(tmp_path / "m.json"))
+    one_line_error(code, err, f"{a}: the orientation at t = 0.2 s (sample 101) is a zero quaternion")
+    assert not (tmp_path / "m.json").exists()
+
+
+@pytest.mark.parametrize("flag, value", [("contact", 2.0), ("contact", 0.5), ("drawing", -1.0)])
+def test_a_0_1_column_with_another_value_is_refused(cli, tmp_path, flag, value):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    df = pd.read_csv(a)
+    df[flag] = 1.0
+    df.loc[5, flag] = value
+    df.to_csv(a, index=False)
+    code, _o, err = cli("evaluate", str(a), "--template", SQ)
+    one_line_error(code, err, f"{a}: {flag} = {value:g} in row 7; {flag} is 0 or 1")
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["export", "LOG", "--ros2", "x.mcap/"], ["export", "LOG", "--ros2=x.mcap/"],
+     ["learn", "A", "--out", "m.json/"], ["evaluate", "A", "--template", SQ, "--csv", "r.csv/"]],
+)  # fmt: skip
+def test_a_file_output_named_as_a_directory_is_refused(cli, tmp_path, args, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    args = [{"LOG": "a.csv", "A": "a.csv"}.get(a, a) for a in args]
+    code, _o, err = cli(*args)
+    one_line_error(code, err, "a file to write, named as a directory (the trailing '/')")
+    assert sorted(os.listdir(tmp_path)) == ["a.csv"]
+
+
+def test_planing_refuses_strokes_for_a_recorded_demo_and_a_square_demo_before_any_file(cli, tmp_path):
+    from iakt_cli.logs import McapLog
+
+    log = McapLog(tmp_path / "demo.mcap", {"seed": 0, "task": "square"})
+    for i in range(200):
+        t = 1_000_000 * (i + 1)
+        log.pose("/tcp/pose", t, np.array([0.6 + 1e-4 * i, 0.0, 0.06]), np.array([0.0, 0.0, 1.0, 0.0]))
+        log.wrench("/ft/wrench", t, np.array([-20.0, 0.0, 30.0, 0.0, 0.0, 0.0]))
+    d = log.close(True)
+    out = tmp_path / "p"
+    args = ("planing", "--demo", str(d), "--n-weights", "20", "--out", str(out))
+    one_line_error(*cli(*args, "--strokes", "5")[::2], "--strokes 5 is for the simulated demonstration")
+    one_line_error(*cli(*args)[::2], "a demonstration of task 'square' (its log's metadata)")
+    assert not out.exists()
+
+
+def test_other_task_without_another_task_is_refused(cli, tmp_path):
+    a = write_demo_csv(tmp_path / "a.csv", 300, 1.0, 0)
+    m = tmp_path / "m.json"
+    assert cli("learn", str(a), "--n-weights", "50", "--out", str(m))[0] == 0
+    code, _o, err = cli("replay", str(m), "--other-task", "--out", str(tmp_path / "r.mcap"))
+    one_line_error(code, err, "--other-task: ")
+    assert "the option is for --task naming another" in err and sorted(os.listdir(tmp_path)) == [
+        "a.csv",
+        "m.json",
+    ]
