@@ -439,7 +439,8 @@ class PlaningConfig(PlaningFields):
     """``iakt planing``: paper B's experiment (``compliant``: the DMP's orientation; ``fixed``:
     held parallel to the plank, maximally stiff); ``plank_distance`` None: the task's default (the
     task checks its range, and the reach in ``prepare_planing``); ``plank_layout``: the plank
-    across or along the arm's reach (:data:`iakt_cli.tasks.planing.LAYOUTS`). The fields: options.PlaningFields."""
+    across or along the arm's reach (:data:`iakt_cli.tasks.planing.LAYOUTS`). The fields:
+    options.PlaningFields."""
 
     def __post_init__(self) -> None:
         check_choices(self)

@@ -363,7 +363,9 @@ def run_planing(
         res = replace(res, model_path=str(model), model=learned, reenactments={})
         for cond in setup.conditions:
             say(f"reenactment ({cond})")
-            task = PlaningTask(seed=cfg.seed, strokes=cfg.strokes, distance=setup.distance, layout=cfg.plank_layout)
+            task = PlaningTask(
+                seed=cfg.seed, strokes=cfg.strokes, distance=setup.distance, layout=cfg.plank_layout
+            )
             log = out / reenactment(cond)
             rep = replay(
                 ReplayConfig(

@@ -216,7 +216,9 @@ SURFACE = TaskTopic("/plank/surface", "foxglove.Grid", GRID)
 def check_distance(distance: float) -> float:
     """The plank's distance [m] from the base axis, in ``(0, DISTANCE_MAX)`` (NaN fails too)."""
     if not (0.0 < distance < DISTANCE_MAX):
-        raise UsageError(f"the plank's distance from the base axis must be 0-{DISTANCE_MAX:g} m, got {distance} m")
+        raise UsageError(
+            f"the plank's distance from the base axis must be 0-{DISTANCE_MAX:g} m, got {distance} m"
+        )
     return float(distance)
 
 
@@ -286,7 +288,9 @@ class PlaningTask(Task):
             f'solreffriction="{CHIP_SOLREF[0]} {CHIP_SOLREF[1]}" width="0.0005" rgba="0 0 0 0">'
             '<site site="edge"/><site site="chip_far"/></spatial>'
         )
-        return TaskScene("planing", plane_tool(), world, asset, tendon, grasp_above=GRASP_ABOVE, base=self.base)
+        return TaskScene(
+            "planing", plane_tool(), world, asset, tendon, grasp_above=GRASP_ABOVE, base=self.base
+        )
 
     def bind(self, model: mujoco.MjModel) -> None:
         self._model = model
