@@ -836,3 +836,15 @@ def test_another_experiments_runs_are_refused_unless_overwrite(tmp_path, cli, sm
     assert code == 0, err
     for r in RUNS:
         assert json.loads((out / "runs" / r / "done.json").read_text())["config"]["experiment"] == "other"
+
+
+def test_figures_only_without_finished_runs_is_a_usage_error(tmp_path, cli):
+    """--figures-only on an output that holds no finished run has nothing to draw from: one line
+    naming the option, exit 2 (it was 'nothing to analyse', exit 1, as for runs that failed), and
+    nothing written there."""
+    out = tmp_path / "empty"
+    code, _o, err = cli("run", str(SMOKE), "--out", str(out), "--figures-only")
+    assert code == 2, err
+    assert err.startswith("error: ") and len(err.strip().splitlines()) == 1, err
+    assert "--figures-only" in err and "none of the" in err
+    assert not (out / "results.md").exists()

@@ -173,6 +173,11 @@ def run_experiment(
         # stopping it) still writes its directory: refused before the stop file it reads is gone
         refuse_runs_being_written(run_dir(out, r.run_id) for r in runs)
         (out / STOP_FILE).unlink(missing_ok=True)  # left by an interrupted run: this one resumes
+        if figures_only and not any(is_done(run_dir(out, r.run_id), r.config) for r in runs):
+            raise UsageError(
+                f"{out}: --figures-only draws from finished runs, and none of the {len(runs)} runs "
+                f"of {exp.name!r} has finished there; run it without --figures-only"
+            )
         if not figures_only:
             jobs = []
             for r in runs:
