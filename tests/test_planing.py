@@ -386,3 +386,25 @@ def test_a_stroke_across_the_reach_asks_less_of_the_joints():
         worst[layout] = np.array(ratios)
     assert worst["radial"][2:, 3].min() > 1.0  # j4 from mid-stroke on
     assert worst["tangential"].max() < 0.75
+
+
+def test_a_tangential_set_up_travels_with_its_logs(tmp_path, cli):
+    """The plank's layout is part of the set-up a model's replay rebuilds: a model learned from a
+    tangential demonstration replays with the base beside the plank (its log says so), and
+    planing --demo of that demonstration with the default radial layout is refused, naming it."""
+    out = tmp_path / "tan"
+    code, _, err = cli(
+        "planing", "--plank-layout", "tangential", "--strokes", "1", "--n-weights", "60", "--seed", "2",
+        "--condition", "fixed", "--out", str(out),
+    )  # fmt: skip
+    assert code == 0, err
+    m, r = tmp_path / "m.json", tmp_path / "r.mcap"
+    code, _o, err = cli("learn", str(out / "demo.mcap"), "--n-weights", "60", "--out", str(m))
+    assert code == 0, err
+    assert json.loads(m.read_text())["task_options"] == {"distance": 0.45, "layout": "tangential"}
+    code, _o, err = cli("replay", str(m), "--seed", "2", "--out", str(r))
+    assert code == 0, err
+    assert read_demo(r).metadata["plank_layout"] == "tangential"
+    code, _o, err = cli("planing", "--demo", str(out / "demo.mcap"), "--out", str(tmp_path / "again"))
+    assert code == 2 and "tangential" in err and "--plank-layout" in err, err
+    assert not (tmp_path / "again").exists()

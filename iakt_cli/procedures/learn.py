@@ -26,6 +26,7 @@ from iakt_cli.procedures.align import align_demos, load_demos
 from iakt_cli.recordings import Demo
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import continuous
+from iakt_cli.tasks.base import recorded_options
 
 if TYPE_CHECKING:  # annotations only: config imports this module to check its values
     from iakt_cli.config import LearnConfig
@@ -249,6 +250,9 @@ def learn_files(cfg: LearnConfig, out: Path) -> LearnResult:
     task = demonstrations_agree(demos, "task", False)
     if task is not None:
         extra["task"] = task
+        options = [recorded_options(d.metadata) for d in demos]
+        if options[0] is not None and all(o == options[0] for o in options):
+            extra["task_options"] = options[0]  # the set-up a replay on the task rebuilds
     if qdmp is not None:
         extra["quaternion_dmp"] = quat_block(qdmp)
     save_model(out, dmp, [d.path for d in demos], aligned and len(demos) >= 2, extra)

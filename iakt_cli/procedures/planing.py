@@ -50,6 +50,7 @@ from iakt_cli.recordings import FORCE_COLS, QUAT_COLS, Demo, read_demo, task_int
 from iakt_cli.resample import uniform_grid
 from iakt_cli.rotations import mat_to_quat, qconj, qlog, qmul
 from iakt_cli.signals import summary_status
+from iakt_cli.tasks.base import recorded_options
 from iakt_cli.tasks.planing import CONTACT_ON, PLANK_DISTANCE, R_TOOL_DOWN, PlaningTask
 
 RATE = 500.0  # [Hz] paper B's control loop
@@ -97,6 +98,16 @@ def prepare_planing(cfg: PlaningConfig, out: Path) -> PlaningSetup:
         recorded = read_demo(demo)
         if failed := incomplete(recorded.metadata):  # its run said it failed
             raise UsageError(f"{demo}: {failed}; planing learns from a finished demonstration")
+        set_up = recorded_options(recorded.metadata)  # a simulated demonstration's plank
+        if isinstance(set_up, dict) and (set_up.get("layout"), set_up.get("distance")) != (
+            task.layout,
+            task.distance,
+        ):
+            raise UsageError(
+                f"{demo}: demonstrated with the plank {set_up.get('layout')} at {set_up.get('distance')} m "
+                f"from the base axis, not {task.layout} at {task.distance} m: give --plank-layout and "
+                "--plank-distance as it was"
+            )
         taught = recorded.metadata.get("task")
         if isinstance(taught, str) and taught != "planing":  # its model would be refused after the copy
             raise UsageError(

@@ -162,7 +162,15 @@ def replay(
             f"{model_path}: the model was taught on task {taught_on!r} (its demonstrations' logs), "
             f"not {name!r}: replay it with --task {taught_on}, or give --other-task to replay it on {name}"
         )
-    the_task = make_task(name, seed) if task is None else task
+    options = obj.get("task_options") if name == taught_on else None  # its demonstrations' set-up
+    try:
+        the_task = (
+            make_task(name, seed, **(options if isinstance(options, dict) else {})) if task is None else task
+        )
+    except TypeError:
+        raise UsageError(
+            f"{model_path}: its task_options {options} are not options of task {name!r}"
+        ) from None
     if the_task.name != name:
         raise UsageError(f"replay: the task given is {the_task.name!r} but the config names {name!r}")
     joint_friction_fraction = cfg.joint_friction_fraction

@@ -328,3 +328,16 @@ class Task(ABC):
         """The task's metrics of one run from its tip path ``(n, 3)`` [m] and the ``working``
         mask ``(n,)``; every sample is accounted for (what is left out is reported)."""
         return {"samples": int(len(t)), "working_fraction": float(np.mean(working)) if len(working) else 0.0}
+
+
+def recorded_options(metadata: dict[str, Any]) -> dict[str, Any] | None:
+    """The task's options a log's metadata recorded (:meth:`Task.metadata`'s ``task_options``:
+    what a replay needs to rebuild the set-up, e.g. planing's plank layout), or None (another
+    tool's log, an older one, an unreadable value)."""
+    v = metadata.get("task_options")
+    if isinstance(v, str):
+        try:
+            v = json.loads(v)
+        except ValueError:
+            return None
+    return v if isinstance(v, dict) else None

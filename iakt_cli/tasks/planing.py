@@ -569,6 +569,8 @@ class PlaningTask(Task):
             "plank_layout": self.layout,
             "plank_mean_density": float(self.plank.rho.mean()),
             "strokes_planned": self.strokes,
+            # what a replay of a model learned from this log needs to stand where it stood
+            "task_options": {"distance": self.distance, "layout": self.layout},
         }
 
     def metrics(
