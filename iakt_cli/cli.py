@@ -571,7 +571,8 @@ def planing(
     t = Table(
         "iakt planing — reenactments against the demonstration (DTW-aligned)",
         ("run", "pos RMSE [mm]", "F_orth RMSE [N]", "F_long RMSE [N]", "roll dev [deg]",
-         "pitch on wood [deg]", "removed [mm^3]", "mass [mg]", "cuts", "stalls", "C_c≠0 [%]"),
+         "roll on wood [deg]", "pitch on wood [deg]", "removed [mm^3]", "mass [mg]", "cuts", "stalls",
+         "C_c≠0 [%]"),
         names=1,
     )  # fmt: skip
 
@@ -582,16 +583,21 @@ def planing(
     reen = res.reenactments or {}
     first = next(iter(reen.values()), None)
     r = None if res.demonstration is None else res.demonstration.removed
-    if r is not None:
-        pd = None if first is None else first.angular_deviation_transversal.get("reference_on_wood_rms_deg")
-        t.add_row("demo", "", "", "", "", fmt(pd, 3) if pd is not None else "", *removed(r), "")
+    if r is not None:  # the demonstration's own angles on the wood (the reference's)
+        ref = "reference_on_wood_rms_deg"
+        rd = None if first is None else first.angular_deviation_longitudinal.get(ref)
+        pd = None if first is None else first.angular_deviation_transversal.get(ref)
+        angles = (fmt(a, 3) if a is not None else "" for a in (rd, pd))
+        t.add_row("demo", "", "", "", "", *angles, *removed(r), "")
     for cond, v in reen.items():
         a = v.rmse["aligned"]
         dev = v.angular_deviation_longitudinal.get("aligned_rms_difference_deg", float("nan"))
+        roll = v.angular_deviation_longitudinal.get("on_wood_rms_deg", float("nan"))
         pitch = v.angular_deviation_transversal.get("on_wood_rms_deg", float("nan"))
         t.add_row(
             cond, fmt(a["position_m"] * 1e3), fmt(a["orthogonal_force_N"]), fmt(a["longitudinal_force_N"]),
-            fmt(dev, 3), fmt(pitch, 3), *removed(v.removed), fmt(100.0 * v.coupling_fraction, 1),
+            fmt(dev, 3), fmt(roll, 3), fmt(pitch, 3), *removed(v.removed),
+            fmt(100.0 * v.coupling_fraction, 1),
         )  # fmt: skip
     show(t)
     out_console.print(f"logs, model, height fields and summary.json in {out}")

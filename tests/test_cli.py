@@ -312,7 +312,7 @@ def test_teach_planing_evaluate_build_one_config_and_call_one_procedure(tmp_path
                                          "longitudinal_force_N": 17.5}},
                             {"aligned_rms_difference_deg": 0.25}, {"on_wood_rms_deg": 0.5},
                             removed)  # fmt: skip
-        return pm.PlaningResult("v", command, cfg, 0.45, ("fixed",), "complete",
+        return pm.PlaningResult("v", command, cfg, 0.45, "radial", ("fixed",), "complete",
                                 pm.PlaningDemonstration("d.csv", False, source="d.csv"),
                                 reenactments={"fixed": re})  # fmt: skip
 
@@ -618,15 +618,19 @@ def test_piped_tables_show_every_number_and_name_whole_at_any_width(tmp_path, mo
 
     rmse = {"position_m": 0.02234, "orthogonal_force_N": 1233.456, "longitudinal_force_N": 17.5}
     removed = {"volume_removed_m3": 2.5e-7, "mass_removed_kg": 1.25e-4, "strokes_cutting": 2, "stalls": 1}
-    dev, pitch = {"aligned_rms_difference_deg": 0.2534}, {"on_wood_rms_deg": 12.5678}
+    dev = {"aligned_rms_difference_deg": 0.2534, "on_wood_rms_deg": 0.08123}
+    pitch = {"on_wood_rms_deg": 12.5678}
     re = pm.Reenactment("l.mcap", "h.npy", 3.0, 2.5, 0.4567, 1.0, {"aligned": rmse}, dev, pitch, removed)
-    res = pm.PlaningResult("v", "c", None, 0.45, ("compliant",), "complete", reenactments={"compliant": re})
+    res = pm.PlaningResult(
+        "v", "c", None, 0.45, "radial", ("compliant",), "complete", reenactments={"compliant": re}
+    )
     monkeypatch.setattr(pm, "prepare_planing", lambda cfg, out: None)
     monkeypatch.setattr(pm, "run_planing", lambda *a: res)
     r = runner.invoke(app, ["planing", "--out", str(tmp_path / "p")])
     assert r.exit_code == 0, r.output
     assert _table_rows(r.stdout) == [["compliant", f"{22.34:.2f}", f"{1233.456:.2f}", f"{17.5:.2f}",
-                                      f"{0.2534:.3f}", f"{12.5678:.3f}", f"{250.0:.1f}", f"{125.0:.1f}",
+                                      f"{0.2534:.3f}", f"{0.08123:.3f}", f"{12.5678:.3f}", f"{250.0:.1f}",
+                                      f"{125.0:.1f}",
                                       "2", "1", f"{45.67:.1f}"]]  # fmt: skip
 
     logs = [tmp_path / LONG.format(i) for i in (1, 2)]
@@ -731,7 +735,7 @@ def test_json_of_teach_planing_and_run_is_their_summary(tmp_path, monkeypatch):
     assert got["demos"][0]["metrics"] == {"template_mean_mm": None} and got["seed"] == 0
 
     def fake_run_planing(cfg, out, command, on_stage, setup):
-        res = pm.PlaningResult("v", command, cfg, 0.45, ("fixed",), "complete")
+        res = pm.PlaningResult("v", command, cfg, 0.45, "radial", ("fixed",), "complete")
         write_json_atomic(out / "summary.json", res.to_dict())
         return res
 
