@@ -86,7 +86,9 @@ def _file_topics(reads: tuple[str, ...], rename: dict[str, str]) -> tuple[str, .
     return tuple(dict.fromkeys(f for f in (*reads, *rename) if rename.get(f, f) in reads))
 
 
-_JSON_KEYS = ("template", "config", "teach_config", "demonstrator", "seed", "demo_index", "learned_dims")
+_JSON_KEYS = (
+    "template", "config", "teach_config", "demonstrator", "seed", "demo_index", "learned_dims", "task_options"
+)  # fmt: skip
 
 
 _EXPECTED = "_expected_counts"  # the summary's message counts per read topic (internal)

@@ -331,13 +331,8 @@ class Task(ABC):
 
 
 def recorded_options(metadata: dict[str, Any]) -> dict[str, Any] | None:
-    """The task's options a log's metadata recorded (:meth:`Task.metadata`'s ``task_options``:
-    what a replay needs to rebuild the set-up, e.g. planing's plank layout), or None (another
-    tool's log, an older one, an unreadable value)."""
+    """The task's options a log's metadata recorded (:meth:`Task.metadata`'s ``task_options``,
+    decoded by the reader: what a replay needs to rebuild the set-up, e.g. planing's plank
+    layout), or None (another tool's log, an older one, an unreadable value)."""
     v = metadata.get("task_options")
-    if isinstance(v, str):
-        try:
-            v = json.loads(v)
-        except ValueError:
-            return None
     return v if isinstance(v, dict) else None
