@@ -404,7 +404,7 @@ def test_a_tangential_set_up_travels_with_its_logs(tmp_path, cli):
     assert json.loads(m.read_text())["task_options"] == {"distance": 0.45, "layout": "tangential"}
     code, _o, err = cli("replay", str(m), "--seed", "2", "--out", str(r))
     assert code == 0, err
-    assert read_demo(r).metadata["plank_layout"] == "tangential"
+    assert read_demo(r).metadata["task_options"] == {"distance": 0.45, "layout": "tangential"}
     code, _o, err = cli("planing", "--demo", str(out / "demo.mcap"), "--out", str(tmp_path / "again"))
     assert code == 2 and "tangential" in err and "--plank-layout" in err, err
     assert not (tmp_path / "again").exists()

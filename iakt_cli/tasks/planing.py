@@ -565,8 +565,6 @@ class PlaningTask(Task):
         return {
             **super().metadata(),
             "plank_seed": self.seed,
-            "plank_distance_m": self.distance,
-            "plank_layout": self.layout,
             "plank_mean_density": float(self.plank.rho.mean()),
             "strokes_planned": self.strokes,
             # what a replay of a model learned from this log needs to stand where it stood
